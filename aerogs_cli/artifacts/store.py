@@ -1,0 +1,267 @@
+"""Reading and writing stage artifacts (HDF5).
+
+Writes are atomic: the file is written under a temporary name in the target folder,
+flushed and fsynced, then moved over the final name with :func:`os.replace`, so a crash
+never leaves a half-written artifact under the final name.
+
+Every artifact carries provenance as root attributes: schema version, stage, aerogs
+version, UTC time, the validated config (JSON) and its SHA-256, the hash of the config
+sections the stage depends on, each input artifact's path and content hash, the seed,
+and the elapsed time.  ``content_sha256`` hashes the datasets and the stage's own
+attributes, not the volatile provenance (time, elapsed), so the same config gives the
+same content hash on every run.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from .._version import __version__
+from ..errors import ArtifactError
+from .schema import FILENAMES, REQUIRED_ATTRS, REQUIRED_DATASETS, SCHEMA_VERSION, STAGES
+
+__all__ = ["Dataset", "Artifact", "write_artifact", "read_artifact", "artifact_path", "command_for"]
+
+#: Root attributes that describe the run rather than the result.
+PROVENANCE_KEYS = (
+    "schema_version",
+    "stage",
+    "aerogs_version",
+    "created_utc",
+    "config_json",
+    "config_sha256",
+    "stage_config_sha256",
+    "inputs_json",
+    "seed",
+    "elapsed_s",
+    "content_sha256",
+)
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """An array to store, with its units and a one-line description."""
+
+    data: Any
+    units: str
+    description: str
+
+
+@dataclass
+class Artifact:
+    """An artifact read into memory.
+
+    Attributes
+    ----------
+    path : Path
+    stage : str
+    data : dict of str to numpy.ndarray
+        Every dataset, keyed by its full HDF5 path without the leading slash
+        (``"coverage/exceeded_m"``).
+    attrs : dict
+        Root attributes (stage attributes and provenance).
+    units : dict of str to str
+    """
+
+    path: Path
+    stage: str
+    data: dict[str, np.ndarray]
+    attrs: dict[str, Any]
+    units: dict[str, str] = field(default_factory=dict)
+    descriptions: dict[str, str] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    @property
+    def content_sha256(self) -> str:
+        return str(self.attrs["content_sha256"])
+
+    @property
+    def inputs(self) -> list[dict]:
+        return json.loads(self.attrs.get("inputs_json", "[]"))
+
+
+def command_for(stage: str) -> str:
+    """The command that (re)makes a stage's artifact."""
+    return f"aerogs {stage}"
+
+
+def artifact_path(folder: str | Path, stage: str) -> Path:
+    return Path(folder) / FILENAMES[stage]
+
+
+def _attr_value(value: Any) -> Any:
+    if isinstance(value, (list, tuple)):
+        arr = np.asarray(value)
+        if arr.dtype.kind in "US":
+            return np.asarray([str(v) for v in value], dtype=h5py.string_dtype())
+        return arr
+    if isinstance(value, dict):
+        return json.dumps(value, sort_keys=True)
+    if isinstance(value, (bool, np.bool_)):
+        return np.bool_(value)
+    return value
+
+
+def _read_attr(value: Any) -> Any:
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.ndarray) and value.dtype.kind == "O":
+        return [v.decode() if isinstance(v, bytes) else v for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _content_hash(datasets: dict[str, Dataset], attrs: dict[str, Any]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(datasets):
+        arr = np.ascontiguousarray(datasets[name].data)
+        h.update(name.encode())
+        h.update(str(arr.dtype).encode())
+        h.update(str(arr.shape).encode())
+        h.update(arr.tobytes())
+    h.update(json.dumps({k: _jsonable(v) for k, v in sorted(attrs.items())}, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return v
+
+
+def write_artifact(
+    path: str | Path,
+    stage: str,
+    datasets: dict[str, Dataset],
+    attrs: dict[str, Any],
+    provenance: dict[str, Any],
+) -> str:
+    """Write one stage's artifact atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Final file name.
+    stage : str
+        One of :data:`STAGES`.
+    datasets : dict of str to Dataset
+        Names may contain ``/`` to place a dataset in a group.
+    attrs : dict
+        The stage's own root attributes (part of the content hash).
+    provenance : dict
+        ``config_json``, ``config_sha256``, ``stage_config_sha256``, ``inputs`` (list of
+        dicts with ``stage``, ``path``, ``content_sha256``), ``seed``, ``elapsed_s``.
+
+    Returns
+    -------
+    str
+        The content hash written as ``content_sha256``.
+    """
+    if stage not in STAGES:
+        raise ValueError(f"unknown stage {stage!r}")
+    missing = [n for n in REQUIRED_DATASETS[stage] if n not in datasets]
+    missing += [n for n in REQUIRED_ATTRS[stage] if n not in attrs]
+    if missing:
+        raise ValueError(f"{stage} artifact lacks required entries: {missing}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    content = _content_hash(datasets, attrs)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            for name, ds in datasets.items():
+                arr = np.asarray(ds.data)
+                kw = {"compression": "gzip", "compression_opts": 1} if arr.size > 4096 else {}
+                d = f.create_dataset(name, data=arr, **kw)
+                d.attrs["units"] = ds.units
+                d.attrs["description"] = ds.description
+            for key, value in attrs.items():
+                f.attrs[key] = _attr_value(value)
+            f.attrs["schema_version"] = SCHEMA_VERSION
+            f.attrs["stage"] = stage
+            f.attrs["aerogs_version"] = __version__
+            f.attrs["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            f.attrs["config_json"] = provenance.get("config_json", "{}")
+            f.attrs["config_sha256"] = provenance.get("config_sha256", "")
+            f.attrs["stage_config_sha256"] = provenance.get("stage_config_sha256", "")
+            f.attrs["inputs_json"] = json.dumps(provenance.get("inputs", []), sort_keys=True)
+            f.attrs["seed"] = int(provenance.get("seed", -1))
+            f.attrs["elapsed_s"] = float(provenance.get("elapsed_s", 0.0))
+            f.attrs["content_sha256"] = content
+            f.flush()
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return content
+
+
+def read_artifact(path: str | Path, stage: str, config_hint: str = "") -> Artifact:
+    """Read and check one stage's artifact.
+
+    Raises
+    ------
+    ArtifactError
+        Missing, truncated or corrupt file, wrong stage, other schema version, or a
+        required dataset or attribute absent.  The one-line message names the file and
+        the command that makes it.
+    """
+    path = Path(path)
+    remake = f"run `{command_for(stage)}{config_hint}`"
+    if not path.exists():
+        raise ArtifactError(f"{path} not found: {remake} first")
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: _read_attr(v) for k, v in f.attrs.items()}
+            found = attrs.get("stage")
+            if found != stage:
+                raise ArtifactError(
+                    f"{path} is a {found or 'non-aerogs'} artifact, expected stage '{stage}': {remake}"
+                )
+            version = attrs.get("schema_version")
+            if version != SCHEMA_VERSION:
+                raise ArtifactError(
+                    f"{path} has schema version {version}, this aerogs reads {SCHEMA_VERSION}: {remake}"
+                )
+            data: dict[str, np.ndarray] = {}
+            units: dict[str, str] = {}
+            descr: dict[str, str] = {}
+
+            def visit(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    data[name] = obj[()]
+                    units[name] = _read_attr(obj.attrs.get("units", ""))
+                    descr[name] = _read_attr(obj.attrs.get("description", ""))
+
+            f.visititems(visit)
+    except ArtifactError:
+        raise
+    except (OSError, KeyError, ValueError, RuntimeError) as exc:
+        reason = str(exc).split("\n")[0] or type(exc).__name__
+        raise ArtifactError(f"{path} is truncated or corrupt ({reason}): {remake}") from None
+    missing = [n for n in REQUIRED_DATASETS[stage] if n not in data]
+    missing += [n for n in REQUIRED_ATTRS[stage] if n not in attrs]
+    if missing:
+        raise ArtifactError(f"{path} lacks {', '.join(missing)}: {remake}")
+    return Artifact(path=path, stage=stage, data=data, attrs=attrs, units=units, descriptions=descr)

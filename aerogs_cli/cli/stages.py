@@ -1,0 +1,58 @@
+"""The stage commands: each loads the config, runs one stage, prints its summary."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+
+from ..errors import CheckFailed
+from ..pipeline import StageResult, run_stage
+from .common import ArtifactsOpt, ConfigOpt, DEFAULT_CONFIG, console, handle_errors, load, print_summary, progress_bars
+
+
+def execute(stage: str, config, artifacts, options: dict[str, Any] | None = None) -> StageResult:
+    """Run ``stage`` and print its summary; a failed check still prints, then exits 1."""
+    cfg, folder, hint = load(config, artifacts)
+    with progress_bars() as progress:
+        try:
+            result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, options=options)
+        except CheckFailed as exc:
+            res = getattr(exc, "result", None)
+            if res is not None:
+                show(res)
+            raise
+    show(result)
+    return result
+
+
+def show(result: StageResult) -> None:
+    footer = f"wrote {result.path}" + "".join(f", {p.name}" for p in result.figures)
+    footer += f" in {result.elapsed_s:.2f} s"
+    print_summary(result.stage, result.output.summary, footer)
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    @handle_errors
+    def sample(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+        """Sample the configuration space: M, N, G, B per state -> samples.h5."""
+        execute("sample", config, artifacts)
+
+    @app.command()
+    @handle_errors
+    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+        """Sweep K: SSE(K), the elbow and the certifiable K -> elbow.h5, elbow.png."""
+        execute("elbow", config, artifacts)
+
+    @app.command()
+    @handle_errors
+    def cluster(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+        """K-Means partition and nominal models -> clusters.h5."""
+        execute("cluster", config, artifacts)
+
+    @app.command()
+    @handle_errors
+    def bound(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+        """Per-cluster uncertainty bounds and held-out coverage -> bounds.h5, uncertainty.png."""
+        execute("bound", config, artifacts)

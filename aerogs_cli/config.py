@@ -1,0 +1,380 @@
+"""Validated, frozen configuration models, loading and hashing.
+
+A config file is TOML.  Each top-level table is one section; every section is a frozen
+pydantic model that rejects unknown keys.  Defaults are the values of the paper setup
+(Table 1, Table 2 and section 4.1) plus the project's documented choices.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import ConfigError
+
+__all__ = [
+    "ModelConfig",
+    "SampleConfig",
+    "ElbowConfig",
+    "ClusterConfig",
+    "BoundConfig",
+    "SchedulerConfig",
+    "Config",
+    "load_config",
+    "section_hash",
+    "config_to_json",
+]
+
+Pos = Annotated[float, Field(gt=0)]
+NonNeg = Annotated[float, Field(ge=0)]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class ModelConfig(_Section):
+    """Physical constants of the UAV, the arm and the rotors (SI units).
+
+    Attributes
+    ----------
+    m_uav : float
+        UAV mass, kg.
+    inertia_uav : tuple of 3 floats
+        Principal inertia of the UAV about its centre of mass, kg m^2.
+    r0 : tuple of 3 floats
+        Position of joint 1 in the body frame, m.
+    link1_length, link2_length : float
+        Rod lengths, m.
+    link1_mass, link2_mass : float
+        Rod masses, kg.
+    g : float
+        Gravity, m/s^2.
+    arm_length : float
+        Rotor arm length L of the X configuration, m.
+    k_psi : float
+        Rotor drag-to-thrust ratio, m.
+    thrust_min, thrust_max : float
+        Per-rotor thrust limits, N.
+    joint_torque_max : float
+        Joint torque limit (symmetric), N m.
+    """
+
+    m_uav: Pos = 4.5
+    inertia_uav: tuple[Pos, Pos, Pos] = (0.075, 0.075, 0.12)
+    r0: tuple[float, float, float] = (0.0, 0.0, -0.1)
+    link1_length: Pos = 0.2
+    link1_mass: Pos = 0.3
+    link2_length: Pos = 0.3
+    link2_mass: Pos = 0.45
+    g: Pos = 9.81
+    arm_length: Pos = 0.5
+    k_psi: Pos = 0.016
+    thrust_min: NonNeg = 0.0
+    thrust_max: Pos = 30.0
+    joint_torque_max: Pos = 20.0
+
+    @model_validator(mode="after")
+    def _check(self):
+        if not self.thrust_min < self.thrust_max:
+            raise ValueError("thrust_min must be below thrust_max")
+        return self
+
+
+HALF_PI = math.pi / 2
+
+
+class SampleConfig(_Section):
+    """The configuration-space grid of the ``sample`` stage (paper section 4.1).
+
+    Attributes
+    ----------
+    joint_grid : int
+        Points per joint angle on the regular grid over ``[joint_low, joint_high]``.
+    joint_low, joint_high : float
+        Joint angle range, rad.
+    masses : list of float
+        Payload masses, kg.  ``0`` is the empty gripper, sampled once (its dimensions do
+        not matter and are stored as zero).
+    dimensions : list of (a, b, c)
+        Payload dimension sets along link 2's axes, m (paper Table 2).
+    n_velocities : int
+        Velocity vectors per configuration: the zero vector plus ``n_velocities - 1``
+        drawn once, uniformly within the rate limits below.
+    max_z_rate : float
+        Bound on ``|z_dot|``, m/s.
+    max_attitude_rate, max_joint_rate : float
+        Bounds on ``|Omega_dot|`` and ``|eps_dot|``, rad/s.
+    seed : int
+        Seed of the velocity draw.
+    """
+
+    joint_grid: Annotated[int, Field(ge=2)] = 19
+    joint_low: float = -HALF_PI
+    joint_high: float = HALF_PI
+    masses: tuple[NonNeg, ...] = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0)
+    dimensions: tuple[tuple[Pos, Pos, Pos], ...] = (
+        (0.1, 0.02, 0.02),
+        (0.4, 0.05, 0.05),
+        (0.6, 0.08, 0.08),
+    )
+    n_velocities: Annotated[int, Field(ge=1)] = 5
+    max_z_rate: NonNeg = 0.5
+    max_attitude_rate: NonNeg = HALF_PI
+    max_joint_rate: NonNeg = HALF_PI
+    seed: Annotated[int, Field(ge=0)] = 0
+
+    @field_validator("masses", "dimensions")
+    @classmethod
+    def _non_empty(cls, v):
+        if len(v) == 0:
+            raise ValueError("must not be empty")
+        return v
+
+    @model_validator(mode="after")
+    def _check(self):
+        if not self.joint_low < self.joint_high:
+            raise ValueError("joint_low must be below joint_high")
+        if len(set(self.masses)) != len(self.masses):
+            raise ValueError("masses must be distinct")
+        return self
+
+
+class ElbowConfig(_Section):
+    """K sweep of the ``elbow`` stage (paper section 3.1, Fig. 4).
+
+    Attributes
+    ----------
+    k_min, k_max, k_step : int
+        The swept K values ``range(k_min, k_max + 1, k_step)`` (``k_max`` always included).
+    rule : {"max-chord"}
+        Elbow rule: the K whose normalised (K, SSE) point lies farthest below the chord
+        joining the sweep's first and last points (the kneedle idea).
+    method : {"full", "minibatch"}
+        Plain K-Means per K, or mini-batch K-Means (faster, approximate).
+    batch_size : int
+        Mini-batch size.
+    n_init : int
+        K-Means restarts per K.
+    seed : int
+    n_jobs : int
+        Worker processes for the sweep (results do not depend on it).
+    """
+
+    k_min: Annotated[int, Field(ge=1)] = 10
+    k_max: Annotated[int, Field(ge=2)] = 500
+    k_step: Annotated[int, Field(ge=1)] = 10
+    rule: Literal["max-chord"] = "max-chord"
+    method: Literal["full", "minibatch"] = "minibatch"
+    batch_size: Annotated[int, Field(ge=64)] = 4096
+    n_init: Annotated[int, Field(ge=1)] = 1
+    seed: Annotated[int, Field(ge=0)] = 0
+    n_jobs: Annotated[int, Field(ge=1)] = 2
+
+    @model_validator(mode="after")
+    def _check(self):
+        if not self.k_min < self.k_max:
+            raise ValueError("k_min must be below k_max")
+        if len(self.k_values) < 3:
+            raise ValueError("the sweep needs at least 3 K values")
+        return self
+
+    @property
+    def k_values(self) -> tuple[int, ...]:
+        ks = list(range(self.k_min, self.k_max + 1, self.k_step))
+        if ks[-1] != self.k_max:
+            ks.append(self.k_max)
+        return tuple(ks)
+
+
+class ClusterConfig(_Section):
+    """K-Means partition of the samples (``cluster`` stage, paper section 3.1).
+
+    Attributes
+    ----------
+    k : int or "elbow"
+        Number of clusters, or the elbow stage's choice.
+    features : {"inertia", "paper"}
+        ``paper``: ``[vech(M), N]``.  ``inertia``: ``[vech(logm M), w_N * N_v]``, the
+        log-Euclidean map of M (relative inertia change) plus weighted bias forces
+        (``N_v = N - G`` when ``bound.bias = "gravity"``).
+    w_n : float
+        Weight of the bias-force features in the ``inertia`` map (0 drops them).
+    n_init, max_iter : int
+        K-Means restarts and iterations.
+    seed : int
+    """
+
+    k: Annotated[int, Field(ge=1)] | Literal["elbow"] = 300
+    features: Literal["inertia", "paper"] = "inertia"
+    w_n: NonNeg = 0.3
+    n_init: Annotated[int, Field(ge=1)] = 1
+    max_iter: Annotated[int, Field(ge=1)] = 300
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class BoundConfig(_Section):
+    """Local uncertainty bounds (``bound`` stage, paper eqs. 12-15, section 4.1).
+
+    Attributes
+    ----------
+    formulation : {"normalized", "paper"}
+        Which bound drives ``tune`` (both are always stored).
+    bias : {"gravity", "constant"}
+        ``gravity``: G is computed exactly online and ``N_hat`` covers the velocity terms;
+        ``constant``: the whole of N is in the cluster's constant ``N_hat`` (paper).
+    nominal : {"centered", "mean"}
+        ``mean``: ``M_hat`` is the member mean (paper); ``centered``: scaled so that the
+        spread of ``eig(M_i^-1 M_hat)`` is centred on 1.
+    percentile : float
+        Percentile over members that defines gamma_m and gamma_a, %.
+    gamma_m_target : float
+        Multiplicative bound that the certifiable K must reach in every cluster.
+    coverage_samples : int
+        Fresh random states for the held-out coverage check.
+    coverage_seed : int
+    """
+
+    formulation: Literal["normalized", "paper"] = "normalized"
+    bias: Literal["gravity", "constant"] = "gravity"
+    nominal: Literal["centered", "mean"] = "centered"
+    percentile: Annotated[float, Field(gt=0, le=100)] = 99.0
+    gamma_m_target: Annotated[float, Field(gt=0)] = 0.8
+    coverage_samples: Annotated[int, Field(ge=1)] = 5000
+    coverage_seed: Annotated[int, Field(ge=0)] = 1
+
+
+class SchedulerConfig(_Section):
+    """Online cluster lookup and blending (paper section 4.2, eqs. 19-21).
+
+    Attributes
+    ----------
+    k_neighbors : int
+        Clusters blended at each step.
+    lookup : {"samples", "centroids"}
+        ``centroids``: the nearest schedule centroids (paper).  ``samples``: the nearest
+        training samples vote for their clusters (the first ``k_neighbors`` distinct
+        clusters among the nearest samples; each at the distance of its nearest sample).
+    weights : tuple of 12 floats
+        Per-variable weights of the normalised schedule vector
+        ``[eps1, eps2, z_dot, phi_dot, theta_dot, psi_dot, eps1_dot, eps2_dot, m_p, a, b, c]``.
+    eps : float
+        Added to each distance before inverting it (eq. 19).
+    n_candidates : int
+        Nearest samples queried by the ``samples`` lookup.
+    """
+
+    k_neighbors: Annotated[int, Field(ge=1)] = 4
+    lookup: Literal["samples", "centroids"] = "samples"
+    weights: tuple[NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg] = (
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+    )
+    eps: Annotated[float, Field(gt=0)] = 1e-6
+    n_candidates: Annotated[int, Field(ge=1)] = 64
+
+    @model_validator(mode="after")
+    def _check(self):
+        if not any(w > 0 for w in self.weights):
+            raise ValueError("at least one schedule weight must be positive")
+        return self
+
+
+# --------------------------------------------------------------------------------------
+# root model, loading and hashing
+# --------------------------------------------------------------------------------------
+
+
+class Config(_Section):
+    """The whole validated configuration: one attribute per TOML table."""
+
+    model: ModelConfig = ModelConfig()
+    sample: SampleConfig = SampleConfig()
+    elbow: ElbowConfig = ElbowConfig()
+    cluster: ClusterConfig = ClusterConfig()
+    bound: BoundConfig = BoundConfig()
+    scheduler: SchedulerConfig = SchedulerConfig()
+
+
+def _format_error(path: Path, err: ValidationError) -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(p) for p in first["loc"]) or "(root)"
+    msg = first["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    extra = f" (and {err.error_count() - 1} more)" if err.error_count() > 1 else ""
+    return f"invalid config {path}: {loc}: {msg}{extra}"
+
+
+def load_config(path: str | Path) -> Config:
+    """Read, validate and freeze a TOML config file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file.
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        The file is missing or unreadable, is not TOML, or fails validation.  The
+        message is one line naming the file, the field and the problem.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config {path} is not valid TOML: {exc}") from None
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(path, exc)) from None
+
+
+def config_to_json(cfg: BaseModel) -> str:
+    """Canonical JSON of a config or section (sorted keys, no spaces)."""
+    return json.dumps(cfg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+
+def _lookup(cfg: Config, name: str):
+    obj = cfg
+    for part in name.split("."):
+        obj = getattr(obj, part)
+    return obj.model_dump(mode="json") if isinstance(obj, BaseModel) else obj
+
+
+def section_hash(cfg: Config, sections: tuple[str, ...]) -> str:
+    """SHA-256 of the canonical JSON of the named sections or fields of ``cfg``.
+
+    A name is a section (``"sample"``) or a dotted field (``"bound.bias"``), so that a
+    stage can depend on exactly the values it reads.
+    """
+    payload = {name: _lookup(cfg, name) for name in sections}
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -1,0 +1,77 @@
+"""Typed errors raised by the library.
+
+The library never prints or exits.  It raises one of these; the command-line layer
+maps each class to an exit code and prints its message as one line.
+
+Exit codes
+----------
+0 success, 1 a check failed (:class:`CheckFailed`), 2 bad input
+(:class:`ConfigError`, :class:`ArtifactError`, :class:`InputError`).
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "AerogsError",
+    "InputError",
+    "ConfigError",
+    "ArtifactError",
+    "CheckFailed",
+    "DivergenceError",
+    "LockError",
+]
+
+
+class AerogsError(Exception):
+    """Base class of every error the library raises on purpose."""
+
+    exit_code = 2
+
+
+class InputError(AerogsError, ValueError):
+    """Bad user input that is not a config file or an artifact (e.g. a bad option)."""
+
+    exit_code = 2
+
+
+class ConfigError(InputError):
+    """The configuration file is missing, unparsable or invalid."""
+
+    exit_code = 2
+
+
+class ArtifactError(InputError):
+    """An artifact is missing, truncated, corrupt, of the wrong stage or schema."""
+
+    exit_code = 2
+
+
+class LockError(InputError):
+    """Another aerogs process holds the artifacts folder."""
+
+    exit_code = 2
+
+
+class CheckFailed(AerogsError):
+    """A design check failed (e.g. a cluster's beta is below ``beta_min``)."""
+
+    exit_code = 1
+
+
+class DivergenceError(CheckFailed):
+    """A closed-loop simulation diverged.
+
+    Attributes
+    ----------
+    time : float
+        Simulation time of the first non-finite or out-of-envelope state, s.
+    state : numpy.ndarray
+        The last finite state ``[q, q_dot]`` before divergence, shape (12,).
+    """
+
+    exit_code = 1
+
+    def __init__(self, message: str, time: float = float("nan"), state=None):
+        super().__init__(message)
+        self.time = time
+        self.state = state

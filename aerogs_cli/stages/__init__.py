@@ -1,0 +1,8 @@
+"""Stage declarations: each module turns one library result into one artifact.
+
+Importing this package registers every stage in :data:`aerogs_cli.pipeline.REGISTRY`.
+"""
+
+from . import bound, cluster, elbow, sample  # noqa: F401
+
+__all__ = ["sample", "elbow", "cluster", "bound"]

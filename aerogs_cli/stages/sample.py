@@ -1,0 +1,56 @@
+"""``sample``: the configuration-space grid and its dynamics -> samples.h5."""
+
+from __future__ import annotations
+
+from ..artifacts import Dataset
+from ..pipeline import Context, StageOutput, StageSpec, register
+from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, sample
+
+
+def build(ctx: Context) -> StageOutput:
+    cfg = ctx.cfg
+    s = sample(cfg.model, cfg.sample, progress=ctx.report)
+    units_q = "m, rad, rad, rad, rad, rad"
+    datasets = {
+        "schedule": Dataset(s.schedule, ", ".join(SCHEDULE_UNITS), "schedule vectors " + ", ".join(SCHEDULE_NAMES)),
+        "q": Dataset(s.q, units_q, "generalised coordinates [z, phi, theta, psi, eps1, eps2]"),
+        "qd": Dataset(s.qd, "m/s, rad/s x5", "generalised velocities"),
+        "payload": Dataset(s.payload, "kg, m, m, m", "payload [m_p, a, b, c]"),
+        "M": Dataset(s.M, "kg | kg m | kg m^2", "inertia matrix M(q, payload)"),
+        "N": Dataset(s.N, "N | N m", "bias forces N = C(q, qd) qd + G(q)"),
+        "G": Dataset(s.G, "N | N m", "gravity vector G(q, payload)"),
+        "B": Dataset(s.B, "1 | rad/rad", "input matrix: Q = B(q) u"),
+        "velocities": Dataset(s.velocities, "m/s, rad/s x5", "the velocity vectors of the grid (first is zero)"),
+    }
+    attrs = {
+        "schedule_names": list(SCHEDULE_NAMES),
+        "schedule_units": list(SCHEDULE_UNITS),
+        "schedule_low": s.schedule_low,
+        "schedule_high": s.schedule_high,
+        "n_invalid": int(s.n_invalid),
+    }
+    summary = [
+        ("valid samples", f"{len(s.schedule):,}"),
+        ("invalid (dropped)", str(s.n_invalid)),
+        ("payloads x velocities x joint grid", f"{len(set(map(tuple, s.payload)))} x {len(s.velocities)} x {cfg.sample.joint_grid}^2"),
+        ("M condition number (max)", f"{_max_cond(s.M):.0f}"),
+    ]
+    return StageOutput(datasets=datasets, attrs=attrs, seed=cfg.sample.seed, summary=summary)
+
+
+def _max_cond(M) -> float:
+    import numpy as np
+
+    ev = np.linalg.eigvalsh(M)
+    return float((ev[:, -1] / ev[:, 0]).max())
+
+
+SPEC = register(
+    StageSpec(
+        name="sample",
+        sections=("model", "sample"),
+        inputs=lambda cfg: (),
+        build=build,
+        description="configuration-space grid -> M, N, G, B per sample",
+    )
+)
