@@ -1,0 +1,237 @@
+"""Local uncertainty of each cluster's nominal model (paper eqs. 12-15).
+
+With a cluster's nominal model ``(M_hat, N_hat)`` in the inverse-dynamics law, a member
+state's plant is ``x_ddot = (I + Delta_m) v + Delta_a``.  Two formulations:
+
+``paper`` (eqs. 13-14 literally), ``x = q``
+    ``Delta_m = M^-1 M_hat - I``, ``Delta_a = M^-1 (N_hat - N)``.
+``normalized``, ``x = R q`` with ``R = M_hat^(1/2)`` (symmetric square root)
+    ``Delta_m = R M^-1 R - I`` (symmetric; same eigenvalues as the paper's, 2-norm
+    ``max |lambda(M^-1 M_hat) - 1|``), ``Delta_a = R M^-1 (N_hat - N)``.
+
+The mass normalisation matters: ``M^-1 M_hat`` is not symmetric, and its 2-norm mixes
+the coordinates' very different inertia scales (kg, kg m^2 of a light link), so that
+``||M^-1 M_hat - I||`` exceeds 1 even when every eigenvalue is close to 1.
+
+Bias (``bias = "gravity"``): G is computed exactly online, so N and N_hat are replaced
+by their velocity parts ``N - G`` and ``N_hat_velocity``.
+
+Nominal (``nominal = "centered"``): ``M_hat`` is scaled by ``s = 2 / (l_lo + l_hi)``,
+where ``l_lo`` is the ``(100 - p)``-th percentile of the members' smallest and ``l_hi`` the
+``p``-th percentile of their largest eigenvalue of ``R M^-1 R`` (p = ``percentile``; 1 and
+99 by default), so the spread is centred on 1.
+
+``gamma_m`` / ``gamma_a`` of a cluster are the ``p``-th percentiles over its members of
+``||Delta_m||_2`` and ``||Delta_a||_2`` (linear interpolation, as ``numpy.percentile``).
+Everything is vectorised over samples (batched 6x6 linear algebra).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "group_percentile",
+    "sqrtm_spd",
+    "MemberUncertainty",
+    "member_uncertainty",
+    "centered_scale",
+    "gamma_m_only",
+    "LocalBounds",
+    "local_bounds",
+]
+
+
+def group_percentile(values: np.ndarray, labels: np.ndarray, k: int, q: float) -> np.ndarray:
+    """Per-group percentile with linear interpolation (``numpy.percentile``'s default).
+
+    Parameters
+    ----------
+    values : ndarray, shape (n,)
+    labels : ndarray of int, shape (n,)
+        Group of each value, in ``[0, k)``; every group non-empty.
+    k : int
+    q : float
+        Percentile, 0-100.
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    order = np.lexsort((values, labels))
+    v = values[order]
+    counts = np.bincount(labels, minlength=k)
+    start = np.r_[0, np.cumsum(counts)[:-1]]
+    pos = (counts - 1) * (q / 100.0)
+    lo = np.floor(pos).astype(int)
+    hi = np.minimum(lo + 1, counts - 1)
+    frac = pos - lo
+    a, b = v[start + lo], v[start + hi]
+    return a + (b - a) * frac
+
+
+def sqrtm_spd(A: np.ndarray) -> np.ndarray:
+    """Symmetric square root of a batch of SPD matrices, (..., 6, 6)."""
+    lam, V = np.linalg.eigh(A)
+    return np.einsum("...ij,...j,...kj->...ik", V, np.sqrt(lam), V)
+
+
+@dataclass(frozen=True)
+class MemberUncertainty:
+    """Per-sample uncertainty norms against the assigned cluster's nominal model.
+
+    Attributes
+    ----------
+    dm_paper, da_paper, dm_normalized, da_normalized : ndarray, shape (n,)
+        ``||Delta_m||_2`` (1) and ``||Delta_a||_2`` (m/s^2 or rad/s^2 for ``paper``;
+        sqrt(kg) m/s^2 for ``normalized``) in each formulation.
+    eig : ndarray, shape (n, 6)
+        Eigenvalues of ``R M^-1 R`` with the *unscaled* member-mean nominal.
+    """
+
+    dm_paper: np.ndarray
+    da_paper: np.ndarray
+    dm_normalized: np.ndarray
+    da_normalized: np.ndarray
+    eig: np.ndarray
+
+
+def member_uncertainty(
+    M: np.ndarray,
+    N_b: np.ndarray,
+    labels: np.ndarray,
+    M_hat: np.ndarray,
+    N_hat_b: np.ndarray,
+    scale: np.ndarray | None = None,
+) -> MemberUncertainty:
+    """Uncertainty of each state against its cluster's nominal model, both formulations.
+
+    Parameters
+    ----------
+    M : ndarray, shape (n, 6, 6)
+        True inertia matrices.
+    N_b : ndarray, shape (n, 6)
+        True bias forces in the chosen bias model (``N`` or ``N - G``).
+    labels : ndarray of int, shape (n,)
+        Assigned cluster of each state.
+    M_hat : ndarray, shape (K, 6, 6)
+        Member-mean nominal inertia (unscaled).
+    N_hat_b : ndarray, shape (K, 6)
+        Nominal bias (``N_hat`` or ``N_hat_velocity``).
+    scale : ndarray, shape (K,), optional
+        Nominal scale ``s`` (1 when omitted).
+    """
+    return _Pieces(M, N_b, labels, M_hat, N_hat_b).norms(scale)
+
+
+class _Pieces:
+    """The scale-independent parts, computed once: ``M^-1``, ``R``, ``eig(R M^-1 R)``."""
+
+    def __init__(self, M, N_b, labels, M_hat, N_hat_b, Minv=None):
+        self.labels, self.M_hat = labels, M_hat
+        self.Minv = np.linalg.inv(M) if Minv is None else Minv
+        R = sqrtm_spd(M_hat)[labels]
+        X = R @ self.Minv @ R
+        self.eig = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
+        self.Minv_r = np.einsum("nij,nj->ni", self.Minv, N_hat_b[labels] - N_b)
+        self.R_Minv_r = np.linalg.norm(np.einsum("nij,nj->ni", R, self.Minv_r), axis=1)
+
+    def dm(self, scale: np.ndarray, formulation: str) -> np.ndarray:
+        si = scale[self.labels]
+        if formulation == "normalized":
+            return np.abs(si[:, None] * self.eig - 1.0).max(axis=1)
+        P = si[:, None, None] * (self.Minv @ self.M_hat[self.labels]) - np.eye(6)
+        return np.linalg.norm(P, ord=2, axis=(1, 2))
+
+    def norms(self, scale: np.ndarray | None) -> MemberUncertainty:
+        s = np.ones(len(self.M_hat)) if scale is None else np.asarray(scale, float)
+        da_norm = np.sqrt(s[self.labels]) * self.R_Minv_r
+        da_paper = np.linalg.norm(self.Minv_r, axis=1)
+        return MemberUncertainty(
+            self.dm(s, "paper"), da_paper, self.dm(s, "normalized"), da_norm, self.eig
+        )
+
+
+def gamma_m_only(
+    M: np.ndarray,
+    Minv: np.ndarray,
+    labels: np.ndarray,
+    M_hat: np.ndarray,
+    *,
+    formulation: str,
+    percentile: float,
+    nominal: str,
+) -> np.ndarray:
+    """gamma_m per cluster in one formulation only (the elbow sweep's certifiable K).
+
+    ``Minv`` is ``inv(M)``, passed in so that a sweep over K computes it once.
+    """
+    K = len(M_hat)
+    zeros = np.zeros((len(M), 6))
+    pieces = _Pieces(M, zeros, labels, M_hat, np.zeros((K, 6)), Minv=Minv)
+    scale = centered_scale(pieces.eig, labels, K, percentile) if nominal == "centered" else np.ones(K)
+    return group_percentile(pieces.dm(scale, formulation), labels, K, percentile)
+
+
+def centered_scale(eig: np.ndarray, labels: np.ndarray, k: int, percentile: float) -> np.ndarray:
+    """Nominal scale ``2 / (l_lo + l_hi)`` per cluster, shape (k,)."""
+    l_lo = group_percentile(eig[:, 0], labels, k, 100.0 - percentile)
+    l_hi = group_percentile(eig[:, -1], labels, k, percentile)
+    return 2.0 / (l_lo + l_hi)
+
+
+@dataclass(frozen=True)
+class LocalBounds:
+    """Per-cluster bounds, both formulations.
+
+    Attributes
+    ----------
+    nominal_scale : ndarray, shape (K,)
+    gamma_m_paper, gamma_a_paper, gamma_m_normalized, gamma_a_normalized : ndarray, shape (K,)
+    members : MemberUncertainty
+        The per-sample norms the percentiles were taken over (with the scale applied).
+    """
+
+    nominal_scale: np.ndarray
+    gamma_m_paper: np.ndarray
+    gamma_a_paper: np.ndarray
+    gamma_m_normalized: np.ndarray
+    gamma_a_normalized: np.ndarray
+    members: MemberUncertainty
+
+    def gamma(self, formulation: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(gamma_m, gamma_a)`` of one formulation."""
+        return getattr(self, f"gamma_m_{formulation}"), getattr(self, f"gamma_a_{formulation}")
+
+
+def local_bounds(
+    M: np.ndarray,
+    N_b: np.ndarray,
+    labels: np.ndarray,
+    M_hat: np.ndarray,
+    N_hat_b: np.ndarray,
+    *,
+    percentile: float = 99.0,
+    nominal: str = "centered",
+) -> LocalBounds:
+    """gamma_m and gamma_a per cluster in both formulations (see module docstring)."""
+    K = len(M_hat)
+    pieces = _Pieces(M, N_b, labels, M_hat, N_hat_b)
+    if nominal == "centered":
+        scale = centered_scale(pieces.eig, labels, K, percentile)
+    elif nominal == "mean":
+        scale = np.ones(K)
+    else:
+        raise ValueError(f"unknown nominal {nominal!r}")
+    mem = pieces.norms(scale)
+    p = percentile
+    return LocalBounds(
+        nominal_scale=scale,
+        gamma_m_paper=group_percentile(mem.dm_paper, labels, K, p),
+        gamma_a_paper=group_percentile(mem.da_paper, labels, K, p),
+        gamma_m_normalized=group_percentile(mem.dm_normalized, labels, K, p),
+        gamma_a_normalized=group_percentile(mem.da_normalized, labels, K, p),
+        members=mem,
+    )

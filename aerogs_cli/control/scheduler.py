@@ -1,0 +1,148 @@
+"""Which clusters, and with which weights, at the current state (paper eqs. 19-20).
+
+The scheduler works on the normalised schedule vector (each variable scaled to [0, 1]
+by its sampled range, then multiplied by its configured weight).  Two lookups:
+
+``centroids`` (paper)
+    the ``k`` nearest schedule centroids.
+``samples``
+    the nearest training samples vote: the first ``k`` distinct clusters among the
+    nearest samples, each at the distance of its nearest sample.  Cluster membership was
+    decided by the dynamics, so a state's nearest training samples know its cluster
+    better than a centroid in schedule space does.
+
+Weights ``w_i = 1 / (D_i + eps)``, normalised to sum to 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..clustering import schedule_normalise
+from ..errors import InputError
+
+__all__ = ["ScheduleLookup", "Neighbours"]
+
+
+@dataclass(frozen=True)
+class Neighbours:
+    """Result of a lookup.
+
+    Attributes
+    ----------
+    clusters : ndarray of int, shape (n, k)
+        Nearest first.
+    distances : ndarray, shape (n, k)
+        Weighted normalised schedule distance.
+    weights : ndarray, shape (n, k)
+        Blending weights, each row summing to 1.
+    """
+
+    clusters: np.ndarray
+    distances: np.ndarray
+    weights: np.ndarray
+
+
+class ScheduleLookup:
+    """Nearest-cluster lookup in the weighted, normalised schedule space.
+
+    Parameters
+    ----------
+    schedule_low, schedule_high : ndarray, shape (12,)
+        Sampled ranges (``samples.h5`` attributes).
+    schedule_centroids : ndarray, shape (K, 12)
+        Normalised schedule centroids (``clusters.h5``).
+    weights : sequence of 12 floats
+    lookup : {"samples", "centroids"}
+    k : int
+    eps : float
+    samples_schedule : ndarray, shape (n, 12), optional
+        Training schedule vectors (raw units), needed by ``lookup="samples"``.
+    labels : ndarray of int, shape (n,), optional
+        Training labels, needed by ``lookup="samples"``.
+    n_candidates : int
+    """
+
+    def __init__(
+        self,
+        schedule_low,
+        schedule_high,
+        schedule_centroids,
+        weights,
+        lookup: str = "samples",
+        k: int = 4,
+        eps: float = 1e-6,
+        samples_schedule=None,
+        labels=None,
+        n_candidates: int = 64,
+    ):
+        self.low = np.asarray(schedule_low, float)
+        self.high = np.asarray(schedule_high, float)
+        self.w = np.asarray(weights, float)
+        self.lookup = lookup
+        self.eps = float(eps)
+        self.n_clusters = len(schedule_centroids)
+        if k > self.n_clusters:
+            k = self.n_clusters
+        self.k = int(k)
+        if lookup == "centroids":
+            self._tree = cKDTree(np.asarray(schedule_centroids) * self.w)
+            self._labels = None
+        elif lookup == "samples":
+            if samples_schedule is None or labels is None:
+                raise InputError("the 'samples' lookup needs the training schedule and labels")
+            z = schedule_normalise(np.asarray(samples_schedule, float), self.low, self.high) * self.w
+            self._tree = cKDTree(z)
+            self._labels = np.asarray(labels, dtype=np.int64)
+            self.n_candidates = int(min(max(n_candidates, self.k), len(z)))
+        else:
+            raise InputError(f"unknown scheduler lookup {lookup!r}")
+
+    def normalise(self, schedule: np.ndarray) -> np.ndarray:
+        """Raw schedule vectors (n, 12) -> weighted normalised coordinates (n, 12)."""
+        return schedule_normalise(np.atleast_2d(schedule), self.low, self.high) * self.w
+
+    def nearest(self, schedule: np.ndarray) -> np.ndarray:
+        """Top-1 cluster of each raw schedule vector, (n, 12) -> (n,)."""
+        z = self.normalise(schedule)
+        _, idx = self._tree.query(z, k=1)
+        idx = np.asarray(idx, dtype=np.int64)
+        return idx if self._labels is None else self._labels[idx]
+
+    def query(self, schedule: np.ndarray) -> Neighbours:
+        """The ``k`` clusters to blend and their weights, for raw schedule vectors (n, 12)."""
+        z = self.normalise(schedule)
+        n = len(z)
+        if self._labels is None:
+            d, idx = self._tree.query(z, k=self.k)
+            d = np.asarray(d).reshape(n, self.k)
+            clusters = np.asarray(idx, dtype=np.int64).reshape(n, self.k)
+        else:
+            d_all, idx_all = self._tree.query(z, k=self.n_candidates)
+            d_all = np.asarray(d_all).reshape(n, -1)
+            lab = self._labels[np.asarray(idx_all).reshape(n, -1)]
+            clusters, d = _first_distinct(lab, d_all, self.k)
+        w = 1.0 / (d + self.eps)
+        w /= w.sum(axis=1, keepdims=True)
+        return Neighbours(clusters=clusters, distances=d, weights=w)
+
+
+def _first_distinct(lab: np.ndarray, dist: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """First ``k`` distinct labels per row (rows sorted by distance), padded by repeats."""
+    n, m = lab.shape
+    # a label is "new" in a row when it does not occur earlier in that row
+    earlier = (lab[:, :, None] == lab[:, None, :]) & np.tri(m, m, -1, dtype=bool)[None]
+    first = ~earlier.any(axis=2)
+    rank = np.cumsum(first, axis=1) - 1
+    clusters = np.empty((n, k), dtype=np.int64)
+    d = np.empty((n, k))
+    # fill with the nearest one in case fewer than k distinct clusters were found
+    clusters[:] = lab[:, :1]
+    d[:] = dist[:, :1]
+    rows, cols = np.nonzero(first & (rank < k))
+    clusters[rows, rank[rows, cols]] = lab[rows, cols]
+    d[rows, rank[rows, cols]] = dist[rows, cols]
+    return clusters, d

@@ -1,0 +1,110 @@
+"""The K sweep: SSE(K), the elbow, and the certifiable K (``elbow`` stage).
+
+For every K of the sweep the samples are clustered (seeded, so the result does not
+depend on how many workers run the sweep), the within-cluster SSE is recorded, and the
+multiplicative bound gamma_m of every cluster is computed.  The *elbow* is picked by
+:func:`~aerogs_cli.clustering.max_chord_elbow`; the *certifiable K* is the smallest K of
+the sweep whose largest gamma_m is below the target: the number the robust design needs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
+
+from .bounds import gamma_m_only
+from .clustering import fit_kmeans, group_mean, max_chord_elbow
+
+__all__ = ["ElbowSweep", "elbow_sweep"]
+
+
+@dataclass(frozen=True)
+class ElbowSweep:
+    """Result of the sweep.
+
+    Attributes
+    ----------
+    k : ndarray of int, shape (m,)
+    sse : ndarray, shape (m,)
+        Within-cluster sum of squared (standardised) feature distances.
+    gamma_m_max, gamma_m_median : ndarray, shape (m,)
+        Largest and median cluster bound at each K.
+    chosen_k : int
+        The elbow.
+    certifiable_k : int
+        Smallest swept K with ``gamma_m_max < target``; -1 when none reaches it.
+    """
+
+    k: np.ndarray
+    sse: np.ndarray
+    gamma_m_max: np.ndarray
+    gamma_m_median: np.ndarray
+    chosen_k: int
+    certifiable_k: int
+
+
+def _one_k(X, M, Minv, k, seed, method, n_init, batch_size, bound_kw, threads):
+    with threadpool_limits(threads):
+        km = fit_kmeans(X, k, seed=seed, n_init=n_init, method=method, batch_size=batch_size)
+        M_hat = group_mean(M, km.labels, k)
+        gm = gamma_m_only(M, Minv, km.labels, M_hat, **bound_kw)
+    return km.sse, float(gm.max()), float(np.median(gm))
+
+
+def elbow_sweep(
+    X: np.ndarray,
+    M: np.ndarray,
+    ks: tuple[int, ...],
+    *,
+    seed: int,
+    method: str,
+    n_init: int,
+    batch_size: int,
+    formulation: str,
+    percentile: float,
+    nominal: str,
+    gamma_m_target: float,
+    n_jobs: int = 1,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> ElbowSweep:
+    """Cluster the features for every K and record SSE and the gamma_m spread.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, f)
+        Standardised features.
+    M : ndarray, shape (n, 6, 6)
+        The samples' inertia matrices (for the bounds).
+    ks : tuple of int
+        Swept K values, increasing.
+    n_jobs : int
+        Worker processes; each K is seeded identically whatever ``n_jobs`` is.
+    """
+    Minv = np.linalg.inv(M)
+    bound_kw = dict(formulation=formulation, percentile=percentile, nominal=nominal)
+    threads = max(1, 2 // max(1, n_jobs))
+    jobs = (
+        delayed(_one_k)(X, M, Minv, k, seed, method, n_init, batch_size, bound_kw, threads) for k in ks
+    )
+    results = []
+    runner = Parallel(n_jobs=n_jobs, return_as="generator") if n_jobs > 1 else None
+    iterator = runner(jobs) if runner is not None else (f(*a, **kw) for f, a, kw in jobs)
+    for i, res in enumerate(iterator):
+        results.append(res)
+        if progress is not None:
+            progress("elbow", i + 1, len(ks))
+    sse, gmax, gmed = (np.asarray(v, float) for v in zip(*results))
+    k = np.asarray(ks, dtype=np.int64)
+    ok = np.flatnonzero(gmax < gamma_m_target)
+    return ElbowSweep(
+        k=k,
+        sse=sse,
+        gamma_m_max=gmax,
+        gamma_m_median=gmed,
+        chosen_k=max_chord_elbow(k, sse),
+        certifiable_k=int(k[ok[0]]) if len(ok) else -1,
+    )

@@ -1,0 +1,59 @@
+"""Figures, drawn from artifact data only (matplotlib, Agg backend, PNG)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["elbow_figure", "uncertainty_figure"]
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def elbow_figure(path: Path, k, sse, chosen_k: int, certifiable_k: int, gamma_m_max=None, target=None) -> None:
+    """Paper Fig. 4: SSE against K with the elbow and the certifiable K marked."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(k, sse, "o-", ms=3, color="C0", label="within-cluster SSE")
+    ax.axvline(chosen_k, color="C1", ls="--", label=f"elbow (max chord distance): K = {chosen_k}")
+    if certifiable_k > 0:
+        ax.axvline(certifiable_k, color="C2", ls=":", lw=2, label=f"certifiable K = {certifiable_k}")
+    ax.set_xlabel("number of clusters K")
+    ax.set_ylabel("SSE (standardised features)")
+    ax.set_title("Elbow method")
+    if gamma_m_max is not None:
+        ax2 = ax.twinx()
+        ax2.plot(k, gamma_m_max, "s-", ms=2, color="C3", alpha=0.7, label=r"max cluster $\gamma_m$")
+        if target is not None:
+            ax2.axhline(target, color="C3", lw=0.8, ls="-.", label=rf"$\gamma_m$ target {target}")
+        ax2.set_ylabel(r"largest $\gamma_m$ over clusters")
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = ax2.get_legend_handles_labels()
+        ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper right")
+    else:
+        ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def uncertainty_figure(path: Path, gamma_m, gamma_a, formulation: str, a_units: str, percentile: float = 99.0) -> None:
+    """Paper Fig. 6: both bounds per cluster, log scale, with the line gamma_m = 1."""
+    k = np.arange(len(gamma_m))
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    ax.semilogy(k, gamma_m, ".", ms=4, label=r"multiplicative $\gamma_m$ (1)")
+    ax.semilogy(k, gamma_a, ".", ms=4, label=rf"additive $\gamma_a$ ({a_units})")
+    ax.axhline(1.0, color="k", lw=1, ls="--", label=r"$\gamma_m = 1$ (certifiable below)")
+    ax.set_xlabel("cluster index")
+    ax.set_ylabel(f"{percentile:g}th-percentile uncertainty norm")
+    ax.set_title(f"Local uncertainty per cluster ({formulation} formulation)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    _save(fig, path)

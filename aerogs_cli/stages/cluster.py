@@ -1,0 +1,60 @@
+"""``cluster``: seeded K-Means and the clusters' nominal models -> clusters.h5."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..artifacts import Dataset
+from ..clustering import fit_kmeans, group_mean, sample_features, schedule_normalise
+from ..pipeline import Context, StageOutput, StageSpec, register
+
+
+def chosen_k(ctx: Context) -> int:
+    k = ctx.cfg.cluster.k
+    return int(ctx.input("elbow").attrs["chosen_k"]) if k == "elbow" else int(k)
+
+
+def build(ctx: Context) -> StageOutput:
+    cfg, c = ctx.cfg, ctx.cfg.cluster
+    s = ctx.input("sample")
+    k = chosen_k(ctx)
+    ctx.report("cluster", 0, 1)
+    X, scaler = sample_features(s["M"], s["N"], s["G"], kind=c.features, w_n=c.w_n, bias=cfg.bound.bias)
+    km = fit_kmeans(X, k, seed=c.seed, n_init=c.n_init, max_iter=c.max_iter, method="full")
+    ctx.report("cluster", 1, 1)
+    labels = km.labels
+    low = np.asarray(s.attrs["schedule_low"], float)
+    high = np.asarray(s.attrs["schedule_high"], float)
+    z = schedule_normalise(s["schedule"], low, high)
+    counts = np.bincount(labels, minlength=k)
+    datasets = {
+        "labels": Dataset(labels, "1", "cluster of each sample"),
+        "centroids": Dataset(km.centroids, "1", "K-Means centroids in standardised feature space"),
+        "feature_mean": Dataset(scaler.mean, "mixed", "feature standardisation: subtracted mean of kept columns"),
+        "feature_scale": Dataset(scaler.scale, "mixed", "feature standardisation: divisor (std / block weight)"),
+        "feature_keep": Dataset(scaler.keep, "1", "which of the 27 raw feature columns are kept"),
+        "M_hat": Dataset(group_mean(s["M"], labels, k), "kg | kg m | kg m^2", "member mean of M"),
+        "N_hat": Dataset(group_mean(s["N"], labels, k), "N | N m", "member mean of N"),
+        "N_hat_velocity": Dataset(group_mean(s["N"] - s["G"], labels, k), "N | N m", "member mean of N - G"),
+        "schedule_centroids": Dataset(group_mean(z, labels, k), "1", "member mean of the [0,1]-normalised schedule vectors"),
+        "counts": Dataset(counts, "1", "members per cluster"),
+    }
+    attrs = {"k": k, "sse": km.sse, "features": c.features, "w_n": c.w_n, "n_iter": km.n_iter}
+    summary = [
+        ("clusters", str(k)),
+        ("features", f"{c.features} ({int(scaler.keep.sum())} kept columns)"),
+        ("SSE", f"{km.sse:.4g}"),
+        ("cluster size min / median / max", f"{counts.min()} / {int(np.median(counts))} / {counts.max()}"),
+    ]
+    return StageOutput(datasets=datasets, attrs=attrs, seed=c.seed, summary=summary)
+
+
+SPEC = register(
+    StageSpec(
+        name="cluster",
+        sections=("cluster", "bound.bias"),
+        inputs=lambda cfg: ("sample", "elbow") if cfg.cluster.k == "elbow" else ("sample",),
+        build=build,
+        description="K-Means partition, nominal models, schedule centroids",
+    )
+)
