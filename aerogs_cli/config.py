@@ -25,6 +25,7 @@ __all__ = [
     "ClusterConfig",
     "BoundConfig",
     "SchedulerConfig",
+    "TuneConfig",
     "Config",
     "load_config",
     "section_hash",
@@ -296,6 +297,89 @@ class SchedulerConfig(_Section):
         return self
 
 
+class TuneConfig(_Section):
+    """Per-cluster robust PD tuning (``tune`` stage, paper section 3.2).
+
+    Attributes
+    ----------
+    method : {"ga", "nsga2"}
+        ``ga``: the paper's scalar fitness J with a batched genetic algorithm.
+        ``nsga2``: NSGA-II (pymoo) over (rmse, effort) with mu as a constraint; the final
+        point is the Pareto point of smallest J.
+    kp_bounds, kd_bounds : (float, float)
+        Gain ranges, searched in log space (1/s^2, 1/s).
+    T : float
+        Derivative filter time constant, s.
+    e_tol : float
+        Tracking error the additive residual may cause (robust-performance block), in
+        the formulation's coordinates.
+    beta_min : float
+        Required robustness margin; mu must stay below ``1 / beta_min``.
+    horizon : float
+        Step-response horizon of the rmse and effort objectives, s.
+    a1, a2, a3 : float
+        Weights of J = a1 * rmse / rmse_ref + a2 * effort / effort_ref
+        + a3 * max(0, mu - 1 / beta_min).
+    reference_wn : float
+        The reference design that normalises rmse and effort: uniform gains
+        ``Kp = wn^2``, ``Kd = 2 wn`` (critically damped), rad/s.
+    population, generations, elite : int
+    crossover_prob, mutation_prob : float
+        Crossover probability per pair; mutation probability per gene.
+    mutation_sigma : float
+        Gaussian mutation step as a fraction of each gene's log range.
+    seed : int
+        Cluster k uses ``seed + k``.
+    n_jobs : int
+        Worker processes over cluster chunks (results do not depend on it).
+    chunk : int
+        Clusters per batch and per checkpoint.
+    n_grid, n_resonance, n_peaks : int
+        Frequency grid of the mu peak during the search (log points on
+        [w_min, w_max], points per axis around each resonance, refined local maxima).
+    w_min, w_max : float
+        Frequency range, rad/s.
+    """
+
+    method: Literal["ga", "nsga2"] = "ga"
+    kp_bounds: tuple[Pos, Pos] = (10.0, 3000.0)
+    kd_bounds: tuple[Pos, Pos] = (1.0, 200.0)
+    T: Pos = 0.01
+    e_tol: Pos = 0.1
+    beta_min: Pos = 1.0
+    horizon: Pos = 2.0
+    a1: NonNeg = 1.0
+    a2: NonNeg = 0.3
+    a3: NonNeg = 100.0
+    reference_wn: Pos = 20.0
+    population: Annotated[int, Field(ge=4)] = 40
+    generations: Annotated[int, Field(ge=1)] = 40
+    elite: Annotated[int, Field(ge=0)] = 2
+    crossover_prob: Annotated[float, Field(ge=0, le=1)] = 0.9
+    mutation_prob: Annotated[float, Field(ge=0, le=1)] = 0.15
+    mutation_sigma: Annotated[float, Field(gt=0)] = 0.1
+    seed: Annotated[int, Field(ge=0)] = 0
+    n_jobs: Annotated[int, Field(ge=1)] = 2
+    chunk: Annotated[int, Field(ge=1)] = 50
+    n_grid: Annotated[int, Field(ge=8)] = 80
+    n_resonance: Annotated[int, Field(ge=0)] = 5
+    n_peaks: Annotated[int, Field(ge=0)] = 3
+    w_min: Pos = 1e-2
+    w_max: Pos = 1e4
+
+    @model_validator(mode="after")
+    def _check(self):
+        for name in ("kp_bounds", "kd_bounds"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ValueError(f"{name}: low must be below high")
+        if not self.w_min < self.w_max:
+            raise ValueError("w_min must be below w_max")
+        if self.elite >= self.population:
+            raise ValueError("elite must be smaller than population")
+        return self
+
+
 # --------------------------------------------------------------------------------------
 # root model, loading and hashing
 # --------------------------------------------------------------------------------------
@@ -310,6 +394,7 @@ class Config(_Section):
     cluster: ClusterConfig = ClusterConfig()
     bound: BoundConfig = BoundConfig()
     scheduler: SchedulerConfig = SchedulerConfig()
+    tune: TuneConfig = TuneConfig()
 
 
 def _format_error(path: Path, err: ValidationError) -> str:

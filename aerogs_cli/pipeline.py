@@ -57,6 +57,8 @@ class StageOutput:
         Failed design checks; the artifact is written, then :class:`CheckFailed` raised.
     figures : dict of str to callable
         ``file name -> function(path)`` drawing a figure from the written artifacts.
+    after_write : callable, optional
+        Called once the artifact is safely written (e.g. to drop checkpoints).
     """
 
     datasets: dict[str, Dataset]
@@ -65,6 +67,7 @@ class StageOutput:
     summary: list[tuple[str, str]] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
     figures: dict[str, Callable[[Path], None]] = field(default_factory=dict)
+    after_write: Callable[[], None] | None = None
 
 
 @dataclass
@@ -201,6 +204,8 @@ def run_stage(
         prov["sections"] = {s: section_hash(cfg, (s,)) for s in spec.sections}
         out.attrs = dict(out.attrs, sections_json=json.dumps(prov["sections"], sort_keys=True))
         write_artifact(path, stage, out.datasets, out.attrs, prov)
+        if out.after_write is not None:
+            out.after_write()
         figures = []
         for fname, draw in out.figures.items():
             fpath = folder / fname

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["elbow_figure", "uncertainty_figure"]
+__all__ = ["elbow_figure", "uncertainty_figure", "beta_figure"]
 
 
 def _save(fig, path: Path) -> None:
@@ -54,6 +54,27 @@ def uncertainty_figure(path: Path, gamma_m, gamma_a, formulation: str, a_units: 
     ax.set_xlabel("cluster index")
     ax.set_ylabel(f"{percentile:g}th-percentile uncertainty norm")
     ax.set_title(f"Local uncertainty per cluster ({formulation} formulation)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    _save(fig, path)
+
+
+def beta_figure(path: Path, beta, beta_min: float, certifiable) -> None:
+    """Paper Fig. 7: robustness margin per cluster on a log scale with the beta = 1 line."""
+    beta = np.asarray(beta, float)
+    k = np.arange(len(beta))
+    ok = np.asarray(certifiable, bool)
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    ax.semilogy(k[ok], beta[ok], ".", ms=5, label=r"cluster $\beta_k$ ($\gamma_m < 1$)")
+    if (~ok).any():
+        ax.semilogy(k[~ok], np.maximum(beta[~ok], 1e-3), "x", ms=5, color="C3",
+                    label=r"cluster $\beta_k$ ($\gamma_m \geq 1$: cannot be certified)")  # fmt: skip
+    ax.axhline(1.0, color="k", ls="--", lw=1, label=r"$\beta = 1$")
+    if beta_min != 1.0:
+        ax.axhline(beta_min, color="C2", ls=":", lw=1, label=rf"$\beta_{{min}} = {beta_min:g}$")
+    ax.set_xlabel("cluster index")
+    ax.set_ylabel(r"robustness margin $\beta_k = 1/\sup_\omega \mu$")
+    ax.set_title("Robust stability and performance margin per cluster")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
     _save(fig, path)

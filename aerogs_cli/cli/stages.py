@@ -56,3 +56,9 @@ def register(app: typer.Typer) -> None:
     def bound(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
         """Per-cluster uncertainty bounds and held-out coverage -> bounds.h5, uncertainty.png."""
         execute("bound", config, artifacts)
+
+    @app.command()
+    @handle_errors
+    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+        """Tune a certified robust PD controller per cluster -> gains.h5, beta.png (exit 1 if any beta < beta_min)."""
+        execute("tune", config, artifacts)

@@ -1,0 +1,105 @@
+"""``tune``: robust PD gains for every cluster -> gains.h5, beta.png."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from ..artifacts import Dataset
+from ..config import config_to_json
+from ..pipeline import Context, StageOutput, StageSpec, register
+from ..plots import beta_figure
+from ..tuning import make_problem, tune
+from ..tuning.checkpoint import Checkpoints
+
+
+def nominal_inertia(c, b) -> np.ndarray:
+    """The nominal inertia the controller uses: member mean times the nominal scale, (K, 6, 6)."""
+    return c["M_hat"] * b["nominal_scale"][:, None, None]
+
+
+def effort_weight(M_hat: np.ndarray, formulation: str) -> np.ndarray:
+    """``W`` with ``tau^T tau = v^T W v``: ``M_hat`` (tau = R v) or ``M_hat^2`` (tau = M_hat y)."""
+    return M_hat if formulation == "normalized" else M_hat @ M_hat
+
+
+def build(ctx: Context) -> StageOutput:
+    cfg, t = ctx.cfg, ctx.cfg.tune
+    c, b = ctx.input("cluster"), ctx.input("bound")
+    formulation = str(b.attrs["formulation"])
+    gm, ga = b["gamma_m"], b["gamma_a"]
+    K = len(gm)
+    M_hat = nominal_inertia(c, b)
+    problem = make_problem(t, gm, ga, effort_weight(M_hat, formulation))
+    key = hashlib.sha256(
+        (config_to_json(t) + b.content_sha256 + c.content_sha256).encode()
+    ).hexdigest()
+    ckpt_root = ctx.artifacts_dir / ".checkpoints"
+    res = tune(t, problem, checkpoint_root=ckpt_root, key=key, progress=ctx.report)
+    f = res.final
+    beta = np.where(f.mu > 0, 1.0 / f.mu, np.inf)
+    uncertifiable = np.flatnonzero(gm >= 1.0)
+    failing = np.flatnonzero(beta < t.beta_min)
+    datasets = {
+        "Kp": Dataset(res.Kp, "1/s^2", f"proportional gains, diagonal in the {formulation} coordinates"),
+        "Kd": Dataset(res.Kd, "1/s", f"derivative gains, diagonal in the {formulation} coordinates"),
+        "mu": Dataset(f.mu, "1", "sup over frequency of the structured singular value (dense grid)"),
+        "beta": Dataset(beta, "1", "robustness margin 1/mu"),
+        "beta_stability": Dataset(f.beta_stability, "1", "stability-only margin 1/(gamma_m sup max|a_i|)"),
+        "rmse": Dataset(f.rmse, "x units (unit step)", f"unit-step RMSE of the nominal loop over {t.horizon} s"),
+        "effort": Dataset(f.effort, "1", f"mean ||tau||^2 divided by the reference design's (wn = {t.reference_wn} rad/s)"),
+        "effort_raw": Dataset(f.effort_raw, "N^2 | N^2 m^2", "mean ||tau||^2 over the step response"),
+        "J": Dataset(f.J, "1", "scalar fitness a1 rmse/rmse_ref + a2 effort + a3 max(0, mu - 1/beta_min)"),
+        "M_nominal": Dataset(M_hat, "kg | kg m | kg m^2", "nominal inertia used by the controller (M_hat * nominal_scale)"),
+        "history": Dataset(res.history, "1", "best J per generation and cluster"),
+    }
+    if formulation == "normalized":
+        bound_q = t.e_tol * np.sqrt(np.diagonal(np.linalg.inv(M_hat), axis1=1, axis2=2))
+        datasets["error_bound_q"] = Dataset(bound_q, "m | rad", "per-coordinate error bound e_tol sqrt((M_hat^-1)_jj)")
+    attrs = {
+        "T": t.T,
+        "e_tol": t.e_tol,
+        "beta_min": t.beta_min,
+        "method": t.method,
+        "formulation": formulation,
+        "n_certified": int((beta >= t.beta_min).sum()),
+        "n_uncertifiable": int(len(uncertifiable)),
+        "resumed_chunks": int(res.resumed_chunks),
+    }
+    q = lambda x: f"{np.min(x):.3g} / {np.median(x):.3g} / {np.max(x):.3g}"  # noqa: E731
+    summary = [
+        ("clusters / method / formulation", f"{K} / {t.method} / {formulation}"),
+        (f"certified (beta >= {t.beta_min:g})", f"{int((beta >= t.beta_min).sum())} of {K}"),
+        ("cannot be certified (gamma_m >= 1)", f"{len(uncertifiable)}" + (f": {_list(uncertifiable)}" if len(uncertifiable) else "")),
+        ("beta min / median / max", q(beta)),
+        ("stability-only margin min / median / max", q(f.beta_stability)),
+        ("median step RMSE / effort (vs reference)", f"{np.median(f.rmse):.3g} / {np.median(f.effort):.3g}"),
+        ("Kp range / Kd range", f"{res.Kp.min():.3g}..{res.Kp.max():.3g} / {res.Kd.min():.3g}..{res.Kd.max():.3g}"),
+    ]  # fmt: skip
+    if res.resumed_chunks:
+        summary.append(("resumed from checkpoint", f"{res.resumed_chunks} chunks"))
+    failures = []
+    if len(failing):
+        failures.append(f"{len(failing)} of {K} clusters have beta < {t.beta_min:g}: {_list(failing)}")
+    figures = {"beta.png": lambda p: beta_figure(p, beta, t.beta_min, gm < 1.0)}
+    return StageOutput(
+        datasets=datasets, attrs=attrs, seed=t.seed, summary=summary, failures=failures, figures=figures,
+        after_write=Checkpoints(ckpt_root, key).clear,  # checkpoints are needed until the artifact exists
+    )  # fmt: skip
+
+
+def _list(idx, n: int = 12) -> str:
+    s = ", ".join(str(int(i)) for i in idx[:n])
+    return s + (f", ... ({len(idx)} in all)" if len(idx) > n else "")
+
+
+SPEC = register(
+    StageSpec(
+        name="tune",
+        sections=("tune",),
+        inputs=lambda cfg: ("cluster", "bound"),
+        build=build,
+        description="GA-tuned robust PD gains per cluster",
+    )
+)

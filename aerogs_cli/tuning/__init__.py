@@ -1,0 +1,141 @@
+"""Per-cluster robust PD tuning.
+
+Kept apart as in pymoo: what is optimised (:mod:`.problem`), how (:mod:`.ga`, the
+batched GA, and :mod:`.nsga`, NSGA-II via pymoo), when to stop (:class:`MaxGenerations`),
+and what came out (:class:`TuneResult`).  :func:`tune` runs the clusters in chunks,
+in parallel, with a checkpoint per finished chunk.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
+
+from ..config import TuneConfig
+from .checkpoint import Checkpoints
+from .ga import BatchGA, GAResult, MaxGenerations
+from .nsga import nsga2_tune
+from .problem import Evaluation, TuningProblem
+from .step import closed_loop_poles, step_metrics
+
+__all__ = [
+    "TuningProblem",
+    "Evaluation",
+    "BatchGA",
+    "MaxGenerations",
+    "GAResult",
+    "TuneResult",
+    "make_problem",
+    "tune",
+    "final_evaluation",
+    "step_metrics",
+    "closed_loop_poles",
+    "FINAL_GRID",
+]
+
+#: Frequency grid of the reported mu/beta (denser than the search grid).
+FINAL_GRID = dict(n_grid=400, n_res=9, n_peaks=5)
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """Tuned gains and their certificates, per cluster.
+
+    Attributes
+    ----------
+    Kp, Kd : ndarray, shape (K, 6)
+    final : Evaluation
+        Objectives re-evaluated on :data:`FINAL_GRID`, arrays of shape (K,).
+    history : ndarray, shape (n_gen + 1, K)
+        Best J per generation during the search (GA); one row for NSGA-II.
+    resumed_chunks : int
+        Chunks taken from checkpoints.
+    """
+
+    Kp: np.ndarray
+    Kd: np.ndarray
+    final: Evaluation
+    history: np.ndarray
+    resumed_chunks: int
+
+
+def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, grid: dict | None = None) -> TuningProblem:
+    """The tuning problem of ``cfg`` for clusters with the given bounds and effort weights."""
+    g = dict(n_grid=cfg.n_grid, n_res=cfg.n_resonance, n_peaks=cfg.n_peaks, w_min=cfg.w_min, w_max=cfg.w_max)
+    if grid:
+        g.update(grid)
+    return TuningProblem(
+        gamma_m, gamma_a, W,
+        kp_bounds=cfg.kp_bounds, kd_bounds=cfg.kd_bounds, T=cfg.T, e_tol=cfg.e_tol,
+        beta_min=cfg.beta_min, horizon=cfg.horizon, a1=cfg.a1, a2=cfg.a2, a3=cfg.a3,
+        reference_wn=cfg.reference_wn, grid=g,
+    )  # fmt: skip
+
+
+def _run_chunk(problem: TuningProblem, idx: np.ndarray, cfg: TuneConfig, threads: int) -> dict[str, np.ndarray]:
+    sub = problem.subset(idx)
+    seeds = cfg.seed + idx
+    with threadpool_limits(threads):
+        if cfg.method == "ga":
+            algo = BatchGA(cfg.population, cfg.elite, cfg.crossover_prob, cfg.mutation_prob, cfg.mutation_sigma)
+            res = algo.run(sub, seeds, MaxGenerations(cfg.generations))
+        else:
+            res = nsga2_tune(sub, seeds, cfg.population, cfg.generations)
+    return {"X": res.X, "history": res.history}
+
+
+def tune(
+    cfg: TuneConfig,
+    problem: TuningProblem,
+    *,
+    checkpoint_root: Path | None = None,
+    key: str = "",
+    progress: Callable[[str, int, int], None] | None = None,
+) -> TuneResult:
+    """Tune every cluster of ``problem``; cluster k uses seed ``cfg.seed + k``.
+
+    Chunks of ``cfg.chunk`` clusters run on ``cfg.n_jobs`` worker processes; each
+    finished chunk is checkpointed under ``checkpoint_root`` (when given) so an
+    interrupted run resumes.  The result does not depend on ``n_jobs`` or ``chunk``.
+    """
+    K = problem.n_clusters
+    chunks = [np.arange(i, min(i + cfg.chunk, K)) for i in range(0, K, cfg.chunk)]
+    ckpt = Checkpoints(checkpoint_root, key)
+    done: dict[int, dict] = {}
+    for i, idx in enumerate(chunks):
+        data = ckpt.load(idx)
+        if data is not None:
+            done[i] = data
+    resumed = len(done)
+    todo = [i for i in range(len(chunks)) if i not in done]
+    total = len(chunks)
+    if progress is not None:
+        progress("tune", len(done), total)
+    threads = max(1, 2 // cfg.n_jobs)
+    jobs = (delayed(_run_chunk)(problem, chunks[i], cfg, threads) for i in todo)
+    if cfg.n_jobs > 1 and len(todo) > 1:
+        results = Parallel(n_jobs=cfg.n_jobs, return_as="generator")(jobs)
+    else:
+        results = (f(*a, **kw) for f, a, kw in jobs)
+    for i, data in zip(todo, results):
+        ckpt.save(chunks[i], data)
+        done[i] = data
+        if progress is not None:
+            progress("tune", len(done), total)
+    X = np.concatenate([done[i]["X"] for i in range(len(chunks))])
+    history = np.concatenate([done[i]["history"] for i in range(len(chunks))], axis=1)
+    final = final_evaluation(problem, X)
+    Kp, Kd = TuningProblem.gains(X)
+    return TuneResult(Kp=Kp, Kd=Kd, final=final, history=history, resumed_chunks=resumed)
+
+
+def final_evaluation(problem: TuningProblem, X: np.ndarray) -> Evaluation:
+    """Objectives of one candidate per cluster (K, 12) on the dense :data:`FINAL_GRID`."""
+    fine = problem.subset(np.arange(problem.n_clusters))
+    fine.grid = dict(problem.grid, **FINAL_GRID)
+    return fine.evaluate(X[:, None]).take(np.zeros(len(X), dtype=int))

@@ -1,0 +1,119 @@
+"""What is optimised: the per-cluster PD tuning problem, evaluated in batches.
+
+A candidate is 12 genes, ``x = [ln Kp_1..6, ln Kd_1..6]``.  For cluster k,
+
+    J = a1 * rmse / rmse_ref_k + a2 * effort / effort_ref_k + a3 * max(0, mu - 1/beta_min)
+
+where rmse and effort are the exact unit-step metrics of the nominal loop over the
+horizon (:mod:`.step`), effort weighted by ``W_k`` (``tau^T tau = v^T W_k v``), and mu is
+the peak over frequency of the closed-form structured singular value with the
+cluster's bounds (:func:`aerogs_cli.robust.peak_mu`).  The reference values are those
+of the reference design (uniform, critically damped gains at ``reference_wn``) on the
+same cluster, so both performance terms are of order one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..robust import peak_mu
+from .step import step_metrics
+
+__all__ = ["Evaluation", "TuningProblem"]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Objectives of a batch of candidates; every array has the batch shape (k, p).
+
+    Attributes
+    ----------
+    rmse : unit-step RMSE (x units for a unit step)
+    effort : mean effort divided by the reference design's
+    effort_raw : mean ``||tau||^2`` (N^2 and N^2 m^2 mixed, as tau is)
+    mu : peak structured singular value over frequency
+    beta_stability : ``1 / (gamma_m sup_w max_i |a_i|)``
+    violation : ``max(0, mu - 1/beta_min)``
+    J : scalar fitness (minimised)
+    """
+
+    rmse: np.ndarray
+    effort: np.ndarray
+    effort_raw: np.ndarray
+    mu: np.ndarray
+    beta_stability: np.ndarray
+    violation: np.ndarray
+    J: np.ndarray
+
+    def take(self, idx: np.ndarray) -> "Evaluation":
+        """Select one candidate per cluster: ``idx`` (k,) -> arrays of shape (k,)."""
+        rows = np.arange(len(idx))
+        return Evaluation(**{f: getattr(self, f)[rows, idx] for f in self.__dataclass_fields__})
+
+
+class TuningProblem:
+    """The tuning problem of a set of clusters.
+
+    Parameters
+    ----------
+    gamma_m, gamma_a : ndarray, shape (k,)
+        Cluster bounds in the driving formulation.
+    W : ndarray, shape (k, 6, 6)
+        Effort weights.
+    kp_bounds, kd_bounds : (float, float)
+    T, e_tol, beta_min, horizon : float
+    a1, a2, a3 : float
+    reference_wn : float
+    grid : dict
+        Options of :func:`peak_mu` (``n_grid``, ``n_res``, ``n_peaks``, ``w_min``, ``w_max``).
+    """
+
+    n_var = 12
+
+    def __init__(self, gamma_m, gamma_a, W, *, kp_bounds, kd_bounds, T, e_tol, beta_min, horizon,
+                 a1, a2, a3, reference_wn, grid):  # fmt: skip
+        self.gamma_m = np.asarray(gamma_m, float)
+        self.gamma_a = np.asarray(gamma_a, float)
+        self.W = np.asarray(W, float)
+        self.T, self.e_tol, self.beta_min, self.horizon = float(T), float(e_tol), float(beta_min), float(horizon)
+        self.a1, self.a2, self.a3 = float(a1), float(a2), float(a3)
+        self.grid = dict(grid)
+        self.xl = np.log(np.r_[[kp_bounds[0]] * 6, [kd_bounds[0]] * 6])
+        self.xu = np.log(np.r_[[kp_bounds[1]] * 6, [kd_bounds[1]] * 6])
+        self.reference_wn = float(reference_wn)
+        wn = self.reference_wn
+        ref_kp = np.full((len(self.gamma_m), 6), wn**2)
+        ref_kd = np.full((len(self.gamma_m), 6), 2.0 * wn)
+        self.rmse_ref, self.effort_ref = step_metrics(ref_kp, ref_kd, self.T, self.horizon, self.W)
+
+    @property
+    def n_clusters(self) -> int:
+        return len(self.gamma_m)
+
+    def subset(self, idx: np.ndarray) -> "TuningProblem":
+        """The problem restricted to some clusters (same options)."""
+        sub = object.__new__(TuningProblem)
+        sub.__dict__.update(self.__dict__)
+        for name in ("gamma_m", "gamma_a", "W", "rmse_ref", "effort_ref"):
+            setattr(sub, name, getattr(self, name)[idx])
+        return sub
+
+    @staticmethod
+    def gains(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Genes (..., 12) -> (Kp (..., 6), Kd (..., 6))."""
+        G = np.exp(X)
+        return G[..., :6], G[..., 6:]
+
+    def evaluate(self, X: np.ndarray) -> Evaluation:
+        """Evaluate candidates ``X`` of shape (k, p, 12) (one row of candidates per cluster)."""
+        Kp, Kd = self.gains(X)
+        rmse, effort_raw = step_metrics(Kp, Kd, self.T, self.horizon, self.W[:, None])
+        pk = peak_mu(
+            Kp, Kd, self.T, self.gamma_m[:, None], (self.gamma_a / self.e_tol)[:, None], **self.grid
+        )
+        effort = effort_raw / self.effort_ref[:, None]
+        violation = np.maximum(0.0, pk.mu_peak - 1.0 / self.beta_min)
+        J = self.a1 * rmse / self.rmse_ref[:, None] + self.a2 * effort + self.a3 * violation
+        return Evaluation(rmse, effort, effort_raw, pk.mu_peak, pk.beta_stab, violation, J)
