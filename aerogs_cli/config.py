@@ -26,6 +26,8 @@ __all__ = [
     "BoundConfig",
     "SchedulerConfig",
     "TuneConfig",
+    "SimulateConfig",
+    "ScenarioConfig",
     "Config",
     "load_config",
     "section_hash",
@@ -288,7 +290,7 @@ class SchedulerConfig(_Section):
         1.0,
     )
     eps: Annotated[float, Field(gt=0)] = 1e-6
-    n_candidates: Annotated[int, Field(ge=1)] = 64
+    n_candidates: Annotated[int, Field(ge=1)] = 16
 
     @model_validator(mode="after")
     def _check(self):
@@ -380,6 +382,151 @@ class TuneConfig(_Section):
         return self
 
 
+class HoldRef(_Section):
+    """Constant reference."""
+
+    type: Literal["hold"] = "hold"
+    value: float = 0.0
+
+
+class SineRef(_Section):
+    """``offset + amplitude * sin(frequency * t + phase)`` (frequency in rad/s)."""
+
+    type: Literal["sine"] = "sine"
+    amplitude: float = 0.0
+    frequency: NonNeg = 1.0
+    phase: float = 0.0
+    offset: float = 0.0
+
+
+class WaypointsRef(_Section):
+    """Cubic spline through ``(times, values)`` with zero end velocities; held outside."""
+
+    type: Literal["waypoints"] = "waypoints"
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+
+    @model_validator(mode="after")
+    def _check(self):
+        if len(self.times) < 2 or len(self.times) != len(self.values):
+            raise ValueError("waypoints need at least 2 times and as many values")
+        if any(b <= a for a, b in zip(self.times, self.times[1:])):
+            raise ValueError("waypoint times must increase")
+        return self
+
+
+Reference = Annotated[HoldRef | SineRef | WaypointsRef, Field(discriminator="type")]
+
+
+class PayloadEvent(_Section):
+    """From time ``t`` (s) on, the gripper holds ``mass`` (kg) of size ``dims`` (m)."""
+
+    t: NonNeg = 0.0
+    mass: NonNeg = 0.0
+    dims: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)
+
+
+class ScenarioConfig(_Section):
+    """A closed-loop scenario (paper section 4.2 by default).
+
+    Attributes
+    ----------
+    duration : float
+        s.
+    z, phi, theta, psi, eps1, eps2 : reference
+        One reference per coordinate (m or rad): ``hold``, ``sine`` or ``waypoints``.
+    payload : list of PayloadEvent
+        Payload schedule; the first event must be at t = 0.
+    initial : {"reference", "rest"}
+        Start on the reference (position and velocity) or at rest at the reference position.
+    """
+
+    duration: Pos = 30.0
+    z: Reference = HoldRef(value=1.0)
+    phi: Reference = HoldRef()
+    theta: Reference = HoldRef()
+    psi: Reference = HoldRef()
+    eps1: Reference = SineRef(amplitude=HALF_PI, frequency=1.0)
+    eps2: Reference = SineRef(amplitude=HALF_PI, frequency=1.0)
+    payload: tuple[PayloadEvent, ...] = (
+        PayloadEvent(t=0.0, mass=0.1, dims=(0.1, 0.02, 0.02)),
+        PayloadEvent(t=10.0, mass=0.5, dims=(0.4, 0.05, 0.05)),
+        PayloadEvent(t=20.0, mass=1.0, dims=(0.6, 0.08, 0.08)),
+    )
+    initial: Literal["reference", "rest"] = "reference"
+
+    @model_validator(mode="after")
+    def _check(self):
+        if not self.payload or self.payload[0].t != 0.0:
+            raise ValueError("the payload schedule must start at t = 0")
+        if any(b.t <= a.t for a, b in zip(self.payload, self.payload[1:])):
+            raise ValueError("payload event times must increase")
+        return self
+
+
+class SimulateConfig(_Section):
+    """Closed-loop simulation on the true plant (``simulate`` stage, paper section 4.2).
+
+    Attributes
+    ----------
+    controller : {"scheduled", "hard-switch", "global", "computed-torque"}
+    plant_rate, control_rate : float
+        RK4 rate of the plant and rate of the controller (zero-order hold), Hz.
+    saturation : bool
+        Clip rotor thrusts and joint torques to the model's limits.
+    noise_q, noise_qd : float
+        Standard deviation of Gaussian sensor noise on q (m, rad) and q_dot (m/s, rad/s).
+    noise_seed : int
+    delay_steps : int
+        Measurement delay, control periods.
+    declared_lag : float
+        The declared payload switches this long after the true one, s.
+    declared_mass_scale : float
+        Declared payload mass = scale * true mass.
+    disturbance : tuple of 6 floats
+        Constant external generalised force added on [disturbance_start, disturbance_end), N and N m.
+    disturbance_start, disturbance_end : float
+        s.
+    computed_torque_wn : float
+        Natural frequency of the uniform gains of the computed-torque comparison, rad/s.
+    divergence_error : float
+        Tracking error (m or rad) beyond which the run is declared diverged.
+    compare : tuple of str
+        Controllers run by ``simulate --compare``.
+    """
+
+    controller: Literal["scheduled", "hard-switch", "global", "computed-torque"] = "scheduled"
+    plant_rate: Pos = 2000.0
+    control_rate: Pos = 500.0
+    saturation: bool = True
+    noise_q: NonNeg = 0.0
+    noise_qd: NonNeg = 0.0
+    noise_seed: Annotated[int, Field(ge=0)] = 0
+    delay_steps: Annotated[int, Field(ge=0)] = 0
+    declared_lag: NonNeg = 0.0
+    declared_mass_scale: NonNeg = 1.0
+    disturbance: tuple[float, float, float, float, float, float] = (0.0,) * 6
+    disturbance_start: NonNeg = 0.0
+    disturbance_end: NonNeg = 0.0
+    computed_torque_wn: Pos = 20.0
+    divergence_error: Pos = 3.0
+    compare: tuple[Literal["scheduled", "hard-switch", "global", "computed-torque"], ...] = (
+        "scheduled",
+        "hard-switch",
+        "global",
+        "computed-torque",
+    )
+
+    @model_validator(mode="after")
+    def _check(self):
+        ratio = self.plant_rate / self.control_rate
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError("plant_rate must be a whole multiple of control_rate")
+        if self.disturbance_end < self.disturbance_start:
+            raise ValueError("disturbance_end must not be before disturbance_start")
+        return self
+
+
 # --------------------------------------------------------------------------------------
 # root model, loading and hashing
 # --------------------------------------------------------------------------------------
@@ -395,6 +542,8 @@ class Config(_Section):
     bound: BoundConfig = BoundConfig()
     scheduler: SchedulerConfig = SchedulerConfig()
     tune: TuneConfig = TuneConfig()
+    simulate: SimulateConfig = SimulateConfig()
+    scenario: ScenarioConfig = ScenarioConfig()
 
 
 def _format_error(path: Path, err: ValidationError) -> str:

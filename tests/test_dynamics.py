@@ -487,3 +487,13 @@ def test_generated_file_is_current():
     spec.loader.exec_module(module)
     text = (ROOT / "aerogs_cli" / "model" / "_generated.py").read_text(encoding="utf-8")
     assert module.render() == text, "run python tools/generate_dynamics.py"
+
+
+def test_generalized_force_matches_input_matrix():
+    from aerogs_cli.model import generalized_force, input_matrix
+
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = rng.uniform(-1.2, 1.2, 6)
+        u = rng.normal(size=6) * np.array([50, 1, 1, 1, 5, 5])
+        np.testing.assert_allclose(generalized_force(q, u), input_matrix(q)[0] @ u, rtol=1e-13, atol=1e-12)

@@ -1,5 +1,17 @@
-"""Online control: the cluster scheduler and the controllers."""
+"""Online control: the cluster scheduler, the controller constants and the controllers."""
 
+from .controllers import Actuated, Actuation, Command, ComputedTorque, ScheduledController, schedule_vector
+from .design import ControllerDesign
 from .scheduler import Neighbours, ScheduleLookup
 
-__all__ = ["ScheduleLookup", "Neighbours"]
+__all__ = [
+    "ScheduleLookup",
+    "Neighbours",
+    "ControllerDesign",
+    "ScheduledController",
+    "ComputedTorque",
+    "Actuation",
+    "Actuated",
+    "Command",
+    "schedule_vector",
+]

@@ -95,9 +95,11 @@ class ScheduleLookup:
             if samples_schedule is None or labels is None:
                 raise InputError("the 'samples' lookup needs the training schedule and labels")
             z = schedule_normalise(np.asarray(samples_schedule, float), self.low, self.high) * self.w
-            self._tree = cKDTree(z)
             self._labels = np.asarray(labels, dtype=np.int64)
             self.n_candidates = int(min(max(n_candidates, self.k), len(z)))
+            self._groups = _velocity_groups(z)
+            if self._groups is None:
+                self._tree = cKDTree(z)
         else:
             raise InputError(f"unknown scheduler lookup {lookup!r}")
 
@@ -108,9 +110,37 @@ class ScheduleLookup:
     def nearest(self, schedule: np.ndarray) -> np.ndarray:
         """Top-1 cluster of each raw schedule vector, (n, 12) -> (n,)."""
         z = self.normalise(schedule)
-        _, idx = self._tree.query(z, k=1)
-        idx = np.asarray(idx, dtype=np.int64)
-        return idx if self._labels is None else self._labels[idx]
+        if self._labels is None:
+            _, idx = self._tree.query(z, k=1)
+            return np.asarray(idx, dtype=np.int64).reshape(-1)
+        _, idx = self._nearest_samples(z, 1)
+        return self._labels[idx[:, 0]]
+
+    def _nearest_samples(self, z: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ``m`` nearest training samples of each row of ``z``: (distances, indices), (n, m)."""
+        n = len(z)
+        if self._groups is None:
+            d, idx = self._tree.query(z, k=m)
+            return np.asarray(d).reshape(n, m), np.asarray(idx, dtype=np.int64).reshape(n, m)
+        vel = np.stack([g[0] for g in self._groups])  # (G, 6)
+        dv2 = ((z[:, None, _VEL] - vel[None]) ** 2).sum(axis=2)  # (n, G)
+        best_d = np.full((n, m), np.inf)
+        best_i = np.zeros((n, m), dtype=np.int64)
+        rows = np.arange(n)[:, None]
+        # visit groups nearest-velocity first; a group whose velocity distance alone
+        # exceeds every row's current m-th distance cannot contribute
+        for g in np.argsort(dv2.min(axis=0)):
+            if np.all(dv2[:, g] >= best_d[:, -1] ** 2):
+                continue
+            _, tree, members = self._groups[g]
+            mm = min(m, len(members))
+            d, i = tree.query(z[:, _STATIC], k=mm)
+            d = np.sqrt(np.asarray(d).reshape(n, mm) ** 2 + dv2[:, g : g + 1])
+            cand_d = np.concatenate([best_d, d], axis=1)
+            cand_i = np.concatenate([best_i, members[np.asarray(i).reshape(n, mm)]], axis=1)
+            order = np.argsort(cand_d, axis=1, kind="stable")[:, :m]
+            best_d, best_i = cand_d[rows, order], cand_i[rows, order]
+        return best_d, best_i
 
     def query(self, schedule: np.ndarray) -> Neighbours:
         """The ``k`` clusters to blend and their weights, for raw schedule vectors (n, 12)."""
@@ -121,13 +151,36 @@ class ScheduleLookup:
             d = np.asarray(d).reshape(n, self.k)
             clusters = np.asarray(idx, dtype=np.int64).reshape(n, self.k)
         else:
-            d_all, idx_all = self._tree.query(z, k=self.n_candidates)
-            d_all = np.asarray(d_all).reshape(n, -1)
-            lab = self._labels[np.asarray(idx_all).reshape(n, -1)]
-            clusters, d = _first_distinct(lab, d_all, self.k)
+            d_all, idx_all = self._nearest_samples(z, self.n_candidates)
+            clusters, d = _first_distinct(self._labels[idx_all], d_all, self.k)
         w = 1.0 / (d + self.eps)
         w /= w.sum(axis=1, keepdims=True)
         return Neighbours(clusters=clusters, distances=d, weights=w)
+
+
+_VEL = np.arange(2, 8)
+_STATIC = np.array([0, 1, 8, 9, 10, 11])
+MAX_VELOCITY_GROUPS = 64
+
+
+def _velocity_groups(z: np.ndarray):
+    """Split training samples by their (few) distinct velocity sub-vectors.
+
+    The weighted squared distance is a velocity term, constant within a group, plus a
+    term over the six other variables, so exact nearest samples come from one small
+    6-D tree per group (fast) instead of a 12-D tree whose queries visit most nodes
+    when a state's velocity is far from every training velocity.  Returns None when
+    the velocities are too varied for this to pay.
+    """
+    vel, inverse = np.unique(z[:, _VEL], axis=0, return_inverse=True)
+    if len(vel) > MAX_VELOCITY_GROUPS:
+        return None
+    inverse = inverse.reshape(-1)
+    groups = []
+    for g, v in enumerate(vel):
+        members = np.flatnonzero(inverse == g)
+        groups.append((v, cKDTree(z[members][:, _STATIC]), members))
+    return groups
 
 
 def _first_distinct(lab: np.ndarray, dist: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -24,6 +24,8 @@ Conventions shared by every function
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..config import ModelConfig
@@ -272,6 +274,37 @@ def _w_transpose(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
     wt[:, 2, 1] = sp * ct
     wt[:, 2, 2] = cp * ct
     return wt
+
+
+def generalized_force(q: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``Q = B(q) u`` for one state, in scalar arithmetic (the simulator's inner loop).
+
+    Same map as ``input_matrix(q)[0] @ u`` (a test checks it), about ten times cheaper
+    for a single state.
+
+    Parameters
+    ----------
+    q : ndarray, shape (6,)
+        Coordinates, m and rad.
+    u : ndarray, shape (6,)
+        ``[T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2]``, N and N m.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        Generalised force, N and N m.
+    """
+    sp, cp = math.sin(q[1]), math.cos(q[1])
+    st, ct = math.sin(q[2]), math.cos(q[2])
+    T, tx, ty, tz = u[0], u[1], u[2], u[3]
+    return np.array([
+        cp * ct * T,
+        tx,
+        cp * ty - sp * tz,
+        -st * tx + sp * ct * ty + cp * ct * tz,
+        u[4],
+        u[5],
+    ])  # fmt: skip
 
 
 def input_matrix(q) -> np.ndarray:

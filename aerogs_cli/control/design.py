@@ -1,0 +1,68 @@
+"""The controller's constants: per-cluster nominal models and q-space gain matrices.
+
+From the diagonal gains tuned in the formulation's coordinates ``x`` (``gains.h5``):
+
+``normalized`` (``x = R q``, ``R = M_hat^(1/2)``)
+    ``Kp' = R Kp R``, ``Kd' = R Kd R`` (symmetric positive definite).
+``paper`` (``x = q``)
+    ``Kp' = M_hat Kp``, ``Kd' = M_hat Kd`` (paper eq. 16).
+
+so that, with a perfect nominal model, every cluster's law gives
+``x_ddot = x_ddot_des + Kd e_x_dot + Kp e_x``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..bounds import sqrtm_spd
+
+__all__ = ["ControllerDesign"]
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """Per-cluster constants of the scheduled law (K clusters).
+
+    Attributes
+    ----------
+    M_hat : ndarray, shape (K, 6, 6)
+        Nominal inertia (member mean times nominal scale).
+    N_hat : ndarray, shape (K, 6)
+        Nominal bias: velocity part ``N_hat_velocity`` when gravity is online, else ``N_hat``.
+    Kp_q, Kd_q : ndarray, shape (K, 6, 6)
+        Gain matrices in q space (N/m, N m/rad ... per unit error).
+    gravity_online : bool
+        Add the exact ``G(q, declared payload)`` to the law.
+    formulation : str
+    """
+
+    M_hat: np.ndarray
+    N_hat: np.ndarray
+    Kp_q: np.ndarray
+    Kd_q: np.ndarray
+    gravity_online: bool
+    formulation: str
+
+    @property
+    def n_clusters(self) -> int:
+        return len(self.M_hat)
+
+    @classmethod
+    def from_gains(cls, M_hat, N_hat, Kp, Kd, *, formulation: str, gravity_online: bool) -> "ControllerDesign":
+        """Build from nominal models (K,6,6), (K,6) and diagonal gains (K,6) in x coordinates."""
+        M_hat = np.asarray(M_hat, float)
+        Kp = np.asarray(Kp, float)
+        Kd = np.asarray(Kd, float)
+        if formulation == "normalized":
+            R = sqrtm_spd(M_hat)
+            Kp_q = R @ (Kp[:, :, None] * R)
+            Kd_q = R @ (Kd[:, :, None] * R)
+        elif formulation == "paper":
+            Kp_q = M_hat * Kp[:, None, :]
+            Kd_q = M_hat * Kd[:, None, :]
+        else:
+            raise ValueError(f"unknown formulation {formulation!r}")
+        return cls(M_hat, np.asarray(N_hat, float), Kp_q, Kd_q, bool(gravity_online), formulation)

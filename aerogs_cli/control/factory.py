@@ -1,0 +1,94 @@
+"""Controllers built from the pipeline's artifacts (and, for ``global``, one more tuning).
+
+``scheduled``     the k nearest clusters blended (paper).
+``hard-switch``   the nearest cluster only.
+``global``        one nominal model for the whole space (K = 1), its bounds, and gains
+                  tuned by the same GA under the same constraint.
+``computed-torque`` exact M and N online with uniform gains (no artifacts needed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..bounds import local_bounds
+from ..config import Config
+from ..tuning import make_problem, tune
+from .controllers import ComputedTorque, ScheduledController
+from .design import ControllerDesign
+from .scheduler import ScheduleLookup
+
+__all__ = ["CONTROLLERS", "BuiltController", "cluster_design", "global_design", "build_controller"]
+
+CONTROLLERS = ("scheduled", "hard-switch", "global", "computed-torque")
+
+#: Seed offset of the global model's tuning, apart from every cluster's ``seed + k``.
+GLOBAL_SEED_OFFSET = 1_000_003
+
+
+@dataclass(frozen=True)
+class BuiltController:
+    name: str
+    controller: object
+    k: int
+    note: str
+
+
+def _nominal_bias(cfg: Config, N_hat, N_hat_velocity):
+    return N_hat_velocity if cfg.bound.bias == "gravity" else N_hat
+
+
+def cluster_design(cfg: Config, clusters, bounds, gains) -> ControllerDesign:
+    """The scheduled design: every cluster's nominal model and tuned gains."""
+    M_hat = clusters["M_hat"] * bounds["nominal_scale"][:, None, None]
+    return ControllerDesign.from_gains(
+        M_hat,
+        _nominal_bias(cfg, clusters["N_hat"], clusters["N_hat_velocity"]),
+        gains["Kp"],
+        gains["Kd"],
+        formulation=str(gains.attrs["formulation"]),
+        gravity_online=cfg.bound.bias == "gravity",
+    )
+
+
+def global_design(cfg: Config, samples) -> tuple[ControllerDesign, float]:
+    """One model for the whole sampled space, tuned like a cluster; returns (design, beta)."""
+    b = cfg.bound
+    N_b = samples["N"] - samples["G"] if b.bias == "gravity" else samples["N"]
+    labels = np.zeros(len(N_b), dtype=np.int64)
+    M_mean = samples["M"].mean(axis=0)[None]
+    N_mean = N_b.mean(axis=0)[None]
+    lb = local_bounds(samples["M"], N_b, labels, M_mean, N_mean, percentile=b.percentile, nominal=b.nominal)
+    gm, ga = lb.gamma(b.formulation)
+    M_hat = M_mean * lb.nominal_scale[:, None, None]
+    W = M_hat if b.formulation == "normalized" else M_hat @ M_hat
+    t = cfg.tune.model_copy(update={"seed": cfg.tune.seed + GLOBAL_SEED_OFFSET, "n_jobs": 1})
+    res = tune(t, make_problem(t, gm, ga, W))
+    design = ControllerDesign.from_gains(
+        M_hat, N_mean, res.Kp, res.Kd, formulation=b.formulation, gravity_online=b.bias == "gravity"
+    )
+    return design, float(1.0 / res.final.mu[0])
+
+
+def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds=None, gains=None) -> BuiltController:
+    """Build a controller by name from the artifacts it needs."""
+    sc = cfg.scheduler
+    if name == "computed-torque":
+        wn = cfg.simulate.computed_torque_wn
+        return BuiltController(name, ComputedTorque(cfg.model, wn), 0, f"exact M, N online; uniform gains wn = {wn:g} rad/s")
+    low = np.asarray(samples.attrs["schedule_low"], float)
+    high = np.asarray(samples.attrs["schedule_high"], float)
+    if name == "global":
+        design, beta = global_design(cfg, samples)
+        lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1)
+        return BuiltController(name, ScheduledController(cfg.model, design, lookup), 1, f"one model (K = 1), beta = {beta:.3g}")
+    design = cluster_design(cfg, clusters, bounds, gains)
+    k = sc.k_neighbors if name == "scheduled" else 1
+    lookup = ScheduleLookup(
+        low, high, clusters["schedule_centroids"], sc.weights, lookup=sc.lookup, k=k, eps=sc.eps,
+        samples_schedule=samples["schedule"], labels=clusters["labels"], n_candidates=sc.n_candidates,
+    )  # fmt: skip
+    note = f"{k} nearest clusters ({sc.lookup} lookup)" if k > 1 else f"nearest cluster only ({sc.lookup} lookup)"
+    return BuiltController(name, ScheduledController(cfg.model, design, lookup), k, note)

@@ -1,0 +1,7 @@
+"""Closed-loop simulation: scenarios, the plant integrator, metrics."""
+
+from .metrics import RunMetrics, count_switches, run_metrics
+from .scenario import COORDS, payload_at, reference
+from .simulator import SimulationResult, simulate
+
+__all__ = ["simulate", "SimulationResult", "reference", "payload_at", "COORDS", "run_metrics", "RunMetrics", "count_switches"]

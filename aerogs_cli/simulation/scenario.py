@@ -1,0 +1,58 @@
+"""Scenarios: references with their derivatives, and the payload schedule.
+
+A scenario gives, at any time, the desired ``q_des``, ``q_dot_des`` and ``q_ddot_des``
+(one reference per coordinate: hold, sine or a cubic spline through waypoints, all
+differentiated analytically) and the true payload ``[m_p, a, b, c]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from ..config import HoldRef, ScenarioConfig, SineRef, WaypointsRef
+
+__all__ = ["COORDS", "reference", "payload_at", "payload_switch_times"]
+
+COORDS = ("z", "phi", "theta", "psi", "eps1", "eps2")
+
+
+def _one(ref, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if isinstance(ref, HoldRef):
+        z = np.zeros_like(t)
+        return z + ref.value, z, z
+    if isinstance(ref, SineRef):
+        w, A = ref.frequency, ref.amplitude
+        arg = w * t + ref.phase
+        return ref.offset + A * np.sin(arg), A * w * np.cos(arg), -A * w * w * np.sin(arg)
+    if isinstance(ref, WaypointsRef):
+        spl = CubicSpline(ref.times, ref.values, bc_type="clamped")
+        tc = np.clip(t, ref.times[0], ref.times[-1])
+        inside = (t >= ref.times[0]) & (t <= ref.times[-1])
+        return spl(tc), np.where(inside, spl(tc, 1), 0.0), np.where(inside, spl(tc, 2), 0.0)
+    raise TypeError(f"unknown reference {ref!r}")
+
+
+def reference(scenario: ScenarioConfig, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``q_des, qd_des, qdd_des`` at times ``t`` (n,), each of shape (n, 6)."""
+    t = np.atleast_1d(np.asarray(t, float))
+    parts = [_one(getattr(scenario, c), t) for c in COORDS]
+    return tuple(np.stack([p[i] for p in parts], axis=1) for i in range(3))  # type: ignore[return-value]
+
+
+def payload_switch_times(scenario: ScenarioConfig) -> np.ndarray:
+    return np.asarray([e.t for e in scenario.payload], float)
+
+
+def payload_at(scenario: ScenarioConfig, t, lag: float = 0.0, mass_scale: float = 1.0) -> np.ndarray:
+    """Payload ``[m_p, a, b, c]`` in force at times ``t`` (n,) -> (n, 4).
+
+    ``lag`` delays every switch (a declared payload that lags the true one);
+    ``mass_scale`` scales the mass (a declared payload that differs).
+    """
+    t = np.atleast_1d(np.asarray(t, float))
+    table = np.asarray([[e.mass * mass_scale, *e.dims] for e in scenario.payload], float)
+    starts = payload_switch_times(scenario) + lag
+    starts[0] = -np.inf
+    idx = np.searchsorted(starts, t, side="right") - 1
+    return table[idx]
