@@ -341,6 +341,10 @@ class TuneConfig(_Section):
         [w_min, w_max], points per axis around each resonance, refined local maxima).
     w_min, w_max : float
         Frequency range, rad/s.
+    search_margin : float
+        During the search mu must stay below ``(1 - search_margin) / beta_min``, so that
+        the winner survives the denser grid of the reported mu; the final choice among
+        the last population is made on that dense grid without margin.
     """
 
     method: Literal["ga", "nsga2"] = "ga"
@@ -368,6 +372,7 @@ class TuneConfig(_Section):
     n_peaks: Annotated[int, Field(ge=0)] = 3
     w_min: Pos = 1e-2
     w_max: Pos = 1e4
+    search_margin: Annotated[float, Field(ge=0, lt=0.5)] = 0.01
 
     @model_validator(mode="after")
     def _check(self):

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["elbow_figure", "uncertainty_figure", "beta_figure"]
+__all__ = ["elbow_figure", "uncertainty_figure", "beta_figure", "tracking_figure", "clusters_figure", "rmse_figure"]
 
 
 def _save(fig, path: Path) -> None:
@@ -77,4 +77,59 @@ def beta_figure(path: Path, beta, beta_min: float, certifiable) -> None:
     ax.set_title("Robust stability and performance margin per cluster")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
+    _save(fig, path)
+
+
+_COORD_LABELS = ("z [m]", r"$\phi$ [rad]", r"$\theta$ [rad]", r"$\psi$ [rad]", r"$\varepsilon_1$ [rad]", r"$\varepsilon_2$ [rad]")
+_COORD_NAMES = ("z", "phi", "theta", "psi", "eps1", "eps2")
+
+
+def _mark_switches(ax, switch_times) -> None:
+    for i, ts in enumerate(switch_times):
+        ax.axvline(ts, color="0.5", ls=":", lw=1, label="payload switch" if i == 0 else None)
+
+
+def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str) -> None:
+    """Paper Fig. 8: actual and desired trajectories of all six coordinates."""
+    fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
+    for j, ax in enumerate(axes.T.ravel()):
+        ax.plot(t, q_des[:, j], color="k", lw=1.2, ls="--", label="desired")
+        ax.plot(t, q[:, j], color="C0", lw=1.0, label="actual")
+        _mark_switches(ax, [s for s in switch_times if s > 0])
+        ax.set_ylabel(_COORD_LABELS[j])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    fig.suptitle(f"Trajectory tracking ({controller} controller)")
+    _save(fig, path)
+
+
+def clusters_figure(path: Path, t, active, switch_times, n_switches: int, n_unique: int) -> None:
+    """Paper Fig. 9: active (nearest) cluster index over time."""
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    ax.step(t, active, where="post", lw=0.8, color="C0", label="top-1 cluster")
+    _mark_switches(ax, [s for s in switch_times if s > 0])
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("active cluster index")
+    ax.set_title(f"Active cluster over time: {n_switches} switches, {n_unique} unique clusters")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+
+
+def rmse_figure(path: Path, names, rmse) -> None:
+    """Paper Fig. 10: RMSE by state for every controller run, side by side (log scale)."""
+    rmse = np.atleast_2d(np.asarray(rmse, float))
+    x = np.arange(6)
+    width = 0.8 / max(1, len(names))
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    for i, name in enumerate(names):
+        ax.bar(x + (i - (len(names) - 1) / 2) * width, rmse[i], width, label=name)
+    ax.set_xticks(x, [f"{n}\n[{'m' if n == 'z' else 'rad'}]" for n in _COORD_NAMES])
+    ax.set_yscale("log")
+    ax.set_ylabel("RMSE (log scale)")
+    ax.set_title("Tracking RMSE by state")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y", which="both")
     _save(fig, path)

@@ -52,6 +52,23 @@ def load(config: Path, artifacts: Optional[Path]) -> tuple[Config, Path, str]:
     return cfg, folder, hint
 
 
+def apply_overrides(cfg: Config, overrides: dict) -> Config:
+    """A config with some values replaced, validated like a file (ConfigError on bad values)."""
+    from pydantic import ValidationError
+
+    from ..config import ConfigError
+
+    data = cfg.model_dump()
+    for section, values in overrides.items():
+        data[section].update(values)
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"invalid option: {loc}: {first['msg']}") from None
+
+
 @contextmanager
 def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
     """A ``progress(task, done, total)`` callback drawing rich bars on stderr."""

@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any, Optional
 
 import typer
 
 from ..errors import CheckFailed
 from ..pipeline import StageResult, run_stage
-from .common import ArtifactsOpt, ConfigOpt, DEFAULT_CONFIG, console, handle_errors, load, print_summary, progress_bars
+from .common import ArtifactsOpt, apply_overrides, ConfigOpt, DEFAULT_CONFIG, console, handle_errors, load, print_summary, progress_bars
 
 
-def execute(stage: str, config, artifacts, options: dict[str, Any] | None = None) -> StageResult:
-    """Run ``stage`` and print its summary; a failed check still prints, then exits 1."""
+def execute(stage: str, config, artifacts, options: dict[str, Any] | None = None, overrides=None) -> StageResult:
+    """Run ``stage`` and print its summary; a failed check still prints, then exits 1.
+
+    ``overrides`` (``{section: {key: value}}``) are command-line options that change the
+    config; they are validated like the file and recorded in the artifact's provenance.
+    """
     cfg, folder, hint = load(config, artifacts)
+    if overrides:
+        cfg = apply_overrides(cfg, overrides)
     with progress_bars() as progress:
         try:
             result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, options=options)
@@ -62,3 +68,18 @@ def register(app: typer.Typer) -> None:
     def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
         """Tune a certified robust PD controller per cluster -> gains.h5, beta.png (exit 1 if any beta < beta_min)."""
         execute("tune", config, artifacts)
+
+    @app.command()
+    @handle_errors
+    def simulate(
+        config: ConfigOpt = DEFAULT_CONFIG,
+        artifacts: ArtifactsOpt = None,
+        controller: Annotated[
+            Optional[str],
+            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque [default: from config]."),
+        ] = None,
+        compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
+    ) -> None:
+        """Closed-loop run on the true plant -> simulation.h5, tracking.png, clusters.png, rmse.png (exit 1 on divergence)."""
+        overrides = {"simulate": {"controller": controller}} if controller else None
+        execute("simulate", config, artifacts, options={"compare": compare}, overrides=overrides)

@@ -33,6 +33,7 @@ __all__ = [
     "make_problem",
     "tune",
     "final_evaluation",
+    "final_choice",
     "step_metrics",
     "closed_loop_poles",
     "FINAL_GRID",
@@ -73,7 +74,7 @@ def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, grid: dict | None = None)
         gamma_m, gamma_a, W,
         kp_bounds=cfg.kp_bounds, kd_bounds=cfg.kd_bounds, T=cfg.T, e_tol=cfg.e_tol,
         beta_min=cfg.beta_min, horizon=cfg.horizon, a1=cfg.a1, a2=cfg.a2, a3=cfg.a3,
-        reference_wn=cfg.reference_wn, grid=g,
+        reference_wn=cfg.reference_wn, grid=g, margin=cfg.search_margin,
     )  # fmt: skip
 
 
@@ -86,7 +87,7 @@ def _run_chunk(problem: TuningProblem, idx: np.ndarray, cfg: TuneConfig, threads
             res = algo.run(sub, seeds, MaxGenerations(cfg.generations))
         else:
             res = nsga2_tune(sub, seeds, cfg.population, cfg.generations)
-    return {"X": res.X, "history": res.history}
+    return {"X": res.X, "history": res.history, "population": res.population}
 
 
 def tune(
@@ -127,15 +128,37 @@ def tune(
         done[i] = data
         if progress is not None:
             progress("tune", len(done), total)
-    X = np.concatenate([done[i]["X"] for i in range(len(chunks))])
+    population = np.concatenate([done[i]["population"] for i in range(len(chunks))])
     history = np.concatenate([done[i]["history"] for i in range(len(chunks))], axis=1)
-    final = final_evaluation(problem, X)
+    X, final = final_choice(problem, population)
     Kp, Kd = TuningProblem.gains(X)
     return TuneResult(Kp=Kp, Kd=Kd, final=final, history=history, resumed_chunks=resumed)
 
 
-def final_evaluation(problem: TuningProblem, X: np.ndarray) -> Evaluation:
-    """Objectives of one candidate per cluster (K, 12) on the dense :data:`FINAL_GRID`."""
+def _dense(problem: TuningProblem) -> TuningProblem:
     fine = problem.subset(np.arange(problem.n_clusters))
     fine.grid = dict(problem.grid, **FINAL_GRID)
-    return fine.evaluate(X[:, None]).take(np.zeros(len(X), dtype=int))
+    fine.margin = 0.0
+    return fine
+
+
+def final_evaluation(problem: TuningProblem, X: np.ndarray) -> Evaluation:
+    """Objectives of one candidate per cluster (K, 12) on the dense :data:`FINAL_GRID`."""
+    return _dense(problem).evaluate(X[:, None]).take(np.zeros(len(X), dtype=int))
+
+
+def final_choice(problem: TuningProblem, population: np.ndarray) -> tuple[np.ndarray, Evaluation]:
+    """The final population's best candidate by J on the dense grid (no margin).
+
+    Parameters
+    ----------
+    population : ndarray, shape (K, p, 12)
+
+    Returns
+    -------
+    X : ndarray, shape (K, 12)
+    final : Evaluation with arrays of shape (K,)
+    """
+    ev = _dense(problem).evaluate(population)
+    best = np.argmin(ev.J, axis=1)
+    return population[np.arange(len(best)), best], ev.take(best)

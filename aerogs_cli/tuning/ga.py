@@ -10,8 +10,10 @@ Operators (in log-gain space, bounded): binary tournament selection on J, blend
 crossover (BLX-0.25) with probability ``crossover_prob`` per pair, Gaussian mutation per
 gene with probability ``mutation_prob`` and a step of ``mutation_sigma`` times the gene's
 range, clipping to the bounds, and elitism (the ``elite`` best survive unchanged).
-The initial population is uniform in log space plus four structured candidates:
-uniform critically damped gains at natural frequencies 5, 10, 20 and 40 rad/s.
+The initial population is uniform in log space plus eight structured candidates:
+uniform gains ``Kp = wn^2``, ``Kd = 2 zeta wn`` at natural frequencies 5, 10, 20 and
+40 rad/s, critically damped (zeta = 1) and overdamped (zeta = 2; clusters whose gamma_m
+is close to 1 are feasible only with a flat complementary sensitivity).
 """
 
 from __future__ import annotations
@@ -27,6 +29,12 @@ __all__ = ["MaxGenerations", "BatchGA", "GAResult"]
 
 BLX_ALPHA = 0.25
 SEED_WN = (5.0, 10.0, 20.0, 40.0)
+SEED_ZETA = (1.0, 2.0)
+
+
+def seed_candidates() -> np.ndarray:
+    """The structured initial candidates, shape (8, 12): ``[ln Kp x 6, ln Kd x 6]``."""
+    return np.array([np.r_[[np.log(w * w)] * 6, [np.log(2 * z * w)] * 6] for z in SEED_ZETA for w in SEED_WN])
 
 
 @dataclass(frozen=True)
@@ -53,12 +61,15 @@ class GAResult:
         Best J after each generation (row 0: initial population).
     n_evaluations : int
         Candidate evaluations per cluster.
+    population : ndarray, shape (k, p, 12)
+        The final population (best first).
     """
 
     X: np.ndarray
     best: Evaluation
     history: np.ndarray
     n_evaluations: int
+    population: np.ndarray
 
 
 class BatchGA:
@@ -81,7 +92,7 @@ class BatchGA:
         k, p, n = problem.n_clusters, self.population, problem.n_var
         U = np.stack([r.uniform(size=(p, n)) for r in rngs]) if k else np.zeros((0, p, n))
         X = problem.xl + U * (problem.xu - problem.xl)
-        seeds = np.array([np.r_[[np.log(w * w)] * 6, [np.log(2 * w)] * 6] for w in SEED_WN])
+        seeds = seed_candidates()
         m = min(len(seeds), p)
         X[:, :m] = np.clip(seeds[:m], problem.xl, problem.xu)
         return X
@@ -144,12 +155,14 @@ class BatchGA:
             history.append(ev.J.min(axis=1))
             if progress is not None:
                 progress(gen, termination.n_gen)
-        best = np.argmin(ev.J, axis=1)
+        order = np.argsort(ev.J, axis=1, kind="stable")
+        rows = np.arange(problem.n_clusters)
         return GAResult(
-            X=X[np.arange(problem.n_clusters), best],
-            best=ev.take(best),
+            X=X[rows, order[:, 0]],
+            best=ev.take(order[:, 0]),
             history=np.asarray(history),
             n_evaluations=n_eval,
+            population=X[rows[:, None], order],
         )
 
 

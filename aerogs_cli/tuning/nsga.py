@@ -14,7 +14,7 @@ from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 
-from .ga import GAResult, SEED_WN
+from .ga import GAResult, seed_candidates
 from .problem import Evaluation, TuningProblem
 
 __all__ = ["ClusterMOProblem", "nsga2_tune"]
@@ -38,7 +38,7 @@ def nsga2_tune(problem: TuningProblem, seeds: np.ndarray, population: int, gener
     Xs, evs, hist = [], [], []
     for k in range(problem.n_clusters):
         sub = problem.subset(np.array([k]))
-        seedpop = np.array([np.r_[[np.log(w * w)] * 6, [np.log(2 * w)] * 6] for w in SEED_WN])
+        seedpop = seed_candidates()[:population]
         rng = np.random.default_rng(int(seeds[k]))
         init = problem.xl + rng.uniform(size=(population, 12)) * (problem.xu - problem.xl)
         init[: len(seedpop)] = np.clip(seedpop, problem.xl, problem.xu)
@@ -51,4 +51,7 @@ def nsga2_tune(problem: TuningProblem, seeds: np.ndarray, population: int, gener
         evs.append(ev.take(np.array([i])))
         hist.append(ev.J[0, i])
     best = Evaluation(**{f: np.concatenate([getattr(e, f) for e in evs]) for f in Evaluation.__dataclass_fields__})
-    return GAResult(X=np.asarray(Xs), best=best, history=np.asarray(hist)[None], n_evaluations=population * (generations + 1))
+    X = np.asarray(Xs)
+    return GAResult(
+        X=X, best=best, history=np.asarray(hist)[None], n_evaluations=population * (generations + 1), population=X[:, None]
+    )

@@ -35,7 +35,7 @@ class Evaluation:
     effort_raw : mean ``||tau||^2`` (N^2 and N^2 m^2 mixed, as tau is)
     mu : peak structured singular value over frequency
     beta_stability : ``1 / (gamma_m sup_w max_i |a_i|)``
-    violation : ``max(0, mu - 1/beta_min)``
+    violation : ``max(0, mu - (1 - margin)/beta_min)``
     J : scalar fitness (minimised)
     """
 
@@ -68,18 +68,21 @@ class TuningProblem:
     reference_wn : float
     grid : dict
         Options of :func:`peak_mu` (``n_grid``, ``n_res``, ``n_peaks``, ``w_min``, ``w_max``).
+    margin : float
+        The constraint is ``mu <= (1 - margin) / beta_min`` (0 for the reported values).
     """
 
     n_var = 12
 
     def __init__(self, gamma_m, gamma_a, W, *, kp_bounds, kd_bounds, T, e_tol, beta_min, horizon,
-                 a1, a2, a3, reference_wn, grid):  # fmt: skip
+                 a1, a2, a3, reference_wn, grid, margin=0.0):  # fmt: skip
         self.gamma_m = np.asarray(gamma_m, float)
         self.gamma_a = np.asarray(gamma_a, float)
         self.W = np.asarray(W, float)
         self.T, self.e_tol, self.beta_min, self.horizon = float(T), float(e_tol), float(beta_min), float(horizon)
         self.a1, self.a2, self.a3 = float(a1), float(a2), float(a3)
         self.grid = dict(grid)
+        self.margin = float(margin)
         self.xl = np.log(np.r_[[kp_bounds[0]] * 6, [kd_bounds[0]] * 6])
         self.xu = np.log(np.r_[[kp_bounds[1]] * 6, [kd_bounds[1]] * 6])
         self.reference_wn = float(reference_wn)
@@ -114,6 +117,6 @@ class TuningProblem:
             Kp, Kd, self.T, self.gamma_m[:, None], (self.gamma_a / self.e_tol)[:, None], **self.grid
         )
         effort = effort_raw / self.effort_ref[:, None]
-        violation = np.maximum(0.0, pk.mu_peak - 1.0 / self.beta_min)
+        violation = np.maximum(0.0, pk.mu_peak - (1.0 - self.margin) / self.beta_min)
         J = self.a1 * rmse / self.rmse_ref[:, None] + self.a2 * effort + self.a3 * violation
         return Evaluation(rmse, effort, effort_raw, pk.mu_peak, pk.beta_stab, violation, J)

@@ -1,0 +1,163 @@
+"""``simulate``: the scheduled controller (or a comparison) on the true plant -> simulation.h5."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+
+from ..artifacts import Dataset
+from ..control.factory import build_controller
+from ..errors import DivergenceError
+from ..pipeline import Context, StageOutput, StageSpec, register
+from ..plots import clusters_figure, rmse_figure, tracking_figure
+from ..simulation import COORDS, RunMetrics, run_metrics, simulate
+from ..simulation.scenario import payload_switch_times
+
+
+def _run(ctx: Context, name: str):
+    cfg = ctx.cfg
+    arts = {k: ctx.input(s) for k, s in (("samples", "sample"), ("clusters", "cluster"), ("bounds", "bound"), ("gains", "tune"))}
+    bc = build_controller(name, cfg, **arts)
+    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=cfg.tune.T, progress=ctx.report)
+    return bc, res, run_metrics(res)
+
+
+def comparison_rows(results: dict[str, RunMetrics | str]) -> list[dict]:
+    """One row per controller: metrics, or the divergence message."""
+    rows = []
+    for name, m in results.items():
+        row = {"controller": name}
+        if isinstance(m, str):
+            row["status"] = m
+        else:
+            row["status"] = "ok"
+            row.update({f"rmse_{c}": m.rmse[j] for j, c in enumerate(COORDS)})
+            row.update({f"max_{c}": m.max_error[j] for j, c in enumerate(COORDS)})
+            row.update(
+                effort=m.effort, total_variation=m.total_variation, saturated_s=m.saturated_time,
+                compute_us=m.compute_us, switches=m.switches, unique_clusters=m.unique_clusters,
+                peak_thrust=m.peak_thrust, peak_joint_torque=m.peak_joint_torque,
+            )  # fmt: skip
+        rows.append(row)
+    return rows
+
+
+def comparison_csv(rows: list[dict]) -> str:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def comparison_markdown(rows: list[dict]) -> str:
+    head = ["controller", "eps1 RMSE [rad]", "eps2 RMSE [rad]", "z RMSE [m]", "max attitude err [rad]",
+            "effort [mean ||u||^2]", "TV [mean |du|/s]", "saturated [s]", "compute [us/step]", "switches", "unique"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if r["status"] != "ok":
+            lines.append(f"| {r['controller']} | {r['status']} |" + " |" * (len(head) - 2))
+            continue
+        att = max(r["max_phi"], r["max_theta"], r["max_psi"])
+        cells = [r["controller"], f"{r['rmse_eps1']:.4g}", f"{r['rmse_eps2']:.4g}", f"{r['rmse_z']:.3g}", f"{att:.3g}",
+                 f"{r['effort']:.4g}", f"{r['total_variation']:.4g}", f"{r['saturated_s']:.3g}", f"{r['compute_us']:.0f}",
+                 str(r["switches"]), str(r["unique_clusters"])]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def build(ctx: Context) -> StageOutput:
+    cfg, sim = ctx.cfg, ctx.cfg.simulate
+    primary = sim.controller
+    bc, res, m = _run(ctx, primary)
+    compared: dict[str, RunMetrics | str] = {primary: m}
+    if ctx.options.get("compare"):
+        for name in sim.compare:
+            if name == primary:
+                continue
+            try:
+                compared[name] = _run(ctx, name)[2]
+            except DivergenceError as exc:
+                compared[name] = f"diverged at t = {exc.time:.2f} s"
+    active = res.neighbors[:, 0]
+    datasets = {
+        "t": Dataset(res.t, "s", "control instants"),
+        "q": Dataset(res.q, "m, rad", "true coordinates at t"),
+        "qd": Dataset(res.qd, "m/s, rad/s", "true velocities at t"),
+        "q_des": Dataset(res.q_des, "m, rad", "reference"),
+        "qd_des": Dataset(res.qd_des, "m/s, rad/s", "reference velocity"),
+        "u": Dataset(res.u, "N, N m", "inputs [T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2] as applied, held until the next row"),
+        "Q": Dataset(res.Q, "N, N m", "generalised force B(q) u at t"),
+        "disturbance": Dataset(res.disturbance, "N, N m", "external generalised force on [t_i, t_i+1)"),
+        "payload": Dataset(res.payload, "kg, m, m, m", "true payload [m_p, a, b, c]"),
+        "payload_declared": Dataset(res.payload_declared, "kg, m, m, m", "payload declared to the controller"),
+        "rotor_thrust": Dataset(res.rotor_thrust, "N", "rotor thrusts T1..T4"),
+        "active_cluster": Dataset(active, "1", "top-1 cluster"),
+        "neighbors": Dataset(res.neighbors, "1", "blended clusters, nearest first"),
+        "weights": Dataset(res.weights, "1", "blending weights"),
+        "saturated": Dataset(res.saturated, "1", "an actuator limit was active"),
+        "compute_time": Dataset(res.compute_time, "s", "controller + actuation wall time per step"),
+        "rmse": Dataset(m.rmse, "m, rad", "RMSE per coordinate"),
+        "max_error": Dataset(m.max_error, "m, rad", "max |error| per coordinate"),
+    }
+    rows = comparison_rows(compared)
+    for name, mm in compared.items():
+        if not isinstance(mm, str):
+            datasets[f"compare/{name}/rmse"] = Dataset(mm.rmse, "m, rad", f"RMSE per coordinate ({name})")
+            datasets[f"compare/{name}/max_error"] = Dataset(mm.max_error, "m, rad", f"max error ({name})")
+    has_clusters = bc.k > 0
+    attrs = {
+        "controller": primary,
+        "controller_note": bc.note,
+        "switches": m.switches,
+        "unique_clusters": m.unique_clusters,
+        "compared": list(compared),
+        "effort": m.effort,
+        "total_variation": m.total_variation,
+        "saturated_time": m.saturated_time,
+        "compute_us_mean": m.compute_us,
+        "peak_thrust": m.peak_thrust,
+        "peak_joint_torque": m.peak_joint_torque,
+        "comparison_csv": comparison_csv(rows),
+    }
+    summary = [
+        ("controller", f"{primary}: {bc.note}"),
+        ("RMSE z [m] / phi, theta, psi [rad]", f"{m.rmse[0]:.3g} / " + ", ".join(f"{v:.3g}" for v in m.rmse[1:4])),
+        ("RMSE eps1 / eps2 [rad]", f"{m.rmse[4]:.4g} / {m.rmse[5]:.4g}"),
+        ("top-1 switches / unique clusters", f"{m.switches} / {m.unique_clusters}" if has_clusters else "n/a"),
+        ("peak rotor thrust / joint torque", f"{m.peak_thrust:.1f} N / {m.peak_joint_torque:.2f} N m"),
+        ("saturated time", f"{m.saturated_time:.3f} s"),
+        ("controller compute time", f"{m.compute_us:.0f} us/step (mean)"),
+    ]
+    for name, mm in compared.items():
+        if name != primary:
+            summary.append((f"compare: {name}", mm if isinstance(mm, str) else
+                            f"RMSE eps1/eps2 {mm.rmse[4]:.4g}/{mm.rmse[5]:.4g} rad, {mm.compute_us:.0f} us/step"))  # fmt: skip
+    switch_times = payload_switch_times(cfg.scenario)
+    ok = {n: mm for n, mm in compared.items() if not isinstance(mm, str)}
+    figures = {
+        "tracking.png": lambda p: tracking_figure(p, res.t, res.q, res.q_des, switch_times, primary),
+        "rmse.png": lambda p: rmse_figure(p, list(ok), [mm.rmse for mm in ok.values()]),
+    }
+    if has_clusters:
+        figures["clusters.png"] = lambda p: clusters_figure(p, res.t, active, switch_times, m.switches, m.unique_clusters)
+    if len(compared) > 1:
+        md = comparison_markdown(rows)
+        figures["comparison.md"] = lambda p: p.write_text(md)
+        figures["comparison.csv"] = lambda p: p.write_text(attrs["comparison_csv"])
+    return StageOutput(datasets=datasets, attrs=attrs, seed=sim.noise_seed, summary=summary, figures=figures)
+
+
+SPEC = register(
+    StageSpec(
+        name="simulate",
+        sections=("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
+        inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
+        build=build,
+        description="closed-loop run of the paper scenario (and comparisons)",
+    )
+)
