@@ -27,6 +27,7 @@ __all__ = [
     "SchedulerConfig",
     "TuneConfig",
     "SimulateConfig",
+    "ValidateConfig",
     "ScenarioConfig",
     "Config",
     "load_config",
@@ -532,6 +533,63 @@ class SimulateConfig(_Section):
         return self
 
 
+class ValidateConfig(_Section):
+    """Independent checks of the design (``validate`` stage, paper section 4.2 and beyond).
+
+    Attributes
+    ----------
+    dense_factor : int
+        The dense recheck uses ``dense_factor`` times tune's log-grid and resonance points.
+    n_critical : int
+        Local maxima per cluster at which the general structured-singular-value routine
+        recomputes the upper and lower bounds.
+    coverage_samples, coverage_seed : int
+        Fresh held-out states for the bound coverage (scheduler's lookup).
+    mc_scenarios : int
+        Closed-loop Monte Carlo runs.
+    mc_duration : float
+        Duration of each run, s (the payload switches once, at half time).
+    mc_amplitude_min : float
+        Smallest joint sine amplitude, rad (the largest is the sampled joint range).
+    mc_noise_q, mc_noise_qd : float
+        Sensor noise standard deviations (m, rad; m/s, rad/s).
+    mc_seed : int
+    n_jobs : int
+        Worker processes for the Monte Carlo (results do not depend on it).
+    min_beta : float
+        Every cluster's dense beta must reach it.
+    beta_rel_tol : float
+        Largest allowed relative difference between tune's beta and the dense beta.
+    max_coverage_exceed : float
+        Largest allowed fraction of held-out states above either bound of their cluster.
+    max_diverged : int
+    max_joint_error, max_body_error : float
+        Largest allowed |error| of the joints (rad) and of z, phi, theta, psi (m, rad)
+        over all Monte Carlo runs.
+    max_saturated_fraction : float
+        Largest allowed fraction of time with an actuator at its limit, per run.
+    """
+
+    dense_factor: Annotated[int, Field(ge=1)] = 10
+    n_critical: Annotated[int, Field(ge=1)] = 3
+    coverage_samples: Annotated[int, Field(ge=1)] = 20000
+    coverage_seed: Annotated[int, Field(ge=0)] = 2
+    mc_scenarios: Annotated[int, Field(ge=0)] = 100
+    mc_duration: Pos = 30.0
+    mc_amplitude_min: NonNeg = 0.2
+    mc_noise_q: NonNeg = 1e-3
+    mc_noise_qd: NonNeg = 1e-2
+    mc_seed: Annotated[int, Field(ge=0)] = 0
+    n_jobs: Annotated[int, Field(ge=1)] = 2
+    min_beta: Pos = 1.0
+    beta_rel_tol: Annotated[float, Field(ge=0)] = 0.02
+    max_coverage_exceed: Annotated[float, Field(ge=0, le=1)] = 0.5
+    max_diverged: Annotated[int, Field(ge=0)] = 0
+    max_joint_error: Pos = 0.25
+    max_body_error: Pos = 0.1
+    max_saturated_fraction: Annotated[float, Field(ge=0, le=1)] = 0.05
+
+
 # --------------------------------------------------------------------------------------
 # root model, loading and hashing
 # --------------------------------------------------------------------------------------
@@ -540,6 +598,8 @@ class SimulateConfig(_Section):
 class Config(_Section):
     """The whole validated configuration: one attribute per TOML table."""
 
+    model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
+
     model: ModelConfig = ModelConfig()
     sample: SampleConfig = SampleConfig()
     elbow: ElbowConfig = ElbowConfig()
@@ -547,6 +607,8 @@ class Config(_Section):
     bound: BoundConfig = BoundConfig()
     scheduler: SchedulerConfig = SchedulerConfig()
     tune: TuneConfig = TuneConfig()
+    # TOML table [validate]; the attribute is ``validation`` (pydantic's BaseModel has a ``validate``)
+    validation: ValidateConfig = Field(default=ValidateConfig(), alias="validate")
     simulate: SimulateConfig = SimulateConfig()
     scenario: ScenarioConfig = ScenarioConfig()
 

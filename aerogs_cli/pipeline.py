@@ -276,7 +276,7 @@ def status(cfg: Config, artifacts_dir: str | Path) -> list[StageStatus]:
         recorded = json.loads(attrs.get("sections_json", "{}"))
         for sec in spec.sections:
             if recorded.get(sec) != section_hash(cfg, (sec,)):
-                reasons.append(f"config [{sec}] changed" if "." not in sec else f"config value {sec} changed")
+                reasons.append(f"config section '{sec}' changed" if "." not in sec else f"config value {sec} changed")
         rec_inputs = {d["stage"]: d["content_sha256"] for d in json.loads(attrs.get("inputs_json", "[]"))}
         for name in spec.inputs(cfg):
             if name not in rec_inputs:

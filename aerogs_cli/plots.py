@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["elbow_figure", "uncertainty_figure", "beta_figure", "tracking_figure", "clusters_figure", "rmse_figure"]
+__all__ = ["elbow_figure", "uncertainty_figure", "beta_figure", "tracking_figure", "clusters_figure", "rmse_figure", "validation_figure"]
 
 
 def _save(fig, path: Path) -> None:
@@ -132,4 +132,28 @@ def rmse_figure(path: Path, names, rmse) -> None:
     ax.set_title("Tracking RMSE by state")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y", which="both")
+    _save(fig, path)
+
+
+def validation_figure(path: Path, beta_tune, beta_dense, mc_rmse, mc_max) -> None:
+    """Dense-grid beta against tune's beta, and the Monte Carlo error distribution."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    a1.loglog(beta_tune, beta_dense, ".", ms=4, label="clusters")
+    lim = [min(np.min(beta_tune), np.min(beta_dense)) * 0.9, max(np.max(beta_tune), np.max(beta_dense)) * 1.1]
+    a1.loglog(lim, lim, "k--", lw=1, label="equal")
+    a1.axhline(1.0, color="C3", lw=0.8, ls=":", label=r"$\beta = 1$")
+    a1.set_xlabel(r"$\beta$ from tune (search + dense final grid)")
+    a1.set_ylabel(r"$\beta$ recomputed (10x grid, general $\mu$ routine)")
+    a1.set_title("Robustness margin recheck")
+    a1.legend(fontsize=8)
+    a1.grid(alpha=0.3, which="both")
+    ok = np.isfinite(mc_rmse).all(axis=1)
+    if ok.any():
+        a2.boxplot([mc_rmse[ok, j] for j in range(6)], tick_labels=list(_COORD_NAMES))
+        a2.plot(np.arange(1, 7), np.nanmax(mc_max[ok], axis=0), "v", color="C3", label="max |error| over runs")
+        a2.set_yscale("log")
+        a2.legend(fontsize=8)
+    a2.set_ylabel("per-run RMSE [m or rad] (log)")
+    a2.set_title(f"Closed-loop Monte Carlo ({int(ok.sum())} of {len(mc_rmse)} runs finished)")
+    a2.grid(alpha=0.3, which="both", axis="y")
     _save(fig, path)

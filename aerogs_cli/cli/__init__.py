@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from .. import stages as _stages  # noqa: F401  (registers the stages)
-from . import inspect_cmd, stages
+from . import inspect_cmd, stages, workflow
 
 app = typer.Typer(
     name="aerogs",
@@ -15,6 +15,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 stages.register(app)
+workflow.register(app)
 inspect_cmd.register(app)
 
 

@@ -71,6 +71,12 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     @handle_errors
+    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+        """Dense-grid beta (general mu routine), held-out coverage, closed-loop Monte Carlo -> validation.h5 (exit 1 on fail)."""
+        execute("validate", config, artifacts)
+
+    @app.command()
+    @handle_errors
     def simulate(
         config: ConfigOpt = DEFAULT_CONFIG,
         artifacts: ArtifactsOpt = None,

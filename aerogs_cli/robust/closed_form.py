@@ -224,7 +224,7 @@ def mu2_two_block(A, B, *, method: str = "pairs", return_t: bool = False,
     B = np.asarray(B, dtype=float)
     if A.shape != B.shape or A.ndim < 1 or A.shape[-1] < 1:
         raise InputError(f"A {A.shape} and B {B.shape} must have one shape (..., n>=1)")
-    if np.any(np.isnan(A)) or np.any(np.isnan(B)) or np.any(A < 0) or np.any(B < 0):
+    if not ((A >= 0).all() and (B >= 0).all()):  # also rejects nan
         raise InputError("A and B must be non-negative numbers")
     if method not in ("pairs", "candidates"):
         raise InputError(f"unknown method {method!r} (pairs or candidates)")
@@ -237,18 +237,20 @@ def mu2_two_block(A, B, *, method: str = "pairs", return_t: bool = False,
     tout = np.empty(N) if return_t else None
     step = max(1, int(chunk))
     for s in range(0, N, step):
-        a = A2[s:s + step]
-        b = B2[s:s + step]
         if method == "pairs":
-            mu2, t = _mu2_pairs_T(np.ascontiguousarray(a.T), np.ascontiguousarray(b.T),
-                                  return_t)
+            a = np.ascontiguousarray(A2[s:s + step].T)
+            b = np.ascontiguousarray(B2[s:s + step].T)
+            mu2, t = _mu2_pairs_T(a, b, return_t)
+            inf_pts = np.isinf(a).any(axis=0) | np.isinf(b).any(axis=0)
         else:
+            a = A2[s:s + step]
+            b = B2[s:s + step]
             mu2, t = _mu2_candidates(a, b, return_t)
+            inf_pts = np.isinf(a).any(axis=1) | np.isinf(b).any(axis=1)
+        mu2[inf_pts] = np.inf
         out[s:s + step] = mu2
         if return_t:
             tout[s:s + step] = t
-    inf_rows = np.isinf(A2).any(axis=1) | np.isinf(B2).any(axis=1)
-    out[inf_rows] = np.inf
     if return_t:
         return out.reshape(lead), tout.reshape(lead)
     return out.reshape(lead)

@@ -3,6 +3,6 @@
 Importing this package registers every stage in :data:`aerogs_cli.pipeline.REGISTRY`.
 """
 
-from . import bound, cluster, elbow, sample, simulate, tune  # noqa: F401
+from . import bound, cluster, elbow, sample, simulate, tune, validate  # noqa: F401
 
-__all__ = ["sample", "elbow", "cluster", "bound", "tune", "simulate"]
+__all__ = ["sample", "elbow", "cluster", "bound", "tune", "validate", "simulate"]

@@ -56,7 +56,7 @@ def comparison_csv(rows: list[dict]) -> str:
 
 def comparison_markdown(rows: list[dict]) -> str:
     head = ["controller", "eps1 RMSE [rad]", "eps2 RMSE [rad]", "z RMSE [m]", "max attitude err [rad]",
-            "effort [mean ||u||^2]", "TV [mean |du|/s]", "saturated [s]", "compute [us/step]", "switches", "unique"]  # fmt: skip
+            "effort [mean u'u, N^2]", "total variation [sum abs du / s]", "saturated [s]", "compute [us/step]", "switches", "unique"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         if r["status"] != "ok":

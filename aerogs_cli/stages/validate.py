@@ -1,0 +1,150 @@
+"""``validate``: dense beta with the general mu routine, coverage, Monte Carlo -> validation.h5."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..artifacts import Dataset
+from ..control.factory import build_controller
+from ..control.scheduler import ScheduleLookup
+from ..coverage import coverage
+from ..pipeline import Context, StageOutput, StageSpec, register
+from ..plots import validation_figure
+from ..simulation import COORDS
+from ..validation import dense_beta, mc_scenarios, monte_carlo
+
+
+def build(ctx: Context) -> StageOutput:
+    cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
+    s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
+    gm, ga = b["gamma_m"], b["gamma_a"]
+    e_tol = float(g.attrs["e_tol"])
+    db = dense_beta(g["Kp"], g["Kd"], float(g.attrs["T"]), gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
+                    n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
+                    n_critical=v.n_critical, progress=ctx.report)  # fmt: skip
+    # held-out coverage with the scheduler's own lookup
+    low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
+    sc = cfg.scheduler
+    gravity_online = str(b.attrs["bias"]) == "gravity"
+    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1,
+                            samples_schedule=s["schedule"], labels=c["labels"], n_candidates=sc.n_candidates)  # fmt: skip
+    cov = coverage(cfg.model, cfg.sample, low, high, {sc.lookup: lookup}, c["M_hat"],
+                   c["N_hat_velocity"] if gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
+                   formulation=str(b.attrs["formulation"]), bias=str(b.attrs["bias"]),
+                   n=v.coverage_samples, seed=v.coverage_seed)[sc.lookup]  # fmt: skip
+    # closed-loop Monte Carlo with the scheduled controller
+    built = build_controller("scheduled", cfg, s, c, b, g)
+    scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
+    mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report)
+
+    beta_t = g["beta"]
+    rel = np.abs(db.beta_dense - beta_t) / beta_t
+    finished = ~mc.diverged
+    reasons = []
+    n_low = int((db.beta_dense < v.min_beta).sum())
+    if n_low:
+        reasons.append(f"{n_low} clusters have dense beta < {v.min_beta:g} (worst {db.beta_dense.min():.4g})")
+    if rel.max() > v.beta_rel_tol:
+        reasons.append(f"dense beta differs from tune's by up to {100 * rel.max():.2f} % (> {100 * v.beta_rel_tol:g} %)")
+    if not np.all(db.ssv_lower <= db.ssv_upper * (1 + 1e-9)):
+        reasons.append("general mu routine: lower bound above upper bound")
+    if cov.fraction_any > v.max_coverage_exceed:
+        reasons.append(f"{100 * cov.fraction_any:.1f} % of held-out states exceed their bounds (> {100 * v.max_coverage_exceed:g} %)")
+    if int(mc.diverged.sum()) > v.max_diverged:
+        reasons.append(f"{int(mc.diverged.sum())} Monte Carlo runs diverged (allowed {v.max_diverged})")
+    if finished.any():
+        jmax = float(np.nanmax(mc.max_error[finished][:, 4:6]))
+        bmax = float(np.nanmax(mc.max_error[finished][:, 0:4]))
+        satmax = float(np.nanmax(mc.saturated_time[finished])) / v.mc_duration
+        if jmax > v.max_joint_error:
+            reasons.append(f"max joint error {jmax:.3g} rad > {v.max_joint_error:g}")
+        if bmax > v.max_body_error:
+            reasons.append(f"max body error {bmax:.3g} > {v.max_body_error:g}")
+        if satmax > v.max_saturated_fraction:
+            reasons.append(f"saturated {100 * satmax:.1f} % of a run (> {100 * v.max_saturated_fraction:g} %)")
+    else:
+        jmax = bmax = satmax = float("nan")
+    passed = not reasons
+
+    datasets = {
+        "beta_dense": Dataset(db.beta_dense, "1", "beta on the 10x grid, max of closed form and general routine"),
+        "beta_tune": Dataset(beta_t, "1", "beta recorded by tune"),
+        "mu_closed_dense": Dataset(db.mu_closed, "1", "closed-form mu peak on the dense grid"),
+        "w_peak": Dataset(db.w_peak, "rad/s", "frequency of the dense closed-form peak"),
+        "ssv_upper": Dataset(db.ssv_upper, "1", "general routine: D-scaled upper bound at the critical frequencies"),
+        "ssv_lower": Dataset(db.ssv_lower, "1", "general routine: power-iteration lower bound"),
+        "w_crit": Dataset(db.w_crit, "rad/s", "frequency of the largest lower bound"),
+        "certificate_residual": Dataset(db.det_residual, "1", "|det(I - M Delta)| of the destabilising Delta"),
+        "coverage/schedule": Dataset(cov.schedule, "SI", "fresh held-out schedule vectors"),
+        "coverage/cluster": Dataset(cov.cluster, "1", f"assigned cluster ({sc.lookup} lookup)"),
+        "coverage/delta_m": Dataset(cov.dm, "1", "actual ||Delta_m||"),
+        "coverage/delta_a": Dataset(cov.da, "mixed", "actual ||Delta_a||"),
+        "coverage/exceeded_m": Dataset(cov.exceeded_m, "1", "above the cluster's gamma_m"),
+        "coverage/exceeded_a": Dataset(cov.exceeded_a, "1", "above the cluster's gamma_a"),
+        "mc/rmse": Dataset(mc.rmse, "m, rad", "per-run RMSE per coordinate (NaN if diverged)"),
+        "mc/max_error": Dataset(mc.max_error, "m, rad", "per-run max |error|"),
+        "mc/diverged": Dataset(mc.diverged, "1", "run diverged"),
+        "mc/diverged_at": Dataset(mc.diverged_at, "s", "divergence time (NaN if none)"),
+        "mc/saturated_time": Dataset(mc.saturated_time, "s", "time at an actuator limit"),
+        "mc/payload": Dataset(mc.payload, "kg, m, m, m", "payload before and after the mid-run switch"),
+        "mc/amplitude": Dataset(mc.amplitude, "rad", "joint sine amplitudes"),
+        "mc/frequency": Dataset(mc.frequency, "rad/s", "joint sine frequencies"),
+        "mc/phase": Dataset(mc.phase, "rad", "joint sine phases"),
+    }
+    pct = lambda x, p: float(np.nanpercentile(x, p)) if np.isfinite(x).any() else float("nan")  # noqa: E731
+    attrs = {
+        "passed": passed,
+        "reasons": reasons or ["all checks passed"],
+        "beta_dense_min": float(db.beta_dense.min()),
+        "beta_max_rel_diff": float(rel.max()),
+        "coverage_lookup": sc.lookup,
+        "coverage_exceed_m": cov.fraction_m,
+        "coverage_exceed_a": cov.fraction_a,
+        "coverage_exceed_any": cov.fraction_any,
+        "mc_runs": v.mc_scenarios,
+        "mc_diverged": int(mc.diverged.sum()),
+        "mc_max_joint_error": jmax,
+        "mc_max_body_error": bmax,
+        "mc_max_saturated_fraction": satmax,
+    }
+    summary = [
+        ("dense beta min (general routine agrees)", f"{db.beta_dense.min():.4g} (max rel. diff to tune {100 * rel.max():.3f} %)"),
+        ("general mu routine: max (upper - lower)", f"{np.max(db.ssv_upper - db.ssv_lower):.2e}"),
+        (f"held-out coverage ({v.coverage_samples} states, {sc.lookup} lookup)",
+         f"above gamma_m {100 * cov.fraction_m:.1f} %, gamma_a {100 * cov.fraction_a:.1f} %, either {100 * cov.fraction_any:.1f} %"),
+        ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {int(mc.diverged.sum())}"),
+        ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
+        ("MC max joint / body error", f"{jmax:.4g} rad / {bmax:.4g}"),
+        ("MC max saturated fraction", f"{100 * satmax:.2f} %"),
+        ("result", "PASSED" if passed else "FAILED: " + "; ".join(reasons)),
+    ]  # fmt: skip
+    report = _report(summary, mc, cov)
+    figures = {
+        "validation.png": lambda p: validation_figure(p, beta_t, db.beta_dense, mc.rmse, mc.max_error),
+        "validation.md": lambda p: p.write_text(report),
+    }
+    return StageOutput(datasets=datasets, attrs=attrs, seed=v.mc_seed, summary=summary,
+                       failures=[] if passed else reasons, figures=figures)  # fmt: skip
+
+
+def _report(summary, mc, cov) -> str:
+    lines = ["# aerogs validation report", "", "| check | result |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in summary]
+    lines += ["", "## Monte Carlo RMSE per coordinate (finished runs)", "", "| coordinate | p50 | p95 | max |error| |", "|---|---|---|---|"]
+    ok = ~mc.diverged
+    for j, name in enumerate(COORDS):
+        if ok.any():
+            r, m = mc.rmse[ok, j], mc.max_error[ok, j]
+            lines.append(f"| {name} | {np.percentile(r, 50):.4g} | {np.percentile(r, 95):.4g} | {m.max():.4g} |")
+    return "\n".join(lines) + "\n"
+
+
+SPEC = register(
+    StageSpec(
+        name="validate",
+        sections=("validation", "simulate", "scenario", "scheduler", "model", "sample", "tune"),
+        inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
+        build=build,
+        description="dense-grid beta with the general mu routine, held-out coverage, Monte Carlo",
+    )
+)
