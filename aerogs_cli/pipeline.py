@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterator
 
 from .artifacts import FILENAMES, SCHEMA_VERSION, STAGES, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash
-from .errors import ArtifactError, CheckFailed, LockError
+from .errors import CheckFailed, LockError
 
 __all__ = [
     "StageSpec",

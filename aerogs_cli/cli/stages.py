@@ -8,7 +8,7 @@ import typer
 
 from ..errors import CheckFailed
 from ..pipeline import StageResult, run_stage
-from .common import ArtifactsOpt, apply_overrides, ConfigOpt, DEFAULT_CONFIG, console, handle_errors, load, print_summary, progress_bars
+from .common import ArtifactsOpt, apply_overrides, ConfigOpt, DEFAULT_CONFIG, handle_errors, load, print_summary, progress_bars
 
 
 def execute(stage: str, config, artifacts, options: dict[str, Any] | None = None, overrides=None) -> StageResult:

@@ -5,11 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..artifacts import Dataset
-from ..bounds import local_bounds
-from ..control.scheduler import ScheduleLookup
-from ..coverage import coverage
 from ..pipeline import Context, StageOutput, StageSpec, register
-from ..plots import uncertainty_figure
 
 A_UNITS = {"paper": "m/s^2 | rad/s^2", "normalized": "sqrt(kg) m/s^2"}
 
@@ -19,6 +15,11 @@ def _stats(x: np.ndarray) -> str:
 
 
 def build(ctx: Context) -> StageOutput:
+    # heavy imports here, so that `aerogs --help` and `status` start fast
+    from ..bounds import local_bounds
+    from ..control.scheduler import ScheduleLookup
+    from ..coverage import coverage
+    from ..plots import uncertainty_figure
     cfg, b = ctx.cfg, ctx.cfg.bound
     s, c = ctx.input("sample"), ctx.input("cluster")
     gravity_online = b.bias == "gravity"

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..artifacts import Dataset
-from ..clustering import fit_kmeans, group_mean, sample_features, schedule_normalise
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
@@ -15,6 +14,8 @@ def chosen_k(ctx: Context) -> int:
 
 
 def build(ctx: Context) -> StageOutput:
+    # heavy imports here, so that `aerogs --help` and `status` start fast
+    from ..clustering import fit_kmeans, group_mean, sample_features, schedule_normalise
     cfg, c = ctx.cfg, ctx.cfg.cluster
     s = ctx.input("sample")
     k = chosen_k(ctx)

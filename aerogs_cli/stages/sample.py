@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from ..artifacts import Dataset
 from ..pipeline import Context, StageOutput, StageSpec, register
-from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, sample
 
 
 def build(ctx: Context) -> StageOutput:
+    # heavy imports here, so that `aerogs --help` and `status` start fast
+    from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, sample
     cfg = ctx.cfg
     s = sample(cfg.model, cfg.sample, progress=ctx.report)
     units_q = "m, rad, rad, rad, rad, rad"

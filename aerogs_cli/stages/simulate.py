@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import csv
 import io
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
-from ..control.factory import build_controller
-from ..errors import DivergenceError
 from ..pipeline import Context, StageOutput, StageSpec, register
-from ..plots import clusters_figure, rmse_figure, tracking_figure
-from ..simulation import COORDS, RunMetrics, run_metrics, simulate
-from ..simulation.scenario import payload_switch_times
+
+if TYPE_CHECKING:
+    from ..simulation import RunMetrics
 
 
 def _run(ctx: Context, name: str):
+    from ..control.factory import build_controller
+    from ..simulation import run_metrics, simulate
+
     cfg = ctx.cfg
     arts = {k: ctx.input(s) for k, s in (("samples", "sample"), ("clusters", "cluster"), ("bounds", "bound"), ("gains", "tune"))}
     bc = build_controller(name, cfg, **arts)
@@ -26,6 +26,8 @@ def _run(ctx: Context, name: str):
 
 def comparison_rows(results: dict[str, RunMetrics | str]) -> list[dict]:
     """One row per controller: metrics, or the divergence message."""
+    from ..simulation import COORDS
+
     rows = []
     for name, m in results.items():
         row = {"controller": name}
@@ -71,6 +73,11 @@ def comparison_markdown(rows: list[dict]) -> str:
 
 
 def build(ctx: Context) -> StageOutput:
+    # heavy imports here, so that `aerogs --help` and `status` start fast
+    from ..errors import DivergenceError
+    from ..plots import clusters_figure, rmse_figure, tracking_figure
+    from ..simulation import RunMetrics
+    from ..simulation.scenario import payload_switch_times
     cfg, sim = ctx.cfg, ctx.cfg.simulate
     primary = sim.controller
     bc, res, m = _run(ctx, primary)

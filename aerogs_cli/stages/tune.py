@@ -9,9 +9,6 @@ import numpy as np
 from ..artifacts import Dataset
 from ..config import config_to_json
 from ..pipeline import Context, StageOutput, StageSpec, register
-from ..plots import beta_figure
-from ..tuning import make_problem, tune
-from ..tuning.checkpoint import Checkpoints
 
 
 def nominal_inertia(c, b) -> np.ndarray:
@@ -25,7 +22,11 @@ def effort_weight(M_hat: np.ndarray, formulation: str) -> np.ndarray:
 
 
 def build(ctx: Context) -> StageOutput:
-    cfg, t = ctx.cfg, ctx.cfg.tune
+    # heavy imports here, so that `aerogs --help` and `status` start fast
+    from ..plots import beta_figure
+    from ..tuning import make_problem, tune
+    from ..tuning.checkpoint import Checkpoints
+    t = ctx.cfg.tune
     c, b = ctx.input("cluster"), ctx.input("bound")
     formulation = str(b.attrs["formulation"])
     gm, ga = b["gamma_m"], b["gamma_a"]

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 from ..artifacts import Dataset
-from ..control.factory import build_controller
-from ..control.scheduler import ScheduleLookup
-from ..coverage import coverage
 from ..pipeline import Context, StageOutput, StageSpec, register
-from ..plots import validation_figure
-from ..simulation import COORDS
-from ..validation import dense_beta, mc_scenarios, monte_carlo
 
 
 def build(ctx: Context) -> StageOutput:
+    # heavy imports here, so that `aerogs --help` and `status` start fast
+    from ..control.factory import build_controller
+    from ..control.scheduler import ScheduleLookup
+    from ..coverage import coverage
+    from ..plots import validation_figure
+    from ..validation import dense_beta, mc_scenarios, monte_carlo
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
     gm, ga = b["gamma_m"], b["gamma_a"]
@@ -128,6 +128,8 @@ def build(ctx: Context) -> StageOutput:
 
 
 def _report(summary, mc, cov) -> str:
+    from ..simulation import COORDS
+
     lines = ["# aerogs validation report", "", "| check | result |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in summary]
     lines += ["", "## Monte Carlo RMSE per coordinate (finished runs)", "", "| coordinate | p50 | p95 | max |error| |", "|---|---|---|---|"]
