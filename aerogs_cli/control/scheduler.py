@@ -116,6 +116,25 @@ class ScheduleLookup:
         _, idx = self._nearest_samples(z, 1)
         return self._labels[idx[:, 0]]
 
+    def _sample_vote(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """First ``k`` distinct clusters among the nearest samples of each row.
+
+        Starts with ``n_candidates`` samples and, for rows that found fewer than ``k``
+        distinct clusters, asks for four times as many until they do.
+        """
+        n_samples = len(self._labels)
+        m = self.n_candidates
+        d_all, idx_all = self._nearest_samples(z, m)
+        clusters, d, found = _first_distinct(self._labels[idx_all], d_all, self.k)
+        short = np.flatnonzero(found < self.k)
+        while len(short) and m < n_samples:
+            m = min(4 * m, n_samples)
+            d2, i2 = self._nearest_samples(z[short], m)
+            c2, dd2, f2 = _first_distinct(self._labels[i2], d2, self.k)
+            clusters[short], d[short], found[short] = c2, dd2, f2
+            short = short[f2 < self.k]
+        return clusters, d
+
     def _nearest_samples(self, z: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
         """Exact ``m`` nearest training samples of each row of ``z``: (distances, indices), (n, m)."""
         n = len(z)
@@ -151,8 +170,7 @@ class ScheduleLookup:
             d = np.asarray(d).reshape(n, self.k)
             clusters = np.asarray(idx, dtype=np.int64).reshape(n, self.k)
         else:
-            d_all, idx_all = self._nearest_samples(z, self.n_candidates)
-            clusters, d = _first_distinct(self._labels[idx_all], d_all, self.k)
+            clusters, d = self._sample_vote(z)
         w = 1.0 / (d + self.eps)
         w /= w.sum(axis=1, keepdims=True)
         return Neighbours(clusters=clusters, distances=d, weights=w)
@@ -183,8 +201,12 @@ def _velocity_groups(z: np.ndarray):
     return groups
 
 
-def _first_distinct(lab: np.ndarray, dist: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """First ``k`` distinct labels per row (rows sorted by distance), padded by repeats."""
+def _first_distinct(lab: np.ndarray, dist: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First ``k`` distinct labels per row (rows sorted by distance).
+
+    Returns the labels (n, k), their distances (n, k) and how many distinct labels each
+    row found (n,); rows that found fewer are padded with their nearest label.
+    """
     n, m = lab.shape
     # a label is "new" in a row when it does not occur earlier in that row
     earlier = (lab[:, :, None] == lab[:, None, :]) & np.tri(m, m, -1, dtype=bool)[None]
@@ -198,4 +220,4 @@ def _first_distinct(lab: np.ndarray, dist: np.ndarray, k: int) -> tuple[np.ndarr
     rows, cols = np.nonzero(first & (rank < k))
     clusters[rows, rank[rows, cols]] = lab[rows, cols]
     d[rows, rank[rows, cols]] = dist[rows, cols]
-    return clusters, d
+    return clusters, d, np.minimum(first.sum(axis=1), k)

@@ -24,7 +24,7 @@ from ..config import ModelConfig, ScenarioConfig, SimulateConfig
 from ..control.controllers import Actuation
 from ..errors import DivergenceError
 from ..model import PinocchioPlant, generalized_force
-from .scenario import payload_at, payload_switch_times, reference
+from .scenario import payload_at, reference
 
 __all__ = ["SimulationResult", "simulate"]
 
@@ -110,7 +110,6 @@ def simulate(
 
     plant = PinocchioPlant(model)
     act = Actuation(model, saturation=cfg.saturation)
-    switches = set(np.round(payload_switch_times(scenario) * cfg.control_rate).astype(int).tolist())
 
     x_q = q_des[0].copy()
     x_qd = qd_des[0].copy() if scenario.initial == "reference" else np.zeros(6)
@@ -129,8 +128,8 @@ def simulate(
         return plant.forward_dynamics(qv, qdv, Q)
 
     for i in range(n):
-        if i in switches or i == 0:
-            plant.set_payload(pay_true[i])
+        if i == 0 or not np.array_equal(pay_true[i], pay_true[i - 1]):
+            plant.set_payload(pay_true[i])  # the true payload is sampled at the control rate, as logged
         log["q"][i], log["qd"][i] = x_q, x_qd
         # measurement: noise, then delay
         delay.append((x_q + noise_q[i], x_qd + noise_qd[i]))

@@ -22,7 +22,7 @@ class Checkpoints:
     """Chunk results under ``root / key``; ``root=None`` disables checkpointing."""
 
     def __init__(self, root: Path | None, key: str):
-        self.folder = None if root is None else Path(root) / f"tune-{key[:16]}"
+        self.folder = None if root is None else Path(root) / f"tune-{key}"
 
     def _path(self, idx: np.ndarray) -> Path:
         return self.folder / f"chunk-{int(idx[0]):05d}-{int(idx[-1]):05d}.npz"
@@ -36,8 +36,8 @@ class Checkpoints:
         try:
             with np.load(path) as f:
                 data = {k: f[k] for k in f.files}
-        except (OSError, ValueError, EOFError):
-            return None  # a damaged checkpoint is recomputed
+        except Exception:  # noqa: BLE001 - any damage (bad zip, CRC, truncation) means recompute
+            return None
         if not np.array_equal(data.get("clusters"), idx):
             return None
         return data

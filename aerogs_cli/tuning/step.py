@@ -15,8 +15,9 @@ so with the poles ``p_a`` of D and the residues ``r_a = num(p_a) / D'(p_a)``,
 That gives the RMSE over the horizon H and the mean control effort
 ``(1/H) int v^T W v dt`` (``W = M_hat`` for ``tau = R v``; ``W = M_hat^2`` for
 ``tau = M_hat y``) exactly, with no time stepping, vectorised over any batch of gains.
-Nearly repeated poles (relative gap below 1e-6) are separated by a relative nudge of
-1e-5 on Kd, which changes the metrics by far less than the GA can resolve.
+Nearly repeated poles (relative gap below 1e-3) are separated by a relative nudge of
+Kd of 1e-8 to 1e-4 (see :func:`_separated_poles`), which changes the metrics by far less
+than the GA can resolve.
 """
 
 from __future__ import annotations
@@ -41,13 +42,33 @@ def closed_loop_poles(Kp: np.ndarray, Kd: np.ndarray, T: float) -> np.ndarray:
     return np.linalg.eigvals(comp)
 
 
-def _separated_poles(Kp, Kd, T):
-    p = closed_loop_poles(Kp, Kd, T)
+#: Poles closer than this (relative to the largest) are separated before the residue sum,
+#: whose cancellation error grows like machine epsilon / gap^2.
+POLE_GAP = 1e-3
+
+
+def _relative_gap(p):
     gap = np.minimum.reduce([np.abs(p[..., 0] - p[..., 1]), np.abs(p[..., 0] - p[..., 2]), np.abs(p[..., 1] - p[..., 2])])
-    close = gap < 1e-6 * np.abs(p).max(axis=-1)
-    if close.any():
-        Kd = np.where(close, Kd * (1.0 + 1e-5), Kd)
-        p = closed_loop_poles(Kp, Kd, T)
+    return gap / np.abs(p).max(axis=-1)
+
+
+def _separated_poles(Kp, Kd, T):
+    """Poles of every axis, nudging Kd where they nearly coincide.
+
+    A double root splits like sqrt(delta) and a triple one like delta^(1/3) under a
+    relative change delta of Kd, so delta = 1e-8 ... 1e-4 (raised until the gap exceeds
+    :data:`POLE_GAP`) changes the metrics by at most ~delta while keeping the residue sum
+    accurate to ~1e-10.
+    """
+    p = closed_loop_poles(Kp, Kd, T)
+    delta = 1e-8
+    while delta <= 1e-4:
+        close = _relative_gap(p) < POLE_GAP
+        if not close.any():
+            break
+        Kd = np.where(close, Kd * (1.0 + delta), Kd)
+        p = np.where(close[..., None], closed_loop_poles(Kp, Kd, T), p)
+        delta *= 10.0
     return p, Kd
 
 

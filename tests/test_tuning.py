@@ -1,0 +1,578 @@
+"""Tests of the per-cluster PD tuning: exact step metrics, the problem, the GA, tune().
+
+Independent references used here:
+
+* python-control: the per-axis loop (plant 1/s^2, PD with the derivative on the
+  velocity filtered by 1/(T s + 1)) is built by feedback interconnection of transfer
+  functions; the step error and the virtual input are impulse responses of E(s) and V(s),
+  integrated by the trapezoid rule on a fine grid.
+* scipy.integrate.solve_ivp on the state-space loop (x, x_dot, f) with the two cost
+  integrals appended as states.
+* aerogs_cli.robust.ssv.mu_bounds (general D-scaled mu upper bound) on a dense
+  frequency grid for the reported beta of gains.h5.
+"""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from aerogs_cli.artifacts import FILENAMES, read_artifact
+from aerogs_cli.config import TuneConfig, load_config
+from aerogs_cli.errors import CheckFailed
+from aerogs_cli.robust import mu_bounds
+from aerogs_cli.tuning import (
+    BatchGA,
+    MaxGenerations,
+    TuningProblem,
+    closed_loop_poles,
+    make_problem,
+    step_metrics,
+    tune,
+)
+
+from .conftest import QUICK
+
+T_DEFAULT = 0.01
+H_DEFAULT = 2.0
+
+
+# --------------------------------------------------------------------------------------
+# the quick pipeline, run once per session (shared with test_simulation.py through a
+# fixed folder under the session's base temp dir)
+# --------------------------------------------------------------------------------------
+
+
+def quick_pipeline_folder(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.getbasetemp() / "aerogs-quick-pipeline"
+    done = folder / "DONE"
+    if done.exists():
+        return folder
+    import aerogs_cli.stages  # noqa: F401  (registers the stages)
+    from aerogs_cli.pipeline import run_stage
+
+    cfg = load_config(QUICK)
+    if folder.exists():
+        shutil.rmtree(folder)
+    stages = ["sample"] + (["elbow"] if cfg.cluster.k == "elbow" else []) + ["cluster", "bound", "tune", "simulate"]
+    for stage in stages:
+        try:
+            run_stage(stage, cfg, folder)
+        except CheckFailed:
+            pass  # the artifact is written; the tests below check the certificates themselves
+    done.write_text("ok")
+    return folder
+
+
+@pytest.fixture(scope="session")
+def pipeline(tmp_path_factory):
+    folder = quick_pipeline_folder(tmp_path_factory)
+    arts = {st: read_artifact(folder / FILENAMES[st], st) for st in ("sample", "cluster", "bound", "tune")}
+    return folder, arts
+
+
+@pytest.fixture(scope="module")
+def quick_problem(pipeline, quick_cfg):
+    """The tuning problem of the quick pipeline's clusters (W recomputed by hand)."""
+    _, arts = pipeline
+    c, b = arts["cluster"], arts["bound"]
+    M_hat = c["M_hat"] * b["nominal_scale"][:, None, None]
+    assert str(b.attrs["formulation"]) == "normalized" == quick_cfg.bound.formulation
+    W = M_hat  # tau = R v with R = M_hat^(1/2): tau^T tau = v^T M_hat v
+    return make_problem(quick_cfg.tune, b["gamma_m"], b["gamma_a"], W)
+
+
+def _small(cfg: TuneConfig, **kw) -> TuneConfig:
+    base = dict(generations=4)
+    base.update(kw)
+    return cfg.model_copy(update=base)
+
+
+# --------------------------------------------------------------------------------------
+# references for the step metrics
+# --------------------------------------------------------------------------------------
+
+
+def _axis_tfs(Kp: float, Kd: float, T: float):
+    """E(s) and V(s) (Laplace transforms of the unit-step error and virtual input).
+
+    Built by interconnection: x = P v, v = Kp (r - x) - Kd f, f = s/(T s + 1) x.
+    """
+    s = control.tf("s")
+    P = 1 / s**2
+    sF = s / (T * s + 1)
+    inner = control.feedback(P, Kd * sF)  # x / (Kp e)
+    S_er = control.feedback(1, Kp * inner)  # e / r
+    S_xr = control.feedback(Kp * inner, 1)  # x / r
+    num, den = S_er.num[0][0], S_er.den[0][0]
+    assert num[-1] == 0.0  # e/r has an exact zero at s = 0 (type-2 loop)
+    E = control.tf(num[:-1], den)  # (e/r) / s
+    V = s * S_xr  # v = x'' and x(0) = x'(0) = 0: V = s^2 X = s (x/r)
+    assert len(E.den[0][0]) == 4 and len(V.den[0][0]) == 4
+    return E, V
+
+
+def _responses(Kp, Kd, T, H, n=20001):
+    t = np.linspace(0.0, H, n)
+    es, vs = [], []
+    for kp, kd in zip(np.atleast_1d(Kp), np.atleast_1d(Kd)):
+        E, V = _axis_tfs(float(kp), float(kd), T)
+        es.append(control.impulse_response(E, t).outputs)
+        vs.append(control.impulse_response(V, t).outputs)
+    return t, np.array(es), np.array(vs)
+
+
+def _metrics_from(t, e, v, W=None):
+    H = t[-1] - t[0]
+    rmse = np.sqrt(np.trapezoid(e**2, t, axis=1).mean() / H)
+    W = np.eye(len(v)) if W is None else W
+    effort = np.trapezoid(np.einsum("it,ij,jt->t", v, W, v), t) / H
+    return rmse, effort
+
+
+def _uniform_reference(kp, kd, T=T_DEFAULT, H=H_DEFAULT):
+    """Reference metrics of six identical axes (W = I) from one axis."""
+    t, e, v = _responses([kp], [kd], T, H)
+    rmse, eff1 = _metrics_from(t, e, v)
+    return rmse, 6.0 * eff1
+
+
+def _random_gains(rng, n=6):
+    cfg = TuneConfig()
+    Kp = np.exp(rng.uniform(*np.log(cfg.kp_bounds), n))
+    Kd = np.exp(rng.uniform(*np.log(cfg.kd_bounds), n))
+    return Kp, Kd
+
+
+def _random_spd(rng, n=6):
+    A = rng.standard_normal((n, n))
+    return A @ A.T + 0.1 * np.eye(n)
+
+
+def _double_root_gains(p, T=T_DEFAULT):
+    """Gains giving D(s) = T s^3 + s^2 + (Kp T + Kd) s + Kp a double root at s = p."""
+    Kp = 2.0 * T * p**3 + p**2  # D(p) = 0 with D'(p) = 0
+    Kd = -3.0 * T * p**2 - 2.0 * p - Kp * T  # D'(p) = 0
+    return Kp, Kd
+
+
+# --------------------------------------------------------------------------------------
+# step metrics
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_step_metrics_agree_with_python_control(seed):
+    rng = np.random.default_rng(seed)
+    Kp, Kd = _random_gains(rng)
+    W = _random_spd(rng)
+    t, e, v = _responses(Kp, Kd, T_DEFAULT, H_DEFAULT)
+    rmse_ref, eff_ref = _metrics_from(t, e, v, W)
+    rmse, eff = step_metrics(Kp, Kd, T_DEFAULT, H_DEFAULT, W)
+    assert float(rmse) == pytest.approx(rmse_ref, rel=1e-6)
+    assert float(eff) == pytest.approx(eff_ref, rel=1e-6)
+    # unweighted effort (W omitted = identity)
+    _, eff_i_ref = _metrics_from(t, e, v)
+    assert float(step_metrics(Kp, Kd, T_DEFAULT, H_DEFAULT)[1]) == pytest.approx(eff_i_ref, rel=1e-6)
+    # batch shapes: (k, p, 6) gains with (k, 1, 6, 6) weights give the same numbers
+    Kp_b = np.broadcast_to(Kp, (2, 3, 6))
+    Kd_b = np.broadcast_to(Kd, (2, 3, 6))
+    W_b = np.broadcast_to(W, (2, 1, 6, 6))
+    rb, eb = step_metrics(Kp_b, Kd_b, T_DEFAULT, H_DEFAULT, W_b)
+    assert rb.shape == eb.shape == (2, 3)
+    np.testing.assert_allclose(rb, float(rmse), rtol=1e-13)
+    np.testing.assert_allclose(eb, float(eff), rtol=1e-13)
+
+
+def test_step_metrics_agree_with_state_space_simulation():
+    rng = np.random.default_rng(7)
+    Kp, Kd = _random_gains(rng)
+    W = _random_spd(rng)
+    T, H = 0.02, 1.5
+
+    def rhs(_, y):
+        x, xd, f = y[:6], y[6:12], y[12:18]
+        v = Kp * (1.0 - x) - Kd * f
+        e = 1.0 - x
+        return np.concatenate([xd, v, (xd - f) / T, [e @ e, v @ W @ v]])
+
+    sol = solve_ivp(rhs, (0.0, H), np.zeros(20), method="DOP853", rtol=1e-12, atol=1e-12)
+    assert sol.success
+    ise, ieff = sol.y[18, -1], sol.y[19, -1]
+    rmse, eff = step_metrics(Kp, Kd, T, H, W)
+    assert float(rmse) == pytest.approx(np.sqrt(ise / 6.0 / H), rel=1e-6)
+    assert float(eff) == pytest.approx(ieff / H, rel=1e-6)
+
+
+def test_closed_loop_poles_equal_python_control_poles():
+    rng = np.random.default_rng(3)
+    Kp, Kd = _random_gains(rng)
+    for T in (0.005, 0.01, 0.05):
+        p = closed_loop_poles(Kp, Kd, T)
+        assert p.shape == (6, 3)
+        for i in range(6):
+            s = control.tf("s")
+            loop = control.feedback(Kp[i] * control.feedback(1 / s**2, Kd[i] * s / (T * s + 1)), 1)
+            ref = np.sort_complex(control.poles(loop))
+            got = np.sort_complex(p[i])
+            np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+            assert np.all(got.real < 0)
+
+
+@pytest.mark.parametrize("p", [-20.0, -10.0])
+def test_step_metrics_double_root_is_finite_and_continuous(p):
+    Kp, Kd = _double_root_gains(p)
+    assert 10.0 <= Kp <= 3000.0 and 1.0 <= Kd <= 200.0
+    poles = closed_loop_poles(Kp, Kd, T_DEFAULT)
+    assert np.sort(np.abs(poles - p))[1] < 1e-5 * abs(p)  # really a double root at p
+    kp6, kd6 = np.full(6, Kp), np.full(6, Kd)
+    rmse, eff = step_metrics(kp6, kd6, T_DEFAULT, H_DEFAULT)
+    assert np.isfinite(rmse) and np.isfinite(eff) and rmse > 0 and eff > 0
+    for rel in (1e-9, 1e-7, 1e-5, -1e-9, -1e-7, -1e-5):
+        r2, e2 = step_metrics(kp6, kd6 * (1.0 + rel), T_DEFAULT, H_DEFAULT)
+        assert float(r2) == pytest.approx(float(rmse), rel=1e-4)
+        assert float(e2) == pytest.approx(float(eff), rel=1e-4)
+    # and against the independent reference
+    rmse_ref, eff_ref = _uniform_reference(Kp, Kd)
+    assert float(rmse) == pytest.approx(rmse_ref, rel=1e-4)
+    assert float(eff) == pytest.approx(eff_ref, rel=1e-4)
+    # a double root on one axis only, in a batch with ordinary axes
+    rng = np.random.default_rng(5)
+    Kp_m, Kd_m = _random_gains(rng)
+    Kp_m[2], Kd_m[2] = Kp, Kd
+    r_m, e_m = step_metrics(Kp_m, Kd_m, T_DEFAULT, H_DEFAULT)
+    Kd_n = Kd_m.copy()
+    Kd_n[2] *= 1.0 + 1e-7
+    r_n, e_n = step_metrics(Kp_m, Kd_n, T_DEFAULT, H_DEFAULT)
+    assert np.isfinite(r_m) and np.isfinite(e_m)
+    assert float(r_m) == pytest.approx(float(r_n), rel=1e-4)
+    assert float(e_m) == pytest.approx(float(e_n), rel=1e-4)
+
+
+def test_step_metrics_triple_root():
+    T = T_DEFAULT
+    Kp, Kd = 1.0 / (27.0 * T * T), 8.0 / (27.0 * T)  # D(s) = T (s + 1/(3T))^3
+    rmse, eff = step_metrics(np.full(6, Kp), np.full(6, Kd), T, H_DEFAULT)
+    rmse_ref, eff_ref = _uniform_reference(Kp, Kd, T)
+    assert float(rmse) == pytest.approx(rmse_ref, rel=1e-4)
+    assert float(eff) == pytest.approx(eff_ref, rel=1e-4)
+
+
+def test_step_metrics_nearly_double_root_just_above_nudge_threshold():
+    Kp, Kd = _double_root_gains(-20.0)
+    Kd = Kd * (1.0 + 1e-12)
+    rmse, eff = step_metrics(np.full(6, Kp), np.full(6, Kd), T_DEFAULT, H_DEFAULT)
+    rmse_ref, eff_ref = _uniform_reference(Kp, Kd)
+    assert float(rmse) == pytest.approx(rmse_ref, rel=1e-4)
+    assert float(eff) == pytest.approx(eff_ref, rel=1e-4)
+
+
+# --------------------------------------------------------------------------------------
+# the tuning problem
+# --------------------------------------------------------------------------------------
+
+
+def test_evaluate_recomputes_J_from_its_parts(quick_problem, quick_cfg):
+    prob = quick_problem
+    t = quick_cfg.tune
+    rng = np.random.default_rng(0)
+    K = prob.n_clusters
+    X = prob.xl + rng.uniform(size=(K, 5, 12)) * (prob.xu - prob.xl)
+    ev = prob.evaluate(X)
+    for name in ("rmse", "effort", "effort_raw", "mu", "beta_stability", "violation", "J"):
+        assert getattr(ev, name).shape == (K, 5)
+    Kp, Kd = np.exp(X[..., :6]), np.exp(X[..., 6:])
+    rmse, eff_raw = step_metrics(Kp, Kd, t.T, t.horizon, prob.W[:, None])
+    np.testing.assert_allclose(ev.rmse, rmse, rtol=1e-13)
+    np.testing.assert_allclose(ev.effort_raw, eff_raw, rtol=1e-13)
+    np.testing.assert_allclose(ev.effort, eff_raw / prob.effort_ref[:, None], rtol=1e-13)
+    viol = np.maximum(0.0, ev.mu - (1.0 - t.search_margin) / t.beta_min)
+    np.testing.assert_allclose(ev.violation, viol, rtol=1e-13, atol=0)
+    J = t.a1 * ev.rmse / prob.rmse_ref[:, None] + t.a2 * ev.effort + t.a3 * ev.violation
+    np.testing.assert_allclose(ev.J, J, rtol=1e-13)
+    assert np.all(np.isfinite(ev.J))
+
+
+def test_reference_design_has_unit_rmse_and_effort(quick_problem, quick_cfg):
+    prob = quick_problem
+    wn = quick_cfg.tune.reference_wn
+    K = prob.n_clusters
+    x = np.r_[[np.log(wn * wn)] * 6, [np.log(2.0 * wn)] * 6]
+    ev = prob.evaluate(np.broadcast_to(x, (K, 1, 12)).copy())
+    np.testing.assert_allclose(ev.rmse[:, 0] / prob.rmse_ref, 1.0, rtol=1e-12)
+    np.testing.assert_allclose(ev.effort[:, 0], 1.0, rtol=1e-12)
+    # the references are the step metrics of that design on every cluster's W
+    for k in range(K):
+        r, e = step_metrics(np.full(6, wn * wn), np.full(6, 2 * wn), prob.T, prob.horizon, prob.W[k])
+        assert prob.rmse_ref[k] == pytest.approx(float(r), rel=1e-13)
+        assert prob.effort_ref[k] == pytest.approx(float(e), rel=1e-13)
+
+
+# --------------------------------------------------------------------------------------
+# the GA
+# --------------------------------------------------------------------------------------
+
+
+def _ga(t: TuneConfig) -> BatchGA:
+    return BatchGA(t.population, t.elite, t.crossover_prob, t.mutation_prob, t.mutation_sigma)
+
+
+def test_ga_batch_independence_and_determinism(quick_problem, quick_cfg):
+    prob = quick_problem
+    t = _small(quick_cfg.tune, generations=5)
+    ga = _ga(t)
+    K = prob.n_clusters
+    seeds = t.seed + np.arange(K)
+    res = ga.run(prob, seeds, MaxGenerations(t.generations))
+    assert res.X.shape == (K, 12) and res.history.shape == (t.generations + 1, K)
+    # every cluster alone, with its own seed
+    for k in range(K):
+        alone = ga.run(prob.subset(np.array([k])), np.array([seeds[k]]), MaxGenerations(t.generations))
+        assert np.array_equal(alone.X[0], res.X[k]), k
+        assert np.array_equal(alone.history[:, 0], res.history[:, k]), k
+    # another order and a sub-batch
+    perm = np.random.default_rng(1).permutation(K)[: max(3, K // 2)]
+    part = ga.run(prob.subset(perm), seeds[perm], MaxGenerations(t.generations))
+    assert np.array_equal(part.X, res.X[perm])
+    # the same run twice
+    again = ga.run(prob, seeds, MaxGenerations(t.generations))
+    assert np.array_equal(again.X, res.X) and np.array_equal(again.population, res.population)
+
+
+def test_ga_improves_and_history_is_monotone(quick_problem, quick_cfg):
+    prob = quick_problem
+    t = _small(quick_cfg.tune, generations=6)
+    ga = _ga(t)
+    seeds = t.seed + np.arange(prob.n_clusters)
+    # initial population, recomputed with the same per-cluster streams
+    X0 = ga.initial(prob, [np.random.default_rng(int(s)) for s in seeds])
+    J0 = prob.evaluate(X0).J.min(axis=1)
+    res = ga.run(prob, seeds, MaxGenerations(t.generations))
+    np.testing.assert_array_equal(res.history[0], J0)
+    assert np.all(res.best.J <= J0)
+    assert np.all(np.diff(res.history, axis=0) <= 0.0)
+    np.testing.assert_array_equal(res.best.J, res.history[-1])
+    # the reported best is the evaluation of the reported genes
+    np.testing.assert_allclose(prob.evaluate(res.X[:, None]).J[:, 0], res.best.J, rtol=1e-13)
+    assert np.all(res.X >= prob.xl) and np.all(res.X <= prob.xu)
+
+
+@pytest.mark.slow
+def test_tune_does_not_depend_on_jobs_or_chunks(quick_problem, quick_cfg):
+    prob = quick_problem
+    t = _small(quick_cfg.tune, generations=5)
+    a = tune(t.model_copy(update=dict(n_jobs=1, chunk=2)), prob)
+    b = tune(t.model_copy(update=dict(n_jobs=2, chunk=5)), prob)
+    assert np.array_equal(a.Kp, b.Kp)
+    assert np.array_equal(a.Kd, b.Kd)
+    assert np.array_equal(a.history, b.history)
+    assert np.array_equal(a.final.J, b.final.J)
+    assert a.resumed_chunks == b.resumed_chunks == 0
+
+
+# --------------------------------------------------------------------------------------
+# checkpoints
+# --------------------------------------------------------------------------------------
+
+KEY_A = "a3f1" * 16
+KEY_B = "b7c2" * 16
+
+
+def _chunk_files(root: Path, key: str) -> list[Path]:
+    from aerogs_cli.tuning.checkpoint import Checkpoints
+
+    return sorted(Checkpoints(root, key).folder.glob("chunk-*.npz"))
+
+
+def _same(r1, r2) -> bool:
+    return (
+        np.array_equal(r1.Kp, r2.Kp)
+        and np.array_equal(r1.Kd, r2.Kd)
+        and np.array_equal(r1.history, r2.history)
+        and np.array_equal(r1.final.J, r2.final.J)
+    )
+
+
+@pytest.fixture(scope="module")
+def ckpt_setup(quick_problem, quick_cfg):
+    t = _small(quick_cfg.tune, generations=3, chunk=5, n_jobs=1)
+    plain = tune(t, quick_problem)
+    n_chunks = -(-quick_problem.n_clusters // t.chunk)
+    return t, plain, n_chunks
+
+
+def test_checkpoint_resume_after_deleting_a_chunk(ckpt_setup, quick_problem, tmp_path):
+    t, plain, n_chunks = ckpt_setup
+    first = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    assert first.resumed_chunks == 0 and _same(first, plain)
+    files = _chunk_files(tmp_path, KEY_A)
+    assert len(files) == n_chunks >= 2
+    files[1].unlink()
+    second = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    assert second.resumed_chunks == n_chunks - 1
+    assert _same(second, plain)
+    assert len(_chunk_files(tmp_path, KEY_A)) == n_chunks  # the missing chunk was written again
+    third = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    assert third.resumed_chunks == n_chunks and _same(third, plain)
+
+
+def test_checkpoint_of_another_key_is_not_used(ckpt_setup, quick_problem, tmp_path):
+    t, plain, n_chunks = ckpt_setup
+    tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    # tamper with key A's checkpoints, so that using them would show
+    for f in _chunk_files(tmp_path, KEY_A):
+        with np.load(f) as z:
+            data = {k: z[k] for k in z.files}
+        data["population"] = np.broadcast_to(data["population"][:, -1:], data["population"].shape).copy()
+        np.savez(f, **data)
+    other = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_B)
+    assert other.resumed_chunks == 0
+    assert _same(other, plain)
+    # the tampered checkpoints are what key A would read (the check above is meaningful)
+    used = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    assert used.resumed_chunks == n_chunks
+    assert not _same(used, plain)
+
+
+def test_checkpoint_keys_sharing_a_prefix_are_distinct(ckpt_setup, quick_problem, tmp_path):
+    t, plain, _ = ckpt_setup
+    tune(t, quick_problem, checkpoint_root=tmp_path, key="0123456789abcdef-config-A")
+    other = tune(t, quick_problem, checkpoint_root=tmp_path, key="0123456789abcdef-config-B")
+    assert other.resumed_chunks == 0
+
+
+def test_garbage_checkpoint_is_recomputed(ckpt_setup, quick_problem, tmp_path):
+    t, plain, n_chunks = ckpt_setup
+    tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    f = _chunk_files(tmp_path, KEY_A)[0]
+    f.write_bytes(b"this is not a checkpoint\x00\xff" * 64)
+    again = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    assert again.resumed_chunks == n_chunks - 1
+    assert _same(again, plain)
+    with np.load(f) as z:  # rewritten as a valid checkpoint
+        assert "population" in z.files
+
+
+@pytest.mark.parametrize("damage", ["truncated", "flipped"])
+def test_damaged_zip_checkpoint_is_recomputed(ckpt_setup, quick_problem, tmp_path, damage):
+    t, plain, n_chunks = ckpt_setup
+    tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    f = _chunk_files(tmp_path, KEY_A)[0]
+    raw = f.read_bytes()
+    if damage == "truncated":
+        f.write_bytes(raw[: len(raw) // 2])
+    else:  # flip bytes in the middle of the stored population array (its CRC no longer matches)
+        with zipfile.ZipFile(f) as z:
+            info = z.getinfo("population.npy")
+        start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+        mid = start + info.compress_size // 2
+        f.write_bytes(raw[:mid] + bytes(b ^ 0xFF for b in raw[mid : mid + 16]) + raw[mid + 16 :])
+    again = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    assert again.resumed_chunks == n_chunks - 1
+    assert _same(again, plain)
+
+
+# --------------------------------------------------------------------------------------
+# NSGA-II
+# --------------------------------------------------------------------------------------
+
+
+def test_nsga2_runs_and_returns_gains_within_bounds(quick_problem, quick_cfg):
+    t = quick_cfg.tune.model_copy(update=dict(method="nsga2", population=8, generations=3, n_jobs=1))
+    sub = quick_problem.subset(np.array([0, 1]))
+    res = tune(t, sub)
+    assert res.Kp.shape == res.Kd.shape == (2, 6)
+    for G, (lo, hi) in ((res.Kp, t.kp_bounds), (res.Kd, t.kd_bounds)):
+        assert np.all(np.isfinite(G))
+        assert np.all(G >= lo * (1 - 1e-12)) and np.all(G <= hi * (1 + 1e-12))
+    assert np.all(np.isfinite(res.final.J)) and np.all(np.isfinite(res.final.mu))
+    again = tune(t, sub)
+    assert np.array_equal(res.Kp, again.Kp) and np.array_equal(res.Kd, again.Kd)
+
+
+# --------------------------------------------------------------------------------------
+# the certificates of gains.h5
+# --------------------------------------------------------------------------------------
+
+
+def _blocks(Kp, Kd, T, w):
+    s = 1j * w[:, None]
+    K = Kp + Kd * s / (T * s + 1.0)
+    return K / (s**2 + K), 1.0 / (s**2 + K)
+
+
+def _interconnection(a, b, gm, ga):
+    """diag(gm I, ga I) [[-diag a, -diag a], [diag b, diag b]] at every frequency."""
+    M = np.zeros((len(a), 12, 12), complex)
+    i = np.arange(6)
+    for r0, c0, val in ((0, 0, -gm * a), (0, 6, -gm * a), (6, 0, ga * b), (6, 6, ga * b)):
+        M[:, r0 + i, c0 + i] = val
+    return M
+
+
+def _screen(a, b, gm, ga):
+    """sigma_max(D M D^-1) minimised over a fine grid of D = diag(I, d I): an upper bound of mu.
+
+    (With this sparsity D M D^-1 is a permuted block diagonal of the rank-one 2x2 blocks
+    [-gm a_i; d ga b_i] [1, 1/d], whose norms are exact.)  Used only to skip the
+    frequencies that cannot hold the maximum.
+    """
+    A = (gm * np.abs(a)) ** 2
+    B = (ga * np.abs(b)) ** 2
+    best = np.full(len(a), np.inf)
+    for d in np.logspace(-6, 6, 1201):
+        best = np.minimum(best, np.sqrt(1.0 + 1.0 / d**2) * np.sqrt((A + d * d * B).max(axis=1)))
+    return best
+
+
+def _grid_max_mu(M, screen):
+    """max over the grid of mu_bounds(...).upper (and .lower), skipping points whose screen is lower."""
+    best_u, best_l, arg, calls = 0.0, 0.0, -1, 0
+    for i in np.argsort(-screen):
+        if screen[i] <= best_u:
+            break
+        r = mu_bounds(M[i], (6, 6))
+        calls += 1
+        assert r.lower <= r.upper * (1 + 1e-9)
+        assert r.upper <= screen[i] * (1 + 1e-9)
+        if r.upper > best_u:
+            best_u, arg = r.upper, int(i)
+        best_l = max(best_l, r.lower)
+    return best_u, best_l, arg
+
+
+def test_gains_beta_reaches_beta_min(pipeline):
+    _, arts = pipeline
+    g = arts["tune"]
+    beta_min = float(g.attrs["beta_min"])
+    assert np.all(g["beta"] >= beta_min), g["beta"]
+    np.testing.assert_allclose(g["beta"], 1.0 / g["mu"], rtol=1e-12)
+    assert int(g.attrs["n_certified"]) == int((g["beta"] >= beta_min).sum())
+
+
+def test_gains_beta_agrees_with_general_mu_on_a_dense_grid(pipeline):
+    _, arts = pipeline
+    g, b = arts["tune"], arts["bound"]
+    T, e_tol = float(g.attrs["T"]), float(g.attrs["e_tol"])
+    w = np.logspace(-2, 4, 2000)
+    for k in np.argsort(g["beta"])[:3]:  # the three least robust clusters
+        Kp, Kd = g["Kp"][k], g["Kd"][k]
+        gm, ga = float(b["gamma_m"][k]), float(b["gamma_a"][k]) / e_tol
+        a, bb = _blocks(Kp, Kd, T, w)
+        up, lo, i = _grid_max_mu(_interconnection(a, bb, gm, ga), _screen(a, bb, gm, ga))
+        # refine between the grid neighbours of the maximum
+        wl = np.geomspace(w[max(i - 1, 0)], w[min(i + 1, len(w) - 1)], 41)
+        a2, b2 = _blocks(Kp, Kd, T, wl)
+        up2, lo2, _ = _grid_max_mu(_interconnection(a2, b2, gm, ga), _screen(a2, b2, gm, ga))
+        up, lo = max(up, up2), max(lo, lo2)
+        inv_beta = 1.0 / float(g["beta"][k])
+        assert up == pytest.approx(inv_beta, rel=0.01), k
+        assert lo == pytest.approx(up, rel=1e-6), k  # two full blocks: the bounds meet
+        # the reported sup is not below a value mu really takes (beta is not optimistic)
+        assert up <= inv_beta * (1 + 1e-6), (k, up, inv_beta)
