@@ -499,6 +499,8 @@ class SimulateConfig(_Section):
         Tracking error (m or rad) beyond which the run is declared diverged.
     compare : tuple of str
         Controllers run by ``simulate --compare``.
+    comparison : bool
+        Run every controller of ``compare`` too (the ``--compare`` flag sets it).
     """
 
     controller: Literal["scheduled", "hard-switch", "global", "computed-torque"] = "scheduled"
@@ -522,6 +524,7 @@ class SimulateConfig(_Section):
         "global",
         "computed-torque",
     )
+    comparison: bool = False
 
     @model_validator(mode="after")
     def _check(self):
@@ -663,19 +666,33 @@ def config_to_json(cfg: BaseModel) -> str:
     return json.dumps(cfg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
 
 
-def _lookup(cfg: Config, name: str):
+def _lookup(cfg: Config, name: str, ignore: tuple[str, ...] = ()):
     obj = cfg
     for part in name.split("."):
         obj = getattr(obj, part)
-    return obj.model_dump(mode="json") if isinstance(obj, BaseModel) else obj
+    if not isinstance(obj, BaseModel):
+        return obj
+    data = obj.model_dump(mode="json")
+    for field in ignore:
+        sec, _, key = field.rpartition(".")
+        if sec == name:
+            data.pop(key, None)
+    return data
 
 
-def section_hash(cfg: Config, sections: tuple[str, ...]) -> str:
+def toml_name(name: str) -> str:
+    """The TOML spelling of a section or dotted field (``validation`` is ``[validate]``)."""
+    head, dot, rest = name.partition(".")
+    return ("validate" if head == "validation" else head) + dot + rest
+
+
+def section_hash(cfg: Config, sections: tuple[str, ...], ignore: tuple[str, ...] = ()) -> str:
     """SHA-256 of the canonical JSON of the named sections or fields of ``cfg``.
 
     A name is a section (``"sample"``) or a dotted field (``"bound.bias"``), so that a
-    stage can depend on exactly the values it reads.
+    stage can depend on exactly the values it reads; ``ignore`` drops fields of those
+    sections that do not change results (``"tune.n_jobs"``).
     """
-    payload = {name: _lookup(cfg, name) for name in sections}
+    payload = {name: _lookup(cfg, name, ignore) for name in sections}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()

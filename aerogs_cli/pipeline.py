@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from .artifacts import FILENAMES, SCHEMA_VERSION, STAGES, Artifact, Dataset, read_artifact, write_artifact
-from .config import Config, config_to_json, section_hash
+from .config import Config, config_to_json, section_hash, toml_name
 from .errors import CheckFailed, LockError
 
 __all__ = [
@@ -59,6 +59,9 @@ class StageOutput:
         ``file name -> function(path)`` drawing a figure from the written artifacts.
     after_write : callable, optional
         Called once the artifact is safely written (e.g. to drop checkpoints).
+    volatile_attrs : tuple of str
+        Attributes that differ between identical runs (timings, resume counts): stored
+        but not hashed, so they never make downstream stages stale.
     """
 
     datasets: dict[str, Dataset]
@@ -68,6 +71,7 @@ class StageOutput:
     failures: list[str] = field(default_factory=list)
     figures: dict[str, Callable[[Path], None]] = field(default_factory=dict)
     after_write: Callable[[], None] | None = None
+    volatile_attrs: tuple[str, ...] = ()
 
 
 @dataclass
@@ -95,11 +99,24 @@ class Context:
 
 @dataclass(frozen=True)
 class StageSpec:
+    """A declared stage.
+
+    Attributes
+    ----------
+    sections : tuple of str
+        Config sections (``"tune"``) or single values (``"bound.bias"``) the stage reads.
+    ignore : tuple of str
+        Dotted fields inside those sections that do not change the result (``n_jobs``).
+    inputs : callable
+        ``cfg -> tuple of upstream stage names`` whose artifacts the stage reads.
+    """
+
     name: str
     sections: tuple[str, ...]
     inputs: Callable[[Config], tuple[str, ...]]
     build: Callable[[Context], StageOutput]
     description: str = ""
+    ignore: tuple[str, ...] = ()
 
 
 REGISTRY: dict[str, StageSpec] = {}
@@ -151,11 +168,17 @@ def artifacts_lock(folder: Path) -> Iterator[None]:
         os.close(fd)
 
 
+def stage_section_hashes(cfg: Config, spec: "StageSpec") -> dict[str, str]:
+    """Hash of each config section or value a stage reads (its ``ignore`` fields left out)."""
+    return {s: section_hash(cfg, (s,), spec.ignore) for s in spec.sections}
+
+
 def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: float) -> dict:
     return {
         "config_json": config_to_json(cfg),
         "config_sha256": section_hash(cfg, tuple(Config.model_fields)),
-        "stage_config_sha256": section_hash(cfg, spec.sections),
+        "stage_config_sha256": section_hash(cfg, spec.sections, spec.ignore),
+        "sections": stage_section_hashes(cfg, spec),
         "inputs": [
             {
                 "stage": name,
@@ -201,9 +224,7 @@ def run_stage(
         elapsed = time.perf_counter() - t0
         path = folder / FILENAMES[stage]
         prov = _provenance(cfg, spec, ctx, out.seed, elapsed)
-        prov["sections"] = {s: section_hash(cfg, (s,)) for s in spec.sections}
-        out.attrs = dict(out.attrs, sections_json=json.dumps(prov["sections"], sort_keys=True))
-        write_artifact(path, stage, out.datasets, out.attrs, prov)
+        write_artifact(path, stage, out.datasets, out.attrs, prov, volatile_attrs=out.volatile_attrs)
         if out.after_write is not None:
             out.after_write()
         figures = []
@@ -274,9 +295,10 @@ def status(cfg: Config, artifacts_dir: str | Path) -> list[StageStatus]:
         if attrs.get("schema_version") != SCHEMA_VERSION:
             reasons.append(f"schema version {attrs.get('schema_version')} (now {SCHEMA_VERSION})")
         recorded = json.loads(attrs.get("sections_json", "{}"))
+        now = stage_section_hashes(cfg, spec)
         for sec in spec.sections:
-            if recorded.get(sec) != section_hash(cfg, (sec,)):
-                reasons.append(f"config section '{sec}' changed" if "." not in sec else f"config value {sec} changed")
+            if recorded.get(sec) != now[sec]:
+                reasons.append(f"config section [{toml_name(sec)}] changed" if "." not in sec else f"config value {toml_name(sec)} changed")
         rec_inputs = {d["stage"]: d["content_sha256"] for d in json.loads(attrs.get("inputs_json", "[]"))}
         for name in spec.inputs(cfg):
             if name not in rec_inputs:

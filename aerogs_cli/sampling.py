@@ -168,9 +168,10 @@ def random_states(
     """Fresh states drawn uniformly over the sampled ranges (not on the grid).
 
     Joint angles and velocities are uniform over the sampled schedule range
-    ``[low, high]``; the payload mass is uniform over ``[min, max]`` of the configured
-    masses and, for a non-empty gripper, each dimension uniform between the smallest and
-    largest configured value of that dimension.
+    ``[low, high]``.  When the grid has an empty gripper, a state holds none with the
+    grid's share of empty payloads (1 in 16 on the paper grid); otherwise the payload
+    mass is uniform over ``(0, max]`` (``[min, max]`` without an empty gripper) and each
+    dimension uniform between the smallest and largest configured value.
 
     Returns
     -------
@@ -184,6 +185,9 @@ def random_states(
     sched = low + u * (high - low)
     dims = np.asarray(cfg.dimensions, float)
     mass = min(cfg.masses) + u[:, 8] * (max(cfg.masses) - min(cfg.masses))
+    if 0.0 in cfg.masses:
+        share_empty = 1.0 / len(payload_grid(cfg))
+        mass[rng.uniform(size=n) < share_empty] = 0.0
     d = dims.min(axis=0) + u[:, 9:12] * (dims.max(axis=0) - dims.min(axis=0))
     d[mass == 0.0] = 0.0
     sched[:, 8] = mass

@@ -74,7 +74,7 @@ def main() -> None:
     for lookup in ("samples", "centroids"):
         for wname, w in (("all 1", ones), ("velocity 0.3", slow_vel), ("velocity 0", no_vel)):
             cfg = base.model_copy(update={"scheduler": base.scheduler.model_copy(update={"lookup": lookup, "weights": w})})
-            key = f"bias gravity | lookup {lookup} | weights {wname}"
+            key = f"bias gravity; lookup {lookup}; weights {wname}"
             runs[key] = variant(cfg, paper_dir)
             print(key, runs[key].get("rmse", runs[key]["status"]), flush=True)
     const = base.model_copy(update={"bound": base.bound.model_copy(update={"bias": "constant"})})
@@ -82,7 +82,7 @@ def main() -> None:
     ensure(const, const_dir, "tune")
     for lookup in ("samples", "centroids"):
         cfg = const.model_copy(update={"scheduler": base.scheduler.model_copy(update={"lookup": lookup})})
-        key = f"bias constant | lookup {lookup} | weights all 1"
+        key = f"bias constant; lookup {lookup}; weights all 1"
         runs[key] = variant(cfg, const_dir)
         print(key, runs[key].get("rmse", runs[key]["status"]), flush=True)
     OUT.mkdir(parents=True, exist_ok=True)

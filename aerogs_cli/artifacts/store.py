@@ -45,16 +45,23 @@ PROVENANCE_KEYS = (
     "seed",
     "elapsed_s",
     "content_sha256",
+    "sections_json",
+    "volatile_attrs",
 )
 
 
 @dataclass(frozen=True)
 class Dataset:
-    """An array to store, with its units and a one-line description."""
+    """An array to store, with its units and a one-line description.
+
+    ``volatile`` marks data that differ between identical runs (wall-clock timings):
+    stored, but left out of the content hash.
+    """
 
     data: Any
     units: str
     description: str
+    volatile: bool = False
 
 
 @dataclass
@@ -124,10 +131,12 @@ def _read_attr(value: Any) -> Any:
     return value
 
 
-def _content_hash(datasets: dict[str, Dataset], attrs: dict[str, Any]) -> str:
+def _content_hash(datasets: dict[str, Any], attrs: dict[str, Any]) -> str:
+    """SHA-256 over every dataset (name, dtype, shape, bytes) and the stage attributes."""
     h = hashlib.sha256()
     for name in sorted(datasets):
-        arr = np.ascontiguousarray(datasets[name].data)
+        ds = datasets[name]
+        arr = np.ascontiguousarray(ds.data if isinstance(ds, Dataset) else ds)
         h.update(name.encode())
         h.update(str(arr.dtype).encode())
         h.update(str(arr.shape).encode())
@@ -152,6 +161,7 @@ def write_artifact(
     datasets: dict[str, Dataset],
     attrs: dict[str, Any],
     provenance: dict[str, Any],
+    volatile_attrs: tuple[str, ...] = (),
 ) -> str:
     """Write one stage's artifact atomically.
 
@@ -166,8 +176,11 @@ def write_artifact(
     attrs : dict
         The stage's own root attributes (part of the content hash).
     provenance : dict
-        ``config_json``, ``config_sha256``, ``stage_config_sha256``, ``inputs`` (list of
-        dicts with ``stage``, ``path``, ``content_sha256``), ``seed``, ``elapsed_s``.
+        ``config_json``, ``config_sha256``, ``stage_config_sha256``, ``sections`` (hash of
+        each config section or value the stage reads), ``inputs`` (list of dicts with
+        ``stage``, ``path``, ``content_sha256``), ``seed``, ``elapsed_s``.
+    volatile_attrs : tuple of str
+        Stage attributes that differ between identical runs (left out of the hash).
 
     Returns
     -------
@@ -182,9 +195,17 @@ def write_artifact(
         raise ValueError(f"{stage} artifact lacks required entries: {missing}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    content = _content_hash(datasets, attrs)
+    # hash the attributes as they will read back, so that a reader can verify it
+    hashed = {n: d for n, d in datasets.items() if not d.volatile}
+    stable = {k: _read_attr(_attr_value(v)) for k, v in attrs.items() if k not in volatile_attrs}
+    content = _content_hash(hashed, stable)
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):
+        stale.unlink(missing_ok=True)  # left by a killed writer (the folder lock is held)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; artifacts are ordinary files
     try:
         with h5py.File(tmp, "w") as f:
             for name, ds in datasets.items():
@@ -193,6 +214,8 @@ def write_artifact(
                 d = f.create_dataset(name, data=arr, **kw)
                 d.attrs["units"] = ds.units
                 d.attrs["description"] = ds.description
+                if ds.volatile:
+                    d.attrs["volatile"] = True
             for key, value in attrs.items():
                 f.attrs[key] = _attr_value(value)
             f.attrs["schema_version"] = SCHEMA_VERSION
@@ -205,6 +228,8 @@ def write_artifact(
             f.attrs["inputs_json"] = json.dumps(provenance.get("inputs", []), sort_keys=True)
             f.attrs["seed"] = int(provenance.get("seed", -1))
             f.attrs["elapsed_s"] = float(provenance.get("elapsed_s", 0.0))
+            f.attrs["sections_json"] = json.dumps(provenance.get("sections", {}), sort_keys=True)
+            f.attrs["volatile_attrs"] = json.dumps(list(volatile_attrs))
             f.attrs["content_sha256"] = content
             f.flush()
         with open(tmp, "rb+") as fh:
@@ -247,12 +272,15 @@ def read_artifact(path: str | Path, stage: str, config_hint: str = "") -> Artifa
             data: dict[str, np.ndarray] = {}
             units: dict[str, str] = {}
             descr: dict[str, str] = {}
+            volatile: set[str] = set()
 
             def visit(name, obj):
                 if isinstance(obj, h5py.Dataset):
                     data[name] = obj[()]
                     units[name] = _read_attr(obj.attrs.get("units", ""))
                     descr[name] = _read_attr(obj.attrs.get("description", ""))
+                    if obj.attrs.get("volatile", False):
+                        volatile.add(name)
 
             f.visititems(visit)
     except ArtifactError:
@@ -264,4 +292,9 @@ def read_artifact(path: str | Path, stage: str, config_hint: str = "") -> Artifa
     missing += [n for n in REQUIRED_ATTRS[stage] if n not in attrs]
     if missing:
         raise ArtifactError(f"{path} lacks {', '.join(missing)}: {remake}")
+    skip = set(PROVENANCE_KEYS) | set(json.loads(attrs.get("volatile_attrs", "[]")))
+    stage_attrs = {k: v for k, v in attrs.items() if k not in skip}
+    hashed = {n: a for n, a in data.items() if n not in volatile}
+    if _content_hash(hashed, stage_attrs) != attrs.get("content_sha256"):
+        raise ArtifactError(f"{path} was modified after it was written (content hash mismatch): {remake}")
     return Artifact(path=path, stage=stage, data=data, attrs=attrs, units=units, descriptions=descr)

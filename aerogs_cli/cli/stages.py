@@ -87,5 +87,7 @@ def register(app: typer.Typer) -> None:
         compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
     ) -> None:
         """Closed-loop run on the true plant -> simulation.h5, tracking.png, clusters.png, rmse.png (exit 1 on divergence)."""
-        overrides = {"simulate": {"controller": controller}} if controller else None
-        execute("simulate", config, artifacts, options={"compare": compare}, overrides=overrides)
+        sim = {"controller": controller} if controller else {}
+        if compare:
+            sim["comparison"] = True
+        execute("simulate", config, artifacts, overrides={"simulate": sim} if sim else None)

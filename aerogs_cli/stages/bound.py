@@ -128,7 +128,18 @@ def build(ctx: Context) -> StageOutput:
 SPEC = register(
     StageSpec(
         name="bound",
-        sections=("bound", "model", "sample", "scheduler.weights", "scheduler.lookup"),
+        sections=(
+            "bound.formulation",
+            "bound.bias",
+            "bound.nominal",
+            "bound.percentile",
+            "bound.coverage_samples",
+            "bound.coverage_seed",
+            "model",
+            "sample",
+            "scheduler.weights",
+            "scheduler.lookup",
+        ),
         inputs=lambda cfg: ("sample", "cluster"),
         build=build,
         description="per-cluster gamma_m, gamma_a (both formulations), held-out coverage",

@@ -72,6 +72,7 @@ SPEC = register(
             "bound.nominal",
             "bound.gamma_m_target",
         ),
+        ignore=("elbow.n_jobs",),
         inputs=lambda cfg: ("sample",),
         build=build,
         description="K sweep: SSE(K), elbow, certifiable K",

@@ -82,7 +82,7 @@ def build(ctx: Context) -> StageOutput:
     primary = sim.controller
     bc, res, m = _run(ctx, primary)
     compared: dict[str, RunMetrics | str] = {primary: m}
-    if ctx.options.get("compare"):
+    if sim.comparison:
         for name in sim.compare:
             if name == primary:
                 continue
@@ -107,7 +107,7 @@ def build(ctx: Context) -> StageOutput:
         "neighbors": Dataset(res.neighbors, "1", "blended clusters, nearest first"),
         "weights": Dataset(res.weights, "1", "blending weights"),
         "saturated": Dataset(res.saturated, "1", "an actuator limit was active"),
-        "compute_time": Dataset(res.compute_time, "s", "controller + actuation wall time per step"),
+        "compute_time": Dataset(res.compute_time, "s", "controller + actuation wall time per step", volatile=True),
         "rmse": Dataset(m.rmse, "m, rad", "RMSE per coordinate"),
         "max_error": Dataset(m.max_error, "m, rad", "max |error| per coordinate"),
     }
@@ -156,13 +156,15 @@ def build(ctx: Context) -> StageOutput:
         md = comparison_markdown(rows)
         figures["comparison.md"] = lambda p: p.write_text(md)
         figures["comparison.csv"] = lambda p: p.write_text(attrs["comparison_csv"])
-    return StageOutput(datasets=datasets, attrs=attrs, seed=sim.noise_seed, summary=summary, figures=figures)
+    return StageOutput(datasets=datasets, attrs=attrs, seed=sim.noise_seed, summary=summary, figures=figures,
+                       volatile_attrs=("compute_us_mean", "comparison_csv"))  # wall-clock timings  # fmt: skip
 
 
 SPEC = register(
     StageSpec(
         name="simulate",
         sections=("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
+        ignore=("tune.n_jobs", "tune.chunk"),
         inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
         build=build,
         description="closed-loop run of the paper scenario (and comparisons)",

@@ -66,7 +66,7 @@ def build(ctx: Context) -> StageOutput:
         "formulation": formulation,
         "n_certified": int((beta >= t.beta_min).sum()),
         "n_uncertifiable": int(len(uncertifiable)),
-        "resumed_chunks": int(res.resumed_chunks),
+        "resumed_chunks": int(res.resumed_chunks),  # volatile: not part of the content
     }
     q = lambda x: f"{np.min(x):.3g} / {np.median(x):.3g} / {np.max(x):.3g}"  # noqa: E731
     summary = [
@@ -87,6 +87,7 @@ def build(ctx: Context) -> StageOutput:
     return StageOutput(
         datasets=datasets, attrs=attrs, seed=t.seed, summary=summary, failures=failures, figures=figures,
         after_write=Checkpoints(ckpt_root, key).clear,  # checkpoints are needed until the artifact exists
+        volatile_attrs=("resumed_chunks",),
     )  # fmt: skip
 
 
@@ -99,6 +100,7 @@ SPEC = register(
     StageSpec(
         name="tune",
         sections=("tune",),
+        ignore=("tune.n_jobs", "tune.chunk"),
         inputs=lambda cfg: ("cluster", "bound"),
         build=build,
         description="GA-tuned robust PD gains per cluster",

@@ -144,7 +144,26 @@ def _report(summary, mc, cov) -> str:
 SPEC = register(
     StageSpec(
         name="validate",
-        sections=("validation", "simulate", "scenario", "scheduler", "model", "sample", "tune"),
+        # the Monte Carlo sets its own noise; it runs the scheduled controller only
+        sections=(
+            "validation",
+            "simulate.plant_rate",
+            "simulate.control_rate",
+            "simulate.saturation",
+            "simulate.delay_steps",
+            "simulate.declared_lag",
+            "simulate.declared_mass_scale",
+            "simulate.disturbance",
+            "simulate.disturbance_start",
+            "simulate.disturbance_end",
+            "simulate.divergence_error",
+            "scenario",
+            "scheduler",
+            "model",
+            "sample",
+            "tune",
+        ),
+        ignore=("validation.n_jobs", "tune.n_jobs", "tune.chunk"),
         inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
         build=build,
         description="dense-grid beta with the general mu routine, held-out coverage, Monte Carlo",

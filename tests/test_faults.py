@@ -1,0 +1,388 @@
+"""Faults: a killed ``tune`` resumes from its checkpoints, damaged artifacts are refused
+with one line (and nothing else is touched), bad command-line input and bad configs
+exit 2 naming the problem.
+
+The quick pipeline folder is shared with ``test_pipeline`` (one ``aerogs run`` per
+session); every test here works on a private copy.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from aerogs_cli.artifacts import FILENAMES, REQUIRED_DATASETS, STAGES, read_artifact
+from aerogs_cli.config import load_config
+
+from .conftest import QUICK
+from .test_pipeline import (
+    ENV,
+    copy_folder,
+    datasets_of,
+    invoke,
+    one_line,
+    quick_pipeline,
+    slow_tune_config,
+    snapshot,
+    variant,
+)
+
+
+@pytest.fixture(scope="session")
+def pipeline(tmp_path_factory):
+    folder, res = quick_pipeline(tmp_path_factory)
+    assert res.exit_code == 0, res.output
+    return folder
+
+
+@pytest.fixture
+def copy(pipeline, tmp_path):
+    return copy_folder(pipeline, tmp_path / "arts")
+
+
+def chunk_files(folder: Path) -> list[Path]:
+    return sorted((folder / ".checkpoints").glob("tune-*/chunk-*.npz"))
+
+
+def tune_cmd(cfg: Path, folder: Path) -> list[str]:
+    return [sys.executable, "-m", "aerogs_cli", "tune", "-c", str(cfg), "--artifacts", str(folder)]
+
+
+def assert_no_partial_gains(folder: Path):
+    """After a kill: either no gains.h5 or a complete, readable one."""
+    path = folder / "gains.h5"
+    if path.exists():
+        read_artifact(path, "tune")
+
+
+def assert_resumed_run(res, n_resumed: int):
+    assert res.exit_code == 0, res.output
+    row = next((ln for ln in res.stdout.splitlines() if "resumed from checkpoint" in ln), None)
+    assert row is not None, res.stdout
+    assert f"{n_resumed} chunks" in row, row
+
+
+# --------------------------------------------------------------------------------------
+# SIGKILL and resume
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def slow(pipeline, tmp_path_factory):
+    """The slow tune config (6 chunks of 2 clusters) and its uninterrupted gains.h5."""
+    root = tmp_path_factory.mktemp("slow-tune")
+    cfg = slow_tune_config(root / "slow.toml")
+    c = load_config(cfg)
+    assert (c.tune.chunk, c.tune.n_jobs, c.cluster.k) == (2, 1, 12)
+    folder = copy_folder(pipeline, root / "reference")
+    (folder / "gains.h5").unlink()
+    res = invoke("tune", "-c", cfg, "--artifacts", folder)
+    assert res.exit_code == 0, res.output
+    assert "resumed from checkpoint" not in res.stdout
+    art = read_artifact(folder / "gains.h5", "tune")
+    assert art.attrs["resumed_chunks"] == 0
+    assert not list((folder / ".checkpoints").glob("tune-*"))
+    return cfg, folder / "gains.h5"
+
+
+@pytest.mark.parametrize("kill_after", [1, 3])
+def test_sigkilled_tune_resumes_to_the_same_gains(slow, copy, tmp_path, kill_after):
+    cfg, reference = slow
+    n_chunks = 6
+    (copy / "gains.h5").unlink()
+    with open(tmp_path / "killed.out", "w") as out:
+        proc = subprocess.Popen(tune_cmd(cfg, copy), stdout=out, stderr=subprocess.STDOUT,
+                                env=dict(os.environ, **ENV), cwd=tmp_path)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 600
+        while len(chunk_files(copy)) < kill_after and proc.poll() is None:
+            assert time.monotonic() < deadline, "tune made no progress"
+            time.sleep(0.005)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    killed = proc.returncode == -signal.SIGKILL
+    assert_no_partial_gains(copy)
+    done = len(chunk_files(copy))
+    if not killed:  # finished before the kill landed: nothing to resume, but still a valid result
+        warnings.warn(f"tune finished before SIGKILL (after {kill_after} chunks); resume not exercised")
+        assert proc.returncode == 0, (tmp_path / "killed.out").read_text()
+        done = 0
+    else:
+        assert kill_after <= done < n_chunks
+        assert not (copy / "gains.h5").exists()  # the artifact is only written after the last chunk
+    res = invoke("tune", "-c", cfg, "--artifacts", copy)
+    if killed:
+        assert_resumed_run(res, done)
+    else:
+        assert res.exit_code == 0, res.output
+    art = read_artifact(copy / "gains.h5", "tune")
+    assert art.attrs["resumed_chunks"] == done
+    ref = read_artifact(reference, "tune")
+    for name in ("Kp", "Kd", "beta"):
+        assert np.array_equal(art[name], ref[name]), name
+    # and every other dataset too
+    a, b = datasets_of(copy / "gains.h5"), datasets_of(reference)
+    assert set(a) == set(b)
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
+    assert not list((copy / ".checkpoints").glob("tune-*")), "checkpoints left after a successful run"
+
+
+# Run `aerogs tune`, but SIGKILL the process in the middle of writing gains.h5: after
+# three of its datasets are in the temporary file (flushed to disk).
+_KILL_DURING_WRITE = r"""
+import os, signal, sys
+import h5py
+_create = h5py.Group.create_dataset
+_count = [0]
+def create_dataset(self, *args, **kwargs):
+    d = _create(self, *args, **kwargs)
+    if os.path.basename(self.file.filename).startswith(".gains.h5."):
+        _count[0] += 1
+        if _count[0] == 3:
+            self.file.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+    return d
+h5py.Group.create_dataset = create_dataset
+sys.argv = ["aerogs"] + sys.argv[1:]
+from aerogs_cli.cli import main
+main()
+"""
+
+
+@pytest.mark.parametrize("previous", [True, False], ids=["over-old-gains", "no-old-gains"])
+def test_sigkill_during_the_hdf5_write_leaves_no_partial_file(pipeline, copy, tmp_path, previous):
+    gains = copy / "gains.h5"
+    if previous:
+        old = gains.read_bytes()
+    else:
+        gains.unlink()
+    others = {k: v for k, v in snapshot(copy).items() if k != "gains.h5"}
+    cmd = [sys.executable, "-c", _KILL_DURING_WRITE, "tune", "-c", str(QUICK), "--artifacts", str(copy)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=600)
+    assert proc.returncode == -signal.SIGKILL, proc.stdout + proc.stderr
+    # the kill hit the write itself: its temporary file is there
+    assert list(copy.glob(".gains.h5.*.tmp")), sorted(p.name for p in copy.iterdir())
+    assert_no_partial_gains(copy)
+    if previous:
+        assert gains.read_bytes() == old  # the previous artifact, untouched
+    else:
+        assert not gains.exists()
+    after = snapshot(copy)
+    for name, data in others.items():
+        assert after[name] == data, name
+    # both chunks were checkpointed before the write: the rerun only re-evaluates
+    assert len(chunk_files(copy)) == 2
+    res = invoke("tune", "-c", QUICK, "--artifacts", copy)
+    assert_resumed_run(res, 2)
+    a, b = datasets_of(gains), datasets_of(pipeline / "gains.h5")
+    assert set(a) == set(b)
+    for name in a:
+        assert np.array_equal(a[name], b[name]), name
+    assert not list((copy / ".checkpoints").glob("tune-*"))
+
+
+def test_resumed_tune_has_the_content_hash_of_an_uninterrupted_one(pipeline, copy, monkeypatch):
+    from aerogs_cli.pipeline import run_stage
+    from aerogs_cli.tuning.checkpoint import Checkpoints
+
+    cfg = load_config(QUICK)
+    with monkeypatch.context() as m:  # a first run that keeps its checkpoints (as if killed after them)
+        m.setattr(Checkpoints, "clear", lambda self: None)
+        run_stage("tune", cfg, copy)
+    assert len(chunk_files(copy)) == 2
+    run_stage("tune", cfg, copy)
+    art = read_artifact(copy / "gains.h5", "tune")
+    assert art.attrs["resumed_chunks"] == 2
+    assert art.content_sha256 == read_artifact(pipeline / "gains.h5", "tune").content_sha256
+
+
+# --------------------------------------------------------------------------------------
+# damaged artifacts
+# --------------------------------------------------------------------------------------
+
+
+def _truncate(p: Path, folder: Path):
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+
+
+def _corrupt(p: Path, folder: Path):
+    p.write_bytes(np.random.default_rng(12345).bytes(p.stat().st_size))
+
+
+def _empty(p: Path, folder: Path):
+    p.write_bytes(b"")
+
+
+#: another stage's artifact copied over the target
+IMPOSTOR = {"samples.h5": "elbow.h5", "clusters.h5": "samples.h5", "bounds.h5": "clusters.h5", "gains.h5": "bounds.h5"}
+
+
+def _wrong_stage(p: Path, folder: Path):
+    shutil.copyfile(folder / IMPOSTOR[p.name], p)
+
+
+def _old_schema(p: Path, folder: Path):
+    with h5py.File(p, "r+") as f:
+        f.attrs["schema_version"] = 0
+
+
+def _stage_of_file(name: str) -> str:
+    return next(s for s, fn in FILENAMES.items() if fn == name)
+
+
+def _drop_dataset(p: Path, folder: Path):
+    with h5py.File(p, "r+") as f:
+        del f[REQUIRED_DATASETS[_stage_of_file(p.name)][0]]
+
+
+DAMAGES = {
+    "truncated": (_truncate, "truncated or corrupt"),
+    "corrupt": (_corrupt, "truncated or corrupt"),
+    "empty": (_empty, "truncated or corrupt"),
+    "wrong-stage": (_wrong_stage, "expected stage"),
+    "old-schema": (_old_schema, "schema version 0"),
+    "dataset-deleted": (_drop_dataset, "lacks"),
+}
+
+# (damaged file, the command run next, the stage that makes the file)
+NEXT = [
+    ("samples.h5", "elbow", "sample"),
+    ("clusters.h5", "bound", "cluster"),
+    ("bounds.h5", "tune", "bound"),
+    ("gains.h5", "validate", "tune"),
+    ("gains.h5", "simulate", "tune"),
+]
+
+
+@pytest.mark.parametrize("damage", list(DAMAGES))
+@pytest.mark.parametrize("target,command,maker", NEXT, ids=[f"{c}-reads-{t}" for t, c, _ in NEXT])
+def test_damaged_input_exits_2_and_touches_nothing(copy, damage, target, command, maker):
+    fn, what = DAMAGES[damage]
+    fn(copy / target, copy)
+    before = snapshot(copy)
+    res = invoke(command, "-c", QUICK, "--artifacts", copy)
+    line = one_line(res)
+    assert res.stdout.strip() == ""
+    assert line.startswith("error: ")
+    assert str(copy / target) in line
+    assert f"`aerogs {maker} -c {QUICK} --artifacts {copy}`" in line, line
+    assert what in line, line
+    if damage == "dataset-deleted":
+        assert REQUIRED_DATASETS[maker][0] in line
+    assert snapshot(copy) == before  # every other artifact, and the damaged one, byte-identical
+    assert not list(copy.rglob("*.tmp"))
+
+
+@pytest.mark.parametrize("damage", [d for d in DAMAGES if d != "wrong-stage"])
+def test_inspect_of_a_damaged_file_exits_2_with_one_line(copy, damage):
+    path = copy / "gains.h5"
+    DAMAGES[damage][0](path, copy)
+    line = one_line(invoke("inspect", path))
+    assert str(path) in line
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_inspect_of_a_valid_file_exits_0(pipeline, stage):
+    path = pipeline / FILENAMES[stage]
+    res = invoke("inspect", path)
+    assert res.exit_code == 0, res.output
+    assert f"stage '{stage}'" in res.stdout
+    for name in REQUIRED_DATASETS[stage]:
+        assert name in res.stdout
+
+
+# --------------------------------------------------------------------------------------
+# bad command-line input
+# --------------------------------------------------------------------------------------
+
+
+def test_run_until_unknown_stage_exits_2(tmp_path):
+    folder = tmp_path / "never"
+    line = one_line(invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "nosuchstage"))
+    assert "--until" in line and "nosuchstage" in line
+    assert not folder.exists()
+
+
+def test_simulate_unknown_controller_exits_2_naming_the_field(copy):
+    before = snapshot(copy)
+    line = one_line(invoke("simulate", "-c", QUICK, "--artifacts", copy, "--controller", "nosuch"))
+    assert "simulate.controller" in line
+    assert snapshot(copy) == before
+
+
+@pytest.mark.parametrize("command", [["config"], ["run"], ["status"], ["tune"], ["simulate", "--compare"]])
+def test_missing_config_file_exits_2(tmp_path, command):
+    missing = tmp_path / "nope.toml"
+    artifacts = [] if command == ["config"] else ["--artifacts", tmp_path / "arts"]
+    line = one_line(invoke(*command, "-c", missing, *artifacts))
+    assert "not found" in line and str(missing) in line
+    assert not (tmp_path / "arts").exists()
+
+
+# --------------------------------------------------------------------------------------
+# invalid configs of the later sections (test_config covers model and sample)
+# --------------------------------------------------------------------------------------
+
+# (TOML text, fragments the one-line message must contain)
+INVALID = [
+    ("[tune]\nkp_bounds = [3000.0, 10.0]\n", ["tune", "kp_bounds"]),
+    ("[tune]\nkd_bounds = [5.0, 5.0]\n", ["tune", "kd_bounds"]),
+    ("[tune]\npopulation = 2\n", ["tune.population"]),
+    ("[tune]\nelite = 50\n", ["tune", "elite"]),
+    ("[tune]\nmethod = \"pso\"\n", ["tune.method"]),
+    ("[tune]\nchunk = 0\n", ["tune.chunk"]),
+    ("[cluster]\nk = 0\n", ["cluster.k"]),
+    ("[cluster]\nk = \"auto\"\n", ["cluster.k"]),
+    ("[cluster]\nfeatures = \"raw\"\n", ["cluster.features"]),
+    ("[bound]\npercentile = 120\n", ["bound.percentile"]),
+    ("[bound]\nformulation = \"other\"\n", ["bound.formulation"]),
+    ("[elbow]\nk_min = 40\nk_max = 10\n", ["elbow", "k_min"]),
+    ("[scheduler]\nweights = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n", ["scheduler.weights"]),
+    ("[scheduler]\nweights = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n", ["scheduler", "weight"]),
+    ("[scheduler]\nk_neighbors = 0\n", ["scheduler.k_neighbors"]),
+    ("[simulate]\nplant_rate = 1000.0\ncontrol_rate = 300.0\n", ["simulate", "plant_rate", "control_rate"]),
+    ("[simulate]\ncontroller = \"pid\"\n", ["simulate.controller"]),
+    ("[simulate]\ndisturbance_start = 2.0\ndisturbance_end = 1.0\n", ["simulate", "disturbance_end"]),
+    ("[scenario]\npayload = [{ t = 0.5, mass = 0.25, dims = [0.1, 0.02, 0.02] }]\n", ["scenario", "payload", "t = 0"]),
+    ("[scenario.eps1]\ntype = \"waypoints\"\ntimes = [0.0, 2.0, 1.0]\nvalues = [0.0, 1.0, 0.0]\n",
+     ["scenario.eps1", "waypoint times must increase"]),
+    ("[validate]\nmax_coverage_exceed = 2\n", ["validate.max_coverage_exceed"]),
+    ("[validate]\nmc_scenarios = -1\n", ["validate.mc_scenarios"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("text,fragments", INVALID, ids=[f"bad{i}" for i in range(len(INVALID))])
+def test_invalid_config_exits_2_naming_the_field(tmp_path, text, fragments):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    line = one_line(invoke("config", "-c", path))
+    assert line.startswith(f"error: invalid config {path}: ")
+    for frag in fragments:
+        assert frag in line, (frag, line)
+
+
+def test_invalid_value_in_a_quick_variant_is_refused_by_every_command(pipeline, tmp_path):
+    path = variant(tmp_path / "bad-quick.toml", {"tune.population": 2})
+    before = snapshot(pipeline)
+    for command in (["config"], ["status"], ["run"], ["tune"]):
+        args = list(command) + ["-c", path] + ([] if command == ["config"] else ["--artifacts", pipeline])
+        line = one_line(invoke(*args))
+        assert "tune.population" in line, (command, line)
+    assert snapshot(pipeline) == before
