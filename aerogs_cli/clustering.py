@@ -33,6 +33,8 @@ __all__ = [
     "fit_kmeans",
     "KMeansResult",
     "max_chord_elbow",
+    "smooth_chord_elbow",
+    "ELBOW_RULES",
     "schedule_normalise",
     "group_mean",
     "sample_features",
@@ -191,6 +193,28 @@ def max_chord_elbow(k: np.ndarray, sse: np.ndarray) -> int:
     # chord from (0, 1) to (1, 0): y = 1 - x; distance below it, up to a constant factor
     below = (1.0 - x) - y
     return int(k[int(np.argmax(below))])
+
+
+def smooth_chord_elbow(k: np.ndarray, sse: np.ndarray) -> int:
+    """The max-chord elbow of a smooth fit of the SSE curve.
+
+    K-Means SSE curves of continuous data have no sharp knee: over a broad stretch
+    every K is within a percent of the largest chord distance, so the raw rule picks
+    whichever K the clustering noise (a few percent of SSE) favours.  Fitting
+    ``log SSE`` as a quadratic in ``log K`` (three parameters for 50 points) removes
+    that noise, and the chord distance of the fitted curve gives a K that is the same
+    for full and mini-batch K-Means and across seeds.  Not for curves with a genuine
+    sharp knee (well-separated blobs): use :func:`max_chord_elbow` there.
+    """
+    k = np.asarray(k, float)
+    sse = np.asarray(sse, float)
+    if len(k) < 4 or np.any(sse <= 0):
+        return max_chord_elbow(k, sse)
+    coef = np.polyfit(np.log(k), np.log(sse), 2)
+    return max_chord_elbow(k, np.exp(np.polyval(coef, np.log(k))))
+
+
+ELBOW_RULES = {"max-chord": max_chord_elbow, "max-chord-smooth": smooth_chord_elbow}
 
 
 def schedule_normalise(schedule: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:

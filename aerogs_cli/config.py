@@ -157,9 +157,10 @@ class ElbowConfig(_Section):
     ----------
     k_min, k_max, k_step : int
         The swept K values ``range(k_min, k_max + 1, k_step)`` (``k_max`` always included).
-    rule : {"max-chord"}
+    rule : {"max-chord-smooth", "max-chord"}
         Elbow rule: the K whose normalised (K, SSE) point lies farthest below the chord
-        joining the sweep's first and last points (the kneedle idea).
+        joining the sweep's first and last points (the kneedle idea); ``-smooth`` applies
+        it to a quadratic fit of log SSE against log K, which removes K-Means noise.
     method : {"full", "minibatch"}
         Plain K-Means per K, or mini-batch K-Means (faster, approximate).
     batch_size : int
@@ -174,7 +175,7 @@ class ElbowConfig(_Section):
     k_min: Annotated[int, Field(ge=1)] = 10
     k_max: Annotated[int, Field(ge=2)] = 500
     k_step: Annotated[int, Field(ge=1)] = 10
-    rule: Literal["max-chord"] = "max-chord"
+    rule: Literal["max-chord-smooth", "max-chord"] = "max-chord-smooth"
     method: Literal["full", "minibatch"] = "minibatch"
     batch_size: Annotated[int, Field(ge=64)] = 4096
     n_init: Annotated[int, Field(ge=1)] = 1

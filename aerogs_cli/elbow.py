@@ -2,8 +2,9 @@
 
 For every K of the sweep the samples are clustered (seeded, so the result does not
 depend on how many workers run the sweep), the within-cluster SSE is recorded, and the
-multiplicative bound gamma_m of every cluster is computed.  The *elbow* is picked by
-:func:`~aerogs_cli.clustering.max_chord_elbow`; the *certifiable K* is the smallest K of
+multiplicative bound gamma_m of every cluster is computed.  The *elbow* is picked by a
+rule of :data:`~aerogs_cli.clustering.ELBOW_RULES` (by default the chord rule on a smooth
+fit of the curve); the *certifiable K* is the smallest K of
 the sweep whose largest gamma_m is below the target: the number the robust design needs.
 """
 
@@ -17,7 +18,7 @@ from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 
 from .bounds import gamma_m_only
-from .clustering import fit_kmeans, group_mean, max_chord_elbow
+from .clustering import ELBOW_RULES, fit_kmeans, group_mean
 
 __all__ = ["ElbowSweep", "elbow_sweep"]
 
@@ -68,6 +69,7 @@ def elbow_sweep(
     percentile: float,
     nominal: str,
     gamma_m_target: float,
+    rule: str = "max-chord-smooth",
     n_jobs: int = 1,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> ElbowSweep:
@@ -105,6 +107,6 @@ def elbow_sweep(
         sse=sse,
         gamma_m_max=gmax,
         gamma_m_median=gmed,
-        chosen_k=max_chord_elbow(k, sse),
+        chosen_k=ELBOW_RULES[rule](k, sse),
         certifiable_k=int(k[ok[0]]) if len(ok) else -1,
     )

@@ -19,11 +19,12 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def elbow_figure(path: Path, k, sse, chosen_k: int, certifiable_k: int, gamma_m_max=None, target=None) -> None:
+def elbow_figure(path: Path, k, sse, chosen_k: int, certifiable_k: int, gamma_m_max=None, target=None,
+                 rule: str = "max chord distance") -> None:  # fmt: skip
     """Paper Fig. 4: SSE against K with the elbow and the certifiable K marked."""
     fig, ax = plt.subplots(figsize=(7, 4.2))
     ax.plot(k, sse, "o-", ms=3, color="C0", label="within-cluster SSE")
-    ax.axvline(chosen_k, color="C1", ls="--", label=f"elbow (max chord distance): K = {chosen_k}")
+    ax.axvline(chosen_k, color="C1", ls="--", label=f"elbow ({rule}): K = {chosen_k}")
     if certifiable_k > 0:
         ax.axvline(certifiable_k, color="C2", ls=":", lw=2, label=f"certifiable K = {certifiable_k}")
     ax.set_xlabel("number of clusters K")

@@ -299,3 +299,21 @@ def test_schedule_normalise():
     s = np.array([[0.0, 5.0, 2.0], [1.0, 5.0, 4.0], [0.5, 5.0, 3.0]])
     z = schedule_normalise(s, s.min(axis=0), s.max(axis=0))
     np.testing.assert_allclose(z, [[0, 0, 0], [1, 0, 1], [0.5, 0, 0.5]])
+
+
+def test_smooth_elbow_is_robust_to_kmeans_noise():
+    """On a smooth SSE curve with a few percent of noise, the smoothed rule keeps the
+    noise-free curve's elbow while the raw rule wanders (the situation of the paper grid)."""
+    from aerogs_cli.clustering import max_chord_elbow, smooth_chord_elbow
+
+    k = np.arange(10, 501, 10)
+    clean = 1.3e5 * (k / 10.0) ** -0.55 * np.exp(-0.05 * np.log(k / 10.0) ** 2)
+    truth = max_chord_elbow(k, clean)
+    assert smooth_chord_elbow(k, clean) == truth
+    raw, smooth = set(), set()
+    for seed in range(20):
+        noisy = clean * (1.0 + 0.02 * np.random.default_rng(seed).standard_normal(len(k)))
+        raw.add(max_chord_elbow(k, noisy))
+        smooth.add(smooth_chord_elbow(k, noisy))
+    assert smooth == {truth}
+    assert len(raw) > 1  # the raw rule is noise-sensitive here: the test would not prove anything otherwise

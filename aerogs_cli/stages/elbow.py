@@ -27,6 +27,7 @@ def build(ctx: Context) -> StageOutput:
         percentile=cfg.bound.percentile,
         nominal=cfg.bound.nominal,
         gamma_m_target=cfg.bound.gamma_m_target,
+        rule=e.rule,
         n_jobs=e.n_jobs,
         progress=ctx.report,
     )
@@ -47,13 +48,13 @@ def build(ctx: Context) -> StageOutput:
     cert = str(r.certifiable_k) if r.certifiable_k > 0 else f"none up to K = {r.k[-1]}"
     summary = [
         ("K swept", f"{r.k[0]}..{r.k[-1]} ({len(r.k)} values, {e.method})"),
-        ("elbow (max chord distance)", str(r.chosen_k)),
+        (f"elbow ({e.rule})", str(r.chosen_k)),
         (f"certifiable K (max gamma_m < {cfg.bound.gamma_m_target})", cert),
         ("largest gamma_m at the last K", f"{r.gamma_m_max[-1]:.3f}"),
     ]
     figures = {
         "elbow.png": lambda p: elbow_figure(
-            p, r.k, r.sse, r.chosen_k, r.certifiable_k, r.gamma_m_max, cfg.bound.gamma_m_target
+            p, r.k, r.sse, r.chosen_k, r.certifiable_k, r.gamma_m_max, cfg.bound.gamma_m_target, e.rule
         )
     }
     return StageOutput(datasets=datasets, attrs=attrs, seed=e.seed, summary=summary, figures=figures)
