@@ -84,9 +84,9 @@ def two_block_scales(gamma_m, gamma_a, e_tol):
     gamma_m : float or array_like
         Multiplicative inertia bound (dimensionless), ``>= 0``.
     gamma_a : float or array_like
-        Additive bound, same unit as ``e_tol`` times s^-2 scaling of the loop, ``>= 0``.
+        Additive bound, ``>= 0``, in the unit of ``e_tol``.
     e_tol : float or array_like
-        Tracking tolerance that normalises ``gamma_a``, ``> 0``.
+        Tolerance that normalises ``gamma_a``, ``> 0``.
 
     Returns
     -------
@@ -203,8 +203,8 @@ def mu2_two_block(A, B, *, method: str = "pairs", return_t: bool = False,
         ``pairs``: Helly pairwise reduction (fast, default); ``candidates``: evaluate
         the 6 axis minimisers and the 15 line crossings.  Both are exact.
     return_t : bool
-        Also return the minimising ``t = d^2`` (``inf`` or ``0`` for the limits
-        ``B = 0`` or ``A = 0``).
+        Also return the minimising ``t = d^2`` (``inf`` if all ``B_i = 0``, ``0`` if all
+        ``A_i = 0``, ``1`` if both vanish and any ``t`` is optimal).
     chunk : int
         Points processed at once (memory bound ``~ 40 * chunk * n_axes`` bytes).
 
@@ -250,6 +250,11 @@ def mu2_two_block(A, B, *, method: str = "pairs", return_t: bool = False,
         mu2[inf_pts] = np.inf
         out[s:s + step] = mu2
         if return_t:
+            amax = A2[s:s + step].max(axis=1)
+            bmax = B2[s:s + step].max(axis=1)
+            # limits: no B -> t = inf, no A -> t = 0, nothing at all -> any t (1)
+            t = np.where(bmax == 0, np.where(amax == 0, 1.0, np.inf),
+                         np.where(amax == 0, 0.0, t))
             tout[s:s + step] = t
     if return_t:
         return out.reshape(lead), tout.reshape(lead)
@@ -317,9 +322,9 @@ class PeakMu:
     beta : numpy.ndarray
         Robustness margin ``1 / mu_peak`` (``0`` if unstable, ``inf`` if mu is 0).
     a_peak : numpy.ndarray
-        ``sup_w max_i |a_i(jw)|`` (complementary-sensitivity peak).
+        ``sup_w max_i |a_i(jw)|`` (complementary-sensitivity peak; ``nan`` if unstable).
     w_a_peak : numpy.ndarray
-        Its frequency, rad/s.
+        Its frequency, rad/s (``nan`` if unstable).
     beta_stab : numpy.ndarray
         Stability-only margin ``1 / (gm a_peak)`` (``0`` if unstable).
     stable : numpy.ndarray of bool
@@ -484,7 +489,9 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
     -------
     PeakMu
         ``mu_peak``, ``w_peak``, ``beta``, ``a_peak``, ``w_a_peak``, ``beta_stab``,
-        ``stable`` with the batch shape, and ``n_eval``.
+        ``stable`` with the batch shape, and ``n_eval``.  Nominally unstable loops
+        (Routh-Hurwitz, checked first) are not analysed: ``mu_peak = inf``,
+        ``beta = beta_stab = 0``, frequencies ``nan``.
 
     Raises
     ------
@@ -509,45 +516,53 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
         ga = np.broadcast_to(ga, batch)
     except ValueError as exc:
         raise InputError(f"gm {gm.shape}, ga {ga.shape} do not broadcast to {batch}") from exc
-    for name, val in (("n_peaks", n_peaks), ("max_iter", max_iter)):
+    for name, val in (("n_peaks", n_peaks), ("max_iter", max_iter), ("n_res", n_res)):
         if int(val) != val or val < 0:
             raise InputError(f"{name} must be an integer >= 0 (got {val})")
-    if not (xtol > 0):
-        raise InputError("xtol must be > 0")
+    if not (xtol > 0 and 0 <= rel_floor <= 1 and res_span > 0 and chunk >= 1):
+        raise InputError("need xtol > 0, 0 <= rel_floor <= 1, res_span > 0, chunk >= 1")
     base = log_grid(w_min, w_max, n_grid)
     n = Kp.shape[-1]
-    Kp2 = Kp.reshape(-1, n)
-    Kd2 = Kd.reshape(-1, n)
-    T2 = T.reshape(-1, n)
-    res = resonance_points(Kp2, Kd2, T2, n_res, res_span, fill=base[0])
-    w = merge_grids(base, res) if res.shape[-1] else np.broadcast_to(base, (Kp2.shape[0], base.size)).copy()
+    n_rows = int(np.prod(batch, dtype=int))
+    stable = nominal_stable(Kp, Kd, T).reshape(-1)
+    rows = np.flatnonzero(stable)  # unstable loops are not analysed
+    Kp2 = Kp.reshape(-1, n)[rows]
+    Kd2 = Kd.reshape(-1, n)[rows]
+    T2 = T.reshape(-1, n)[rows]
+    gm2 = gm.reshape(-1)[rows]
+    ga2 = ga.reshape(-1)[rows]
 
-    ev = _Evaluator(Kp, Kd, T, gm, ga, chunk)
+    res = resonance_points(Kp2, Kd2, T2, n_res, res_span, fill=base[0])
+    w = merge_grids(base, res)
+    ev = _Evaluator(Kp2, Kd2, T2, gm2, ga2, chunk)
     mu_grid, a_grid = ev.grid(w)
     n_eval = w.shape[-1]
 
-    if n_peaks > 0 and max_iter > 0:
+    if n_peaks > 0 and max_iter > 0 and rows.size:
         idx = top_local_maxima(mu_grid, n_peaks, rel_floor)
-        mu_pk, w_pk, calls = refine_maxima(ev.points, w, mu_grid, idx, xtol=xtol,
-                                           max_iter=max_iter)
+        mu_s, w_s, calls = refine_maxima(ev.points, w, mu_grid, idx, xtol=xtol,
+                                         max_iter=max_iter)
         n_eval += calls * idx.shape[-1]
         idx_a = top_local_maxima(a_grid, n_peaks, rel_floor)
-        a_pk, w_apk, _ = refine_maxima(lambda x, r: ev.points(x, r, "a"), w, a_grid,
-                                       idx_a, xtol=xtol, max_iter=max_iter)
+        a_s, wa_s, _ = refine_maxima(lambda x, r: ev.points(x, r, "a"), w, a_grid,
+                                     idx_a, xtol=xtol, max_iter=max_iter)
     else:
-        rows = np.arange(w.shape[0])
+        sel = np.arange(rows.size)
         j = np.argmax(np.where(np.isnan(mu_grid), -np.inf, mu_grid), axis=-1)
-        mu_pk, w_pk = mu_grid[rows, j], w[rows, j]
+        mu_s, w_s = mu_grid[sel, j], w[sel, j]
         ja = np.argmax(np.where(np.isnan(a_grid), -np.inf, a_grid), axis=-1)
-        a_pk, w_apk = a_grid[rows, ja], w[rows, ja]
+        a_s, wa_s = a_grid[sel, ja], w[sel, ja]
 
-    stable = nominal_stable(Kp, Kd, T).reshape(-1)
-    gmf = gm.reshape(-1)
+    mu_pk = np.full(n_rows, np.inf)
+    w_pk = np.full(n_rows, np.nan)
+    a_pk = np.full(n_rows, np.nan)
+    w_apk = np.full(n_rows, np.nan)
+    beta = np.zeros(n_rows)
+    beta_stab = np.zeros(n_rows)
+    mu_pk[rows], w_pk[rows], a_pk[rows], w_apk[rows] = mu_s, w_s, a_s, wa_s
     with np.errstate(divide="ignore"):
-        beta = np.where(stable, 1.0 / mu_pk, 0.0)
-        beta_stab = np.where(stable, 1.0 / (gmf * a_pk), 0.0)
-    mu_pk = np.where(stable, mu_pk, np.inf)
-    w_pk = np.where(stable, w_pk, np.nan)
+        beta[rows] = 1.0 / mu_s
+        beta_stab[rows] = 1.0 / (gm2 * a_s)
 
     def shape(x):
         return np.asarray(x).reshape(batch)

@@ -143,7 +143,7 @@ def resonance_points(Kp, Kd, T, n_per_axis: int = 5, span: float = 2.0,
     u = np.linspace(-span, span, n_per_axis) if n_per_axis > 1 else np.zeros(1)
     w = w0[..., None] * np.exp(z[..., None] * u)
     w = np.where(np.isfinite(w) & (w > 0), w, fill)
-    return w.reshape(Kp.shape[:-1] + (-1,))
+    return w.reshape(Kp.shape[:-1] + (Kp.shape[-1] * n_per_axis,))
 
 
 def merge_grids(*grids) -> np.ndarray:
@@ -214,7 +214,8 @@ def refine_maxima(func, w, f, idx, *, xtol: float = 1e-6, max_iter: int = 40):
     """Maximise a function of ``log w`` around given grid maxima (vectorised Brent).
 
     For each selected sample ``j`` the bracket is ``[w[j-1], w[j+1]]`` (clipped at the
-    grid ends) and the start point is ``w[j]`` with its known value.  Brent's method
+    grid ends, skipping duplicates of ``w[j]``) and the start point is ``w[j]`` with its
+    known value.  Brent's method
     (the algorithm of :func:`scipy.optimize.fminbound`, applied to ``-func``) runs on
     all brackets of all batch elements at once.  Brackets that have converged are
     dropped, so each iteration evaluates ``func`` only at the still active points.
@@ -254,9 +255,22 @@ def refine_maxima(func, w, f, idx, *, xtol: float = 1e-6, max_iter: int = 40):
     x_grid = np.log(w)
     skip = (idx < 0).reshape(-1)
     idx = np.where(idx < 0, 0, idx)
-    a = np.take_along_axis(x_grid, np.clip(idx - 1, 0, nw - 1), axis=-1).reshape(-1)
-    b = np.take_along_axis(x_grid, np.clip(idx + 1, 0, nw - 1), axis=-1).reshape(-1)
-    xf = np.take_along_axis(x_grid, idx, axis=-1).reshape(-1)
+    xf = np.take_along_axis(x_grid, idx, axis=-1)
+    # bracket: nearest grid points with a different frequency on either side
+    i_lo = np.clip(idx - 1, 0, nw - 1)
+    i_hi = np.clip(idx + 1, 0, nw - 1)
+    for _ in range(nw):
+        x_lo = np.take_along_axis(x_grid, i_lo, axis=-1)
+        x_hi = np.take_along_axis(x_grid, i_hi, axis=-1)
+        move_lo = (x_lo == xf) & (i_lo > 0)
+        move_hi = (x_hi == xf) & (i_hi < nw - 1)
+        if not (move_lo.any() or move_hi.any()):
+            break
+        i_lo = i_lo - move_lo
+        i_hi = i_hi + move_hi
+    a = x_lo.reshape(-1)
+    b = x_hi.reshape(-1)
+    xf = xf.reshape(-1)
     fx = -np.take_along_axis(f, idx, axis=-1).reshape(-1)  # minimise -func
     fx[skip] = np.inf  # never active, never selected
     n_pts = xf.size

@@ -15,8 +15,9 @@ It cannot be computed exactly in general, but it is bracketed by
 where ``D = diag(d_1 I_{n_1}, ..., d_K I_{n_K})`` with ``d_k > 0`` (``D`` commutes with
 every ``Delta``, so scaling does not change mu).  The left-hand side is an equality
 but the maximisation is not concave, so any perturbation we find only gives a *lower*
-bound; the right-hand side is a convex problem and gives the *upper* bound.  For
-``2 K + 0 <= 3`` -- one or two full blocks -- the upper bound equals mu.
+bound; the right-hand side is a convex problem and gives the *upper* bound.  The
+upper bound equals mu when ``2 S + F <= 3`` (``S`` repeated-scalar, ``F`` full blocks),
+i.e. here for up to three full blocks.
 
 Upper bound
 -----------
@@ -60,12 +61,15 @@ convergence.  Starts: the singular vectors of ``D M D^-1`` at the optimal ``D``
 (mapped back as ``b = D^-1 v``, ``w = D v``) and random vectors.  In addition the
 perturbation is built directly from the top singular subspace of ``D M D^-1``: at the
 optimum of the upper bound, a combination ``u = U c``, ``v = V c`` with
-``||P_k u|| = ||P_k v||`` for all blocks gives ``Delta_k = v_k u_k^H / ||u_k||^2`` with
-``||Delta|| = 1/sigma`` and ``Delta u = v / sigma``, i.e. the lower bound *equals* the
-upper bound.  For two blocks such a ``c`` always exists (the optimality condition says
-the Hermitian form ``c^H (U^H P_1 U - V^H P_1 V) c`` takes both signs) and is computed
-from the extreme eigenvectors of that form; this is why the two bounds coincide to
-rounding for one or two full blocks.
+``||P_k u|| = ||P_k v||`` for all blocks gives ``Delta_k = v_k u_k^H / (sigma ||u_k||^2)``
+with ``||Delta|| = 1/sigma`` and ``Delta u = v / sigma``, so ``D M D^-1 Delta u = u``:
+the lower bound *equals* the upper bound.  For two blocks and an interior optimum such
+a ``c`` exists (optimality says the Hermitian form ``c^H (U^H P_1 U - V^H P_1 V) c``
+takes both signs on the top singular subspace ``U, V``) and is computed
+from the extreme eigenvectors of that form.  With a simple top singular value the
+optimality condition itself gives ``||P_k u|| = ||P_k v||`` for every block.  This is
+why the two bounds coincide to rounding for the two-block interconnection of the PD
+loops (the repeated case occurs when the optimum is a crossing of two axes).
 
 References: A. Packard and J. Doyle, "The complex structured singular value",
 Automatica 29 (1993); A. Packard, M. Fan and J. Doyle, "A power method for the
@@ -216,7 +220,9 @@ def _osborne(M, st, sweeps=60):
         for j, sj in enumerate(st.slices):
             N2[i, j] = np.sum(np.abs(M[si, sj]) ** 2)
     np.fill_diagonal(N2, 0.0)
-    eps = 1e-30 * max(N2.max(), 1e-300)
+    if not N2.max() > 0:  # block diagonal: every scaling is optimal
+        return np.zeros(st.k)
+    eps = 1e-30 * N2.max()
     d2 = np.ones(st.k)
     for _ in range(sweeps):
         old = d2.copy()
