@@ -272,7 +272,9 @@ class SchedulerConfig(_Section):
     eps : float
         Added to each distance before inverting it (eq. 19).
     n_candidates : int
-        Nearest samples queried by the ``samples`` lookup.
+        Nearest samples the ``samples`` lookup asks for first (it asks for more when they
+        hold fewer than ``k_neighbors`` distinct clusters, so the result does not depend
+        on it; 24 makes a second query rare on the paper grid).
     """
 
     k_neighbors: Annotated[int, Field(ge=1)] = 4
@@ -292,7 +294,7 @@ class SchedulerConfig(_Section):
         1.0,
     )
     eps: Annotated[float, Field(gt=0)] = 1e-6
-    n_candidates: Annotated[int, Field(ge=1)] = 16
+    n_candidates: Annotated[int, Field(ge=1)] = 24
 
     @model_validator(mode="after")
     def _check(self):

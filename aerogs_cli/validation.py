@@ -10,8 +10,9 @@
 3. **Closed-loop Monte Carlo**: random payloads (mass and size anywhere in the sampled
    ranges, switching once at half time), random joint sines (amplitude, frequency and
    phase with the peak rate inside the sampled joint-rate range), sensor noise; the
-   scheduled controller on the true plant.  Runs are seeded one by one (``seed + i``)
-   and run in parallel; the result does not depend on the number of workers.
+   scheduled controller on the true plant.  Runs are seeded one by one (``seed + i``),
+   simulated in vectorised batches, the batches in parallel; the result does not depend
+   on the number of workers.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
 
 from .config import Config, PayloadEvent, ScenarioConfig, SineRef
 from .errors import DivergenceError
@@ -27,7 +29,7 @@ from .robust import peak_mu
 from .robust.closed_form import mu_two_block
 from .robust.loops import interconnection, pd_blocks
 from .robust.ssv import mu_bounds
-from .simulation import run_metrics, simulate
+from .simulation import run_metrics, simulate_batch
 
 __all__ = ["DenseBeta", "dense_beta", "mc_scenarios", "MonteCarlo", "monte_carlo"]
 
@@ -130,38 +132,56 @@ class MonteCarlo:
     phase: np.ndarray
 
 
-def _one_run(model, controller, scenario, sim_cfg, k, T):
-    try:
-        r = simulate(model, controller, scenario, sim_cfg, k=k, T=T)
-    except DivergenceError as exc:
-        return None, exc.time
-    m = run_metrics(r)
-    return (m.rmse, m.max_error, m.saturated_time), np.nan
+#: Scenarios simulated together in one batch (vectorised controller and RK4 arithmetic).
+MC_BATCH = 25
+
+
+def _run_chunk(model, controller, scenarios, sim_cfg, seeds, k, T, threads):
+    with threadpool_limits(threads):
+        outs = simulate_batch(model, controller, scenarios, sim_cfg, noise_seeds=seeds, k=k, T=T)
+    res = []
+    for o in outs:
+        if isinstance(o, DivergenceError):
+            res.append((None, o.time))
+        else:
+            m = run_metrics(o)
+            res.append(((m.rmse, m.max_error, m.saturated_time), np.nan))
+    return res
 
 
 def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int = 1, progress=None) -> MonteCarlo:
-    """Run the scenarios in closed loop with the built controller (``BuiltController``)."""
+    """Run the scenarios in closed loop with the built controller (``BuiltController``).
+
+    Scenarios run in batches of :data:`MC_BATCH` (lock-step, vectorised), the batches on
+    ``n_jobs`` processes; scenario i uses noise seed ``mc_seed + i`` whatever its batch.
+    """
     v = cfg.validation
     sim_cfg = cfg.simulate.model_copy(update=dict(noise_q=v.mc_noise_q, noise_qd=v.mc_noise_qd))
-    jobs = []
-    for i, sc in enumerate(scenarios):
-        sc_cfg = sim_cfg.model_copy(update={"noise_seed": v.mc_seed + i})
-        jobs.append(delayed(_one_run)(cfg.model, built.controller, sc, sc_cfg, max(built.k, 1), cfg.tune.T))
+    n = len(scenarios)
+    chunks = [list(range(i, min(i + MC_BATCH, n))) for i in range(0, n, MC_BATCH)]
+    threads = max(1, 2 // max(1, n_jobs))
+    jobs = [
+        delayed(_run_chunk)(cfg.model, built.controller, [scenarios[i] for i in c], sim_cfg,
+                            [v.mc_seed + i for i in c], max(built.k, 1), cfg.tune.T, threads)
+        for c in chunks
+    ]  # fmt: skip
     if n_jobs > 1 and len(jobs) > 1:
         it = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
     else:
         it = (f(*a, **kw) for f, a, kw in jobs)
-    n = len(scenarios)
     rmse = np.full((n, 6), np.nan)
     mx = np.full((n, 6), np.nan)
     sat = np.full(n, np.nan)
     div_at = np.full(n, np.nan)
-    for i, (res, t_div) in enumerate(it):
-        if res is not None:
-            rmse[i], mx[i], sat[i] = res
-        div_at[i] = t_div
+    done = 0
+    for c, results in zip(chunks, it):
+        for i, (res, t_div) in zip(c, results):
+            if res is not None:
+                rmse[i], mx[i], sat[i] = res
+            div_at[i] = t_div
+        done += len(c)
         if progress is not None:
-            progress("validate: Monte Carlo", i + 1, n)
+            progress("validate: Monte Carlo", done, n)
     pay = np.array([[[e.mass, *e.dims] for e in sc.payload] for sc in scenarios]).reshape(n, 2, 4)
     amp = np.array([[sc.eps1.amplitude, sc.eps2.amplitude] for sc in scenarios]).reshape(n, 2)
     freq = np.array([[sc.eps1.frequency, sc.eps2.frequency] for sc in scenarios]).reshape(n, 2)

@@ -497,3 +497,41 @@ def test_generalized_force_matches_input_matrix():
         q = rng.uniform(-1.2, 1.2, 6)
         u = rng.normal(size=6) * np.array([50, 1, 1, 1, 5, 5])
         np.testing.assert_allclose(generalized_force(q, u), input_matrix(q)[0] @ u, rtol=1e-13, atol=1e-12)
+
+
+def test_generalized_force_batched_equals_single():
+    from aerogs_cli.model import generalized_force
+
+    rng = np.random.default_rng(12)
+    q = rng.uniform(-1.2, 1.2, (20, 6))
+    u = rng.normal(size=(20, 6))
+    batched = generalized_force(q, u)
+    for j in range(20):
+        np.testing.assert_allclose(generalized_force(q[j], u[j]), batched[j], rtol=1e-14, atol=1e-14)
+
+
+def test_inputs_from_force_inverts_the_input_matrix():
+    from aerogs_cli.model import generalized_force, input_matrix_inverse, inputs_from_force
+
+    rng = np.random.default_rng(13)
+    q = rng.uniform(-1.2, 1.2, (30, 6))
+    Q = rng.normal(size=(30, 6)) * np.array([50, 1, 1, 1, 5, 5])
+    u = inputs_from_force(q, Q)
+    np.testing.assert_allclose(u, np.einsum("nij,nj->ni", input_matrix_inverse(q), Q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(generalized_force(q, u), Q, rtol=1e-12, atol=1e-10)
+    for j in range(5):  # the one-state path agrees with the batched one
+        np.testing.assert_allclose(inputs_from_force(q[j], Q[j]), u[j], rtol=1e-14, atol=1e-14)
+
+
+def test_allocate_matches_rotor_thrusts_and_saturated():
+    from aerogs_cli.model import allocate, rotor_thrusts, saturated
+
+    m = ModelConfig()
+    rng = np.random.default_rng(14)
+    u = rng.normal(size=(40, 6)) * np.array([60, 3, 3, 1, 30, 30]) + np.array([60, 0, 0, 0, 0, 0])
+    th, ap, fl = allocate(m, u)
+    th2, ap2 = rotor_thrusts(m, u)
+    np.testing.assert_array_equal(th, th2)
+    np.testing.assert_array_equal(ap, ap2)
+    np.testing.assert_array_equal(fl, saturated(m, u))
+    assert fl.any() and not fl.all()  # the draw exercises both cases

@@ -239,8 +239,8 @@ SECTIONS = {
 IGNORE = {
     "elbow": ("elbow.n_jobs",),
     "tune": ("tune.n_jobs", "tune.chunk"),
-    "validate": ("validation.n_jobs", "tune.n_jobs", "tune.chunk"),
-    "simulate": ("tune.n_jobs", "tune.chunk"),
+    "validate": ("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
+    "simulate": ("tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
 }
 INPUTS = {
     "sample": (),
@@ -288,6 +288,7 @@ STALENESS = [
     ("tune.n_jobs", 2, set(), {}),
     ("tune.chunk", 5, set(), {}),
     ("validate.n_jobs", 2, set(), {}),
+    ("scheduler.n_candidates", 40, set(), {}),
     ("scheduler.weights", [2.0] + [1.0] * 11, FROM_BOUND,
      {"bound": [V("scheduler.weights")], "validate": [S("scheduler")], "simulate": [S("scheduler")]}),
     ("scheduler.k_neighbors", 3, RUNS, {"validate": [S("scheduler")], "simulate": [S("scheduler")]}),

@@ -12,6 +12,7 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
+from aerogs_cli.model import generalized_force
 from aerogs_cli.artifacts import FILENAMES, read_artifact
 from aerogs_cli.config import ScenarioConfig
 from aerogs_cli.control import Actuation, ComputedTorque
@@ -299,7 +300,8 @@ def test_actuation_saturation_and_allocation(quick_cfg):
         else:
             np.testing.assert_allclose(a.u, u_req, rtol=1e-12, atol=1e-12)
         b = off(q, Q)
-        assert np.array_equal(b.u, u_req)
+        np.testing.assert_allclose(b.u, u_req, rtol=1e-12, atol=1e-12)  # u = B(q)^-1 Q (closed form vs matrix)
+        np.testing.assert_allclose(generalized_force(q, b.u), Q, rtol=1e-12, atol=1e-10)
         assert not b.saturated
         np.testing.assert_allclose(A @ b.thrusts, b.u[:4], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(input_matrix(q)[0] @ b.u, Q, rtol=1e-12, atol=1e-12)
@@ -359,3 +361,35 @@ def test_sensor_noise_is_seeded(quick_cfg):
     assert not np.array_equal(a.u, c.u)
     assert not np.array_equal(a.q[1:], c.q[1:])
     np.testing.assert_array_equal(a.q_des, c.q_des)
+
+
+def test_plant_integrate_matches_rk4_on_the_generated_model(quick_cfg):
+    """PinocchioPlant.integrate (the simulator's inner loop) against RK4 written here on
+    the generated model: same scheme, two implementations of the dynamics."""
+    from aerogs_cli.model import PinocchioPlant, forward_dynamics, generalized_force
+
+    m = quick_cfg.model
+    pay = np.array([0.7, 0.4, 0.05, 0.06])
+    plant = PinocchioPlant(m)
+    plant.set_payload(pay)
+    rng = np.random.default_rng(3)
+    q = np.r_[1.0, rng.uniform(-0.3, 0.3, 3), rng.uniform(-1.2, 1.2, 2)]
+    qd = rng.normal(size=6) * 0.5
+    u = np.array([70.0, 0.3, -0.2, 0.05, 2.0, -1.0])
+    dist = np.array([0.0, 0.1, 0.0, 0.0, 0.0, 0.2])
+    h, steps = 5e-4, 8
+
+    def acc(x, v):
+        return forward_dynamics(m, x, v, pay, generalized_force(x, u) + dist)[0]
+
+    x, v = q.copy(), qd.copy()
+    for _ in range(steps):
+        k1 = acc(x, v)
+        k2 = acc(x + 0.5 * h * v, v + 0.5 * h * k1)
+        k3 = acc(x + 0.5 * h * (v + 0.5 * h * k1), v + 0.5 * h * k2)
+        k4 = acc(x + h * (v + 0.5 * h * k2), v + h * k3)
+        x, v = x + h / 6 * (v + 2 * (v + 0.5 * h * k1) + 2 * (v + 0.5 * h * k2) + (v + h * k3)), v + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xq, xv = plant.integrate(q, qd, u, dist, h, steps)
+    np.testing.assert_allclose(xq, x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xv, v, rtol=0, atol=1e-10)
+    assert np.abs(xq - q).max() > 1e-3  # the state moved: the comparison is not trivial

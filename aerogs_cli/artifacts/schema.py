@@ -9,7 +9,7 @@ from __future__ import annotations
 __all__ = ["SCHEMA_VERSION", "STAGES", "FILENAMES", "REQUIRED_DATASETS", "REQUIRED_ATTRS"]
 
 #: Bumped whenever a stored name or meaning changes; readers refuse other versions.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 #: Pipeline order.
 STAGES = ("sample", "elbow", "cluster", "bound", "tune", "validate", "simulate")

@@ -12,6 +12,10 @@ generalised force ``Q`` (6,).  :class:`Actuation` turns ``Q`` into physical inpu
     ``Q = M(q) (qdd_des + Kd e_dot + Kp e) + N(q, q_dot)`` with the exact model and the
     declared payload, uniform critically damped gains: the costly online computation
     that scheduling avoids.
+
+Both laws evaluate their online model terms (G for the scheduled law; M and N for
+computed torque) with the same compiled rigid-body engine (Pinocchio, one model per
+declared payload), so their measured compute times compare like with like.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import ModelConfig
-from ..model import bias_forces, gravity, input_matrix_inverse, mass_matrix, rotor_thrusts, saturated
+from ..model import PinocchioPlant, allocate, inputs_from_force
 from ..model.allocation import allocation_matrix_inverse
 from .design import ControllerDesign
 from .scheduler import ScheduleLookup
@@ -31,14 +35,14 @@ __all__ = ["Command", "ScheduledController", "ComputedTorque", "Actuation", "Act
 
 @dataclass(frozen=True)
 class Command:
-    """A controller's output at one step.
+    """A controller's output: one step (shapes below) or a batch (a leading axis B).
 
     Attributes
     ----------
     Q : ndarray, shape (6,)
         Generalised force, N and N m.
     clusters : ndarray of int, shape (k,)
-        Clusters used, nearest first (empty for computed torque).
+        Clusters used, nearest first (k = 0 for computed torque).
     weights : ndarray, shape (k,)
     """
 
@@ -46,13 +50,56 @@ class Command:
     clusters: np.ndarray
     weights: np.ndarray
 
+    def row(self, i: int) -> "Command":
+        return Command(self.Q[i], self.clusters[i], self.weights[i])
+
 
 def schedule_vector(q: np.ndarray, qd: np.ndarray, payload: np.ndarray) -> np.ndarray:
-    """``[eps1, eps2, q_dot (6), m_p, a, b, c]`` of one state, shape (12,)."""
-    return np.concatenate([q[4:6], qd, payload])
+    """``[eps1, eps2, q_dot (6), m_p, a, b, c]``: (6,), (6,), (4,) -> (12,), or batched (B, 12)."""
+    return np.concatenate([q[..., 4:6], qd, payload], axis=-1)
 
 
-class ScheduledController:
+class _OnlineModel:
+    """Exact model terms for a declared payload: one Pinocchio model per distinct payload."""
+
+    def __init__(self, model: ModelConfig):
+        self.model = model
+        self._engines: dict[tuple, PinocchioPlant] = {}
+
+    def engine(self, payload: np.ndarray) -> PinocchioPlant:
+        key = tuple(float(x) for x in payload)
+        eng = self._engines.get(key)
+        if eng is None:
+            eng = PinocchioPlant(self.model)
+            eng.set_payload(payload)
+            self._engines[key] = eng
+        return eng
+
+    def gravity(self, q: np.ndarray, payload: np.ndarray) -> np.ndarray:
+        """G for each row: q (B, 6), payload (B, 4) -> (B, 6), N and N m."""
+        return np.stack([self.engine(p).gravity(x) for x, p in zip(q, payload)])
+
+    def mass_and_bias(self, q, qd, payload) -> tuple[np.ndarray, np.ndarray]:
+        """M (B, 6, 6) and N (B, 6) for each row."""
+        engs = [self.engine(p) for p in payload]
+        M = np.stack([e.mass_matrix(x) for e, x in zip(engs, q)])
+        N = np.stack([e.bias_forces(x, v) for e, x, v in zip(engs, q, qd)])
+        return M, N
+
+
+class _Controller:
+    """Common interface: ``batch`` on (B, .) arrays; calling it on one state."""
+
+    def batch(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __call__(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
+        """One step: q, qd, q_des, qd_des, qdd_des of shape (6,), payload (4,)."""
+        args = (q, qd, q_des, qd_des, qdd_des, payload)
+        return self.batch(*(np.asarray(a, float)[None] for a in args)).row(0)
+
+
+class ScheduledController(_Controller):
     """Gain-scheduled inverse-dynamics PD law over the k nearest clusters.
 
     Parameters
@@ -61,46 +108,58 @@ class ScheduledController:
     design : ControllerDesign
     lookup : ScheduleLookup
         Its ``k`` is the number of blended clusters (1: hard switching).
+
+    Notes
+    -----
+    ``batch`` works row by row in exact arithmetic order (``einsum``, no BLAS), so a
+    scenario's result does not depend on which other scenarios share the batch.
     """
 
     def __init__(self, model: ModelConfig, design: ControllerDesign, lookup: ScheduleLookup):
         self.model = model
         self.design = design
         self.lookup = lookup
+        self.online = _OnlineModel(model)
 
-    def __call__(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
+    def batch(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
+        """Blended law for B states: arrays (B, 6) and payload (B, 4) -> Q (B, 6)."""
         d = self.design
-        nb = self.lookup.query(schedule_vector(q, qd, payload)[None])
-        idx, w = nb.clusters[0], nb.weights[0]
-        e = q_des - q
-        ed = qd_des - qd
-        Mb = np.tensordot(w, d.M_hat[idx], axes=1)
-        Kpb = np.tensordot(w, d.Kp_q[idx], axes=1)
-        Kdb = np.tensordot(w, d.Kd_q[idx], axes=1)
-        Q = Mb @ qdd_des + Kdb @ ed + Kpb @ e + w @ d.N_hat[idx]
+        nb = self.lookup.query(schedule_vector(q, qd, payload))
+        idx, w = nb.clusters, nb.weights  # (B, k)
+        Mb = np.einsum("bk,bkij->bij", w, d.M_hat[idx])
+        Kpb = np.einsum("bk,bkij->bij", w, d.Kp_q[idx])
+        Kdb = np.einsum("bk,bkij->bij", w, d.Kd_q[idx])
+        Nb = np.einsum("bk,bki->bi", w, d.N_hat[idx])
+        Q = (
+            np.einsum("bij,bj->bi", Mb, qdd_des)
+            + np.einsum("bij,bj->bi", Kdb, qd_des - qd)
+            + np.einsum("bij,bj->bi", Kpb, q_des - q)
+            + Nb
+        )
         if d.gravity_online:
-            Q = Q + gravity(self.model, q, payload)[0]
+            Q = Q + self.online.gravity(q, payload)
         return Command(Q=Q, clusters=idx, weights=w)
 
 
-class ComputedTorque:
+class ComputedTorque(_Controller):
     """Exact computed-torque law with uniform gains ``Kp = wn^2``, ``Kd = 2 wn``."""
 
     def __init__(self, model: ModelConfig, wn: float):
         self.model = model
         self.kp = wn * wn
         self.kd = 2.0 * wn
+        self.online = _OnlineModel(model)
 
-    def __call__(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
-        M = mass_matrix(self.model, q, payload)[0]
-        N = bias_forces(self.model, q, qd, payload)[0]
+    def batch(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
+        M, N = self.online.mass_and_bias(q, qd, payload)
         y = qdd_des + self.kd * (qd_des - qd) + self.kp * (q_des - q)
-        return Command(Q=M @ y + N, clusters=np.zeros(0, dtype=np.int64), weights=np.zeros(0))
+        B = len(q)
+        return Command(Q=np.einsum("bij,bj->bi", M, y) + N, clusters=np.zeros((B, 0), dtype=np.int64), weights=np.zeros((B, 0)))
 
 
 @dataclass(frozen=True)
 class Actuated:
-    """Inputs after allocation (and saturation).
+    """Inputs after allocation (and saturation); a leading axis B for a batch.
 
     Attributes
     ----------
@@ -108,13 +167,13 @@ class Actuated:
         ``[T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2]`` as applied, N and N m.
     thrusts : ndarray, shape (4,)
         Rotor thrusts, N.
-    saturated : bool
+    saturated : bool or ndarray of bool, shape (B,)
         Any rotor or joint at its limit.
     """
 
     u: np.ndarray
     thrusts: np.ndarray
-    saturated: bool
+    saturated: np.ndarray
 
 
 class Actuation:
@@ -125,10 +184,14 @@ class Actuation:
         self.saturation = saturation
         self.A_inv = allocation_matrix_inverse(model)
 
-    def __call__(self, q: np.ndarray, Q: np.ndarray) -> Actuated:
-        u = input_matrix_inverse(q)[0] @ Q
+    def batch(self, q: np.ndarray, Q: np.ndarray) -> Actuated:
+        """q, Q of shape (B, 6) -> u (B, 6), thrusts (B, 4), saturated (B,)."""
+        u = inputs_from_force(q, Q)
         if not self.saturation:
-            return Actuated(u=u, thrusts=self.A_inv @ u[:4], saturated=False)
-        sat = bool(saturated(self.model, u).any())
-        thrusts, applied = rotor_thrusts(self.model, u)
-        return Actuated(u=applied[0], thrusts=thrusts[0], saturated=sat)
+            return Actuated(u=u, thrusts=np.einsum("ij,bj->bi", self.A_inv, u[:, :4]), saturated=np.zeros(len(q), bool))
+        thrusts, applied, flags = allocate(self.model, u)
+        return Actuated(u=applied, thrusts=thrusts, saturated=flags.any(axis=1))
+
+    def __call__(self, q: np.ndarray, Q: np.ndarray) -> Actuated:
+        a = self.batch(np.asarray(q, float)[None], np.asarray(Q, float)[None])
+        return Actuated(u=a.u[0], thrusts=a.thrusts[0], saturated=bool(a.saturated[0]))

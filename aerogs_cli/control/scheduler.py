@@ -143,23 +143,27 @@ class ScheduleLookup:
             return np.asarray(d).reshape(n, m), np.asarray(idx, dtype=np.int64).reshape(n, m)
         vel = np.stack([g[0] for g in self._groups])  # (G, 6)
         dv2 = ((z[:, None, _VEL] - vel[None]) ** 2).sum(axis=2)  # (n, G)
-        best_d = np.full((n, m), np.inf)
-        best_i = np.zeros((n, m), dtype=np.int64)
-        rows = np.arange(n)[:, None]
-        # visit groups nearest-velocity first; a group whose velocity distance alone
-        # exceeds every row's current m-th distance cannot contribute
-        for g in np.argsort(dv2.min(axis=0)):
-            if np.all(dv2[:, g] >= best_d[:, -1] ** 2):
+        order = np.argsort(dv2.min(axis=0), kind="stable")
+        ds, ids = [], []
+        bound = None
+        # the nearest-velocity group first: its m-th distance bounds the final m-th one,
+        # and a group whose velocity distance alone exceeds it for every row is skipped
+        for g in order:
+            if bound is not None and np.all(dv2[:, g] >= bound):
                 continue
             _, tree, members = self._groups[g]
             mm = min(m, len(members))
             d, i = tree.query(z[:, _STATIC], k=mm)
             d = np.sqrt(np.asarray(d).reshape(n, mm) ** 2 + dv2[:, g : g + 1])
-            cand_d = np.concatenate([best_d, d], axis=1)
-            cand_i = np.concatenate([best_i, members[np.asarray(i).reshape(n, mm)]], axis=1)
-            order = np.argsort(cand_d, axis=1, kind="stable")[:, :m]
-            best_d, best_i = cand_d[rows, order], cand_i[rows, order]
-        return best_d, best_i
+            ds.append(d)
+            ids.append(members[np.asarray(i).reshape(n, mm)])
+            if bound is None and mm == m:
+                bound = d[:, -1] ** 2
+        d = np.concatenate(ds, axis=1)
+        idx = np.concatenate(ids, axis=1)
+        top = np.argsort(d, axis=1, kind="stable")[:, :m]
+        rows = np.arange(n)[:, None]
+        return d[rows, top], idx[rows, top]
 
     def query(self, schedule: np.ndarray) -> Neighbours:
         """The ``k`` clusters to blend and their weights, for raw schedule vectors (n, 12)."""

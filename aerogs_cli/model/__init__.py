@@ -6,13 +6,14 @@
 * :mod:`.pinocchio_plant`: an independent Pinocchio model (simulator plant).
 """
 
-from .allocation import allocation_matrix, allocation_matrix_inverse, rotor_thrusts, saturated
+from .allocation import allocate, allocation_matrix, allocation_matrix_inverse, rotor_thrusts, saturated
 from .dynamics import (
     bias_forces,
     coriolis_matrix,
     forward_dynamics,
     generalized_force,
     gravity,
+    inputs_from_force,
     input_matrix,
     input_matrix_inverse,
     kinetic_energy,
@@ -32,7 +33,9 @@ __all__ = [
     "input_matrix_inverse",
     "forward_dynamics",
     "generalized_force",
+    "inputs_from_force",
     "allocation_matrix",
+    "allocate",
     "allocation_matrix_inverse",
     "rotor_thrusts",
     "saturated",

@@ -16,6 +16,8 @@ Inputs ``u = [T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2]`` (N, N m), shape (n, 
 
 from __future__ import annotations
 
+import functools
+
 import math
 
 import numpy as np
@@ -23,7 +25,7 @@ import numpy as np
 from ..config import ModelConfig
 from ..errors import InputError
 
-__all__ = ["allocation_matrix", "allocation_matrix_inverse", "rotor_thrusts", "saturated"]
+__all__ = ["allocation_matrix", "allocation_matrix_inverse", "allocate", "rotor_thrusts", "saturated"]
 
 
 def allocation_matrix(model: ModelConfig) -> np.ndarray:
@@ -80,6 +82,34 @@ def _inputs(u) -> np.ndarray:
     return a
 
 
+@functools.lru_cache(maxsize=32)
+def _matrices(model: ModelConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(B_UAV, B_UAV^-1) of a model, computed once (configs are frozen and hashable)."""
+    A, A_inv = allocation_matrix(model), allocation_matrix_inverse(model)
+    A.setflags(write=False)
+    A_inv.setflags(write=False)
+    return A, A_inv
+
+
+def allocate(model: ModelConfig, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotor thrusts, applied inputs and saturation flags in one pass.
+
+    Returns ``(thrusts (n, 4), u_applied (n, 6), flags (n, 6))`` as documented in
+    :func:`rotor_thrusts` and :func:`saturated`.
+    """
+    a = _inputs(u)
+    A, A_inv = _matrices(model)
+    raw = a[:, :4] @ A_inv.T
+    flags = np.empty(a.shape, dtype=bool)
+    flags[:, :4] = (raw < model.thrust_min) | (raw > model.thrust_max)
+    flags[:, 4:] = np.abs(a[:, 4:]) > model.joint_torque_max
+    thrusts = np.clip(raw, model.thrust_min, model.thrust_max)
+    applied = np.empty_like(a)
+    applied[:, :4] = thrusts @ A.T
+    applied[:, 4:] = np.clip(a[:, 4:], -model.joint_torque_max, model.joint_torque_max)
+    return thrusts, applied, flags
+
+
 def rotor_thrusts(model: ModelConfig, u) -> tuple[np.ndarray, np.ndarray]:
     """Rotor thrusts for the requested inputs, saturated, and the inputs really applied.
 
@@ -99,12 +129,7 @@ def rotor_thrusts(model: ModelConfig, u) -> tuple[np.ndarray, np.ndarray]:
         ``[B_UAV thrusts, clip(tau_j, -joint_torque_max, joint_torque_max)]``, N and
         N m; equals ``u`` when no limit is active.
     """
-    a = _inputs(u)
-    thrusts = a[:, :4] @ allocation_matrix_inverse(model).T
-    thrusts = np.clip(thrusts, model.thrust_min, model.thrust_max)
-    applied = np.empty_like(a)
-    applied[:, :4] = thrusts @ allocation_matrix(model).T
-    applied[:, 4:] = np.clip(a[:, 4:], -model.joint_torque_max, model.joint_torque_max)
+    thrusts, applied, _ = allocate(model, u)
     return thrusts, applied
 
 
@@ -124,9 +149,4 @@ def saturated(model: ModelConfig, u) -> np.ndarray:
         Columns 0-3: rotor i's unclipped thrust is outside ``[thrust_min, thrust_max]``;
         columns 4-5: ``|tau_j| > joint_torque_max``.
     """
-    a = _inputs(u)
-    thrusts = a[:, :4] @ allocation_matrix_inverse(model).T
-    flags = np.empty(a.shape, dtype=bool)
-    flags[:, :4] = (thrusts < model.thrust_min) | (thrusts > model.thrust_max)
-    flags[:, 4:] = np.abs(a[:, 4:]) > model.joint_torque_max
-    return flags
+    return allocate(model, u)[2]

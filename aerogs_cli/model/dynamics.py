@@ -277,34 +277,70 @@ def _w_transpose(phi: np.ndarray, theta: np.ndarray) -> np.ndarray:
 
 
 def generalized_force(q: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``Q = B(q) u`` for one state, in scalar arithmetic (the simulator's inner loop).
+    """``Q = B(q) u`` without forming B (the simulator's inner loop).
 
-    Same map as ``input_matrix(q)[0] @ u`` (a test checks it), about ten times cheaper
-    for a single state.
+    Same map as ``input_matrix(q) @ u`` (a test checks it): scalar arithmetic for one
+    state (the simulator's per-scenario plant loop), elementwise arrays for a batch.
 
     Parameters
     ----------
-    q : ndarray, shape (6,)
+    q : ndarray, shape (..., 6)
         Coordinates, m and rad.
-    u : ndarray, shape (6,)
+    u : ndarray, shape (..., 6)
         ``[T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2]``, N and N m.
 
     Returns
     -------
-    ndarray, shape (6,)
+    ndarray, shape (..., 6)
         Generalised force, N and N m.
     """
-    sp, cp = math.sin(q[1]), math.cos(q[1])
-    st, ct = math.sin(q[2]), math.cos(q[2])
-    T, tx, ty, tz = u[0], u[1], u[2], u[3]
-    return np.array([
+    q = np.asarray(q, float)
+    u = np.asarray(u, float)
+    if q.ndim == 1 and u.ndim == 1:
+        sp, cp, st, ct = math.sin(q[1]), math.cos(q[1]), math.sin(q[2]), math.cos(q[2])
+        T, tx, ty, tz = u[0], u[1], u[2], u[3]
+        return np.array([cp * ct * T, tx, cp * ty - sp * tz, -st * tx + sp * ct * ty + cp * ct * tz, u[4], u[5]])
+    sp, cp = np.sin(q[..., 1]), np.cos(q[..., 1])
+    st, ct = np.sin(q[..., 2]), np.cos(q[..., 2])
+    T, tx, ty, tz = u[..., 0], u[..., 1], u[..., 2], u[..., 3]
+    return np.stack([
         cp * ct * T,
         tx,
         cp * ty - sp * tz,
         -st * tx + sp * ct * ty + cp * ct * tz,
-        u[4],
-        u[5],
-    ])  # fmt: skip
+        u[..., 4],
+        u[..., 5],
+    ], axis=-1)  # fmt: skip
+
+
+def inputs_from_force(q: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``u = B(q)^-1 Q`` without forming B: the inverse of :func:`generalized_force`.
+
+    ``T_sum = Q_z / (cos phi cos theta)``, ``tau_B = W(Omega)^-T Q_Omega``,
+    ``tau_j = Q_eps`` (a test checks it against :func:`input_matrix_inverse`).  Singular
+    at ``cos phi cos theta = 0``, where it returns non-finite values.
+
+    Parameters
+    ----------
+    q : ndarray, shape (..., 6)
+        Coordinates, m and rad.
+    Q : ndarray, shape (..., 6)
+        Generalised force, N and N m.
+
+    Returns
+    -------
+    ndarray, shape (..., 6)
+        ``[T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2]``, N and N m.
+    """
+    q = np.asarray(q, float)
+    Q = np.asarray(Q, float)
+    one = q.ndim == 1 and Q.ndim == 1
+    sin, cos = (math.sin, math.cos) if one else (np.sin, np.cos)
+    sp, cp, st, ct = sin(q[..., 1]), cos(q[..., 1]), sin(q[..., 2]), cos(q[..., 2])
+    qz, qphi, qth, qpsi = Q[..., 0], Q[..., 1], Q[..., 2], Q[..., 3]
+    a = (qpsi + st * qphi) / ct
+    parts = [qz / (cp * ct), qphi, cp * qth + sp * a, -sp * qth + cp * a, Q[..., 4], Q[..., 5]]
+    return np.array(parts) if one else np.stack(parts, axis=-1)
 
 
 def input_matrix(q) -> np.ndarray:

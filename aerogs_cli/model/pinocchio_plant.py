@@ -193,3 +193,51 @@ class PinocchioPlant:
         vp = self._to_pin(_vec(qd, 6, "qd"))
         tp = self._to_pin(_vec(Q, 6, "Q"))
         return pin.aba(self.pin_model, self.pin_data, qp, vp, tp)[_PERM].copy()
+
+    def integrate(self, q, qd, u, disturbance, h: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Fixed-step RK4 over ``steps`` steps of ``h`` s with the inputs ``u`` held.
+
+        The generalised force follows the attitude within the interval:
+        ``Q(t) = B(q(t)) u + disturbance``.  This is the simulator's inner loop, done in
+        pinocchio's coordinate order with one conversion per call.
+
+        Parameters
+        ----------
+        q, qd : ndarray, shape (6,)
+            State at the start, m, rad and m/s, rad/s.
+        u : ndarray, shape (6,)
+            ``[T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2]``, N and N m.
+        disturbance : ndarray, shape (6,)
+            External generalised force, N and N m.
+        h : float
+            Step, s.
+        steps : int
+
+        Returns
+        -------
+        q, qd : ndarray, shape (6,)
+            State at the end.
+        """
+        from .dynamics import generalized_force
+
+        m, d = self.pin_model, self.pin_data
+        x = np.asarray(q, float)[_PERM]
+        v = np.asarray(qd, float)[_PERM]
+        u = np.asarray(u, float)
+        dist = np.asarray(disturbance, float)
+
+        def acc(xp, vp):
+            tau = (generalized_force(xp[_PERM], u) + dist)[_PERM]
+            return pin.aba(m, d, xp, vp, tau).copy()
+
+        for _ in range(steps):
+            k1v = acc(x, v)
+            k2q = v + 0.5 * h * k1v
+            k2v = acc(x + 0.5 * h * v, k2q)
+            k3q = v + 0.5 * h * k2v
+            k3v = acc(x + 0.5 * h * k2q, k3q)
+            k4q = v + h * k3v
+            k4v = acc(x + h * k3q, k4q)
+            x = x + (h / 6.0) * (v + 2.0 * k2q + 2.0 * k3q + k4q)
+            v = v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        return x[_PERM], v[_PERM]

@@ -1,11 +1,17 @@
-"""Closed-loop simulation on the true plant.
+"""Closed-loop simulation on the true plant, for one scenario or a batch of them.
 
 The plant is the true model with the true payload (:class:`PinocchioPlant`, articulated
-body algorithm), integrated by fixed-step RK4 at ``plant_rate``.  The controller runs
-at ``control_rate`` and its inputs ``u`` are held (zero-order hold) over the control
-period; within it the generalised force ``Q = B(q(t)) u (+ disturbance)`` follows the
-attitude.  Options: seeded sensor noise, a measurement delay, a declared payload that
-lags or differs from the true one, an external disturbance, saturation.
+body algorithm, one per scenario), integrated by fixed-step RK4 at ``plant_rate``.  The
+controller runs at ``control_rate`` and its inputs ``u`` are held (zero-order hold) over
+the control period; within it the generalised force ``Q = B(q(t)) u (+ disturbance)``
+follows the attitude.  Options: seeded sensor noise, a measurement delay, a declared
+payload that lags or differs from the true one, an external disturbance, saturation.
+
+A batch of scenarios (same duration and rates) is simulated in lock step: the
+controller, the actuation and the RK4 arithmetic are vectorised over scenarios, and the
+plant is evaluated per scenario.  Every row is computed independently, so a scenario's
+log does not depend on the batch it ran in.  A diverged scenario is frozen and reported
+while the others go on.
 
 Logged at the control rate: row i holds the true state at ``t_i`` and the inputs applied
 on ``[t_i, t_i+1)``, so replaying ``u[i]`` from state i reaches state i + 1.
@@ -21,12 +27,12 @@ from typing import Callable
 import numpy as np
 
 from ..config import ModelConfig, ScenarioConfig, SimulateConfig
-from ..control.controllers import Actuation
-from ..errors import DivergenceError
+from ..control.controllers import Actuation, Command
+from ..errors import DivergenceError, InputError
 from ..model import PinocchioPlant, generalized_force
 from .scenario import payload_at, reference
 
-__all__ = ["SimulationResult", "simulate"]
+__all__ = ["SimulationResult", "simulate", "simulate_batch"]
 
 
 @dataclass(frozen=True)
@@ -44,7 +50,7 @@ class SimulationResult:
     rotor_thrust : (n, 4) N
     neighbors : (n, k) int; weights : (n, k)
     saturated : (n,) bool
-    compute_time : (n,) s  controller + actuation wall time per step
+    compute_time : (n,) s  controller + actuation wall time per step (per scenario in a batch)
     """
 
     t: np.ndarray
@@ -66,7 +72,7 @@ class SimulationResult:
 
 def simulate(
     model: ModelConfig,
-    controller: Callable,
+    controller,
     scenario: ScenarioConfig,
     cfg: SimulateConfig,
     *,
@@ -78,8 +84,11 @@ def simulate(
 
     Parameters
     ----------
-    controller : callable
-        ``controller(q, qd, q_des, qd_des, qdd_des, payload) -> Command``.
+    controller : controller object
+        ``controller.batch(q, qd, q_des, qd_des, qdd_des, payload) -> Command`` on
+        (B, 6) arrays (every controller of :mod:`aerogs_cli.control` has it), or any
+        callable ``controller(q, qd, q_des, qd_des, qdd_des, payload) -> Command`` on
+        one state.
     k : int
         Number of clusters the controller reports per step (for the log's shape).
     T : float
@@ -90,87 +99,137 @@ def simulate(
     DivergenceError
         A non-finite state, or a tracking error above ``cfg.divergence_error``.
     """
+    out = simulate_batch(model, controller, [scenario], cfg, noise_seeds=[cfg.noise_seed], k=k, T=T, progress=progress)[0]
+    if isinstance(out, DivergenceError):
+        raise out
+    return out
+
+
+def _batched(controller):
+    """``controller.batch``, or a per-row loop over a one-state callable."""
+    if hasattr(controller, "batch"):
+        return controller.batch
+
+    def batch(*arrays):
+        cmds = [controller(*(a[j] for a in arrays)) for j in range(len(arrays[0]))]
+        return Command(
+            Q=np.stack([c.Q for c in cmds]),
+            clusters=np.stack([np.asarray(c.clusters, dtype=np.int64) for c in cmds]),
+            weights=np.stack([np.asarray(c.weights, float) for c in cmds]),
+        )
+
+    return batch
+
+
+def simulate_batch(
+    model: ModelConfig,
+    controller,
+    scenarios: list[ScenarioConfig],
+    cfg: SimulateConfig,
+    *,
+    noise_seeds: list[int],
+    k: int,
+    T: float,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[SimulationResult | DivergenceError]:
+    """Run B scenarios in lock step; returns, per scenario, its log or its divergence."""
+    B = len(scenarios)
+    durations = {round(s.duration * cfg.control_rate) for s in scenarios}
+    if len(durations) != 1:
+        raise InputError("a batch of scenarios must share one duration")
+    n = durations.pop()
     dt_c = 1.0 / cfg.control_rate
     sub = int(round(cfg.plant_rate / cfg.control_rate))
     h = dt_c / sub
-    n = int(round(scenario.duration * cfg.control_rate))
     t = np.arange(n) * dt_c
-    q_des, qd_des, qdd_des = reference(scenario, t)
-    q_des_next = np.vstack([q_des[1:], reference(scenario, [n * dt_c])[0]])
-    pay_true = payload_at(scenario, t)
-    pay_decl = payload_at(scenario, t, lag=cfg.declared_lag, mass_scale=cfg.declared_mass_scale)
+
+    refs = [reference(s, np.r_[t, n * dt_c]) for s in scenarios]
+    q_des = np.stack([r[0] for r in refs])  # (B, n + 1, 6): one extra row for the last check
+    qd_des = np.stack([r[1] for r in refs])
+    qdd_des = np.stack([r[2] for r in refs])
+    pay_true = np.stack([payload_at(s, t) for s in scenarios])  # (B, n, 4)
+    pay_decl = np.stack([payload_at(s, t, lag=cfg.declared_lag, mass_scale=cfg.declared_mass_scale) for s in scenarios])
     dist = np.zeros((n, 6))
     if cfg.disturbance_end > cfg.disturbance_start:
-        on = (t >= cfg.disturbance_start) & (t < cfg.disturbance_end)
-        dist[on] = cfg.disturbance
-    rng = np.random.default_rng(cfg.noise_seed)
-    noise_q = rng.standard_normal((n, 6)) * cfg.noise_q
-    noise_qd = rng.standard_normal((n, 6)) * cfg.noise_qd
+        dist[(t >= cfg.disturbance_start) & (t < cfg.disturbance_end)] = cfg.disturbance
+    noise_q = np.empty((B, n, 6))
+    noise_qd = np.empty((B, n, 6))
+    for b, seed in enumerate(noise_seeds):
+        rng = np.random.default_rng(seed)
+        noise_q[b] = rng.standard_normal((n, 6)) * cfg.noise_q
+        noise_qd[b] = rng.standard_normal((n, 6)) * cfg.noise_qd
     alpha = 1.0 - np.exp(-dt_c / T)  # exact discretisation of 1/(T s + 1)
 
-    plant = PinocchioPlant(model)
+    control = _batched(controller)
+    plants = [PinocchioPlant(model) for _ in range(B)]
+    pay_changed = np.ones((B, n), dtype=bool)  # the true payload is set where it changes
+    pay_changed[:, 1:] = (pay_true[:, 1:] != pay_true[:, :-1]).any(axis=2)
     act = Actuation(model, saturation=cfg.saturation)
+    x_q = q_des[:, 0].copy()
+    x_qd = np.stack([qd_des[b, 0] if s.initial == "reference" else np.zeros(6) for b, s in enumerate(scenarios)])
 
-    x_q = q_des[0].copy()
-    x_qd = qd_des[0].copy() if scenario.initial == "reference" else np.zeros(6)
-    log = {name: np.zeros((n, 6)) for name in ("q", "qd", "u", "Q")}
-    thrust_log = np.zeros((n, 4))
-    nb_log = np.zeros((n, k), dtype=np.int64)
-    w_log = np.zeros((n, k))
-    sat_log = np.zeros(n, dtype=bool)
-    ct_log = np.zeros(n)
+    log_q, log_qd, log_u, log_Q = (np.zeros((B, n, 6)) for _ in range(4))
+    log_thrust = np.zeros((B, n, 4))
+    log_nb = np.zeros((B, n, k), dtype=np.int64)
+    log_w = np.zeros((B, n, k))
+    log_sat = np.zeros((B, n), dtype=bool)
+    log_ct = np.zeros((B, n))
+    alive = np.ones(B, dtype=bool)
+    failures: dict[int, DivergenceError] = {}
     delay: deque = deque(maxlen=cfg.delay_steps + 1)
     qd_filt = None
     every = max(1, n // 100)
 
-    def accel(qv, qdv, u, d):
-        Q = generalized_force(qv, u) + d
-        return plant.forward_dynamics(qv, qdv, Q)
-
     for i in range(n):
-        if i == 0 or not np.array_equal(pay_true[i], pay_true[i - 1]):
-            plant.set_payload(pay_true[i])  # the true payload is sampled at the control rate, as logged
-        log["q"][i], log["qd"][i] = x_q, x_qd
-        # measurement: noise, then delay
-        delay.append((x_q + noise_q[i], x_qd + noise_qd[i]))
+        rows = np.flatnonzero(alive)
+        if len(rows) == 0:
+            break
+        for b in rows[pay_changed[rows, i]]:
+            plants[b].set_payload(pay_true[b, i])  # sampled at the control rate, as logged
+        log_q[rows, i], log_qd[rows, i] = x_q[rows], x_qd[rows]
+        # measurement: noise, then delay, then the velocity filter
+        delay.append((x_q + noise_q[:, i], x_qd + noise_qd[:, i]))
         mq, mqd = delay[0]
         qd_filt = mqd.copy() if qd_filt is None else qd_filt + alpha * (mqd - qd_filt)
         t0 = _time.perf_counter()
-        cmd = controller(mq, qd_filt, q_des[i], qd_des[i], qdd_des[i], pay_decl[i])
-        a = act(mq, cmd.Q)
-        ct_log[i] = _time.perf_counter() - t0
+        cmd = control(mq[rows], qd_filt[rows], q_des[rows, i], qd_des[rows, i], qdd_des[rows, i], pay_decl[rows, i])
+        a = act.batch(mq[rows], cmd.Q)
+        log_ct[rows, i] = (_time.perf_counter() - t0) / len(rows)
         u = a.u
-        log["u"][i], thrust_log[i], sat_log[i] = u, a.thrusts, a.saturated
-        log["Q"][i] = generalized_force(x_q, u)
-        m = len(cmd.clusters)
+        log_u[rows, i], log_thrust[rows, i], log_sat[rows, i] = u, a.thrusts, a.saturated
+        log_Q[rows, i] = generalized_force(x_q[rows], u)
+        m = cmd.clusters.shape[1]
         if m:
-            nb_log[i, :m], w_log[i, :m] = cmd.clusters, cmd.weights
-        d = dist[i]
-        for _ in range(sub):  # RK4 with u held
-            k1v = accel(x_q, x_qd, u, d)
-            k2q = x_qd + 0.5 * h * k1v
-            k2v = accel(x_q + 0.5 * h * x_qd, k2q, u, d)
-            k3q = x_qd + 0.5 * h * k2v
-            k3v = accel(x_q + 0.5 * h * k2q, k3q, u, d)
-            k4q = x_qd + h * k3v
-            k4v = accel(x_q + h * k3q, k4q, u, d)
-            x_q = x_q + h / 6.0 * (x_qd + 2.0 * k2q + 2.0 * k3q + k4q)
-            x_qd = x_qd + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-        t_next = (i + 1) * dt_c
-        err = np.abs(x_q - q_des_next[i])
-        if not (np.isfinite(x_q).all() and np.isfinite(x_qd).all()) or err.max() > cfg.divergence_error:
-            last = np.concatenate([log["q"][i], log["qd"][i]])
-            worst = int(np.argmax(np.where(np.isfinite(err), err, np.inf)))
-            raise DivergenceError(
-                f"simulation diverged at t = {t_next:.3f} s (error {err[worst]:.3g} in coordinate {worst}; "
+            log_nb[rows, i, :m], log_w[rows, i, :m] = cmd.clusters, cmd.weights
+        for j, b in enumerate(rows):  # RK4 with u held, per scenario's plant
+            x_q[b], x_qd[b] = plants[b].integrate(x_q[b], x_qd[b], u[j], dist[i], h, sub)
+        xq, xqd = x_q[rows], x_qd[rows]
+        err = np.abs(xq - q_des[rows, i + 1])
+        finite = np.isfinite(xq).all(axis=1) & np.isfinite(xqd).all(axis=1)
+        bad = ~finite | (err.max(axis=1) > cfg.divergence_error)
+        for j in np.flatnonzero(bad):
+            b = rows[j]
+            last = np.concatenate([log_q[b, i], log_qd[b, i]])
+            e = np.where(np.isfinite(err[j]), err[j], np.inf)
+            worst = int(np.argmax(e))
+            t_next = (i + 1) * dt_c
+            failures[b] = DivergenceError(
+                f"simulation diverged at t = {t_next:.3f} s (error {e[worst]:.3g} in coordinate {worst}; "
                 f"last finite state q = {np.array2string(last[:6], precision=3)})",
                 time=t_next,
                 state=last,
             )
+            alive[b] = False
         if progress is not None and (i % every == 0 or i == n - 1):
             progress("simulate", i + 1, n)
-    return SimulationResult(
-        t=t, q=log["q"], qd=log["qd"], q_des=q_des, qd_des=qd_des, u=log["u"], Q=log["Q"],
-        disturbance=dist, payload=pay_true, payload_declared=pay_decl, rotor_thrust=thrust_log,
-        neighbors=nb_log, weights=w_log, saturated=sat_log, compute_time=ct_log,
-    )  # fmt: skip
+    out: list[SimulationResult | DivergenceError] = []
+    for b in range(B):
+        if b in failures:
+            out.append(failures[b])
+            continue
+        out.append(SimulationResult(
+            t=t, q=log_q[b], qd=log_qd[b], q_des=q_des[b, :n], qd_des=qd_des[b, :n], u=log_u[b], Q=log_Q[b],
+            disturbance=dist, payload=pay_true[b], payload_declared=pay_decl[b], rotor_thrust=log_thrust[b],
+            neighbors=log_nb[b], weights=log_w[b], saturated=log_sat[b], compute_time=log_ct[b],
+        ))  # fmt: skip
+    return out

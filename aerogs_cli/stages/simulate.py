@@ -164,7 +164,7 @@ SPEC = register(
     StageSpec(
         name="simulate",
         sections=("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
-        ignore=("tune.n_jobs", "tune.chunk"),
+        ignore=("tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
         inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
         build=build,
         description="closed-loop run of the paper scenario (and comparisons)",

@@ -163,7 +163,7 @@ SPEC = register(
             "sample",
             "tune",
         ),
-        ignore=("validation.n_jobs", "tune.n_jobs", "tune.chunk"),
+        ignore=("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
         inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
         build=build,
         description="dense-grid beta with the general mu routine, held-out coverage, Monte Carlo",
