@@ -393,3 +393,20 @@ def test_plant_integrate_matches_rk4_on_the_generated_model(quick_cfg):
     np.testing.assert_allclose(xq, x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(xv, v, rtol=0, atol=1e-10)
     assert np.abs(xq - q).max() > 1e-3  # the state moved: the comparison is not trivial
+
+
+def test_flight_controller_steps_one_vehicle_like_the_simulator(quick_cfg, arts):
+    """The user-facing step API gives the same inputs as the simulator logged."""
+    from aerogs_cli.control import Actuation, FlightController
+
+    cfg = quick_cfg
+    bc = build_controller("scheduled", cfg, arts["samples"], arts["clusters"], arts["bounds"], arts["gains"])
+    sim = arts["sim"]
+    fc = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1.0 / cfg.simulate.control_rate)
+    for i in range(60):  # noise-free log: the measured state is the logged state
+        st = fc.step(sim["q"][i], sim["qd"][i], sim["q_des"][i], sim["qd_des"][i],
+                     reference(cfg.scenario, [sim["t"][i]])[2][0], sim["payload_declared"][i])  # fmt: skip
+        np.testing.assert_allclose(st.u, sim["u"][i], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(st.rotor_thrusts, sim["rotor_thrust"][i], rtol=1e-12, atol=1e-9)
+        np.testing.assert_array_equal(st.clusters, sim["neighbors"][i])
+        assert st.joint_torques.shape == (2,) and abs(st.weights.sum() - 1.0) < 1e-12

@@ -1,6 +1,15 @@
 """Online control: the cluster scheduler, the controller constants and the controllers."""
 
-from .controllers import Actuated, Actuation, Command, ComputedTorque, ScheduledController, schedule_vector
+from .controllers import (
+    Actuated,
+    Actuation,
+    Command,
+    ComputedTorque,
+    FlightController,
+    ScheduledController,
+    Step,
+    schedule_vector,
+)
 from .design import ControllerDesign
 from .scheduler import Neighbours, ScheduleLookup
 
@@ -13,5 +22,7 @@ __all__ = [
     "Actuation",
     "Actuated",
     "Command",
+    "FlightController",
+    "Step",
     "schedule_vector",
 ]

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from ..config import ModelConfig, ScenarioConfig, SimulateConfig
-from ..control.controllers import Actuation, Command
+from ..control.controllers import Actuation, Command, FlightController
 from ..errors import DivergenceError, InputError
 from ..model import PinocchioPlant, generalized_force
 from .scenario import payload_at, reference
@@ -105,20 +105,20 @@ def simulate(
     return out
 
 
-def _batched(controller):
-    """``controller.batch``, or a per-row loop over a one-state callable."""
-    if hasattr(controller, "batch"):
-        return controller.batch
+class _Batched:
+    """A law with ``batch``; a one-state callable gets a per-row loop."""
 
-    def batch(*arrays):
-        cmds = [controller(*(a[j] for a in arrays)) for j in range(len(arrays[0]))]
+    def __init__(self, controller):
+        self.controller = controller
+        self.batch = controller.batch if hasattr(controller, "batch") else self._rows
+
+    def _rows(self, *arrays):
+        cmds = [self.controller(*(a[j] for a in arrays)) for j in range(len(arrays[0]))]
         return Command(
             Q=np.stack([c.Q for c in cmds]),
             clusters=np.stack([np.asarray(c.clusters, dtype=np.int64) for c in cmds]),
             weights=np.stack([np.asarray(c.weights, float) for c in cmds]),
         )
-
-    return batch
 
 
 def simulate_batch(
@@ -158,13 +158,11 @@ def simulate_batch(
         rng = np.random.default_rng(seed)
         noise_q[b] = rng.standard_normal((n, 6)) * cfg.noise_q
         noise_qd[b] = rng.standard_normal((n, 6)) * cfg.noise_qd
-    alpha = 1.0 - np.exp(-dt_c / T)  # exact discretisation of 1/(T s + 1)
 
-    control = _batched(controller)
+    fc = FlightController(_Batched(controller), Actuation(model, saturation=cfg.saturation), T, dt_c)
     plants = [PinocchioPlant(model) for _ in range(B)]
     pay_changed = np.ones((B, n), dtype=bool)  # the true payload is set where it changes
     pay_changed[:, 1:] = (pay_true[:, 1:] != pay_true[:, :-1]).any(axis=2)
-    act = Actuation(model, saturation=cfg.saturation)
     x_q = q_des[:, 0].copy()
     x_qd = np.stack([qd_des[b, 0] if s.initial == "reference" else np.zeros(6) for b, s in enumerate(scenarios)])
 
@@ -177,7 +175,6 @@ def simulate_batch(
     alive = np.ones(B, dtype=bool)
     failures: dict[int, DivergenceError] = {}
     delay: deque = deque(maxlen=cfg.delay_steps + 1)
-    qd_filt = None
     every = max(1, n // 100)
 
     for i in range(n):
@@ -187,20 +184,18 @@ def simulate_batch(
         for b in rows[pay_changed[rows, i]]:
             plants[b].set_payload(pay_true[b, i])  # sampled at the control rate, as logged
         log_q[rows, i], log_qd[rows, i] = x_q[rows], x_qd[rows]
-        # measurement: noise, then delay, then the velocity filter
+        # measurement: noise, then delay; the flight controller filters the velocity
         delay.append((x_q + noise_q[:, i], x_qd + noise_qd[:, i]))
         mq, mqd = delay[0]
-        qd_filt = mqd.copy() if qd_filt is None else qd_filt + alpha * (mqd - qd_filt)
         t0 = _time.perf_counter()
-        cmd = control(mq[rows], qd_filt[rows], q_des[rows, i], qd_des[rows, i], qdd_des[rows, i], pay_decl[rows, i])
-        a = act.batch(mq[rows], cmd.Q)
+        st = fc.step_batch(mq, mqd, q_des[:, i], qd_des[:, i], qdd_des[:, i], pay_decl[:, i], rows=rows)
         log_ct[rows, i] = (_time.perf_counter() - t0) / len(rows)
-        u = a.u
-        log_u[rows, i], log_thrust[rows, i], log_sat[rows, i] = u, a.thrusts, a.saturated
+        u = st.u
+        log_u[rows, i], log_thrust[rows, i], log_sat[rows, i] = u, st.rotor_thrusts, st.saturated
         log_Q[rows, i] = generalized_force(x_q[rows], u)
-        m = cmd.clusters.shape[1]
+        m = st.clusters.shape[1]
         if m:
-            log_nb[rows, i, :m], log_w[rows, i, :m] = cmd.clusters, cmd.weights
+            log_nb[rows, i, :m], log_w[rows, i, :m] = st.clusters, st.weights
         for j, b in enumerate(rows):  # RK4 with u held, per scenario's plant
             x_q[b], x_qd[b] = plants[b].integrate(x_q[b], x_qd[b], u[j], dist[i], h, sub)
         xq, xqd = x_q[rows], x_qd[rows]
