@@ -25,29 +25,16 @@ from aerogs_cli.artifacts import FILENAMES, REQUIRED_DATASETS, STAGES, read_arti
 from aerogs_cli.config import load_config
 
 from .conftest import QUICK
-from .test_pipeline import (
+from .helpers import (
     ENV,
     copy_folder,
     datasets_of,
     invoke,
     one_line,
-    quick_pipeline,
     slow_tune_config,
     snapshot,
     variant,
 )
-
-
-@pytest.fixture(scope="session")
-def pipeline(tmp_path_factory):
-    folder, res = quick_pipeline(tmp_path_factory)
-    assert res.exit_code == 0, res.output
-    return folder
-
-
-@pytest.fixture
-def copy(pipeline, tmp_path):
-    return copy_folder(pipeline, tmp_path / "arts")
 
 
 def chunk_files(folder: Path) -> list[Path]:

@@ -30,7 +30,6 @@ from aerogs_cli.robust import mu_bounds
 from aerogs_cli.tuning import (
     BatchGA,
     MaxGenerations,
-    TuningProblem,
     closed_loop_poles,
     make_problem,
     step_metrics,

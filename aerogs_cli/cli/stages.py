@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Optional
+from typing import Annotated, Optional
 
 import typer
 
@@ -11,8 +11,8 @@ from ..pipeline import StageResult, run_stage
 from .common import ArtifactsOpt, apply_overrides, ConfigOpt, DEFAULT_CONFIG, handle_errors, load, print_summary, progress_bars
 
 
-def execute(stage: str, config, artifacts, options: dict[str, Any] | None = None, overrides=None) -> StageResult:
-    """Run ``stage`` and print its summary; a failed check still prints, then exits 1.
+def execute(stage: str, config, artifacts, overrides=None) -> StageResult:
+    """Load the config, run ``stage``, print its summary (exit 1 after it on a failed check).
 
     ``overrides`` (``{section: {key: value}}``) are command-line options that change the
     config; they are validated like the file and recorded in the artifact's provenance.
@@ -21,13 +21,18 @@ def execute(stage: str, config, artifacts, options: dict[str, Any] | None = None
     if overrides:
         cfg = apply_overrides(cfg, overrides)
     with progress_bars() as progress:
-        try:
-            result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, options=options)
-        except CheckFailed as exc:
-            res = getattr(exc, "result", None)
-            if res is not None:
-                show(res)
-            raise
+        return run_and_show(stage, cfg, folder, hint, progress)
+
+
+def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True) -> StageResult:
+    """Run one stage and print its summary; a failed check prints it too, then re-raises."""
+    try:
+        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock)
+    except CheckFailed as exc:
+        res = getattr(exc, "result", None)
+        if res is not None:
+            show(res)
+        raise
     show(result)
     return result
 

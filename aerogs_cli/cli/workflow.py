@@ -10,9 +10,9 @@ from rich.table import Table
 
 from ..artifacts import STAGES
 from ..errors import CheckFailed, InputError
-from ..pipeline import REGISTRY, artifacts_lock, run_stage, status
+from ..pipeline import REGISTRY, artifacts_lock, status
 from .common import ArtifactsOpt, ConfigOpt, DEFAULT_CONFIG, console, handle_errors, load, progress_bars
-from .stages import show
+from .stages import run_and_show
 
 _STYLE = {"fresh": "green", "stale": "yellow", "missing": "red"}
 
@@ -60,19 +60,13 @@ def register(app: typer.Typer) -> None:
                     continue
                 why = "forced" if force and state.state == "fresh" else "; ".join(state.reasons)
                 console.print(f"[bold]{stage}[/]: {escape(why)}", highlight=False)
+                ran += 1
                 try:
-                    result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=False)
+                    run_and_show(stage, cfg, folder, hint, progress, lock=False)
                 except CheckFailed as exc:
-                    res = getattr(exc, "result", None)
-                    if res is not None:
-                        show(res)
                     failed.append(str(exc))
-                    ran += 1
                     if not keep_going:
                         break
-                    continue
-                show(result)
-                ran += 1
         if not ran:
             console.print("every stage is fresh; nothing to do (use --force to rerun)")
         if failed:

@@ -54,7 +54,7 @@ import numpy as np
 
 from ..errors import InputError
 from .frequency import log_grid, merge_grids, refine_maxima, resonance_points, top_local_maxima
-from .loops import DEFAULT_T, broadcast_gains, nominal_stable
+from .loops import DEFAULT_T, block_gains_sq_aligned, broadcast_gains, nominal_stable
 
 __all__ = [
     "two_block_scales",
@@ -366,20 +366,7 @@ class _Evaluator:
     @staticmethod
     def _blocks(Kp, Kd, T, w):
         """|a|^2 and |b|^2; gains (n, ...) and w (...) broadcast to (n, ...)."""
-        wc = w[None]
-        w2 = wc * wc
-        inv = 1.0 / (1.0 + w2 * (T * T))
-        kd = Kd * inv
-        re_k = Kp + kd * T * w2
-        im_k = kd * wc
-        re_d = re_k - w2
-        im2 = im_k * im_k
-        with np.errstate(divide="ignore", invalid="ignore"):
-            b2 = 1.0 / (re_d * re_d + im2)
-        re_k *= re_k
-        re_k += im2
-        re_k *= b2
-        return re_k, b2
+        return block_gains_sq_aligned(Kp, Kd, T, w[None])
 
     def _mu(self, a2, b2, gm2, ga2):
         """mu from |a|^2, |b|^2 of shape (n, P) and scales of shape (P,)."""

@@ -180,7 +180,21 @@ def pd_block_gains_sq(Kp, Kd, T, w):
 
 def _gains_sq(Kp, Kd, T, w):
     """Unchecked core of :func:`pd_block_gains_sq` (inputs already validated)."""
-    re_k, im_k, re_d = _freq_parts(Kp, Kd, T, w)
+    return block_gains_sq_aligned(Kp[..., None, :], Kd[..., None, :], T[..., None, :], w[..., :, None])
+
+
+def block_gains_sq_aligned(Kp, Kd, T, w):
+    """``|a|^2`` and ``|b|^2`` for arrays already aligned for broadcasting (any layout).
+
+    The one place the squared block magnitudes are computed; callers choose the axis
+    layout (axes last here, axes first in the closed-form evaluator).
+    """
+    w2 = w * w
+    inv = 1.0 / (1.0 + w2 * (T * T))
+    kd = Kd * inv
+    re_k = Kp + kd * T * w2
+    im_k = kd * w
+    re_d = re_k - w2
     im2 = im_k * im_k
     with np.errstate(divide="ignore", invalid="ignore"):
         b2 = 1.0 / (re_d * re_d + im2)
