@@ -125,10 +125,16 @@ def rmse_figure(path: Path, names, rmse) -> None:
     x = np.arange(6)
     width = 0.8 / max(1, len(names))
     fig, ax = plt.subplots(figsize=(9, 4.2))
+    floor = max(np.max(rmse) * 1e-6, 1e-300)  # log axis: tinier values get a label instead of a bar
     for i, name in enumerate(names):
-        ax.bar(x + (i - (len(names) - 1) / 2) * width, rmse[i], width, label=name)
+        xi = x + (i - (len(names) - 1) / 2) * width
+        ax.bar(xi, np.maximum(rmse[i], floor), width, label=name)
+        for xx, v in zip(xi, rmse[i]):
+            if v < floor:
+                ax.text(xx, floor * 1.5, f"<{floor:.0e}", rotation=90, ha="center", va="bottom", fontsize=7)
     ax.set_xticks(x, [f"{n}\n[{'m' if n == 'z' else 'rad'}]" for n in _COORD_NAMES])
     ax.set_yscale("log")
+    ax.set_ylim(bottom=floor)
     ax.set_ylabel("RMSE (log scale)")
     ax.set_title("Tracking RMSE by state")
     ax.legend(fontsize=8)
