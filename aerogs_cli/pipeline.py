@@ -76,13 +76,12 @@ class StageOutput:
 
 @dataclass
 class Context:
-    """What a builder gets: the config, the folder, progress, options, and its inputs."""
+    """What a builder gets: the config, the folder, progress, and its inputs."""
 
     cfg: Config
     artifacts_dir: Path
     config_hint: str = ""
     progress: ProgressFn | None = None
-    options: dict[str, Any] = field(default_factory=dict)
     loaded: dict[str, Artifact] = field(default_factory=dict)
 
     def input(self, stage: str) -> Artifact:
@@ -199,7 +198,6 @@ def run_stage(
     *,
     config_hint: str = "",
     progress: ProgressFn | None = None,
-    options: dict[str, Any] | None = None,
     lock: bool = True,
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
@@ -214,7 +212,7 @@ def run_stage(
     """
     spec = REGISTRY[stage]
     folder = Path(artifacts_dir)
-    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress, options=options or {})
+    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress)
     held = artifacts_lock(folder) if lock else _null()
     with held:
         t0 = time.perf_counter()

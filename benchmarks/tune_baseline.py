@@ -88,13 +88,13 @@ def make_inputs(cfg, cfg_path: Path, folder: Path, targets=("cluster", "bound"),
 
 def load_problem(cfg, artifacts_dir: Path):
     from aerogs_cli.artifacts import FILENAMES, read_artifact
-    from aerogs_cli.stages.tune import effort_weight, nominal_inertia
+    from aerogs_cli.tuning import effort_weight, nominal_inertia
     from aerogs_cli.tuning import make_problem
 
     c = read_artifact(artifacts_dir / FILENAMES["cluster"], "cluster")
     b = read_artifact(artifacts_dir / FILENAMES["bound"], "bound")
     formulation = str(b.attrs["formulation"])
-    M_hat = nominal_inertia(c, b)
+    M_hat = nominal_inertia(c["M_hat"], b["nominal_scale"])
     return make_problem(cfg.tune, b["gamma_m"], b["gamma_a"], effort_weight(M_hat, formulation)), formulation
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..bounds import local_bounds
 from ..config import Config
-from ..tuning import make_problem, tune
+from ..tuning import effort_weight, make_problem, nominal_inertia, tune
 from .controllers import ComputedTorque, ScheduledController
 from .design import ControllerDesign
 from .scheduler import ScheduleLookup
@@ -42,7 +42,7 @@ def _nominal_bias(cfg: Config, N_hat, N_hat_velocity):
 
 def cluster_design(cfg: Config, clusters, bounds, gains) -> ControllerDesign:
     """The scheduled design: every cluster's nominal model and tuned gains."""
-    M_hat = clusters["M_hat"] * bounds["nominal_scale"][:, None, None]
+    M_hat = nominal_inertia(clusters["M_hat"], bounds["nominal_scale"])
     return ControllerDesign.from_gains(
         M_hat,
         _nominal_bias(cfg, clusters["N_hat"], clusters["N_hat_velocity"]),
@@ -62,8 +62,8 @@ def global_design(cfg: Config, samples) -> tuple[ControllerDesign, float]:
     N_mean = N_b.mean(axis=0)[None]
     lb = local_bounds(samples["M"], N_b, labels, M_mean, N_mean, percentile=b.percentile, nominal=b.nominal)
     gm, ga = lb.gamma(b.formulation)
-    M_hat = M_mean * lb.nominal_scale[:, None, None]
-    W = M_hat if b.formulation == "normalized" else M_hat @ M_hat
+    M_hat = nominal_inertia(M_mean, lb.nominal_scale)
+    W = effort_weight(M_hat, b.formulation)
     t = cfg.tune.model_copy(update={"seed": cfg.tune.seed + GLOBAL_SEED_OFFSET, "n_jobs": 1})
     res = tune(t, make_problem(t, gm, ga, W))
     design = ControllerDesign.from_gains(

@@ -11,27 +11,17 @@ from ..config import config_to_json
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
-def nominal_inertia(c, b) -> np.ndarray:
-    """The nominal inertia the controller uses: member mean times the nominal scale, (K, 6, 6)."""
-    return c["M_hat"] * b["nominal_scale"][:, None, None]
-
-
-def effort_weight(M_hat: np.ndarray, formulation: str) -> np.ndarray:
-    """``W`` with ``tau^T tau = v^T W v``: ``M_hat`` (tau = R v) or ``M_hat^2`` (tau = M_hat y)."""
-    return M_hat if formulation == "normalized" else M_hat @ M_hat
-
-
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
     from ..plots import beta_figure
-    from ..tuning import make_problem, tune
+    from ..tuning import effort_weight, make_problem, nominal_inertia, tune
     from ..tuning.checkpoint import Checkpoints
     t = ctx.cfg.tune
     c, b = ctx.input("cluster"), ctx.input("bound")
     formulation = str(b.attrs["formulation"])
     gm, ga = b["gamma_m"], b["gamma_a"]
     K = len(gm)
-    M_hat = nominal_inertia(c, b)
+    M_hat = nominal_inertia(c["M_hat"], b["nominal_scale"])
     problem = make_problem(t, gm, ga, effort_weight(M_hat, formulation))
     key = hashlib.sha256(
         (config_to_json(t) + b.content_sha256 + c.content_sha256).encode()

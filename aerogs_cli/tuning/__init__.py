@@ -20,11 +20,13 @@ from ..config import TuneConfig
 from .checkpoint import Checkpoints
 from .ga import BatchGA, GAResult, MaxGenerations
 from .nsga import nsga2_tune
-from .problem import Evaluation, TuningProblem
+from .problem import Evaluation, TuningProblem, effort_weight, nominal_inertia
 from .step import closed_loop_poles, step_metrics
 
 __all__ = [
     "TuningProblem",
+    "nominal_inertia",
+    "effort_weight",
     "Evaluation",
     "BatchGA",
     "MaxGenerations",

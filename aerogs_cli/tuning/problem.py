@@ -21,7 +21,17 @@ import numpy as np
 from ..robust import peak_mu
 from .step import step_metrics
 
-__all__ = ["Evaluation", "TuningProblem"]
+__all__ = ["Evaluation", "TuningProblem", "nominal_inertia", "effort_weight"]
+
+
+def nominal_inertia(M_hat: np.ndarray, nominal_scale: np.ndarray) -> np.ndarray:
+    """The nominal inertia that tuning and the controller use: member mean times scale, (K, 6, 6)."""
+    return np.asarray(M_hat, float) * np.asarray(nominal_scale, float)[:, None, None]
+
+
+def effort_weight(M_hat: np.ndarray, formulation: str) -> np.ndarray:
+    """``W`` with ``tau^T tau = v^T W v``: ``M_hat`` (tau = R v) or ``M_hat^2`` (tau = M_hat y)."""
+    return M_hat if formulation == "normalized" else M_hat @ M_hat
 
 
 @dataclass(frozen=True)
