@@ -23,6 +23,10 @@ where ``l_lo`` is the ``(100 - p)``-th percentile of the members' smallest and `
 
 ``gamma_m`` / ``gamma_a`` of a cluster are the ``p``-th percentiles over its members of
 ``||Delta_m||_2`` and ``||Delta_a||_2`` (linear interpolation, as ``numpy.percentile``).
+With a velocity box (:class:`VelocityBox`), a member is a configuration and its
+``||Delta_a||`` is the bound over every velocity of the box
+(:mod:`aerogs_cli.velocity_box`).  These are the *training* bounds; the bound stage
+then calibrates them on held-out states (:mod:`aerogs_cli.calibration`).
 Everything is vectorised over samples (batched 6x6 linear algebra).
 """
 
@@ -32,7 +36,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .config import ModelConfig
+from .velocity_box import box_bound, velocity_coefficients
+
 __all__ = [
+    "VelocityBox",
     "group_percentile",
     "sqrtm_spd",
     "MemberUncertainty",
@@ -72,6 +80,42 @@ def group_percentile(values: np.ndarray, labels: np.ndarray, k: int, q: float) -
     return a + (b - a) * frac
 
 
+@dataclass(frozen=True)
+class VelocityBox:
+    """The training members are configurations; their additive error covers this box.
+
+    Attributes
+    ----------
+    model : ModelConfig
+    q : ndarray, shape (n, 6)
+        The members' configurations.
+    payload : ndarray, shape (n, 4)
+    rates : tuple of 6 floats
+        Half-widths of the velocity box, m/s and rad/s.
+    chunk : int
+        Members per batch of quadratic-form coefficients (memory: 1.7 kB each).
+    """
+
+    model: ModelConfig
+    q: np.ndarray
+    payload: np.ndarray
+    rates: tuple[float, ...]
+    chunk: int = 20000
+
+    def bounds(self, A: np.ndarray, n_hat: np.ndarray, n_b: np.ndarray) -> np.ndarray:
+        """``sup over the box ||A (n_hat - n_b(q_dot))||`` per member, shapes (n,6,6), (n,6), (n,6) -> (n,).
+
+        ``n_b`` is the member's bias at the box centre (``N_center``, less G when gravity is
+        online), so the residual at the centre is ``n_hat - n_b``.
+        """
+        out = np.empty(len(A))
+        for s in range(0, len(A), self.chunk):
+            sl = slice(s, s + self.chunk)
+            c = velocity_coefficients(self.model, self.q[sl], self.payload[sl])
+            out[sl] = box_bound(A[sl], n_hat[sl] - n_b[sl], c, self.rates)
+        return out
+
+
 def sqrtm_spd(A: np.ndarray) -> np.ndarray:
     """Symmetric square root of a batch of SPD matrices, (..., 6, 6)."""
     lam, V = np.linalg.eigh(A)
@@ -105,6 +149,7 @@ def member_uncertainty(
     M_hat: np.ndarray,
     N_hat_b: np.ndarray,
     scale: np.ndarray | None = None,
+    box: VelocityBox | None = None,
 ) -> MemberUncertainty:
     """Uncertainty of each state against its cluster's nominal model, both formulations.
 
@@ -122,21 +167,28 @@ def member_uncertainty(
         Nominal bias (``N_hat`` or ``N_hat_velocity``).
     scale : ndarray, shape (K,), optional
         Nominal scale ``s`` (1 when omitted).
+    box : VelocityBox, optional
+        The additive norms are bounds over this velocity box (``N_b`` at its centre).
     """
-    return _Pieces(M, N_b, labels, M_hat, N_hat_b).norms(scale)
+    return _Pieces(M, N_b, labels, M_hat, N_hat_b, box=box).norms(scale)
 
 
 class _Pieces:
     """The scale-independent parts, computed once: ``M^-1``, ``R``, ``eig(R M^-1 R)``."""
 
-    def __init__(self, M, N_b, labels, M_hat, N_hat_b, Minv=None):
+    def __init__(self, M, N_b, labels, M_hat, N_hat_b, Minv=None, box: VelocityBox | None = None):
         self.labels, self.M_hat = labels, M_hat
         self.Minv = np.linalg.inv(M) if Minv is None else Minv
         R = sqrtm_spd(M_hat)[labels]
         X = R @ self.Minv @ R
         self.eig = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
-        self.Minv_r = np.einsum("nij,nj->ni", self.Minv, N_hat_b[labels] - N_b)
-        self.R_Minv_r = np.linalg.norm(np.einsum("nij,nj->ni", R, self.Minv_r), axis=1)
+        if box is None:
+            Minv_r = np.einsum("nij,nj->ni", self.Minv, N_hat_b[labels] - N_b)
+            self.a_paper = np.linalg.norm(Minv_r, axis=1)
+            self.a_normalized = np.linalg.norm(np.einsum("nij,nj->ni", R, Minv_r), axis=1)
+        else:
+            self.a_paper = box.bounds(self.Minv, N_hat_b[labels], N_b)
+            self.a_normalized = box.bounds(R @ self.Minv, N_hat_b[labels], N_b)
 
     def dm(self, scale: np.ndarray, formulation: str) -> np.ndarray:
         si = scale[self.labels]
@@ -147,8 +199,8 @@ class _Pieces:
 
     def norms(self, scale: np.ndarray | None) -> MemberUncertainty:
         s = np.ones(len(self.M_hat)) if scale is None else np.asarray(scale, float)
-        da_norm = np.sqrt(s[self.labels]) * self.R_Minv_r
-        da_paper = np.linalg.norm(self.Minv_r, axis=1)
+        da_norm = np.sqrt(s[self.labels]) * self.a_normalized
+        da_paper = self.a_paper
         return MemberUncertainty(
             self.dm(s, "paper"), da_paper, self.dm(s, "normalized"), da_norm, self.eig
         )
@@ -215,10 +267,15 @@ def local_bounds(
     *,
     percentile: float = 99.0,
     nominal: str = "centered",
+    box: VelocityBox | None = None,
 ) -> LocalBounds:
-    """gamma_m and gamma_a per cluster in both formulations (see module docstring)."""
+    """gamma_m and gamma_a per cluster in both formulations (see module docstring).
+
+    With ``box``, each member's additive norm is its bound over the velocity box and
+    ``N_b`` holds the members' biases at the box centre.
+    """
     K = len(M_hat)
-    pieces = _Pieces(M, N_b, labels, M_hat, N_hat_b)
+    pieces = _Pieces(M, N_b, labels, M_hat, N_hat_b, box=box)
     if nominal == "centered":
         scale = centered_scale(pieces.eig, labels, K, percentile)
     elif nominal == "mean":

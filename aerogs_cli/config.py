@@ -20,6 +20,7 @@ from .errors import ConfigError
 
 __all__ = [
     "ModelConfig",
+    "EnvelopeConfig",
     "SampleConfig",
     "ElbowConfig",
     "ClusterConfig",
@@ -94,44 +95,104 @@ class ModelConfig(_Section):
 HALF_PI = math.pi / 2
 
 
+class EnvelopeConfig(_Section):
+    """The flight envelope the design must cover: one declaration read by every stage.
+
+    ``sample`` spans its joint range and velocity box, ``bound`` covers its velocity box
+    by construction and calibrates on states drawn over it, ``validate`` draws its test
+    set and Monte Carlo flights from it, and ``simulate`` reports time spent outside it.
+
+    The envelope's distribution (used for calibration and test states): joint angles,
+    rates, attitude and yaw uniform over their ranges; the gripper empty with probability
+    ``empty_fraction``, otherwise a payload mass uniform on ``(0, mass_max]`` with each
+    dimension uniform on ``[dims_low, dims_high]``.
+
+    Attributes
+    ----------
+    joint_low, joint_high : float
+        Range of both joint angles, rad.
+    joint_rate : float
+        Bound on ``|eps1_dot|``, ``|eps2_dot|``, rad/s (both signs).
+    body_rate : float
+        Bound on ``|phi_dot|``, ``|theta_dot|``, ``|psi_dot|``, rad/s.  Default 0.5 rad/s:
+        the vehicle holds its horizontal position, so attitude moves only to reject the
+        arm's reaction (the paper scenario and the Monte Carlo stay below 0.05 rad/s).
+    z_rate : float
+        Bound on ``|z_dot|``, m/s.
+    attitude : float
+        Bound on ``|phi|``, ``|theta|`` (roll and pitch near hover), rad.  Default 0.1 rad
+        (5.7 deg).  Yaw and height do not enter the dynamics.
+    mass_max : float
+        Heaviest payload, kg (the empty gripper is always inside the envelope).
+    empty_fraction : float
+        Share of envelope states with an empty gripper.
+    dims_low, dims_high : (a, b, c)
+        Payload dimension ranges along link 2's axes, m.
+    """
+
+    joint_low: float = -HALF_PI
+    joint_high: float = HALF_PI
+    joint_rate: NonNeg = HALF_PI
+    body_rate: NonNeg = 0.5
+    z_rate: NonNeg = 0.5
+    attitude: Annotated[float, Field(ge=0, le=0.5)] = 0.1
+    mass_max: Pos = 1.0
+    empty_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.0625
+    dims_low: tuple[Pos, Pos, Pos] = (0.1, 0.02, 0.02)
+    dims_high: tuple[Pos, Pos, Pos] = (0.6, 0.08, 0.08)
+
+    @model_validator(mode="after")
+    def _check(self):
+        if not self.joint_low < self.joint_high:
+            raise ValueError("joint_low must be below joint_high")
+        if any(h < lo for lo, h in zip(self.dims_low, self.dims_high)):
+            raise ValueError("dims_high must not be below dims_low")
+        return self
+
+    @property
+    def rates(self) -> tuple[float, ...]:
+        """Half-widths of the velocity box ``[z_dot, phi_dot, theta_dot, psi_dot, eps1_dot, eps2_dot]``."""
+        return (self.z_rate, self.body_rate, self.body_rate, self.body_rate, self.joint_rate, self.joint_rate)
+
+
 class SampleConfig(_Section):
-    """The configuration-space grid of the ``sample`` stage (paper section 4.1).
+    """The training grid of the ``sample`` stage (paper section 4.1, refined).
+
+    The joint grid spans the envelope's joint range.  Payloads are the empty gripper once,
+    then every non-zero mass with every dimension set.
 
     Attributes
     ----------
     joint_grid : int
-        Points per joint angle on the regular grid over ``[joint_low, joint_high]``.
-    joint_low, joint_high : float
-        Joint angle range, rad.
+        Points per joint angle on the regular grid over the envelope's joint range.
     masses : list of float
         Payload masses, kg.  ``0`` is the empty gripper, sampled once (its dimensions do
-        not matter and are stored as zero).
+        not matter and are stored as zero).  The default is denser at light payloads,
+        where the mass-normalised dynamics change fastest.
     dimensions : list of (a, b, c)
-        Payload dimension sets along link 2's axes, m (paper Table 2).
+        Payload dimension sets along link 2's axes, m.  The default is the product of
+        the envelope's extremes and midpoint of ``a`` with the extremes of ``b`` and ``c``
+        (compact and elongated, thin and thick payloads).
+    velocity : {"box", "vectors"}
+        ``box``: every sample is a configuration at rest and the bound covers the whole
+        velocity box of the envelope by construction (the velocity part of N is a
+        quadratic form in q_dot).  ``vectors`` (paper): ``n_velocities`` velocity vectors
+        per configuration, the zero vector plus draws within the envelope's rates.
     n_velocities : int
-        Velocity vectors per configuration: the zero vector plus ``n_velocities - 1``
-        drawn once, uniformly within the rate limits below.
-    max_z_rate : float
-        Bound on ``|z_dot|``, m/s.
-    max_attitude_rate, max_joint_rate : float
-        Bounds on ``|Omega_dot|`` and ``|eps_dot|``, rad/s.
+        Velocity vectors per configuration (``vectors`` only).
     seed : int
-        Seed of the velocity draw.
+        Seed of the velocity draw (``vectors`` only).
     """
 
-    joint_grid: Annotated[int, Field(ge=2)] = 19
-    joint_low: float = -HALF_PI
-    joint_high: float = HALF_PI
-    masses: tuple[NonNeg, ...] = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0)
-    dimensions: tuple[tuple[Pos, Pos, Pos], ...] = (
-        (0.1, 0.02, 0.02),
-        (0.4, 0.05, 0.05),
-        (0.6, 0.08, 0.08),
+    joint_grid: Annotated[int, Field(ge=2)] = 21
+    masses: tuple[NonNeg, ...] = (
+        0.0, 0.01, 0.025, 0.05, 0.075, 0.1, 0.14, 0.19, 0.25, 0.32, 0.4, 0.5, 0.62, 0.75, 0.87, 1.0,
+    )  # fmt: skip
+    dimensions: tuple[tuple[Pos, Pos, Pos], ...] = tuple(
+        (a, b, c) for a in (0.1, 0.35, 0.6) for b in (0.02, 0.08) for c in (0.02, 0.08)
     )
+    velocity: Literal["box", "vectors"] = "box"
     n_velocities: Annotated[int, Field(ge=1)] = 5
-    max_z_rate: NonNeg = 0.5
-    max_attitude_rate: NonNeg = HALF_PI
-    max_joint_rate: NonNeg = HALF_PI
     seed: Annotated[int, Field(ge=0)] = 0
 
     @field_validator("masses", "dimensions")
@@ -143,8 +204,6 @@ class SampleConfig(_Section):
 
     @model_validator(mode="after")
     def _check(self):
-        if not self.joint_low < self.joint_high:
-            raise ValueError("joint_low must be below joint_high")
         if len(set(self.masses)) != len(self.masses):
             raise ValueError("masses must be distinct")
         return self
@@ -238,12 +297,19 @@ class BoundConfig(_Section):
         ``mean``: ``M_hat`` is the member mean (paper); ``centered``: scaled so that the
         spread of ``eig(M_i^-1 M_hat)`` is centred on 1.
     percentile : float
-        Percentile over members that defines gamma_m and gamma_a, %.
+        Percentile over training members of the raw (training) bounds, %.
     gamma_m_target : float
         Multiplicative bound that the certifiable K must reach in every cluster.
-    coverage_samples : int
-        Fresh random states for the held-out coverage check.
-    coverage_seed : int
+    alpha, delta : float
+        Calibration: with confidence ``1 - delta`` (over the calibration draw), at least
+        ``1 - alpha`` of the envelope states the scheduler assigns to a cluster lie inside
+        both of its calibrated bounds (split-conformal, per cluster, one rank per block at
+        ``alpha / 2`` and ``delta / 2``).
+    calibration_seed : int
+        Seed of the calibration states (disjoint from training and from validate's test set).
+    calibration_batch, calibration_max : int
+        Calibration states are drawn in batches until every cluster holds enough of them
+        for the guarantee, or ``calibration_max`` states have been drawn.
     """
 
     formulation: Literal["normalized", "paper"] = "normalized"
@@ -251,8 +317,11 @@ class BoundConfig(_Section):
     nominal: Literal["centered", "mean"] = "centered"
     percentile: Annotated[float, Field(gt=0, le=100)] = 99.0
     gamma_m_target: Annotated[float, Field(gt=0)] = 0.8
-    coverage_samples: Annotated[int, Field(ge=1)] = 5000
-    coverage_seed: Annotated[int, Field(ge=0)] = 1
+    alpha: Annotated[float, Field(gt=0, lt=0.5)] = 0.01
+    delta: Annotated[float, Field(gt=0, lt=0.5)] = 0.05
+    calibration_seed: Annotated[int, Field(ge=0)] = 3
+    calibration_batch: Annotated[int, Field(ge=100, le=5_000_000)] = 200_000
+    calibration_max: Annotated[int, Field(ge=100, le=50_000_000)] = 2_000_000
 
 
 class SchedulerConfig(_Section):
@@ -262,10 +331,13 @@ class SchedulerConfig(_Section):
     ----------
     k_neighbors : int
         Clusters blended at each step.
-    lookup : {"samples", "centroids"}
+    lookup : {"dynamics", "samples", "centroids"}
         ``centroids``: the nearest schedule centroids (paper).  ``samples``: the nearest
         training samples vote for their clusters (the first ``k_neighbors`` distinct
         clusters among the nearest samples; each at the distance of its nearest sample).
+        ``dynamics``: the same vote in a key of what moves the dynamics: the joint angles,
+        and the square roots of the payload mass and central inertias (velocities are
+        left out: the bounds cover the velocity box).
     weights : tuple of 12 floats
         Per-variable weights of the normalised schedule vector
         ``[eps1, eps2, z_dot, phi_dot, theta_dot, psi_dot, eps1_dot, eps2_dot, m_p, a, b, c]``.
@@ -278,7 +350,7 @@ class SchedulerConfig(_Section):
     """
 
     k_neighbors: Annotated[int, Field(ge=1)] = 4
-    lookup: Literal["samples", "centroids"] = "samples"
+    lookup: Literal["dynamics", "samples", "centroids"] = "dynamics"
     weights: tuple[NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg] = (
         1.0,
         1.0,
@@ -549,8 +621,9 @@ class ValidateConfig(_Section):
     n_critical : int
         Local maxima per cluster at which the general structured-singular-value routine
         recomputes the upper and lower bounds.
-    coverage_samples, coverage_seed : int
-        Fresh held-out states for the bound coverage (scheduler's lookup).
+    envelope_samples, envelope_seed : int
+        Fresh test states drawn over the envelope (never used for training or
+        calibration) for the envelope coverage (scheduler's own lookup).
     mc_scenarios : int
         Closed-loop Monte Carlo runs.
     mc_duration : float
@@ -566,8 +639,11 @@ class ValidateConfig(_Section):
         Every cluster's dense beta must reach it.
     beta_rel_tol : float
         Largest allowed relative difference between tune's beta and the dense beta.
-    max_coverage_exceed : float
-        Largest allowed fraction of held-out states above either bound of their cluster.
+    min_envelope_coverage : float
+        Smallest allowed share of test states inside both bounds of their top-1 cluster.
+    min_mu_coverage : float
+        Smallest allowed share of test states whose loop (top-1 and blended) has mu < 1
+        at the state's actual error sizes.
     max_diverged : int
     max_joint_error, max_body_error : float
         Largest allowed |error| of the joints (rad) and of z, phi, theta, psi (m, rad)
@@ -578,8 +654,8 @@ class ValidateConfig(_Section):
 
     dense_factor: Annotated[int, Field(ge=1)] = 10
     n_critical: Annotated[int, Field(ge=1)] = 3
-    coverage_samples: Annotated[int, Field(ge=1)] = 20000
-    coverage_seed: Annotated[int, Field(ge=0)] = 2
+    envelope_samples: Annotated[int, Field(ge=1, le=5_000_000)] = 20000
+    envelope_seed: Annotated[int, Field(ge=0)] = 2
     mc_scenarios: Annotated[int, Field(ge=0)] = 100
     mc_duration: Pos = 30.0
     mc_amplitude_min: NonNeg = 0.2
@@ -589,7 +665,8 @@ class ValidateConfig(_Section):
     n_jobs: Annotated[int, Field(ge=1)] = 2
     min_beta: Pos = 1.0
     beta_rel_tol: Annotated[float, Field(ge=0)] = 0.02
-    max_coverage_exceed: Annotated[float, Field(ge=0, le=1)] = 0.5
+    min_envelope_coverage: Annotated[float, Field(ge=0, le=1)] = 0.99
+    min_mu_coverage: Annotated[float, Field(ge=0, le=1)] = 0.999
     max_diverged: Annotated[int, Field(ge=0)] = 0
     max_joint_error: Pos = 0.25
     max_body_error: Pos = 0.1
@@ -607,6 +684,7 @@ class Config(_Section):
     model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
 
     model: ModelConfig = ModelConfig()
+    envelope: EnvelopeConfig = EnvelopeConfig()
     sample: SampleConfig = SampleConfig()
     elbow: ElbowConfig = ElbowConfig()
     cluster: ClusterConfig = ClusterConfig()

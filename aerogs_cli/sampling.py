@@ -1,4 +1,4 @@
-"""Sampling the configuration space (``sample`` stage, paper section 4.1).
+"""Sampling the configuration space (``sample`` stage, paper section 4.1) and the envelope.
 
 A sample is a schedule vector
 
@@ -8,9 +8,21 @@ and the dynamics at that state: the inertia matrix M, the bias forces N = C q_do
 the gravity vector G and the input matrix B, evaluated at hover attitude
 (phi = theta = psi = 0; z does not enter the dynamics).
 
-The grid is the product of a regular joint-angle grid, the payloads (every non-zero mass
-with every dimension set, plus the empty gripper once) and a few velocity vectors (zero,
-and the rest drawn once, seeded, within the rate limits).
+The grid is the product of a regular joint-angle grid over the envelope's joint range
+and the payloads (every non-zero mass with every dimension set, plus the empty gripper
+once).  Velocities:
+
+``box`` (default)
+    one sample per configuration, at rest; the velocity part of N is a quadratic form in
+    q_dot (:mod:`aerogs_cli.velocity_box`), so the bound covers the envelope's whole
+    velocity box by construction.  ``N_center`` holds the bias forces at the centre of
+    that box's range (``G + sum_i (r_i^2/2) c_ii``), the value clusters are fitted on.
+``vectors`` (paper)
+    a few velocity vectors per configuration (zero, and the rest drawn once, seeded,
+    within the envelope's rates).
+
+:func:`envelope_states` draws fresh states from the envelope's distribution (for
+calibration, testing and the Monte Carlo).
 """
 
 from __future__ import annotations
@@ -20,10 +32,21 @@ from typing import Callable
 
 import numpy as np
 
-from .config import ModelConfig, SampleConfig
+from .config import EnvelopeConfig, ModelConfig, SampleConfig
 from .model import bias_forces, gravity, input_matrix, mass_matrix
+from .velocity_box import box_centre, velocity_coefficients
 
-__all__ = ["SCHEDULE_NAMES", "SCHEDULE_UNITS", "SampleSet", "payload_grid", "velocity_vectors", "sample"]
+__all__ = [
+    "SCHEDULE_NAMES",
+    "SCHEDULE_UNITS",
+    "SampleSet",
+    "payload_grid",
+    "velocity_vectors",
+    "sample",
+    "EnvelopeStates",
+    "envelope_states",
+    "envelope_ranges",
+]
 
 SCHEDULE_NAMES = (
     "eps1", "eps2", "z_dot", "phi_dot", "theta_dot", "psi_dot",
@@ -49,13 +72,16 @@ class SampleSet:
     M : ndarray, shape (n, 6, 6)
         Inertia matrix (kg, kg m, kg m^2 blocks).
     N, G : ndarray, shape (n, 6)
-        Bias forces and gravity vector (N and N m).
+        Bias forces at the sample's velocity and gravity vector (N and N m).
+    N_center : ndarray, shape (n, 6)
+        Bias forces at the centre of the velocity box's range (``box``); equal to ``N``
+        for ``vectors``.
     B : ndarray, shape (n, 6, 6)
         Input matrix, ``Q = B u``.
     n_invalid : int
         Grid points dropped because M or N was not finite or M not positive definite.
     velocities : ndarray, shape (n_velocities, 6)
-        The velocity vectors used (the first is zero).
+        The velocity vectors used (the first is zero; only zero for ``box``).
     """
 
     schedule: np.ndarray
@@ -66,6 +92,7 @@ class SampleSet:
     N: np.ndarray
     G: np.ndarray
     B: np.ndarray
+    N_center: np.ndarray
     n_invalid: int
     velocities: np.ndarray
 
@@ -89,12 +116,15 @@ def payload_grid(cfg: SampleConfig) -> np.ndarray:
     return np.asarray(rows, dtype=float)
 
 
-def velocity_vectors(cfg: SampleConfig) -> np.ndarray:
-    """The velocity vectors, shape (n_velocities, 6): zero, then seeded uniform draws."""
+def velocity_vectors(cfg: SampleConfig, envelope: EnvelopeConfig) -> np.ndarray:
+    """The velocity vectors, shape (v, 6): zero, then seeded uniform draws in the envelope's box.
+
+    ``box`` sampling has the zero vector only.
+    """
+    if cfg.velocity == "box":
+        return np.zeros((1, 6))
     rng = np.random.default_rng(cfg.seed)
-    limits = np.array(
-        [cfg.max_z_rate] + [cfg.max_attitude_rate] * 3 + [cfg.max_joint_rate] * 2, dtype=float
-    )
+    limits = np.asarray(envelope.rates, dtype=float)
     vel = np.zeros((cfg.n_velocities, 6))
     vel[1:] = rng.uniform(-1.0, 1.0, size=(cfg.n_velocities - 1, 6)) * limits
     return vel
@@ -110,13 +140,17 @@ def _is_valid(M: np.ndarray, N: np.ndarray) -> np.ndarray:
     return ok
 
 
-def sample(model: ModelConfig, cfg: SampleConfig, progress: ProgressFn | None = None) -> SampleSet:
+def sample(
+    model: ModelConfig, envelope: EnvelopeConfig, cfg: SampleConfig, progress: ProgressFn | None = None
+) -> SampleSet:
     """Evaluate the dynamics over the configuration-space grid.
 
     Parameters
     ----------
     model : ModelConfig
         Physical constants.
+    envelope : EnvelopeConfig
+        Joint range and velocity box.
     cfg : SampleConfig
         The grid.
     progress : callable, optional
@@ -127,27 +161,33 @@ def sample(model: ModelConfig, cfg: SampleConfig, progress: ProgressFn | None = 
     SampleSet
         Order: payload-major, then velocity vector, then joint grid (eps1-major).
     """
-    angles = np.linspace(cfg.joint_low, cfg.joint_high, cfg.joint_grid)
+    angles = np.linspace(envelope.joint_low, envelope.joint_high, cfg.joint_grid)
     e1, e2 = np.meshgrid(angles, angles, indexing="ij")
     joints = np.column_stack([e1.ravel(), e2.ravel()])  # (g, 2)
     payloads = payload_grid(cfg)
-    vel = velocity_vectors(cfg)
+    vel = velocity_vectors(cfg, envelope)
     n_j, n_v = len(joints), len(vel)
 
     # one batch per payload: all velocities x all joint points, vectorised
     q_one = np.zeros((n_v * n_j, 6))
     q_one[:, 4:] = np.tile(joints, (n_v, 1))
     qd_one = np.repeat(vel, n_j, axis=0)
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("q", "qd", "payload", "M", "N", "G", "B")}
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("q", "qd", "payload", "M", "N", "G", "B", "N_center")}
     for i, pay in enumerate(payloads):
-        P = np.broadcast_to(pay, (len(q_one), 4))
+        P = np.array(np.broadcast_to(pay, (len(q_one), 4)))
         parts["q"].append(q_one)
         parts["qd"].append(qd_one)
-        parts["payload"].append(np.array(P))
+        parts["payload"].append(P)
         parts["M"].append(mass_matrix(model, q_one, P))
-        parts["N"].append(bias_forces(model, q_one, qd_one, P))
-        parts["G"].append(gravity(model, q_one, P))
+        N = bias_forces(model, q_one, qd_one, P)
+        G = gravity(model, q_one, P)
+        parts["N"].append(N)
+        parts["G"].append(G)
         parts["B"].append(input_matrix(q_one))
+        if cfg.velocity == "box":
+            parts["N_center"].append(G + box_centre(velocity_coefficients(model, q_one, P), envelope.rates))
+        else:
+            parts["N_center"].append(N)
         if progress is not None:
             progress("sample", i + 1, len(payloads))
     full = {k: np.concatenate(v) for k, v in parts.items()}
@@ -162,37 +202,61 @@ def sample(model: ModelConfig, cfg: SampleConfig, progress: ProgressFn | None = 
     )
 
 
-def random_states(
-    cfg: SampleConfig, low: np.ndarray, high: np.ndarray, n: int, seed: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Fresh states drawn uniformly over the sampled ranges (not on the grid).
+def envelope_ranges(envelope: EnvelopeConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The envelope as ranges of the 12 schedule variables, (12,) and (12,).
 
-    Joint angles and velocities are uniform over the sampled schedule range
-    ``[low, high]``.  When the grid has an empty gripper, a state holds none with the
-    grid's share of empty payloads (1 in 16 on the paper grid); otherwise the payload
-    mass is uniform over ``(0, max]`` (``[min, max]`` without an empty gripper) and each
-    dimension uniform between the smallest and largest configured value.
+    Payload dimensions run from 0 (the empty gripper) to ``dims_high``.
+    """
+    e = envelope
+    r = np.asarray(e.rates, float)
+    low = np.r_[e.joint_low, e.joint_low, -r, 0.0, 0.0, 0.0, 0.0]
+    high = np.r_[e.joint_high, e.joint_high, r, e.mass_max, np.asarray(e.dims_high, float)]
+    return low, high
 
-    Returns
-    -------
+
+@dataclass(frozen=True)
+class EnvelopeStates:
+    """Fresh states drawn over the envelope.
+
+    Attributes
+    ----------
     schedule : ndarray, shape (n, 12)
     q, qd : ndarray, shape (n, 6)
-        Hover attitude, ``z = 0``.
+        Attitude within the envelope's roll/pitch range, yaw uniform, ``z = 0``.
     payload : ndarray, shape (n, 4)
     """
-    rng = np.random.default_rng(seed)
-    u = rng.uniform(size=(n, 12))
-    sched = low + u * (high - low)
-    dims = np.asarray(cfg.dimensions, float)
-    mass = min(cfg.masses) + u[:, 8] * (max(cfg.masses) - min(cfg.masses))
-    if 0.0 in cfg.masses:
-        share_empty = 1.0 / len(payload_grid(cfg))
-        mass[rng.uniform(size=n) < share_empty] = 0.0
-    d = dims.min(axis=0) + u[:, 9:12] * (dims.max(axis=0) - dims.min(axis=0))
-    d[mass == 0.0] = 0.0
-    sched[:, 8] = mass
-    sched[:, 9:12] = d
+
+    schedule: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    payload: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+
+def envelope_states(envelope: EnvelopeConfig, n: int, seed: int | tuple[int, ...]) -> EnvelopeStates:
+    """``n`` states drawn from the envelope's distribution (see :class:`EnvelopeConfig`).
+
+    Every variable is uniform over its range, both signs for the rates; the gripper is
+    empty with probability ``empty_fraction``, else the mass is uniform on
+    ``(0, mass_max]`` and each dimension uniform on ``[dims_low, dims_high]``.  The draw
+    depends only on ``seed`` and ``n`` (one generator, fixed order of draws); a tuple
+    seed ``(stage_seed, item)`` keys a batch to its work item.
+    """
+    rng = np.random.default_rng(list(seed) if isinstance(seed, tuple) else seed)
+    e = envelope
     q = np.zeros((n, 6))
-    q[:, 4:6] = sched[:, 0:2]
-    qd = sched[:, 2:8].copy()
-    return sched, q, qd, sched[:, 8:12].copy()
+    q[:, 1:3] = rng.uniform(-e.attitude, e.attitude, size=(n, 2))
+    q[:, 3] = rng.uniform(-np.pi, np.pi, size=n)
+    q[:, 4:6] = rng.uniform(e.joint_low, e.joint_high, size=(n, 2))
+    qd = rng.uniform(-1.0, 1.0, size=(n, 6)) * np.asarray(e.rates, float)
+    mass = e.mass_max * (1.0 - rng.uniform(size=n))  # (0, mass_max]
+    lo, hi = np.asarray(e.dims_low, float), np.asarray(e.dims_high, float)
+    dims = lo + rng.uniform(size=(n, 3)) * (hi - lo)
+    empty = rng.uniform(size=n) < e.empty_fraction
+    mass[empty] = 0.0
+    dims[empty] = 0.0
+    payload = np.column_stack([mass, dims])
+    schedule = np.column_stack([q[:, 4:6], qd, payload])
+    return EnvelopeStates(schedule=schedule, q=q, qd=qd, payload=payload)

@@ -6,10 +6,11 @@
    lower bound with its destabilising Delta) on the full 12 x 12 interconnection at the
    cluster's ``n_critical`` highest local maxima.  ``beta_dense`` is one over the larger
    of the two peaks; the two computations must agree.
-2. **Held-out coverage** with the scheduler's own lookup, on fresh states.
-3. **Closed-loop Monte Carlo**: random payloads (mass and size anywhere in the sampled
-   ranges, switching once at half time), random joint sines (amplitude, frequency and
-   phase with the peak rate inside the sampled joint-rate range), sensor noise; the
+2. **Envelope coverage** with the scheduler's own lookup, on fresh test states over the
+   declared envelope (:mod:`aerogs_cli.coverage`).
+3. **Closed-loop Monte Carlo**: random payloads (mass and size anywhere in the declared
+   envelope, switching once at half time), random joint sines (amplitude, frequency and
+   phase with the peak rate inside the envelope's joint rate), sensor noise; the
    scheduled controller on the true plant.  Runs are seeded one by one (``seed + i``),
    simulated in vectorised batches, the batches in parallel; the result does not depend
    on the number of workers.
@@ -94,22 +95,31 @@ def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max
 
 
 def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[ScenarioConfig]:
-    """Random scenarios inside the sampled ranges (see module docstring)."""
-    s, base = cfg.sample, cfg.scenario
-    dims = np.asarray(s.dimensions, float)
-    jlim = min(abs(s.joint_low), abs(s.joint_high))
+    """Random scenarios inside the declared envelope (see module docstring).
+
+    The base scenario is the built-in hover (``z = 1 m``, level attitude), not the
+    config's ``[scenario]``, so that validation does not depend on the mission flown.
+    Run i draws from its own generator ``seed + i``: payload mass uniform on
+    ``[0, mass_max]`` and dimensions uniform on the envelope's ranges, before and after
+    a switch at half time; per joint a sine whose amplitude lies in
+    ``[mc_amplitude_min, joint range]`` and whose peak rate stays inside the envelope's
+    joint rate.
+    """
+    e, base = cfg.envelope, ScenarioConfig()
+    lo, hi = np.asarray(e.dims_low, float), np.asarray(e.dims_high, float)
+    jlim = min(abs(e.joint_low), abs(e.joint_high))
     out = []
     for i in range(n):
         rng = np.random.default_rng(seed + i)
         loads = []
         for j in range(2):
-            m = float(rng.uniform(min(s.masses), max(s.masses)))
-            d = dims.min(axis=0) + rng.uniform(size=3) * (dims.max(axis=0) - dims.min(axis=0))
+            m = float(rng.uniform(0.0, e.mass_max))
+            d = lo + rng.uniform(size=3) * (hi - lo)
             loads.append(PayloadEvent(t=j * duration / 2, mass=m, dims=tuple(float(x) for x in d)))
         refs = {}
         for name in ("eps1", "eps2"):
             amp = float(rng.uniform(min(cfg.validation.mc_amplitude_min, jlim), jlim))
-            w_max = s.max_joint_rate / amp if amp > 0 else 1.0
+            w_max = e.joint_rate / amp if amp > 0 else 1.0
             refs[name] = SineRef(amplitude=amp, frequency=float(rng.uniform(0.2 * w_max, w_max)),
                                  phase=float(rng.uniform(0, 2 * np.pi)))  # fmt: skip
         out.append(base.model_copy(update=dict(duration=duration, payload=tuple(loads), **refs)))

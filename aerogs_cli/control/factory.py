@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bounds import local_bounds
 from ..config import Config
 from ..tuning import effort_weight, make_problem, nominal_inertia, tune
 from .controllers import ComputedTorque, ScheduledController
@@ -53,16 +52,13 @@ def cluster_design(cfg: Config, clusters, bounds, gains) -> ControllerDesign:
     )
 
 
-def global_design(cfg: Config, samples) -> tuple[ControllerDesign, float]:
-    """One model for the whole sampled space, tuned like a cluster; returns (design, beta)."""
+def global_design(cfg: Config, bounds) -> tuple[ControllerDesign, float]:
+    """One model for the whole envelope (``bounds.h5`` ``global/*``, calibrated like a
+    cluster), tuned like a cluster; returns (design, beta)."""
     b = cfg.bound
-    N_b = samples["N"] - samples["G"] if b.bias == "gravity" else samples["N"]
-    labels = np.zeros(len(N_b), dtype=np.int64)
-    M_mean = samples["M"].mean(axis=0)[None]
-    N_mean = N_b.mean(axis=0)[None]
-    lb = local_bounds(samples["M"], N_b, labels, M_mean, N_mean, percentile=b.percentile, nominal=b.nominal)
-    gm, ga = lb.gamma(b.formulation)
-    M_hat = nominal_inertia(M_mean, lb.nominal_scale)
+    gm, ga = bounds["global/gamma_m"], bounds["global/gamma_a"]
+    N_mean = bounds["global/N_hat"]
+    M_hat = nominal_inertia(bounds["global/M_hat"], bounds["global/nominal_scale"])
     W = effort_weight(M_hat, b.formulation)
     t = cfg.tune.model_copy(update={"seed": cfg.tune.seed + GLOBAL_SEED_OFFSET, "n_jobs": 1})
     res = tune(t, make_problem(t, gm, ga, W))
@@ -81,7 +77,7 @@ def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds
     low = np.asarray(samples.attrs["schedule_low"], float)
     high = np.asarray(samples.attrs["schedule_high"], float)
     if name == "global":
-        design, beta = global_design(cfg, samples)
+        design, beta = global_design(cfg, bounds)
         lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1)
         return BuiltController(name, ScheduledController(cfg.model, design, lookup), 1, f"one model (K = 1), beta = {beta:.3g}")
     design = cluster_design(cfg, clusters, bounds, gains)

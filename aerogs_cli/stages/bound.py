@@ -1,4 +1,4 @@
-"""``bound``: per-cluster uncertainty bounds, both formulations, and held-out coverage -> bounds.h5."""
+"""``bound``: training bounds (both formulations), calibration on held-out states -> bounds.h5."""
 
 from __future__ import annotations
 
@@ -16,113 +16,121 @@ def _stats(x: np.ndarray) -> str:
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..bounds import local_bounds
+    from ..bounds import VelocityBox, local_bounds
+    from ..calibration import calibrate
     from ..control.scheduler import ScheduleLookup
-    from ..coverage import coverage
+    from ..coverage import state_uncertainty
     from ..plots import uncertainty_figure
+    from ..sampling import envelope_states
+
     cfg, b = ctx.cfg, ctx.cfg.bound
     s, c = ctx.input("sample"), ctx.input("cluster")
     gravity_online = b.bias == "gravity"
-    N_b = s["N"] - s["G"] if gravity_online else s["N"]
+    N_b = s["N_center"] - s["G"] if gravity_online else s["N_center"]
     N_hat_b = c["N_hat_velocity"] if gravity_online else c["N_hat"]
     labels = c["labels"]
     K = len(c["counts"])
+    box_mode = str(s.attrs["velocity"]) == "box"
+    box = VelocityBox(cfg.model, s["q"], s["payload"], cfg.envelope.rates) if box_mode else None
     ctx.report("bound", 0, 3)
-    lb = local_bounds(s["M"], N_b, labels, c["M_hat"], N_hat_b, percentile=b.percentile, nominal=b.nominal)
+    lb = local_bounds(s["M"], N_b, labels, c["M_hat"], N_hat_b, percentile=b.percentile, nominal=b.nominal, box=box)
     ctx.report("bound", 1, 3)
     # one global model (K = 1) for comparison
     zeros = np.zeros(len(labels), dtype=np.int64)
-    g1 = local_bounds(
-        s["M"], N_b, zeros, s["M"].mean(axis=0)[None], N_b.mean(axis=0)[None], percentile=b.percentile, nominal=b.nominal
-    )
+    M_glob, N_glob = s["M"].mean(axis=0)[None], N_b.mean(axis=0)[None]
+    g1 = local_bounds(s["M"], N_b, zeros, M_glob, N_glob, percentile=b.percentile, nominal=b.nominal, box=box)
     ctx.report("bound", 2, 3)
-    gm, ga = lb.gamma(b.formulation)
-    low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
+    gm_t, ga_t = lb.gamma(b.formulation)
+    gm1_t, ga1_t = g1.gamma(b.formulation)
+
+    # calibration on held-out envelope states, assigned by the scheduler's own lookup
     sc = cfg.scheduler
-    lookups = {
-        name: ScheduleLookup(
-            low, high, c["schedule_centroids"], sc.weights, lookup=name, k=1,
-            samples_schedule=s["schedule"], labels=labels,
-        )
-        for name in ("centroids", "samples")
-    }  # fmt: skip
-    covs = coverage(
-        cfg.model,
-        cfg.sample,
-        low,
-        high,
-        lookups,
-        c["M_hat"],
-        N_hat_b,
-        lb.nominal_scale,
-        gm,
-        ga,
-        formulation=b.formulation,
-        bias=b.bias,
-        n=b.coverage_samples,
-        seed=b.coverage_seed,
-    )
+    low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
+    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
+                            samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
+    uncert = dict(formulation=b.formulation, gravity_online=gravity_online)
+
+    def batch_scores(i: int):
+        st = envelope_states(cfg.envelope, b.calibration_batch, (b.calibration_seed, i))
+        k = lookup.nearest(st.schedule)
+        dm, da = state_uncertainty(cfg.model, st, k, c["M_hat"], N_hat_b, lb.nominal_scale, **uncert)
+        return k, dm / gm_t[k], da / ga_t[k]
+
+    def global_scores(i: int):
+        st = envelope_states(cfg.envelope, b.calibration_batch, (b.calibration_seed, i))
+        k = np.zeros(len(st), dtype=np.int64)
+        dm, da = state_uncertainty(cfg.model, st, k, M_glob, N_glob, g1.nominal_scale, **uncert)
+        return k, dm / gm1_t[k], da / ga1_t[k]
+
+    levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
+    cal = calibrate(batch_scores, K, progress=ctx.report, **levels)
+    cal1 = calibrate(global_scores, 1, **levels)
     ctx.report("bound", 3, 3)
-    cov = covs[sc.lookup]
+    gm, ga = gm_t * cal.m.factor, ga_t * cal.a.factor
+    gm1, ga1 = gm1_t * cal1.m.factor, ga1_t * cal1.a.factor
     au = A_UNITS[b.formulation]
+    what = "bound over the whole velocity box" if box_mode else "percentile over members"
     datasets = {
         "nominal_scale": Dataset(lb.nominal_scale, "1", f"scale of the member-mean M_hat ({b.nominal})"),
-        "gamma_m": Dataset(gm, "1", f"multiplicative bound, driving formulation ({b.formulation})"),
-        "gamma_a": Dataset(ga, au, f"additive bound, driving formulation ({b.formulation})"),
-        "gamma_m_paper": Dataset(lb.gamma_m_paper, "1", "||M^-1 M_hat - I||_2 percentile"),
-        "gamma_a_paper": Dataset(lb.gamma_a_paper, A_UNITS["paper"], "||M^-1 (N_hat - N)||_2 percentile"),
-        "gamma_m_normalized": Dataset(lb.gamma_m_normalized, "1", "||R M^-1 R - I||_2 percentile"),
-        "gamma_a_normalized": Dataset(lb.gamma_a_normalized, A_UNITS["normalized"], "||R M^-1 (N_hat - N)||_2 percentile"),
-        "global/gamma_m_paper": Dataset(g1.gamma_m_paper, "1", "one global model (K = 1)"),
-        "global/gamma_a_paper": Dataset(g1.gamma_a_paper, A_UNITS["paper"], "one global model (K = 1)"),
-        "global/gamma_m_normalized": Dataset(g1.gamma_m_normalized, "1", "one global model (K = 1)"),
-        "global/gamma_a_normalized": Dataset(g1.gamma_a_normalized, A_UNITS["normalized"], "one global model (K = 1)"),
-        "coverage/schedule": Dataset(cov.schedule, "SI", "fresh held-out schedule vectors"),
+        "gamma_m": Dataset(gm, "1", f"calibrated multiplicative bound, driving formulation ({b.formulation})"),
+        "gamma_a": Dataset(ga, au, f"calibrated additive bound, driving formulation ({b.formulation})"),
+        "gamma_m_train": Dataset(gm_t, "1", f"training {b.percentile:g}th percentile of ||Delta_m|| ({b.formulation})"),
+        "gamma_a_train": Dataset(ga_t, au, f"training {b.percentile:g}th percentile of the {what} ({b.formulation})"),
+        "gamma_m_paper": Dataset(lb.gamma_m_paper, "1", "training percentile of ||M^-1 M_hat - I||_2"),
+        "gamma_a_paper": Dataset(lb.gamma_a_paper, A_UNITS["paper"], "training percentile of ||M^-1 (N_hat - N)||_2"),
+        "gamma_m_normalized": Dataset(lb.gamma_m_normalized, "1", "training percentile of ||R M^-1 R - I||_2"),
+        "gamma_a_normalized": Dataset(lb.gamma_a_normalized, A_UNITS["normalized"], "training percentile of ||R M^-1 (N_hat - N)||_2"),
+        "calibration/factor_m": Dataset(cal.m.factor, "1", "calibrated gamma_m / training gamma_m"),
+        "calibration/factor_a": Dataset(cal.a.factor, "1", "calibrated gamma_a / training gamma_a"),
+        "calibration/count": Dataset(cal.m.count, "1", "calibration states the scheduler assigned to each cluster"),
+        "calibration/rank_m": Dataset(cal.m.rank, "1", "order statistic used, multiplicative block (0: under-calibrated)"),
+        "calibration/rank_a": Dataset(cal.a.rank, "1", "order statistic used, additive block (0: under-calibrated)"),
+        "global/M_hat": Dataset(M_glob, "kg | kg m | kg m^2", "one global model (K = 1): member mean of M"),
+        "global/N_hat": Dataset(N_glob, "N | N m", "one global model: member mean of the bias (driving bias model)"),
+        "global/nominal_scale": Dataset(g1.nominal_scale, "1", "one global model: nominal scale"),
+        "global/gamma_m": Dataset(gm1, "1", "one global model: calibrated gamma_m"),
+        "global/gamma_a": Dataset(ga1, au, "one global model: calibrated gamma_a"),
+        "global/gamma_m_paper": Dataset(g1.gamma_m_paper, "1", "one global model (K = 1), training"),
+        "global/gamma_a_paper": Dataset(g1.gamma_a_paper, A_UNITS["paper"], "one global model (K = 1), training"),
+        "global/gamma_m_normalized": Dataset(g1.gamma_m_normalized, "1", "one global model (K = 1), training"),
+        "global/gamma_a_normalized": Dataset(g1.gamma_a_normalized, A_UNITS["normalized"], "one global model (K = 1), training"),
     }
-    for name, cv in covs.items():
-        how = "nearest schedule centroid" if name == "centroids" else "nearest training sample's cluster"
-        datasets.update({
-            f"coverage/{name}/cluster": Dataset(cv.cluster, "1", f"assigned cluster: {how}"),
-            f"coverage/{name}/delta_m": Dataset(cv.dm, "1", "actual ||Delta_m||_2 (driving formulation)"),
-            f"coverage/{name}/delta_a": Dataset(cv.da, au, "actual ||Delta_a||_2 (driving formulation)"),
-            f"coverage/{name}/exceeded_m": Dataset(cv.exceeded_m, "1", "delta_m above the cluster's gamma_m"),
-            f"coverage/{name}/exceeded_a": Dataset(cv.exceeded_a, "1", "delta_a above the cluster's gamma_a"),
-        })  # fmt: skip
     n_cert = int((gm < 1.0).sum())
+    n_under = len(cal.under_calibrated)
     attrs = {
         "percentile": b.percentile,
         "formulation": b.formulation,
         "bias": b.bias,
         "nominal": b.nominal,
+        "velocity": "box" if box_mode else "vectors",
         "n_certifiable": n_cert,
-        "coverage_samples": b.coverage_samples,
-        "coverage_lookup": sc.lookup,
-        "coverage_exceed_m": cov.fraction_m,
-        "coverage_exceed_a": cov.fraction_a,
-        "coverage_exceed_any": cov.fraction_any,
+        "alpha": b.alpha,
+        "delta": b.delta,
+        "calibration_states": cal.n_states,
+        "calibration_required": cal.n_required,
+        "calibration_lookup": sc.lookup,
+        "calibration_seed": b.calibration_seed,
+        "n_under_calibrated": n_under,
     }
-    for name, cv in covs.items():
-        attrs[f"coverage_exceed_m_{name}"] = cv.fraction_m
-        attrs[f"coverage_exceed_a_{name}"] = cv.fraction_a
     other = "paper" if b.formulation == "normalized" else "normalized"
     go_m, go_a = lb.gamma(other)
     summary = [
         ("formulation / bias / nominal", f"{b.formulation} / {b.bias} / {b.nominal}"),
-        ("gamma_m min / median / max", _stats(gm)),
-        (f"gamma_a min / median / max [{au}]", _stats(ga)),
-        ("clusters with gamma_m < 1 (certifiable at all)", f"{n_cert} of {K}"),
-        (f"{other} formulation: gamma_m min / median / max", _stats(go_m)),
-        (f"{other}: gamma_a min / median / max", _stats(go_a)),
-        ("one global model (K = 1): gamma_m / gamma_a", f"{g1.gamma(b.formulation)[0][0]:.3g} / {g1.gamma(b.formulation)[1][0]:.3g}"),
-    ]
-    for name, cv in covs.items():
-        mark = " (scheduler)" if name == sc.lookup else ""
-        summary.append((
-            f"held-out above bound, {name} lookup{mark} (n = {b.coverage_samples})",
-            f"gamma_m {100 * cv.fraction_m:.1f} %, gamma_a {100 * cv.fraction_a:.1f} %, either {100 * cv.fraction_any:.1f} %",
-        ))  # fmt: skip
+        ("velocities", "whole envelope box, by construction" if box_mode else "sampled vectors (paper)"),
+        ("training gamma_m min / median / max", _stats(gm_t)),
+        (f"training gamma_a min / median / max [{au}]", _stats(ga_t)),
+        (f"calibration states ({sc.lookup} lookup)", f"{cal.n_states:,}; per cluster {cal.m.count.min()} .. {cal.m.count.max()} (need {cal.n_required})"),
+        ("calibration factor m / a, median / max", f"{np.median(cal.m.factor):.3g} / {cal.m.factor.max():.3g}, {np.median(cal.a.factor):.3g} / {cal.a.factor.max():.3g}"),
+        ("calibrated gamma_m min / median / max", _stats(gm)),
+        (f"calibrated gamma_a min / median / max [{au}]", _stats(ga)),
+        ("guarantee", f"confidence {1 - b.delta:g}: >= {100 * (1 - b.alpha):g} % of each cluster's states inside both bounds"),
+        ("under-calibrated clusters", str(n_under)),
+        ("clusters with calibrated gamma_m < 1 (certifiable at all)", f"{n_cert} of {K}"),
+        (f"{other} formulation (training): gamma_m min / median / max", _stats(go_m)),
+        ("one global model (K = 1): calibrated gamma_m / gamma_a", f"{gm1[0]:.3g} / {ga1[0]:.3g}"),
+    ]  # fmt: skip
     figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile)}
-    return StageOutput(datasets=datasets, attrs=attrs, seed=b.coverage_seed, summary=summary, figures=figures)
+    return StageOutput(datasets=datasets, attrs=attrs, seed=b.calibration_seed, summary=summary, figures=figures)
 
 
 SPEC = register(
@@ -133,15 +141,18 @@ SPEC = register(
             "bound.bias",
             "bound.nominal",
             "bound.percentile",
-            "bound.coverage_samples",
-            "bound.coverage_seed",
+            "bound.alpha",
+            "bound.delta",
+            "bound.calibration_seed",
+            "bound.calibration_batch",
+            "bound.calibration_max",
             "model",
-            "sample",
+            "envelope",
             "scheduler.weights",
             "scheduler.lookup",
         ),
         inputs=lambda cfg: ("sample", "cluster"),
         build=build,
-        description="per-cluster gamma_m, gamma_a (both formulations), held-out coverage",
+        description="per-cluster training bounds (both formulations) calibrated on held-out envelope states",
     )
 )

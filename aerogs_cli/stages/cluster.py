@@ -20,7 +20,8 @@ def build(ctx: Context) -> StageOutput:
     s = ctx.input("sample")
     k = chosen_k(ctx)
     ctx.report("cluster", 0, 1)
-    X, scaler = sample_features(s["M"], s["N"], s["G"], kind=c.features, w_n=c.w_n, bias=cfg.bound.bias)
+    N = s["N_center"]  # the bias forces at the velocity box centre (N itself for vector sampling)
+    X, scaler = sample_features(s["M"], N, s["G"], kind=c.features, w_n=c.w_n, bias=cfg.bound.bias)
     km = fit_kmeans(X, k, seed=c.seed, n_init=c.n_init, max_iter=c.max_iter, method="full")
     ctx.report("cluster", 1, 1)
     labels = km.labels
@@ -35,8 +36,8 @@ def build(ctx: Context) -> StageOutput:
         "feature_scale": Dataset(scaler.scale, "mixed", "feature standardisation: divisor (std / block weight)"),
         "feature_keep": Dataset(scaler.keep, "1", "which of the 27 raw feature columns are kept"),
         "M_hat": Dataset(group_mean(s["M"], labels, k), "kg | kg m | kg m^2", "member mean of M"),
-        "N_hat": Dataset(group_mean(s["N"], labels, k), "N | N m", "member mean of N"),
-        "N_hat_velocity": Dataset(group_mean(s["N"] - s["G"], labels, k), "N | N m", "member mean of N - G"),
+        "N_hat": Dataset(group_mean(N, labels, k), "N | N m", "member mean of N (at the velocity box centre)"),
+        "N_hat_velocity": Dataset(group_mean(N - s["G"], labels, k), "N | N m", "member mean of N - G (at the velocity box centre)"),
         "schedule_centroids": Dataset(group_mean(z, labels, k), "1", "member mean of the [0,1]-normalised schedule vectors"),
         "counts": Dataset(counts, "1", "members per cluster"),
     }

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..artifacts import Dataset
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, sample
+    from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, envelope_ranges, sample
     cfg = ctx.cfg
-    s = sample(cfg.model, cfg.sample, progress=ctx.report)
+    s = sample(cfg.model, cfg.envelope, cfg.sample, progress=ctx.report)
+    env_low, env_high = envelope_ranges(cfg.envelope)
     units_q = "m, rad, rad, rad, rad, rad"
     datasets = {
         "schedule": Dataset(s.schedule, ", ".join(SCHEDULE_UNITS), "schedule vectors " + ", ".join(SCHEDULE_NAMES)),
@@ -20,6 +23,7 @@ def build(ctx: Context) -> StageOutput:
         "M": Dataset(s.M, "kg | kg m | kg m^2", "inertia matrix M(q, payload)"),
         "N": Dataset(s.N, "N | N m", "bias forces N = C(q, qd) qd + G(q)"),
         "G": Dataset(s.G, "N | N m", "gravity vector G(q, payload)"),
+        "N_center": Dataset(s.N_center, "N | N m", "bias forces at the centre of the velocity box's range (box sampling; N otherwise)"),
         "B": Dataset(s.B, "1 | rad/rad", "input matrix: Q = B(q) u"),
         "velocities": Dataset(s.velocities, "m/s, rad/s x5", "the velocity vectors of the grid (first is zero)"),
     }
@@ -28,20 +32,23 @@ def build(ctx: Context) -> StageOutput:
         "schedule_units": list(SCHEDULE_UNITS),
         "schedule_low": s.schedule_low,
         "schedule_high": s.schedule_high,
+        "envelope_low": env_low,
+        "envelope_high": env_high,
+        "velocity": cfg.sample.velocity,
+        "velocity_box": np.asarray(cfg.envelope.rates, float),
         "n_invalid": int(s.n_invalid),
     }
     summary = [
         ("valid samples", f"{len(s.schedule):,}"),
         ("invalid (dropped)", str(s.n_invalid)),
         ("payloads x velocities x joint grid", f"{len(set(map(tuple, s.payload)))} x {len(s.velocities)} x {cfg.sample.joint_grid}^2"),
+        ("velocities", "whole envelope box, by construction" if cfg.sample.velocity == "box" else f"{len(s.velocities)} vectors (paper)"),
         ("M condition number (max)", f"{_max_cond(s.M):.0f}"),
     ]
     return StageOutput(datasets=datasets, attrs=attrs, seed=cfg.sample.seed, summary=summary)
 
 
 def _max_cond(M) -> float:
-    import numpy as np
-
     ev = np.linalg.eigvalsh(M)
     return float((ev[:, -1] / ev[:, 0]).max())
 
@@ -49,7 +56,7 @@ def _max_cond(M) -> float:
 SPEC = register(
     StageSpec(
         name="sample",
-        sections=("model", "sample"),
+        sections=("model", "envelope", "sample"),
         inputs=lambda cfg: (),
         build=build,
         description="configuration-space grid -> M, N, G, B per sample",

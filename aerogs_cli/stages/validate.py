@@ -11,9 +11,9 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
     from ..control.factory import build_controller
-    from ..control.scheduler import ScheduleLookup
-    from ..coverage import coverage
+    from ..coverage import envelope_coverage
     from ..plots import validation_figure
+    from ..sampling import envelope_states
     from ..validation import dense_beta, mc_scenarios, monte_carlo
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
@@ -22,18 +22,20 @@ def build(ctx: Context) -> StageOutput:
     db = dense_beta(g["Kp"], g["Kd"], float(g.attrs["T"]), gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
                     n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
                     n_critical=v.n_critical, progress=ctx.report)  # fmt: skip
-    # held-out coverage with the scheduler's own lookup
-    low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
+    from .bound import A_UNITS
+
+    au = A_UNITS[str(b.attrs["formulation"])]
+    # envelope coverage on fresh test states, with the scheduler's own lookup and blend
     sc = cfg.scheduler
     gravity_online = str(b.attrs["bias"]) == "gravity"
-    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1,
-                            samples_schedule=s["schedule"], labels=c["labels"], n_candidates=sc.n_candidates)  # fmt: skip
-    cov = coverage(cfg.model, cfg.sample, low, high, {sc.lookup: lookup}, c["M_hat"],
-                   c["N_hat_velocity"] if gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
-                   formulation=str(b.attrs["formulation"]), bias=str(b.attrs["bias"]),
-                   n=v.coverage_samples, seed=v.coverage_seed)[sc.lookup]  # fmt: skip
-    # closed-loop Monte Carlo with the scheduled controller
     built = build_controller("scheduled", cfg, s, c, b, g)
+    law = built.controller
+    states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
+    grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
+    cov = envelope_coverage(cfg.model, states, law.lookup, law.design, c["M_hat"],
+                            c["N_hat_velocity"] if gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
+                            g["Kp"], g["Kd"], T=float(g.attrs["T"]), e_tol=e_tol, grid=grid, progress=ctx.report)  # fmt: skip
+    # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
     mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report)
 
@@ -48,8 +50,14 @@ def build(ctx: Context) -> StageOutput:
         reasons.append(f"dense beta differs from tune's by up to {100 * rel.max():.2f} % (> {100 * v.beta_rel_tol:g} %)")
     if not np.all(db.ssv_lower <= db.ssv_upper * (1 + 1e-9)):
         reasons.append("general mu routine: lower bound above upper bound")
-    if cov.fraction_any > v.max_coverage_exceed:
-        reasons.append(f"{100 * cov.fraction_any:.1f} % of held-out states exceed their bounds (> {100 * v.max_coverage_exceed:g} %)")
+    if cov.coverage_inside < v.min_envelope_coverage:
+        reasons.append(f"envelope coverage {100 * cov.coverage_inside:.2f} % of test states inside both bounds (< {100 * v.min_envelope_coverage:g} %)")
+    for label, frac in (("top-1", cov.coverage_mu), ("blended", cov.coverage_mu_blend)):
+        if frac < v.min_mu_coverage:
+            reasons.append(f"mu < 1 at actual error sizes for {100 * frac:.2f} % of test states, {label} law (< {100 * v.min_mu_coverage:g} %)")
+    n_under = int(b.attrs.get("n_under_calibrated", 0))
+    if n_under:
+        reasons.append(f"{n_under} clusters have too few calibration states for the guarantee (raise bound.calibration_max)")
     if int(mc.diverged.sum()) > v.max_diverged:
         reasons.append(f"{int(mc.diverged.sum())} Monte Carlo runs diverged (allowed {v.max_diverged})")
     if finished.any():
@@ -75,12 +83,19 @@ def build(ctx: Context) -> StageOutput:
         "ssv_lower": Dataset(db.ssv_lower, "1", "general routine: power-iteration lower bound"),
         "w_crit": Dataset(db.w_crit, "rad/s", "frequency of the largest lower bound"),
         "certificate_residual": Dataset(db.det_residual, "1", "|det(I - M Delta)| of the destabilising Delta"),
-        "coverage/schedule": Dataset(cov.schedule, "SI", "fresh held-out schedule vectors"),
-        "coverage/cluster": Dataset(cov.cluster, "1", f"assigned cluster ({sc.lookup} lookup)"),
-        "coverage/delta_m": Dataset(cov.dm, "1", "actual ||Delta_m||"),
-        "coverage/delta_a": Dataset(cov.da, "mixed", "actual ||Delta_a||"),
-        "coverage/exceeded_m": Dataset(cov.exceeded_m, "1", "above the cluster's gamma_m"),
-        "coverage/exceeded_a": Dataset(cov.exceeded_a, "1", "above the cluster's gamma_a"),
+        "envelope/q": Dataset(states.q, "m, rad", "fresh test states over the envelope: q"),
+        "envelope/qd": Dataset(states.qd, "m/s, rad/s", "test states: q_dot"),
+        "envelope/payload": Dataset(states.payload, "kg, m, m, m", "test states: payload [m_p, a, b, c]"),
+        "envelope/schedule": Dataset(states.schedule, "SI", "test states: schedule vectors"),
+        "envelope/clusters": Dataset(cov.clusters, "1", f"the scheduler's clusters, nearest first ({sc.lookup} lookup)"),
+        "envelope/weights": Dataset(cov.weights, "1", "the scheduler's blend weights"),
+        "envelope/delta_m": Dataset(cov.delta_m, "1", "actual ||Delta_m|| against the top-1 cluster"),
+        "envelope/delta_a": Dataset(cov.delta_a, au, "actual ||Delta_a|| against the top-1 cluster"),
+        "envelope/inside": Dataset(cov.inside, "1", "both inside the top-1 cluster's bounds"),
+        "envelope/mu_actual": Dataset(cov.mu_actual, "1", "peak mu of the top-1 loop at the actual error sizes"),
+        "envelope/delta_m_blend": Dataset(cov.delta_m_blend, "1", "actual ||Delta_m|| of the blended nominal"),
+        "envelope/delta_a_blend": Dataset(cov.delta_a_blend, au, "actual ||Delta_a|| of the blended nominal"),
+        "envelope/mu_blend": Dataset(cov.mu_blend, "1", "upper bound on the peak mu of the blended loop at its actual error sizes"),
         "mc/rmse": Dataset(mc.rmse, "m, rad", "per-run RMSE per coordinate (NaN if diverged)"),
         "mc/max_error": Dataset(mc.max_error, "m, rad", "per-run max |error|"),
         "mc/diverged": Dataset(mc.diverged, "1", "run diverged"),
@@ -98,9 +113,10 @@ def build(ctx: Context) -> StageOutput:
         "beta_dense_min": float(db.beta_dense.min()),
         "beta_max_rel_diff": float(rel.max()),
         "coverage_lookup": sc.lookup,
-        "coverage_exceed_m": cov.fraction_m,
-        "coverage_exceed_a": cov.fraction_a,
-        "coverage_exceed_any": cov.fraction_any,
+        "coverage_inside": cov.coverage_inside,
+        "coverage_mu": cov.coverage_mu,
+        "coverage_mu_blend": cov.coverage_mu_blend,
+        "envelope_samples": v.envelope_samples,
         "mc_runs": v.mc_scenarios,
         "mc_diverged": int(mc.diverged.sum()),
         "mc_max_joint_error": jmax,
@@ -110,8 +126,8 @@ def build(ctx: Context) -> StageOutput:
     summary = [
         ("dense beta min (general routine agrees)", f"{db.beta_dense.min():.4g} (max rel. diff to tune {100 * rel.max():.3f} %)"),
         ("general mu routine: max (upper - lower)", f"{np.max(db.ssv_upper - db.ssv_lower):.2e}"),
-        (f"held-out coverage ({v.coverage_samples} states, {sc.lookup} lookup)",
-         f"above gamma_m {100 * cov.fraction_m:.1f} %, gamma_a {100 * cov.fraction_a:.1f} %, either {100 * cov.fraction_any:.1f} %"),
+        (f"envelope coverage ({v.envelope_samples:,} test states, {sc.lookup} lookup)",
+         f"inside both bounds {100 * cov.coverage_inside:.2f} %; mu < 1 at actual sizes: top-1 {100 * cov.coverage_mu:.2f} %, blended {100 * cov.coverage_mu_blend:.2f} %"),
         ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {int(mc.diverged.sum())}"),
         ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
         ("MC max joint / body error", f"{jmax:.4g} rad / {bmax:.4g}"),
@@ -157,10 +173,9 @@ SPEC = register(
             "simulate.disturbance_start",
             "simulate.disturbance_end",
             "simulate.divergence_error",
-            "scenario",
+            "envelope",
             "scheduler",
             "model",
-            "sample",
             "tune",
         ),
         ignore=("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
