@@ -275,7 +275,7 @@ class ClusterConfig(_Section):
     seed : int
     """
 
-    k: Annotated[int, Field(ge=1)] | Literal["elbow"] = 300
+    k: Annotated[int, Field(ge=1)] | Literal["elbow"] = 350
     features: Literal["inertia", "paper"] = "inertia"
     w_n: NonNeg = 0.3
     n_init: Annotated[int, Field(ge=1)] = 1
