@@ -1,8 +1,9 @@
 """Derive the aerial manipulator's equations of motion symbolically and write numpy code.
 
-Run ``python tools/generate_dynamics.py`` to (re)write ``aerogs_cli/model/_generated.py``;
-``python tools/generate_dynamics.py --check`` exits with status 1 if that file is not
-what this script would write now (0 if it is current).
+Run ``python tools/generate_dynamics.py`` to (re)write ``aerogs_cli/model/_generated.py``
+and the C99 twin ``aerogs_cli/compiled/c/dynamics.inc`` (G, and M and N for the compiled
+plant and computed torque); ``python tools/generate_dynamics.py --check`` exits with
+status 1 if either file is not what this script would write now (0 if both are current).
 
 Derivation
 ----------
@@ -35,11 +36,13 @@ from pathlib import Path
 import sympy as sp
 from sympy.polys.domains import QQ
 from sympy.polys.rings import ring
+from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 
-__all__ = ["render", "main", "OUTPUT"]
+__all__ = ["render", "render_c", "main", "OUTPUT", "OUTPUT_C"]
 
 OUTPUT = Path(__file__).resolve().parent.parent / "aerogs_cli" / "model" / "_generated.py"
+OUTPUT_C = Path(__file__).resolve().parent.parent / "aerogs_cli" / "compiled" / "c" / "dynamics.inc"
 
 Q_NAMES = ("z", "phi", "theta", "psi", "eps1", "eps2")
 QD_NAMES = ("dz", "dphi", "dtheta", "dpsi", "deps1", "deps2")
@@ -342,19 +345,144 @@ def render() -> str:
     return "\n\n".join(parts)
 
 
+class _CPrinter(C99CodePrinter):
+    """C99 with every literal through ``AG_LIT`` (``double`` or ``float`` builds) and
+    integer powers written as products."""
+
+    def _print_Integer(self, expr):
+        return f"AG_LIT({int(expr)}.0)"
+
+    def _print_Rational(self, expr):
+        return f"AG_LIT({float(expr)!r})"
+
+    def _print_Float(self, expr):
+        return f"AG_LIT({float(expr)!r})"
+
+    def _print_Half(self, expr):
+        return "AG_LIT(0.5)"
+
+    def _print_One(self, expr):
+        return "AG_LIT(1.0)"
+
+    def _print_NegativeOne(self, expr):
+        return "-AG_LIT(1.0)"
+
+    def _print_Pow(self, expr):
+        b, e = expr.as_base_exp()
+        if e.is_Integer and int(e) > 0:
+            base = self.parenthesize(b, 100)
+            return "(" + "*".join([base] * int(e)) + ")"
+        raise ValueError(f"unexpected power {expr}")
+
+
+def _emit_c(name, doc, inputs, outputs, nstate, out_name, out_len, symmetric=False):
+    """C99 code of one generated function (same lumping and cse as :func:`_emit`).
+
+    ``inputs`` maps argument arrays to the ring variables they hold, e.g.
+    ``[("q", Q_NAMES), ("p", PARAM_NAMES)]``; outputs are written to ``out_name`` with
+    ``out_len`` entries (row-major 6 x 6 for matrices), zeros included.
+    """
+    printer = _CPrinter()
+    lumper = _Lumper(outputs[0][1].ring, nstate)
+    exprs = [lumper(p) for _, p in outputs]
+    lumps = list(lumper.lumps.values())
+    prepl, lump_exprs = sp.cse([e for _, e in lumps], symbols=sp.numbered_symbols("p"),
+                               order="canonical")
+    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("x"), order="canonical")
+    used = set()
+    for e in list(reduced) + [e for _, e in repl] + list(lump_exprs) + [e for _, e in prepl]:
+        used |= e.free_symbols
+    names = {s.name for s in used}
+    angle_index = {n: i for i, n in enumerate(Q_NAMES)}
+    args = ", ".join(f"const aerogs_real {a}[{len(v)}]" for a, v in inputs)
+    lines = [f"/* {doc} */", f"static void {name}({args}, aerogs_real {out_name}[{out_len}])", "{"]
+    for a, vars_ in inputs:
+        for i, v in enumerate(vars_):
+            if v in names:
+                lines.append(f"    const aerogs_real {v} = {a}[{i}];")
+    for cs, sn, ang in TRIG:
+        need_s, need_c = sn in names, cs in names
+        if not (need_s or need_c):
+            continue
+        if ang == "eps1 + eps2":
+            arg = "q[4] + q[5]"
+        else:
+            arg = f"q[{angle_index[ang]}]"
+        if need_s:
+            lines.append(f"    const aerogs_real {sn} = AG_SIN({arg});")
+        if need_c:
+            lines.append(f"    const aerogs_real {cs} = AG_COS({arg});")
+    for sym, e in prepl:
+        lines.append(f"    const aerogs_real {sym} = {printer.doprint(e)};")
+    for (sym, _), e in zip(lumps, lump_exprs):
+        lines.append(f"    const aerogs_real {sym} = {printer.doprint(e)};")
+    for sym, e in repl:
+        lines.append(f"    const aerogs_real {sym} = {printer.doprint(e)};")
+    written = {}
+    for (idx, _), e in zip(outputs, reduced):
+        flat = idx[0] * 6 + idx[1] if len(idx) == 2 else idx[0]
+        written[flat] = printer.doprint(e)
+        if symmetric and idx[0] != idx[1]:
+            written[idx[1] * 6 + idx[0]] = f"{out_name}[{flat}]"
+    for flat in range(out_len):
+        if flat not in written:
+            lines.append(f"    {out_name}[{flat}] = AG_LIT(0.0);")
+    for flat in sorted(written):
+        if not written[flat].startswith(out_name):
+            lines.append(f"    {out_name}[{flat}] = {written[flat]};")
+    for flat in sorted(written):
+        if written[flat].startswith(out_name):
+            lines.append(f"    {out_name}[{flat}] = {written[flat]};")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+_C_HEADER = """\
+/* generated by tools/generate_dynamics.py, do not edit */
+/* Equations of motion of the UAV + 2-link arm + payload (C99, the twin of
+ * aerogs_cli/model/_generated.py).  Arguments: q = [z, phi, theta, psi, eps1, eps2]
+ * (m, rad), qd its rates (m/s, rad/s), p = [{params}]
+ * (kg, kg m^2, m, m/s^2).  Matrices are row-major 6 x 6.  The includer defines
+ * aerogs_real, AG_LIT(x), AG_SIN and AG_COS; gravity is always compiled, M and N only
+ * with AEROGS_WITH_MASS_BIAS (the flight law needs G alone). */
+"""
+
+
+def render_c() -> str:
+    """Return the text of ``aerogs_cli/compiled/c/dynamics.inc`` (deterministic)."""
+    M, C, N, G, V = _derive()
+    nstate = 2 * len(TRIG) + 1 + len(QD_NAMES)
+    q_in, qd_in, p_in = ("q", Q_NAMES), ("qd", QD_NAMES), ("p", PARAM_NAMES)
+    parts = [_C_HEADER.format(params=", ".join(PARAM_NAMES))]
+    g_out = [((i,), G[i]) for i in range(6) if G[i]]
+    parts.append(_emit_c("ag_gravity", "Generalised gravity G(q) = dV/dq, N and N m.",
+                         [q_in, p_in], g_out, nstate, "G", 6))
+    parts.append("#ifdef AEROGS_WITH_MASS_BIAS\n")
+    m_out = [((i, j), M[i][j]) for i in range(6) for j in range(i, 6) if M[i][j]]
+    parts.append(_emit_c("ag_mass_matrix", "Mass matrix M(q), row-major 6 x 6.",
+                         [q_in, p_in], m_out, nstate, "M", 36, symmetric=True))
+    n_out = [((i,), N[i]) for i in range(6) if N[i]]
+    parts.append(_emit_c("ag_bias_forces", "Bias forces N(q, qd) = C(q, qd) qd + G(q), N and N m.",
+                         [q_in, qd_in, p_in], n_out, nstate, "N", 6))
+    parts.append("#endif /* AEROGS_WITH_MASS_BIAS */\n")
+    return "\n".join(parts)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true",
-                        help="exit 1 if the committed file differs from the generated text")
+                        help="exit 1 if a committed file differs from the generated text")
     args = parser.parse_args(argv)
-    text = render()
+    outputs = ((OUTPUT, render()), (OUTPUT_C, render_c()))
     if args.check:
-        current = OUTPUT.read_text(encoding="utf-8") if OUTPUT.exists() else None
-        if current != text:
-            sys.stderr.write(f"{OUTPUT} is out of date; run python tools/generate_dynamics.py\n")
-            return 1
-        return 0
-    OUTPUT.write_text(text, encoding="utf-8")
+        stale = [path for path, text in outputs
+                 if (path.read_text(encoding="utf-8") if path.exists() else None) != text]
+        for path in stale:
+            sys.stderr.write(f"{path} is out of date; run python tools/generate_dynamics.py\n")
+        return 1 if stale else 0
+    for path, text in outputs:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
     return 0
 
 
