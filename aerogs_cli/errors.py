@@ -19,6 +19,7 @@ __all__ = [
     "CheckFailed",
     "DivergenceError",
     "LockError",
+    "CompilerError",
 ]
 
 
@@ -48,6 +49,12 @@ class ArtifactError(InputError):
 
 class LockError(InputError):
     """Another aerogs process holds the artifacts folder."""
+
+    exit_code = 2
+
+
+class CompilerError(InputError):
+    """The compiled engine cannot be built: no C compiler, or the compiler failed."""
 
     exit_code = 2
 

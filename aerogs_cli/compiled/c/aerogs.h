@@ -1,0 +1,147 @@
+/* aerogs: the online gain-scheduled law of a quadrotor with a 2-DOF arm (C99).
+ *
+ * One call per control step, aerogs_step(): measured state, reference and declared
+ * payload in; rotor thrusts and joint torques out, with the clusters and weights used.
+ * No dynamic allocation, no dependency beyond <math.h>; every table is const.
+ *
+ * Precision: double by default; define AEROGS_FLOAT (e.g. -DAEROGS_FLOAT) for a float
+ * build (tables, arithmetic and math functions in single precision).
+ *
+ * Units: q = [z, phi, theta, psi, eps1, eps2] (m, rad), rates m/s, rad/s, payload
+ * [m_p, a, b, c] (kg, m), thrusts N, torques N m.
+ */
+#ifndef AEROGS_H
+#define AEROGS_H
+
+#ifdef AEROGS_FLOAT
+typedef float aerogs_real;
+#else
+typedef double aerogs_real;
+#endif
+
+/* Capacities of the per-vehicle working memory (aerogs_state).  An exported design
+ * sets them to what its tables need; they may be raised, never lowered. */
+#ifndef AEROGS_K_MAX
+#define AEROGS_K_MAX 8 /* clusters blended per step */
+#endif
+#ifndef AEROGS_CLUSTERS_MAX
+#define AEROGS_CLUSTERS_MAX 4096 /* clusters of a design */
+#endif
+#ifndef AEROGS_GROUPS_MAX
+#define AEROGS_GROUPS_MAX 4 /* factors of the training-sample product grid */
+#endif
+#ifndef AEROGS_VALUES_MAX
+#define AEROGS_VALUES_MAX 8192 /* sum over the factors of their numbers of values */
+#endif
+#ifndef AEROGS_HEAP_MAX
+#define AEROGS_HEAP_MAX 4096 /* best-first frontier of the sample lookup */
+#endif
+#define AEROGS_KEY_MAX 16 /* lookup key dimensions */
+
+#define AEROGS_LOOKUP_CENTROIDS 0
+#define AEROGS_LOOKUP_SAMPLES 1
+
+/* The constants of one design: per-cluster law, lookup tables, model, actuation.
+ * Arrays are row-major; K = n_clusters. */
+typedef struct {
+    int n_clusters;                 /* K */
+    int k;                          /* clusters blended per step (<= AEROGS_K_MAX) */
+    int gravity_online;             /* add the exact G(q, declared payload) */
+    const aerogs_real *M_hat;       /* [K][6][6] nominal inertia */
+    const aerogs_real *N_hat;       /* [K][6] nominal bias */
+    const aerogs_real *Kp;          /* [K][6][6] q-space proportional gain */
+    const aerogs_real *Kd;          /* [K][6][6] q-space derivative gain */
+    aerogs_real eps;                /* w_i = 1 / (D_i + eps), normalised */
+    /* lookup key: key[j] = (f[source[j]] - low[j]) / span[j] * weight[j] where f is the
+     * schedule [eps1, eps2, q_dot (6), m_p, a, b, c] followed by the payload's central
+     * inertia [m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12] */
+    int n_key;
+    const int *key_source;          /* [n_key] */
+    const aerogs_real *key_low;     /* [n_key] */
+    const aerogs_real *key_span;    /* [n_key] */
+    const aerogs_real *key_weight;  /* [n_key] */
+    int lookup;                     /* AEROGS_LOOKUP_CENTROIDS or AEROGS_LOOKUP_SAMPLES */
+    const aerogs_real *centroids;   /* [K][n_key] (centroids lookup) */
+    /* samples lookup: the training keys are the product of n_groups factors; factor g has
+     * group_size[g] values of group_dims[g] key dimensions (group_values + group_offset[g],
+     * row-major); key dimension j belongs to factor key_group[j] at column key_column[j].
+     * The sample with value index i_g of every factor has label
+     * labels[sum_g i_g * group_stride[g]] (-1: no such sample). */
+    int n_groups;
+    const int *group_size;          /* [n_groups] */
+    const int *group_dims;          /* [n_groups] */
+    const int *group_offset;        /* [n_groups] */
+    const int *group_stride;        /* [n_groups] */
+    const int *key_group;           /* [n_key] */
+    const int *key_column;          /* [n_key] */
+    const aerogs_real *group_values;
+    const short *labels;            /* [prod group_size] */
+    /* model and actuation */
+    aerogs_real params[16];         /* [m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g,
+                                       m_p, a, b, c]; the payload entries are per step */
+    aerogs_real alloc[16];          /* [T_sum, tau_B] = alloc [T1..T4], row-major 4 x 4 */
+    aerogs_real alloc_inv[16];      /* its inverse */
+    aerogs_real thrust_min, thrust_max, joint_torque_max; /* N, N, N m */
+    int saturation;                 /* clip thrusts and joint torques */
+    aerogs_real alpha;              /* velocity filter: qf += alpha (qd - qf) */
+} aerogs_design;
+
+/* Node of the best-first enumeration of the sample product grid. */
+typedef struct {
+    aerogs_real key;
+    unsigned short rank[AEROGS_GROUPS_MAX];
+} aerogs_node;
+
+/* Per-vehicle state and working memory; zero it (or call aerogs_reset) before the
+ * first step. */
+typedef struct {
+    aerogs_real qd_filtered[6];
+    int started;
+    /* lookup working memory */
+    aerogs_real value_dist[AEROGS_VALUES_MAX];
+    unsigned short value_heap[AEROGS_VALUES_MAX];
+    unsigned short value_order[AEROGS_VALUES_MAX];
+    int heap_n[AEROGS_GROUPS_MAX];
+    int order_n[AEROGS_GROUPS_MAX];
+    aerogs_node frontier[AEROGS_HEAP_MAX];
+    aerogs_real cluster_dist[AEROGS_CLUSTERS_MAX];
+    /* diagnostics */
+    long visited;       /* samples visited by the last lookup */
+    long visited_max;   /* largest over the steps so far */
+    long exhaustive;    /* lookups that outgrew the frontier and scanned every sample */
+} aerogs_state;
+
+/* One step's output. */
+typedef struct {
+    aerogs_real thrust[4];          /* rotor thrusts T1..T4, N (saturated) */
+    aerogs_real joint_torque[2];    /* tau_j1, tau_j2, N m (saturated) */
+    aerogs_real u[6];               /* [T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2] applied */
+    aerogs_real Q[6];               /* generalised force the law asked for */
+    int cluster[AEROGS_K_MAX];      /* clusters blended, nearest first */
+    aerogs_real weight[AEROGS_K_MAX];
+    aerogs_real distance[AEROGS_K_MAX];
+    int saturated;                  /* a rotor or joint was at its limit */
+} aerogs_output;
+
+void aerogs_reset(aerogs_state *state);
+
+/* The clusters and weights at a schedule vector [eps1, eps2, q_dot (6), m_p, a, b, c]. */
+void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[12],
+                   int cluster[], aerogs_real distance[], aerogs_real weight[]);
+
+/* The blended law: Q from the filtered velocity, no filter and no actuation. */
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
+                const aerogs_real qd[6], const aerogs_real q_des[6], const aerogs_real qd_des[6],
+                const aerogs_real qdd_des[6], const aerogs_real payload[4], aerogs_output *out);
+
+/* u = B(q)^-1 Q, rotor allocation and saturation; fills out->thrust, joint_torque, u,
+ * saturated from out->Q. */
+void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_output *out);
+
+/* One control step: velocity filter, blended law, actuation. */
+void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
+                        const aerogs_real qd_measured[6], const aerogs_real q_des[6],
+                        const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
+                        const aerogs_real payload[4], aerogs_output *out);
+
+#endif /* AEROGS_H */

@@ -1,0 +1,483 @@
+/* aerogs: the online law (filter, lookup, blended law, B^-1, allocation, saturation).
+ * C99, <math.h> only, no dynamic allocation.  See aerogs.h. */
+#include <math.h>
+
+#include "aerogs.h"
+
+#ifdef AEROGS_FLOAT
+#define AG_LIT(x) x##f
+#define AG_SIN sinf
+#define AG_COS cosf
+#define AG_SQRT sqrtf
+#else
+#define AG_LIT(x) x
+#define AG_SIN sin
+#define AG_COS cos
+#define AG_SQRT sqrt
+#endif
+
+#include "dynamics.inc"
+
+void aerogs_reset(aerogs_state *state)
+{
+    int i;
+    for (i = 0; i < 6; ++i) {
+        state->qd_filtered[i] = AG_LIT(0.0);
+    }
+    state->started = 0;
+    state->visited = 0;
+    state->visited_max = 0;
+    state->exhaustive = 0;
+}
+
+/* ---------------------------------------------------------------------------------- */
+/* lookup key                                                                          */
+
+static void ag_key(const aerogs_design *d, const aerogs_real s[12], aerogs_real key[])
+{
+    aerogs_real f[15];
+    int j;
+    const aerogs_real m = s[8], a = s[9], b = s[10], c = s[11];
+    for (j = 0; j < 12; ++j) {
+        f[j] = s[j];
+    }
+    f[12] = m * (b * b + c * c) / AG_LIT(12.0);
+    f[13] = m * (a * a + c * c) / AG_LIT(12.0);
+    f[14] = m * (a * a + b * b) / AG_LIT(12.0);
+    for (j = 0; j < d->n_key; ++j) {
+        key[j] = (f[d->key_source[j]] - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
+    }
+}
+
+/* insert (cluster c at squared distance d2) into the sorted top-k lists of length *n */
+static void ag_top_insert(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real d2)
+{
+    int i;
+    if (*n == k && !(d2 < dist2[k - 1])) {
+        return;
+    }
+    i = (*n < k) ? (*n)++ : k - 1;
+    while (i > 0 && d2 < dist2[i - 1]) {
+        cluster[i] = cluster[i - 1];
+        dist2[i] = dist2[i - 1];
+        --i;
+    }
+    cluster[i] = c;
+    dist2[i] = d2;
+}
+
+static int ag_lookup_centroids(const aerogs_design *d, const aerogs_real key[], int cluster[],
+                               aerogs_real dist2[])
+{
+    int c, j, n = 0;
+    for (c = 0; c < d->n_clusters; ++c) {
+        const aerogs_real *z = d->centroids + (long)c * d->n_key;
+        aerogs_real s = AG_LIT(0.0);
+        for (j = 0; j < d->n_key; ++j) {
+            const aerogs_real t = key[j] - z[j];
+            s += t * t;
+        }
+        ag_top_insert(d->k, &n, cluster, dist2, c, s);
+    }
+    return n;
+}
+
+/* ---- samples lookup: best-first enumeration of the product grid ------------------- */
+
+/* per-factor lazy sort: a binary min-heap of value indices by distance, popped into
+ * value_order as ranks are needed */
+static int ag_value_less(const aerogs_real *dist, unsigned short a, unsigned short b)
+{
+    return dist[a] < dist[b] || (dist[a] == dist[b] && a < b);
+}
+
+static void ag_value_sift(const aerogs_real *dist, unsigned short *heap, int n, int i)
+{
+    for (;;) {
+        int l = 2 * i + 1, m = i;
+        if (l < n && ag_value_less(dist, heap[l], heap[m])) {
+            m = l;
+        }
+        if (l + 1 < n && ag_value_less(dist, heap[l + 1], heap[m])) {
+            m = l + 1;
+        }
+        if (m == i) {
+            return;
+        }
+        {
+            unsigned short t = heap[i];
+            heap[i] = heap[m];
+            heap[m] = t;
+        }
+        i = m;
+    }
+}
+
+/* value index of rank r in factor g (ranks are asked for in increasing order) */
+static unsigned short ag_rank_value(aerogs_state *st, int g, int off, int r)
+{
+    while (st->order_n[g] <= r) {
+        unsigned short *heap = st->value_heap + off;
+        const aerogs_real *dist = st->value_dist + off;
+        int n = st->heap_n[g];
+        st->value_order[off + st->order_n[g]++] = heap[0];
+        heap[0] = heap[n - 1];
+        st->heap_n[g] = n - 1;
+        ag_value_sift(dist, heap, n - 1, 0);
+    }
+    return st->value_order[off + r];
+}
+
+static void ag_frontier_push(aerogs_node *h, int *n, const aerogs_node *x)
+{
+    int i = (*n)++;
+    while (i > 0) {
+        int p = (i - 1) / 2;
+        if (!(x->key < h[p].key)) {
+            break;
+        }
+        h[i] = h[p];
+        i = p;
+    }
+    h[i] = *x;
+}
+
+static aerogs_node ag_frontier_pop(aerogs_node *h, int *n)
+{
+    aerogs_node top = h[0], last = h[--(*n)];
+    int i = 0;
+    for (;;) {
+        int l = 2 * i + 1, m;
+        if (l >= *n) {
+            break;
+        }
+        m = (l + 1 < *n && h[l + 1].key < h[l].key) ? l + 1 : l;
+        if (!(h[m].key < last.key)) {
+            break;
+        }
+        h[i] = h[m];
+        i = m;
+    }
+    if (*n > 0) {
+        h[i] = last;
+    }
+    return top;
+}
+
+/* every sample, per-cluster nearest distance: exact, bounded memory, used when the
+ * frontier would outgrow AEROGS_HEAP_MAX */
+static int ag_lookup_exhaustive(const aerogs_design *d, aerogs_state *st, const int voff[],
+                                int cluster[], aerogs_real dist2[])
+{
+    int idx[AEROGS_GROUPS_MAX];
+    int g, c, n = 0;
+    const int G = d->n_groups;
+    for (c = 0; c < d->n_clusters; ++c) {
+        st->cluster_dist[c] = -AG_LIT(1.0);
+    }
+    for (g = 0; g < G; ++g) {
+        idx[g] = 0;
+    }
+    for (;;) {
+        long flat = 0;
+        short lab;
+        for (g = 0; g < G; ++g) {
+            flat += (long)idx[g] * d->group_stride[g];
+        }
+        lab = d->labels[flat];
+        ++st->visited;
+        if (lab >= 0) {
+            aerogs_real s = AG_LIT(0.0);
+            for (g = 0; g < G; ++g) {
+                s += st->value_dist[voff[g] + idx[g]];
+            }
+            if (st->cluster_dist[lab] < AG_LIT(0.0) || s < st->cluster_dist[lab]) {
+                st->cluster_dist[lab] = s;
+            }
+        }
+        for (g = G - 1; g >= 0; --g) {
+            if (++idx[g] < d->group_size[g]) {
+                break;
+            }
+            idx[g] = 0;
+        }
+        if (g < 0) {
+            break;
+        }
+    }
+    for (c = 0; c < d->n_clusters; ++c) {
+        if (st->cluster_dist[c] >= AG_LIT(0.0)) {
+            ag_top_insert(d->k, &n, cluster, dist2, c, st->cluster_dist[c]);
+        }
+    }
+    return n;
+}
+
+static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aerogs_real key[],
+                             int cluster[], aerogs_real dist2[])
+{
+    int voff[AEROGS_GROUPS_MAX];
+    int g, i, j, n_frontier = 0, found = 0;
+    const int G = d->n_groups;
+    aerogs_node node;
+    int off = 0;
+    /* distance of every factor value to the key, and its lazy heap */
+    for (g = 0; g < G; ++g) {
+        const int ng = d->group_size[g], dg = d->group_dims[g];
+        const aerogs_real *vals = d->group_values + d->group_offset[g];
+        voff[g] = off;
+        for (i = 0; i < ng; ++i) {
+            st->value_dist[off + i] = AG_LIT(0.0);
+            st->value_heap[off + i] = (unsigned short)i;
+        }
+        for (j = 0; j < d->n_key; ++j) {
+            if (d->key_group[j] == g) {
+                const int col = d->key_column[j];
+                for (i = 0; i < ng; ++i) {
+                    const aerogs_real t = key[j] - vals[(long)i * dg + col];
+                    st->value_dist[off + i] += t * t;
+                }
+            }
+        }
+        for (i = ng / 2 - 1; i >= 0; --i) {
+            ag_value_sift(st->value_dist + off, st->value_heap + off, ng, i);
+        }
+        st->heap_n[g] = ng;
+        st->order_n[g] = 0;
+        off += ng;
+    }
+    st->visited = 0;
+    /* best-first over rank tuples; a tuple's parent decrements its last non-zero rank,
+     * so every tuple is reached once and keys never decrease along the way */
+    node.key = AG_LIT(0.0);
+    for (g = 0; g < G; ++g) {
+        node.rank[g] = 0;
+        node.key += st->value_dist[voff[g] + ag_rank_value(st, g, voff[g], 0)];
+    }
+    ag_frontier_push(st->frontier, &n_frontier, &node);
+    while (n_frontier > 0 && found < d->k) {
+        long flat = 0;
+        int last = 0;
+        short lab;
+        node = ag_frontier_pop(st->frontier, &n_frontier);
+        ++st->visited;
+        for (g = 0; g < G; ++g) {
+            flat += (long)ag_rank_value(st, g, voff[g], node.rank[g]) * d->group_stride[g];
+            if (node.rank[g] > 0) {
+                last = g;
+            }
+        }
+        lab = d->labels[flat];
+        if (lab >= 0) {
+            for (i = 0; i < found && cluster[i] != lab; ++i) {
+            }
+            if (i == found) {
+                cluster[found] = lab;
+                dist2[found] = node.key;
+                ++found;
+            }
+        }
+        if (found >= d->k) {
+            break;
+        }
+        for (g = last; g < G; ++g) {
+            aerogs_node child;
+            int h;
+            if (node.rank[g] + 1 >= d->group_size[g]) {
+                continue;
+            }
+            if (n_frontier >= AEROGS_HEAP_MAX) {
+                ++st->exhaustive;
+                st->visited = 0;
+                return ag_lookup_exhaustive(d, st, voff, cluster, dist2);
+            }
+            child = node;
+            child.rank[g] = (unsigned short)(node.rank[g] + 1);
+            child.key = AG_LIT(0.0);
+            for (h = 0; h < G; ++h) {
+                child.key += st->value_dist[voff[h] + ag_rank_value(st, h, voff[h], child.rank[h])];
+            }
+            ag_frontier_push(st->frontier, &n_frontier, &child);
+        }
+    }
+    return found;
+}
+
+void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[12],
+                   int cluster[], aerogs_real distance[], aerogs_real weight[])
+{
+    aerogs_real key[AEROGS_KEY_MAX];
+    aerogs_real dist2[AEROGS_K_MAX];
+    aerogs_real total = AG_LIT(0.0);
+    int i, n;
+    ag_key(d, schedule, key);
+    if (d->lookup == AEROGS_LOOKUP_CENTROIDS) {
+        n = ag_lookup_centroids(d, key, cluster, dist2);
+        state->visited = d->n_clusters;
+    } else {
+        n = ag_lookup_samples(d, state, key, cluster, dist2);
+    }
+    if (state->visited > state->visited_max) {
+        state->visited_max = state->visited;
+    }
+    if (n == 0) {
+        cluster[0] = 0;
+        dist2[0] = AG_LIT(0.0);
+        n = 1;
+    }
+    for (i = 0; i < d->k; ++i) {
+        if (i >= n) { /* fewer distinct clusters than k: pad with the nearest */
+            cluster[i] = cluster[0];
+            dist2[i] = dist2[0];
+        }
+        distance[i] = AG_SQRT(dist2[i]);
+        weight[i] = AG_LIT(1.0) / (distance[i] + d->eps);
+        total += weight[i];
+    }
+    for (i = 0; i < d->k; ++i) {
+        weight[i] /= total;
+    }
+}
+
+/* ---------------------------------------------------------------------------------- */
+/* law and actuation                                                                   */
+
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
+                const aerogs_real qd[6], const aerogs_real q_des[6], const aerogs_real qd_des[6],
+                const aerogs_real qdd_des[6], const aerogs_real payload[4], aerogs_output *out)
+{
+    aerogs_real schedule[12], Mb[36], Kpb[36], Kdb[36], Nb[6], ed[6], e[6];
+    int i, j, c;
+    for (i = 0; i < 2; ++i) {
+        schedule[i] = q[4 + i];
+    }
+    for (i = 0; i < 6; ++i) {
+        schedule[2 + i] = qd[i];
+    }
+    for (i = 0; i < 4; ++i) {
+        schedule[8 + i] = payload[i];
+    }
+    aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
+    for (i = 0; i < 36; ++i) {
+        Mb[i] = Kpb[i] = Kdb[i] = AG_LIT(0.0);
+    }
+    for (i = 0; i < 6; ++i) {
+        Nb[i] = AG_LIT(0.0);
+        ed[i] = qd_des[i] - qd[i];
+        e[i] = q_des[i] - q[i];
+    }
+    for (c = 0; c < d->k; ++c) {
+        const long kc = out->cluster[c];
+        const aerogs_real w = out->weight[c];
+        const aerogs_real *M = d->M_hat + kc * 36, *Kp = d->Kp + kc * 36, *Kd = d->Kd + kc * 36;
+        const aerogs_real *N = d->N_hat + kc * 6;
+        for (i = 0; i < 36; ++i) {
+            Mb[i] += w * M[i];
+            Kpb[i] += w * Kp[i];
+            Kdb[i] += w * Kd[i];
+        }
+        for (i = 0; i < 6; ++i) {
+            Nb[i] += w * N[i];
+        }
+    }
+    for (i = 0; i < 6; ++i) {
+        aerogs_real a = AG_LIT(0.0), b = AG_LIT(0.0), s = AG_LIT(0.0);
+        for (j = 0; j < 6; ++j) {
+            a += Mb[6 * i + j] * qdd_des[j];
+            b += Kdb[6 * i + j] * ed[j];
+            s += Kpb[6 * i + j] * e[j];
+        }
+        out->Q[i] = a + b + s + Nb[i];
+    }
+    if (d->gravity_online) {
+        aerogs_real p[16], G[6];
+        for (i = 0; i < 12; ++i) {
+            p[i] = d->params[i];
+        }
+        for (i = 0; i < 4; ++i) {
+            p[12 + i] = payload[i];
+        }
+        ag_gravity(q, p, G);
+        for (i = 0; i < 6; ++i) {
+            out->Q[i] += G[i];
+        }
+    }
+}
+
+void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_output *out)
+{
+    const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
+    const aerogs_real *Q = out->Q;
+    const aerogs_real a = (Q[3] + st * Q[1]) / ct;
+    aerogs_real u[6], raw[4];
+    int i, j, sat = 0;
+    u[0] = Q[0] / (cp * ct);
+    u[1] = Q[1];
+    u[2] = cp * Q[2] + sp * a;
+    u[3] = -sp * Q[2] + cp * a;
+    u[4] = Q[4];
+    u[5] = Q[5];
+    for (i = 0; i < 4; ++i) {
+        raw[i] = AG_LIT(0.0);
+        for (j = 0; j < 4; ++j) {
+            raw[i] += d->alloc_inv[4 * i + j] * u[j];
+        }
+    }
+    if (!d->saturation) {
+        for (i = 0; i < 4; ++i) {
+            out->thrust[i] = raw[i];
+        }
+        for (i = 0; i < 6; ++i) {
+            out->u[i] = u[i];
+        }
+        out->joint_torque[0] = u[4];
+        out->joint_torque[1] = u[5];
+        out->saturated = 0;
+        return;
+    }
+    for (i = 0; i < 4; ++i) {
+        aerogs_real t = raw[i];
+        if (t < d->thrust_min || t > d->thrust_max) {
+            sat = 1;
+        }
+        t = t < d->thrust_min ? d->thrust_min : t;
+        out->thrust[i] = t > d->thrust_max ? d->thrust_max : t;
+    }
+    for (i = 0; i < 4; ++i) {
+        aerogs_real s = AG_LIT(0.0);
+        for (j = 0; j < 4; ++j) {
+            s += d->alloc[4 * i + j] * out->thrust[j];
+        }
+        out->u[i] = s;
+    }
+    for (i = 4; i < 6; ++i) {
+        aerogs_real t = u[i];
+        if (t > d->joint_torque_max || -t > d->joint_torque_max) {
+            sat = 1;
+        }
+        t = t < -d->joint_torque_max ? -d->joint_torque_max : t;
+        out->u[i] = t > d->joint_torque_max ? d->joint_torque_max : t;
+        out->joint_torque[i - 4] = out->u[i];
+    }
+    out->saturated = sat;
+}
+
+void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
+                        const aerogs_real qd_measured[6], const aerogs_real q_des[6],
+                        const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
+                        const aerogs_real payload[4], aerogs_output *out)
+{
+    int i;
+    if (!state->started) {
+        for (i = 0; i < 6; ++i) {
+            state->qd_filtered[i] = qd_measured[i];
+        }
+        state->started = 1;
+    } else {
+        for (i = 0; i < 6; ++i) {
+            state->qd_filtered[i] += d->alpha * (qd_measured[i] - state->qd_filtered[i]);
+        }
+    }
+    aerogs_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, out);
+    aerogs_actuate(d, q, out);
+}
