@@ -478,7 +478,13 @@ class SimulateConfig(_Section):
 
     Attributes
     ----------
-    controller : {"scheduled", "hard-switch", "global", "computed-torque"}
+    controller : {"scheduled", "hard-switch", "global", "computed-torque", "scheduled-c"}
+        ``scheduled-c`` flies the exported C step (filter, law, actuation) of the
+        scheduled design (software in the loop).
+    engine : {"compiled", "python"}
+        ``compiled``: plant and law in C (built with the system compiler on first use),
+        scenarios in parallel threads; ``python``: the Python law on the Pinocchio plant
+        (the reference; no compiler needed).  Both give the same results to rounding.
     plant_rate, control_rate : float
         RK4 rate of the plant and rate of the controller (zero-order hold), Hz.
     saturation : bool
@@ -506,7 +512,8 @@ class SimulateConfig(_Section):
         Run every controller of ``compare`` too (the ``--compare`` flag sets it).
     """
 
-    controller: Literal["scheduled", "hard-switch", "global", "computed-torque"] = "scheduled"
+    controller: Literal["scheduled", "hard-switch", "global", "computed-torque", "scheduled-c"] = "scheduled"
+    engine: Literal["compiled", "python"] = "compiled"
     plant_rate: Pos = 2000.0
     control_rate: Pos = 500.0
     saturation: bool = True
@@ -521,7 +528,7 @@ class SimulateConfig(_Section):
     disturbance_end: NonNeg = 0.0
     computed_torque_wn: Pos = 20.0
     divergence_error: Pos = 3.0
-    compare: tuple[Literal["scheduled", "hard-switch", "global", "computed-torque"], ...] = (
+    compare: tuple[Literal["scheduled", "hard-switch", "global", "computed-torque", "scheduled-c"], ...] = (
         "scheduled",
         "hard-switch",
         "global",

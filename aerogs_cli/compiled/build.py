@@ -101,7 +101,7 @@ int ag_simulate(const aerogs_design *d, void *st, const ag_sim_config *c,
                 const double *dist, const double *noise_q, const double *noise_qd,
                 double *log_q, double *log_qd, double *log_u, double *log_Q, double *log_thrust,
                 long long *log_nb, double *log_w, unsigned char *log_sat, double *log_ct,
-                int *failed);
+                double *x_end, int *failed);
 """
 
 _LOCK = threading.Lock()

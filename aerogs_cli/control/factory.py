@@ -5,6 +5,7 @@
 ``global``        one nominal model for the whole space (K = 1), its bounds, and gains
                   tuned by the same GA under the same constraint.
 ``computed-torque`` exact M and N online with uniform gains (no artifacts needed).
+``scheduled-c``   the scheduled design's exported C step (software in the loop).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from .scheduler import ScheduleLookup
 
 __all__ = ["CONTROLLERS", "BuiltController", "cluster_design", "global_design", "build_controller"]
 
-CONTROLLERS = ("scheduled", "hard-switch", "global", "computed-torque")
+CONTROLLERS = ("scheduled", "hard-switch", "global", "computed-torque", "scheduled-c")
 
 #: Seed offset of the global model's tuning, apart from every cluster's ``seed + k``.
 GLOBAL_SEED_OFFSET = 1_000_003
@@ -85,10 +86,16 @@ def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds
         lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1)
         return BuiltController(name, ScheduledController(cfg.model, design, lookup), 1, f"one model (K = 1), beta = {beta:.3g}")
     design = cluster_design(cfg, clusters, bounds, gains)
-    k = sc.k_neighbors if name == "scheduled" else 1
+    k = sc.k_neighbors if name in ("scheduled", "scheduled-c") else 1
     lookup = ScheduleLookup(
         low, high, clusters["schedule_centroids"], sc.weights, lookup=sc.lookup, k=k, eps=sc.eps,
         samples_schedule=samples["schedule"], labels=clusters["labels"], n_candidates=sc.n_candidates,
     )  # fmt: skip
+    lookup.training_ = (samples["schedule"], clusters["labels"])  # the C lookup's tables are built from them
     note = f"{k} nearest clusters ({sc.lookup} lookup)" if k > 1 else f"nearest cluster only ({sc.lookup} lookup)"
-    return BuiltController(name, ScheduledController(cfg.model, design, lookup), k, note)
+    law = ScheduledController(cfg.model, design, lookup)
+    if name == "scheduled-c":
+        from ..compiled.sil import SoftwareInTheLoop
+
+        return BuiltController(name, SoftwareInTheLoop(law), k, note + ", exported C step")
+    return BuiltController(name, law, k, note)

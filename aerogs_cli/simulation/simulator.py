@@ -32,7 +32,7 @@ from ..errors import DivergenceError, InputError
 from ..model import PinocchioPlant, generalized_force
 from .scenario import payload_at, reference
 
-__all__ = ["SimulationResult", "simulate", "simulate_batch"]
+__all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "divergence", "simulate", "simulate_batch"]
 
 
 @dataclass(frozen=True)
@@ -121,18 +121,45 @@ class _Batched:
         )
 
 
-def simulate_batch(
-    model: ModelConfig,
-    controller,
-    scenarios: list[ScenarioConfig],
-    cfg: SimulateConfig,
-    *,
-    noise_seeds: list[int],
-    k: int,
-    T: float,
-    progress: Callable[[str, int, int], None] | None = None,
-) -> list[SimulationResult | DivergenceError]:
-    """Run B scenarios in lock step; returns, per scenario, its log or its divergence."""
+@dataclass(frozen=True)
+class BatchInputs:
+    """Everything a closed-loop batch needs, computed once (B scenarios, n control steps).
+
+    Attributes
+    ----------
+    n, sub : int
+        Control steps; RK4 steps per control step.
+    dt_c, h : float
+        Control period and RK4 step, s.
+    t : (n,) s
+    q_des, qd_des, qdd_des : (B, n + 1, 6)
+        References (one extra row for the last divergence check).
+    pay_true, pay_decl : (B, n, 4)
+    dist : (n, 6)
+    noise_q, noise_qd : (B, n, 6)
+    x_q, x_qd : (B, 6)
+        Initial state.
+    """
+
+    n: int
+    sub: int
+    dt_c: float
+    h: float
+    t: np.ndarray
+    q_des: np.ndarray
+    qd_des: np.ndarray
+    qdd_des: np.ndarray
+    pay_true: np.ndarray
+    pay_decl: np.ndarray
+    dist: np.ndarray
+    noise_q: np.ndarray
+    noise_qd: np.ndarray
+    x_q: np.ndarray
+    x_qd: np.ndarray
+
+
+def batch_inputs(scenarios: list[ScenarioConfig], cfg: SimulateConfig, noise_seeds: list[int]) -> BatchInputs:
+    """References, payloads, disturbance, seeded noise and initial states of a batch."""
     B = len(scenarios)
     durations = {round(s.duration * cfg.control_rate) for s in scenarios}
     if len(durations) != 1:
@@ -158,13 +185,59 @@ def simulate_batch(
         rng = np.random.default_rng(seed)
         noise_q[b] = rng.standard_normal((n, 6)) * cfg.noise_q
         noise_qd[b] = rng.standard_normal((n, 6)) * cfg.noise_qd
+    x_q = q_des[:, 0].copy()
+    x_qd = np.stack([qd_des[b, 0] if s.initial == "reference" else np.zeros(6) for b, s in enumerate(scenarios)])
+    return BatchInputs(n, sub, dt_c, h, t, q_des, qd_des, qdd_des, pay_true, pay_decl, dist, noise_q, noise_qd, x_q, x_qd)
 
-    fc = FlightController(_Batched(controller), Actuation(model, saturation=cfg.saturation), T, dt_c)
+
+def divergence(i: int, dt_c: float, q: np.ndarray, qd: np.ndarray, err: np.ndarray) -> DivergenceError:
+    """The error for a run whose state after step ``i`` (logged q, qd at step i) failed."""
+    last = np.concatenate([q, qd])
+    e = np.where(np.isfinite(err), err, np.inf)
+    worst = int(np.argmax(e))
+    t_next = (i + 1) * dt_c
+    return DivergenceError(
+        f"simulation diverged at t = {t_next:.3f} s (error {e[worst]:.3g} in coordinate {worst}; "
+        f"last finite state q = {np.array2string(last[:6], precision=3)})",
+        time=t_next,
+        state=last,
+    )
+
+
+def simulate_batch(
+    model: ModelConfig,
+    controller,
+    scenarios: list[ScenarioConfig],
+    cfg: SimulateConfig,
+    *,
+    noise_seeds: list[int],
+    k: int,
+    T: float,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[SimulationResult | DivergenceError]:
+    """Run B scenarios in lock step; returns, per scenario, its log or its divergence.
+
+    ``cfg.engine == "compiled"`` runs plant and law in C instead (same results to
+    rounding, scenarios in parallel threads; :mod:`aerogs_cli.compiled.closed_loop`).
+    """
+    inp = batch_inputs(scenarios, cfg, noise_seeds)
+    if getattr(cfg, "engine", "python") == "compiled":
+        from ..compiled.closed_loop import simulate_compiled
+
+        return simulate_compiled(model, controller, inp, cfg, k=k, T=T, progress=progress)
+    B = len(scenarios)
+    n, dt_c, sub, h, t = inp.n, inp.dt_c, inp.sub, inp.h, inp.t
+    q_des, qd_des, qdd_des = inp.q_des, inp.qd_des, inp.qdd_des
+    pay_true, pay_decl, dist, noise_q, noise_qd = inp.pay_true, inp.pay_decl, inp.dist, inp.noise_q, inp.noise_qd
+
+    if hasattr(controller, "flight_controller"):  # a C law brings its own step (filter, law, actuation)
+        fc = controller.flight_controller(saturation=cfg.saturation, T=T, dt=dt_c)
+    else:
+        fc = FlightController(_Batched(controller), Actuation(model, saturation=cfg.saturation), T, dt_c)
     plants = [PinocchioPlant(model) for _ in range(B)]
     pay_changed = np.ones((B, n), dtype=bool)  # the true payload is set where it changes
     pay_changed[:, 1:] = (pay_true[:, 1:] != pay_true[:, :-1]).any(axis=2)
-    x_q = q_des[:, 0].copy()
-    x_qd = np.stack([qd_des[b, 0] if s.initial == "reference" else np.zeros(6) for b, s in enumerate(scenarios)])
+    x_q, x_qd = inp.x_q.copy(), inp.x_qd.copy()
 
     log_q, log_qd, log_u, log_Q = (np.zeros((B, n, 6)) for _ in range(4))
     log_thrust = np.zeros((B, n, 4))
@@ -204,16 +277,7 @@ def simulate_batch(
         bad = ~finite | (err.max(axis=1) > cfg.divergence_error)
         for j in np.flatnonzero(bad):
             b = rows[j]
-            last = np.concatenate([log_q[b, i], log_qd[b, i]])
-            e = np.where(np.isfinite(err[j]), err[j], np.inf)
-            worst = int(np.argmax(e))
-            t_next = (i + 1) * dt_c
-            failures[b] = DivergenceError(
-                f"simulation diverged at t = {t_next:.3f} s (error {e[worst]:.3g} in coordinate {worst}; "
-                f"last finite state q = {np.array2string(last[:6], precision=3)})",
-                time=t_next,
-                state=last,
-            )
+            failures[b] = divergence(i, dt_c, log_q[b, i], log_qd[b, i], err[j])
             alive[b] = False
         if progress is not None and (i % every == 0 or i == n - 1):
             progress("simulate", i + 1, n)

@@ -157,6 +157,7 @@ SPEC = register(
             "simulate.disturbance_start",
             "simulate.disturbance_end",
             "simulate.divergence_error",
+            "simulate.engine",
             "scenario",
             "scheduler",
             "model",

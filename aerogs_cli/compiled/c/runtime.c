@@ -203,15 +203,15 @@ static double ag_now(void)
 
 /* One scenario in closed loop (the Python loop of aerogs_cli.simulation.simulator, step
  * for step).  Returns the number of control steps logged; *failed = 1 if the state after
- * the last logged step is non-finite or off the reference by more than
- * divergence_error. */
+ * the last logged step (x_end = [q, qd]) is non-finite or off the reference by more
+ * than divergence_error. */
 int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c,
                 const double *q0, const double *qd0, const double *q_des, const double *qd_des,
                 const double *qdd_des, const double *pay_true, const double *pay_decl,
                 const double *dist, const double *noise_q, const double *noise_qd,
                 double *log_q, double *log_qd, double *log_u, double *log_Q, double *log_thrust,
                 long long *log_nb, double *log_w, unsigned char *log_sat, double *log_ct,
-                int *failed)
+                double *x_end, int *failed)
 {
     double x[6], v[6], p[16];
     int i, j;
@@ -286,6 +286,10 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
             if (e > worst) {
                 worst = e;
             }
+        }
+        for (j = 0; j < 6; ++j) {
+            x_end[j] = x[j];
+            x_end[6 + j] = v[j];
         }
         if (!finite || worst > c->divergence_error) {
             *failed = 1;
