@@ -109,3 +109,247 @@ def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
         build.compiler()
     assert "\n" not in str(info.value)
     assert info.value.exit_code == 2
+
+
+# --------------------------------------------------------------------------------------
+# the C law against the Python law, on the quick design
+
+
+@pytest.fixture(scope="module")
+def arts(pipeline):
+    from aerogs_cli.compiled import read_design_artifacts
+
+    return read_design_artifacts(pipeline)
+
+
+def _trajectory_states(cfg, n=600, seed=0):
+    """States near the quick scenario's reference (with its payloads), plus noise."""
+    from aerogs_cli.simulation import reference
+    from aerogs_cli.simulation.scenario import payload_at
+
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0, cfg.scenario.duration, n))
+    q_des, qd_des, qdd_des = reference(cfg.scenario, t)
+    q = q_des + rng.normal(size=(n, 6)) * 0.02
+    qd = qd_des + rng.normal(size=(n, 6)) * 0.2
+    return q, qd, q_des, qd_des, qdd_des, payload_at(cfg.scenario, t)
+
+
+def _tables(cfg, bc, arts):
+    from aerogs_cli.compiled import law_tables
+
+    return law_tables(bc.controller, cfg.model, saturation=True, T=cfg.tune.T, dt=1 / cfg.simulate.control_rate,
+                      samples_schedule=arts["samples"]["schedule"], labels=arts["clusters"]["labels"])  # fmt: skip
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def _same_clusters(a, b, *, axis=-1):
+    """Same clusters per row; the order may differ only between exactly tied distances
+    (two clusters can share a schedule centroid), which the weights then show equal."""
+    np.testing.assert_array_equal(np.sort(a, axis=axis), np.sort(b, axis=axis))
+
+
+@pytest.mark.parametrize("lookup", ["samples", "centroids"])
+@pytest.mark.parametrize("name", ["scheduled", "hard-switch"])
+def test_c_law_equals_python_law(cfg, arts, lookup, name):
+    """Same clusters, Q to 1e-12 (double) and 1e-4 (float) relative to the largest |Q|."""
+    from aerogs_cli.compiled import CDesign, CompiledLaw, load_runtime
+    from aerogs_cli.control.factory import build_controller
+
+    c = cfg.model_copy(update={"scheduler": cfg.scheduler.model_copy(update={"lookup": lookup})})
+    bc = build_controller(name, c, **arts)
+    tab = _tables(c, bc, arts)
+    assert tab.lookup.mode == lookup
+    x = _trajectory_states(c)
+    keep = ~_boundary_tie(bc.controller.lookup, x) if lookup == "centroids" else np.ones(len(x[0]), bool)
+    assert keep.sum() >= 200
+    x = [a[keep] for a in x]
+    ref = bc.controller.batch(*x)
+    got = CompiledLaw(CDesign(tab)).batch(*x)
+    _same_clusters(got.clusters, ref.clusters)
+    assert _rel(got.Q, ref.Q) < 1e-12
+    assert np.max(np.abs(got.weights - ref.weights)) < 1e-12
+    flt = CompiledLaw(CDesign(tab, load_runtime("float"))).batch(*x)
+    same = (np.sort(flt.clusters, axis=1) == np.sort(ref.clusters, axis=1)).all(axis=1)
+    assert same.mean() > 0.99
+    assert _rel(flt.Q[same], ref.Q[same]) < 1e-4
+
+
+def _boundary_tie(lookup, x):
+    """Rows whose k-th and (k+1)-th nearest centroids are exactly tied (the quick design has
+    two clusters with one schedule centroid): which one is blended is then arbitrary in
+    the Python lookup (k-d tree order); the C lookup takes the lower index."""
+    from aerogs_cli.control import schedule_vector
+
+    q, qd, *_, pay = x
+    z = lookup.normalise(schedule_vector(q, qd, pay))
+    C = np.asarray(lookup._tree.data)
+    d = np.sort(np.sqrt(((z[:, None, :] - C[None]) ** 2).sum(axis=2)), axis=1)
+    k = lookup.k
+    return np.isclose(d[:, k - 1], d[:, k], rtol=1e-12, atol=0) if k < d.shape[1] else np.zeros(len(z), bool)
+
+
+def test_exhaustive_scan_gives_the_same_clusters(cfg, arts):
+    """A frontier of 2 nodes forces the scan of every sample: same answer as best-first."""
+    from aerogs_cli.compiled import CDesign, CompiledLaw, CFlightController, load_runtime
+    from aerogs_cli.control.factory import build_controller
+
+    bc = build_controller("scheduled", cfg, **arts)
+    tab = _tables(cfg, bc, arts)
+    x = _trajectory_states(cfg, n=200, seed=1)
+    best = CompiledLaw(CDesign(tab)).batch(*x)
+    tiny = CDesign(tab, load_runtime("double", heap_max=2))
+    scan = CompiledLaw(tiny).batch(*x)
+    np.testing.assert_array_equal(scan.clusters, best.clusters)
+    np.testing.assert_allclose(scan.weights, best.weights, rtol=0, atol=1e-15)
+    fc = CFlightController(tiny)
+    fc.step(*(a[0] for a in x))
+    diag = fc.diagnostics()
+    assert diag["exhaustive"] == 1 and diag["visited"] == tab.lookup.labels.size
+
+
+def test_c_step_equals_flight_controller(cfg, arts):
+    """The exported step (filter, law, actuation) against FlightController over a sequence."""
+    from aerogs_cli.compiled import CDesign, CFlightController, load_runtime
+    from aerogs_cli.control import Actuation, FlightController
+    from aerogs_cli.control.factory import build_controller
+
+    bc = build_controller("scheduled", cfg, **arts)
+    tab = _tables(cfg, bc, arts)
+    py = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1 / cfg.simulate.control_rate)
+    cd = CFlightController(CDesign(tab))
+    cf = CFlightController(CDesign(tab, load_runtime("float")))
+    x = _trajectory_states(cfg, n=300, seed=2)
+    worst_d = worst_f = 0.0
+    for i in range(len(x[0])):
+        args = [a[i] for a in x]
+        a, b, f = py.step(*args), cd.step(*args), cf.step(*args)
+        _same_clusters(b.clusters, a.clusters)
+        assert b.saturated == a.saturated
+        worst_d = max(worst_d, _rel(np.r_[b.rotor_thrusts, b.joint_torques], np.r_[a.rotor_thrusts, a.joint_torques]))
+        if np.array_equal(np.sort(f.clusters), np.sort(a.clusters)):
+            worst_f = max(worst_f, _rel(np.r_[f.rotor_thrusts, f.joint_torques], np.r_[a.rotor_thrusts, a.joint_torques]))
+    assert worst_d < 1e-12
+    assert worst_f < 1e-4
+
+
+# --------------------------------------------------------------------------------------
+# the compiled closed loop against the Python/Pinocchio loop
+
+
+@pytest.mark.parametrize("name", ["scheduled", "computed-torque", "global", "scheduled-c"])
+def test_compiled_loop_equals_pinocchio_loop(cfg, arts, name):
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.simulation import simulate
+
+    bc = build_controller(name, cfg, **arts)
+    sc = cfg.scenario.model_copy(update={"duration": 1.5})
+    runs = {}
+    for engine in ("python", "compiled"):
+        sim = cfg.simulate.model_copy(update={"engine": engine, "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})
+        runs[engine] = simulate(cfg.model, bc.controller, sc, sim, k=max(bc.k, 1), T=cfg.tune.T)
+    a, b = runs["compiled"], runs["python"]
+    assert np.max(np.abs(a.q - b.q)) < 1e-9
+    assert np.max(np.abs(a.qd - b.qd)) < 1e-8
+    assert _rel(a.rotor_thrust, b.rotor_thrust) < 1e-9
+    _same_clusters(a.neighbors, b.neighbors)
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+
+
+def test_compiled_monte_carlo_equals_python(cfg, arts):
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.validation import mc_scenarios, monte_carlo
+
+    bc = build_controller("scheduled", cfg, **arts)
+    scen = mc_scenarios(cfg, 3, 1.0, 5)
+    out = {}
+    for engine in ("python", "compiled"):
+        c = cfg.model_copy(update={"simulate": cfg.simulate.model_copy(update={"engine": engine})})
+        out[engine] = monte_carlo(c, bc, scen, n_jobs=1)
+    np.testing.assert_allclose(out["compiled"].rmse, out["python"].rmse, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(out["compiled"].diverged, out["python"].diverged)
+
+
+def test_compiled_divergence_is_reported_like_python(cfg, arts):
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.errors import DivergenceError
+    from aerogs_cli.simulation import simulate
+
+    bc = build_controller("scheduled", cfg, **arts)
+    errs = []
+    for engine in ("python", "compiled"):
+        sim = cfg.simulate.model_copy(update={"engine": engine, "disturbance": (0, 0, 0, 0, 80.0, 0),
+                                              "disturbance_end": 3.0, "divergence_error": 0.5})  # fmt: skip
+        with pytest.raises(DivergenceError) as info:
+            simulate(cfg.model, bc.controller, cfg.scenario, sim, k=bc.k, T=cfg.tune.T)
+        errs.append(info.value)
+    assert errs[0].time == errs[1].time
+    assert str(errs[0]).split(" (")[0] == str(errs[1]).split(" (")[0]
+    np.testing.assert_allclose(errs[0].state, errs[1].state, atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------
+# aerogs export
+
+
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+
+def _run_example(folder, precision):
+    import subprocess
+
+    from aerogs_cli.compiled.build import compiler
+
+    exe = folder / f"example-{precision}"
+    flags = ["-DAEROGS_FLOAT"] if precision == "float" else []
+    subprocess.run([*compiler(), *CFLAGS, *flags, "-o", str(exe), str(folder / "example.c"), str(folder / "aerogs.c"),
+                    "-lm"], check=True, capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.splitlines()
+    first = out[0].split()
+    return np.array([float(v) for v in first[3:7] + first[8:10]])
+
+
+def test_export_compiles_pedantic_and_example_matches_python(cfg, pipeline, tmp_path):
+    """`aerogs export`: both builds compile with -Werror -pedantic; example.c's thrusts equal Python's."""
+    import json
+
+    from aerogs_cli.compiled.export import EXAMPLE_INPUT, EXPORT_SCHEMA
+    from aerogs_cli.control import Actuation, FlightController
+    from aerogs_cli.control.factory import build_controller
+
+    from .helpers import invoke
+
+    out = tmp_path / "export"
+    res = invoke("export", "-c", QUICK, "--artifacts", pipeline, "--out", out)
+    assert res.exit_code == 0, res.output
+    assert "labels" in res.output and "tables, total" in res.output
+    assert sorted(p.name for p in out.iterdir()) == ["aerogs.c", "aerogs.h", "aerogs_tables.json", "example.c"]
+    src = (out / "aerogs.c").read_text()
+    assert "malloc" not in src and "#include <stdio.h>" not in src
+    doc = json.loads((out / "aerogs_tables.json").read_text())
+    assert doc["schema_version"] == EXPORT_SCHEMA and doc["lookup"] == "samples"
+
+    from aerogs_cli.compiled import read_design_artifacts
+
+    bc = build_controller("scheduled", cfg, **read_design_artifacts(pipeline))
+    np.testing.assert_array_equal(np.asarray(doc["M_hat"]), bc.controller.design.M_hat)
+    fc = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1 / cfg.simulate.control_rate)
+    s = fc.step(*(np.asarray(EXAMPLE_INPUT[k]) for k in ("q", "qd", "q_des", "qd_des", "qdd_des", "payload")))
+    ref = np.r_[s.rotor_thrusts, s.joint_torques]
+    assert _rel(_run_example(out, "double"), ref) < 1e-12
+    assert _rel(_run_example(out, "float"), ref) < 1e-4
+
+
+def test_export_without_compiler_and_simulate_without_compiler(pipeline, tmp_path, monkeypatch):
+    """The export itself needs no compiler; the compiled engine fails with one line, exit 2."""
+    from .helpers import copy_folder, invoke, one_line
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-cc"))
+    res = invoke("export", "-c", QUICK, "--artifacts", pipeline, "--out", tmp_path / "e")
+    assert res.exit_code == 0, res.output
+    folder = copy_folder(pipeline, tmp_path / "arts")
+    line = one_line(invoke("simulate", "-c", QUICK, "--artifacts", folder))
+    assert "no C compiler" in line and "no-cc" in line

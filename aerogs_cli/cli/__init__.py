@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from .. import stages as _stages  # noqa: F401  (registers the stages)
-from . import inspect_cmd, stages, workflow
+from . import export_cmd, inspect_cmd, stages, workflow
 
 app = typer.Typer(
     name="aerogs",
@@ -17,6 +17,7 @@ app = typer.Typer(
 stages.register(app)
 workflow.register(app)
 inspect_cmd.register(app)
+export_cmd.register(app)
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from ..simulation.simulator import BatchInputs, SimulationResult, divergence
 from .law import CDesign
 from .tables import law_tables
 
-__all__ = ["simulate_compiled", "c_design_for"]
+__all__ = ["simulate_compiled", "c_design_for", "supports"]
 
 _DESIGNS: "weakref.WeakKeyDictionary[object, dict]" = weakref.WeakKeyDictionary()
 
@@ -39,6 +39,13 @@ def c_design_for(controller, model: ModelConfig, *, saturation: bool, T: float, 
         per[key] = CDesign(law_tables(law, model, saturation=saturation, T=T, dt=dt, samples_schedule=schedule,
                                       labels=labels))  # fmt: skip
     return per[key]
+
+
+def supports(controller) -> bool:
+    """Whether the compiled loop can run this law (the project's scheduled and computed-torque laws)."""
+    from ..control.controllers import ComputedTorque, ScheduledController
+
+    return isinstance(getattr(controller, "python_law", controller), (ScheduledController, ComputedTorque))
 
 
 def _threads(B: int) -> int:

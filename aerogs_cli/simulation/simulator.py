@@ -218,13 +218,15 @@ def simulate_batch(
     """Run B scenarios in lock step; returns, per scenario, its log or its divergence.
 
     ``cfg.engine == "compiled"`` runs plant and law in C instead (same results to
-    rounding, scenarios in parallel threads; :mod:`aerogs_cli.compiled.closed_loop`).
+    rounding, scenarios in parallel threads; :mod:`aerogs_cli.compiled.closed_loop`)
+    for the project's laws; any other controller runs in this Python loop.
     """
     inp = batch_inputs(scenarios, cfg, noise_seeds)
     if getattr(cfg, "engine", "python") == "compiled":
-        from ..compiled.closed_loop import simulate_compiled
+        from ..compiled.closed_loop import simulate_compiled, supports
 
-        return simulate_compiled(model, controller, inp, cfg, k=k, T=T, progress=progress)
+        if supports(controller):
+            return simulate_compiled(model, controller, inp, cfg, k=k, T=T, progress=progress)
     B = len(scenarios)
     n, dt_c, sub, h, t = inp.n, inp.dt_c, inp.sub, inp.h, inp.t
     q_des, qd_des, qdd_des = inp.q_des, inp.qd_des, inp.qdd_des

@@ -157,7 +157,6 @@ SPEC = register(
             "simulate.disturbance_start",
             "simulate.disturbance_end",
             "simulate.divergence_error",
-            "simulate.engine",
             "scenario",
             "scheduler",
             "model",
