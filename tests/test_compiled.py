@@ -116,10 +116,22 @@ def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def arts(pipeline):
+def design(tmp_path_factory):
+    """A quick design up to tune (the law needs nothing after it); a failed beta check
+    still writes gains.h5, and the law's equality does not depend on it."""
+    from .helpers import invoke
+
+    folder = tmp_path_factory.mktemp("design-quick")
+    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "tune", "--keep-going")
+    assert (folder / "gains.h5").exists(), res.output
+    return folder
+
+
+@pytest.fixture(scope="module")
+def arts(design):
     from aerogs_cli.compiled import read_design_artifacts
 
-    return read_design_artifacts(pipeline)
+    return read_design_artifacts(design)
 
 
 def _trajectory_states(cfg, n=600, seed=0):
@@ -152,7 +164,7 @@ def _same_clusters(a, b, *, axis=-1):
     np.testing.assert_array_equal(np.sort(a, axis=axis), np.sort(b, axis=axis))
 
 
-@pytest.mark.parametrize("lookup", ["samples", "centroids"])
+@pytest.mark.parametrize("lookup", ["dynamics", "samples", "centroids"])
 @pytest.mark.parametrize("name", ["scheduled", "hard-switch"])
 def test_c_law_equals_python_law(cfg, arts, lookup, name):
     """Same clusters, Q to 1e-12 (double) and 1e-4 (float) relative to the largest |Q|."""
@@ -164,7 +176,7 @@ def test_c_law_equals_python_law(cfg, arts, lookup, name):
     tab = _tables(c, bc, arts)
     assert tab.lookup.mode == lookup
     x = _trajectory_states(c)
-    keep = ~_boundary_tie(bc.controller.lookup, x) if lookup == "centroids" else np.ones(len(x[0]), bool)
+    keep = ~_boundary_tie(bc.controller.lookup, x)
     assert keep.sum() >= 200
     x = [a[keep] for a in x]
     ref = bc.controller.batch(*x)
@@ -179,17 +191,28 @@ def test_c_law_equals_python_law(cfg, arts, lookup, name):
 
 
 def _boundary_tie(lookup, x):
-    """Rows whose k-th and (k+1)-th nearest centroids are exactly tied (the quick design has
-    two clusters with one schedule centroid): which one is blended is then arbitrary in
-    the Python lookup (k-d tree order); the C lookup takes the lower index."""
+    """Rows whose k-th and (k+1)-th nearest clusters are tied to rounding (1e-9 relative):
+    which one is blended is then decided by rounding or k-d tree order in the Python
+    lookup.  The quick design has such ties on its scenario: two clusters with one
+    schedule centroid, and a 0.25 kg payload midway between the 0.1 and 0.4 kg samples."""
     from aerogs_cli.control import schedule_vector
 
     q, qd, *_, pay = x
     z = lookup.normalise(schedule_vector(q, qd, pay))
-    C = np.asarray(lookup._tree.data)
-    d = np.sort(np.sqrt(((z[:, None, :] - C[None]) ** 2).sum(axis=2)), axis=1)
+    if lookup.lookup == "centroids":
+        pts, lab = np.asarray(lookup._tree.data), np.arange(lookup.n_clusters)
+    else:
+        pts, lab = lookup.normalise(lookup.training_[0]), np.asarray(lookup.training_[1])
+    d = np.sqrt(((z[:, None, :] - pts[None]) ** 2).sum(axis=2))
+    per = np.full((len(z), lookup.n_clusters), np.inf)
+    for c in range(lookup.n_clusters):
+        if np.any(lab == c):
+            per[:, c] = d[:, lab == c].min(axis=1)
+    per = np.sort(per, axis=1)
     k = lookup.k
-    return np.isclose(d[:, k - 1], d[:, k], rtol=1e-12, atol=0) if k < d.shape[1] else np.zeros(len(z), bool)
+    if k >= per.shape[1]:
+        return np.zeros(len(z), bool)
+    return np.abs(per[:, k] - per[:, k - 1]) <= 1e-9 * per[:, k]
 
 
 def test_exhaustive_scan_gives_the_same_clusters(cfg, arts):
@@ -312,7 +335,7 @@ def _run_example(folder, precision):
     return np.array([float(v) for v in first[3:7] + first[8:10]])
 
 
-def test_export_compiles_pedantic_and_example_matches_python(cfg, pipeline, tmp_path):
+def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_path):
     """`aerogs export`: both builds compile with -Werror -pedantic; example.c's thrusts equal Python's."""
     import json
 
@@ -323,19 +346,21 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, pipeline, tmp_
     from .helpers import invoke
 
     out = tmp_path / "export"
-    res = invoke("export", "-c", QUICK, "--artifacts", pipeline, "--out", out)
+    res = invoke("export", "-c", QUICK, "--artifacts", design, "--out", out)
     assert res.exit_code == 0, res.output
     assert "labels" in res.output and "tables, total" in res.output
     assert sorted(p.name for p in out.iterdir()) == ["aerogs.c", "aerogs.h", "aerogs_tables.json", "example.c"]
     src = (out / "aerogs.c").read_text()
     assert "malloc" not in src and "#include <stdio.h>" not in src
     doc = json.loads((out / "aerogs_tables.json").read_text())
-    assert doc["schema_version"] == EXPORT_SCHEMA and doc["lookup"] == "samples"
+    assert doc["schema_version"] == EXPORT_SCHEMA and doc["lookup"] == cfg.scheduler.lookup
 
     from aerogs_cli.compiled import read_design_artifacts
 
-    bc = build_controller("scheduled", cfg, **read_design_artifacts(pipeline))
-    np.testing.assert_array_equal(np.asarray(doc["M_hat"]), bc.controller.design.M_hat)
+    bc = build_controller("scheduled", cfg, **read_design_artifacts(design))
+    iu = np.triu_indices(6)
+    np.testing.assert_array_equal(np.asarray(doc["M_hat"]), bc.controller.design.M_hat[:, iu[0], iu[1]])
+    assert doc["packed"]
     fc = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1 / cfg.simulate.control_rate)
     s = fc.step(*(np.asarray(EXAMPLE_INPUT[k]) for k in ("q", "qd", "q_des", "qd_des", "qdd_des", "payload")))
     ref = np.r_[s.rotor_thrusts, s.joint_torques]
@@ -343,13 +368,13 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, pipeline, tmp_
     assert _rel(_run_example(out, "float"), ref) < 1e-4
 
 
-def test_export_without_compiler_and_simulate_without_compiler(pipeline, tmp_path, monkeypatch):
+def test_export_without_compiler_and_simulate_without_compiler(design, tmp_path, monkeypatch):
     """The export itself needs no compiler; the compiled engine fails with one line, exit 2."""
     from .helpers import copy_folder, invoke, one_line
 
     monkeypatch.setenv("CC", str(tmp_path / "no-cc"))
-    res = invoke("export", "-c", QUICK, "--artifacts", pipeline, "--out", tmp_path / "e")
+    res = invoke("export", "-c", QUICK, "--artifacts", design, "--out", tmp_path / "e")
     assert res.exit_code == 0, res.output
-    folder = copy_folder(pipeline, tmp_path / "arts")
+    folder = copy_folder(design, tmp_path / "arts")
     line = one_line(invoke("simulate", "-c", QUICK, "--artifacts", folder))
     assert "no C compiler" in line and "no-cc" in line

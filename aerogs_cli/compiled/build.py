@@ -43,6 +43,7 @@ typedef struct {
     const REAL *N_hat;
     const REAL *Kp;
     const REAL *Kd;
+    int packed;
     REAL eps;
     int n_key;
     const int *key_source;

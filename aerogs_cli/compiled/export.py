@@ -86,7 +86,8 @@ def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
     dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
     offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
     out = [
-        ("M_hat", t.M_hat, "real"), ("N_hat", t.N_hat, "real"), ("Kp", t.Kp, "real"), ("Kd", t.Kd, "real"),
+        ("M_hat", t.packed("M_hat"), "real"), ("N_hat", t.N_hat, "real"), ("Kp", t.packed("Kp"), "real"),
+        ("Kd", t.packed("Kd"), "real"),
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
@@ -118,7 +119,7 @@ def table_sizes(t: LawTables) -> list[TableSize]:
 
 def _capacities(t: LawTables, heap: int) -> dict:
     lk = t.lookup
-    samples = lk.mode == "samples"
+    samples = lk.mode != "centroids"
     return {
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
@@ -196,10 +197,11 @@ def _source(t: LawTables) -> str:
     def reals(x):
         return "{" + ", ".join(repr(float(v)) for v in np.ravel(x)) + "}"
 
-    samples = lk.mode == "samples"
+    samples = lk.mode != "centroids"
     fields = {
         "n_clusters": t.n_clusters, "k": t.k, "gravity_online": int(t.gravity_online),
-        "M_hat": "ag_M_hat", "N_hat": "ag_N_hat", "Kp": "ag_Kp", "Kd": "ag_Kd", "eps": repr(lk.eps),
+        "M_hat": "ag_M_hat", "N_hat": "ag_N_hat", "Kp": "ag_Kp", "Kd": "ag_Kd", "packed": int(t.symmetric),
+        "eps": repr(lk.eps),
         "n_key": len(lk.key_source), "key_source": "ag_key_source", "key_low": "ag_key_low",
         "key_span": "ag_key_span", "key_weight": "ag_key_weight",
         "lookup": "AEROGS_LOOKUP_SAMPLES" if samples else "AEROGS_LOOKUP_CENTROIDS",
@@ -295,7 +297,9 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
             "q": ["z", "phi", "theta", "psi", "eps1", "eps2"], "units": "SI (m, rad, kg, N, N m, s)",
             "schedule": ["eps1", "eps2", "z_dot", "phi_dot", "theta_dot", "psi_dot", "eps1_dot", "eps2_dot",
                          "m_p", "a", "b", "c"],
-            "key_sources": "0-11 schedule, 12-14 payload central inertia m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12",
+            "key_sources": "0-11 schedule, 12-14 payload central inertia m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12, "
+                           "15-18 sqrt of m_p and of those inertias",
+            "packed": "M_hat, Kp, Kd: if packed, each row holds the 21 upper-triangle entries (i <= j, row by row)",
             "law": "Q = sum_i w_i [M_hat_i qdd_des + Kd_i (qd_des - qd_f) + Kp_i (q_des - q) + N_hat_i] + G(q, payload)",
             "weights": "w_i = 1 / (D_i + eps), normalised to sum 1",
             "filter": "qd_f += alpha (qd_measured - qd_f), started at the first measurement",
@@ -303,7 +307,8 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
         },  # fmt: skip
         "n_clusters": t.n_clusters, "k": t.k, "gravity_online": t.gravity_online, "eps": lk.eps,
         "lookup": lk.mode, "n_samples": lk.n_samples,
-        "M_hat": lst(t.M_hat), "N_hat": lst(t.N_hat), "Kp": lst(t.Kp), "Kd": lst(t.Kd),
+        "packed": t.symmetric,
+        "M_hat": lst(t.packed("M_hat")), "N_hat": lst(t.N_hat), "Kp": lst(t.packed("Kp")), "Kd": lst(t.packed("Kd")),
         "key": {"source": lst(lk.key_source), "low": lst(lk.key_low), "span": lst(lk.key_span),
                 "weight": lst(lk.key_weight)},
         "model": {"params_names": ["m_uav", "Ix", "Iy", "Iz", "r0x", "r0y", "r0z", "L1", "m1", "L2", "m2", "g"],

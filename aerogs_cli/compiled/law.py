@@ -17,7 +17,7 @@ from .tables import LawTables
 
 __all__ = ["CDesign", "CompiledLaw", "CFlightController"]
 
-_LOOKUP_CODE = {"centroids": 0, "samples": 1}
+_LOOKUP_CODE = {"centroids": 0, "samples": 1, "dynamics": 1}
 
 
 class CDesign:
@@ -52,7 +52,9 @@ class CDesign:
         s.n_clusters = t.n_clusters
         s.k = t.k
         s.gravity_online = int(t.gravity_online)
-        s.M_hat, s.N_hat, s.Kp, s.Kd = (arr(x, "real") for x in (t.M_hat, t.N_hat, t.Kp, t.Kd))
+        s.M_hat, s.Kp, s.Kd = (arr(t.packed(x), "real") for x in ("M_hat", "Kp", "Kd"))
+        s.N_hat = arr(t.N_hat, "real")
+        s.packed = int(t.symmetric)
         lk = t.lookup
         if lk is not None:
             s.eps = lk.eps
@@ -64,7 +66,7 @@ class CDesign:
             sizes = lk.group_size
             dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
             offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
-            s.n_groups = len(sizes) if lk.mode == "samples" else 0
+            s.n_groups = len(sizes) if lk.mode != "centroids" else 0
             s.group_size, s.group_dims = arr(sizes, "int"), arr(dims, "int")
             s.group_offset, s.group_stride = arr(offsets, "int"), arr(lk.group_stride, "int")
             s.key_group, s.key_column = arr(lk.key_group, "int"), arr(lk.key_column, "int")

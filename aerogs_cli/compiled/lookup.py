@@ -4,12 +4,14 @@ The C lookup is data driven.  A *key* is computed from the schedule vector
 ``s = [eps1, eps2, q_dot (6), m_p, a, b, c]`` extended by the payload's central inertia
 ``[m (b^2+c^2)/12, m (a^2+c^2)/12, m (a^2+b^2)/12]`` (sources 12-14): key dimension j is
 ``(f[source_j] - low_j) / span_j * weight_j``, the same arithmetic as
-:meth:`ScheduleLookup.normalise`.  Dimensions of weight zero are dropped (they add
-exact zeros to every distance).
+:meth:`ScheduleLookup.normalise`; sources 15-18 are the square roots of the payload
+mass and central inertias (the ``dynamics`` key).  Dimensions that are always zero
+(weight zero, or velocity slots of the ``dynamics`` key) are dropped: they add exact
+zeros to every distance.
 
 ``centroids``
     brute force over the K weighted centroids, k nearest: exact, K n_key operations.
-``samples``
+``samples``, ``dynamics`` (the nearest-sample vote in the schedule or the dynamics key)
     the training keys must form a product of a few factors (each joint angle, the
     velocity vectors, the payloads; the grid need not be regular and may have holes).
     A squared distance is then a sum of one term per factor, and the C code enumerates
@@ -29,10 +31,13 @@ from ..errors import InputError
 
 __all__ = ["LookupTables", "lookup_tables", "FACTOR_OF_SOURCE", "N_SOURCES"]
 
-#: Sources of the key: 12 schedule variables, then the payload's central inertia.
-N_SOURCES = 15
+#: Sources of the key: 12 schedule variables, the payload's central inertia (12-14), the
+#: square roots of the payload mass and of those inertias (15-18).
+N_SOURCES = 19
 #: Product-grid factor of each key source: eps1, eps2, velocities, payload.
-FACTOR_OF_SOURCE = (0, 1, 2, 2, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3)
+FACTOR_OF_SOURCE = (0, 1, 2, 2, 2, 2, 2, 2) + (3,) * 11
+#: Key source of each schedule slot in the ``dynamics`` lookup (None: always zero there).
+DYNAMICS_SOURCE = (0, 1, None, None, None, None, None, None, 15, 16, 17, 18)
 #: Largest product table accepted, as a multiple of the number of samples (holes).
 MAX_FILL = 16
 
@@ -43,7 +48,8 @@ class LookupTables:
 
     Attributes
     ----------
-    mode : {"centroids", "samples"}
+    mode : {"centroids", "samples", "dynamics"}
+        The Python lookup's name; the last two are the C samples lookup.
     k : int
         Clusters blended.
     eps : float
@@ -89,12 +95,22 @@ class LookupTables:
         return stride.astype(np.int32)
 
 
-def _key_transform(lookup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(source, low, span, weight) of the key dimensions with non-zero weight."""
+def _key_transform(lookup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(slot, source, low, span, weight) of the key dimensions that can be non-zero.
+
+    As :meth:`ScheduleLookup.normalise`: slot j of the weighted key is
+    ``(f_j(s) - low_j) / span_j * w_j`` with ``f_j`` the schedule variable j, or for the
+    ``dynamics`` lookup :data:`DYNAMICS_SOURCE` (velocity slots are zero there).
+    """
     low, high, w = (np.asarray(x, float) for x in (lookup.low, lookup.high, lookup.w))
     span = np.where(high - low > 0, high - low, 1.0)
-    keep = np.flatnonzero(w > 0)
-    return keep.astype(np.int32), low[keep], span[keep], w[keep]
+    if lookup.lookup == "dynamics":
+        sources = DYNAMICS_SOURCE
+    else:
+        sources = tuple(range(12))
+    keep = np.array([j for j in range(12) if w[j] > 0 and sources[j] is not None], dtype=np.int64)
+    source = np.array([sources[j] for j in keep], dtype=np.int32)
+    return keep, source, low[keep], span[keep], w[keep]
 
 
 def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables:
@@ -114,7 +130,7 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
         The training keys do not form a product grid (or repeat a key), or a size
         exceeds what the C tables index.
     """
-    source, low, span, weight = _key_transform(lookup)
+    slots, source, low, span, weight = _key_transform(lookup)
     d = len(source)
     K = int(lookup.n_clusters)
     if K > 32767:
@@ -124,15 +140,15 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
                   key_span=span, key_weight=weight)  # fmt: skip
     if lookup.lookup == "centroids":
         # the tree holds the weighted centroids exactly as the Python lookup compares them
-        cent = np.asarray(lookup._tree.data, float)[:, source]
+        cent = np.asarray(lookup._tree.data, float)[:, slots]
         return LookupTables(mode="centroids", centroids=cent, group_values=empty,
                             key_group=np.zeros(d, np.int32), key_column=np.zeros(d, np.int32),
                             labels=np.full(1, -1, np.int16), n_samples=0, **common)  # fmt: skip
-    if lookup.lookup != "samples":
+    if lookup.lookup not in ("samples", "dynamics"):
         raise InputError(f"unknown scheduler lookup {lookup.lookup!r}")
     if samples_schedule is None or labels is None:
         raise InputError("the samples lookup needs the training schedule and labels")
-    z = lookup.normalise(np.asarray(samples_schedule, float))[:, source]
+    z = lookup.normalise(np.asarray(samples_schedule, float))[:, slots]
     lab = np.asarray(labels, dtype=np.int64)
     factor = np.array([FACTOR_OF_SOURCE[s] for s in source])
     groups = [g for g in range(max(FACTOR_OF_SOURCE) + 1) if np.any(factor == g)]
@@ -161,5 +177,5 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
         raise InputError("two training samples share one lookup key: the nearest-sample vote is ambiguous")
     table = np.full(total, -1, dtype=np.int16)
     table[flat] = lab
-    return LookupTables(mode="samples", centroids=np.zeros((K, d)), group_values=values, key_group=key_group,
+    return LookupTables(mode=lookup.lookup, centroids=np.zeros((K, d)), group_values=values, key_group=key_group,
                         key_column=key_column, labels=table, n_samples=n, **common)  # fmt: skip

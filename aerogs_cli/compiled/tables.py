@@ -28,6 +28,9 @@ class LawTables:
     kind : {"scheduled", "computed-torque"}
     M_hat, Kp, Kd : ndarray, shape (K, 6, 6)
         Nominal inertia and q-space gain matrices.
+    symmetric : bool
+        All three are symmetric (to 1e-14 relative): the C tables then hold their upper
+        triangles (21 of 36 entries).
     N_hat : ndarray, shape (K, 6)
     gravity_online : bool
     lookup : LookupTables or None
@@ -59,6 +62,21 @@ class LawTables:
     saturation: bool
     alpha: float
     ct_gains: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def symmetric(self) -> bool:
+        mats = [np.asarray(m) for m in (self.M_hat, self.Kp, self.Kd)]
+        return all(np.max(np.abs(m - m.transpose(0, 2, 1)), initial=0.0) <= 1e-14 * np.max(np.abs(m), initial=0.0)
+                   for m in mats)  # fmt: skip
+
+    def packed(self, name: str) -> np.ndarray:
+        """``M_hat``, ``Kp`` or ``Kd`` as the C tables hold it: (K, 21) upper triangles if
+        :attr:`symmetric`, else (K, 36)."""
+        m = np.asarray(getattr(self, name))
+        if self.symmetric:
+            iu = np.triu_indices(6)
+            return m[:, iu[0], iu[1]]
+        return m.reshape(len(m), 36)
 
     @property
     def k(self) -> int:

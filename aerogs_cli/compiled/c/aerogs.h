@@ -51,10 +51,13 @@ typedef struct {
     const aerogs_real *N_hat;       /* [K][6] nominal bias */
     const aerogs_real *Kp;          /* [K][6][6] q-space proportional gain */
     const aerogs_real *Kd;          /* [K][6][6] q-space derivative gain */
+    int packed;                     /* 1: M_hat, Kp, Kd hold each symmetric matrix as its
+                                       21 upper-triangle entries, row by row ([K][21]) */
     aerogs_real eps;                /* w_i = 1 / (D_i + eps), normalised */
     /* lookup key: key[j] = (f[source[j]] - low[j]) / span[j] * weight[j] where f is the
      * schedule [eps1, eps2, q_dot (6), m_p, a, b, c] followed by the payload's central
-     * inertia [m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12] */
+     * inertia [m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12] (12-14) and the square roots
+     * of m_p and of those inertias (15-18) */
     int n_key;
     const int *key_source;          /* [n_key] */
     const aerogs_real *key_low;     /* [n_key] */

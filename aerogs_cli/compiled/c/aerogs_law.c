@@ -35,7 +35,7 @@ void aerogs_reset(aerogs_state *state)
 
 static void ag_key(const aerogs_design *d, const aerogs_real s[12], aerogs_real key[])
 {
-    aerogs_real f[15];
+    aerogs_real f[19];
     int j;
     const aerogs_real m = s[8], a = s[9], b = s[10], c = s[11];
     for (j = 0; j < 12; ++j) {
@@ -44,6 +44,10 @@ static void ag_key(const aerogs_design *d, const aerogs_real s[12], aerogs_real 
     f[12] = m * (b * b + c * c) / AG_LIT(12.0);
     f[13] = m * (a * a + c * c) / AG_LIT(12.0);
     f[14] = m * (a * a + b * b) / AG_LIT(12.0);
+    f[15] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
+    for (j = 0; j < 3; ++j) {
+        f[16 + j] = AG_SQRT(f[12 + j] > AG_LIT(0.0) ? f[12 + j] : AG_LIT(0.0));
+    }
     for (j = 0; j < d->n_key; ++j) {
         key[j] = (f[d->key_source[j]] - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
     }
@@ -342,12 +346,22 @@ void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_rea
 /* ---------------------------------------------------------------------------------- */
 /* law and actuation                                                                   */
 
+/* entry of row-major (i, j) in the packed upper triangle */
+static const unsigned char ag_sym[36] = {
+    0, 1, 2, 3, 4, 5,
+    1, 6, 7, 8, 9, 10,
+    2, 7, 11, 12, 13, 14,
+    3, 8, 12, 15, 16, 17,
+    4, 9, 13, 16, 18, 19,
+    5, 10, 14, 17, 19, 20};
+
 void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
                 const aerogs_real qd[6], const aerogs_real q_des[6], const aerogs_real qd_des[6],
                 const aerogs_real qdd_des[6], const aerogs_real payload[4], aerogs_output *out)
 {
     aerogs_real schedule[12], Mb[36], Kpb[36], Kdb[36], Nb[6], ed[6], e[6];
     int i, j, c;
+    const int nm = d->packed ? 21 : 36;
     for (i = 0; i < 2; ++i) {
         schedule[i] = q[4 + i];
     }
@@ -369,9 +383,9 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
     for (c = 0; c < d->k; ++c) {
         const long kc = out->cluster[c];
         const aerogs_real w = out->weight[c];
-        const aerogs_real *M = d->M_hat + kc * 36, *Kp = d->Kp + kc * 36, *Kd = d->Kd + kc * 36;
+        const aerogs_real *M = d->M_hat + kc * nm, *Kp = d->Kp + kc * nm, *Kd = d->Kd + kc * nm;
         const aerogs_real *N = d->N_hat + kc * 6;
-        for (i = 0; i < 36; ++i) {
+        for (i = 0; i < nm; ++i) {
             Mb[i] += w * M[i];
             Kpb[i] += w * Kp[i];
             Kdb[i] += w * Kd[i];
@@ -383,9 +397,10 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
     for (i = 0; i < 6; ++i) {
         aerogs_real a = AG_LIT(0.0), b = AG_LIT(0.0), s = AG_LIT(0.0);
         for (j = 0; j < 6; ++j) {
-            a += Mb[6 * i + j] * qdd_des[j];
-            b += Kdb[6 * i + j] * ed[j];
-            s += Kpb[6 * i + j] * e[j];
+            const int m = d->packed ? ag_sym[6 * i + j] : 6 * i + j;
+            a += Mb[m] * qdd_des[j];
+            b += Kdb[m] * ed[j];
+            s += Kpb[m] * e[j];
         }
         out->Q[i] = a + b + s + Nb[i];
     }
