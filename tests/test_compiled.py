@@ -1,0 +1,380 @@
+"""The compiled law and plant: generated C is current, C equals the Python/Pinocchio code.
+
+Numerical targets (quick design): the C law's Q and rotor thrusts equal the Python law's
+to 1e-12 relative to the largest entry (double) and 1e-4 (float), with the same
+clusters; the C RK4 plant equals Pinocchio's to 1e-12.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from aerogs_cli.config import load_config
+from aerogs_cli.errors import CompilerError
+
+from .conftest import QUICK, ROOT
+
+
+def _generator():
+    spec = importlib.util.spec_from_file_location("_aerogs_generate_dynamics_c", ROOT / "tools" / "generate_dynamics.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_generated_c_is_current():
+    text = (ROOT / "aerogs_cli" / "compiled" / "c" / "dynamics.inc").read_text(encoding="utf-8")
+    assert _generator().render_c() == text, "run python tools/generate_dynamics.py"
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(QUICK)
+
+
+@pytest.fixture(scope="module")
+def runtime():
+    from aerogs_cli.compiled import load_runtime
+
+    return load_runtime("double")
+
+
+def _states(rng, n):
+    q = rng.uniform(-1.2, 1.2, (n, 6))
+    qd = rng.normal(size=(n, 6))
+    pay = np.column_stack([rng.uniform(0, 1, n), rng.uniform(0, 0.6, (n, 3))])
+    return q, qd, pay
+
+
+def test_c_dynamics_match_generated_numpy(cfg, runtime):
+    """M, N and G from the generated C equal the generated numpy code (via computed torque)."""
+    from aerogs_cli.compiled.tables import model_params
+    from aerogs_cli.model import bias_forces, gravity, mass_matrix
+
+    ffi, lib = runtime.ffi, runtime.lib
+    rng = np.random.default_rng(3)
+    q, qd, pay = _states(rng, 20)
+    params = model_params(cfg.model)
+    zero = np.zeros(6)
+    worst = 0.0
+    for i in range(len(q)):
+        M, N, G = (f(cfg.model, q[i], *a, pay[i])[0] for f, a in ((mass_matrix, ()), (bias_forces, (qd[i],)), (gravity, ())))
+
+        def ct(qdd, v):
+            out = np.zeros(6)
+            lib.ag_computed_torque(ffi.from_buffer("double[]", params), 0.0, 0.0, ffi.from_buffer("double[]", q[i]),
+                                   ffi.from_buffer("double[]", v), ffi.from_buffer("double[]", q[i]),
+                                   ffi.from_buffer("double[]", v), ffi.from_buffer("double[]", qdd),
+                                   ffi.from_buffer("double[]", pay[i]), ffi.from_buffer("double[]", out))  # fmt: skip
+            return out
+
+        N_c = ct(zero, qd[i])
+        M_c = np.column_stack([ct(np.eye(6)[j], qd[i]) - N_c for j in range(6)])
+        G_c = ct(zero, zero)
+        worst = max(worst, np.abs(M_c - M).max() / np.abs(M).max(), np.abs(N_c - N).max() / np.abs(N).max(),
+                    np.abs(G_c - G).max() / np.abs(G).max())  # fmt: skip
+    assert worst < 1e-13
+
+
+def test_c_plant_matches_pinocchio(cfg, runtime):
+    """RK4 on the generated M, N equals RK4 on Pinocchio's ABA (the independent plant)."""
+    from aerogs_cli.compiled.tables import model_params
+    from aerogs_cli.model import PinocchioPlant
+
+    ffi, lib = runtime.ffi, runtime.lib
+    rng = np.random.default_rng(4)
+    q, qd, pay = _states(rng, 5)
+    plant = PinocchioPlant(cfg.model)
+    for i in range(len(q)):
+        u = np.array([60.0, 0.3, -0.2, 0.1, 1.0, -0.5]) + rng.normal(size=6) * 0.1
+        dist = rng.normal(size=6) * 0.1
+        plant.set_payload(pay[i])
+        x_ref, v_ref = plant.integrate(q[i], qd[i], u, dist, 5e-4, 20)
+        p = np.r_[model_params(cfg.model), pay[i]]
+        x, v = q[i].copy(), qd[i].copy()
+        lib.ag_integrate(ffi.from_buffer("double[]", p), ffi.from_buffer("double[]", x), ffi.from_buffer("double[]", v),
+                         ffi.from_buffer("double[]", u), ffi.from_buffer("double[]", dist), 5e-4, 20)  # fmt: skip
+        np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-11)
+
+
+def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
+    from aerogs_cli.compiled import build
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    with pytest.raises(CompilerError, match="no C compiler") as info:
+        build.compiler()
+    assert "\n" not in str(info.value)
+    assert info.value.exit_code == 2
+
+
+# --------------------------------------------------------------------------------------
+# the C law against the Python law, on the quick design
+
+
+@pytest.fixture(scope="module")
+def design(tmp_path_factory):
+    """A quick design up to tune (the law needs nothing after it); a failed beta check
+    still writes gains.h5, and the law's equality does not depend on it."""
+    from .helpers import invoke
+
+    folder = tmp_path_factory.mktemp("design-quick")
+    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "tune", "--keep-going")
+    assert (folder / "gains.h5").exists(), res.output
+    return folder
+
+
+@pytest.fixture(scope="module")
+def arts(design):
+    from aerogs_cli.compiled import read_design_artifacts
+
+    return read_design_artifacts(design)
+
+
+def _trajectory_states(cfg, n=600, seed=0):
+    """States near the quick scenario's reference (with its payloads), plus noise."""
+    from aerogs_cli.simulation import reference
+    from aerogs_cli.simulation.scenario import payload_at
+
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0, cfg.scenario.duration, n))
+    q_des, qd_des, qdd_des = reference(cfg.scenario, t)
+    q = q_des + rng.normal(size=(n, 6)) * 0.02
+    qd = qd_des + rng.normal(size=(n, 6)) * 0.2
+    return q, qd, q_des, qd_des, qdd_des, payload_at(cfg.scenario, t)
+
+
+def _tables(cfg, bc, arts):
+    from aerogs_cli.compiled import law_tables
+
+    return law_tables(bc.controller, cfg.model, saturation=True, T=cfg.tune.T, dt=1 / cfg.simulate.control_rate,
+                      samples_schedule=arts["samples"]["schedule"], labels=arts["clusters"]["labels"])  # fmt: skip
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def _same_clusters(a, b, *, axis=-1):
+    """Same clusters per row; the order may differ only between exactly tied distances
+    (two clusters can share a schedule centroid), which the weights then show equal."""
+    np.testing.assert_array_equal(np.sort(a, axis=axis), np.sort(b, axis=axis))
+
+
+@pytest.mark.parametrize("lookup", ["dynamics", "samples", "centroids"])
+@pytest.mark.parametrize("name", ["scheduled", "hard-switch"])
+def test_c_law_equals_python_law(cfg, arts, lookup, name):
+    """Same clusters, Q to 1e-12 (double) and 1e-4 (float) relative to the largest |Q|."""
+    from aerogs_cli.compiled import CDesign, CompiledLaw, load_runtime
+    from aerogs_cli.control.factory import build_controller
+
+    c = cfg.model_copy(update={"scheduler": cfg.scheduler.model_copy(update={"lookup": lookup})})
+    bc = build_controller(name, c, **arts)
+    tab = _tables(c, bc, arts)
+    assert tab.lookup.mode == lookup
+    x = _trajectory_states(c)
+    keep = ~_boundary_tie(bc.controller.lookup, x)
+    assert keep.sum() >= 200
+    x = [a[keep] for a in x]
+    ref = bc.controller.batch(*x)
+    got = CompiledLaw(CDesign(tab)).batch(*x)
+    _same_clusters(got.clusters, ref.clusters)
+    assert _rel(got.Q, ref.Q) < 1e-12
+    assert np.max(np.abs(got.weights - ref.weights)) < 1e-12
+    flt = CompiledLaw(CDesign(tab, load_runtime("float"))).batch(*x)
+    same = (np.sort(flt.clusters, axis=1) == np.sort(ref.clusters, axis=1)).all(axis=1)
+    assert same.mean() > 0.99
+    assert _rel(flt.Q[same], ref.Q[same]) < 1e-4
+
+
+def _boundary_tie(lookup, x):
+    """Rows whose k-th and (k+1)-th nearest clusters are tied to rounding (1e-9 relative):
+    which one is blended is then decided by rounding or k-d tree order in the Python
+    lookup.  The quick design has such ties on its scenario: two clusters with one
+    schedule centroid, and a 0.25 kg payload midway between the 0.1 and 0.4 kg samples."""
+    from aerogs_cli.control import schedule_vector
+
+    q, qd, *_, pay = x
+    z = lookup.normalise(schedule_vector(q, qd, pay))
+    if lookup.lookup == "centroids":
+        pts, lab = np.asarray(lookup._tree.data), np.arange(lookup.n_clusters)
+    else:
+        pts, lab = lookup.normalise(lookup.training_[0]), np.asarray(lookup.training_[1])
+    d = np.sqrt(((z[:, None, :] - pts[None]) ** 2).sum(axis=2))
+    per = np.full((len(z), lookup.n_clusters), np.inf)
+    for c in range(lookup.n_clusters):
+        if np.any(lab == c):
+            per[:, c] = d[:, lab == c].min(axis=1)
+    per = np.sort(per, axis=1)
+    k = lookup.k
+    if k >= per.shape[1]:
+        return np.zeros(len(z), bool)
+    return np.abs(per[:, k] - per[:, k - 1]) <= 1e-9 * per[:, k]
+
+
+def test_exhaustive_scan_gives_the_same_clusters(cfg, arts):
+    """A frontier of 2 nodes forces the scan of every sample: same answer as best-first."""
+    from aerogs_cli.compiled import CDesign, CompiledLaw, CFlightController, load_runtime
+    from aerogs_cli.control.factory import build_controller
+
+    bc = build_controller("scheduled", cfg, **arts)
+    tab = _tables(cfg, bc, arts)
+    x = _trajectory_states(cfg, n=200, seed=1)
+    best = CompiledLaw(CDesign(tab)).batch(*x)
+    tiny = CDesign(tab, load_runtime("double", heap_max=2))
+    scan = CompiledLaw(tiny).batch(*x)
+    np.testing.assert_array_equal(scan.clusters, best.clusters)
+    np.testing.assert_allclose(scan.weights, best.weights, rtol=0, atol=1e-15)
+    fc = CFlightController(tiny)
+    fc.step(*(a[0] for a in x))
+    diag = fc.diagnostics()
+    assert diag["exhaustive"] == 1 and diag["visited"] == tab.lookup.labels.size
+
+
+def test_c_step_equals_flight_controller(cfg, arts):
+    """The exported step (filter, law, actuation) against FlightController over a sequence."""
+    from aerogs_cli.compiled import CDesign, CFlightController, load_runtime
+    from aerogs_cli.control import Actuation, FlightController
+    from aerogs_cli.control.factory import build_controller
+
+    bc = build_controller("scheduled", cfg, **arts)
+    tab = _tables(cfg, bc, arts)
+    py = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1 / cfg.simulate.control_rate)
+    cd = CFlightController(CDesign(tab))
+    cf = CFlightController(CDesign(tab, load_runtime("float")))
+    x = _trajectory_states(cfg, n=300, seed=2)
+    worst_d = worst_f = 0.0
+    for i in range(len(x[0])):
+        args = [a[i] for a in x]
+        a, b, f = py.step(*args), cd.step(*args), cf.step(*args)
+        _same_clusters(b.clusters, a.clusters)
+        assert b.saturated == a.saturated
+        worst_d = max(worst_d, _rel(np.r_[b.rotor_thrusts, b.joint_torques], np.r_[a.rotor_thrusts, a.joint_torques]))
+        if np.array_equal(np.sort(f.clusters), np.sort(a.clusters)):
+            worst_f = max(worst_f, _rel(np.r_[f.rotor_thrusts, f.joint_torques], np.r_[a.rotor_thrusts, a.joint_torques]))
+    assert worst_d < 1e-12
+    assert worst_f < 1e-4
+
+
+# --------------------------------------------------------------------------------------
+# the compiled closed loop against the Python/Pinocchio loop
+
+
+@pytest.mark.parametrize("name", ["scheduled", "computed-torque", "global", "scheduled-c"])
+def test_compiled_loop_equals_pinocchio_loop(cfg, arts, name):
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.simulation import simulate
+
+    bc = build_controller(name, cfg, **arts)
+    sc = cfg.scenario.model_copy(update={"duration": 1.5})
+    runs = {}
+    for engine in ("python", "compiled"):
+        sim = cfg.simulate.model_copy(update={"engine": engine, "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})
+        runs[engine] = simulate(cfg.model, bc.controller, sc, sim, k=max(bc.k, 1), T=cfg.tune.T)
+    a, b = runs["compiled"], runs["python"]
+    assert np.max(np.abs(a.q - b.q)) < 1e-9
+    assert np.max(np.abs(a.qd - b.qd)) < 1e-8
+    assert _rel(a.rotor_thrust, b.rotor_thrust) < 1e-9
+    _same_clusters(a.neighbors, b.neighbors)
+    np.testing.assert_array_equal(a.saturated, b.saturated)
+
+
+def test_compiled_monte_carlo_equals_python(cfg, arts):
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.validation import mc_scenarios, monte_carlo
+
+    bc = build_controller("scheduled", cfg, **arts)
+    scen = mc_scenarios(cfg, 3, 1.0, 5)
+    out = {}
+    for engine in ("python", "compiled"):
+        c = cfg.model_copy(update={"simulate": cfg.simulate.model_copy(update={"engine": engine})})
+        out[engine] = monte_carlo(c, bc, scen, n_jobs=1)
+    np.testing.assert_allclose(out["compiled"].rmse, out["python"].rmse, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(out["compiled"].diverged, out["python"].diverged)
+
+
+def test_compiled_divergence_is_reported_like_python(cfg, arts):
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.errors import DivergenceError
+    from aerogs_cli.simulation import simulate
+
+    bc = build_controller("scheduled", cfg, **arts)
+    errs = []
+    for engine in ("python", "compiled"):
+        sim = cfg.simulate.model_copy(update={"engine": engine, "disturbance": (0, 0, 0, 0, 80.0, 0),
+                                              "disturbance_end": 3.0, "divergence_error": 0.5})  # fmt: skip
+        with pytest.raises(DivergenceError) as info:
+            simulate(cfg.model, bc.controller, cfg.scenario, sim, k=bc.k, T=cfg.tune.T)
+        errs.append(info.value)
+    assert errs[0].time == errs[1].time
+    assert str(errs[0]).split(" (")[0] == str(errs[1]).split(" (")[0]
+    np.testing.assert_allclose(errs[0].state, errs[1].state, atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------
+# aerogs export
+
+
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+
+
+def _run_example(folder, precision):
+    import subprocess
+
+    from aerogs_cli.compiled.build import compiler
+
+    exe = folder / f"example-{precision}"
+    flags = ["-DAEROGS_FLOAT"] if precision == "float" else []
+    subprocess.run([*compiler(), *CFLAGS, *flags, "-o", str(exe), str(folder / "example.c"), str(folder / "aerogs.c"),
+                    "-lm"], check=True, capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.splitlines()
+    first = out[0].split()
+    return np.array([float(v) for v in first[3:7] + first[8:10]])
+
+
+def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_path):
+    """`aerogs export`: both builds compile with -Werror -pedantic; example.c's thrusts equal Python's."""
+    import json
+
+    from aerogs_cli.compiled.export import EXAMPLE_INPUT, EXPORT_SCHEMA
+    from aerogs_cli.control import Actuation, FlightController
+    from aerogs_cli.control.factory import build_controller
+
+    from .helpers import invoke
+
+    out = tmp_path / "export"
+    res = invoke("export", "-c", QUICK, "--artifacts", design, "--out", out)
+    assert res.exit_code == 0, res.output
+    assert "labels" in res.output and "tables, total" in res.output
+    assert sorted(p.name for p in out.iterdir()) == ["aerogs.c", "aerogs.h", "aerogs_tables.json", "example.c"]
+    src = (out / "aerogs.c").read_text()
+    assert "malloc" not in src and "#include <stdio.h>" not in src
+    doc = json.loads((out / "aerogs_tables.json").read_text())
+    assert doc["schema_version"] == EXPORT_SCHEMA and doc["lookup"] == cfg.scheduler.lookup
+
+    from aerogs_cli.compiled import read_design_artifacts
+
+    bc = build_controller("scheduled", cfg, **read_design_artifacts(design))
+    iu = np.triu_indices(6)
+    np.testing.assert_array_equal(np.asarray(doc["M_hat"]), bc.controller.design.M_hat[:, iu[0], iu[1]])
+    assert doc["packed"]
+    fc = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1 / cfg.simulate.control_rate)
+    s = fc.step(*(np.asarray(EXAMPLE_INPUT[k]) for k in ("q", "qd", "q_des", "qd_des", "qdd_des", "payload")))
+    ref = np.r_[s.rotor_thrusts, s.joint_torques]
+    assert _rel(_run_example(out, "double"), ref) < 1e-12
+    assert _rel(_run_example(out, "float"), ref) < 1e-4
+
+
+def test_export_without_compiler_and_simulate_without_compiler(design, tmp_path, monkeypatch):
+    """The export itself needs no compiler; the compiled engine fails with one line, exit 2."""
+    from .helpers import copy_folder, invoke, one_line
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-cc"))
+    res = invoke("export", "-c", QUICK, "--artifacts", design, "--out", tmp_path / "e")
+    assert res.exit_code == 0, res.output
+    folder = copy_folder(design, tmp_path / "arts")
+    line = one_line(invoke("simulate", "-c", QUICK, "--artifacts", folder))
+    assert "no C compiler" in line and "no-cc" in line
