@@ -14,11 +14,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from joblib import Parallel, delayed
-from threadpoolctl import threadpool_limits
 
 from .bounds import gamma_m_only
 from .clustering import ELBOW_RULES, fit_kmeans, group_mean
+from .execution import Executor, LocalExecutor
 
 __all__ = ["ElbowSweep", "elbow_sweep"]
 
@@ -48,11 +47,11 @@ class ElbowSweep:
     certifiable_k: int
 
 
-def _one_k(X, M, Minv, k, seed, method, n_init, batch_size, bound_kw, threads):
-    with threadpool_limits(threads):
-        km = fit_kmeans(X, k, seed=seed, n_init=n_init, method=method, batch_size=batch_size)
-        M_hat = group_mean(M, km.labels, k)
-        gm = gamma_m_only(M, Minv, km.labels, M_hat, **bound_kw)
+def _one_k(k, *, X, M, Minv, seed, method, n_init, batch_size, bound_kw):
+    """SSE and gamma_m spread at one K (a work item of :func:`elbow_sweep`)."""
+    km = fit_kmeans(X, k, seed=seed, n_init=n_init, method=method, batch_size=batch_size)
+    M_hat = group_mean(M, km.labels, k)
+    gm = gamma_m_only(M, Minv, km.labels, M_hat, **bound_kw)
     return km.sse, float(gm.max()), float(np.median(gm))
 
 
@@ -72,6 +71,7 @@ def elbow_sweep(
     rule: str = "max-chord-smooth",
     n_jobs: int = 1,
     progress: Callable[[str, int, int], None] | None = None,
+    executor: Executor | None = None,
 ) -> ElbowSweep:
     """Cluster the features for every K and record SSE and the gamma_m spread.
 
@@ -84,21 +84,18 @@ def elbow_sweep(
     ks : tuple of int
         Swept K values, increasing.
     n_jobs : int
-        Worker processes; each K is seeded identically whatever ``n_jobs`` is.
+        Local worker processes when ``executor`` does not fix them; each K is seeded
+        identically whatever runs it.
+    executor : Executor, optional
+        Runs the K values (default: local processes); ``X``, ``M`` and ``M^-1`` are the
+        shared data of the map.
     """
     Minv = np.linalg.inv(M)
     bound_kw = dict(formulation=formulation, percentile=percentile, nominal=nominal)
-    threads = max(1, 2 // max(1, n_jobs))
-    jobs = (
-        delayed(_one_k)(X, M, Minv, k, seed, method, n_init, batch_size, bound_kw, threads) for k in ks
-    )
-    results = []
-    runner = Parallel(n_jobs=n_jobs, return_as="generator") if n_jobs > 1 else None
-    iterator = runner(jobs) if runner is not None else (f(*a, **kw) for f, a, kw in jobs)
-    for i, res in enumerate(iterator):
-        results.append(res)
-        if progress is not None:
-            progress("elbow", i + 1, len(ks))
+    shared = dict(X=X, M=M, Minv=Minv, seed=seed, method=method, n_init=n_init, batch_size=batch_size,
+                  bound_kw=bound_kw)  # fmt: skip
+    executor = executor if executor is not None else LocalExecutor()
+    results = executor.map(_one_k, ks, shared=shared, n_jobs=n_jobs, task="elbow", progress=progress)
     sse, gmax, gmed = (np.asarray(v, float) for v in zip(*results))
     k = np.asarray(ks, dtype=np.int64)
     ok = np.flatnonzero(gmax < gamma_m_target)

@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterator
 from .artifacts import FILENAMES, SCHEMA_VERSION, STAGES, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash, toml_name
 from .errors import CheckFailed, LockError
+from .execution import Executor, LocalExecutor
 
 __all__ = [
     "StageSpec",
@@ -76,13 +77,15 @@ class StageOutput:
 
 @dataclass
 class Context:
-    """What a builder gets: the config, the folder, progress, and its inputs."""
+    """What a builder gets: the config, the folder, progress, the executor of its
+    parallel maps (:mod:`aerogs_cli.execution`), and its inputs."""
 
     cfg: Config
     artifacts_dir: Path
     config_hint: str = ""
     progress: ProgressFn | None = None
     loaded: dict[str, Artifact] = field(default_factory=dict)
+    executor: Executor = field(default_factory=LocalExecutor)
 
     def input(self, stage: str) -> Artifact:
         """Read (once) the artifact of an upstream stage."""
@@ -199,8 +202,12 @@ def run_stage(
     config_hint: str = "",
     progress: ProgressFn | None = None,
     lock: bool = True,
+    executor: Executor | None = None,
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
+
+    ``executor`` runs the stage's parallel maps (default: local worker processes with
+    each stage's own ``n_jobs``); it never changes the artifact.
 
     Raises
     ------
@@ -212,7 +219,8 @@ def run_stage(
     """
     spec = REGISTRY[stage]
     folder = Path(artifacts_dir)
-    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress)
+    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress,
+                  executor=executor if executor is not None else LocalExecutor())  # fmt: skip
     held = artifacts_lock(folder) if lock else _null()
     with held:
         t0 = time.perf_counter()

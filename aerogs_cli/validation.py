@@ -20,11 +20,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from joblib import Parallel, delayed
-from threadpoolctl import threadpool_limits
 
 from .config import Config, PayloadEvent, ScenarioConfig, SineRef
 from .errors import DivergenceError
+from .execution import Executor, LocalExecutor
 from .robust import peak_mu
 from .robust.closed_form import mu_two_block
 from .robust.loops import interconnection, pd_blocks
@@ -50,18 +49,14 @@ class DenseBeta:
     det_residual: np.ndarray
 
 
-def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max, dense_factor, n_critical,
-               progress=None) -> DenseBeta:  # fmt: skip
-    """Recompute every cluster's beta on a denser grid and with the general mu routine.
+#: Clusters per work item of :func:`dense_beta`.
+DENSE_CHUNK = 25
 
-    Parameters
-    ----------
-    Kp, Kd : ndarray, shape (K, 6)
-    gm, ga_scaled : ndarray, shape (K,)
-        ``gamma_m`` and ``gamma_a / e_tol``.
-    n_grid, n_res, n_peaks, w_min, w_max : tune's grid options (multiplied by ``dense_factor``).
-    """
-    K = len(Kp)
+
+def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min, w_max, dense_factor, n_critical):
+    """Dense closed-form peak and the general routine for the clusters ``idx`` (one work item)."""
+    Kp, Kd, gm, ga_scaled = Kp[idx], Kd[idx], gm[idx], ga_scaled[idx]
+    K = len(idx)
     pk = peak_mu(Kp, Kd, T, gm, ga_scaled, w_min=w_min, w_max=w_max, n_grid=n_grid * dense_factor,
                  n_res=max(1, n_res) * dense_factor, n_peaks=max(n_peaks, n_critical))  # fmt: skip
     # local maxima of the dense closed-form curve: the critical frequencies to recheck
@@ -87,10 +82,36 @@ def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max
                 best_l, best_w = r.lower, wk
                 best_r = abs(np.linalg.det(np.eye(12) - Gk[j] @ r.delta))
         up[k], lo[k], wc[k], res[k] = best_u, best_l, best_w, best_r
-        if progress is not None:
-            progress("validate: dense beta", k + 1, K)
-    mu = np.maximum(pk.mu_peak, up)
-    return DenseBeta(1.0 / mu, pk.mu_peak, pk.w_peak, up, lo, wc, res)
+    return pk.mu_peak, pk.w_peak, up, lo, wc, res
+
+
+def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max, dense_factor, n_critical,
+               progress=None, executor: Executor | None = None, n_jobs: int = 1, chunk: int = DENSE_CHUNK) -> DenseBeta:  # fmt: skip
+    """Recompute every cluster's beta on a denser grid and with the general mu routine.
+
+    Parameters
+    ----------
+    Kp, Kd : ndarray, shape (K, 6)
+    gm, ga_scaled : ndarray, shape (K,)
+        ``gamma_m`` and ``gamma_a / e_tol``.
+    n_grid, n_res, n_peaks, w_min, w_max : tune's grid options (multiplied by ``dense_factor``).
+    executor : Executor, optional
+        Runs chunks of ``chunk`` clusters (default: ``n_jobs`` local processes); every
+        cluster's numbers are computed alone, so they do not depend on chunks or workers.
+    """
+    K = len(Kp)
+    chunks = [np.arange(i, min(i + chunk, K)) for i in range(0, K, chunk)]
+    shared = dict(Kp=np.asarray(Kp, float), Kd=np.asarray(Kd, float), T=T, gm=np.asarray(gm, float),
+                  ga_scaled=np.asarray(ga_scaled, float), n_grid=n_grid, n_res=n_res, n_peaks=n_peaks,
+                  w_min=w_min, w_max=w_max, dense_factor=dense_factor, n_critical=n_critical)  # fmt: skip
+    executor = executor if executor is not None else LocalExecutor()
+    out = np.full((6, K), np.nan)
+    for j, cols in executor.imap(_dense_chunk, chunks, shared=shared, n_jobs=n_jobs,
+                                     task="validate: dense beta", progress=progress):
+        out[:, chunks[j]] = cols
+    mu_closed, w_peak, up, lo, wc, res = out
+    mu = np.maximum(mu_closed, up)
+    return DenseBeta(1.0 / mu, mu_closed, w_peak, up, lo, wc, res)
 
 
 def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[ScenarioConfig]:
@@ -136,9 +157,10 @@ class MonteCarlo:
 MC_BATCH = 25
 
 
-def _run_chunk(model, controller, scenarios, sim_cfg, seeds, k, T, threads):
-    with threadpool_limits(threads):
-        outs = simulate_batch(model, controller, scenarios, sim_cfg, noise_seeds=seeds, k=k, T=T)
+def _run_chunk(batch, *, model, controller, sim_cfg, k, T):
+    """Simulate one batch ``(scenarios, noise seeds)`` (a work item of :func:`monte_carlo`)."""
+    scenarios, seeds = batch
+    outs = simulate_batch(model, controller, scenarios, sim_cfg, noise_seeds=seeds, k=k, T=T)
     res = []
     for o in outs:
         if isinstance(o, DivergenceError):
@@ -149,37 +171,33 @@ def _run_chunk(model, controller, scenarios, sim_cfg, seeds, k, T, threads):
     return res
 
 
-def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int = 1, progress=None) -> MonteCarlo:
+def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int = 1, progress=None,
+                executor: Executor | None = None, batch: int | None = None) -> MonteCarlo:  # fmt: skip
     """Run the scenarios in closed loop with the built controller (``BuiltController``).
 
-    Scenarios run in batches of :data:`MC_BATCH` (lock-step, vectorised), the batches on
-    ``n_jobs`` processes; scenario i uses noise seed ``mc_seed + i`` whatever its batch.
+    Scenarios run in batches of ``batch`` (default :data:`MC_BATCH`; lock-step,
+    vectorised), the batches are the work items of ``executor`` (by default ``n_jobs``
+    local processes); scenario i uses noise seed ``mc_seed + i`` whatever its batch.
     """
     v = cfg.validation
     sim_cfg = cfg.simulate.model_copy(update=dict(noise_q=v.mc_noise_q, noise_qd=v.mc_noise_qd))
     n = len(scenarios)
-    chunks = [list(range(i, min(i + MC_BATCH, n))) for i in range(0, n, MC_BATCH)]
-    threads = max(1, 2 // max(1, n_jobs))
-    jobs = [
-        delayed(_run_chunk)(cfg.model, built.controller, [scenarios[i] for i in c], sim_cfg,
-                            [v.mc_seed + i for i in c], max(built.k, 1), cfg.tune.T, threads)
-        for c in chunks
-    ]  # fmt: skip
-    if n_jobs > 1 and len(jobs) > 1:
-        it = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
-    else:
-        it = (f(*a, **kw) for f, a, kw in jobs)
+    size = MC_BATCH if batch is None else batch
+    chunks = [list(range(i, min(i + size, n))) for i in range(0, n, size)]
+    items = [([scenarios[i] for i in c], [v.mc_seed + i for i in c]) for c in chunks]
+    shared = dict(model=cfg.model, controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=cfg.tune.T)
+    executor = executor if executor is not None else LocalExecutor()
     rmse = np.full((n, 6), np.nan)
     mx = np.full((n, 6), np.nan)
     sat = np.full(n, np.nan)
     div_at = np.full(n, np.nan)
     done = 0
-    for c, results in zip(chunks, it):
-        for i, (res, t_div) in zip(c, results):
+    for j, results in executor.imap(_run_chunk, items, shared=shared, n_jobs=n_jobs, task="validate: Monte Carlo"):
+        for i, (res, t_div) in zip(chunks[j], results):
             if res is not None:
                 rmse[i], mx[i], sat[i] = res
             div_at[i] = t_div
-        done += len(c)
+        done += len(chunks[j])
         if progress is not None:
             progress("validate: Monte Carlo", done, n)
     pay = np.array([[[e.mass, *e.dims] for e in sc.payload] for sc in scenarios]).reshape(n, 2, 4)

@@ -30,6 +30,7 @@ def build(ctx: Context) -> StageOutput:
         rule=e.rule,
         n_jobs=e.n_jobs,
         progress=ctx.report,
+        executor=ctx.executor,
     )
     datasets = {
         "k": Dataset(r.k, "1", "swept numbers of clusters"),

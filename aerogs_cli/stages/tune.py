@@ -27,7 +27,7 @@ def build(ctx: Context) -> StageOutput:
         (config_to_json(t) + b.content_sha256 + c.content_sha256).encode()
     ).hexdigest()
     ckpt_root = ctx.artifacts_dir / ".checkpoints"
-    res = tune(t, problem, checkpoint_root=ckpt_root, key=key, progress=ctx.report)
+    res = tune(t, problem, checkpoint_root=ckpt_root, key=key, progress=ctx.report, executor=ctx.executor)
     f = res.final
     beta = np.where(f.mu > 0, 1.0 / f.mu, np.inf)
     uncertifiable = np.flatnonzero(gm >= 1.0)

@@ -21,7 +21,8 @@ def build(ctx: Context) -> StageOutput:
     e_tol = float(g.attrs["e_tol"])
     db = dense_beta(g["Kp"], g["Kd"], float(g.attrs["T"]), gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
                     n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
-                    n_critical=v.n_critical, progress=ctx.report)  # fmt: skip
+                    n_critical=v.n_critical, progress=ctx.report, executor=ctx.executor,
+                    n_jobs=v.n_jobs)  # fmt: skip
     # held-out coverage with the scheduler's own lookup
     low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
     sc = cfg.scheduler
@@ -35,7 +36,7 @@ def build(ctx: Context) -> StageOutput:
     # closed-loop Monte Carlo with the scheduled controller
     built = build_controller("scheduled", cfg, s, c, b, g)
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
-    mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report)
+    mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor)
 
     beta_t = g["beta"]
     rel = np.abs(db.beta_dense - beta_t) / beta_t

@@ -13,10 +13,9 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from joblib import Parallel, delayed
-from threadpoolctl import threadpool_limits
 
 from ..config import TuneConfig
+from ..execution import Executor, LocalExecutor
 from .checkpoint import Checkpoints
 from .ga import BatchGA, GAResult, MaxGenerations
 from .nsga import nsga2_tune
@@ -80,15 +79,15 @@ def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, grid: dict | None = None)
     )  # fmt: skip
 
 
-def _run_chunk(problem: TuningProblem, idx: np.ndarray, cfg: TuneConfig, threads: int) -> dict[str, np.ndarray]:
+def _run_chunk(idx: np.ndarray, *, problem: TuningProblem, cfg: TuneConfig) -> dict[str, np.ndarray]:
+    """Search the clusters ``idx`` (one work item of :func:`tune`); cluster k uses ``cfg.seed + k``."""
     sub = problem.subset(idx)
     seeds = cfg.seed + idx
-    with threadpool_limits(threads):
-        if cfg.method == "ga":
-            algo = BatchGA(cfg.population, cfg.elite, cfg.crossover_prob, cfg.mutation_prob, cfg.mutation_sigma)
-            res = algo.run(sub, seeds, MaxGenerations(cfg.generations))
-        else:
-            res = nsga2_tune(sub, seeds, cfg.population, cfg.generations)
+    if cfg.method == "ga":
+        algo = BatchGA(cfg.population, cfg.elite, cfg.crossover_prob, cfg.mutation_prob, cfg.mutation_sigma)
+        res = algo.run(sub, seeds, MaxGenerations(cfg.generations))
+    else:
+        res = nsga2_tune(sub, seeds, cfg.population, cfg.generations)
     return {"X": res.X, "history": res.history, "population": res.population}
 
 
@@ -99,12 +98,14 @@ def tune(
     checkpoint_root: Path | None = None,
     key: str = "",
     progress: Callable[[str, int, int], None] | None = None,
+    executor: Executor | None = None,
 ) -> TuneResult:
     """Tune every cluster of ``problem``; cluster k uses seed ``cfg.seed + k``.
 
-    Chunks of ``cfg.chunk`` clusters run on ``cfg.n_jobs`` worker processes; each
-    finished chunk is checkpointed under ``checkpoint_root`` (when given) so an
-    interrupted run resumes.  The result does not depend on ``n_jobs`` or ``chunk``.
+    Chunks of ``cfg.chunk`` clusters are the work items of ``executor`` (by default
+    ``cfg.n_jobs`` local worker processes); each finished chunk is checkpointed under
+    ``checkpoint_root`` (when given) as soon as it arrives, so an interrupted run
+    resumes.  The result does not depend on the executor, its workers or ``chunk``.
     """
     K = problem.n_clusters
     chunks = [np.arange(i, min(i + cfg.chunk, K)) for i in range(0, K, cfg.chunk)]
@@ -116,20 +117,13 @@ def tune(
             done[i] = data
     resumed = len(done)
     todo = [i for i in range(len(chunks)) if i not in done]
-    total = len(chunks)
-    if progress is not None:
-        progress("tune", len(done), total)
-    threads = max(1, 2 // cfg.n_jobs)
-    jobs = (delayed(_run_chunk)(problem, chunks[i], cfg, threads) for i in todo)
-    if cfg.n_jobs > 1 and len(todo) > 1:
-        results = Parallel(n_jobs=cfg.n_jobs, return_as="generator")(jobs)
-    else:
-        results = (f(*a, **kw) for f, a, kw in jobs)
-    for i, data in zip(todo, results):
+    executor = executor if executor is not None else LocalExecutor()
+    results = executor.imap(_run_chunk, [chunks[i] for i in todo], shared={"problem": problem, "cfg": cfg},
+                            n_jobs=cfg.n_jobs, task="tune", progress=progress, done=resumed, total=len(chunks))  # fmt: skip
+    for j, data in results:
+        i = todo[j]
         ckpt.save(chunks[i], data)
         done[i] = data
-        if progress is not None:
-            progress("tune", len(done), total)
     population = np.concatenate([done[i]["population"] for i in range(len(chunks))])
     history = np.concatenate([done[i]["history"] for i in range(len(chunks))], axis=1)
     X, final = final_choice(problem, population)

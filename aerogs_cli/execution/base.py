@@ -1,0 +1,182 @@
+"""The executor interface, its cost record and the backend registry (see :mod:`aerogs_cli.execution`)."""
+
+from __future__ import annotations
+
+import os
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar, Iterable, Iterator, Sequence
+
+from threadpoolctl import threadpool_limits
+
+__all__ = [
+    "Executor",
+    "MapStats",
+    "ProgressFn",
+    "BACKENDS",
+    "register_backend",
+    "call_item",
+    "host_cores",
+]
+
+ProgressFn = Callable[[str, int, int], None]
+
+
+def host_cores() -> int:
+    """CPU cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def call_item(fn: Callable, item: Any, threads: int, shared: dict[str, Any]) -> Any:
+    """``fn(item, **shared)`` with at most ``threads`` BLAS/OpenMP threads (runs on a worker)."""
+    with threadpool_limits(threads):
+        return fn(item, **shared)
+
+
+@dataclass(frozen=True)
+class MapStats:
+    """What one :meth:`Executor.imap` call cost.
+
+    Attributes
+    ----------
+    task : str
+        The progress label of the map.
+    backend : str
+    n_items : int
+        Items run (items taken from checkpoints are not counted).
+    workers : int
+        Workers the map could use.
+    shared_bytes : int
+        Size of the shared data (pickled), bytes; sent once per worker on ``dask``.
+    transfer_s : float
+        Wall time spent sending the shared data to the workers, s (0 for ``local``,
+        where joblib memory-maps large arrays).
+    compute_s : float
+        Wall time from the first submission to the last result, s.
+    retried : int
+        Items resubmitted after their shared data was lost with a worker.
+    """
+
+    task: str
+    backend: str
+    n_items: int
+    workers: int
+    shared_bytes: int
+    transfer_s: float
+    compute_s: float
+    retried: int = 0
+
+
+class Executor(ABC):
+    """Maps a function over work items on some set of workers.
+
+    Subclasses implement :meth:`_run`; the public :meth:`imap` and :meth:`map` add the
+    progress reports.  An executor is a context manager; :meth:`close` releases what it
+    holds (a client connection, a cluster it started).
+    """
+
+    #: backend name, as in the ``[execution] backend`` setting
+    backend: ClassVar[str] = ""
+
+    def __init__(self) -> None:
+        self.stats: list[MapStats] = []
+
+    # -- to implement -----------------------------------------------------------------
+    @abstractmethod
+    def _run(self, fn: Callable, items: Sequence, shared: dict[str, Any], n_jobs: int | None,
+             task: str) -> Iterator[tuple[int, Any]]:  # fmt: skip
+        """Yield ``(index, fn(items[index], **shared))`` for every item, in any order."""
+
+    @abstractmethod
+    def workers(self, n_jobs: int | None = None) -> int:
+        """How many items can run at once (``n_jobs`` is the stage's own setting)."""
+
+    def describe(self) -> str:
+        """One line naming the backend and its workers (no secrets)."""
+        return f"{self.backend} ({self.workers()} workers)"
+
+    @property
+    def dashboard_link(self) -> str | None:
+        """URL of a live dashboard of the run, when the backend has one."""
+        return None
+
+    def close(self) -> None:
+        """Release workers or connections this executor holds."""
+
+    # -- public -----------------------------------------------------------------------
+    def imap(
+        self,
+        fn: Callable,
+        items: Iterable,
+        *,
+        shared: dict[str, Any] | None = None,
+        n_jobs: int | None = None,
+        task: str = "",
+        progress: ProgressFn | None = None,
+        done: int = 0,
+        total: int | None = None,
+    ) -> Iterator[tuple[int, Any]]:
+        """Run ``fn(item, **shared)`` for every item; yield ``(index, result)`` as each finishes.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (it is pickled to the workers).
+        items : iterable
+            Small work descriptions (indices, seeds, scenario configs).
+        shared : dict, optional
+            Large read-only keyword arguments common to every item (arrays, models);
+            sent once per worker where the backend moves data.
+        n_jobs : int, optional
+            The stage's own worker count, used by backends that start local workers
+            when the executor itself does not fix one.
+        task : str
+            Label of the ``progress`` reports.
+        progress : callable, optional
+            ``progress(task, done, total)``, called before the first item and after each.
+        done, total : int
+            Items already finished elsewhere (e.g. resumed from checkpoints) and the
+            stage's total; ``total`` defaults to ``done + len(items)``.
+
+        Yields
+        ------
+        (int, object)
+            The item's index in ``items`` and its result.  The order is the order of
+            completion; place results by index.
+        """
+        items = list(items)
+        total = done + len(items) if total is None else total
+        if progress is not None:
+            progress(task, done, total)
+        for i, res in self._run(fn, items, dict(shared or {}), n_jobs, task):
+            done += 1
+            if progress is not None:
+                progress(task, done, total)
+            yield i, res
+
+    def map(self, fn: Callable, items: Iterable, **kwargs) -> list:
+        """Results of :meth:`imap` in item order (a list as long as ``items``)."""
+        items = list(items)
+        out: list = [None] * len(items)
+        for i, res in self.imap(fn, items, **kwargs):
+            out[i] = res
+        return out
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+#: backend name -> factory ``(settings) -> Executor``; settings are an ``ExecutionConfig``
+BACKENDS: dict[str, Callable[..., Executor]] = {}
+
+
+def register_backend(name: str, factory: Callable[..., Executor]) -> None:
+    """Make ``[execution] backend = name`` build its executor with ``factory(settings)``."""
+    BACKENDS[name] = factory
+

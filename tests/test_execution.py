@@ -1,0 +1,127 @@
+"""The one parallel map (``aerogs_cli.execution``): order, progress, thread limits,
+worker precedence, and the stages' maps giving the same numbers whatever runs them."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_info
+
+from aerogs_cli.execution import BACKENDS, LocalExecutor, call_item, host_cores
+
+
+def _square_after(i, *, delay, offset):
+    time.sleep(delay[i])
+    return i * i + offset
+
+
+def _worker_view(i, *, unused=None):
+    blas = [d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"]
+    return os.getpid(), max(blas) if blas else None
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_map_returns_item_order_whatever_finishes_first(n_jobs):
+    delay = np.array([0.3, 0.0, 0.2, 0.0, 0.1])  # early items finish last
+    ex = LocalExecutor(n_jobs=n_jobs)
+    assert ex.map(_square_after, range(5), shared={"delay": delay, "offset": 7}) == [7, 8, 11, 16, 23]
+    got = dict(ex.imap(_square_after, range(5), shared={"delay": delay, "offset": 0}))
+    assert got == {i: i * i for i in range(5)}
+
+
+def test_progress_counts_items_after_resumed_ones():
+    calls = []
+    out = LocalExecutor().map(_square_after, [0, 1, 2], shared={"delay": np.zeros(3), "offset": 0}, task="t",
+                              progress=lambda *a: calls.append(a), done=4, total=7)  # fmt: skip
+    assert out == [0, 1, 4]
+    assert calls == [("t", 4, 7), ("t", 5, 7), ("t", 6, 7), ("t", 7, 7)]
+
+
+def test_an_empty_map_reports_once_and_yields_nothing():
+    calls = []
+    assert LocalExecutor().map(_square_after, [], progress=lambda *a: calls.append(a), task="t", done=3) == []
+    assert calls == [("t", 3, 3)]
+
+
+def test_workers_precedence_executor_then_stage_then_one():
+    assert LocalExecutor().workers() == 1
+    assert LocalExecutor().workers(n_jobs=2) == 2  # the stage's own n_jobs
+    assert LocalExecutor(n_jobs=1).workers(n_jobs=2) == 1  # [execution] n_jobs wins
+
+
+def test_two_workers_are_two_processes_with_one_blas_thread_each():
+    views = LocalExecutor(n_jobs=2).map(_worker_view, range(6))
+    pids = {p for p, _ in views}
+    assert os.getpid() not in pids and len(pids) == 2
+    if host_cores() <= 2:
+        assert {t for _, t in views} <= {1, None}
+
+
+def test_one_worker_runs_in_this_process_with_the_host_threads():
+    views = LocalExecutor(n_jobs=1).map(_worker_view, range(2))
+    assert {p for p, _ in views} == {os.getpid()}
+    assert call_item(_worker_view, 0, 1, {})[1] in (1, None)
+
+
+def test_stats_record_every_map():
+    ex = LocalExecutor(n_jobs=1)
+    ex.map(_square_after, range(3), shared={"delay": np.zeros(3), "offset": 0}, task="squares")
+    (st,) = ex.stats
+    assert (st.task, st.backend, st.n_items, st.workers, st.transfer_s) == ("squares", "local", 3, 1, 0.0)
+    assert st.compute_s >= 0
+
+
+def test_backends_are_registered_by_name():
+    assert "local" in BACKENDS
+
+
+# --------------------------------------------------------------------------------------
+# the stages' maps: same numbers whatever the chunks and workers
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def design(pipeline, quick_cfg):
+    from aerogs_cli.artifacts import FILENAMES, read_artifact
+
+    return {st: read_artifact(pipeline / FILENAMES[st], st) for st in ("sample", "cluster", "bound", "tune")}
+
+
+def dense_of(design, cfg, **kw):
+    from aerogs_cli.validation import dense_beta
+
+    g, b = design["tune"], design["bound"]
+    t, v = cfg.tune, cfg.validation
+    return dense_beta(g["Kp"], g["Kd"], float(g.attrs["T"]), b["gamma_m"], b["gamma_a"] / float(g.attrs["e_tol"]),
+                      n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max,
+                      dense_factor=v.dense_factor, n_critical=v.n_critical, **kw)  # fmt: skip
+
+
+def assert_same_fields(a, b):
+    for name in a.__dataclass_fields__:
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.array_equal(x, y, equal_nan=np.asarray(x).dtype.kind == "f"), name
+
+
+def test_dense_beta_does_not_depend_on_chunks_or_workers(design, quick_cfg):
+    whole = dense_of(design, quick_cfg)
+    chunked = dense_of(design, quick_cfg, chunk=5, executor=LocalExecutor(n_jobs=2))
+    assert len(whole.beta_dense) == 12
+    assert_same_fields(whole, chunked)
+    assert np.all(np.isfinite(whole.beta_dense))
+
+
+def test_monte_carlo_does_not_depend_on_workers(design, quick_cfg):
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.validation import mc_scenarios, monte_carlo
+
+    built = build_controller("scheduled", quick_cfg, *(design[s] for s in ("sample", "cluster", "bound", "tune")))
+    v = quick_cfg.validation
+    sc = mc_scenarios(quick_cfg, 4, 0.5, v.mc_seed)
+    one = monte_carlo(quick_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=1))
+    two = monte_carlo(quick_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=2))
+    assert_same_fields(one, two)
+    assert np.all(np.isfinite(one.rmse))
