@@ -21,7 +21,8 @@ def build(ctx: Context) -> StageOutput:
     e_tol = float(g.attrs["e_tol"])
     db = dense_beta(g["Kp"], g["Kd"], float(g.attrs["T"]), gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
                     n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
-                    n_critical=v.n_critical, progress=ctx.report)  # fmt: skip
+                    n_critical=v.n_critical, progress=ctx.report, executor=ctx.executor,
+                    n_jobs=v.n_jobs)  # fmt: skip
     from .bound import A_UNITS
 
     au = A_UNITS[str(b.attrs["formulation"])]
@@ -37,7 +38,7 @@ def build(ctx: Context) -> StageOutput:
                             g["Kp"], g["Kd"], T=float(g.attrs["T"]), e_tol=e_tol, grid=grid, progress=ctx.report)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
-    mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report)
+    mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor)
 
     beta_t = g["beta"]
     rel = np.abs(db.beta_dense - beta_t) / beta_t
