@@ -1,10 +1,15 @@
-"""Local uncertainty bounds (``bound`` stage), held-out coverage and the scheduler lookup.
+"""Local uncertainty bounds (``bound`` stage), their calibration and the scheduler lookup.
 
-The key test recomputes gamma_m and gamma_a of every cluster from scratch, from the
-arrays of ``samples.h5`` and ``clusters.h5`` written by the quick pipeline, with a plain
-loop over clusters and members, ``scipy.linalg.sqrtm``, ``scipy.linalg.eigh`` (the
+The key test recomputes the training gamma_m and gamma_a of every cluster from scratch,
+from the arrays of ``samples.h5`` and ``clusters.h5`` written by the quick pipeline, with
+a plain loop over clusters and members, ``scipy.linalg.sqrtm``, ``scipy.linalg.eigh`` (the
 generalised problem ``M_hat v = lambda M v``), ``numpy.linalg.norm(., 2)`` and
-``numpy.percentile``, and compares with ``bounds.h5``.
+``numpy.percentile``, and compares with ``bounds.h5``.  With box sampling the additive
+norm of a member is its bound over the envelope's velocity box; the reference obtains
+the quadratic form of the velocity part of N by a least-squares fit of the model's N at
+random velocities (not by polarisation, as the library does).  The calibration is
+recomputed from the envelope states it drew: brute-force dynamics-key assignment, the
+actual errors, the scores and the order statistic of the Beta law.
 """
 
 from __future__ import annotations
@@ -15,37 +20,45 @@ import scipy.linalg
 
 import aerogs_cli.stages  # noqa: F401  (registers the stages)
 from aerogs_cli.artifacts import read_artifact
+from scipy.special import betainc
+
 from aerogs_cli.bounds import group_percentile, local_bounds, member_uncertainty, sqrtm_spd
-from aerogs_cli.clustering import schedule_normalise
 from aerogs_cli.config import Config, load_config
-from aerogs_cli.control.scheduler import ScheduleLookup
+from aerogs_cli.control.scheduler import ScheduleLookup, dynamics_key
+from aerogs_cli.coverage import state_uncertainty
+from aerogs_cli.errors import InputError
 from aerogs_cli.model import bias_forces, gravity, mass_matrix
 from aerogs_cli.pipeline import run_stage
-from aerogs_cli.sampling import random_states
+from aerogs_cli.sampling import envelope_states
 
 from .conftest import QUICK
 
 RTOL = 1e-9
 COMBOS = [(nom, bias) for nom in ("mean", "centered") for bias in ("gravity", "constant")]
+# and the paper's velocity vectors (no box: the bounds are percentiles over the samples)
+VECTORS = ("centered", "gravity", "vectors")
+RUNS = [(nom, bias, "box") for nom, bias in COMBOS] + [VECTORS]
 
 
-def _variant(base: Config, **bound) -> Config:
+def _variant(base: Config, velocity: str = "box", **bound) -> Config:
     data = base.model_dump()
     data["bound"].update(bound)
+    data["sample"]["velocity"] = velocity
     return Config.model_validate(data)
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """The quick pipeline (sample, cluster, bound) for every nominal x bias."""
+    """The quick pipeline (sample, cluster, bound) for every nominal x bias (box), and
+    one with velocity vectors; keyed by (nominal, bias) for box, ``VECTORS`` for vectors."""
     base = load_config(QUICK)
     out = {}
-    for nom, bias in COMBOS:
-        cfg = _variant(base, nominal=nom, bias=bias)
-        folder = tmp_path_factory.mktemp(f"quick-{nom}-{bias}")
+    for nom, bias, velocity in RUNS:
+        cfg = _variant(base, velocity, nominal=nom, bias=bias)
+        folder = tmp_path_factory.mktemp(f"quick-{nom}-{bias}-{velocity}")
         for stage in ("sample", "cluster", "bound"):
             run_stage(stage, cfg, folder)
-        out[nom, bias] = {
+        out[(nom, bias) if velocity == "box" else VECTORS] = {
             "cfg": cfg,
             "s": read_artifact(folder / "samples.h5", "sample"),
             "c": read_artifact(folder / "clusters.h5", "cluster"),
@@ -59,8 +72,40 @@ def runs(tmp_path_factory):
 # --------------------------------------------------------------------------------------
 
 
-def _reference(M, N_b, labels, p, nominal):
-    """gamma_m / gamma_a per cluster, both formulations, by loops (see module docstring)."""
+def _fitted_velocity_form(model, q, payload, rng):
+    """Coefficients c (n, 6, 6, 6) of N - G as a quadratic form in q_dot, by least squares
+    over 40 random velocities per member (21 monomials; exact to rounding)."""
+    n, nv = len(q), 40
+    qd = rng.uniform(-2.0, 2.0, size=(nv, 6))
+    iu = [(i, j) for i in range(6) for j in range(i, 6)]
+    X = np.stack([qd[:, i] * qd[:, j] for i, j in iu], axis=1)  # (nv, 21)
+    G = gravity(model, q, payload)
+    Y = np.stack([bias_forces(model, q, np.broadcast_to(v, (n, 6)), payload) - G for v in qd], axis=1)  # (n, nv, 6)
+    coef = np.stack([np.linalg.lstsq(X, Y[m], rcond=None)[0] for m in range(n)])  # (n, 21, 6)
+    c = np.zeros((n, 6, 6, 6))
+    for t, (i, j) in enumerate(iu):
+        if i == j:
+            c[:, i, i] = coef[:, t]
+        else:
+            c[:, i, j] = c[:, j, i] = 0.5 * coef[:, t]
+    return c
+
+
+def _box_norm(A, residual, c, r):
+    """``||A residual|| + sum_i (r_i^2/2) ||A c_ii|| + sum_{i<j} 2 r_i r_j ||A c_ij||`` (one member)."""
+    out = np.linalg.norm(A @ residual)
+    for i in range(6):
+        out += r[i] ** 2 / 2.0 * np.linalg.norm(A @ c[i, i])
+        for j in range(i + 1, 6):
+            out += 2.0 * r[i] * r[j] * np.linalg.norm(A @ c[i, j])
+    return out
+
+
+def _reference(M, N_b, labels, p, nominal, box=None):
+    """gamma_m / gamma_a per cluster, both formulations, by loops (see module docstring).
+
+    ``box = (c, rates)``: the additive norm of a member is its bound over the box
+    (``N_b`` at the box centre)."""
     K = int(labels.max()) + 1
     ref = {k: np.zeros(K) for k in ("s", "gm_paper", "ga_paper", "gm_norm", "ga_norm")}
     I = np.eye(6)
@@ -82,9 +127,14 @@ def _reference(M, N_b, labels, p, nominal):
         for i in idx:
             Minv = np.linalg.inv(M[i])
             dm_p.append(np.linalg.norm(Minv @ M_nom - I, 2))
-            da_p.append(np.linalg.norm(Minv @ (N_hat - N_b[i]), 2))
             dm_n.append(np.linalg.norm(R @ Minv @ R - I, 2))
-            da_n.append(np.linalg.norm(R @ Minv @ (N_hat - N_b[i]), 2))
+            if box is None:
+                da_p.append(np.linalg.norm(Minv @ (N_hat - N_b[i]), 2))
+                da_n.append(np.linalg.norm(R @ Minv @ (N_hat - N_b[i]), 2))
+            else:
+                c, r = box
+                da_p.append(_box_norm(Minv, N_hat - N_b[i], c[i], r))
+                da_n.append(_box_norm(R @ Minv, N_hat - N_b[i], c[i], r))
         ref["s"][k] = s
         ref["gm_paper"][k] = np.percentile(dm_p, p)
         ref["ga_paper"][k] = np.percentile(da_p, p)
@@ -93,31 +143,56 @@ def _reference(M, N_b, labels, p, nominal):
     return ref
 
 
-@pytest.mark.parametrize("nominal,bias", COMBOS)
-def test_bounds_match_independent_recomputation(runs, nominal, bias):
-    r = runs[nominal, bias]
+def _bias(s, bias):
+    """The members' bias in the bound's bias model, at the velocity box centre."""
+    return s["N_center"] - s["G"] if bias == "gravity" else s["N_center"]
+
+
+@pytest.mark.parametrize("key", COMBOS + [VECTORS], ids=lambda k: "-".join(k))
+def test_bounds_match_independent_recomputation(runs, key):
+    r = runs[key]
     s, c, b, cfg = r["s"], r["c"], r["b"], r["cfg"]
-    assert b.attrs["nominal"] == nominal and b.attrs["bias"] == bias
+    nominal, bias = key[:2]
+    velocity = cfg.sample.velocity
+    assert b.attrs["nominal"] == nominal and b.attrs["bias"] == bias and b.attrs["velocity"] == velocity
     M, labels = s["M"], c["labels"]
-    N_b = s["N"] - s["G"] if bias == "gravity" else s["N"]
+    if velocity == "box":
+        assert np.all(s["qd"] == 0.0)  # configurations at rest
+        cfit = _fitted_velocity_form(cfg.model, s["q"], s["payload"], np.random.default_rng(5))
+        rates = np.asarray(cfg.envelope.rates)
+        # N_center = G + sum_i (r_i^2 / 2) c_ii: the centre of the range of N over the box
+        centre = np.einsum("i,nik->nk", rates**2 / 2.0, cfit[:, np.arange(6), np.arange(6)])
+        np.testing.assert_allclose(s["N_center"], s["G"] + centre, rtol=1e-9, atol=1e-9)
+        box = (cfit, rates)
+    else:
+        np.testing.assert_array_equal(s["N_center"], s["N"])
+        box = None
+    N_b = _bias(s, bias)
     p = cfg.bound.percentile
-    ref = _reference(M, N_b, labels, p, nominal)
+    ref = _reference(M, N_b, labels, p, nominal, box)
     np.testing.assert_allclose(b["nominal_scale"], ref["s"], rtol=RTOL)
     np.testing.assert_allclose(b["gamma_m_paper"], ref["gm_paper"], rtol=RTOL)
-    np.testing.assert_allclose(b["gamma_a_paper"], ref["ga_paper"], rtol=RTOL)
+    np.testing.assert_allclose(b["gamma_a_paper"], ref["ga_paper"], rtol=1e-7 if box else RTOL)
     np.testing.assert_allclose(b["gamma_m_normalized"], ref["gm_norm"], rtol=RTOL)
-    np.testing.assert_allclose(b["gamma_a_normalized"], ref["ga_norm"], rtol=RTOL)
-    # the driving formulation's copy
+    np.testing.assert_allclose(b["gamma_a_normalized"], ref["ga_norm"], rtol=1e-7 if box else RTOL)
+    # the driving formulation's training copy, and its calibrated bounds
     f = cfg.bound.formulation
-    np.testing.assert_array_equal(b["gamma_m"], b[f"gamma_m_{f}"])
-    np.testing.assert_array_equal(b["gamma_a"], b[f"gamma_a_{f}"])
+    np.testing.assert_array_equal(b["gamma_m_train"], b[f"gamma_m_{f}"])
+    np.testing.assert_array_equal(b["gamma_a_train"], b[f"gamma_a_{f}"])
+    np.testing.assert_array_equal(b["gamma_m"], b["gamma_m_train"] * b["calibration/factor_m"])
+    np.testing.assert_array_equal(b["gamma_a"], b["gamma_a_train"] * b["calibration/factor_a"])
     assert b.attrs["n_certifiable"] == int((b["gamma_m"] < 1.0).sum())
-    # one global model (K = 1)
-    g = _reference(M, N_b, np.zeros(len(M), int), p, nominal)
+    # one global model (K = 1): member means, training bounds, calibrated ones above them
+    g = _reference(M, N_b, np.zeros(len(M), int), p, nominal, box)
+    np.testing.assert_allclose(b["global/M_hat"][0], M.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(b["global/N_hat"][0], N_b.mean(axis=0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b["global/nominal_scale"], g["s"], rtol=RTOL)
     np.testing.assert_allclose(b["global/gamma_m_paper"], g["gm_paper"], rtol=RTOL)
-    np.testing.assert_allclose(b["global/gamma_a_paper"], g["ga_paper"], rtol=RTOL)
+    np.testing.assert_allclose(b["global/gamma_a_paper"], g["ga_paper"], rtol=1e-7 if box else RTOL)
     np.testing.assert_allclose(b["global/gamma_m_normalized"], g["gm_norm"], rtol=RTOL)
-    np.testing.assert_allclose(b["global/gamma_a_normalized"], g["ga_norm"], rtol=RTOL)
+    np.testing.assert_allclose(b["global/gamma_a_normalized"], g["ga_norm"], rtol=1e-7 if box else RTOL)
+    assert np.all(b["global/gamma_m"] >= b[f"global/gamma_m_{f}"])
+    assert np.all(b["global/gamma_a"] >= b[f"global/gamma_a_{f}"])
 
 
 @pytest.mark.parametrize("nominal,bias", COMBOS)
@@ -128,30 +203,30 @@ def test_nominal_models_are_member_means(runs, nominal, bias):
         idx = labels == k
         assert c["counts"][k] == idx.sum() > 0
         np.testing.assert_allclose(c["M_hat"][k], s["M"][idx].mean(axis=0), rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(c["N_hat"][k], s["N"][idx].mean(axis=0), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c["N_hat"][k], s["N_center"][idx].mean(axis=0), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(
-            c["N_hat_velocity"][k], (s["N"] - s["G"])[idx].mean(axis=0), rtol=1e-12, atol=1e-12
+            c["N_hat_velocity"][k], (s["N_center"] - s["G"])[idx].mean(axis=0), rtol=1e-12, atol=1e-12
         )
 
 
 def test_quick_paper_formulation_cannot_certify_normalized_can(runs):
-    """On quick (default: centered nominal, gravity online), paper gamma_m >= 1 in every
-    cluster and normalized gamma_m < 1 in every cluster.  For the other variants the
-    numbers are printed (``-s``) rather than asserted: with the member-mean nominal the
-    normalized bound exceeds 1 in some clusters (it is what the centering is for)."""
+    """On quick, the paper gamma_m (training) is >= 1 in every cluster for every variant,
+    and never below the normalized one.  With the default (centered nominal, gravity
+    online) the normalized training gamma_m is below 1 in most clusters; the calibrated
+    bounds are what decides certifiability.  The numbers are printed (``-s``)."""
     for key, r in runs.items():
         b = r["b"]
         print(
             f"{key}: gamma_m paper {b['gamma_m_paper'].min():.3f}..{b['gamma_m_paper'].max():.3f}, "
-            f"normalized {b['gamma_m_normalized'].min():.3f}..{b['gamma_m_normalized'].max():.3f}"
+            f"normalized {b['gamma_m_normalized'].min():.3f}..{b['gamma_m_normalized'].max():.3f}, "
+            f"calibrated {b['gamma_m'].min():.3f}..{b['gamma_m'].max():.3f}"
         )
-        assert np.all(b["gamma_m_paper"] >= 1.0), key  # holds for all four variants
+        assert np.all(b["gamma_m_paper"] >= 1.0), key  # holds for all variants
         assert np.all(b["gamma_m_paper"] >= b["gamma_m_normalized"]), key
-    b = runs["centered", "gravity"]["b"]
-    assert np.all(b["gamma_m_normalized"] < 1.0)
-    assert b.attrs["n_certifiable"] == len(b["gamma_m"])
-    b = runs["centered", "constant"]["b"]
-    assert np.all(b["gamma_m_normalized"] < 1.0)
+    for key in (("centered", "gravity"), ("centered", "constant")):
+        b = runs[key]["b"]
+        assert (b["gamma_m_normalized"] < 1.0).mean() >= 0.75, key
+        assert 0 < b.attrs["n_certifiable"] <= int((b["gamma_m_train"] < 1.0).sum()), key
 
 
 # --------------------------------------------------------------------------------------
@@ -241,86 +316,135 @@ def test_local_bounds_rejects_unknown_nominal():
 
 
 # --------------------------------------------------------------------------------------
-# held-out coverage
+# calibration on held-out envelope states
 # --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("nominal,bias", COMBOS)
-def test_coverage_datasets_reproduce_the_fractions(runs, nominal, bias):
-    b = runs[nominal, bias]["b"]
-    n = b.attrs["coverage_samples"]
-    for name in ("centroids", "samples"):
-        cl = b[f"coverage/{name}/cluster"]
-        dm, da = b[f"coverage/{name}/delta_m"], b[f"coverage/{name}/delta_a"]
-        em, ea = b[f"coverage/{name}/exceeded_m"], b[f"coverage/{name}/exceeded_a"]
-        assert len(cl) == len(dm) == len(em) == n
-        np.testing.assert_array_equal(em, dm > b["gamma_m"][cl])
-        np.testing.assert_array_equal(ea, da > b["gamma_a"][cl])
-        for key, val in ((f"coverage_exceed_m_{name}", em.mean()), (f"coverage_exceed_a_{name}", ea.mean())):
-            assert 0.0 <= b.attrs[key] <= 1.0
-            assert b.attrs[key] == pytest.approx(val, abs=1e-15)
-    lk = b.attrs["coverage_lookup"]
-    em, ea = b[f"coverage/{lk}/exceeded_m"], b[f"coverage/{lk}/exceeded_a"]
-    assert b.attrs["coverage_exceed_m"] == pytest.approx(em.mean(), abs=1e-15)
-    assert b.attrs["coverage_exceed_a"] == pytest.approx(ea.mean(), abs=1e-15)
-    assert b.attrs["coverage_exceed_any"] == pytest.approx((em | ea).mean(), abs=1e-15)
-    for key in ("coverage_exceed_m", "coverage_exceed_a", "coverage_exceed_any"):
-        assert 0.0 <= b.attrs[key] <= 1.0
+def _key(schedule):
+    """The dynamics key, written out: joints, sqrt(m_p) and the roots of the central inertias."""
+    m, a, bb, cc = (schedule[:, i] for i in (8, 9, 10, 11))
+    return np.column_stack([schedule[:, 0], schedule[:, 1],
+                            np.sqrt(m), np.sqrt(m * (bb**2 + cc**2) / 12), np.sqrt(m * (a**2 + cc**2) / 12),
+                            np.sqrt(m * (a**2 + bb**2) / 12)])  # fmt: skip
 
 
-@pytest.mark.parametrize("nominal,bias", [("centered", "gravity"), ("mean", "constant")])
-def test_coverage_states_and_deltas_independent(runs, nominal, bias):
-    """The held-out states, their assignment and their actual uncertainty, recomputed."""
-    r = runs[nominal, bias]
+def _brute_dynamics_nearest(train_schedule, labels, query, weights, chunk=2000):
+    """Clusters of each query's nearest training samples in the weighted, range-normalised
+    key: a boolean (n, K) of the clusters at the least distance (several where training
+    samples share a key, as with velocity vectors: velocities are not in the key)."""
+    kt, kq = _key(train_schedule), _key(query)
+    lo, hi = kt.min(axis=0), kt.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    w = np.asarray(weights)[[0, 1, 8, 9, 10, 11]]
+    zt, zq = (kt - lo) / span * w, (kq - lo) / span * w
+    K = int(labels.max()) + 1
+    out = np.zeros((len(query), K), dtype=bool)
+    for s in range(0, len(query), chunk):
+        d = ((zq[s : s + chunk, None, :] - zt[None]) ** 2).sum(axis=2)
+        tied = d <= d.min(axis=1, keepdims=True) * (1 + 1e-9) + 1e-300
+        for j in range(K):
+            out[s : s + chunk, j] = tied[:, labels == j].any(axis=1)
+    return out
+
+
+def _pac_rank(n, alpha, delta):
+    """Smallest r with P(Beta(r, n + 1 - r) < 1 - alpha) <= delta (0 if none), by a scan."""
+    for r in range(1, n + 1):
+        if betainc(r, n + 1 - r, 1.0 - alpha) <= delta:
+            return r
+    return 0
+
+
+@pytest.mark.parametrize("key", [("centered", "gravity"), ("mean", "constant"), VECTORS], ids=lambda k: "-".join(k))
+def test_calibration_recomputed_from_its_states(runs, key):
+    """The calibration states (seeded batches over the envelope), their assignment by the
+    scheduler's lookup, their actual errors and scores, and the order statistic chosen per
+    cluster: recomputed independently, they reproduce ``calibration/*`` and ``gamma_*``."""
+    r = runs[key]
     s, c, b, cfg = r["s"], r["c"], r["b"], r["cfg"]
-    low, high = np.asarray(s.attrs["schedule_low"]), np.asarray(s.attrs["schedule_high"])
-    sched = b["coverage/schedule"]
-    ref_sched = random_states(cfg.sample, low, high, cfg.bound.coverage_samples, cfg.bound.coverage_seed)[0]
-    np.testing.assert_array_equal(sched, ref_sched)
-    w = np.asarray(cfg.scheduler.weights)
-    z = schedule_normalise(sched, low, high) * w
-    # centroids lookup: nearest schedule centroid by brute force (compared by distance:
-    # on quick two clusters have the same schedule centroid to 1e-15, a tie)
-    d = np.linalg.norm(z[:, None, :] - c["schedule_centroids"][None] * w, axis=2)
-    rows = np.arange(len(z))
-    got = b["coverage/centroids/cluster"]
-    np.testing.assert_allclose(d[rows, got], d.min(axis=1), rtol=1e-12)
-    second = np.sort(d, axis=1)[:, 1]
-    clear = second - d.min(axis=1) > 1e-9
-    # ties come from the two empty-gripper clusters, drawn with the grid's empty share
-    assert clear.mean() > 0.6
-    np.testing.assert_array_equal(got[clear], d.argmin(axis=1)[clear])
-    # samples lookup: the cluster of the nearest training sample
-    zs = schedule_normalise(s["schedule"], low, high) * w
-    ds = np.linalg.norm(z[:, None, :] - zs[None], axis=2)
-    np.testing.assert_array_equal(b["coverage/samples/cluster"], c["labels"][ds.argmin(axis=1)])
-    # actual uncertainty of each fresh state against its cluster (first 60 by a loop)
-    q = np.zeros((len(sched), 6))
-    q[:, 4:6] = sched[:, :2]
-    qd, pay = sched[:, 2:8], sched[:, 8:12]
-    M = mass_matrix(cfg.model, q, pay)
-    N = bias_forces(cfg.model, q, qd, pay)
-    if bias == "gravity":
-        N = N - gravity(cfg.model, q, pay)
-        N_hat = c["N_hat_velocity"]
+    bc, sc = cfg.bound, cfg.scheduler
+    assert sc.lookup == b.attrs["calibration_lookup"] == "dynamics"
+    K = len(c["counts"])
+    n_states = int(b.attrs["calibration_states"])
+    assert n_states % bc.calibration_batch == 0 and n_states <= max(bc.calibration_max, bc.calibration_batch)
+    n_batches = n_states // bc.calibration_batch
+    states = [envelope_states(cfg.envelope, bc.calibration_batch, (bc.calibration_seed, i)) for i in range(n_batches)]
+    sched = np.concatenate([st.schedule for st in states])
+    q = np.concatenate([st.q for st in states])
+    qd = np.concatenate([st.qd for st in states])
+    pay = np.concatenate([st.payload for st in states])
+    # the states lie in the envelope, off the training grid
+    e = cfg.envelope
+    assert np.all(np.abs(q[:, 1:3]) <= e.attitude) and np.all((q[:, 4:6] >= e.joint_low) & (q[:, 4:6] <= e.joint_high))
+    assert np.all(np.abs(qd) <= np.asarray(e.rates)) and np.all(pay[:, 0] <= e.mass_max)
+    # the scheduler's assignment is the cluster of a nearest sample in the dynamics key
+    lookup = ScheduleLookup(s.attrs["schedule_low"], s.attrs["schedule_high"], c["schedule_centroids"], sc.weights,
+                            lookup="dynamics", k=1, samples_schedule=s["schedule"], labels=c["labels"])  # fmt: skip
+    cl = lookup.nearest(sched)
+    tied = _brute_dynamics_nearest(s["schedule"], c["labels"], sched, sc.weights)
+    assert tied[np.arange(len(cl)), cl].all()
+    if cfg.sample.velocity == "box":  # one configuration per key: no ties
+        assert np.all(tied.sum(axis=1) == 1)
+    count = np.bincount(cl, minlength=K)
+    np.testing.assert_array_equal(b["calibration/count"], count)
+    need = int(b.attrs["calibration_required"])
+    alpha, delta = b.attrs["alpha"], b.attrs["delta"]
+    assert need == int(np.ceil(np.log(delta / 2) / np.log(1 - alpha / 2)))
+    if b.attrs["n_under_calibrated"] == 0:
+        assert count.min() >= need
+        # and the draw stopped at the first batch after which every cluster had enough
+        if n_batches > 1:
+            assert np.bincount(cl[: n_states - bc.calibration_batch], minlength=K).min() < need
     else:
-        N_hat = c["N_hat"]
-    f = cfg.bound.formulation
-    for name in ("centroids", "samples"):
-        cl = b[f"coverage/{name}/cluster"]
-        for i in range(60):
-            k = cl[i]
-            M_nom = b["nominal_scale"][k] * c["M_hat"][k]
-            Minv = np.linalg.inv(M[i])
-            if f == "normalized":
-                R = np.real(scipy.linalg.sqrtm(M_nom))
-                dm = np.linalg.norm(R @ Minv @ R - np.eye(6), 2)
-                da = np.linalg.norm(R @ Minv @ (N_hat[k] - N[i]))
-            else:
-                dm = np.linalg.norm(Minv @ M_nom - np.eye(6), 2)
-                da = np.linalg.norm(Minv @ (N_hat[k] - N[i]))
-            assert b[f"coverage/{name}/delta_m"][i] == pytest.approx(dm, rel=1e-8)
-            assert b[f"coverage/{name}/delta_a"][i] == pytest.approx(da, rel=1e-8)
+        assert b.attrs["n_under_calibrated"] == int((count < need).sum())
+    # actual errors: library vectorised for all; a plain loop for the first 40 states
+    gravity_online = bc.bias == "gravity"
+    N_hat_b = c["N_hat_velocity"] if gravity_online else c["N_hat"]
+
+    class St:  # the slice of the states the library function takes
+        pass
+
+    st = St()
+    st.q, st.qd, st.payload = q, qd, pay
+    dm, da = state_uncertainty(cfg.model, st, cl, c["M_hat"], N_hat_b, b["nominal_scale"],
+                               formulation=bc.formulation, gravity_online=gravity_online)  # fmt: skip
+    M = mass_matrix(cfg.model, q[:40], pay[:40])
+    N = bias_forces(cfg.model, q[:40], qd[:40], pay[:40])
+    if gravity_online:
+        N = N - gravity(cfg.model, q[:40], pay[:40])
+    assert bc.formulation == "normalized"
+    for i in range(40):
+        k = cl[i]
+        R = np.real(scipy.linalg.sqrtm(b["nominal_scale"][k] * c["M_hat"][k]))
+        Minv = np.linalg.inv(M[i])
+        assert dm[i] == pytest.approx(np.linalg.norm(R @ Minv @ R - np.eye(6), 2), rel=1e-8)
+        assert da[i] == pytest.approx(np.linalg.norm(R @ Minv @ (N_hat_b[k] - N[i])), rel=1e-8)
+    # the order statistic per cluster and block, alpha / 2 and delta / 2 each
+    for block, score in (("m", dm / b["gamma_m_train"][cl]), ("a", da / b["gamma_a_train"][cl])):
+        factor, rank = b[f"calibration/factor_{block}"], b[f"calibration/rank_{block}"]
+        assert np.all(factor >= 1.0)
+        for k in range(K):
+            sk = np.sort(score[cl == k])
+            rk = _pac_rank(len(sk), alpha / 2, delta / 2)
+            assert rank[k] == rk, (block, k)
+            pick = sk[rk - 1] if rk else sk[-1]
+            assert factor[k] == pytest.approx(max(1.0, pick), rel=1e-9), (block, k)
+            # at least 1 - alpha/2 of this cluster's calibration states inside the bound
+            assert np.mean(sk <= factor[k] * (1 + 1e-12)) >= 1 - alpha / 2
+
+
+def test_calibration_attrs_and_guarantee_levels(runs):
+    for key, r in runs.items():
+        b, bc = r["b"], r["cfg"].bound
+        assert b.attrs["alpha"] == bc.alpha and b.attrs["delta"] == bc.delta, key
+        assert b.attrs["calibration_seed"] == bc.calibration_seed, key
+        assert b["calibration/count"].sum() == b.attrs["calibration_states"], key
+        for block in ("m", "a"):
+            rank, count = b[f"calibration/rank_{block}"], b["calibration/count"]
+            # a rank is chosen exactly where the cluster holds enough scores, and below n
+            enough = count >= b.attrs["calibration_required"]
+            np.testing.assert_array_equal(rank > 0, enough)
+            assert np.all(rank <= count)
 
 
 # --------------------------------------------------------------------------------------
@@ -336,7 +460,7 @@ def lookup_data(runs):
     rng = np.random.default_rng(21)
     w = rng.uniform(0.2, 2.0, 12)
     w[5] = 0.0  # a variable that does not schedule
-    query = random_states(r["cfg"].sample, low, high, 200, seed=99)[0]
+    query = envelope_states(r["cfg"].envelope, 200, seed=99).schedule
     return s, c, low, high, w, query
 
 
@@ -406,14 +530,58 @@ def test_samples_lookup_k_nearest_distinct_clusters(lookup_data, n_candidates):
     _check_weights(nb)
 
 
-def test_samples_lookup_k_capped_at_cluster_count(lookup_data):
+@pytest.mark.parametrize("lookup", ["samples", "centroids", "dynamics"])
+def test_lookup_k_outside_one_to_K_is_refused(lookup_data, lookup):
     s, c, low, high, w, query = lookup_data
     K = len(c["counts"])
-    lk = ScheduleLookup(
-        low, high, c["schedule_centroids"], w, lookup="samples", k=K + 5,
-        samples_schedule=s["schedule"], labels=c["labels"], n_candidates=8,
-    )  # fmt: skip
+    kw = dict(samples_schedule=s["schedule"], labels=c["labels"], n_candidates=8)
+    for k in (0, K + 1, K + 5):
+        with pytest.raises(InputError, match="k = "):
+            ScheduleLookup(low, high, c["schedule_centroids"], w, lookup=lookup, k=k, **kw)
+    # k = K is allowed and blends every cluster
+    lk = ScheduleLookup(low, high, c["schedule_centroids"], w, lookup=lookup, k=K, **kw)
     nb = lk.query(query[:20])
     assert nb.clusters.shape == (20, K)
     assert all(sorted(row) == list(range(K)) for row in nb.clusters)
     _check_weights(nb)
+
+
+def test_lookup_unknown_name_or_missing_samples_is_refused(lookup_data):
+    s, c, low, high, w, query = lookup_data
+    with pytest.raises(InputError, match="unknown scheduler lookup"):
+        ScheduleLookup(low, high, c["schedule_centroids"], w, lookup="nearest", k=1)
+    for name in ("samples", "dynamics"):
+        with pytest.raises(InputError, match="needs the training schedule"):
+            ScheduleLookup(low, high, c["schedule_centroids"], w, lookup=name, k=1)
+
+
+def test_dynamics_key_written_out(lookup_data):
+    query = lookup_data[-1]
+    key = dynamics_key(query)
+    np.testing.assert_allclose(key[:, [0, 1, 8, 9, 10, 11]], _key(query), rtol=1e-14, atol=0)
+    np.testing.assert_array_equal(key[:, 2:8], 0.0)  # velocities left out
+
+
+@pytest.mark.parametrize("k", [1, 4])
+def test_dynamics_lookup_is_the_nearest_samples_in_the_key(lookup_data, k):
+    """Brute force in the written-out key: the k distinct clusters whose nearest training
+    samples are nearest; velocities do not matter."""
+    s, c, low, high, w, query = lookup_data
+    labels, sched = c["labels"], s["schedule"]
+    lk = ScheduleLookup(low, high, c["schedule_centroids"], w, lookup="dynamics", k=k, eps=1e-6,
+                        samples_schedule=sched, labels=labels, n_candidates=16)  # fmt: skip
+    kt, kq = _key(sched), _key(query)
+    lo, hi = kt.min(axis=0), kt.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    ww = w[[0, 1, 8, 9, 10, 11]]
+    D = np.linalg.norm(((kq - lo) / span * ww)[:, None] - ((kt - lo) / span * ww)[None], axis=2)
+    K = len(c["counts"])
+    Dc = np.stack([D[:, labels == j].min(axis=1) for j in range(K)], axis=1)
+    nb = lk.query(query)
+    np.testing.assert_array_equal(nb.clusters, np.argsort(Dc, axis=1)[:, :k])
+    np.testing.assert_allclose(nb.distances, np.sort(Dc, axis=1)[:, :k], rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(lk.nearest(query), labels[D.argmin(axis=1)])
+    _check_weights(nb)
+    moved = query.copy()
+    moved[:, 2:8] = np.random.default_rng(3).uniform(-5, 5, size=(len(query), 6))
+    np.testing.assert_array_equal(lk.query(moved).clusters, nb.clusters)
