@@ -26,7 +26,7 @@ from aerogs_cli.clustering import (
     schedule_normalise,
     vech,
 )
-from aerogs_cli.config import ModelConfig, SampleConfig
+from aerogs_cli.config import EnvelopeConfig, ModelConfig, SampleConfig
 from aerogs_cli.errors import InputError
 from aerogs_cli.sampling import sample
 
@@ -213,8 +213,9 @@ def test_feature_scaler_zero_weight_drops_bias_block():
 
 @pytest.fixture(scope="module")
 def small_set():
-    cfg = SampleConfig(joint_grid=5, masses=(0.0, 0.5), dimensions=((0.3, 0.05, 0.05),), n_velocities=3)
-    return sample(ModelConfig(), cfg)
+    # velocity vectors, so that N carries velocity terms that differ between samples
+    cfg = SampleConfig(joint_grid=5, masses=(0.0, 0.5), dimensions=((0.3, 0.05, 0.05),), velocity="vectors", n_velocities=3)
+    return sample(ModelConfig(), EnvelopeConfig(), cfg)
 
 
 @pytest.mark.filterwarnings("ignore:logm result may be inaccurate")

@@ -23,7 +23,28 @@ def test_paper_config_equals_defaults():
 def test_quick_config_differs_only_where_it_says():
     quick = load_config(QUICK)
     assert quick.model == Config().model
+    assert quick.envelope == Config().envelope  # quick covers the default envelope
     assert quick.sample.joint_grid == 7
+
+
+def test_certified_test_config_is_quick_over_a_narrower_envelope():
+    from .conftest import CERTIFIED
+
+    quick, cert = load_config(QUICK), load_config(CERTIFIED)
+    for name in ("model", "elbow", "cluster", "bound", "tune", "validation", "simulate", "scheduler"):
+        assert getattr(cert, name) == getattr(quick, name), name
+    e, d = cert.envelope, quick.envelope
+    assert d.joint_low < e.joint_low < e.joint_high < d.joint_high and e.mass_max < d.mass_max
+    # the training payloads and the scenario's lie inside the envelope
+    assert max(cert.sample.masses) <= e.mass_max
+    for dims in cert.sample.dimensions:
+        assert all(lo <= x <= hi for lo, x, hi in zip(e.dims_low, dims, e.dims_high))
+    assert all(ev.mass <= e.mass_max for ev in cert.scenario.payload)
+
+
+def test_envelope_rates_order():
+    e = Config.model_validate({"envelope": {"z_rate": 0.3, "body_rate": 0.2, "joint_rate": 1.1}}).envelope
+    assert e.rates == (0.3, 0.2, 0.2, 0.2, 1.1, 1.1)  # [z, phi, theta, psi, eps1, eps2] dots
 
 
 def test_section_hash_tracks_one_section():
@@ -47,14 +68,28 @@ INVALID = [
     ("[modle]\nm_uav = 4.5\n", "modle"),  # unknown section
     ("[sample]\njoint_grid = 1\n", "sample.joint_grid"),
     ("[sample]\njoint_grid = 'many'\n", "sample.joint_grid"),
-    ("[sample]\njoint_low = 1.0\njoint_high = -1.0\n", "joint_low must be below joint_high"),
+    ("[envelope]\njoint_low = 1.0\njoint_high = -1.0\n", "joint_low must be below joint_high"),
+    ("[envelope]\ndims_low = [0.3, 0.02, 0.02]\ndims_high = [0.2, 0.05, 0.05]\n", "dims_high must not be below dims_low"),
+    ("[envelope]\njoint_rate = -1.0\n", "envelope.joint_rate"),
+    ("[envelope]\nattitude = 0.6\n", "envelope.attitude"),
+    ("[envelope]\nempty_fraction = 1.0\n", "envelope.empty_fraction"),
+    ("[envelope]\nmass_max = 0.0\n", "envelope.mass_max"),
+    # the keys that moved to [envelope] or went away are refused where they were
+    ("[sample]\njoint_low = -1.0\n", "sample.joint_low"),
+    ("[sample]\nmax_joint_rate = 1.0\n", "sample.max_joint_rate"),
+    ("[bound]\ncoverage_samples = 100\n", "bound.coverage_samples"),
+    ("[validate]\nmax_coverage_exceed = 0.5\n", "max_coverage_exceed"),
+    ("[sample]\nvelocity = \"grid\"\n", "sample.velocity"),
+    ("[bound]\nalpha = 0.5\n", "bound.alpha"),
+    ("[bound]\ncalibration_batch = 10\n", "bound.calibration_batch"),
+    ("[validate]\nmin_envelope_coverage = 1.5\n", "min_envelope_coverage"),
+    ("[scheduler]\nlookup = \"nearest\"\n", "scheduler.lookup"),
     ("[sample]\nmasses = []\n", "sample.masses"),
     ("[sample]\nmasses = [-0.1, 0.5]\n", "sample.masses"),
     ("[sample]\nmasses = [0.5, 0.5]\n", "masses must be distinct"),
     ("[sample]\ndimensions = []\n", "sample.dimensions"),
     ("[sample]\ndimensions = [[0.1, 0.0, 0.02]]\n", "sample.dimensions"),
     ("[sample]\nn_velocities = 0\n", "sample.n_velocities"),
-    ("[sample]\nmax_joint_rate = -1.0\n", "sample.max_joint_rate"),
     ("[sample]\nseed = -3\n", "sample.seed"),
     ("[sample\njoint_grid = 3\n", "not valid TOML"),
 ]

@@ -31,12 +31,15 @@ ENV = {"COLUMNS": "400", "TERM": "xterm"}
 
 
 def _sizes():
-    """Samples and clusters of the quick config, counted from the config (735 and 12)."""
-    from aerogs_cli.sampling import payload_grid
+    """Samples and clusters of the quick config, counted from the config (343 and 12:
+    box sampling, one configuration at rest per grid point)."""
+    from aerogs_cli.sampling import payload_grid, velocity_vectors
 
     cfg = load_config(QUICK)
     sc = cfg.sample
-    return sc.joint_grid**2 * len(payload_grid(sc)) * sc.n_velocities, int(cfg.cluster.k)
+    n_vel = len(velocity_vectors(sc, cfg.envelope))
+    assert n_vel == (1 if sc.velocity == "box" else sc.n_velocities)
+    return sc.joint_grid**2 * len(payload_grid(sc)) * n_vel, int(cfg.cluster.k)
 
 
 def invoke(*args):
@@ -112,7 +115,7 @@ def test_schema_datasets_and_shapes(arts):
     s, e, c, b = (arts[st] for st in STAGES)
     n, K = _sizes()
     assert s["schedule"].shape == (n, 12)
-    for name in ("q", "qd", "N", "G"):
+    for name in ("q", "qd", "N", "G", "N_center"):
         assert s[name].shape == (n, 6), name
     assert s["M"].shape == (n, 6, 6) and s["B"].shape == (n, 6, 6)
     f = c["feature_mean"].shape[0]
@@ -126,6 +129,13 @@ def test_schema_datasets_and_shapes(arts):
     assert c["counts"].shape == (K,) and c["counts"].sum() == n
     for name in REQUIRED_DATASETS["bound"]:
         assert b[name].shape == (K,), name
+    for name in ("gamma_m_train", "gamma_a_train", "calibration/factor_m", "calibration/factor_a",
+                 "calibration/count", "calibration/rank_m", "calibration/rank_a"):  # fmt: skip
+        assert b[name].shape == (K,), name
+    assert b["global/M_hat"].shape == (1, 6, 6) and b["global/N_hat"].shape == (1, 6)
+    for name in ("global/nominal_scale", "global/gamma_m", "global/gamma_a"):
+        assert b[name].shape == (1,), name
+    assert not any(name.startswith("coverage") for name in b.data)  # the old held-out check is gone
     ks = load_config(QUICK).elbow.k_values
     np.testing.assert_array_equal(e["k"], ks)
     assert e["sse"].shape == (len(ks),)
@@ -161,6 +171,15 @@ def test_root_attributes(quick_run, arts):
     bc = cfg.bound
     assert (b.attrs["formulation"], b.attrs["bias"], b.attrs["nominal"]) == (bc.formulation, bc.bias, bc.nominal)
     assert b.attrs["percentile"] == bc.percentile
+    # the envelope the samples were drawn for, as the sample stage records it
+    e = cfg.envelope
+    assert s.attrs["velocity"] == b.attrs["velocity"] == cfg.sample.velocity == "box"
+    np.testing.assert_array_equal(s.attrs["velocity_box"], e.rates)
+    r = np.asarray(e.rates)
+    np.testing.assert_array_equal(s.attrs["envelope_low"], np.r_[e.joint_low, e.joint_low, -r, 0, 0, 0, 0])
+    np.testing.assert_array_equal(s.attrs["envelope_high"], np.r_[e.joint_high, e.joint_high, r, e.mass_max, e.dims_high])
+    np.testing.assert_array_equal(s["qd"], 0.0)
+    assert (b.attrs["alpha"], b.attrs["delta"], b.attrs["calibration_seed"]) == (bc.alpha, bc.delta, bc.calibration_seed)
 
 
 def test_nominal_models_are_member_means(arts):
@@ -172,15 +191,16 @@ def test_nominal_models_are_member_means(arts):
     for k in range(K):
         m = labels == k
         np.testing.assert_allclose(c["M_hat"][k], s["M"][m].mean(axis=0), rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(c["N_hat"][k], s["N"][m].mean(axis=0), rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(c["N_hat_velocity"][k], (s["N"] - s["G"])[m].mean(axis=0), rtol=1e-12, atol=1e-12)
+        # the bias at the velocity box's centre (box sampling: the samples are at rest)
+        np.testing.assert_allclose(c["N_hat"][k], s["N_center"][m].mean(axis=0), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c["N_hat_velocity"][k], (s["N_center"] - s["G"])[m].mean(axis=0), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(c["schedule_centroids"][k], z[m].mean(axis=0), rtol=1e-12, atol=1e-15)
 
 
 def test_stored_standardisation_reproduces_the_clustered_features(arts):
     s, c = arts["sample"], arts["cluster"]
     cfg = load_config(QUICK)
-    X, scaler = sample_features(s["M"], s["N"], s["G"], kind=cfg.cluster.features, w_n=cfg.cluster.w_n, bias=cfg.bound.bias)
+    X, scaler = sample_features(s["M"], s["N_center"], s["G"], kind=cfg.cluster.features, w_n=cfg.cluster.w_n, bias=cfg.bound.bias)
     np.testing.assert_array_equal(c["feature_keep"], scaler.keep)
     np.testing.assert_allclose(c["feature_mean"], scaler.mean, rtol=1e-12)
     np.testing.assert_allclose(c["feature_scale"], scaler.scale, rtol=1e-12)
