@@ -1,4 +1,9 @@
-"""Shared fixtures: the quick config and a session-wide artifacts folder."""
+"""Shared fixtures: the configs and a session-wide artifacts folder.
+
+``QUICK`` is the shipped ``configs/quick.toml``; ``CERTIFIED`` (``tests/certified.toml``)
+is quick over a narrower envelope, on which the quick design certifies and validates,
+so that the pipeline tests (which need ``aerogs run`` to succeed) run on it.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "configs" / "quick.toml"
 PAPER = ROOT / "configs" / "paper.toml"
+CERTIFIED = ROOT / "tests" / "certified.toml"
 
 
 @pytest.fixture(scope="session")
@@ -19,8 +25,15 @@ def quick_cfg():
 
 
 @pytest.fixture(scope="session")
+def cert_cfg():
+    from aerogs_cli.config import load_config
+
+    return load_config(CERTIFIED)
+
+
+@pytest.fixture(scope="session")
 def pipeline(tmp_path_factory):
-    """The folder of one ``aerogs run -c quick.toml`` per session (do not write into it)."""
+    """The folder of one ``aerogs run -c tests/certified.toml`` per session (do not write into it)."""
     from .helpers import quick_pipeline
 
     folder, res = quick_pipeline(tmp_path_factory)
@@ -30,7 +43,7 @@ def pipeline(tmp_path_factory):
 
 @pytest.fixture
 def copy(pipeline, tmp_path):
-    """A private copy of the quick pipeline folder."""
+    """A private copy of the session pipeline folder."""
     from .helpers import copy_folder
 
     return copy_folder(pipeline, tmp_path / "arts")

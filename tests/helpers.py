@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 from aerogs_cli.artifacts import FILENAMES, STAGES
 from aerogs_cli.cli import app
 
-from .conftest import QUICK
+from .conftest import CERTIFIED
 
 # a wide terminal, so that rich neither folds tables nor wraps the one-line errors
 ENV = {"COLUMNS": "400", "TERM": "xterm"}
@@ -60,7 +60,7 @@ def dump_toml(data: dict) -> str:
     return "\n".join(out)
 
 
-def variant(path: Path, changes: dict, base: Path = QUICK) -> Path:
+def variant(path: Path, changes: dict, base: Path = CERTIFIED) -> Path:
     """Write ``base`` with dotted ``section.key`` values replaced to ``path``."""
     data = tomllib.loads(base.read_text())
     for dotted, value in changes.items():
@@ -74,7 +74,7 @@ def variant(path: Path, changes: dict, base: Path = QUICK) -> Path:
 
 
 def slow_tune_config(path: Path) -> Path:
-    """The quick config with a tune of 6 chunks of 2 clusters, each taking a while."""
+    """The certified (quick) config with a tune of 6 chunks of 2 clusters, each taking a while."""
     return variant(path, {"tune.chunk": 2, "tune.n_jobs": 1, "tune.population": 24, "tune.generations": 40})
 
 
@@ -127,8 +127,8 @@ _SHARED: dict = {}
 
 
 def quick_pipeline(tmp_path_factory) -> tuple[Path, object]:
-    """One ``aerogs run -c quick.toml`` per test session: (folder, CliRunner result)."""
+    """One ``aerogs run -c tests/certified.toml`` per test session: (folder, CliRunner result)."""
     if "quick" not in _SHARED:
         folder = tmp_path_factory.mktemp("pipeline-quick")
-        _SHARED["quick"] = (folder, invoke("run", "-c", QUICK, "--artifacts", folder))
+        _SHARED["quick"] = (folder, invoke("run", "-c", CERTIFIED, "--artifacts", folder))
     return _SHARED["quick"]

@@ -21,7 +21,7 @@ from aerogs_cli.artifacts import FILENAMES, STAGES, read_artifact
 from aerogs_cli.config import load_config
 from aerogs_cli.pipeline import REGISTRY, artifacts_lock, run_stage, status
 
-from .conftest import QUICK
+from .conftest import CERTIFIED
 from .helpers import (
     ALL,
     ARTIFACTS,
@@ -73,14 +73,14 @@ def test_every_input_recorded_is_the_artifact_on_disk(pipeline):
     arts = {s: read_artifact(pipeline / FILENAMES[s], s) for s in STAGES}
     for stage, art in arts.items():
         recorded = {d["stage"]: d["content_sha256"] for d in art.inputs}
-        assert set(recorded) == set(REGISTRY[stage].inputs(load_config(QUICK))), stage
+        assert set(recorded) == set(REGISTRY[stage].inputs(load_config(CERTIFIED))), stage
         for up, sha in recorded.items():
             assert sha == arts[up].content_sha256, (stage, up)
 
 
 def test_second_run_does_nothing_and_touches_nothing(pipeline):
     before = snapshot(pipeline, with_stat=True)
-    res = invoke("run", "-c", QUICK, "--artifacts", pipeline)
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", pipeline)
     assert res.exit_code == 0, res.output
     assert stage_lines(res.stdout) == []
     assert "every stage is fresh; nothing to do" in res.stdout
@@ -89,12 +89,12 @@ def test_second_run_does_nothing_and_touches_nothing(pipeline):
     for name in before:
         assert after[name] == before[name], name  # bytes, mtime and inode
     # status (command and library) agrees: seven fresh stages
-    res = invoke("status", "-c", QUICK, "--artifacts", pipeline)
+    res = invoke("status", "-c", CERTIFIED, "--artifacts", pipeline)
     assert res.exit_code == 0, res.output
     rows = [ln for ln in res.stdout.splitlines() if ln.startswith("│")]
     states = {ln.split("│")[1].strip(): ln.split("│")[2].strip() for ln in rows}
     assert states == {s: "fresh" for s in STAGES}
-    st = status(load_config(QUICK), pipeline)
+    st = status(load_config(CERTIFIED), pipeline)
     assert [r.stage for r in st] == list(STAGES)
     assert all(r.state == "fresh" and r.reasons == () for r in st)
 
@@ -106,17 +106,18 @@ def test_second_run_does_nothing_and_touches_nothing(pipeline):
 # The DAG as the stage modules declare it (aerogs_cli/stages/*.py), with cluster.k an
 # integer as in quick.toml.  Checked against the registry below.
 SECTIONS = {
-    "sample": ("model", "sample"),
+    "sample": ("model", "envelope", "sample"),
     "elbow": ("elbow", "cluster.features", "cluster.w_n", "bound.bias", "bound.formulation",
               "bound.percentile", "bound.nominal", "bound.gamma_m_target"),
     "cluster": ("cluster", "bound.bias"),
-    "bound": ("bound.formulation", "bound.bias", "bound.nominal", "bound.percentile", "bound.coverage_samples",
-              "bound.coverage_seed", "model", "sample", "scheduler.weights", "scheduler.lookup"),
+    "bound": ("bound.formulation", "bound.bias", "bound.nominal", "bound.percentile", "bound.alpha", "bound.delta",
+              "bound.calibration_seed", "bound.calibration_batch", "bound.calibration_max", "model", "envelope",
+              "scheduler.weights", "scheduler.lookup"),
     "tune": ("tune",),
     "validate": ("validation", "simulate.plant_rate", "simulate.control_rate", "simulate.saturation",
                  "simulate.delay_steps", "simulate.declared_lag", "simulate.declared_mass_scale",
                  "simulate.disturbance", "simulate.disturbance_start", "simulate.disturbance_end",
-                 "simulate.divergence_error", "scenario", "scheduler", "model", "sample", "tune"),
+                 "simulate.divergence_error", "envelope", "scheduler", "model", "tune"),
     "simulate": ("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
 }  # fmt: skip
 #: fields that do not change results (execution only)
@@ -154,7 +155,8 @@ RUNS = frozenset({"validate", "simulate"})
 # every other stale stage must give exactly "input <file> will be remade" for each of its
 # stale inputs.
 STALENESS = [
-    ("sample.seed", 1, ALL, {"sample": [S("sample")], "bound": [S("sample")], "validate": [S("sample")]}),
+    ("sample.seed", 1, ALL, {"sample": [S("sample")]}),
+    ("envelope.body_rate", 0.4, ALL, {"sample": [S("envelope")], "bound": [S("envelope")], "validate": [S("envelope")]}),
     ("model.m_uav", 4.6, ALL,
      {"sample": [S("model")], "bound": [S("model")], "validate": [S("model")], "simulate": [S("model")]}),
     ("elbow.k_step", 6, {"elbow"}, {"elbow": [S("elbow")]}),
@@ -166,7 +168,8 @@ STALENESS = [
     ("bound.percentile", 95.0, FROM_BOUND | {"elbow"}, {"elbow": [V("bound.percentile")], "bound": [V("bound.percentile")]}),
     ("bound.bias", "constant", FROM_CLUSTER | {"elbow"},
      {"elbow": [V("bound.bias")], "cluster": [V("bound.bias")], "bound": [V("bound.bias")], "simulate": [V("bound.bias")]}),
-    ("bound.coverage_samples", 400, FROM_BOUND, {"bound": [V("bound.coverage_samples")]}),
+    ("bound.calibration_seed", 4, FROM_BOUND, {"bound": [V("bound.calibration_seed")]}),
+    ("bound.alpha", 0.02, FROM_BOUND, {"bound": [V("bound.alpha")]}),
     ("bound.gamma_m_target", 0.7, {"elbow"}, {"elbow": [V("bound.gamma_m_target")]}),
     ("elbow.n_jobs", 2, set(), {}),
     ("tune.n_jobs", 2, set(), {}),
@@ -178,22 +181,24 @@ STALENESS = [
     ("scheduler.k_neighbors", 3, RUNS, {"validate": [S("scheduler")], "simulate": [S("scheduler")]}),
     ("tune.generations", 20, FROM_TUNE, {s: [S("tune")] for s in FROM_TUNE}),
     ("validate.mc_scenarios", 3, {"validate"}, {"validate": [S("validate")]}),
+    ("validate.envelope_samples", 500, {"validate"}, {"validate": [S("validate")]}),
     ("simulate.noise_q", 1e-3, {"simulate"}, {"simulate": [S("simulate")]}),
     ("simulate.plant_rate", 1000.0, RUNS, {"validate": [V("simulate.plant_rate")], "simulate": [S("simulate")]}),
     ("simulate.comparison", True, {"simulate"}, {"simulate": [S("simulate")]}),
-    ("scenario.duration", 2.5, RUNS, {"validate": [S("scenario")], "simulate": [S("scenario")]}),
+    # validate flies the built-in hover scenario and draws from the envelope: not [scenario]
+    ("scenario.duration", 2.5, {"simulate"}, {"simulate": [S("scenario")]}),
 ]  # fmt: skip
 IDS = [f"{k}={v if not isinstance(v, list) else 'list'}" for k, v, *_ in STALENESS]
 
 
-def test_declared_dag_is_the_one_the_table_assumes(quick_cfg):
+def test_declared_dag_is_the_one_the_table_assumes(cert_cfg):
     for stage in STAGES:
         spec = REGISTRY[stage]
         assert spec.sections == SECTIONS[stage], stage
         assert spec.ignore == IGNORE.get(stage, ()), stage
-        assert spec.inputs(quick_cfg) == INPUTS[stage], stage
+        assert spec.inputs(cert_cfg) == INPUTS[stage], stage
     # with cluster.k = "elbow" the cluster stage reads the elbow's choice
-    elbow_cfg = quick_cfg.model_copy(update={"cluster": quick_cfg.cluster.model_copy(update={"k": "elbow"})})
+    elbow_cfg = cert_cfg.model_copy(update={"cluster": cert_cfg.cluster.model_copy(update={"k": "elbow"})})
     assert set(REGISTRY["cluster"].inputs(elbow_cfg)) == {"sample", "elbow"}
 
 
@@ -212,22 +217,22 @@ def _closure(key: str, cfg) -> set[str]:
 
 
 @pytest.mark.parametrize("key,value,expected,direct", STALENESS, ids=IDS)
-def test_table_agrees_with_the_declared_dag(quick_cfg, tmp_path, key, value, expected, direct):
+def test_table_agrees_with_the_declared_dag(cert_cfg, tmp_path, key, value, expected, direct):
     cfg = load_config(variant(tmp_path / "v.toml", {key: value}))
     assert _closure(key, cfg) == set(expected)
 
 
-def test_unchanged_config_rewritten_is_all_fresh(pipeline, tmp_path, quick_cfg):
+def test_unchanged_config_rewritten_is_all_fresh(pipeline, tmp_path, cert_cfg):
     cfg = load_config(variant(tmp_path / "same.toml", {}))
-    assert cfg == quick_cfg
+    assert cfg == cert_cfg
     assert all(r.state == "fresh" for r in status(cfg, pipeline))
 
 
 @pytest.mark.parametrize("key,value,expected,direct", STALENESS, ids=IDS)
-def test_single_change_makes_exactly_these_stages_stale(pipeline, tmp_path, quick_cfg, key, value, expected, direct):
+def test_single_change_makes_exactly_these_stages_stale(pipeline, tmp_path, cert_cfg, key, value, expected, direct):
     path = variant(tmp_path / "v.toml", {key: value})
     cfg = load_config(path)
-    assert cfg != quick_cfg
+    assert cfg != cert_cfg
     rows = {r.stage: r for r in status(cfg, pipeline)}
     assert list(rows) == list(STAGES)
     stale = {s for s, r in rows.items() if r.state == "stale"}
@@ -280,12 +285,12 @@ def test_elbow_choice_feeds_cluster_when_k_is_elbow(copy, tmp_path):
 
 def test_run_until_cluster_runs_only_the_first_three(pipeline, tmp_path):
     folder = tmp_path / "fresh"
-    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "cluster")
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", folder, "--until", "cluster")
     assert res.exit_code == 0, res.output
     assert stage_lines(res.stdout) == [("sample", "no artifact"), ("elbow", "no artifact"), ("cluster", "no artifact")]
     made = {p.name for p in folder.iterdir() if p.is_file() and p.name != LOCK}
     assert made == {"samples.h5", "elbow.h5", "clusters.h5", "elbow.png"}
-    rows = {r.stage: r.state for r in status(load_config(QUICK), folder)}
+    rows = {r.stage: r.state for r in status(load_config(CERTIFIED), folder)}
     assert rows == {"sample": "fresh", "elbow": "fresh", "cluster": "fresh", "bound": "missing",
                     "tune": "missing", "validate": "missing", "simulate": "missing"}  # fmt: skip
     # same config, another folder: the same content
@@ -300,7 +305,7 @@ def forced(pipeline, tmp_path_factory):
     """A copy of the quick folder after ``aerogs run --force``: (folder, result, stat before)."""
     folder = copy_folder(pipeline, tmp_path_factory.mktemp("forced") / "arts")
     before = snapshot(folder, with_stat=True)
-    return folder, invoke("run", "-c", QUICK, "--artifacts", folder, "--force"), before
+    return folder, invoke("run", "-c", CERTIFIED, "--artifacts", folder, "--force"), before
 
 
 #: Wall-clock measurements stored by simulate (the controller's compute time per step).
@@ -316,7 +321,7 @@ def test_run_force_reruns_everything(forced):
         assert after[name][2] != before[name][2], f"{name} was not rewritten"
     for name in FIGURES:  # drawn in place
         assert after[name][1] != before[name][1], f"{name} was not redrawn"
-    assert all(r.state == "fresh" for r in status(load_config(QUICK), folder))
+    assert all(r.state == "fresh" for r in status(load_config(CERTIFIED), folder))
 
 
 def test_forced_rerun_gives_identical_datasets(forced, pipeline):
@@ -350,7 +355,7 @@ def test_forced_rerun_gives_identical_simulation_hash(forced, pipeline):
 @pytest.fixture(scope="module")
 def jobs2(pipeline, tmp_path_factory):
     """elbow and tune again with n_jobs = 2, in a copy of the quick folder (made with n_jobs = 1)."""
-    one = load_config(QUICK)
+    one = load_config(CERTIFIED)
     assert one.elbow.n_jobs == 1 and one.tune.n_jobs == 1
     assert one.tune.chunk < one.cluster.k  # several chunks, so two workers really run
     root = tmp_path_factory.mktemp("jobs2")
@@ -387,14 +392,14 @@ def test_n_jobs_gives_identical_content_hash(jobs2, pipeline, stage):
 def test_locked_folder_is_refused_with_one_line(copy, command):
     before = snapshot(copy)
     with artifacts_lock(copy):
-        res = invoke(*command, "-c", QUICK, "--artifacts", copy)
+        res = invoke(*command, "-c", CERTIFIED, "--artifacts", copy)
     line = one_line(res)
     assert "in use" in line and str(copy) in line and f"pid {os.getpid()}" in line
     assert snapshot(copy) == before
     for stage in STAGES:
         read_artifact(copy / FILENAMES[stage], stage)
     # the lock is released: a command that takes it now runs (nothing to do here)
-    res = invoke("run", "-c", QUICK, "--artifacts", copy, "--until", "sample")
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", copy, "--until", "sample")
     assert res.exit_code == 0, res.output
     assert "nothing to do" in res.stdout
 
