@@ -24,7 +24,7 @@ import pytest
 from aerogs_cli.artifacts import FILENAMES, REQUIRED_DATASETS, STAGES, read_artifact
 from aerogs_cli.config import load_config
 
-from .conftest import QUICK
+from .conftest import CERTIFIED
 from .helpers import (
     ENV,
     copy_folder,
@@ -160,7 +160,7 @@ def test_sigkill_during_the_hdf5_write_leaves_no_partial_file(pipeline, copy, tm
     else:
         gains.unlink()
     others = {k: v for k, v in snapshot(copy).items() if k != "gains.h5"}
-    cmd = [sys.executable, "-c", _KILL_DURING_WRITE, "tune", "-c", str(QUICK), "--artifacts", str(copy)]
+    cmd = [sys.executable, "-c", _KILL_DURING_WRITE, "tune", "-c", str(CERTIFIED), "--artifacts", str(copy)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=600)
     assert proc.returncode == -signal.SIGKILL, proc.stdout + proc.stderr
     # the kill hit the write itself: its temporary file is there
@@ -175,7 +175,7 @@ def test_sigkill_during_the_hdf5_write_leaves_no_partial_file(pipeline, copy, tm
         assert after[name] == data, name
     # both chunks were checkpointed before the write: the rerun only re-evaluates
     assert len(chunk_files(copy)) == 2
-    res = invoke("tune", "-c", QUICK, "--artifacts", copy)
+    res = invoke("tune", "-c", CERTIFIED, "--artifacts", copy)
     assert_resumed_run(res, 2)
     a, b = datasets_of(gains), datasets_of(pipeline / "gains.h5")
     assert set(a) == set(b)
@@ -188,7 +188,7 @@ def test_resumed_tune_has_the_content_hash_of_an_uninterrupted_one(pipeline, cop
     from aerogs_cli.pipeline import run_stage
     from aerogs_cli.tuning.checkpoint import Checkpoints
 
-    cfg = load_config(QUICK)
+    cfg = load_config(CERTIFIED)
     with monkeypatch.context() as m:  # a first run that keeps its checkpoints (as if killed after them)
         m.setattr(Checkpoints, "clear", lambda self: None)
         run_stage("tune", cfg, copy)
@@ -264,12 +264,12 @@ def test_damaged_input_exits_2_and_touches_nothing(copy, damage, target, command
     fn, what = DAMAGES[damage]
     fn(copy / target, copy)
     before = snapshot(copy)
-    res = invoke(command, "-c", QUICK, "--artifacts", copy)
+    res = invoke(command, "-c", CERTIFIED, "--artifacts", copy)
     line = one_line(res)
     assert res.stdout.strip() == ""
     assert line.startswith("error: ")
     assert str(copy / target) in line
-    assert f"`aerogs {maker} -c {QUICK} --artifacts {copy}`" in line, line
+    assert f"`aerogs {maker} -c {CERTIFIED} --artifacts {copy}`" in line, line
     assert what in line, line
     if damage == "dataset-deleted":
         assert REQUIRED_DATASETS[maker][0] in line
@@ -302,14 +302,14 @@ def test_inspect_of_a_valid_file_exits_0(pipeline, stage):
 
 def test_run_until_unknown_stage_exits_2(tmp_path):
     folder = tmp_path / "never"
-    line = one_line(invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "nosuchstage"))
+    line = one_line(invoke("run", "-c", CERTIFIED, "--artifacts", folder, "--until", "nosuchstage"))
     assert "--until" in line and "nosuchstage" in line
     assert not folder.exists()
 
 
 def test_simulate_unknown_controller_exits_2_naming_the_field(copy):
     before = snapshot(copy)
-    line = one_line(invoke("simulate", "-c", QUICK, "--artifacts", copy, "--controller", "nosuch"))
+    line = one_line(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy, "--controller", "nosuch"))
     assert "simulate.controller" in line
     assert snapshot(copy) == before
 

@@ -75,9 +75,9 @@ def _replay_errors(model, q, qd, u, payload, dist, rows, dt):
 # --------------------------------------------------------------------------------------
 
 
-def test_reference_derivatives_match_finite_differences(quick_cfg):
+def test_reference_derivatives_match_finite_differences(cert_cfg):
     sc = _scenario(
-        quick_cfg.scenario,
+        cert_cfg.scenario,
         z={"type": "sine", "amplitude": 0.3, "frequency": 2.0, "phase": 0.4, "offset": 1.0},
         phi={"type": "hold", "value": 0.05},
         eps1={"type": "waypoints", "times": [0.5, 1.0, 1.8, 2.5], "values": [0.0, 0.8, -0.5, 0.2]},
@@ -104,8 +104,8 @@ def test_reference_derivatives_match_finite_differences(quick_cfg):
     assert np.all(qd[before | after, 4] == 0.0) and np.all(qdd[before | after, 4] == 0.0)
 
 
-def test_payload_at_switch_times_lag_and_scale(quick_cfg):
-    sc = quick_cfg.scenario  # events at 0, 1, 2 s
+def test_payload_at_switch_times_lag_and_scale(cert_cfg):
+    sc = cert_cfg.scenario  # events at 0, 1, 2 s
     ev = sc.payload
     table = np.array([[e.mass, *e.dims] for e in ev])
     t = np.array([0.0, 0.5, 1.0 - 1e-9, 1.0, 1.5, 2.0 - 1e-9, 2.0, 2.9])
@@ -127,8 +127,8 @@ def test_payload_at_switch_times_lag_and_scale(quick_cfg):
 # --------------------------------------------------------------------------------------
 
 
-def test_generated_model_matches_pinocchio_plant(quick_cfg):
-    model = quick_cfg.model
+def test_generated_model_matches_pinocchio_plant(cert_cfg):
+    model = cert_cfg.model
     plant = PinocchioPlant(model)
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -144,51 +144,51 @@ def test_generated_model_matches_pinocchio_plant(quick_cfg):
         np.testing.assert_allclose(plant.bias_forces(q, qd), bias_forces(model, q, qd, pay)[0], rtol=1e-10, atol=1e-10)
 
 
-def test_replay_of_the_quick_simulation(arts, quick_cfg):
+def test_replay_of_the_quick_simulation(arts, cert_cfg):
     s = arts["sim"]
     t, q, qd, u, pay, dist = (s[k] for k in ("t", "q", "qd", "u", "payload", "disturbance"))
     n = len(t)
-    dt = 1.0 / quick_cfg.simulate.control_rate
+    dt = 1.0 / cert_cfg.simulate.control_rate
     np.testing.assert_allclose(np.diff(t), dt, rtol=1e-9)
     # the logged true payload is the scenario's
-    np.testing.assert_array_equal(pay, payload_at(quick_cfg.scenario, t))
-    switch_rows = [int(np.argmax(t >= e.t)) for e in quick_cfg.scenario.payload[1:]]
+    np.testing.assert_array_equal(pay, payload_at(cert_cfg.scenario, t))
+    switch_rows = [int(np.argmax(t >= e.t)) for e in cert_cfg.scenario.payload[1:]]
     assert all(0 < r < n - 1 for r in switch_rows)
     special = {0, n - 2} | {r + d for r in switch_rows for d in (-2, -1, 0, 1)}
     rows = sorted(set(np.linspace(0, n - 2, 44).astype(int).tolist()) | special)
     assert len(rows) >= 50
-    err = _replay_errors(quick_cfg.model, q, qd, u, pay, dist, rows, dt)
+    err = _replay_errors(cert_cfg.model, q, qd, u, pay, dist, rows, dt)
     assert err[:, 0].max() < REPLAY_TOL_Q, err[:, 0].max()
     assert err[:, 1].max() < REPLAY_TOL_QD, err[:, 1].max()
 
 
-def test_replay_with_disturbance_noise_delay_and_lag(quick_cfg):
-    sc = _scenario(quick_cfg.scenario, duration=0.3, payload=[
+def test_replay_with_disturbance_noise_delay_and_lag(cert_cfg):
+    sc = _scenario(cert_cfg.scenario, duration=0.3, payload=[
         {"t": 0.0, "mass": 0.25, "dims": [0.1, 0.02, 0.02]},
         {"t": 0.15, "mass": 1.0, "dims": [0.6, 0.08, 0.08]},
     ])  # fmt: skip
-    sim = quick_cfg.simulate.model_copy(update=dict(
+    sim = cert_cfg.simulate.model_copy(update=dict(
         noise_q=1e-4, noise_qd=1e-3, noise_seed=3, delay_steps=2, declared_lag=0.02, declared_mass_scale=0.9,
         disturbance=(1.0, 0.05, -0.05, 0.02, 0.1, -0.1), disturbance_start=0.05, disturbance_end=0.2,
     ))  # fmt: skip
-    r = simulate(quick_cfg.model, ComputedTorque(quick_cfg.model, 20.0), sc, sim, k=1, T=quick_cfg.tune.T)
+    r = simulate(cert_cfg.model, ComputedTorque(cert_cfg.model, 20.0), sc, sim, k=1, T=cert_cfg.tune.T)
     dt = 1.0 / sim.control_rate
     assert np.any(r.disturbance != 0) and np.any(r.disturbance == 0)
     np.testing.assert_array_equal(r.payload_declared, payload_at(sc, r.t, lag=0.02, mass_scale=0.9))
     rows = list(range(20, 30)) + list(range(70, 80)) + list(range(95, 105)) + [148]
-    err = _replay_errors(quick_cfg.model, r.q, r.qd, r.u, r.payload, r.disturbance, rows, dt)
+    err = _replay_errors(cert_cfg.model, r.q, r.qd, r.u, r.payload, r.disturbance, rows, dt)
     assert err[:, 0].max() < REPLAY_TOL_Q and err[:, 1].max() < REPLAY_TOL_QD, err.max(axis=0)
 
 
-def test_replay_across_an_off_grid_payload_switch(quick_cfg):
-    sc = _scenario(quick_cfg.scenario, duration=0.2, payload=[
+def test_replay_across_an_off_grid_payload_switch(cert_cfg):
+    sc = _scenario(cert_cfg.scenario, duration=0.2, payload=[
         {"t": 0.0, "mass": 0.25, "dims": [0.1, 0.02, 0.02]},
         {"t": 0.1007, "mass": 1.0, "dims": [0.6, 0.08, 0.08]},
     ])  # fmt: skip
-    sim = quick_cfg.simulate
-    r = simulate(quick_cfg.model, ComputedTorque(quick_cfg.model, 20.0), sc, sim, k=1, T=quick_cfg.tune.T)
+    sim = cert_cfg.simulate
+    r = simulate(cert_cfg.model, ComputedTorque(cert_cfg.model, 20.0), sc, sim, k=1, T=cert_cfg.tune.T)
     np.testing.assert_array_equal(r.payload, payload_at(sc, r.t))
-    err = _replay_errors(quick_cfg.model, r.q, r.qd, r.u, r.payload, r.disturbance, [49, 50, 51, 52, 60], 1.0 / sim.control_rate)
+    err = _replay_errors(cert_cfg.model, r.q, r.qd, r.u, r.payload, r.disturbance, [49, 50, 51, 52, 60], 1.0 / sim.control_rate)
     assert err[:, 0].max() < REPLAY_TOL_Q and err[:, 1].max() < REPLAY_TOL_QD, err
 
 
@@ -197,8 +197,8 @@ def test_replay_across_an_off_grid_payload_switch(quick_cfg):
 # --------------------------------------------------------------------------------------
 
 
-def test_computed_torque_tracks_and_recovers_from_rest(quick_cfg):
-    cfg = quick_cfg
+def test_computed_torque_tracks_and_recovers_from_rest(cert_cfg):
+    cfg = cert_cfg
     ct = ComputedTorque(cfg.model, cfg.simulate.computed_torque_wn)
     runs = {}
     for init in ("reference", "rest"):
@@ -222,20 +222,30 @@ def test_computed_torque_tracks_and_recovers_from_rest(quick_cfg):
     assert np.abs(runs["rest"].q[late] - runs["reference"].q[late]).max() < 1e-6
 
 
-def test_scheduled_controller_weights_and_law(arts, quick_cfg):
-    cfg = quick_cfg
+def test_scheduled_controller_weights_and_law(arts, cert_cfg):
+    cfg = cert_cfg
     samples, clusters, bounds, gains, sim = (arts[k] for k in ("samples", "clusters", "bounds", "gains", "sim"))
     bc = build_controller("scheduled", cfg, samples, clusters, bounds, gains)
     ctrl = bc.controller
     k = cfg.scheduler.k_neighbors
     assert bc.k == k
     assert cfg.bound.bias == "gravity" and str(gains.attrs["formulation"]) == "normalized"
-    # independent pieces: normalised schedule of every sample, per-cluster constants
-    low = np.asarray(samples.attrs["schedule_low"], float)
-    high = np.asarray(samples.attrs["schedule_high"], float)
+    # independent pieces: the dynamics key of every sample (joints, sqrt of the payload
+    # mass and of its central inertias; velocities left out), normalised by its training
+    # range and weighted by the schedule slots' weights; per-cluster constants
+    assert cfg.scheduler.lookup == "dynamics"
+
+    def key(sched):
+        sched = np.atleast_2d(sched)
+        m, a, b, c = sched[:, 8], sched[:, 9], sched[:, 10], sched[:, 11]
+        inertia = [m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12]
+        return np.column_stack([sched[:, 0], sched[:, 1], np.sqrt(m), *np.sqrt(inertia)])
+
+    K_train = key(samples["schedule"])
+    low, high = K_train.min(axis=0), K_train.max(axis=0)
     span = np.where(high > low, high - low, 1.0)
-    wts = np.asarray(cfg.scheduler.weights, float)
-    Z = (samples["schedule"] - low) / span * wts
+    wts = np.asarray(cfg.scheduler.weights, float)[[0, 1, 8, 9, 10, 11]]
+    Z = (K_train - low) / span * wts
     labels = clusters["labels"]
     M_hat = clusters["M_hat"] * bounds["nominal_scale"][:, None, None]
     R = [np.real(scipy.linalg.sqrtm(M)) for M in M_hat]
@@ -255,7 +265,7 @@ def test_scheduled_controller_weights_and_law(arts, quick_cfg):
         assert np.all(cmd.weights > 0)
         # the lookup by brute force: the returned distinct clusters are the nearest
         # clusters (by their nearest sample), in order, weighted by 1 / (d + eps)
-        z = (np.r_[q[4:6], qd, pay] - low) / span * wts
+        z = (key(np.r_[q[4:6], qd, pay])[0] - low) / span * wts
         d = np.sqrt(((Z - z) ** 2).sum(axis=1))
         order = np.argsort(d, kind="stable")
         by_cluster = list(dict.fromkeys(labels[order].tolist()))
@@ -272,16 +282,16 @@ def test_scheduled_controller_weights_and_law(arts, quick_cfg):
         np.testing.assert_allclose(cmd.Q, Q, rtol=1e-9, atol=1e-9 * np.abs(Q).max())
 
 
-def test_scheduled_controller_blends_k_distinct_clusters(arts, quick_cfg):
+def test_scheduled_controller_blends_k_distinct_clusters(arts, cert_cfg):
     samples, clusters, bounds, gains, sim = (arts[k] for k in ("samples", "clusters", "bounds", "gains", "sim"))
-    k = quick_cfg.scheduler.k_neighbors
+    k = cert_cfg.scheduler.k_neighbors
     assert k <= len(clusters["M_hat"])
     # the quick pipeline's own run
     assert all(len(set(row.tolist())) == k for row in sim["neighbors"])
 
 
-def test_actuation_saturation_and_allocation(quick_cfg):
-    model = quick_cfg.model
+def test_actuation_saturation_and_allocation(cert_cfg):
+    model = cert_cfg.model
     A = allocation_matrix(model)
     on, off = Actuation(model, saturation=True), Actuation(model, saturation=False)
     rng = np.random.default_rng(4)
@@ -313,8 +323,8 @@ class _Zero:
         return Command(Q=np.zeros(6), clusters=np.zeros(0, dtype=np.int64), weights=np.zeros(0))
 
 
-def test_free_fall_raises_divergence_with_a_finite_state(quick_cfg):
-    cfg = quick_cfg
+def test_free_fall_raises_divergence_with_a_finite_state(cert_cfg):
+    cfg = cert_cfg
     with pytest.raises(DivergenceError) as info:
         simulate(cfg.model, _Zero(), cfg.scenario, cfg.simulate, k=1, T=cfg.tune.T)
     exc = info.value
@@ -345,8 +355,8 @@ def test_run_metrics_counts_switches():
     assert m.saturated_time == 0.0
 
 
-def test_sensor_noise_is_seeded(quick_cfg):
-    cfg = quick_cfg
+def test_sensor_noise_is_seeded(cert_cfg):
+    cfg = cert_cfg
     sc = _scenario(cfg.scenario, duration=0.2)
     ct = ComputedTorque(cfg.model, cfg.simulate.computed_torque_wn)
 
@@ -363,12 +373,12 @@ def test_sensor_noise_is_seeded(quick_cfg):
     np.testing.assert_array_equal(a.q_des, c.q_des)
 
 
-def test_plant_integrate_matches_rk4_on_the_generated_model(quick_cfg):
+def test_plant_integrate_matches_rk4_on_the_generated_model(cert_cfg):
     """PinocchioPlant.integrate (the simulator's inner loop) against RK4 written here on
     the generated model: same scheme, two implementations of the dynamics."""
     from aerogs_cli.model import PinocchioPlant, forward_dynamics, generalized_force
 
-    m = quick_cfg.model
+    m = cert_cfg.model
     pay = np.array([0.7, 0.4, 0.05, 0.06])
     plant = PinocchioPlant(m)
     plant.set_payload(pay)
@@ -395,11 +405,11 @@ def test_plant_integrate_matches_rk4_on_the_generated_model(quick_cfg):
     assert np.abs(xq - q).max() > 1e-3  # the state moved: the comparison is not trivial
 
 
-def test_flight_controller_steps_one_vehicle_like_the_simulator(quick_cfg, arts):
+def test_flight_controller_steps_one_vehicle_like_the_simulator(cert_cfg, arts):
     """The user-facing step API gives the same inputs as the simulator logged."""
     from aerogs_cli.control import Actuation, FlightController
 
-    cfg = quick_cfg
+    cfg = cert_cfg
     bc = build_controller("scheduled", cfg, arts["samples"], arts["clusters"], arts["bounds"], arts["gains"])
     sim = arts["sim"]
     fc = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1.0 / cfg.simulate.control_rate)

@@ -36,7 +36,7 @@ from aerogs_cli.tuning import (
     tune,
 )
 
-from .conftest import QUICK
+from .conftest import CERTIFIED
 
 T_DEFAULT = 0.01
 H_DEFAULT = 2.0
@@ -56,7 +56,7 @@ def quick_pipeline_folder(tmp_path_factory) -> Path:
     import aerogs_cli.stages  # noqa: F401  (registers the stages)
     from aerogs_cli.pipeline import run_stage
 
-    cfg = load_config(QUICK)
+    cfg = load_config(CERTIFIED)
     if folder.exists():
         shutil.rmtree(folder)
     stages = ["sample"] + (["elbow"] if cfg.cluster.k == "elbow" else []) + ["cluster", "bound", "tune", "simulate"]
@@ -77,14 +77,14 @@ def pipeline(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def quick_problem(pipeline, quick_cfg):
+def quick_problem(pipeline, cert_cfg):
     """The tuning problem of the quick pipeline's clusters (W recomputed by hand)."""
     _, arts = pipeline
     c, b = arts["cluster"], arts["bound"]
     M_hat = c["M_hat"] * b["nominal_scale"][:, None, None]
-    assert str(b.attrs["formulation"]) == "normalized" == quick_cfg.bound.formulation
+    assert str(b.attrs["formulation"]) == "normalized" == cert_cfg.bound.formulation
     W = M_hat  # tau = R v with R = M_hat^(1/2): tau^T tau = v^T M_hat v
-    return make_problem(quick_cfg.tune, b["gamma_m"], b["gamma_a"], W)
+    return make_problem(cert_cfg.tune, b["gamma_m"], b["gamma_a"], W)
 
 
 def _small(cfg: TuneConfig, **kw) -> TuneConfig:
@@ -277,9 +277,9 @@ def test_step_metrics_nearly_double_root_just_above_nudge_threshold():
 # --------------------------------------------------------------------------------------
 
 
-def test_evaluate_recomputes_J_from_its_parts(quick_problem, quick_cfg):
+def test_evaluate_recomputes_J_from_its_parts(quick_problem, cert_cfg):
     prob = quick_problem
-    t = quick_cfg.tune
+    t = cert_cfg.tune
     rng = np.random.default_rng(0)
     K = prob.n_clusters
     X = prob.xl + rng.uniform(size=(K, 5, 12)) * (prob.xu - prob.xl)
@@ -298,9 +298,9 @@ def test_evaluate_recomputes_J_from_its_parts(quick_problem, quick_cfg):
     assert np.all(np.isfinite(ev.J))
 
 
-def test_reference_design_has_unit_rmse_and_effort(quick_problem, quick_cfg):
+def test_reference_design_has_unit_rmse_and_effort(quick_problem, cert_cfg):
     prob = quick_problem
-    wn = quick_cfg.tune.reference_wn
+    wn = cert_cfg.tune.reference_wn
     K = prob.n_clusters
     x = np.r_[[np.log(wn * wn)] * 6, [np.log(2.0 * wn)] * 6]
     ev = prob.evaluate(np.broadcast_to(x, (K, 1, 12)).copy())
@@ -322,9 +322,9 @@ def _ga(t: TuneConfig) -> BatchGA:
     return BatchGA(t.population, t.elite, t.crossover_prob, t.mutation_prob, t.mutation_sigma)
 
 
-def test_ga_batch_independence_and_determinism(quick_problem, quick_cfg):
+def test_ga_batch_independence_and_determinism(quick_problem, cert_cfg):
     prob = quick_problem
-    t = _small(quick_cfg.tune, generations=5)
+    t = _small(cert_cfg.tune, generations=5)
     ga = _ga(t)
     K = prob.n_clusters
     seeds = t.seed + np.arange(K)
@@ -344,9 +344,9 @@ def test_ga_batch_independence_and_determinism(quick_problem, quick_cfg):
     assert np.array_equal(again.X, res.X) and np.array_equal(again.population, res.population)
 
 
-def test_ga_improves_and_history_is_monotone(quick_problem, quick_cfg):
+def test_ga_improves_and_history_is_monotone(quick_problem, cert_cfg):
     prob = quick_problem
-    t = _small(quick_cfg.tune, generations=6)
+    t = _small(cert_cfg.tune, generations=6)
     ga = _ga(t)
     seeds = t.seed + np.arange(prob.n_clusters)
     # initial population, recomputed with the same per-cluster streams
@@ -363,9 +363,9 @@ def test_ga_improves_and_history_is_monotone(quick_problem, quick_cfg):
 
 
 @pytest.mark.slow
-def test_tune_does_not_depend_on_jobs_or_chunks(quick_problem, quick_cfg):
+def test_tune_does_not_depend_on_jobs_or_chunks(quick_problem, cert_cfg):
     prob = quick_problem
-    t = _small(quick_cfg.tune, generations=5)
+    t = _small(cert_cfg.tune, generations=5)
     a = tune(t.model_copy(update=dict(n_jobs=1, chunk=2)), prob)
     b = tune(t.model_copy(update=dict(n_jobs=2, chunk=5)), prob)
     assert np.array_equal(a.Kp, b.Kp)
@@ -399,8 +399,8 @@ def _same(r1, r2) -> bool:
 
 
 @pytest.fixture(scope="module")
-def ckpt_setup(quick_problem, quick_cfg):
-    t = _small(quick_cfg.tune, generations=3, chunk=5, n_jobs=1)
+def ckpt_setup(quick_problem, cert_cfg):
+    t = _small(cert_cfg.tune, generations=3, chunk=5, n_jobs=1)
     plain = tune(t, quick_problem)
     n_chunks = -(-quick_problem.n_clusters // t.chunk)
     return t, plain, n_chunks
@@ -482,8 +482,8 @@ def test_damaged_zip_checkpoint_is_recomputed(ckpt_setup, quick_problem, tmp_pat
 # --------------------------------------------------------------------------------------
 
 
-def test_nsga2_runs_and_returns_gains_within_bounds(quick_problem, quick_cfg):
-    t = quick_cfg.tune.model_copy(update=dict(method="nsga2", population=8, generations=3, n_jobs=1))
+def test_nsga2_runs_and_returns_gains_within_bounds(quick_problem, cert_cfg):
+    t = cert_cfg.tune.model_copy(update=dict(method="nsga2", population=8, generations=3, n_jobs=1))
     sub = quick_problem.subset(np.array([0, 1]))
     res = tune(t, sub)
     assert res.Kp.shape == res.Kd.shape == (2, 6)
