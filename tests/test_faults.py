@@ -350,7 +350,10 @@ INVALID = [
     ("[scenario]\npayload = [{ t = 0.5, mass = 0.25, dims = [0.1, 0.02, 0.02] }]\n", ["scenario", "payload", "t = 0"]),
     ("[scenario.eps1]\ntype = \"waypoints\"\ntimes = [0.0, 2.0, 1.0]\nvalues = [0.0, 1.0, 0.0]\n",
      ["scenario.eps1", "waypoint times must increase"]),
-    ("[validate]\nmax_coverage_exceed = 2\n", ["validate.max_coverage_exceed"]),
+    ("[validate]\nmin_envelope_coverage = 2\n", ["validate.min_envelope_coverage"]),
+    ("[validate]\nmin_mu_coverage = -0.1\n", ["validate.min_mu_coverage"]),
+    ("[validate]\nenvelope_samples = 0\n", ["validate.envelope_samples"]),
+    ("[envelope]\njoint_low = 0.5\njoint_high = 0.5\n", ["envelope", "joint_low must be below joint_high"]),
     ("[validate]\nmc_scenarios = -1\n", ["validate.mc_scenarios"]),
 ]  # fmt: skip
 

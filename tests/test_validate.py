@@ -1,0 +1,158 @@
+"""Envelope coverage in ``validate``: recomputed from the stored arrays and from the model.
+
+The session pipeline (``tests/certified.toml``) writes ``validation.h5``.  Its test
+states are redrawn from the envelope; their top-1 cluster is found by brute force in the
+written-out dynamics key; their actual ``||Delta_m||`` and ``||Delta_a||`` are recomputed
+by a loop from the model (mass matrix, bias forces, gravity) and the clusters' scaled
+nominal; ``inside`` and the ``coverage_*`` attributes are recomputed from the stored
+arrays; the blended loop is assembled by hand.  ``blended_mu_upper`` (full gain
+matrices, D-scaled bound on a frequency grid) is compared with the closed-form
+``peak_mu`` on diagonal loops: two independent computations of the same mu.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from aerogs_cli.artifacts import read_artifact
+from aerogs_cli.coverage import blended_mu_upper
+from aerogs_cli.model import bias_forces, gravity, mass_matrix
+from aerogs_cli.robust import peak_mu
+from aerogs_cli.sampling import envelope_states
+
+
+@pytest.fixture(scope="module")
+def arts(pipeline):
+    names = {"sample": "samples.h5", "cluster": "clusters.h5", "bound": "bounds.h5", "tune": "gains.h5",
+             "validate": "validation.h5"}  # fmt: skip
+    return {st: read_artifact(pipeline / f, st) for st, f in names.items()}
+
+
+def _grid(t):
+    return dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=max(1, t.n_resonance))
+
+
+def _key(sched):
+    m, a, b, c = sched[:, 8], sched[:, 9], sched[:, 10], sched[:, 11]
+    inertia = [m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12]
+    return np.column_stack([sched[:, 0], sched[:, 1], np.sqrt(m), *np.sqrt(inertia)])
+
+
+def test_validate_passed_on_the_certified_config(arts, cert_cfg):
+    v, vc = arts["validate"], cert_cfg.validation
+    assert bool(v.attrs["passed"])
+    assert v.attrs["envelope_samples"] == vc.envelope_samples
+    assert v.attrs["coverage_lookup"] == cert_cfg.scheduler.lookup == "dynamics"
+    assert v.attrs["coverage_inside"] >= vc.min_envelope_coverage
+    assert min(v.attrs["coverage_mu"], v.attrs["coverage_mu_blend"]) >= vc.min_mu_coverage
+
+
+def test_test_states_are_fresh_envelope_draws(arts, cert_cfg):
+    v, vc = arts["validate"], cert_cfg.validation
+    st = envelope_states(cert_cfg.envelope, vc.envelope_samples, vc.envelope_seed)
+    for name in ("q", "qd", "payload", "schedule"):
+        np.testing.assert_array_equal(v[f"envelope/{name}"], getattr(st, name), err_msg=name)
+    # not the calibration states (their own seed), not training configurations
+    bc = cert_cfg.bound
+    assert vc.envelope_seed != bc.calibration_seed
+    cal = envelope_states(cert_cfg.envelope, bc.calibration_batch, (bc.calibration_seed, 0))
+    assert not np.isin(v["envelope/q"][:, 4], cal.q[:, 4]).any()
+    assert not np.isin(v["envelope/q"][:, 4], arts["sample"]["q"][:, 4]).any()
+
+
+def test_inside_and_coverage_attrs_from_the_stored_arrays(arts):
+    v, b = arts["validate"], arts["bound"]
+    top = v["envelope/clusters"][:, 0]
+    inside = (v["envelope/delta_m"] <= b["gamma_m"][top]) & (v["envelope/delta_a"] <= b["gamma_a"][top])
+    np.testing.assert_array_equal(v["envelope/inside"], inside)
+    assert v.attrs["coverage_inside"] == pytest.approx(inside.mean(), abs=1e-15)
+    assert v.attrs["coverage_mu"] == pytest.approx((v["envelope/mu_actual"] < 1.0).mean(), abs=1e-15)
+    assert v.attrs["coverage_mu_blend"] == pytest.approx((v["envelope/mu_blend"] < 1.0).mean(), abs=1e-15)
+    n = len(top)
+    for name in ("delta_m", "delta_a", "inside", "mu_actual", "delta_m_blend", "delta_a_blend", "mu_blend"):
+        assert v[f"envelope/{name}"].shape == (n,), name
+
+
+def test_scheduler_assignment_by_brute_force(arts, cert_cfg):
+    s, c, v = arts["sample"], arts["cluster"], arts["validate"]
+    k = cert_cfg.scheduler.k_neighbors
+    cl, w = v["envelope/clusters"], v["envelope/weights"]
+    assert cl.shape == w.shape == (len(v["envelope/q"]), k)
+    assert all(len(set(row)) == k for row in cl.tolist())
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.all(np.diff(w, axis=1) <= 1e-15)
+    kt, kq = _key(s["schedule"]), _key(v["envelope/schedule"])
+    lo, hi = kt.min(axis=0), kt.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    ww = np.asarray(cert_cfg.scheduler.weights)[[0, 1, 8, 9, 10, 11]]
+    D = np.linalg.norm(((kq - lo) / span * ww)[:, None] - ((kt - lo) / span * ww)[None], axis=2)
+    np.testing.assert_array_equal(cl[:, 0], c["labels"][D.argmin(axis=1)])
+
+
+def test_actual_errors_recomputed_from_the_model(arts, cert_cfg):
+    """delta_m, delta_a (top-1) and their blended counterparts for 40 test states, by a loop."""
+    c, b, g, v = arts["cluster"], arts["bound"], arts["tune"], arts["validate"]
+    assert str(b.attrs["formulation"]) == "normalized" and str(b.attrs["bias"]) == "gravity"
+    model, t = cert_cfg.model, cert_cfg.tune
+    n = 40
+    q, qd, pay = v["envelope/q"][:n], v["envelope/qd"][:n], v["envelope/payload"][:n]
+    M = mass_matrix(model, q, pay)
+    N = bias_forces(model, q, qd, pay) - gravity(model, q, pay)
+    M_nom = c["M_hat"] * b["nominal_scale"][:, None, None]
+    R = [np.real(scipy.linalg.sqrtm(m)) for m in M_nom]
+    I = np.eye(6)
+    T, e_tol = float(g.attrs["T"]), float(g.attrs["e_tol"])
+    Kpb, Kdb, dmb, dab = [], [], [], []
+    for i in range(n):
+        Minv = np.linalg.inv(M[i])
+        k = v["envelope/clusters"][i, 0]
+        assert v["envelope/delta_m"][i] == pytest.approx(np.linalg.norm(R[k] @ Minv @ R[k] - I, 2), rel=1e-8)
+        assert v["envelope/delta_a"][i] == pytest.approx(np.linalg.norm(R[k] @ Minv @ (c["N_hat_velocity"][k] - N[i])), rel=1e-8)
+        # the blended law: nominal, q-space gains and bias are the weighted sums
+        ks, w = v["envelope/clusters"][i], v["envelope/weights"][i]
+        Mb = sum(wj * M_nom[j] for wj, j in zip(w, ks))
+        Kp_q = sum(wj * R[j] @ np.diag(g["Kp"][j]) @ R[j] for wj, j in zip(w, ks))
+        Kd_q = sum(wj * R[j] @ np.diag(g["Kd"][j]) @ R[j] for wj, j in zip(w, ks))
+        Nb = sum(wj * c["N_hat_velocity"][j] for wj, j in zip(w, ks))
+        L = np.real(scipy.linalg.sqrtm(Mb))
+        Li = np.linalg.inv(L)
+        Kpb.append(Li @ Kp_q @ Li)
+        Kdb.append(Li @ Kd_q @ Li)
+        dmb.append(np.linalg.norm(L @ Minv @ L - I, 2))
+        dab.append(np.linalg.norm(L @ Minv @ (Nb - N[i])))
+    np.testing.assert_allclose(v["envelope/delta_m_blend"][:n], dmb, rtol=1e-8)
+    np.testing.assert_allclose(v["envelope/delta_a_blend"][:n], dab, rtol=1e-8)
+    mub = blended_mu_upper(np.array(Kpb), np.array(Kdb), T, np.array(dmb), np.array(dab) / e_tol, **_grid(t))
+    np.testing.assert_allclose(v["envelope/mu_blend"][:n], mub, rtol=1e-6)
+    # mu_actual: the top-1 loop at the actual sizes; the full-matrix bound of the same
+    # diagonal loop agrees with the closed form (see the next test for the tolerance)
+    top = v["envelope/clusters"][:n, 0]
+    diag = blended_mu_upper(np.stack([np.diag(x) for x in g["Kp"][top]]), np.stack([np.diag(x) for x in g["Kd"][top]]),
+                            T, v["envelope/delta_m"][:n], v["envelope/delta_a"][:n] / e_tol, **_grid(t))  # fmt: skip
+    ratio = diag / v["envelope/mu_actual"][:n]
+    assert np.all(ratio >= 1 - 1e-3) and np.all(ratio <= 1.03), ratio
+
+
+@pytest.mark.parametrize("scale", [0.5, 1.0, 1.3])
+def test_blended_mu_upper_equals_the_closed_form_on_one_diagonal_loop(arts, cert_cfg, scale):
+    """One cluster, diagonal gains: the D-scaled two-block bound on a frequency grid and
+    the closed-form refined peak are the same mu.  The grid bound may miss the peak by a
+    little (it is not refined) and is above the exact mu at each frequency (a finite d
+    grid), so it lies within [-0.1 %, +3 %] of the closed form.  In rotated coordinates
+    (Kp -> Q Kp Q^T, Q orthogonal) it is unchanged."""
+    g, b, t = arts["tune"], arts["bound"], cert_cfg.tune
+    T, e_tol = float(g.attrs["T"]), float(g.attrs["e_tol"])
+    Kp, Kd = g["Kp"], g["Kd"]
+    gm, ga = b["gamma_m"] * scale, b["gamma_a"] / e_tol * scale
+    pk = peak_mu(Kp, Kd, T, gm, ga, w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance,
+                 n_peaks=t.n_peaks).mu_peak  # fmt: skip
+    Kp_m, Kd_m = np.stack([np.diag(x) for x in Kp]), np.stack([np.diag(x) for x in Kd])
+    up = blended_mu_upper(Kp_m, Kd_m, T, gm, ga, **_grid(t))
+    assert np.all(up >= pk * (1 - 1e-3)) and np.all(up <= pk * 1.03), up / pk
+    if scale == 1.0:  # at the bounds the certificate uses: mu = 1 / beta
+        np.testing.assert_allclose(pk, 1.0 / g["beta"], rtol=1e-6)
+    Q, _ = np.linalg.qr(np.random.default_rng(7).normal(size=(6, 6)))
+    rot = blended_mu_upper(Q @ Kp_m @ Q.T, Q @ Kd_m @ Q.T, T, gm, ga, **_grid(t))
+    np.testing.assert_allclose(rot, up, rtol=1e-7)
