@@ -156,3 +156,23 @@ def test_blended_mu_upper_equals_the_closed_form_on_one_diagonal_loop(arts, cert
     Q, _ = np.linalg.qr(np.random.default_rng(7).normal(size=(6, 6)))
     rot = blended_mu_upper(Q @ Kp_m @ Q.T, Q @ Kd_m @ Q.T, T, gm, ga, **_grid(t))
     np.testing.assert_allclose(rot, up, rtol=1e-7)
+
+
+def test_global_design_is_tuned_on_the_calibrated_global_bounds(arts, cert_cfg):
+    """The one-model comparison controller reads bounds.h5 ``global/*``: its nominal is
+    the scaled member mean of every sample, and its beta is the certificate at the
+    calibrated global bounds (recomputed from its q-space gains by the closed form)."""
+    from aerogs_cli.control.factory import global_design
+
+    s, b, t = arts["sample"], arts["bound"], cert_cfg.tune
+    design, beta = global_design(cert_cfg, b)
+    np.testing.assert_allclose(design.M_hat[0], s["M"].mean(axis=0) * b["global/nominal_scale"][0], rtol=1e-12)
+    np.testing.assert_allclose(design.N_hat[0], (s["N_center"] - s["G"]).mean(axis=0), rtol=1e-12, atol=1e-12)
+    # back to the normalised coordinates: R^-1 Kp_q R^-1 is the diagonal of tuned gains
+    Ri = np.linalg.inv(np.real(scipy.linalg.sqrtm(design.M_hat[0])))
+    Kp, Kd = Ri @ design.Kp_q[0] @ Ri, Ri @ design.Kd_q[0] @ Ri
+    np.testing.assert_allclose(Kp, np.diag(np.diag(Kp)), atol=1e-8 * np.abs(Kp).max())
+    pk = peak_mu(np.diag(Kp)[None], np.diag(Kd)[None], t.T, b["global/gamma_m"], b["global/gamma_a"] / t.e_tol,
+                 w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks).mu_peak  # fmt: skip
+    assert beta == pytest.approx(1.0 / pk[0], rel=1e-6)
+    assert np.all(b["global/gamma_m"] >= b["global/gamma_m_normalized"])
