@@ -87,12 +87,15 @@ def register(app: typer.Typer) -> None:
         artifacts: ArtifactsOpt = None,
         controller: Annotated[
             Optional[str],
-            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque [default: from config]."),
+            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque | scheduled-c [default: from config]."),
         ] = None,
         compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
+        engine: Annotated[Optional[str], typer.Option("--engine", help="compiled | python [default: from config].")] = None,
     ) -> None:
         """Closed-loop run on the true plant -> simulation.h5, tracking.png, clusters.png, rmse.png (exit 1 on divergence)."""
         sim = {"controller": controller} if controller else {}
+        if engine:
+            sim["engine"] = engine
         if compare:
             sim["comparison"] = True
         execute("simulate", config, artifacts, overrides={"simulate": sim} if sim else None)

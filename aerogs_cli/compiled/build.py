@@ -82,6 +82,9 @@ void ag_computed_torque(const REAL params[12], REAL kp, REAL kd, const REAL q[6]
                         const REAL payload[4], REAL Q[6]);
 void ag_integrate(const REAL p[16], REAL x[6], REAL v[6], const REAL u[6], const REAL dist[6],
                   REAL h, int steps);
+double ag_bench(const aerogs_design *d, void *st, int what, int n, int reps, const REAL *q, const REAL *qd,
+                const REAL *q_des, const REAL *qd_des, const REAL *qdd_des, const REAL *payload, REAL ct_kp,
+                REAL ct_kd, REAL h, double *checksum);
 """
 
 _SIM_CDEF = """

@@ -66,7 +66,7 @@ def comparison_markdown(rows: list[dict]) -> str:
             continue
         att = max(r["max_phi"], r["max_theta"], r["max_psi"])
         cells = [r["controller"], f"{r['rmse_eps1']:.4g}", f"{r['rmse_eps2']:.4g}", f"{r['rmse_z']:.3g}", f"{att:.3g}",
-                 f"{r['effort']:.4g}", f"{r['total_variation']:.4g}", f"{r['saturated_s']:.3g}", f"{r['compute_us']:.0f}",
+                 f"{r['effort']:.4g}", f"{r['total_variation']:.4g}", f"{r['saturated_s']:.3g}", f"{r['compute_us']:.3g}",
                  str(r["switches"]), str(r["unique_clusters"])]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -138,12 +138,12 @@ def build(ctx: Context) -> StageOutput:
         ("top-1 switches / unique clusters", f"{m.switches} / {m.unique_clusters}" if has_clusters else "n/a"),
         ("peak rotor thrust / joint torque", f"{m.peak_thrust:.1f} N / {m.peak_joint_torque:.2f} N m"),
         ("saturated time", f"{m.saturated_time:.3f} s"),
-        ("controller compute time", f"{m.compute_us:.0f} us/step (mean)"),
+        ("controller compute time", f"{m.compute_us:.3g} us/step (mean)"),
     ]
     for name, mm in compared.items():
         if name != primary:
             summary.append((f"compare: {name}", mm if isinstance(mm, str) else
-                            f"RMSE eps1/eps2 {mm.rmse[4]:.4g}/{mm.rmse[5]:.4g} rad, {mm.compute_us:.0f} us/step"))  # fmt: skip
+                            f"RMSE eps1/eps2 {mm.rmse[4]:.4g}/{mm.rmse[5]:.4g} rad, {mm.compute_us:.3g} us/step"))  # fmt: skip
     switch_times = payload_switch_times(cfg.scenario)
     ok = {n: mm for n, mm in compared.items() if not isinstance(mm, str)}
     figures = {

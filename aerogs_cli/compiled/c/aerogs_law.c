@@ -355,23 +355,14 @@ static const unsigned char ag_sym[36] = {
     4, 9, 13, 16, 18, 19,
     5, 10, 14, 17, 19, 20};
 
-void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
-                const aerogs_real qd[6], const aerogs_real q_des[6], const aerogs_real qd_des[6],
-                const aerogs_real qdd_des[6], const aerogs_real payload[4], aerogs_output *out)
+/* the blended law for the clusters and weights already in out */
+static void ag_blend(const aerogs_design *d, const aerogs_real q[6], const aerogs_real qd[6],
+                     const aerogs_real q_des[6], const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
+                     const aerogs_real payload[4], aerogs_output *out)
 {
-    aerogs_real schedule[12], Mb[36], Kpb[36], Kdb[36], Nb[6], ed[6], e[6];
+    aerogs_real Mb[36], Kpb[36], Kdb[36], Nb[6], ed[6], e[6];
     int i, j, c;
     const int nm = d->packed ? 21 : 36;
-    for (i = 0; i < 2; ++i) {
-        schedule[i] = q[4 + i];
-    }
-    for (i = 0; i < 6; ++i) {
-        schedule[2 + i] = qd[i];
-    }
-    for (i = 0; i < 4; ++i) {
-        schedule[8 + i] = payload[i];
-    }
-    aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
     for (i = 0; i < 36; ++i) {
         Mb[i] = Kpb[i] = Kdb[i] = AG_LIT(0.0);
     }
@@ -417,6 +408,25 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
             out->Q[i] += G[i];
         }
     }
+}
+
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
+                const aerogs_real qd[6], const aerogs_real q_des[6], const aerogs_real qd_des[6],
+                const aerogs_real qdd_des[6], const aerogs_real payload[4], aerogs_output *out)
+{
+    aerogs_real schedule[12];
+    int i;
+    for (i = 0; i < 2; ++i) {
+        schedule[i] = q[4 + i];
+    }
+    for (i = 0; i < 6; ++i) {
+        schedule[2 + i] = qd[i];
+    }
+    for (i = 0; i < 4; ++i) {
+        schedule[8 + i] = payload[i];
+    }
+    aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
+    ag_blend(d, q, qd, q_des, qd_des, qdd_des, payload, out);
 }
 
 void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_output *out)

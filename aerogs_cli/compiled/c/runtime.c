@@ -182,6 +182,90 @@ void ag_integrate(const aerogs_real p[16], aerogs_real x[6], aerogs_real v[6], c
     }
 }
 
+static double ag_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Benchmark: mean seconds per call over `reps` passes of n states (row-major arrays).
+ * what: 0 full step (filter, lookup, law, actuation), 1 lookup alone, 2 law and
+ * actuation with the clusters fixed (no lookup), 3 computed torque with filter and
+ * actuation, 4 one RK4 step of the plant (true payload = payload rows, u = q_des rows
+ * as inputs).  The sum of outputs is returned in *checksum so nothing is optimised out. */
+double ag_bench(const aerogs_design *d, aerogs_state *st, int what, int n, int reps, const aerogs_real *q,
+                const aerogs_real *qd, const aerogs_real *q_des, const aerogs_real *qd_des,
+                const aerogs_real *qdd_des, const aerogs_real *payload, aerogs_real ct_kp, aerogs_real ct_kd,
+                aerogs_real h, double *checksum)
+{
+    double t0, sum = 0.0;
+    int r, b, i;
+    aerogs_output out;
+    aerogs_real sched[12];
+    aerogs_reset(st);
+    for (i = 0; i < 4; ++i) {
+        out.thrust[i] = AG_LIT(0.0);
+    }
+    if (what == 2) { /* clusters of the first state, fixed */
+        aerogs_law(d, st, q, qd, q_des, qd_des, qdd_des, payload, &out);
+    }
+    t0 = ag_now();
+    for (r = 0; r < reps; ++r) {
+        for (b = 0; b < n; ++b) {
+            const long r6 = 6L * b;
+            const aerogs_real *pay = payload + 4L * b;
+            if (what == 0) {
+                aerogs_step_design(d, st, q + r6, qd + r6, q_des + r6, qd_des + r6, qdd_des + r6, pay, &out);
+                sum += out.thrust[0];
+            } else if (what == 1) {
+                for (i = 0; i < 2; ++i) {
+                    sched[i] = q[r6 + 4 + i];
+                }
+                for (i = 0; i < 6; ++i) {
+                    sched[2 + i] = qd[r6 + i];
+                }
+                for (i = 0; i < 4; ++i) {
+                    sched[8 + i] = pay[i];
+                }
+                aerogs_lookup(d, st, sched, out.cluster, out.distance, out.weight);
+                sum += out.weight[0];
+            } else if (what == 2) {
+                for (i = 0; i < 6; ++i) {
+                    st->qd_filtered[i] += d->alpha * (qd[r6 + i] - st->qd_filtered[i]);
+                }
+                ag_blend(d, q + r6, st->qd_filtered, q_des + r6, qd_des + r6, qdd_des + r6, pay, &out);
+                aerogs_actuate(d, q + r6, &out);
+                sum += out.thrust[0];
+            } else if (what == 3) {
+                for (i = 0; i < 6; ++i) {
+                    st->qd_filtered[i] += d->alpha * (qd[r6 + i] - st->qd_filtered[i]);
+                }
+                ag_computed_torque(d->params, ct_kp, ct_kd, q + r6, st->qd_filtered, q_des + r6, qd_des + r6,
+                                   qdd_des + r6, pay, out.Q);
+                aerogs_actuate(d, q + r6, &out);
+                sum += out.thrust[0];
+            } else {
+                aerogs_real p[16], x[6], v[6];
+                for (i = 0; i < 12; ++i) {
+                    p[i] = d->params[i];
+                }
+                for (i = 0; i < 4; ++i) {
+                    p[12 + i] = pay[i];
+                }
+                for (i = 0; i < 6; ++i) {
+                    x[i] = q[r6 + i];
+                    v[i] = qd[r6 + i];
+                }
+                ag_integrate(p, x, v, q_des + r6, qd_des + r6, h, 1);
+                sum += x[0];
+            }
+        }
+    }
+    *checksum = sum;
+    return (ag_now() - t0) / ((double)reps * (double)n);
+}
+
 #ifndef AEROGS_FLOAT
 typedef struct {
     int n_steps;              /* control steps */
@@ -193,13 +277,6 @@ typedef struct {
     double ct_kp, ct_kd;      /* computed-torque gains */
     int k_log;                /* columns of the cluster log */
 } ag_sim_config;
-
-static double ag_now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 /* One scenario in closed loop (the Python loop of aerogs_cli.simulation.simulator, step
  * for step).  Returns the number of control steps logged; *failed = 1 if the state after
