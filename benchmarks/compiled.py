@@ -122,7 +122,8 @@ def main() -> None:
     cfg = load_config(ROOT / "configs" / "paper.toml")
     arts = read_design_artifacts(ART)
     T, dt = cfg.tune.T, 1.0 / cfg.simulate.control_rate
-    res: dict = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "cc": "cc -O2"}}
+    res: dict = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(), "cc": "cc -O2",
+                             "load_average_at_start": os.getloadavg()}}  # fmt: skip
 
     # the paper run, compiled and Python/Pinocchio
     bc = {n: build_controller(n, cfg, **arts) for n in ("scheduled", "hard-switch", "global", "computed-torque")}
@@ -252,6 +253,7 @@ def main() -> None:
     print("simulate CLI", walls, flush=True)
 
     OUT.mkdir(parents=True, exist_ok=True)
+    res["machine"]["load_average_at_end"] = os.getloadavg()
     (OUT / "compiled.json").write_text(json.dumps(res, indent=2, default=float))
     (OUT / "compiled.md").write_text(markdown(res))
     print(markdown(res))
@@ -259,7 +261,9 @@ def main() -> None:
 
 def markdown(r: dict) -> str:
     c, py = r["step_cost_us"], r["step_cost_us"]["python"]
-    lines = ["| per control step | C double [us] | C float [us] | Python [us] |", "|---|---:|---:|---:|"]
+    la0, la1 = r["machine"]["load_average_at_start"][0], r["machine"]["load_average_at_end"][0]
+    lines = [f"Machine: {r['machine']['cpus']} cores, shared; 1-minute load average {la0:.1f} at start, {la1:.1f} at end.", "",
+             "| per control step | C double [us] | C float [us] | Python [us] |", "|---|---:|---:|---:|"]
     pymap = {"scheduled (dynamics lookup)": "scheduled", "hard-switch": "hard-switch", "global": "global",
              "computed torque (generated M, N)": "computed-torque", "plant RK4 step (4 forward dynamics)": "plant RK4 step (Pinocchio aba)"}  # fmt: skip
     for name in c["double"]:

@@ -106,6 +106,8 @@ typedef struct {
     unsigned short value_order[AEROGS_VALUES_MAX];
     int heap_n[AEROGS_GROUPS_MAX];
     int order_n[AEROGS_GROUPS_MAX];
+    int group_cached[AEROGS_GROUPS_MAX]; /* the factor's distances are those of group_key */
+    aerogs_real group_key[AEROGS_KEY_MAX];
     aerogs_node frontier[AEROGS_HEAP_MAX];
     aerogs_real cluster_dist[AEROGS_CLUSTERS_MAX];
     /* diagnostics */

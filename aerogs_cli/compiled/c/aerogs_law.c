@@ -25,6 +25,9 @@ void aerogs_reset(aerogs_state *state)
         state->qd_filtered[i] = AG_LIT(0.0);
     }
     state->started = 0;
+    for (i = 0; i < AEROGS_GROUPS_MAX; ++i) {
+        state->group_cached[i] = 0;
+    }
     state->visited = 0;
     state->visited_max = 0;
     state->exhaustive = 0;
@@ -225,11 +228,24 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
     const int G = d->n_groups;
     aerogs_node node;
     int off = 0;
-    /* distance of every factor value to the key, and its lazy heap */
+    /* distance of every factor value to the key, and its lazy heap; a factor whose key
+     * part is unchanged since the last step (the declared payload, mostly) keeps them */
     for (g = 0; g < G; ++g) {
         const int ng = d->group_size[g], dg = d->group_dims[g];
         const aerogs_real *vals = d->group_values + d->group_offset[g];
+        int same = st->group_cached[g];
         voff[g] = off;
+        for (j = 0; j < d->n_key; ++j) {
+            if (d->key_group[j] == g) {
+                same = same && st->group_key[j] == key[j];
+                st->group_key[j] = key[j];
+            }
+        }
+        st->group_cached[g] = 1;
+        if (same) {
+            off += ng;
+            continue;
+        }
         for (i = 0; i < ng; ++i) {
             st->value_dist[off + i] = AG_LIT(0.0);
             st->value_heap[off + i] = (unsigned short)i;
