@@ -6,7 +6,8 @@ maps each class to an exit code and prints its message as one line.
 Exit codes
 ----------
 0 success, 1 a check failed (:class:`CheckFailed`), 2 bad input
-(:class:`ConfigError`, :class:`ArtifactError`, :class:`InputError`).
+(:class:`ConfigError`, :class:`ArtifactError`, :class:`InputError`) or an execution
+backend that cannot run the work (:class:`ExecutionError`, :class:`SchedulerLost`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ __all__ = [
     "CheckFailed",
     "DivergenceError",
     "LockError",
+    "ExecutionError",
+    "SchedulerLost",
 ]
 
 
@@ -75,3 +78,34 @@ class DivergenceError(CheckFailed):
         super().__init__(message)
         self.time = time
         self.state = state
+
+
+class ExecutionError(AerogsError):
+    """The execution backend cannot run the work: a scheduler that cannot be reached,
+    refused security settings, workers that run other software versions, a task that
+    keeps killing its workers."""
+
+    exit_code = 2
+
+
+class SchedulerLost(ExecutionError):
+    """The connection to a Dask scheduler was lost in the middle of a stage.
+
+    Attributes
+    ----------
+    address : str
+        The scheduler's address.
+    finished : int
+        Work items of the interrupted map that had finished (their checkpoints, where
+        the stage keeps them, remain).
+    total : int
+        Work items of the map.
+    """
+
+    exit_code = 2
+
+    def __init__(self, message: str, address: str = "", finished: int = 0, total: int = 0):
+        super().__init__(message)
+        self.address = address
+        self.finished = finished
+        self.total = total

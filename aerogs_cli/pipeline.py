@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterator
 from .artifacts import FILENAMES, SCHEMA_VERSION, STAGES, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash, toml_name
 from .errors import CheckFailed, LockError
-from .execution import Executor, LocalExecutor
+from .execution import Executor, LazyExecutor, LocalExecutor, open_executor, resolve_settings
 
 __all__ = [
     "StageSpec",
@@ -206,8 +206,9 @@ def run_stage(
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
 
-    ``executor`` runs the stage's parallel maps (default: local worker processes with
-    each stage's own ``n_jobs``); it never changes the artifact.
+    ``executor`` runs the stage's parallel maps (default: one opened from the config's
+    ``[execution]`` section and the environment, closed after the stage); it never
+    changes the artifact.
 
     Raises
     ------
@@ -219,10 +220,12 @@ def run_stage(
     """
     spec = REGISTRY[stage]
     folder = Path(artifacts_dir)
-    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress,
-                  executor=executor if executor is not None else LocalExecutor())  # fmt: skip
     held = artifacts_lock(folder) if lock else _null()
-    with held:
+    if executor is None:
+        settings = resolve_settings(cfg.execution)
+        opened = LazyExecutor(lambda: open_executor(settings), settings.backend)
+    with held, (_null(executor) if executor is not None else opened) as ex:
+        ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress, executor=ex)
         t0 = time.perf_counter()
         for name in spec.inputs(cfg):
             ctx.input(name)
@@ -247,8 +250,8 @@ def run_stage(
 
 
 @contextmanager
-def _null() -> Iterator[None]:
-    yield
+def _null(value: Any = None) -> Iterator[Any]:
+    yield value
 
 
 @dataclass(frozen=True)

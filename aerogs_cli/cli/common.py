@@ -11,11 +11,12 @@ from typing import Annotated, Callable, Iterator, Optional
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from ..config import Config, load_config
-from ..errors import AerogsError
+from ..errors import AerogsError, InputError
+from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
 console = Console()
@@ -27,6 +28,14 @@ ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="TOML config fil
 ArtifactsOpt = Annotated[
     Optional[Path], typer.Option("--artifacts", help="Artifacts folder [default: artifacts/<config stem>/].")
 ]
+BackendOpt = Annotated[
+    Optional[str], typer.Option("--backend", help="local | dask: where parallel work runs [default: [execution] backend].")
+]
+SchedulerOpt = Annotated[
+    Optional[str],
+    typer.Option("--scheduler", help="Dask scheduler address tcp://host:8786 or tls://host:8786 (selects --backend dask; "
+                 "default: $AEROGS_SCHEDULER, then [execution] address)."),
+]  # fmt: skip
 
 
 def handle_errors(fn: Callable) -> Callable:
@@ -71,6 +80,37 @@ def apply_overrides(cfg: Config, overrides: dict) -> Config:
 
 
 @contextmanager
+def executor_for(cfg: Config, backend: Optional[str] = None, scheduler: Optional[str] = None) -> Iterator[Executor]:
+    """The executor of ``cfg``'s ``[execution]`` section with the command-line overrides,
+    for the command's duration.  It opens at the first parallel map; a Dask backend is
+    then announced on stdout (with its dashboard link when one is up)."""
+    if backend is not None and backend not in ("local", "dask"):
+        raise InputError(f"--backend: expected local or dask, got {backend!r}")
+    settings = resolve_settings(cfg.execution, backend=backend, scheduler=scheduler)
+
+    def announce(ex: Executor) -> None:
+        if ex.backend != "local":
+            link = ex.dashboard_link
+            console.print(f"execution: {escape(ex.describe())}" + (f", dashboard {link}" if link else ""), highlight=False)
+
+    with LazyExecutor(lambda: open_executor(settings), settings.backend, on_open=announce) as ex:
+        yield ex
+
+
+def print_map_stats(ex: Executor, start: int = 0) -> None:
+    """One line per parallel map since ``start`` on a distributed backend: data moved vs compute."""
+    if ex.backend == "local":
+        return
+    for st in ex.stats[start:]:
+        retried = f", {st.retried} items resubmitted" if st.retried else ""
+        console.print(
+            f"  {escape(st.task)} on {st.backend}: {st.n_items} items; shared data {st.shared_bytes / 1e6:.3g} MB "
+            f"to {st.workers} workers in {st.transfer_s:.3g} s; compute {st.compute_s:.3g} s{retried}",
+            highlight=False,
+        )
+
+
+@contextmanager
 def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
     """A ``progress(task, done, total)`` callback drawing rich bars on stderr."""
     quiet = not sys.stderr.isatty()
@@ -79,6 +119,8 @@ def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
         console=err_console,
         transient=True,
         disable=quiet,

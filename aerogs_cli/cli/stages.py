@@ -8,32 +8,51 @@ import typer
 
 from ..errors import CheckFailed
 from ..pipeline import StageResult, run_stage
-from .common import ArtifactsOpt, apply_overrides, ConfigOpt, DEFAULT_CONFIG, handle_errors, load, print_summary, progress_bars
+from .common import (
+    ArtifactsOpt,
+    BackendOpt,
+    ConfigOpt,
+    DEFAULT_CONFIG,
+    SchedulerOpt,
+    apply_overrides,
+    executor_for,
+    handle_errors,
+    load,
+    print_map_stats,
+    print_summary,
+    progress_bars,
+)
 
 
-def execute(stage: str, config, artifacts, overrides=None) -> StageResult:
+def execute(stage: str, config, artifacts, overrides=None, backend=None, scheduler=None) -> StageResult:
     """Load the config, run ``stage``, print its summary (exit 1 after it on a failed check).
 
     ``overrides`` (``{section: {key: value}}``) are command-line options that change the
     config; they are validated like the file and recorded in the artifact's provenance.
+    ``backend`` and ``scheduler`` choose where the stage's parallel maps run.
     """
     cfg, folder, hint = load(config, artifacts)
     if overrides:
         cfg = apply_overrides(cfg, overrides)
-    with progress_bars() as progress:
-        return run_and_show(stage, cfg, folder, hint, progress)
+    with executor_for(cfg, backend, scheduler) as ex, progress_bars() as progress:
+        return run_and_show(stage, cfg, folder, hint, progress, executor=ex)
 
 
-def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True) -> StageResult:
+def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True, executor=None) -> StageResult:
     """Run one stage and print its summary; a failed check prints it too, then re-raises."""
+    start = len(executor.stats) if executor is not None else 0
     try:
-        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock)
+        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock, executor=executor)
     except CheckFailed as exc:
         res = getattr(exc, "result", None)
         if res is not None:
             show(res)
+            if executor is not None:
+                print_map_stats(executor, start)
         raise
     show(result)
+    if executor is not None:
+        print_map_stats(executor, start)
     return result
 
 
@@ -52,9 +71,10 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     @handle_errors
-    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, backend: BackendOpt = None,
+              scheduler: SchedulerOpt = None) -> None:  # fmt: skip
         """Sweep K: SSE(K), the elbow and the certifiable K -> elbow.h5, elbow.png."""
-        execute("elbow", config, artifacts)
+        execute("elbow", config, artifacts, backend=backend, scheduler=scheduler)
 
     @app.command()
     @handle_errors
@@ -70,15 +90,17 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     @handle_errors
-    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, backend: BackendOpt = None,
+              scheduler: SchedulerOpt = None) -> None:  # fmt: skip
         """Tune a certified robust PD controller per cluster -> gains.h5, beta.png (exit 1 if any beta < beta_min)."""
-        execute("tune", config, artifacts)
+        execute("tune", config, artifacts, backend=backend, scheduler=scheduler)
 
     @app.command()
     @handle_errors
-    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, backend: BackendOpt = None,
+              scheduler: SchedulerOpt = None) -> None:  # fmt: skip
         """Dense-grid beta (general mu routine), held-out coverage, closed-loop Monte Carlo -> validation.h5 (exit 1 on fail)."""
-        execute("validate", config, artifacts)
+        execute("validate", config, artifacts, backend=backend, scheduler=scheduler)
 
     @app.command()
     @handle_errors

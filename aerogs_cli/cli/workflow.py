@@ -11,7 +11,18 @@ from rich.table import Table
 from ..artifacts import STAGES
 from ..errors import CheckFailed, InputError
 from ..pipeline import REGISTRY, artifacts_lock, status
-from .common import ArtifactsOpt, ConfigOpt, DEFAULT_CONFIG, console, handle_errors, load, progress_bars
+from .common import (
+    ArtifactsOpt,
+    BackendOpt,
+    ConfigOpt,
+    DEFAULT_CONFIG,
+    SchedulerOpt,
+    console,
+    executor_for,
+    handle_errors,
+    load,
+    progress_bars,
+)
 from .stages import run_and_show
 
 _STYLE = {"fresh": "green", "stale": "yellow", "missing": "red"}
@@ -43,6 +54,8 @@ def register(app: typer.Typer) -> None:
         force: Annotated[bool, typer.Option("--force", help="Rerun every stage, fresh or not.")] = False,
         until: Annotated[Optional[str], typer.Option("--until", help="Last stage to run.")] = None,
         keep_going: Annotated[bool, typer.Option("--keep-going", help="Continue after a failed check.")] = False,
+        backend: BackendOpt = None,
+        scheduler: SchedulerOpt = None,
     ) -> None:
         """Run every missing or stale stage in order (exit 1 if a check failed)."""
         cfg, folder, hint = load(config, artifacts)
@@ -53,7 +66,7 @@ def register(app: typer.Typer) -> None:
             order = order[: order.index(until) + 1]
         failed: list[str] = []
         ran = 0
-        with artifacts_lock(folder), progress_bars() as progress:
+        with artifacts_lock(folder), executor_for(cfg, backend, scheduler) as ex, progress_bars() as progress:
             for stage in order:
                 state = {r.stage: r for r in status(cfg, folder)}[stage]
                 if state.state == "fresh" and not force:
@@ -62,7 +75,7 @@ def register(app: typer.Typer) -> None:
                 console.print(f"[bold]{stage}[/]: {escape(why)}", highlight=False)
                 ran += 1
                 try:
-                    run_and_show(stage, cfg, folder, hint, progress, lock=False)
+                    run_and_show(stage, cfg, folder, hint, progress, lock=False, executor=ex)
                 except CheckFailed as exc:
                     failed.append(str(exc))
                     if not keep_going:

@@ -15,11 +15,13 @@ on this host, :mod:`.local`) and ``dask`` (a Dask ``distributed`` cluster,
 
 from __future__ import annotations
 
-from .base import BACKENDS, Executor, MapStats, ProgressFn, call_item, host_cores, register_backend
+from .base import BACKENDS, Executor, LazyExecutor, MapStats, ProgressFn, call_item, host_cores, register_backend
 from .local import LocalExecutor
+from .settings import open_executor, resolve_settings
 
 __all__ = [
     "Executor",
+    "LazyExecutor",
     "MapStats",
     "ProgressFn",
     "LocalExecutor",
@@ -27,4 +29,6 @@ __all__ = [
     "register_backend",
     "call_item",
     "host_cores",
+    "open_executor",
+    "resolve_settings",
 ]

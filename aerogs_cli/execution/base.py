@@ -11,6 +11,7 @@ from threadpoolctl import threadpool_limits
 
 __all__ = [
     "Executor",
+    "LazyExecutor",
     "MapStats",
     "ProgressFn",
     "BACKENDS",
@@ -180,3 +181,63 @@ def register_backend(name: str, factory: Callable[..., Executor]) -> None:
     """Make ``[execution] backend = name`` build its executor with ``factory(settings)``."""
     BACKENDS[name] = factory
 
+
+
+class LazyExecutor(Executor):
+    """An executor opened on first use (so a stage without parallel maps, or a run of
+    fresh stages, never starts or contacts a cluster).
+
+    Parameters
+    ----------
+    factory : callable
+        ``() -> Executor``, called once, at the first map.
+    backend : str
+        The backend ``factory`` opens (known before opening).
+    on_open : callable, optional
+        ``on_open(executor)``, called once the executor is open.
+    """
+
+    def __init__(self, factory: Callable[[], Executor], backend: str, on_open: Callable[[Executor], None] | None = None):
+        # no super().__init__(): ``stats`` is the opened executor's
+        self._factory = factory
+        self._backend = backend
+        self._on_open = on_open
+        self._inner: Executor | None = None
+
+    @property
+    def backend(self) -> str:  # type: ignore[override]
+        return self._backend
+
+    @property
+    def opened(self) -> bool:
+        return self._inner is not None
+
+    @property
+    def inner(self) -> Executor:
+        """The opened executor (opened now if needed)."""
+        if self._inner is None:
+            self._inner = self._factory()
+            if self._on_open is not None:
+                self._on_open(self._inner)
+        return self._inner
+
+    @property
+    def stats(self) -> list[MapStats]:  # type: ignore[override]
+        return self._inner.stats if self._inner is not None else []
+
+    def _run(self, fn, items, shared, n_jobs, task):
+        return self.inner._run(fn, items, shared, n_jobs, task)
+
+    def workers(self, n_jobs: int | None = None) -> int:
+        return self.inner.workers(n_jobs)
+
+    def describe(self) -> str:
+        return self.inner.describe()
+
+    @property
+    def dashboard_link(self) -> str | None:
+        return self.inner.dashboard_link if self._inner is not None else None
+
+    def close(self) -> None:
+        if self._inner is not None:
+            self._inner.close()
