@@ -29,12 +29,12 @@ ArtifactsOpt = Annotated[
     Optional[Path], typer.Option("--artifacts", help="Artifacts folder [default: artifacts/<config stem>/].")
 ]
 BackendOpt = Annotated[
-    Optional[str], typer.Option("--backend", help="local | dask: where parallel work runs [default: [execution] backend].")
+    Optional[str], typer.Option("--backend", help="local | dask: where parallel work runs (default: the config's execution.backend).")
 ]
 SchedulerOpt = Annotated[
     Optional[str],
     typer.Option("--scheduler", help="Dask scheduler address tcp://host:8786 or tls://host:8786 (selects --backend dask; "
-                 "default: $AEROGS_SCHEDULER, then [execution] address)."),
+                 "default: $AEROGS_SCHEDULER, then the config's execution.address)."),
 ]  # fmt: skip
 
 
