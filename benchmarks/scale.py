@@ -41,6 +41,22 @@ from stages import RESULTS, ROOT, busy_cores, code_fingerprint, cpu_jiffies, mac
 RUNS = {"local-1": ("local", 1), "local-2": ("local", 2), "dask-1": ("dask", 1), "dask-2": ("dask", 2)}
 
 
+def tree_cpu_s() -> float:
+    """CPU seconds (user + system) of this process and all its live descendants (the local
+    backend's loky workers, the LocalCluster's nannies and workers), via psutil."""
+    import psutil
+
+    me = psutil.Process()
+    total = 0.0
+    for p in [me, *me.children(recursive=True)]:
+        try:
+            t = p.cpu_times()
+            total += t.user + t.system
+        except psutil.Error:  # exited in between
+            pass
+    return total
+
+
 def log(msg: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
@@ -83,17 +99,18 @@ def one_run(name: str, cfg, folder: Path) -> dict:
         for stage in ("tune", "validate"):
             shutil.rmtree(folder / ".checkpoints", ignore_errors=True)
             (folder / FILENAMES[stage]).unlink(missing_ok=True)
-            j0, t1 = cpu_jiffies(), time.perf_counter()
+            j0, t1, c0 = cpu_jiffies(), time.perf_counter(), tree_cpu_s()
             failed = None
             try:
                 run_stage(stage, cfg, folder, executor=ex)
             except CheckFailed as exc:  # the artifact is written; record the check
                 failed = str(exc)
             wall = time.perf_counter() - t1
+            cpu = tree_cpu_s() - c0  # live processes only: a worker that exited is not counted
             art = read_artifact(folder / FILENAMES[stage], stage)
-            out["stages"][stage] = {"wall_s": wall, "busy_cores": busy_cores(j0), "content_sha256": art.content_sha256,
-                                    "check_failed": failed}  # fmt: skip
-            log(f"{name}: {stage} {wall:.1f} s (machine busy {out['stages'][stage]['busy_cores']:.2f} cores)"
+            out["stages"][stage] = {"wall_s": wall, "cpu_s": cpu, "busy_cores": busy_cores(j0),
+                                    "content_sha256": art.content_sha256, "check_failed": failed}  # fmt: skip
+            log(f"{name}: {stage} {wall:.1f} s, {cpu:.1f} CPU s (machine busy {out['stages'][stage]['busy_cores']:.2f} cores)"
                 + (f" [check failed: {failed[:80]}]" if failed else ""))  # fmt: skip
         out["maps"] = [dict(task=s.task, n_items=s.n_items, workers=s.workers, shared_bytes=s.shared_bytes,
                             transfer_s=s.transfer_s, compute_s=s.compute_s, retried=s.retried) for s in ex.stats]  # fmt: skip
@@ -120,15 +137,17 @@ def markdown(res: dict) -> str:
     L.append("Every worker has one BLAS thread; the machine is shared with other jobs, so 'busy cores' (all "
              "processes, ours included) shows how disturbed each timing was.")
     L += ["", "| run | tune [s] | validate [s] | MC map [s] | s / flight | dense-beta map [s] | tune s / cluster | "
-          "startup [s] | busy cores (tune / validate) |", "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+          "startup [s] | our CPU s (tune / validate) | busy cores (tune / validate) |",
+          "|---|---:|---:|---:|---:|---:|---:|---:|---|---|"]
     for name, r in res["runs"].items():
         u = per_unit(r, K, F)
         maps = {m["task"]: m for m in r["maps"]}
         st = r["stages"]
+        cpu = " / ".join(f"{st[x]['cpu_s']:.0f}" if "cpu_s" in st[x] else "-" for x in ("tune", "validate"))
         L.append(f"| {name} | {st['tune']['wall_s']:.1f} | {st['validate']['wall_s']:.1f} | "
                  f"{maps['validate: Monte Carlo']['compute_s']:.1f} | {u['mc_s_per_flight']:.3f} | "
                  f"{maps['validate: dense beta']['compute_s']:.1f} | {u['tune_s_per_cluster']:.4f} | "
-                 f"{r['startup_s']:.2f} | {st['tune']['busy_cores']:.2f} / {st['validate']['busy_cores']:.2f} |")
+                 f"{r['startup_s']:.2f} | {cpu} | {st['tune']['busy_cores']:.2f} / {st['validate']['busy_cores']:.2f} |")
     L += ["", "Speed-up, 2 workers over 1 (stage wall time):", "",
           "| backend | tune | validate | Monte Carlo map |", "|---|---:|---:|---:|"]
     for kind in ("local", "dask"):
