@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
 from .errors import ConfigError
 
@@ -35,8 +35,21 @@ __all__ = [
     "config_to_json",
 ]
 
-Pos = Annotated[float, Field(gt=0)]
-NonNeg = Annotated[float, Field(ge=0)]
+# Every number of a config is checked at load: a float must be a finite number (TOML's
+# ``inf`` and ``nan`` are refused) and an int a whole number (``"24"``, ``24.0`` and
+# ``true`` are refused: strict mode); each field also has a physical range.
+Real = Annotated[float, Strict(), AllowInfNan(False)]
+Whole = Annotated[int, Strict()]
+Flag = Annotated[bool, Strict()]
+Pos = Annotated[Real, Field(gt=0)]
+NonNeg = Annotated[Real, Field(ge=0)]
+Seed = Annotated[Whole, Field(ge=0, le=2**32 - 1)]
+Jobs = Annotated[Whole, Field(ge=1, le=256)]
+#: kg, m, kg m^2, N (a generous physical range for a multirotor with an arm)
+Mass = Annotated[Pos, Field(le=1e3)]
+Length = Annotated[Pos, Field(le=100.0)]
+Coord = Annotated[Real, Field(ge=-1e3, le=1e3)]  # a position (m) or an angle (rad)
+Seconds = Annotated[NonNeg, Field(le=1e6)]
 
 
 class _Section(BaseModel):
@@ -70,19 +83,19 @@ class ModelConfig(_Section):
         Joint torque limit (symmetric), N m.
     """
 
-    m_uav: Pos = 4.5
-    inertia_uav: tuple[Pos, Pos, Pos] = (0.075, 0.075, 0.12)
-    r0: tuple[float, float, float] = (0.0, 0.0, -0.1)
-    link1_length: Pos = 0.2
-    link1_mass: Pos = 0.3
-    link2_length: Pos = 0.3
-    link2_mass: Pos = 0.45
-    g: Pos = 9.81
-    arm_length: Pos = 0.5
-    k_psi: Pos = 0.016
-    thrust_min: NonNeg = 0.0
-    thrust_max: Pos = 30.0
-    joint_torque_max: Pos = 20.0
+    m_uav: Mass = 4.5
+    inertia_uav: tuple[Mass, Mass, Mass] = (0.075, 0.075, 0.12)
+    r0: tuple[Annotated[Real, Field(ge=-100, le=100)], Annotated[Real, Field(ge=-100, le=100)], Annotated[Real, Field(ge=-100, le=100)]] = (0.0, 0.0, -0.1)
+    link1_length: Length = 0.2
+    link1_mass: Mass = 0.3
+    link2_length: Length = 0.3
+    link2_mass: Mass = 0.45
+    g: Annotated[Pos, Field(le=100.0)] = 9.81
+    arm_length: Length = 0.5
+    k_psi: Length = 0.016
+    thrust_min: Annotated[NonNeg, Field(le=1e6)] = 0.0
+    thrust_max: Annotated[Pos, Field(le=1e6)] = 30.0
+    joint_torque_max: Annotated[Pos, Field(le=1e6)] = 20.0
 
     @model_validator(mode="after")
     def _check(self):
@@ -119,20 +132,20 @@ class SampleConfig(_Section):
         Seed of the velocity draw.
     """
 
-    joint_grid: Annotated[int, Field(ge=2)] = 19
-    joint_low: float = -HALF_PI
-    joint_high: float = HALF_PI
-    masses: tuple[NonNeg, ...] = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0)
-    dimensions: tuple[tuple[Pos, Pos, Pos], ...] = (
+    joint_grid: Annotated[Whole, Field(ge=2, le=1000)] = 19
+    joint_low: Annotated[Real, Field(ge=-math.pi, le=math.pi)] = -HALF_PI
+    joint_high: Annotated[Real, Field(ge=-math.pi, le=math.pi)] = HALF_PI
+    masses: tuple[Annotated[NonNeg, Field(le=1e3)], ...] = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0)
+    dimensions: tuple[tuple[Length, Length, Length], ...] = (
         (0.1, 0.02, 0.02),
         (0.4, 0.05, 0.05),
         (0.6, 0.08, 0.08),
     )
-    n_velocities: Annotated[int, Field(ge=1)] = 5
-    max_z_rate: NonNeg = 0.5
-    max_attitude_rate: NonNeg = HALF_PI
-    max_joint_rate: NonNeg = HALF_PI
-    seed: Annotated[int, Field(ge=0)] = 0
+    n_velocities: Annotated[Whole, Field(ge=1, le=1000)] = 5
+    max_z_rate: Annotated[NonNeg, Field(le=100.0)] = 0.5
+    max_attitude_rate: Annotated[NonNeg, Field(le=100.0)] = HALF_PI
+    max_joint_rate: Annotated[NonNeg, Field(le=100.0)] = HALF_PI
+    seed: Seed = 0
 
     @field_validator("masses", "dimensions")
     @classmethod
@@ -172,15 +185,15 @@ class ElbowConfig(_Section):
         Worker processes for the sweep (results do not depend on it).
     """
 
-    k_min: Annotated[int, Field(ge=1)] = 10
-    k_max: Annotated[int, Field(ge=2)] = 500
-    k_step: Annotated[int, Field(ge=1)] = 10
+    k_min: Annotated[Whole, Field(ge=1)] = 10
+    k_max: Annotated[Whole, Field(ge=2)] = 500
+    k_step: Annotated[Whole, Field(ge=1)] = 10
     rule: Literal["max-chord-smooth", "max-chord"] = "max-chord-smooth"
     method: Literal["full", "minibatch"] = "minibatch"
-    batch_size: Annotated[int, Field(ge=64)] = 4096
-    n_init: Annotated[int, Field(ge=1)] = 1
-    seed: Annotated[int, Field(ge=0)] = 0
-    n_jobs: Annotated[int, Field(ge=1)] = 2
+    batch_size: Annotated[Whole, Field(ge=64, le=10**7)] = 4096
+    n_init: Annotated[Whole, Field(ge=1, le=1000)] = 1
+    seed: Seed = 0
+    n_jobs: Jobs = 2
 
     @model_validator(mode="after")
     def _check(self):
@@ -216,12 +229,19 @@ class ClusterConfig(_Section):
     seed : int
     """
 
-    k: Annotated[int, Field(ge=1)] | Literal["elbow"] = 300
+    k: Annotated[Whole, Field(ge=1)] | Literal["elbow"] = 300
     features: Literal["inertia", "paper"] = "inertia"
-    w_n: NonNeg = 0.3
-    n_init: Annotated[int, Field(ge=1)] = 1
-    max_iter: Annotated[int, Field(ge=1)] = 300
-    seed: Annotated[int, Field(ge=0)] = 0
+    w_n: Annotated[NonNeg, Field(le=1e6)] = 0.3
+    n_init: Annotated[Whole, Field(ge=1, le=1000)] = 1
+    max_iter: Annotated[Whole, Field(ge=1, le=10**6)] = 300
+    seed: Seed = 0
+
+    @field_validator("k", mode="before")
+    @classmethod
+    def _k_kind(cls, v):
+        if isinstance(v, str) and v != "elbow":
+            raise ValueError(f'must be a whole number >= 1 or "elbow", got {v!r}')
+        return v
 
 
 class BoundConfig(_Section):
@@ -249,10 +269,13 @@ class BoundConfig(_Section):
     formulation: Literal["normalized", "paper"] = "normalized"
     bias: Literal["gravity", "constant"] = "gravity"
     nominal: Literal["centered", "mean"] = "centered"
-    percentile: Annotated[float, Field(gt=0, le=100)] = 99.0
-    gamma_m_target: Annotated[float, Field(gt=0)] = 0.8
-    coverage_samples: Annotated[int, Field(ge=1)] = 5000
-    coverage_seed: Annotated[int, Field(ge=0)] = 1
+    percentile: Annotated[Real, Field(gt=0, le=100)] = 99.0
+    gamma_m_target: Annotated[Pos, Field(le=1e3)] = 0.8
+    coverage_samples: Annotated[Whole, Field(ge=1, le=10**7)] = 5000
+    coverage_seed: Seed = 1
+
+
+Weight = Annotated[NonNeg, Field(le=1e6)]
 
 
 class SchedulerConfig(_Section):
@@ -277,9 +300,9 @@ class SchedulerConfig(_Section):
         on it; 24 makes a second query rare on the paper grid).
     """
 
-    k_neighbors: Annotated[int, Field(ge=1)] = 4
+    k_neighbors: Annotated[Whole, Field(ge=1, le=1000)] = 4
     lookup: Literal["samples", "centroids"] = "samples"
-    weights: tuple[NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg] = (
+    weights: tuple[Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight] = (
         1.0,
         1.0,
         1.0,
@@ -293,14 +316,17 @@ class SchedulerConfig(_Section):
         1.0,
         1.0,
     )
-    eps: Annotated[float, Field(gt=0)] = 1e-6
-    n_candidates: Annotated[int, Field(ge=1)] = 24
+    eps: Annotated[Pos, Field(le=1e3)] = 1e-6
+    n_candidates: Annotated[Whole, Field(ge=1, le=10**5)] = 24
 
     @model_validator(mode="after")
     def _check(self):
         if not any(w > 0 for w in self.weights):
             raise ValueError("at least one schedule weight must be positive")
         return self
+
+
+Gain = Annotated[Pos, Field(le=1e9)]
 
 
 class TuneConfig(_Section):
@@ -352,31 +378,31 @@ class TuneConfig(_Section):
     """
 
     method: Literal["ga", "nsga2"] = "ga"
-    kp_bounds: tuple[Pos, Pos] = (10.0, 3000.0)
-    kd_bounds: tuple[Pos, Pos] = (1.0, 200.0)
-    T: Pos = 0.01
-    e_tol: Pos = 0.1
-    beta_min: Pos = 1.0
-    horizon: Pos = 2.0
-    a1: NonNeg = 1.0
-    a2: NonNeg = 0.3
-    a3: NonNeg = 100.0
-    reference_wn: Pos = 20.0
-    population: Annotated[int, Field(ge=4)] = 40
-    generations: Annotated[int, Field(ge=1)] = 40
-    elite: Annotated[int, Field(ge=0)] = 2
-    crossover_prob: Annotated[float, Field(ge=0, le=1)] = 0.9
-    mutation_prob: Annotated[float, Field(ge=0, le=1)] = 0.15
-    mutation_sigma: Annotated[float, Field(gt=0)] = 0.1
-    seed: Annotated[int, Field(ge=0)] = 0
-    n_jobs: Annotated[int, Field(ge=1)] = 2
-    chunk: Annotated[int, Field(ge=1)] = 50
-    n_grid: Annotated[int, Field(ge=8)] = 80
-    n_resonance: Annotated[int, Field(ge=0)] = 5
-    n_peaks: Annotated[int, Field(ge=0)] = 3
-    w_min: Pos = 1e-2
-    w_max: Pos = 1e4
-    search_margin: Annotated[float, Field(ge=0, lt=0.5)] = 0.01
+    kp_bounds: tuple[Gain, Gain] = (10.0, 3000.0)
+    kd_bounds: tuple[Gain, Gain] = (1.0, 200.0)
+    T: Annotated[Pos, Field(le=10.0)] = 0.01
+    e_tol: Annotated[Pos, Field(le=1e6)] = 0.1
+    beta_min: Annotated[Pos, Field(le=1e3)] = 1.0
+    horizon: Annotated[Pos, Field(le=1e3)] = 2.0
+    a1: Annotated[NonNeg, Field(le=1e9)] = 1.0
+    a2: Annotated[NonNeg, Field(le=1e9)] = 0.3
+    a3: Annotated[NonNeg, Field(le=1e9)] = 100.0
+    reference_wn: Annotated[Pos, Field(le=1e5)] = 20.0
+    population: Annotated[Whole, Field(ge=4, le=10**5)] = 40
+    generations: Annotated[Whole, Field(ge=1, le=10**5)] = 40
+    elite: Annotated[Whole, Field(ge=0)] = 2
+    crossover_prob: Annotated[Real, Field(ge=0, le=1)] = 0.9
+    mutation_prob: Annotated[Real, Field(ge=0, le=1)] = 0.15
+    mutation_sigma: Annotated[Pos, Field(le=100.0)] = 0.1
+    seed: Seed = 0
+    n_jobs: Jobs = 2
+    chunk: Annotated[Whole, Field(ge=1, le=10**6)] = 50
+    n_grid: Annotated[Whole, Field(ge=8, le=10**5)] = 80
+    n_resonance: Annotated[Whole, Field(ge=0, le=1000)] = 5
+    n_peaks: Annotated[Whole, Field(ge=0, le=1000)] = 3
+    w_min: Annotated[Pos, Field(le=1e9)] = 1e-2
+    w_max: Annotated[Pos, Field(le=1e9)] = 1e4
+    search_margin: Annotated[Real, Field(ge=0, lt=0.5)] = 0.01
 
     @model_validator(mode="after")
     def _check(self):
@@ -391,29 +417,33 @@ class TuneConfig(_Section):
         return self
 
 
+#: A closed-loop run: longer than a day is not a scenario (resource limits are checked too).
+Duration = Annotated[Pos, Field(le=86400.0)]
+
+
 class HoldRef(_Section):
     """Constant reference."""
 
     type: Literal["hold"] = "hold"
-    value: float = 0.0
+    value: Coord = 0.0
 
 
 class SineRef(_Section):
     """``offset + amplitude * sin(frequency * t + phase)`` (frequency in rad/s)."""
 
     type: Literal["sine"] = "sine"
-    amplitude: float = 0.0
-    frequency: NonNeg = 1.0
-    phase: float = 0.0
-    offset: float = 0.0
+    amplitude: Coord = 0.0
+    frequency: Annotated[NonNeg, Field(le=1e4)] = 1.0
+    phase: Coord = 0.0
+    offset: Coord = 0.0
 
 
 class WaypointsRef(_Section):
     """Cubic spline through ``(times, values)`` with zero end velocities; held outside."""
 
     type: Literal["waypoints"] = "waypoints"
-    times: tuple[float, ...]
-    values: tuple[float, ...]
+    times: tuple[Seconds, ...]
+    values: tuple[Coord, ...]
 
     @model_validator(mode="after")
     def _check(self):
@@ -430,9 +460,9 @@ Reference = Annotated[HoldRef | SineRef | WaypointsRef, Field(discriminator="typ
 class PayloadEvent(_Section):
     """From time ``t`` (s) on, the gripper holds ``mass`` (kg) of size ``dims`` (m)."""
 
-    t: NonNeg = 0.0
-    mass: NonNeg = 0.0
-    dims: tuple[NonNeg, NonNeg, NonNeg] = (0.0, 0.0, 0.0)
+    t: Seconds = 0.0
+    mass: Annotated[NonNeg, Field(le=1e3)] = 0.0
+    dims: tuple[Annotated[NonNeg, Field(le=100.0)], Annotated[NonNeg, Field(le=100.0)], Annotated[NonNeg, Field(le=100.0)]] = (0.0, 0.0, 0.0)
 
 
 class ScenarioConfig(_Section):
@@ -450,7 +480,7 @@ class ScenarioConfig(_Section):
         Start on the reference (position and velocity) or at rest at the reference position.
     """
 
-    duration: Pos = 30.0
+    duration: Duration = 30.0
     z: Reference = HoldRef(value=1.0)
     phi: Reference = HoldRef()
     theta: Reference = HoldRef()
@@ -471,6 +501,10 @@ class ScenarioConfig(_Section):
         if any(b.t <= a.t for a, b in zip(self.payload, self.payload[1:])):
             raise ValueError("payload event times must increase")
         return self
+
+
+#: N or N m
+Force = Annotated[Real, Field(ge=-1e6, le=1e6)]
 
 
 class SimulateConfig(_Section):
@@ -507,27 +541,27 @@ class SimulateConfig(_Section):
     """
 
     controller: Literal["scheduled", "hard-switch", "global", "computed-torque"] = "scheduled"
-    plant_rate: Pos = 2000.0
-    control_rate: Pos = 500.0
-    saturation: bool = True
-    noise_q: NonNeg = 0.0
-    noise_qd: NonNeg = 0.0
-    noise_seed: Annotated[int, Field(ge=0)] = 0
-    delay_steps: Annotated[int, Field(ge=0)] = 0
-    declared_lag: NonNeg = 0.0
-    declared_mass_scale: NonNeg = 1.0
-    disturbance: tuple[float, float, float, float, float, float] = (0.0,) * 6
-    disturbance_start: NonNeg = 0.0
-    disturbance_end: NonNeg = 0.0
-    computed_torque_wn: Pos = 20.0
-    divergence_error: Pos = 3.0
+    plant_rate: Annotated[Pos, Field(le=1e6)] = 2000.0
+    control_rate: Annotated[Pos, Field(le=1e6)] = 500.0
+    saturation: Flag = True
+    noise_q: Annotated[NonNeg, Field(le=1e3)] = 0.0
+    noise_qd: Annotated[NonNeg, Field(le=1e3)] = 0.0
+    noise_seed: Seed = 0
+    delay_steps: Annotated[Whole, Field(ge=0, le=10**6)] = 0
+    declared_lag: Seconds = 0.0
+    declared_mass_scale: Annotated[NonNeg, Field(le=1e3)] = 1.0
+    disturbance: tuple[Force, Force, Force, Force, Force, Force] = (0.0,) * 6
+    disturbance_start: Seconds = 0.0
+    disturbance_end: Seconds = 0.0
+    computed_torque_wn: Annotated[Pos, Field(le=1e5)] = 20.0
+    divergence_error: Annotated[Pos, Field(le=1e3)] = 3.0
     compare: tuple[Literal["scheduled", "hard-switch", "global", "computed-torque"], ...] = (
         "scheduled",
         "hard-switch",
         "global",
         "computed-torque",
     )
-    comparison: bool = False
+    comparison: Flag = False
 
     @model_validator(mode="after")
     def _check(self):
@@ -576,24 +610,24 @@ class ValidateConfig(_Section):
         Largest allowed fraction of time with an actuator at its limit, per run.
     """
 
-    dense_factor: Annotated[int, Field(ge=1)] = 10
-    n_critical: Annotated[int, Field(ge=1)] = 3
-    coverage_samples: Annotated[int, Field(ge=1)] = 20000
-    coverage_seed: Annotated[int, Field(ge=0)] = 2
-    mc_scenarios: Annotated[int, Field(ge=0)] = 100
-    mc_duration: Pos = 30.0
-    mc_amplitude_min: NonNeg = 0.2
-    mc_noise_q: NonNeg = 1e-3
-    mc_noise_qd: NonNeg = 1e-2
-    mc_seed: Annotated[int, Field(ge=0)] = 0
-    n_jobs: Annotated[int, Field(ge=1)] = 2
-    min_beta: Pos = 1.0
-    beta_rel_tol: Annotated[float, Field(ge=0)] = 0.02
-    max_coverage_exceed: Annotated[float, Field(ge=0, le=1)] = 0.5
-    max_diverged: Annotated[int, Field(ge=0)] = 0
-    max_joint_error: Pos = 0.25
-    max_body_error: Pos = 0.1
-    max_saturated_fraction: Annotated[float, Field(ge=0, le=1)] = 0.05
+    dense_factor: Annotated[Whole, Field(ge=1, le=1000)] = 10
+    n_critical: Annotated[Whole, Field(ge=1, le=1000)] = 3
+    coverage_samples: Annotated[Whole, Field(ge=1, le=10**7)] = 20000
+    coverage_seed: Seed = 2
+    mc_scenarios: Annotated[Whole, Field(ge=0, le=10**5)] = 100
+    mc_duration: Duration = 30.0
+    mc_amplitude_min: Annotated[NonNeg, Field(le=math.pi)] = 0.2
+    mc_noise_q: Annotated[NonNeg, Field(le=1e3)] = 1e-3
+    mc_noise_qd: Annotated[NonNeg, Field(le=1e3)] = 1e-2
+    mc_seed: Seed = 0
+    n_jobs: Jobs = 2
+    min_beta: Annotated[Pos, Field(le=1e3)] = 1.0
+    beta_rel_tol: Annotated[Real, Field(ge=0, le=1e3)] = 0.02
+    max_coverage_exceed: Annotated[Real, Field(ge=0, le=1)] = 0.5
+    max_diverged: Annotated[Whole, Field(ge=0)] = 0
+    max_joint_error: Annotated[Pos, Field(le=1e3)] = 0.25
+    max_body_error: Annotated[Pos, Field(le=1e3)] = 0.1
+    max_saturated_fraction: Annotated[Real, Field(ge=0, le=1)] = 0.05
 
 
 # --------------------------------------------------------------------------------------
@@ -618,15 +652,112 @@ class Config(_Section):
     simulate: SimulateConfig = SimulateConfig()
     scenario: ScenarioConfig = ScenarioConfig()
 
+    @model_validator(mode="after")
+    def _consistent(self):
+        # checks across sections (each message starts with the field it names)
+        n = sample_count(self.sample)
+        if self.elbow.k_max > n:
+            raise ValueError(f"elbow.k_max: {self.elbow.k_max} is more than the {n} samples of [sample]"
+                             " (joint_grid^2 x payloads x n_velocities)")  # fmt: skip
+        if self.cluster.k != "elbow" and self.cluster.k > n:
+            raise ValueError(f"cluster.k: {self.cluster.k} is more than the {n} samples of [sample]")
+        k = self.elbow.k_min if self.cluster.k == "elbow" else self.cluster.k
+        if self.scheduler.k_neighbors > k:
+            raise ValueError(f"scheduler.k_neighbors: {self.scheduler.k_neighbors} is more than the {k} clusters")
+        period = 1.0 / self.simulate.control_rate
+        for name, d in (("scenario.duration", self.scenario.duration), ("validate.mc_duration", self.validation.mc_duration)):
+            if d < 2 * period:
+                raise ValueError(f"{name}: {d:g} s is shorter than two control periods (2 / simulate.control_rate = {2 * period:g} s)")
+        return self
 
-def _format_error(path: Path, err: ValidationError) -> str:
-    first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "(root)"
-    msg = first["msg"]
+
+def sample_count(s: SampleConfig) -> int:
+    """Samples of the ``sample`` grid (before invalid ones are dropped)."""
+    payloads = sum(1 if m == 0.0 else len(s.dimensions) for m in s.masses)
+    return s.joint_grid**2 * payloads * s.n_velocities
+
+
+#: pydantic's names of union members in an error location (not TOML keys)
+_UNION_TAGS = {"hold", "sine", "waypoints"}
+
+
+def _where(loc) -> str:
+    """A pydantic error location as the dotted TOML key (``tune.kp_bounds[1]``)."""
+    parts: list[str] = []
+    for p in loc:
+        if isinstance(p, int):
+            if parts:
+                parts[-1] += f"[{p}]"
+        elif p in _UNION_TAGS or "[" in p or "-" in p:
+            continue
+        else:
+            parts.append(p)
+    return toml_name(".".join(parts))
+
+
+def _describe(value) -> str:
+    if isinstance(value, str):
+        return f"{value!r} (a quoted string)"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return repr(value)
+
+
+def _suggest(loc) -> str:
+    """`` (did you mean x?)`` for a misspelt key of a section."""
+    import difflib
+
+    if len(loc) != 2 or not isinstance(loc[1], str):
+        return ""
+    section = "validation" if loc[0] == "validate" else loc[0]
+    field = Config.model_fields.get(section)
+    model = getattr(field, "annotation", None)
+    names = list(getattr(model, "model_fields", {}))
+    close = difflib.get_close_matches(loc[1], names, n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _message(e: dict) -> str:
+    """One validation error as ``field: problem, got value``."""
+    kind, loc, msg, value = e["type"], e["loc"], e["msg"], e.get("input")
+    where = _where(loc)
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
-    extra = f" (and {err.error_count() - 1} more)" if err.error_count() > 1 else ""
-    return f"invalid config {path}: {loc}: {msg}{extra}"
+    scalar = not isinstance(value, (dict, list, tuple))
+    if kind == "extra_forbidden":
+        keys = list(Config.model_fields) + ["validate"]
+        if len(loc) == 1:
+            return f"{where}: unknown section (sections: {', '.join(k for k in keys if k != 'validation')})"
+        return f"{where}: unknown key{_suggest(loc)}"
+    if kind == "int_type":
+        msg = "must be a whole number (no quotes, no decimal point)"
+    elif kind == "float_type":
+        msg = "must be a number (no quotes)"
+    elif kind == "bool_type":
+        msg = "must be true or false (no quotes)"
+    elif kind == "finite_number":
+        msg = "must be a finite number (not inf or nan)"
+    else:
+        msg = msg.replace("Input should be", "must be")
+    if kind.endswith("_type") or kind in {"finite_number", "literal_error"} or kind.startswith(("greater", "less")):
+        if scalar:
+            msg += f", got {_describe(value)}"
+    if not where:  # a check across sections: the message names its field
+        return msg
+    return f"{where}: {msg}"
+
+
+def validation_message(err: ValidationError) -> str:
+    """The first error of a validation as one line in TOML terms (``tune.population: ...``)."""
+    errors = err.errors()
+    extra = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    return _message(errors[0]) + extra
+
+
+def _format_error(path: Path, err: ValidationError) -> str:
+    return f"invalid config {path}: {validation_message(err)}"
 
 
 def load_config(path: str | Path) -> Config:
@@ -649,11 +780,16 @@ def load_config(path: str | Path) -> Config:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {path}") from None
     except OSError as exc:
         raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(f"config {path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line {line})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

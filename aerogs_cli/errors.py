@@ -19,6 +19,9 @@ __all__ = [
     "CheckFailed",
     "DivergenceError",
     "LockError",
+    "StaleInputError",
+    "StorageError",
+    "os_error_message",
 ]
 
 
@@ -50,6 +53,48 @@ class LockError(InputError):
     """Another aerogs process holds the artifacts folder."""
 
     exit_code = 2
+
+
+class StaleInputError(InputError):
+    """An input artifact is out of date with the config (remake it, or ``--allow-stale``)."""
+
+    exit_code = 2
+
+
+class StorageError(InputError):
+    """A file or folder cannot be created, read or written (permissions, an immutable or
+    read-only folder, a file where a folder should be, a full disk)."""
+
+    exit_code = 2
+
+
+def os_error_message(exc: OSError, what: str = "", path=None) -> str:
+    """One line for an operating-system error, naming the path and what was being done.
+
+    Parameters
+    ----------
+    exc : OSError
+    what : str
+        What was being attempted ("create the artifacts folder"), optional.
+    path : path-like, optional
+        The path to name when ``exc`` carries none.
+    """
+    import errno
+
+    where = path if path is not None else (exc.filename or "")
+    reasons = {
+        errno.EACCES: "permission denied",
+        errno.EPERM: "operation not permitted (is it immutable, chattr +i?)",
+        errno.EROFS: "read-only file system",
+        errno.ENOTDIR: "a part of the path is a file, not a folder",
+        errno.EEXIST: "exists and is not a folder",
+        errno.EISDIR: "is a folder, not a file",
+        errno.ENOSPC: "no space left on the device",
+        errno.ENOENT: "no such file or folder",
+    }
+    reason = reasons.get(exc.errno, (exc.strerror or type(exc).__name__).lower())
+    head = f"cannot {what} " if what else ""
+    return f"{head}{where}: {reason}".strip()
 
 
 class CheckFailed(AerogsError):

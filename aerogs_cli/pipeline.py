@@ -11,8 +11,10 @@ content hashes, and the reason a stage is stale).
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import os
+import tempfile
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -21,7 +23,8 @@ from typing import Any, Callable, Iterator
 
 from .artifacts import FILENAMES, SCHEMA_VERSION, STAGES, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash, toml_name
-from .errors import CheckFailed, LockError
+from .errors import ArtifactError, CheckFailed, LockError, StaleInputError, StorageError, os_error_message
+from .workers import workers_exit_with_parent
 
 __all__ = [
     "StageSpec",
@@ -35,6 +38,8 @@ __all__ = [
     "run_stage",
     "status",
     "artifacts_lock",
+    "lock_holder",
+    "outputs_record",
 ]
 
 ProgressFn = Callable[[str, int, int], None]
@@ -62,6 +67,8 @@ class StageOutput:
     volatile_attrs : tuple of str
         Attributes that differ between identical runs (timings, resume counts): stored
         but not hashed, so they never make downstream stages stale.
+    warnings : list of str
+        Things the user should know that are not failures (the command prints them).
     """
 
     datasets: dict[str, Dataset]
@@ -72,22 +79,28 @@ class StageOutput:
     figures: dict[str, Callable[[Path], None]] = field(default_factory=dict)
     after_write: Callable[[], None] | None = None
     volatile_attrs: tuple[str, ...] = ()
+    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass
 class Context:
-    """What a builder gets: the config, the folder, progress, and its inputs."""
+    """What a builder gets: the config, the folder, progress, and its inputs.
+
+    ``inputs_dir`` is where the inputs are read (the artifacts folder unless a mission
+    flies a finished design from another folder).
+    """
 
     cfg: Config
     artifacts_dir: Path
     config_hint: str = ""
     progress: ProgressFn | None = None
     loaded: dict[str, Artifact] = field(default_factory=dict)
+    inputs_dir: Path | None = None
 
     def input(self, stage: str) -> Artifact:
         """Read (once) the artifact of an upstream stage."""
         if stage not in self.loaded:
-            path = self.artifacts_dir / FILENAMES[stage]
+            path = (self.inputs_dir or self.artifacts_dir) / FILENAMES[stage]
             self.loaded[stage] = read_artifact(path, stage, self.config_hint)
         return self.loaded[stage]
 
@@ -108,6 +121,9 @@ class StageSpec:
         Dotted fields inside those sections that do not change the result (``n_jobs``).
     inputs : callable
         ``cfg -> tuple of upstream stage names`` whose artifacts the stage reads.
+    outputs : tuple of str
+        Every file the stage may write beside its artifact; those a run does not write
+        are removed, so that nothing left over looks current.
     """
 
     name: str
@@ -116,6 +132,7 @@ class StageSpec:
     build: Callable[[Context], StageOutput]
     description: str = ""
     ignore: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
 
 
 REGISTRY: dict[str, StageSpec] = {}
@@ -140,31 +157,168 @@ def default_artifacts_dir(config_path: str | Path) -> Path:
     return Path("artifacts") / Path(config_path).stem
 
 
+LOCK_NAME = ".aerogs.lock"
+_HELD: dict[Path, int] = {}  # folders this process holds the lock of -> lock file descriptor
+
+
+def make_folder(folder: Path) -> None:
+    """Create an artifacts folder (and parents), as a :class:`StorageError` on failure."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "create the artifacts folder", folder)) from None
+    try:  # a real write says why (read-only, immutable, ...), where os.access may not
+        fd, probe = tempfile.mkstemp(prefix=".aerogs-probe.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "write into", folder)) from None
+
+
+def _check_replaceable(paths) -> None:
+    """Refuse before work when an existing output cannot be replaced (immutable, append-only)."""
+    for path in paths:
+        if path.exists() and not os.access(path, os.W_OK):
+            try:
+                with open(path, "r+b"):
+                    pass
+            except OSError as exc:
+                raise StorageError(os_error_message(exc, "replace", path)) from None
+
+
 @contextmanager
 def artifacts_lock(folder: Path) -> Iterator[None]:
     """Hold an exclusive lock on an artifacts folder, or refuse at once.
+
+    The lock file holds ``"<pid> <stage>"``, so that ``status`` can say who runs what.
 
     Raises
     ------
     LockError
         Another process holds the lock.
+    StorageError
+        The folder or its lock file cannot be created or written.
     """
-    folder.mkdir(parents=True, exist_ok=True)
-    lock_path = folder / ".aerogs.lock"
-    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    folder = Path(folder)
+    make_folder(folder)
+    lock_path = folder / LOCK_NAME
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "write into", folder)) from None
+    key = folder.resolve()
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            holder = os.pread(fd, 64, 0).decode(errors="replace").split()
+            pid = holder[0] if holder else "unknown"
             raise LockError(
-                f"{folder} is in use by another aerogs process (pid {holder}); wait for it or use another --artifacts folder"
+                f"{folder} is in use by another aerogs process (pid {pid}); wait for it or use another --artifacts folder"
             ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
+        _HELD[key] = fd
         yield
     finally:
+        _HELD.pop(key, None)
         os.close(fd)
+
+
+def _note_lock(folder: Path, stage: str) -> None:
+    """Record in the held lock file which stage runs now."""
+    fd = _HELD.get(Path(folder).resolve())
+    if fd is not None:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {stage}".encode(), 0)
+
+
+def lock_holder(folder: str | Path) -> tuple[int, str] | None:
+    """``(pid, stage)`` of the process running in ``folder``, or None when it is idle.
+
+    Never creates anything: a folder without a lock file is idle.
+    """
+    path = Path(folder) / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            words = os.pread(fd, 128, 0).decode(errors="replace").split()
+            pid = int(words[0]) if words and words[0].isdigit() else -1
+            return pid, (words[1] if len(words) > 1 else "")
+        except OSError:
+            return None
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+# --------------------------------------------------------------------------------------
+# a stage's other outputs (figures, reports): written atomically, recorded with hashes
+# --------------------------------------------------------------------------------------
+
+
+#: Hidden subfolder of an artifacts folder with one record per stage of its figures and reports.
+OUTPUTS_DIR = ".outputs"
+
+
+def outputs_record(folder: Path, stage: str) -> Path:
+    """The hidden file that records a stage's figures and reports and their hashes."""
+    return Path(folder) / OUTPUTS_DIR / f"{FILENAMES[stage]}.json"
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _write_output(folder: Path, name: str, draw: Callable[[Path], None]) -> Path:
+    """Draw one figure or report to a temporary file beside it, then move it into place."""
+    final = folder / name
+    for old in folder.glob(f".{name}.*.tmp{final.suffix}"):
+        old.unlink(missing_ok=True)  # left by a killed run (the folder lock is held)
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{final.suffix}", dir=folder)
+    os.close(fd)
+    try:
+        draw(Path(tmp))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, final)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return final
+
+
+def _read_record(folder: Path, stage: str) -> dict | None:
+    try:
+        return json.loads(outputs_record(folder, stage).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _outputs_reasons(folder: Path, stage: str, content_sha256: str) -> list[str]:
+    """Why a stage's recorded figures and reports are not what its artifact made."""
+    rec = _read_record(folder, stage)
+    if rec is None or not isinstance(rec.get("files"), dict):
+        return ["its figures and reports are not recorded (remake them)"]
+    if rec.get("artifact_sha256") != content_sha256:
+        return ["its figures and reports were made from another artifact"]
+    reasons = []
+    for name, digest in sorted(rec["files"].items()):
+        path = Path(folder) / name
+        if not path.is_file():
+            reasons.append(f"output {name} is missing")
+        elif _file_sha256(path) != digest:
+            reasons.append(f"output {name} is damaged or was modified")
+    return reasons
 
 
 def stage_section_hashes(cfg: Config, spec: "StageSpec") -> dict[str, str]:
@@ -172,12 +326,15 @@ def stage_section_hashes(cfg: Config, spec: "StageSpec") -> dict[str, str]:
     return {s: section_hash(cfg, (s,), spec.ignore) for s in spec.sections}
 
 
-def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: float) -> dict:
+def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: float, declared: Config) -> dict:
+    # the sections' hashes are those of the declared config (the file), so that a
+    # command-line option (--compare, --controller) does not make the result stale;
+    # config_json is the config the stage actually ran with
     return {
         "config_json": config_to_json(cfg),
         "config_sha256": section_hash(cfg, tuple(Config.model_fields)),
-        "stage_config_sha256": section_hash(cfg, spec.sections, spec.ignore),
-        "sections": stage_section_hashes(cfg, spec),
+        "stage_config_sha256": section_hash(declared, spec.sections, spec.ignore),
+        "sections": stage_section_hashes(declared, spec),
         "inputs": [
             {
                 "stage": name,
@@ -199,43 +356,110 @@ def run_stage(
     config_hint: str = "",
     progress: ProgressFn | None = None,
     lock: bool = True,
+    declared: Config | None = None,
+    allow_stale: bool = False,
+    inputs_dir: str | Path | None = None,
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
 
+    Parameters
+    ----------
+    stage : str
+    cfg : Config
+        The config the stage runs with (the file's, with command-line options applied).
+    artifacts_dir : path-like
+        Where the artifact and its figures are written.
+    declared : Config, optional
+        The config as declared in the file, before command-line options; staleness is
+        judged against it (default ``cfg``).
+    allow_stale : bool
+        Run even when an input artifact is stale with respect to ``declared``.
+    inputs_dir : path-like, optional
+        Read the inputs from this folder instead (a mission flown on a finished design);
+        the staleness check is then the caller's.
+
     Raises
     ------
+    ResourceLimitError
+        The config asks for more work or memory than the limits allow (nothing is read).
+    StaleInputError
+        An input is stale and ``allow_stale`` is false.
     ArtifactError
         An input artifact is missing or unreadable.
+    StorageError
+        The artifact or a figure cannot be written.
     CheckFailed
         The artifact was written but a design check failed (the result is attached
         as ``exc.result``).
     """
+    from .limits import check_resources
+
     spec = REGISTRY[stage]
     folder = Path(artifacts_dir)
-    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress)
+    declared = declared if declared is not None else cfg
+    check_resources(cfg, (stage,))
+    src = Path(inputs_dir) if inputs_dir is not None else None
+    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress, inputs_dir=src)
     held = artifacts_lock(folder) if lock else _null()
     with held:
+        _note_lock(folder, stage)
+        rec = _read_record(folder, stage) or {}
+        previous = rec.get("files", {}) if isinstance(rec.get("files"), dict) else {}
+        _check_replaceable([folder / FILENAMES[stage], *(folder / n for n in (*spec.outputs, *previous))])
         t0 = time.perf_counter()
         for name in spec.inputs(cfg):
-            ctx.input(name)
-        out = spec.build(ctx)
+            ctx.input(name)  # a missing or damaged input is refused here, naming the file
+        if src is None and not allow_stale:
+            _refuse_stale_inputs(stage, declared, folder, config_hint)
+        with workers_exit_with_parent():
+            out = spec.build(ctx)
         elapsed = time.perf_counter() - t0
         path = folder / FILENAMES[stage]
-        prov = _provenance(cfg, spec, ctx, out.seed, elapsed)
-        write_artifact(path, stage, out.datasets, out.attrs, prov, volatile_attrs=out.volatile_attrs)
-        if out.after_write is not None:
-            out.after_write()
-        figures = []
-        for fname, draw in out.figures.items():
-            fpath = folder / fname
-            draw(fpath)
-            figures.append(fpath)
+        prov = _provenance(cfg, spec, ctx, out.seed, elapsed, declared)
+        try:
+            content = write_artifact(path, stage, out.datasets, out.attrs, prov, volatile_attrs=out.volatile_attrs)
+            if out.after_write is not None:
+                out.after_write()
+            figures = _write_outputs(folder, stage, spec, out, content)
+        except OSError as exc:
+            raise StorageError(os_error_message(exc, "write", getattr(exc, "filename", None) or folder)) from None
     result = StageResult(stage=stage, path=path, output=out, elapsed_s=elapsed, figures=figures)
     if out.failures:
         exc = CheckFailed(f"{stage}: " + "; ".join(out.failures))
         exc.result = result  # type: ignore[attr-defined]
         raise exc
     return result
+
+
+def _write_outputs(folder: Path, stage: str, spec: StageSpec, out: StageOutput, content: str) -> list[Path]:
+    """Draw the figures and reports atomically, record their hashes, remove leftovers."""
+    record = outputs_record(folder, stage)
+    previous = _read_record(folder, stage) or {}
+    record.unlink(missing_ok=True)  # until every output is in place, none is trusted
+    figures, hashes = [], {}
+    for fname, draw in out.figures.items():
+        fpath = _write_output(folder, fname, draw)
+        figures.append(fpath)
+        hashes[fname] = _file_sha256(fpath)
+    leftovers = set(spec.outputs) | set(previous.get("files", {}) if isinstance(previous.get("files"), dict) else ())
+    for name in sorted(leftovers - set(hashes)):
+        (folder / name).unlink(missing_ok=True)
+    text = json.dumps({"stage": stage, "artifact_sha256": content, "files": hashes}, sort_keys=True, indent=1)
+    record.parent.mkdir(exist_ok=True)
+    _write_output(record.parent, record.name, lambda p: p.write_text(text))
+    return figures
+
+
+def _refuse_stale_inputs(stage: str, declared: Config, folder: Path, config_hint: str) -> None:
+    """Raise :class:`StaleInputError` when an input of ``stage`` is stale (not when missing:
+    reading it then says so)."""
+    wanted = set(REGISTRY[stage].inputs(declared))
+    for row in status(declared, folder):
+        if row.stage in wanted and row.state == "stale":
+            raise StaleInputError(
+                f"input {row.path} is stale ({'; '.join(row.reasons)}): remake it with "
+                f"`aerogs run{config_hint} --until {row.stage}`, or pass --allow-stale to use it anyway"
+            )
 
 
 @contextmanager
@@ -253,12 +477,22 @@ class StageStatus:
     path: Path
 
 
-def status(cfg: Config, artifacts_dir: str | Path) -> list[StageStatus]:
+def status(cfg: Config, artifacts_dir: str | Path, *, verify: bool = False, cache: dict | None = None) -> list[StageStatus]:
     """Compare every registered stage's artifact with what the config declares now.
 
     A stage is stale when its config sections changed, an input's content changed (or
-    its input is itself missing/stale and so will be remade), its schema is older, or it
-    cannot be read.  Stages are reported in pipeline order.
+    its input is itself missing/stale and so will be remade), its schema is older, it
+    cannot be read, or one of its figures or reports is missing, damaged or was made
+    from another artifact.  Stages are reported in pipeline order.
+
+    Parameters
+    ----------
+    verify : bool
+        Also read every artifact in full and check its content hash (flipped bytes, a
+        deleted or edited dataset make it stale: "damaged").
+    cache : dict, optional
+        Verification results by file identity (path, inode, size, mtime), reused across
+        calls so that ``run`` verifies each file once.
     """
     folder = Path(artifacts_dir)
     out: list[StageStatus] = []
@@ -280,7 +514,7 @@ def status(cfg: Config, artifacts_dir: str | Path) -> list[StageStatus]:
         except FileNotFoundError:
             current[stage] = None
             upstream_bad[stage] = True
-            out.append(StageStatus(stage, "missing", ("no artifact",), path))
+            out.append(StageStatus(stage, "missing", ("not made yet",), path))
             continue
         except (OSError, ValueError):
             current[stage] = None
@@ -288,6 +522,13 @@ def status(cfg: Config, artifacts_dir: str | Path) -> list[StageStatus]:
             out.append(StageStatus(stage, "stale", ("artifact unreadable (truncated or corrupt)",), path))
             continue
         current[stage] = str(attrs.get("content_sha256", ""))
+        if verify:
+            damage = _verify(path, stage, cache)
+            if damage:
+                current[stage] = None
+                upstream_bad[stage] = True
+                out.append(StageStatus(stage, "stale", (damage,), path))
+                continue
         if attrs.get("stage") != stage:
             reasons.append(f"file holds stage {attrs.get('stage')!r}")
         if attrs.get("schema_version") != SCHEMA_VERSION:
@@ -305,6 +546,27 @@ def status(cfg: Config, artifacts_dir: str | Path) -> list[StageStatus]:
                 reasons.append(f"input {FILENAMES[name]} will be remade")
             elif current.get(name) != rec_inputs[name]:
                 reasons.append(f"input {FILENAMES[name]} changed")
+        # a damaged figure remakes its stage, but the artifact comes out the same (the
+        # runs are deterministic), so the stages downstream stay fresh
         upstream_bad[stage] = bool(reasons)
+        if not reasons:
+            reasons += _outputs_reasons(folder, stage, current[stage])
         out.append(StageStatus(stage, "stale" if reasons else "fresh", tuple(reasons), path))
     return out
+
+
+def _verify(path: Path, stage: str, cache: dict | None) -> str:
+    """"" when ``path`` reads back with its content hash, else why it is damaged."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_ino, st.st_size, st.st_mtime_ns)
+    if cache is not None and key in cache:
+        return cache[key]
+    try:
+        read_artifact(path, stage)
+        why = ""
+    except ArtifactError as exc:
+        text = str(exc)
+        why = "damaged: " + text.split(": run `")[0].replace(f"{path} ", "", 1)
+    if cache is not None:
+        cache[key] = why
+    return why

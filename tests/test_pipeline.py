@@ -53,7 +53,7 @@ def test_run_makes_every_artifact_and_figure(tmp_path_factory):
     assert res.exit_code == 0, res.output
     assert res.exception is None
     # every stage ran, in pipeline order, because its artifact was missing
-    assert stage_lines(res.stdout) == [(s, "no artifact") for s in STAGES]
+    assert stage_lines(res.stdout) == [(s, "not made yet") for s in STAGES]
     for stage in STAGES:
         path = folder / FILENAMES[stage]
         assert f"wrote {path}" in res.stdout
@@ -282,7 +282,7 @@ def test_run_until_cluster_runs_only_the_first_three(pipeline, tmp_path):
     folder = tmp_path / "fresh"
     res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "cluster")
     assert res.exit_code == 0, res.output
-    assert stage_lines(res.stdout) == [("sample", "no artifact"), ("elbow", "no artifact"), ("cluster", "no artifact")]
+    assert stage_lines(res.stdout) == [("sample", "not made yet"), ("elbow", "not made yet"), ("cluster", "not made yet")]
     made = {p.name for p in folder.iterdir() if p.is_file() and p.name != LOCK}
     assert made == {"samples.h5", "elbow.h5", "clusters.h5", "elbow.png"}
     rows = {r.stage: r.state for r in status(load_config(QUICK), folder)}
@@ -410,7 +410,7 @@ def test_second_tune_process_on_the_same_folder_exits_2(copy, tmp_path):
         # wait until the first process holds the lock (it writes its pid into the lock file)
         lock = copy / LOCK
         deadline = time.monotonic() + 300
-        while not (lock.exists() and lock.read_text().strip() == str(first.pid)):
+        while not (lock.exists() and lock.read_text().split()[:1] == [str(first.pid)]):
             assert first.poll() is None, (tmp_path / "first.out").read_text()
             assert time.monotonic() < deadline, "first tune never took the lock"
             time.sleep(0.01)

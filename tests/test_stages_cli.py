@@ -21,6 +21,7 @@ from aerogs_cli.artifacts.schema import FILENAMES, REQUIRED_ATTRS, REQUIRED_DATA
 from aerogs_cli.cli import app
 from aerogs_cli.clustering import group_mean, sample_features, schedule_normalise
 from aerogs_cli.config import load_config
+from aerogs_cli.errors import ConfigError
 
 from .conftest import QUICK
 
@@ -221,7 +222,8 @@ def test_cluster_k_above_sample_count_exits_2(copy_run, tmp_path):
     assert n == 1
     cfg = tmp_path / "huge-k.toml"
     cfg.write_text(new)
-    assert load_config(cfg).cluster.k == 100000
+    with pytest.raises(ConfigError, match="cluster.k: 100000 is more than the 735 samples"):
+        load_config(cfg)  # refused at load now, before any command starts work
     before = _snapshot(copy_run)
     res = invoke("cluster", "-c", cfg, "--artifacts", copy_run)
     _assert_one_line_error(res, "100000", str(_sizes()[0]))

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import typer
 
 from .. import stages as _stages  # noqa: F401  (registers the stages)
+from .._version import __version__
 from . import inspect_cmd, stages, workflow
 
 app = typer.Typer(
@@ -13,7 +16,25 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"aerogs {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """Design, verify and simulate a robust gain-scheduled controller for a quadrotor with a 2-DOF arm."""
+
+
 stages.register(app)
 workflow.register(app)
 inspect_cmd.register(app)

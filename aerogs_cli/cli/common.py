@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Callable, Iterator, Optional
@@ -15,7 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ..config import Config, load_config
-from ..errors import AerogsError
+from ..errors import AerogsError, os_error_message
 from ..pipeline import default_artifacts_dir
 
 console = Console()
@@ -23,41 +25,73 @@ err_console = Console(stderr=True)
 
 DEFAULT_CONFIG = Path("configs/paper.toml")
 
-ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="TOML config file.")]
+#: Seconds between progress lines when stderr is not a terminal (a log file, CI).
+PROGRESS_INTERVAL = float(os.environ.get("AEROGS_PROGRESS_INTERVAL", "15"))
+
+ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="TOML config file.", show_default=True)]
 ArtifactsOpt = Annotated[
-    Optional[Path], typer.Option("--artifacts", help="Artifacts folder [default: artifacts/<config stem>/].")
+    Optional[Path],
+    typer.Option("--artifacts", help="Artifacts folder (default: artifacts/<config file stem>/).", show_default=False),
+]
+AllowStaleOpt = Annotated[
+    bool,
+    typer.Option("--allow-stale", help="Run even if an input artifact is stale for this config (else exit 2)."),
 ]
 
 
+def _error_line(text: str) -> None:
+    err_console.print(f"[bold red]error:[/] {escape(text)}", highlight=False, soft_wrap=True)
+
+
 def handle_errors(fn: Callable) -> Callable:
-    """Map library errors to exit codes with a one-line message on stderr."""
+    """Map errors to exit codes with a one-line message on stderr, never a traceback.
+
+    Library errors carry their exit code (1 a failed design check, 2 bad input); an
+    operating-system error the library did not anticipate is bad input too (2), named
+    by its path; anything else is a bug (exit 3; ``AEROGS_DEBUG=1`` shows the traceback).
+    """
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
         except AerogsError as exc:
-            err_console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+            _error_line(str(exc))
             raise typer.Exit(exc.exit_code) from None
         except KeyboardInterrupt:
             err_console.print("interrupted")
             raise typer.Exit(130) from None
+        except (typer.Exit, typer.Abort, SystemExit):
+            raise
+        except OSError as exc:
+            _error_line(os_error_message(exc))
+            raise typer.Exit(2) from None
+        except MemoryError:
+            _error_line("out of memory: reduce the sizes in the config (see the resource limits in the README)")
+            raise typer.Exit(2) from None
+        except Exception as exc:  # a bug: still one line, but say so
+            if os.environ.get("AEROGS_DEBUG"):
+                raise
+            msg = str(exc).splitlines()[0] if str(exc) else ""
+            _error_line(f"internal error ({type(exc).__name__}: {msg}); please report it (AEROGS_DEBUG=1 shows the traceback)")
+            raise typer.Exit(3) from None
 
     return wrapper
 
 
 def load(config: Path, artifacts: Optional[Path]) -> tuple[Config, Path, str]:
+    """The config, the artifacts folder (absolute) and the ``-c ... --artifacts ...`` hint."""
     cfg = load_config(config)
     folder = artifacts if artifacts is not None else default_artifacts_dir(config)
     hint = f" -c {config}" + (f" --artifacts {artifacts}" if artifacts is not None else "")
-    return cfg, folder, hint
+    return cfg, Path(os.path.abspath(folder)), hint
 
 
 def apply_overrides(cfg: Config, overrides: dict) -> Config:
     """A config with some values replaced, validated like a file (ConfigError on bad values)."""
     from pydantic import ValidationError
 
-    from ..config import ConfigError
+    from ..config import ConfigError, validation_message
 
     data = cfg.model_dump()
     for section, values in overrides.items():
@@ -65,23 +99,51 @@ def apply_overrides(cfg: Config, overrides: dict) -> Config:
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        loc = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(f"invalid option: {loc}: {first['msg']}") from None
+        raise ConfigError(f"invalid option: {validation_message(exc)}") from None
+
+
+class _Lines:
+    """Progress as plain lines on stderr, at most one per task every ``interval`` seconds
+    (and when a task completes): for logs, where a bar would be silence."""
+
+    def __init__(self, interval: float):
+        self.interval = interval
+        self.t0: dict[str, float] = {}
+        self.last: dict[str, float] = {}
+
+    def __call__(self, task: str, done: int, total: int) -> None:
+        now = time.monotonic()
+        self.t0.setdefault(task, now)
+        finished = total > 0 and done >= total
+        due = now - self.last.get(task, self.t0[task]) >= self.interval
+        # a task that finishes within one interval says nothing (its summary follows)
+        if not (due or (finished and task in self.last)):
+            return
+        self.last[task] = now
+        pct = f" ({100 * done / total:.0f} %)" if total > 0 else ""
+        elapsed = now - self.t0[task]
+        print(f"  {task}: {done}/{total}{pct}, {elapsed:.0f} s", file=sys.stderr, flush=True)
 
 
 @contextmanager
 def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
-    """A ``progress(task, done, total)`` callback drawing rich bars on stderr."""
-    quiet = not sys.stderr.isatty()
+    """A ``progress(task, done, total)`` callback.
+
+    On a terminal: rich bars drawn by the same console as the summaries, so that a
+    summary is printed above the bars and never overwritten by them.  Otherwise: a
+    plain line every :data:`PROGRESS_INTERVAL` seconds per task.
+    """
+    if not err_console.is_terminal:
+        yield _Lines(PROGRESS_INTERVAL)
+        return
+    live_console = console if console.is_terminal else err_console
     prog = Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
-        console=err_console,
+        console=live_console,
         transient=True,
-        disable=quiet,
     )
     tasks: dict[str, int] = {}
 
@@ -96,10 +158,15 @@ def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
 
 def print_summary(title: str, rows: list[tuple[str, str]], footer: str = "") -> None:
     table = Table(title=title, show_header=False, title_justify="left")
-    table.add_column(style="bold")
-    table.add_column()
+    table.add_column(style="bold", overflow="fold")
+    table.add_column(overflow="fold")
     for k, v in rows:
         table.add_row(escape(k), escape(v))
     console.print(table)
     if footer:
-        console.print(escape(footer), highlight=False)
+        console.print(escape(footer), highlight=False, soft_wrap=True)
+
+
+def warn(text: str) -> None:
+    """A warning on stderr (one line)."""
+    err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False, soft_wrap=True)

@@ -8,26 +8,37 @@ import typer
 
 from ..errors import CheckFailed
 from ..pipeline import StageResult, run_stage
-from .common import ArtifactsOpt, apply_overrides, ConfigOpt, DEFAULT_CONFIG, handle_errors, load, print_summary, progress_bars
+from .common import (
+    AllowStaleOpt,
+    ArtifactsOpt,
+    ConfigOpt,
+    DEFAULT_CONFIG,
+    apply_overrides,
+    handle_errors,
+    load,
+    print_summary,
+    progress_bars,
+    warn,
+)
 
 
-def execute(stage: str, config, artifacts, overrides=None) -> StageResult:
+def execute(stage: str, config, artifacts, overrides=None, *, allow_stale: bool = False) -> StageResult:
     """Load the config, run ``stage``, print its summary (exit 1 after it on a failed check).
 
     ``overrides`` (``{section: {key: value}}``) are command-line options that change the
-    config; they are validated like the file and recorded in the artifact's provenance.
+    config; they are validated like the file and recorded in the artifact's config, but
+    staleness is judged on the file's config, so an option never makes a result stale.
     """
-    cfg, folder, hint = load(config, artifacts)
-    if overrides:
-        cfg = apply_overrides(cfg, overrides)
+    declared, folder, hint = load(config, artifacts)
+    cfg = apply_overrides(declared, overrides) if overrides else declared
     with progress_bars() as progress:
-        return run_and_show(stage, cfg, folder, hint, progress)
+        return run_and_show(stage, cfg, folder, hint, progress, declared=declared, allow_stale=allow_stale)
 
 
-def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True) -> StageResult:
+def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True, **kw) -> StageResult:
     """Run one stage and print its summary; a failed check prints it too, then re-raises."""
     try:
-        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock)
+        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock, **kw)
     except CheckFailed as exc:
         res = getattr(exc, "result", None)
         if res is not None:
@@ -41,44 +52,46 @@ def show(result: StageResult) -> None:
     footer = f"wrote {result.path}" + "".join(f", {p.name}" for p in result.figures)
     footer += f" in {result.elapsed_s:.2f} s"
     print_summary(result.stage, result.output.summary, footer)
+    for text in result.output.warnings:
+        warn(text)
 
 
 def register(app: typer.Typer) -> None:
     @app.command()
     @handle_errors
-    def sample(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def sample(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """Sample the configuration space: M, N, G, B per state -> samples.h5."""
-        execute("sample", config, artifacts)
+        execute("sample", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """Sweep K: SSE(K), the elbow and the certifiable K -> elbow.h5, elbow.png."""
-        execute("elbow", config, artifacts)
+        execute("elbow", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def cluster(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def cluster(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """K-Means partition and nominal models -> clusters.h5."""
-        execute("cluster", config, artifacts)
+        execute("cluster", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def bound(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def bound(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """Per-cluster uncertainty bounds and held-out coverage -> bounds.h5, uncertainty.png."""
-        execute("bound", config, artifacts)
+        execute("bound", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """Tune a certified robust PD controller per cluster -> gains.h5, beta.png (exit 1 if any beta < beta_min)."""
-        execute("tune", config, artifacts)
+        execute("tune", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """Dense-grid beta (general mu routine), held-out coverage, closed-loop Monte Carlo -> validation.h5 (exit 1 on fail)."""
-        execute("validate", config, artifacts)
+        execute("validate", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
@@ -90,9 +103,10 @@ def register(app: typer.Typer) -> None:
             typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque [default: from config]."),
         ] = None,
         compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
+        allow_stale: AllowStaleOpt = False,
     ) -> None:
         """Closed-loop run on the true plant -> simulation.h5, tracking.png, clusters.png, rmse.png (exit 1 on divergence)."""
         sim = {"controller": controller} if controller else {}
         if compare:
             sim["comparison"] = True
-        execute("simulate", config, artifacts, overrides={"simulate": sim} if sim else None)
+        execute("simulate", config, artifacts, overrides={"simulate": sim} if sim else None, allow_stale=allow_stale)

@@ -168,5 +168,6 @@ SPEC = register(
         inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
         build=build,
         description="closed-loop run of the paper scenario (and comparisons)",
+        outputs=("tracking.png", "clusters.png", "rmse.png", "comparison.md", "comparison.csv"),
     )
 )

@@ -1,0 +1,316 @@
+"""Bad input never crashes and never damages (issue 11, section 2).
+
+Every row of the tables below was a traceback with exit 1 (PermissionError,
+FileExistsError, NotADirectoryError, a zero-size array, a cKDTree ValueError,
+OverflowError, "Unable to allocate 3.64 TiB", LinAlgError, UnicodeDecodeError), or a
+silent acceptance (``sample.max_z_rate = inf`` wrote ``samples.h5`` full of infinities and
+exited 0; ``population = "24"`` was taken as 24), or a wrong message (``k_max = 100000``
+ran 56 s, then named another field; a NaN hold value said "u must be finite").  Each
+case must now exit 2 with exactly one line on stderr naming the field or the path,
+print nothing on stdout, show no traceback, and leave every existing artifact exactly
+as it was (bytes, mtime and inode).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from .conftest import QUICK
+from .helpers import ENV, copy_folder, invoke, snapshot, variant
+
+INF, NAN = float("inf"), float("nan")
+QUICK_SAMPLES = 735  # 7^2 joint grid x 5 payloads x 3 velocity vectors
+
+
+def assert_refused(res, *fragments: str) -> str:
+    """Exit 2, one line on stderr containing every fragment, nothing on stdout."""
+    assert res.exit_code == 2, (res.exit_code, res.output)
+    assert isinstance(res.exception, SystemExit), res.exception
+    assert "Traceback" not in res.output
+    assert res.stdout.strip() == "", res.stdout
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, res.stderr
+    line = lines[0]
+    assert line.startswith("error: "), line
+    for frag in fragments:
+        assert frag in line, (frag, line)
+    return line
+
+
+# --------------------------------------------------------------------------------------
+# config values: (dotted key, value, command, fragments of the one-line message)
+# --------------------------------------------------------------------------------------
+
+FIELDS = [
+    # [model]: non-finite and unphysical numbers
+    ("model.m_uav", INF, "run", ["model.m_uav", "finite"]),
+    ("model.m_uav", NAN, "sample", ["model.m_uav", "finite"]),
+    ("model.m_uav", 1e9, "run", ["model.m_uav", "less than or equal to 1000"]),
+    ("model.g", INF, "run", ["model.g", "finite"]),
+    ("model.g", 0.0, "run", ["model.g", "greater than 0"]),
+    ("model.r0", [0.0, NAN, -0.1], "run", ["model.r0[1]", "finite"]),
+    ("model.inertia_uav", [INF, 0.075, 0.12], "run", ["model.inertia_uav[0]", "finite"]),
+    ("model.link1_length", INF, "run", ["model.link1_length", "finite"]),
+    ("model.thrust_max", NAN, "simulate", ["model.thrust_max", "finite"]),
+    ("model.joint_torque_max", "20", "simulate", ["model.joint_torque_max", "must be a number", "'20'"]),
+    # [sample]
+    ("sample.joint_high", INF, "sample", ["sample.joint_high", "finite"]),
+    ("sample.joint_low", -10.0, "sample", ["sample.joint_low", "greater than or equal to -3.14"]),
+    ("sample.joint_grid", 7.5, "sample", ["sample.joint_grid", "whole number", "7.5"]),
+    ("sample.joint_grid", "7", "sample", ["sample.joint_grid", "whole number", "'7'"]),
+    ("sample.max_z_rate", INF, "sample", ["sample.max_z_rate", "finite"]),
+    ("sample.max_joint_rate", NAN, "run", ["sample.max_joint_rate", "finite"]),
+    ("sample.masses", [0.0, INF], "sample", ["sample.masses[1]", "finite"]),
+    ("sample.dimensions", [[0.1, NAN, 0.02]], "sample", ["sample.dimensions[0][1]", "finite"]),
+    ("sample.n_velocities", True, "sample", ["sample.n_velocities", "whole number", "true"]),
+    ("sample.seed", 2**40, "sample", ["sample.seed", "less than or equal to"]),
+    # [elbow]
+    ("elbow.k_max", 100000, "elbow", ["elbow.k_max", "100000", f"{QUICK_SAMPLES} samples"]),
+    ("elbow.k_min", "4", "elbow", ["elbow.k_min", "whole number"]),
+    ("elbow.n_jobs", 0, "elbow", ["elbow.n_jobs", "greater than or equal to 1"]),
+    ("elbow.batch_size", 4096.0, "elbow", ["elbow.batch_size", "whole number"]),
+    # [cluster]
+    ("cluster.k", "twelve", "cluster", ["cluster.k", '"elbow"', "'twelve'"]),
+    ("cluster.k", 100000, "cluster", ["cluster.k", f"{QUICK_SAMPLES} samples"]),
+    ("cluster.k", 12.5, "cluster", ["cluster.k", "whole number"]),
+    ("cluster.w_n", INF, "cluster", ["cluster.w_n", "finite"]),
+    # [bound]
+    ("bound.percentile", NAN, "bound", ["bound.percentile", "finite"]),
+    ("bound.percentile", 0.0, "bound", ["bound.percentile", "greater than 0"]),
+    ("bound.coverage_samples", 10**12, "bound", ["bound.coverage_samples", "less than or equal to"]),
+    # [scheduler]
+    ("scheduler.weights", [INF] + [1.0] * 11, "simulate", ["scheduler.weights[0]", "finite"]),
+    ("scheduler.eps", 0.0, "simulate", ["scheduler.eps", "greater than 0"]),
+    ("scheduler.k_neighbors", 100, "simulate", ["scheduler.k_neighbors", "12 clusters"]),
+    # [tune]
+    ("tune.kp_bounds", [10.0, INF], "tune", ["tune.kp_bounds[1]", "finite"]),
+    ("tune.population", "24", "tune", ["tune.population", "whole number", "'24'"]),
+    ("tune.population", 24.0, "tune", ["tune.population", "whole number"]),
+    ("tune.generations", INF, "tune", ["tune.generations", "whole number"]),
+    ("tune.a3", NAN, "tune", ["tune.a3", "finite"]),
+    ("tune.w_max", INF, "tune", ["tune.w_max", "finite"]),
+    ("tune.mutation_prob", 1.5, "tune", ["tune.mutation_prob", "less than or equal to 1"]),
+    # [scenario]
+    ("scenario.duration", INF, "simulate", ["scenario.duration", "finite"]),
+    ("scenario.duration", NAN, "simulate", ["scenario.duration", "finite"]),
+    ("scenario.duration", 1e9, "simulate", ["scenario.duration", "less than or equal to 86400"]),
+    ("scenario.duration", 0.001, "simulate", ["scenario.duration", "shorter than two control periods"]),
+    ("scenario.eps1", {"type": "sine", "amplitude": NAN}, "simulate", ["scenario.eps1.amplitude", "finite"]),
+    ("scenario.eps1", {"type": "sine", "amplitude": 1.0, "frequency": INF}, "simulate",
+     ["scenario.eps1.frequency", "finite"]),
+    ("scenario.z", {"type": "hold", "value": NAN}, "simulate", ["scenario.z.value", "finite"]),
+    ("scenario.eps2", {"type": "waypoints", "times": [0.0, INF], "values": [0.0, 1.0]}, "simulate",
+     ["scenario.eps2.times[1]", "finite"]),
+    ("scenario.payload", [{"t": 0.0, "mass": INF, "dims": [0.1, 0.02, 0.02]}], "simulate",
+     ["scenario.payload[0].mass", "finite"]),
+    ("scenario.payload", [{"t": 0.0, "mass": 0.5, "dims": [0.1, NAN, 0.02]}], "simulate",
+     ["scenario.payload[0].dims[1]", "finite"]),
+    # [simulate]
+    ("simulate.disturbance", [NAN, 0.0, 0.0, 0.0, 0.0, 0.0], "simulate", ["simulate.disturbance[0]", "finite"]),
+    ("simulate.plant_rate", INF, "simulate", ["simulate.plant_rate", "finite"]),
+    ("simulate.control_rate", 0.0, "simulate", ["simulate.control_rate", "greater than 0"]),
+    ("simulate.noise_q", NAN, "simulate", ["simulate.noise_q", "finite"]),
+    ("simulate.delay_steps", 1.5, "simulate", ["simulate.delay_steps", "whole number"]),
+    ("simulate.saturation", "yes", "simulate", ["simulate.saturation", "true or false"]),
+    # [validate] (the TOML table's name, not the attribute's)
+    ("validate.mc_duration", INF, "validate", ["validate.mc_duration", "finite"]),
+    ("validate.mc_duration", 0.001, "validate", ["validate.mc_duration", "shorter than two control periods"]),
+    ("validate.mc_scenarios", "4", "validate", ["validate.mc_scenarios", "whole number"]),
+    ("validate.coverage_samples", 0, "validate", ["validate.coverage_samples", "greater than or equal to 1"]),
+    ("validate.max_joint_error", NAN, "validate", ["validate.max_joint_error", "finite"]),
+]  # fmt: skip
+FIELD_IDS = [f"{k}={v!r}"[:60] for k, v, *_ in FIELDS]
+
+
+def _toml_value(v) -> str:
+    # the helpers' emitter writes repr(inf) = "inf", which is TOML
+    if isinstance(v, float) and v != v:
+        return "nan"
+    if isinstance(v, float) and v in (INF, -INF):
+        return "inf" if v > 0 else "-inf"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def bad_config(path: Path, key: str, value) -> Path:
+    """The quick config with one value replaced (written by hand: inf and nan are TOML)."""
+    section, name = key.split(".", 1)
+    text = QUICK.read_text()
+    import tomllib
+
+    data = tomllib.loads(text)
+    data.setdefault(section, {})[name] = value
+    lines = []
+    for sec, body in data.items():
+        lines.append(f"[{sec}]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
+        lines.append("")
+    path.write_text("\n".join(lines))
+    return path
+
+
+@pytest.mark.parametrize("key,value,command,fragments", FIELDS, ids=FIELD_IDS)
+def test_bad_value_exits_2_with_one_line_and_touches_nothing(copy, tmp_path, key, value, command, fragments):
+    cfg = bad_config(tmp_path / "bad.toml", key, value)
+    before = snapshot(copy, with_stat=True)
+    line = assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), *fragments)
+    assert str(cfg) in line
+    assert snapshot(copy, with_stat=True) == before
+
+
+# --------------------------------------------------------------------------------------
+# config files that are not TOML text
+# --------------------------------------------------------------------------------------
+
+FILES = [
+    ("not-utf8", b"[model]\nm_uav = 4.5  # \xff\xfe caf\xe9\n", ["not UTF-8", "line 2"]),
+    ("latin-1", "[scenario]\nduration = 3.0\n# Düsseldorf\n".encode("latin-1"), ["not UTF-8", "line 3"]),
+    ("not-toml", b"[sample\njoint_grid = 3\n", ["not valid TOML"]),
+    ("unknown-section", b"[modle]\nm_uav = 4.5\n", ["modle: unknown section"]),
+    ("misspelt-key", b"[tune]\npopulaton = 24\n", ["tune.populaton: unknown key", "did you mean population"]),
+    ("top-level-key", b"duration = 3.0\n", ["duration: unknown section"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("name,data,fragments", FILES, ids=[f[0] for f in FILES])
+def test_unreadable_config_text_exits_2(copy, tmp_path, name, data, fragments):
+    cfg = tmp_path / f"{name}.toml"
+    cfg.write_bytes(data)
+    before = snapshot(copy, with_stat=True)
+    assert_refused(invoke("run", "-c", cfg, "--artifacts", copy), str(cfg), *fragments)
+    assert snapshot(copy, with_stat=True) == before
+
+
+def test_config_that_is_a_folder_exits_2(copy, tmp_path):
+    before = snapshot(copy, with_stat=True)
+    assert_refused(invoke("run", "-c", tmp_path, "--artifacts", copy), "cannot read config", str(tmp_path))
+    assert snapshot(copy, with_stat=True) == before
+
+
+# --------------------------------------------------------------------------------------
+# resource limits: valid field by field, refused before any work
+# --------------------------------------------------------------------------------------
+
+LIMITS = [
+    # "Unable to allocate 3.64 TiB": a day-long run at a MHz plant rate
+    ({"scenario.duration": 86400.0, "simulate.plant_rate": 1e6, "simulate.control_rate": 1e5}, "simulate",
+     ["simulate", "plant steps", "scenario.duration x simulate.plant_rate"]),
+    ({"scenario.duration": 86400.0, "simulate.plant_rate": 1e6, "simulate.control_rate": 1e5}, "run",
+     ["simulate", "plant steps"]),
+    ({"validate.mc_scenarios": 100000, "validate.mc_duration": 86400.0}, "validate",
+     ["validate", "plant steps", "validate.mc_scenarios"]),
+    ({"validate.coverage_samples": 10**7}, "validate", ["validate would need about", "GiB of memory"]),
+    ({"sample.joint_grid": 1000, "sample.n_velocities": 1000}, "sample", ["sample would need about", "memory"]),
+    ({"sample.joint_grid": 400, "elbow.k_max": 2000}, "elbow", ["elbow", "samples x elbow.k_max"]),
+    ({"tune.population": 100000, "tune.elite": 2}, "tune", ["tune would need about", "tune.population"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("changes,command,fragments", LIMITS, ids=[f"limit{i}-{c}" for i, (_, c, _) in enumerate(LIMITS)])
+def test_resource_limit_is_checked_before_work(copy, tmp_path, changes, command, fragments):
+    cfg = variant(tmp_path / "big.toml", changes)
+    before = snapshot(copy, with_stat=True)
+    assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), *fragments)
+    assert snapshot(copy, with_stat=True) == before
+
+
+# --------------------------------------------------------------------------------------
+# artifacts folders that cannot be written: one line naming the path
+# --------------------------------------------------------------------------------------
+
+
+def test_artifacts_folder_that_is_a_file_exits_2(tmp_path):
+    f = tmp_path / "a-file"
+    f.write_text("keep me")
+    assert_refused(invoke("sample", "-c", QUICK, "--artifacts", f), str(f), "exists and is not a folder")
+    assert f.read_text() == "keep me"
+
+
+@pytest.mark.parametrize("command", ["run", "sample", "tune"])
+def test_artifacts_folder_under_a_file_exits_2(tmp_path, command):
+    f = tmp_path / "a-file"
+    f.write_text("keep me")
+    assert_refused(invoke(command, "-c", QUICK, "--artifacts", f / "sub"), str(f / "sub"), "is a file, not a folder")
+    assert f.read_text() == "keep me"
+
+
+@pytest.fixture
+def immutable(copy):
+    """The quick pipeline copy, made immutable (chattr +i; root cannot write it either)."""
+    if shutil.which("chattr") is None or subprocess.run(["chattr", "+i", str(copy)]).returncode != 0:
+        pytest.skip("chattr +i is not available here")
+    try:
+        yield copy
+    finally:
+        subprocess.run(["chattr", "-i", str(copy)], check=True)
+
+
+@pytest.mark.parametrize("command", ["run", "tune", "simulate"])
+def test_immutable_artifacts_folder_exits_2_before_work(immutable, command, tmp_path):
+    cfg = variant(tmp_path / "other-gens.toml", {"tune.generations": 3})  # tune and later stale
+    before = snapshot(immutable, with_stat=True)
+    res = invoke(command, "-c", cfg, "--artifacts", immutable, *(["--allow-stale"] if command == "simulate" else []))
+    assert_refused(res, str(immutable), "not permitted")
+    assert snapshot(immutable, with_stat=True) == before
+
+
+def test_immutable_artifact_file_exits_2_naming_it(copy, tmp_path):
+    target = copy / "gains.h5"
+    if shutil.which("chattr") is None or subprocess.run(["chattr", "+i", str(target)]).returncode != 0:
+        pytest.skip("chattr +i is not available here")
+    try:
+        cfg = variant(tmp_path / "other-gens.toml", {"tune.generations": 3})
+        before = snapshot(copy, with_stat=True)
+        assert_refused(invoke("tune", "-c", cfg, "--artifacts", copy), "gains.h5", "not permitted")
+        after = snapshot(copy, with_stat=True)
+        assert after["gains.h5"] == before["gains.h5"]
+        assert {k for k in after if not k.startswith(".")} == {k for k in before if not k.startswith(".")}
+    finally:
+        subprocess.run(["chattr", "-i", str(target)], check=True)
+
+
+def _cli_without_override(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """``python -m aerogs_cli ARGS`` subject to file modes (root's override capabilities dropped)."""
+    prefix = []
+    if os.geteuid() == 0:
+        if shutil.which("setpriv") is None:
+            pytest.skip("running as root without setpriv: file modes cannot be enforced")
+        prefix = ["setpriv", "--bounding-set=-dac_override,-dac_read_search", "--inh-caps=-all"]
+    return subprocess.run([*prefix, sys.executable, "-m", "aerogs_cli", *args], capture_output=True, text=True,
+                          cwd=cwd, env=dict(os.environ, **ENV), timeout=120)  # fmt: skip
+
+
+@pytest.mark.parametrize("command", ["run", "sample"])
+def test_read_only_artifacts_folder_exits_2(pipeline, tmp_path, command):
+    root = tmp_path
+    try:
+        arts = copy_folder(pipeline, root / "arts")
+        cfg = root / "quick.toml"
+        cfg.write_text(QUICK.read_text())
+        for p in [arts, *arts.rglob("*")]:
+            os.chmod(p, 0o555 if p.is_dir() else 0o444)
+        before = snapshot(arts, with_stat=True)
+        res = _cli_without_override([command, "-c", str(cfg), "--artifacts", str(arts), "--force"] if command == "run"
+                                   else [command, "-c", str(cfg), "--artifacts", str(arts)], root)  # fmt: skip
+        assert res.returncode == 2, (res.returncode, res.stdout, res.stderr)
+        assert "Traceback" not in res.stderr
+        lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+        assert len(lines) == 1 and str(arts) in lines[0] and "permission denied" in lines[0], res.stderr
+        assert snapshot(arts, with_stat=True) == before
+    finally:
+        for p in root.rglob("*"):
+            if p.is_dir():
+                os.chmod(p, 0o755)
