@@ -25,8 +25,9 @@ err_console = Console(stderr=True)
 
 DEFAULT_CONFIG = Path("configs/paper.toml")
 
-#: Seconds between progress lines when stderr is not a terminal (a log file, CI).
-PROGRESS_INTERVAL = float(os.environ.get("AEROGS_PROGRESS_INTERVAL", "15"))
+#: Seconds between progress lines when stderr is not a terminal (a log file, CI);
+#: the environment variable ``AEROGS_PROGRESS_INTERVAL`` overrides it.
+PROGRESS_INTERVAL = 15.0
 
 ConfigOpt = Annotated[Path, typer.Option("--config", "-c", help="TOML config file.", show_default=True)]
 ArtifactsOpt = Annotated[
@@ -134,7 +135,11 @@ def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
     plain line every :data:`PROGRESS_INTERVAL` seconds per task.
     """
     if not err_console.is_terminal:
-        yield _Lines(PROGRESS_INTERVAL)
+        try:
+            interval = float(os.environ.get("AEROGS_PROGRESS_INTERVAL", PROGRESS_INTERVAL))
+        except ValueError:
+            interval = PROGRESS_INTERVAL
+        yield _Lines(interval)
         return
     live_console = console if console.is_terminal else err_console
     prog = Progress(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -14,6 +15,7 @@ from rich.table import Table
 from ..artifacts import STAGES, read_artifact
 from ..config import load_config
 from ..errors import ArtifactError
+from ..toml_writer import config_to_toml
 from .common import ConfigOpt, DEFAULT_CONFIG, console, handle_errors
 
 _SKIP = {"config_json"}
@@ -65,7 +67,13 @@ def register(app: typer.Typer) -> None:
 
     @app.command("config")
     @handle_errors
-    def show_config(config: ConfigOpt = DEFAULT_CONFIG) -> None:
-        """Print the validated config with every default filled in (JSON)."""
+    def show_config(
+        config: ConfigOpt = DEFAULT_CONFIG,
+        as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of TOML.")] = False,
+    ) -> None:
+        """Print the validated config with every default filled in, as TOML that loads back to it."""
         cfg = load_config(config)
-        console.print_json(json.dumps(cfg.model_dump(mode="json")))
+        if as_json:
+            sys.stdout.write(json.dumps(cfg.model_dump(mode="json", by_alias=True), indent=2) + "\n")
+        else:
+            sys.stdout.write(config_to_toml(cfg))
