@@ -439,11 +439,17 @@ class SineRef(_Section):
 
 
 class WaypointsRef(_Section):
-    """Cubic spline through ``(times, values)`` with zero end velocities; held outside."""
+    """A spline through ``(times, values)`` with zero end velocities; held outside.
+
+    ``shape = "cubic"``: a clamped cubic spline (smooth acceleration, but it may overshoot
+    its waypoints: ``simulate`` warns); ``"monotone"``: shape-preserving (PCHIP slopes,
+    zero at the ends), never outside the range of two consecutive waypoints.
+    """
 
     type: Literal["waypoints"] = "waypoints"
     times: tuple[Seconds, ...]
     values: tuple[Coord, ...]
+    shape: Literal["cubic", "monotone"] = "cubic"
 
     @model_validator(mode="after")
     def _check(self):
@@ -538,6 +544,9 @@ class SimulateConfig(_Section):
         Controllers run by ``simulate --compare``.
     comparison : bool
         Run every controller of ``compare`` too (the ``--compare`` flag sets it).
+    strict_envelope : bool
+        Refuse a scenario whose reference leaves the envelope the design covers (the
+        ``--strict-envelope`` flag sets it); otherwise ``simulate`` warns.
     """
 
     controller: Literal["scheduled", "hard-switch", "global", "computed-torque"] = "scheduled"
@@ -562,6 +571,7 @@ class SimulateConfig(_Section):
         "computed-torque",
     )
     comparison: Flag = False
+    strict_envelope: Flag = False
 
     @model_validator(mode="after")
     def _check(self):

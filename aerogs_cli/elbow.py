@@ -5,7 +5,8 @@ depend on how many workers run the sweep), the within-cluster SSE is recorded, a
 multiplicative bound gamma_m of every cluster is computed.  The *elbow* is picked by a
 rule of :data:`~aerogs_cli.clustering.ELBOW_RULES` (by default the chord rule on a smooth
 fit of the curve); the *certifiable K* is the smallest K of
-the sweep whose largest gamma_m is below the target: the number the robust design needs.
+the sweep from which on every K's largest gamma_m is below the target: the number the
+robust design needs.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from threadpoolctl import threadpool_limits
 from .bounds import gamma_m_only
 from .clustering import ELBOW_RULES, fit_kmeans, group_mean
 
-__all__ = ["ElbowSweep", "elbow_sweep"]
+__all__ = ["ElbowSweep", "elbow_sweep", "certifiable_k"]
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,9 @@ class ElbowSweep:
     chosen_k : int
         The elbow.
     certifiable_k : int
-        Smallest swept K with ``gamma_m_max < target``; -1 when none reaches it.
+        Smallest swept K from which on every swept K has ``gamma_m_max < target`` (the
+        bound is not monotone in K: a K with a larger one failing is not certifiable);
+        -1 when the last K fails.
     """
 
     k: np.ndarray
@@ -101,12 +104,32 @@ def elbow_sweep(
             progress("elbow", i + 1, len(ks))
     sse, gmax, gmed = (np.asarray(v, float) for v in zip(*results))
     k = np.asarray(ks, dtype=np.int64)
-    ok = np.flatnonzero(gmax < gamma_m_target)
     return ElbowSweep(
         k=k,
         sse=sse,
         gamma_m_max=gmax,
         gamma_m_median=gmed,
         chosen_k=ELBOW_RULES[rule](k, sse),
-        certifiable_k=int(k[ok[0]]) if len(ok) else -1,
+        certifiable_k=certifiable_k(k, gmax, gamma_m_target),
     )
+
+
+def certifiable_k(k: np.ndarray, gamma_m_max: np.ndarray, target: float) -> int:
+    """The smallest K such that it and every larger swept K have ``gamma_m_max < target``.
+
+    Parameters
+    ----------
+    k : ndarray of int, shape (m,), increasing
+    gamma_m_max : ndarray, shape (m,)
+    target : float
+
+    Returns
+    -------
+    int
+        -1 when the largest K fails.
+    """
+    ok = np.asarray(gamma_m_max) < target
+    if not ok[-1]:
+        return -1
+    bad = np.flatnonzero(~ok)
+    return int(k[bad[-1] + 1]) if len(bad) else int(k[0])

@@ -96,6 +96,14 @@ class Context:
     progress: ProgressFn | None = None
     loaded: dict[str, Artifact] = field(default_factory=dict)
     inputs_dir: Path | None = None
+    on_warning: Callable[[str], None] | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    def warn(self, text: str) -> None:
+        """Something the user should know now (before a long run or a failure)."""
+        self.warnings.append(text)
+        if self.on_warning is not None:
+            self.on_warning(text)
 
     def input(self, stage: str) -> Artifact:
         """Read (once) the artifact of an upstream stage."""
@@ -200,6 +208,7 @@ def artifacts_lock(folder: Path) -> Iterator[None]:
         The folder or its lock file cannot be created or written.
     """
     folder = Path(folder)
+    created = not folder.exists()
     make_folder(folder)
     lock_path = folder / LOCK_NAME
     try:
@@ -223,6 +232,9 @@ def artifacts_lock(folder: Path) -> Iterator[None]:
     finally:
         _HELD.pop(key, None)
         os.close(fd)
+        if created and [p.name for p in folder.iterdir()] == [LOCK_NAME]:
+            lock_path.unlink(missing_ok=True)  # a folder this call made, and nothing came of it
+            folder.rmdir()
 
 
 def _note_lock(folder: Path, stage: str) -> None:
@@ -359,6 +371,7 @@ def run_stage(
     declared: Config | None = None,
     allow_stale: bool = False,
     inputs_dir: str | Path | None = None,
+    on_warning: Callable[[str], None] | None = None,
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
 
@@ -377,6 +390,8 @@ def run_stage(
     inputs_dir : path-like, optional
         Read the inputs from this folder instead (a mission flown on a finished design);
         the staleness check is then the caller's.
+    on_warning : callable, optional
+        Called with each warning as the stage raises it (they end in ``output.warnings`` too).
 
     Raises
     ------
@@ -399,7 +414,8 @@ def run_stage(
     declared = declared if declared is not None else cfg
     check_resources(cfg, (stage,))
     src = Path(inputs_dir) if inputs_dir is not None else None
-    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress, inputs_dir=src)
+    ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress, inputs_dir=src,
+                  on_warning=on_warning)
     held = artifacts_lock(folder) if lock else _null()
     with held:
         _note_lock(folder, stage)
@@ -413,6 +429,7 @@ def run_stage(
             _refuse_stale_inputs(stage, declared, folder, config_hint)
         with workers_exit_with_parent():
             out = spec.build(ctx)
+        out.warnings = ctx.warnings + [w for w in out.warnings if w not in ctx.warnings]
         elapsed = time.perf_counter() - t0
         path = folder / FILENAMES[stage]
         prov = _provenance(cfg, spec, ctx, out.seed, elapsed, declared)

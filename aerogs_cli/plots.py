@@ -1,4 +1,9 @@
-"""Figures, drawn from artifact data only (matplotlib, Agg backend, PNG)."""
+"""Figures, drawn from artifact data only (matplotlib, Agg backend, PNG).
+
+Every function returns its (closed) :class:`~matplotlib.figure.Figure`, so that tests
+can read back what was drawn.  Log axes carry plain tick labels (``0.5``, ``2``, ``20``;
+never ``2x10^0``).
+"""
 
 from __future__ import annotations
 
@@ -10,23 +15,50 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["elbow_figure", "uncertainty_figure", "beta_figure", "tracking_figure", "clusters_figure", "rmse_figure", "validation_figure"]
+__all__ = ["elbow_figure", "uncertainty_figure", "beta_figure", "tracking_figure", "clusters_figure", "rmse_figure",
+           "rmse_floor", "validation_figure"]
 
 
-def _save(fig, path: Path) -> None:
-    fig.tight_layout()
+def _plain(value, _pos=None) -> str:
+    return f"{value:g}"
+
+
+def _plain_log_ticks(ax) -> None:
+    """Plain numbers on the log axes of ``ax``; minor ticks labelled only within a decade."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    for axis, scale, lim in ((ax.xaxis, ax.get_xscale(), ax.get_xlim()), (ax.yaxis, ax.get_yscale(), ax.get_ylim())):
+        if scale != "log":
+            continue
+        axis.set_major_formatter(FuncFormatter(_plain))
+        lo, hi = sorted(lim)
+        narrow = lo > 0 and hi / lo < 10
+        axis.set_minor_formatter(FuncFormatter(_plain) if narrow else NullFormatter())
+
+
+def _save(fig, path: Path, *, tight: bool = True):
+    for ax in fig.axes:
+        _plain_log_ticks(ax)
+    if tight:
+        fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return fig
 
 
 def elbow_figure(path: Path, k, sse, chosen_k: int, certifiable_k: int, gamma_m_max=None, target=None,
-                 rule: str = "max chord distance") -> None:  # fmt: skip
-    """Paper Fig. 4: SSE against K with the elbow and the certifiable K marked."""
+                 rule: str = "max chord distance", k_used: int | None = None):  # fmt: skip
+    """Paper Fig. 4: SSE against K with the elbow, the certifiable K and the K used marked.
+
+    The right axis (largest gamma_m) starts at 0, so that its changes are not magnified.
+    """
     fig, ax = plt.subplots(figsize=(7, 4.2))
     ax.plot(k, sse, "o-", ms=3, color="C0", label="within-cluster SSE")
     ax.axvline(chosen_k, color="C1", ls="--", label=f"elbow ({rule}): K = {chosen_k}")
     if certifiable_k > 0:
-        ax.axvline(certifiable_k, color="C2", ls=":", lw=2, label=f"certifiable K = {certifiable_k}")
+        ax.axvline(certifiable_k, color="C2", ls=":", lw=2, label=f"certifiable K = {certifiable_k} (and every K above)")
+    if k_used is not None:
+        ax.axvline(k_used, color="k", ls="-", lw=1.2, label=f"K used by cluster = {k_used}")
     ax.set_xlabel("number of clusters K")
     ax.set_ylabel("SSE (standardised features)")
     ax.set_title("Elbow method")
@@ -36,28 +68,34 @@ def elbow_figure(path: Path, k, sse, chosen_k: int, certifiable_k: int, gamma_m_
         if target is not None:
             ax2.axhline(target, color="C3", lw=0.8, ls="-.", label=rf"$\gamma_m$ target {target}")
         ax2.set_ylabel(r"largest $\gamma_m$ over clusters")
+        top = max(float(np.max(gamma_m_max)), target or 0.0)
+        ax2.set_ylim(0.0, 1.08 * top)
         h1, l1 = ax.get_legend_handles_labels()
         h2, l2 = ax2.get_legend_handles_labels()
         ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper right")
     else:
         ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def uncertainty_figure(path: Path, gamma_m, gamma_a, formulation: str, a_units: str, percentile: float = 99.0) -> None:
-    """Paper Fig. 6: both bounds per cluster, log scale, with the line gamma_m = 1."""
+def uncertainty_figure(path: Path, gamma_m, gamma_a, formulation: str, a_units: str, percentile: float = 99.0):
+    """Paper Fig. 6: both bounds per cluster, each on its own axis (gamma_m is unitless,
+    gamma_a has units), log scale, with the line gamma_m = 1."""
     k = np.arange(len(gamma_m))
-    fig, ax = plt.subplots(figsize=(8, 4.2))
-    ax.semilogy(k, gamma_m, ".", ms=4, label=r"multiplicative $\gamma_m$ (1)")
-    ax.semilogy(k, gamma_a, ".", ms=4, label=rf"additive $\gamma_a$ ({a_units})")
-    ax.axhline(1.0, color="k", lw=1, ls="--", label=r"$\gamma_m = 1$ (certifiable below)")
-    ax.set_xlabel("cluster index")
-    ax.set_ylabel(f"{percentile:g}th-percentile uncertainty norm")
-    ax.set_title(f"Local uncertainty per cluster ({formulation} formulation)")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
-    _save(fig, path)
+    fig, (am, aa) = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
+    am.semilogy(k, gamma_m, ".", ms=4, color="C0", label=r"multiplicative $\gamma_m$")
+    am.axhline(1.0, color="k", lw=1, ls="--", label=r"$\gamma_m = 1$ (certifiable below)")
+    am.set_ylabel(r"$\gamma_m$ [1]")
+    am.set_title(f"Local uncertainty per cluster ({formulation} formulation, {percentile:g}th percentile)")
+    am.legend(fontsize=8)
+    aa.semilogy(k, gamma_a, ".", ms=4, color="C1", label=r"additive $\gamma_a$")
+    aa.set_ylabel(rf"$\gamma_a$ [{a_units}]")
+    aa.set_xlabel("cluster index")
+    aa.legend(fontsize=8)
+    for ax in (am, aa):
+        ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)
 
 
 def beta_figure(path: Path, beta, beta_min: float, certifiable) -> None:
@@ -78,68 +116,128 @@ def beta_figure(path: Path, beta, beta_min: float, certifiable) -> None:
     ax.set_title("Robust stability and performance margin per cluster")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
-    _save(fig, path)
+    return _save(fig, path)
 
 
 _COORD_LABELS = ("z [m]", r"$\phi$ [rad]", r"$\theta$ [rad]", r"$\psi$ [rad]", r"$\varepsilon_1$ [rad]", r"$\varepsilon_2$ [rad]")
 _COORD_NAMES = ("z", "phi", "theta", "psi", "eps1", "eps2")
 
 
-def _mark_switches(ax, switch_times) -> None:
+def _mark_switches(ax, switch_times, payloads=None, label: bool = False) -> None:
+    """Dotted lines at the payload switches; with ``label``, the new payload's mass above."""
     for i, ts in enumerate(switch_times):
-        ax.axvline(ts, color="0.5", ls=":", lw=1, label="payload switch" if i == 0 else None)
+        ax.axvline(ts, color="0.5", ls=":", lw=1)
+        if label and payloads is not None:
+            ax.annotate(f"{payloads[i][0]:g} kg", (ts, 1.0), xycoords=("data", "axes fraction"), xytext=(2, 2),
+                        textcoords="offset points", fontsize=7, color="0.3", va="bottom")  # fmt: skip
 
 
-def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str) -> None:
-    """Paper Fig. 8: actual and desired trajectories of all six coordinates."""
-    fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
-    for j, ax in enumerate(axes.T.ravel()):
-        ax.plot(t, q_des[:, j], color="k", lw=1.2, ls="--", label="desired")
-        ax.plot(t, q[:, j], color="C0", lw=1.0, label="actual")
-        _mark_switches(ax, [s for s in switch_times if s > 0])
-        ax.set_ylabel(_COORD_LABELS[j])
-        ax.grid(alpha=0.3)
+def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str, payloads=None):
+    """Paper Fig. 8: actual and desired trajectories (left) and tracking errors (right).
+
+    Errors of 0.01 rad are invisible next to a +-1.57 rad trajectory, so each coordinate
+    has its own error panel.  ``payloads`` (one ``[m, a, b, c]`` per entry of
+    ``switch_times``) labels each payload switch with the new mass.
+    """
+    t = np.asarray(t)
+    st = np.asarray(switch_times, float)
+    inner = st > 0
+    labels = [p for p, keep in zip(payloads, inner) if keep] if payloads is not None else None
+    fig, axes = plt.subplots(6, 2, figsize=(11, 11), sharex=True)
+    for j in range(6):
+        av, ae = axes[j]
+        av.plot(t, q_des[:, j], color="k", lw=1.2, ls="--", label="desired")
+        av.plot(t, q[:, j], color="C0", lw=1.0, label="actual")
+        ae.plot(t, q_des[:, j] - q[:, j], color="C3", lw=0.9, label="error (desired - actual)")
+        av.set_ylabel(_COORD_LABELS[j])
+        ae.set_ylabel("error " + _COORD_LABELS[j].split(" ")[-1])
+        for ax in (av, ae):
+            _mark_switches(ax, st[inner], labels, label=(j == 0))
+            ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    axes[0, 0].legend(fontsize=8, loc="upper right")
-    fig.suptitle(f"Trajectory tracking ({controller} controller)")
-    _save(fig, path)
+    axes[0, 0].set_title("trajectory")
+    axes[0, 1].set_title("tracking error")
+    handles = axes[0, 0].get_legend_handles_labels()[0] + axes[0, 1].get_legend_handles_labels()[0]
+    fig.legend(handles, [h.get_label() for h in handles] + [], loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.suptitle(f"Trajectory tracking ({controller} controller); dotted: payload switches")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    return _save(fig, path, tight=False)
 
 
-def clusters_figure(path: Path, t, active, switch_times, n_switches: int, n_unique: int) -> None:
-    """Paper Fig. 9: active (nearest) cluster index over time."""
-    fig, ax = plt.subplots(figsize=(9, 3.8))
-    ax.step(t, active, where="post", lw=0.8, color="C0", label="top-1 cluster")
+def clusters_figure(path: Path, t, active, switch_times, n_switches: int, n_unique: int, weights=None,
+                    cluster_mass=None, payloads=None):  # fmt: skip
+    """Paper Fig. 9, readable: where the scheduler is, when it switches, how it blends.
+
+    Top: the payload mass the active (top-1) cluster was built around (its members'
+    mean), against the true payload; each switch of the top-1 cluster is a tick.
+    Bottom: the blending weights of the nearest clusters, stacked (nearest first).
+    """
+    t = np.asarray(t)
+    active = np.asarray(active)
+    panels = 2 if weights is not None else 1
+    fig, axes = plt.subplots(panels, 1, figsize=(9, 2.6 + 2.2 * panels), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    sw = np.flatnonzero(np.diff(active) != 0) + 1
+    if cluster_mass is not None:
+        ax.step(t, np.asarray(cluster_mass)[active], where="post", lw=1.0, color="C0", label="active cluster's payload mass")
+    if payloads is not None:
+        ax.step(t, np.asarray(payloads)[:, 0], where="post", lw=1.0, ls="--", color="k", label="true payload mass")
+    ax.plot(t[sw], np.zeros(len(sw)), "|", ms=10, color="C3", transform=ax.get_xaxis_transform(),
+            label=f"top-1 switch ({n_switches})")  # fmt: skip
     _mark_switches(ax, [s for s in switch_times if s > 0])
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("active cluster index")
-    ax.set_title(f"Active cluster over time: {n_switches} switches, {n_unique} unique clusters")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.set_ylabel("payload mass [kg]")
+    ax.set_title(f"Scheduling: {n_switches} switches, {n_unique} unique clusters")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    if weights is not None:
+        aw = axes[1, 0]
+        w = np.asarray(weights)
+        aw.stackplot(t, w.T, step="post", labels=[f"neighbour {i + 1}" for i in range(w.shape[1])], alpha=0.85)
+        _mark_switches(aw, [s for s in switch_times if s > 0])
+        aw.set_ylim(0, 1)
+        aw.set_ylabel("blend weight")
+        aw.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+        aw.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    return _save(fig, path)
 
 
-def rmse_figure(path: Path, names, rmse) -> None:
-    """Paper Fig. 10: RMSE by state for every controller run, side by side (log scale)."""
+def rmse_floor(rmse) -> float:
+    """The bottom of the log axis of :func:`rmse_figure`: the largest power of ten strictly
+    below the smallest positive RMSE (so that every bar has a visible length)."""
+    r = np.asarray(rmse, float)
+    pos = r[r > 0]
+    return float(10.0 ** np.floor(np.log10(pos.min()) - 1e-9)) if len(pos) else 1.0
+
+
+def rmse_figure(path: Path, names, rmse):
+    """Paper Fig. 10: RMSE by state for every controller run, side by side (log scale).
+
+    The axis starts at the power of ten below the smallest error; an exact zero is labelled
+    "0" instead of a bar.  The grid is drawn behind the bars.
+    """
     rmse = np.atleast_2d(np.asarray(rmse, float))
     x = np.arange(6)
     width = 0.8 / max(1, len(names))
     fig, ax = plt.subplots(figsize=(9, 4.2))
-    floor = max(np.max(rmse) * 1e-6, 1e-300)  # log axis: tinier values get a label instead of a bar
+    ax.set_axisbelow(True)
+    floor = rmse_floor(rmse)
     for i, name in enumerate(names):
         xi = x + (i - (len(names) - 1) / 2) * width
-        ax.bar(xi, np.maximum(rmse[i], floor), width, label=name)
+        heights = np.where(rmse[i] > 0, rmse[i] - floor, 0.0)
+        ax.bar(xi, heights, width, bottom=floor, label=name)
         for xx, v in zip(xi, rmse[i]):
-            if v < floor:
-                ax.text(xx, floor * 1.5, f"<{floor:.0e}", rotation=90, ha="center", va="bottom", fontsize=7)
+            if v <= 0:
+                ax.text(xx, floor * 1.3, "0", ha="center", va="bottom", fontsize=7)
     ax.set_xticks(x, [f"{n}\n[{'m' if n == 'z' else 'rad'}]" for n in _COORD_NAMES])
     ax.set_yscale("log")
-    ax.set_ylim(bottom=floor)
+    ax.set_ylim(bottom=floor, top=max(float(rmse.max()), floor) * 2)
     ax.set_ylabel("RMSE (log scale)")
     ax.set_title("Tracking RMSE by state")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y", which="both")
-    _save(fig, path)
+    return _save(fig, path)
 
 
 def validation_figure(path: Path, beta_tune, beta_dense, mc_rmse, mc_max) -> None:
@@ -163,4 +261,4 @@ def validation_figure(path: Path, beta_tune, beta_dense, mc_rmse, mc_max) -> Non
     a2.set_ylabel("per-run RMSE [m or rad] (log)")
     a2.set_title(f"Closed-loop Monte Carlo ({int(ok.sum())} of {len(mc_rmse)} runs finished)")
     a2.grid(alpha=0.3, which="both", axis="y")
-    _save(fig, path)
+    return _save(fig, path)

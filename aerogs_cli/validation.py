@@ -94,8 +94,13 @@ def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max
 
 
 def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[ScenarioConfig]:
-    """Random scenarios inside the sampled ranges (see module docstring)."""
-    s, base = cfg.sample, cfg.scenario
+    """Random scenarios inside the sampled ranges (see module docstring).
+
+    The base (z held at 1 m, attitude held level, starting on the reference) is the
+    built-in default scenario, not the config's ``[scenario]``: a mission is not part of
+    the design's validation.
+    """
+    s, base = cfg.sample, ScenarioConfig()
     dims = np.asarray(s.dimensions, float)
     jlim = min(abs(s.joint_low), abs(s.joint_high))
     out = []

@@ -116,7 +116,7 @@ SECTIONS = {
     "validate": ("validation", "simulate.plant_rate", "simulate.control_rate", "simulate.saturation",
                  "simulate.delay_steps", "simulate.declared_lag", "simulate.declared_mass_scale",
                  "simulate.disturbance", "simulate.disturbance_start", "simulate.disturbance_end",
-                 "simulate.divergence_error", "scenario", "scheduler", "model", "sample", "tune"),
+                 "simulate.divergence_error", "scheduler", "model", "sample", "tune"),  # not [scenario]: issue 11
     "simulate": ("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
 }  # fmt: skip
 #: fields that do not change results (execution only)
@@ -124,7 +124,7 @@ IGNORE = {
     "elbow": ("elbow.n_jobs",),
     "tune": ("tune.n_jobs", "tune.chunk"),
     "validate": ("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
-    "simulate": ("tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
+    "simulate": ("tune.n_jobs", "tune.chunk", "scheduler.n_candidates", "simulate.strict_envelope"),
 }
 INPUTS = {
     "sample": (),
@@ -181,7 +181,9 @@ STALENESS = [
     ("simulate.noise_q", 1e-3, {"simulate"}, {"simulate": [S("simulate")]}),
     ("simulate.plant_rate", 1000.0, RUNS, {"validate": [V("simulate.plant_rate")], "simulate": [S("simulate")]}),
     ("simulate.comparison", True, {"simulate"}, {"simulate": [S("simulate")]}),
-    ("scenario.duration", 2.5, RUNS, {"validate": [S("scenario")], "simulate": [S("scenario")]}),
+    # a mission is not a design: validate does not read [scenario] (issue 11)
+    ("scenario.duration", 2.5, {"simulate"}, {"simulate": [S("scenario")]}),
+    ("simulate.strict_envelope", True, set(), {}),
 ]  # fmt: skip
 IDS = [f"{k}={v if not isinstance(v, list) else 'list'}" for k, v, *_ in STALENESS]
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from ..errors import CheckFailed
+from ..errors import CheckFailed, InputError
 from ..pipeline import StageResult, run_stage
 from .common import (
     AllowStaleOpt,
@@ -38,7 +40,7 @@ def execute(stage: str, config, artifacts, overrides=None, *, allow_stale: bool 
 def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True, **kw) -> StageResult:
     """Run one stage and print its summary; a failed check prints it too, then re-raises."""
     try:
-        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock, **kw)
+        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock, on_warning=warn, **kw)
     except CheckFailed as exc:
         res = getattr(exc, "result", None)
         if res is not None:
@@ -52,8 +54,6 @@ def show(result: StageResult) -> None:
     footer = f"wrote {result.path}" + "".join(f", {p.name}" for p in result.figures)
     footer += f" in {result.elapsed_s:.2f} s"
     print_summary(result.stage, result.output.summary, footer)
-    for text in result.output.warnings:
-        warn(text)
 
 
 def register(app: typer.Typer) -> None:
@@ -103,10 +103,47 @@ def register(app: typer.Typer) -> None:
             typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque [default: from config]."),
         ] = None,
         compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
+        strict_envelope: Annotated[
+            bool, typer.Option("--strict-envelope", help="Refuse (exit 2) a scenario that leaves the envelope the design covers.")
+        ] = False,
+        design: Annotated[
+            Optional[Path],
+            typer.Option("--design", help="Fly the mission -c on this finished design folder (read only); needs no other table than [scenario] and [simulate]."),
+        ] = None,
+        out: Annotated[
+            Optional[Path], typer.Option("--out", help="With --design: the mission's folder (default: runs/<mission file stem>/).", show_default=False)
+        ] = None,
         allow_stale: AllowStaleOpt = False,
     ) -> None:
         """Closed-loop run on the true plant -> simulation.h5, tracking.png, clusters.png, rmse.png (exit 1 on divergence)."""
         sim = {"controller": controller} if controller else {}
         if compare:
             sim["comparison"] = True
-        execute("simulate", config, artifacts, overrides={"simulate": sim} if sim else None, allow_stale=allow_stale)
+        if strict_envelope:
+            sim["strict_envelope"] = True
+        overrides = {"simulate": sim} if sim else None
+        if design is not None:
+            fly_mission(design, config, out, artifacts, overrides)
+            return
+        if out is not None:
+            raise InputError("--out goes with --design (a stage writes into --artifacts)")
+        execute("simulate", config, artifacts, overrides=overrides, allow_stale=allow_stale)
+
+
+def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts: Optional[Path], overrides) -> StageResult:
+    """``simulate --design D -c mission.toml --out O``: the design is only read."""
+    from ..mission import load_design, mission_config
+
+    if artifacts is not None:
+        raise InputError("--artifacts and --design exclude each other: a mission writes to --out")
+    design = load_design(design_dir)
+    declared, notes = mission_config(design, mission)
+    cfg = apply_overrides(declared, overrides) if overrides else declared
+    folder = Path(os.path.abspath(out if out is not None else Path("runs") / Path(mission).stem))
+    if folder == design.folder:
+        raise InputError(f"--out {folder} is the design folder: a mission never writes into its design")
+    for note in notes:
+        warn(note)
+    hint = f" --design {design_dir} -c {mission}" + (f" --out {out}" if out is not None else "")
+    with progress_bars() as progress:
+        return run_and_show("simulate", cfg, folder, hint, progress, declared=declared, inputs_dir=design.folder)

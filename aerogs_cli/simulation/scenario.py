@@ -8,7 +8,7 @@ differentiated analytically) and the true payload ``[m_p, a, b, c]``.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 
 from ..config import HoldRef, ScenarioConfig, SineRef, WaypointsRef
 
@@ -26,7 +26,12 @@ def _one(ref, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         arg = w * t + ref.phase
         return ref.offset + A * np.sin(arg), A * w * np.cos(arg), -A * w * w * np.sin(arg)
     if isinstance(ref, WaypointsRef):
-        spl = CubicSpline(ref.times, ref.values, bc_type="clamped")
+        if ref.shape == "monotone":
+            slopes = PchipInterpolator(ref.times, ref.values).derivative()(ref.times)
+            slopes[0] = slopes[-1] = 0.0  # still shape-preserving, and at rest at the ends
+            spl = CubicHermiteSpline(ref.times, ref.values, slopes)
+        else:
+            spl = CubicSpline(ref.times, ref.values, bc_type="clamped")
         tc = np.clip(t, ref.times[0], ref.times[-1])
         inside = (t >= ref.times[0]) & (t <= ref.times[-1])
         return spl(tc), np.where(inside, spl(tc, 1), 0.0), np.where(inside, spl(tc, 2), 0.0)

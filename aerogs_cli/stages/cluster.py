@@ -47,7 +47,28 @@ def build(ctx: Context) -> StageOutput:
         ("SSE", f"{km.sse:.4g}"),
         ("cluster size min / median / max", f"{counts.min()} / {int(np.median(counts))} / {counts.max()}"),
     ]
+    note = _elbow_note(ctx, k)
+    if note:
+        summary.append(note)
     return StageOutput(datasets=datasets, attrs=attrs, seed=c.seed, summary=summary)
+
+
+def _elbow_note(ctx: Context, k: int) -> tuple[str, str] | None:
+    """A summary row saying that an explicit K ignores the elbow stage (when it ran)."""
+    if ctx.cfg.cluster.k == "elbow":
+        return None
+    from ..artifacts import FILENAMES
+
+    try:
+        import h5py
+
+        with h5py.File(ctx.artifacts_dir / FILENAMES["elbow"], "r") as f:
+            chosen, cert = int(f.attrs["chosen_k"]), int(f.attrs.get("certifiable_k", -1))
+    except (OSError, KeyError, ValueError):
+        return None
+    cert_text = f", certifiable K {cert}" if cert > 0 else ", no certifiable K in the sweep"
+    below = " (below the certifiable K)" if 0 < k < cert else ""
+    return ("elbow stage (ignored: cluster.k is explicit)", f"elbow K {chosen}{cert_text}; using K = {k}{below}")
 
 
 SPEC = register(

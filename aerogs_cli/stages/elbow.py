@@ -49,12 +49,13 @@ def build(ctx: Context) -> StageOutput:
     summary = [
         ("K swept", f"{r.k[0]}..{r.k[-1]} ({len(r.k)} values, {e.method})"),
         (f"elbow ({e.rule})", str(r.chosen_k)),
-        (f"certifiable K (max gamma_m < {cfg.bound.gamma_m_target})", cert),
+        (f"certifiable K (max gamma_m < {cfg.bound.gamma_m_target} here and at every larger K)", cert),
         ("largest gamma_m at the last K", f"{r.gamma_m_max[-1]:.3f}"),
     ]
     figures = {
         "elbow.png": lambda p: elbow_figure(
-            p, r.k, r.sse, r.chosen_k, r.certifiable_k, r.gamma_m_max, cfg.bound.gamma_m_target, e.rule
+            p, r.k, r.sse, r.chosen_k, r.certifiable_k, r.gamma_m_max, cfg.bound.gamma_m_target, e.rule,
+            k_used=r.chosen_k if cfg.cluster.k == "elbow" else int(cfg.cluster.k),
         )
     }
     return StageOutput(datasets=datasets, attrs=attrs, seed=e.seed, summary=summary, figures=figures)

@@ -7,6 +7,7 @@ import io
 from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
+from ..envelope import NAMES, UNITS
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 if TYPE_CHECKING:
@@ -24,8 +25,26 @@ def _run(ctx: Context, name: str):
     return bc, res, run_metrics(res)
 
 
-def comparison_rows(results: dict[str, RunMetrics | str]) -> list[dict]:
-    """One row per controller: metrics, or the divergence message."""
+def thrust_deviation_rms(res, model) -> float:
+    """RMS of the collective thrust's deviation from hover of the whole vehicle, N.
+
+    The mean of ``u'u`` is dominated by the hover thrust (about 3,300 N^2 for every
+    controller); what separates controllers is how far they move the thrust away from
+    ``m_total g`` (UAV, links and the payload held at each step).
+    """
+    import numpy as np
+
+    m_total = model.m_uav + model.link1_mass + model.link2_mass + res.payload[:, 0]
+    return float(np.sqrt(np.mean((res.u[:, 0] - m_total * model.g) ** 2)))
+
+
+def comparison_rows(results: dict[str, RunMetrics | str], extras: dict[str, dict] | None = None) -> list[dict]:
+    """One row per controller: metrics, or the divergence message.
+
+    ``extras[name]`` adds values per controller: ``thrust_dev_rms`` (N) and
+    ``scheduled`` (whether cluster switches apply; they do not to one global model or
+    to computed torque, whose rows show "-").
+    """
     from ..simulation import COORDS
 
     rows = []
@@ -34,12 +53,16 @@ def comparison_rows(results: dict[str, RunMetrics | str]) -> list[dict]:
         if isinstance(m, str):
             row["status"] = m
         else:
+            ex = (extras or {}).get(name, {})
+            switching = ex.get("scheduled", True)
             row["status"] = "ok"
             row.update({f"rmse_{c}": m.rmse[j] for j, c in enumerate(COORDS)})
             row.update({f"max_{c}": m.max_error[j] for j, c in enumerate(COORDS)})
             row.update(
-                effort=m.effort, total_variation=m.total_variation, saturated_s=m.saturated_time,
-                compute_us=m.compute_us, switches=m.switches, unique_clusters=m.unique_clusters,
+                effort=m.effort, thrust_dev_rms=ex.get("thrust_dev_rms", float("nan")),
+                total_variation=m.total_variation, saturated_s=m.saturated_time,
+                compute_us=m.compute_us, switches=m.switches if switching else "-",
+                unique_clusters=m.unique_clusters if switching else "-",
                 peak_thrust=m.peak_thrust, peak_joint_torque=m.peak_joint_torque,
             )  # fmt: skip
         rows.append(row)
@@ -58,7 +81,8 @@ def comparison_csv(rows: list[dict]) -> str:
 
 def comparison_markdown(rows: list[dict]) -> str:
     head = ["controller", "eps1 RMSE [rad]", "eps2 RMSE [rad]", "z RMSE [m]", "max attitude err [rad]",
-            "effort [mean u'u, N^2]", "total variation [sum abs du / s]", "saturated [s]", "compute [us/step]", "switches", "unique"]  # fmt: skip
+            "thrust deviation from hover, RMS [N]", "total variation of u [N/s, N m/s]", "saturated [s]",
+            "compute [us/step]", "top-1 switches", "unique clusters"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         if r["status"] != "ok":
@@ -66,10 +90,19 @@ def comparison_markdown(rows: list[dict]) -> str:
             continue
         att = max(r["max_phi"], r["max_theta"], r["max_psi"])
         cells = [r["controller"], f"{r['rmse_eps1']:.4g}", f"{r['rmse_eps2']:.4g}", f"{r['rmse_z']:.3g}", f"{att:.3g}",
-                 f"{r['effort']:.4g}", f"{r['total_variation']:.4g}", f"{r['saturated_s']:.3g}", f"{r['compute_us']:.0f}",
-                 str(r["switches"]), str(r["unique_clusters"])]  # fmt: skip
-        lines.append("| " + " | ".join(cells) + " |")
+                 f"{r['thrust_dev_rms']:.3g}", f"{r['total_variation']:.4g}", f"{r['saturated_s']:.3g}",
+                 f"{r['compute_us']:.0f}", str(r["switches"]), str(r["unique_clusters"])]  # fmt: skip
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _sampled(samples):
+    """The ``[sample]`` section recorded in samples.h5 (the design's, in a mission)."""
+    import json
+
+    from ..config import SampleConfig
+
+    return SampleConfig.model_validate(json.loads(samples.attrs["config_json"])["sample"])
 
 
 def build(ctx: Context) -> StageOutput:
@@ -78,18 +111,47 @@ def build(ctx: Context) -> StageOutput:
     from ..plots import clusters_figure, rmse_figure, tracking_figure
     from ..simulation import RunMetrics
     from ..simulation.scenario import payload_switch_times
+    import numpy as np
+
+    from ..envelope import describe, design_envelope, schedule_of, time_outside, waypoint_overshoots
+    from ..errors import InputError
+    from ..simulation.scenario import payload_at, reference
+
     cfg, sim = ctx.cfg, ctx.cfg.simulate
+    # the envelope the design covers (from the sampling that made samples.h5), checked on
+    # the reference before flying
+    env = design_envelope(_sampled(ctx.input("sample")))
+    dt = 1.0 / sim.control_rate
+    t_ref = np.arange(int(round(cfg.scenario.duration * sim.control_rate))) * dt
+    q_r, qd_r, _ = reference(cfg.scenario, t_ref)
+    sched_ref = schedule_of(q_r, qd_r, payload_at(cfg.scenario, t_ref))
+    out_ref = time_outside(env, sched_ref, dt)
+    for text in waypoint_overshoots(cfg.scenario):
+        ctx.warn(text)
+    if out_ref.any():
+        text = f"the scenario leaves the envelope the design covers ({env.source}): {describe(env, sched_ref, out_ref)}"
+        if sim.strict_envelope:
+            raise InputError(text + " (--strict-envelope)")
+        ctx.warn(text + "; the design's bounds and certificate do not cover it")
     primary = sim.controller
     bc, res, m = _run(ctx, primary)
     compared: dict[str, RunMetrics | str] = {primary: m}
+    extras = {primary: {"thrust_dev_rms": thrust_deviation_rms(res, cfg.model), "scheduled": bc.k > 1 or primary == "hard-switch"}}
     if sim.comparison:
         for name in sim.compare:
             if name == primary:
                 continue
             try:
-                compared[name] = _run(ctx, name)[2]
+                bc_i, res_i, compared[name] = _run(ctx, name)
+                extras[name] = {"thrust_dev_rms": thrust_deviation_rms(res_i, cfg.model),
+                                "scheduled": bc_i.k > 1 or name == "hard-switch"}  # fmt: skip
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
+    # the flown states (tracking errors allowed: 2 % of each range)
+    sched_flown = schedule_of(res.q, res.qd, res.payload)
+    out_flown = time_outside(env, sched_flown, dt, margin=0.02)
+    if out_flown.any() and not out_ref.any():
+        ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, out_flown)}")
     active = res.neighbors[:, 0]
     datasets = {
         "t": Dataset(res.t, "s", "control instants"),
@@ -110,8 +172,12 @@ def build(ctx: Context) -> StageOutput:
         "compute_time": Dataset(res.compute_time, "s", "controller + actuation wall time per step", volatile=True),
         "rmse": Dataset(m.rmse, "m, rad", "RMSE per coordinate"),
         "max_error": Dataset(m.max_error, "m, rad", "max |error| per coordinate"),
+        "envelope/low": Dataset(env.low, ", ".join(UNITS), "covered envelope, lower bound per schedule coordinate"),
+        "envelope/high": Dataset(env.high, ", ".join(UNITS), "covered envelope, upper bound per schedule coordinate"),
+        "envelope/time_outside_reference": Dataset(out_ref, "s", "time the reference spends outside, per schedule coordinate"),
+        "envelope/time_outside": Dataset(out_flown, "s", "time the flown states spend outside (2 % of each range allowed)"),
     }
-    rows = comparison_rows(compared)
+    rows = comparison_rows(compared, extras)
     for name, mm in compared.items():
         if not isinstance(mm, str):
             datasets[f"compare/{name}/rmse"] = Dataset(mm.rmse, "m, rad", f"RMSE per coordinate ({name})")
@@ -130,6 +196,11 @@ def build(ctx: Context) -> StageOutput:
         "peak_thrust": m.peak_thrust,
         "peak_joint_torque": m.peak_joint_torque,
         "comparison_csv": comparison_csv(rows),
+        "thrust_deviation_rms": extras[primary]["thrust_dev_rms"],
+        "envelope_source": env.source,
+        "envelope_names": list(NAMES),
+        "envelope_time_outside_reference": float(out_ref.max()),
+        "envelope_time_outside": float(out_flown.max()),
     }
     summary = [
         ("controller", f"{primary}: {bc.note}"),
@@ -138,6 +209,8 @@ def build(ctx: Context) -> StageOutput:
         ("top-1 switches / unique clusters", f"{m.switches} / {m.unique_clusters}" if has_clusters else "n/a"),
         ("peak rotor thrust / joint torque", f"{m.peak_thrust:.1f} N / {m.peak_joint_torque:.2f} N m"),
         ("saturated time", f"{m.saturated_time:.3f} s"),
+        ("outside the design envelope (reference / flown)",
+         "never" if not (out_ref.any() or out_flown.any()) else f"{out_ref.max():.3g} s / {out_flown.max():.3g} s"),
         ("controller compute time", f"{m.compute_us:.0f} us/step (mean)"),
     ]
     for name, mm in compared.items():
@@ -145,26 +218,33 @@ def build(ctx: Context) -> StageOutput:
             summary.append((f"compare: {name}", mm if isinstance(mm, str) else
                             f"RMSE eps1/eps2 {mm.rmse[4]:.4g}/{mm.rmse[5]:.4g} rad, {mm.compute_us:.0f} us/step"))  # fmt: skip
     switch_times = payload_switch_times(cfg.scenario)
+    payloads = [[e.mass, *e.dims] for e in cfg.scenario.payload]
     ok = {n: mm for n, mm in compared.items() if not isinstance(mm, str)}
     figures = {
-        "tracking.png": lambda p: tracking_figure(p, res.t, res.q, res.q_des, switch_times, primary),
+        "tracking.png": lambda p: tracking_figure(p, res.t, res.q, res.q_des, switch_times, primary, payloads=payloads),
         "rmse.png": lambda p: rmse_figure(p, list(ok), [mm.rmse for mm in ok.values()]),
     }
     if has_clusters:
-        figures["clusters.png"] = lambda p: clusters_figure(p, res.t, active, switch_times, m.switches, m.unique_clusters)
+        s_art = ctx.input("sample")
+        lo, hi = (np.asarray(s_art.attrs[k], float)[8] for k in ("schedule_low", "schedule_high"))
+        cluster_mass = lo + ctx.input("cluster")["schedule_centroids"][:, 8] * (hi - lo)  # members' mean payload, kg
+        figures["clusters.png"] = lambda p: clusters_figure(p, res.t, active, switch_times, m.switches, m.unique_clusters,
+                                                            weights=res.weights, cluster_mass=cluster_mass,
+                                                            payloads=res.payload)  # fmt: skip
     if len(compared) > 1:
         md = comparison_markdown(rows)
         figures["comparison.md"] = lambda p: p.write_text(md)
         figures["comparison.csv"] = lambda p: p.write_text(attrs["comparison_csv"])
     return StageOutput(datasets=datasets, attrs=attrs, seed=sim.noise_seed, summary=summary, figures=figures,
-                       volatile_attrs=("compute_us_mean", "comparison_csv"))  # wall-clock timings  # fmt: skip
+                       volatile_attrs=("compute_us_mean", "comparison_csv"))  # fmt: skip
 
 
 SPEC = register(
     StageSpec(
         name="simulate",
         sections=("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
-        ignore=("tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
+        # strict_envelope changes no result (it only refuses): kept out of the hash
+        ignore=("tune.n_jobs", "tune.chunk", "scheduler.n_candidates", "simulate.strict_envelope"),
         inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
         build=build,
         description="closed-loop run of the paper scenario (and comparisons)",

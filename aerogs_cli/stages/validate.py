@@ -127,17 +127,24 @@ def build(ctx: Context) -> StageOutput:
                        failures=[] if passed else reasons, figures=figures)  # fmt: skip
 
 
+def _cell(text) -> str:
+    """A Markdown table cell: a literal | would end the cell."""
+    return str(text).replace("|", "\\|")
+
+
 def _report(summary, mc, cov) -> str:
     from ..simulation import COORDS
 
     lines = ["# aerogs validation report", "", "| check | result |", "|---|---|"]
-    lines += [f"| {k} | {v} |" for k, v in summary]
-    lines += ["", "## Monte Carlo RMSE per coordinate (finished runs)", "", "| coordinate | p50 | p95 | max |error| |", "|---|---|---|---|"]
+    lines += [f"| {_cell(k)} | {_cell(v)} |" for k, v in summary]
+    lines += ["", "## Monte Carlo tracking error per coordinate (finished runs)", "",
+              "| coordinate | unit | RMSE p50 | RMSE p95 | largest abs. error |", "|---|---|---|---|---|"]  # fmt: skip
     ok = ~mc.diverged
     for j, name in enumerate(COORDS):
         if ok.any():
             r, m = mc.rmse[ok, j], mc.max_error[ok, j]
-            lines.append(f"| {name} | {np.percentile(r, 50):.4g} | {np.percentile(r, 95):.4g} | {m.max():.4g} |")
+            unit = "m" if name == "z" else "rad"
+            lines.append(f"| {name} | {unit} | {np.percentile(r, 50):.4g} | {np.percentile(r, 95):.4g} | {m.max():.4g} |")
     return "\n".join(lines) + "\n"
 
 
@@ -157,7 +164,6 @@ SPEC = register(
             "simulate.disturbance_start",
             "simulate.disturbance_end",
             "simulate.divergence_error",
-            "scenario",
             "scheduler",
             "model",
             "sample",
