@@ -156,3 +156,11 @@ def test_overshooting_waypoints_warn_and_monotone_stays_between(pipeline, tmp_pa
 def test_validate_monte_carlo_does_not_read_the_scenario(quick_cfg):
     other = quick_cfg.model_copy(update={"scenario": ScenarioConfig(duration=7.0, initial="rest")})
     assert mc_scenarios(other, 4, 2.0, 0) == mc_scenarios(quick_cfg, 4, 2.0, 0)
+
+
+def test_a_mission_without_its_design_leaves_no_empty_folder(tmp_path, monkeypatch):
+    # before: `simulate -c mission.toml` asked for the whole design and left artifacts/mission/
+    monkeypatch.chdir(tmp_path)
+    res = invoke("simulate", "-c", mission(tmp_path, "mission"))
+    assert res.exit_code == 2 and "samples.h5 not found" in res.stderr, res.output
+    assert not (tmp_path / "artifacts" / "mission").exists()
