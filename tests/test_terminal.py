@@ -133,6 +133,12 @@ def test_help_shows_the_defaults_and_h_is_help():
     assert invoke("--help").exit_code == 0 and invoke("-h").stdout == invoke("--help").stdout
 
 
+def test_help_keeps_bracketed_text():
+    text = " ".join(invoke("simulate", "-h").stdout.split())
+    assert "needs only [scenario] and [simulate]" in text, text
+    assert "(default: simulate.controller of the config)" in text, text
+
+
 def test_version():
     res = invoke("--version")
     assert res.exit_code == 0 and res.stdout.strip() == f"aerogs {__version__}"

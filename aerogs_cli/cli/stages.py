@@ -100,7 +100,7 @@ def register(app: typer.Typer) -> None:
         artifacts: ArtifactsOpt = None,
         controller: Annotated[
             Optional[str],
-            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque [default: from config]."),
+            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque (default: simulate.controller of the config)."),
         ] = None,
         compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
         strict_envelope: Annotated[
@@ -108,7 +108,7 @@ def register(app: typer.Typer) -> None:
         ] = False,
         design: Annotated[
             Optional[Path],
-            typer.Option("--design", help="Fly the mission -c on this finished design folder (read only); needs no other table than [scenario] and [simulate]."),
+            typer.Option("--design", help=r"Fly the mission -c on this finished design folder (read only); the mission needs only \[scenario] and \[simulate]."),
         ] = None,
         out: Annotated[
             Optional[Path], typer.Option("--out", help="With --design: the mission's folder (default: runs/<mission file stem>/).", show_default=False)
