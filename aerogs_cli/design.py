@@ -19,6 +19,7 @@ constants recorded with the gains.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,6 +101,11 @@ class Design:
     artifacts : dict of str to Artifact
         The design's artifacts by stage.
     """
+
+    @property
+    def cfg(self) -> Config:
+        """Alias of :attr:`config`."""
+        return self.config
 
     def __init__(self, folder: Path, artifacts: dict[str, Artifact]):
         self.folder = Path(folder)
@@ -188,8 +194,8 @@ class Design:
 def _recorded_config(art: Artifact) -> Config:
     try:
         return Config.model_validate(json.loads(art.attrs["config_json"]))
-    except Exception as exc:  # noqa: BLE001 - any failure means the record is unusable
-        raise ArtifactError(f"{art.path}: its recorded config cannot be read by this aerogs ({type(exc).__name__}): remake the design") from None
+    except (ValueError, TypeError, KeyError) as exc:  # pydantic's ValidationError is a ValueError
+        raise ArtifactError(f"{art.path} records a config this aerogs cannot read ({type(exc).__name__}): remake the design") from None
 
 
 def load_design(folder: str | Path) -> Design:
@@ -201,16 +207,18 @@ def load_design(folder: str | Path) -> Design:
         A file is missing, damaged or of another schema, or the artifacts are not one
         design (an artifact was made from inputs other than the ones in the folder).
     """
-    folder = Path(folder)
+    folder = Path(os.path.abspath(folder))
     if not folder.is_dir():
-        raise ArtifactError(f"design folder {folder} does not exist or is not a folder")
-    arts = {st: read_artifact(folder / FILENAMES[st], st) for st in DESIGN_STAGES}
+        raise ArtifactError(f"design folder {folder} not found (make one with `aerogs run -c CONFIG --until tune`)")
+    hint = f" --artifacts {folder}"
+    arts = {st: read_artifact(folder / FILENAMES[st], st, hint) for st in DESIGN_STAGES}
     # one design: every artifact was made from the inputs that sit beside it
     for st, art in arts.items():
-        for rec in json.loads(art.attrs.get("inputs_json", "[]")):
+        for rec in art.inputs:
             up = arts.get(rec["stage"])
             if up is not None and up.content_sha256 != rec["content_sha256"]:
                 raise ArtifactError(
-                    f"{art.path} was made from another {FILENAMES[rec['stage']]} than the one in {folder}: rerun the design"
+                    f"design {folder} is inconsistent: {FILENAMES[st]} was made from another "
+                    f"{FILENAMES[rec['stage']]}; remake it with `aerogs run -c CONFIG --artifacts {folder} --until tune`"
                 )
     return Design(folder, arts)

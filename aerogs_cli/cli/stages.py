@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from ..errors import CheckFailed
+from ..errors import CheckFailed, InputError
 from ..pipeline import StageResult, run_stage
 from .common import (
+    AllowStaleOpt,
     ArtifactsOpt,
     BackendOpt,
     ConfigOpt,
@@ -21,28 +24,31 @@ from .common import (
     print_map_stats,
     print_summary,
     progress_bars,
+    warn,
 )
 
 
-def execute(stage: str, config, artifacts, overrides=None, backend=None, scheduler=None) -> StageResult:
+def execute(stage: str, config, artifacts, overrides=None, *, allow_stale: bool = False, backend=None,
+            scheduler=None) -> StageResult:  # fmt: skip
     """Load the config, run ``stage``, print its summary (exit 1 after it on a failed check).
 
     ``overrides`` (``{section: {key: value}}``) are command-line options that change the
-    config; they are validated like the file and recorded in the artifact's provenance.
+    config; they are validated like the file and recorded in the artifact's config, but
+    staleness is judged on the file's config, so an option never makes a result stale.
     ``backend`` and ``scheduler`` choose where the stage's parallel maps run.
     """
-    cfg, folder, hint = load(config, artifacts)
-    if overrides:
-        cfg = apply_overrides(cfg, overrides)
+    declared, folder, hint = load(config, artifacts)
+    cfg = apply_overrides(declared, overrides) if overrides else declared
     with executor_for(cfg, backend, scheduler) as ex, progress_bars() as progress:
-        return run_and_show(stage, cfg, folder, hint, progress, executor=ex)
+        return run_and_show(stage, cfg, folder, hint, progress, declared=declared, allow_stale=allow_stale, executor=ex)
 
 
-def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True, executor=None) -> StageResult:
+def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True, executor=None, **kw) -> StageResult:
     """Run one stage and print its summary; a failed check prints it too, then re-raises."""
     start = len(executor.stats) if executor is not None else 0
     try:
-        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock, executor=executor)
+        result = run_stage(stage, cfg, folder, config_hint=hint, progress=progress, lock=lock, executor=executor,
+                           on_warning=warn, **kw)  # fmt: skip
     except CheckFailed as exc:
         res = getattr(exc, "result", None)
         if res is not None:
@@ -65,42 +71,42 @@ def show(result: StageResult) -> None:
 def register(app: typer.Typer) -> None:
     @app.command()
     @handle_errors
-    def sample(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def sample(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """Sample the configuration space: M, N, G, B per state -> samples.h5."""
-        execute("sample", config, artifacts)
+        execute("sample", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, backend: BackendOpt = None,
-              scheduler: SchedulerOpt = None) -> None:  # fmt: skip
+    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False,
+              backend: BackendOpt = None, scheduler: SchedulerOpt = None) -> None:  # fmt: skip
         """Sweep K: SSE(K), the elbow and the certifiable K -> elbow.h5, elbow.png."""
-        execute("elbow", config, artifacts, backend=backend, scheduler=scheduler)
+        execute("elbow", config, artifacts, allow_stale=allow_stale, backend=backend, scheduler=scheduler)
 
     @app.command()
     @handle_errors
-    def cluster(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def cluster(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """K-Means partition and nominal models -> clusters.h5."""
-        execute("cluster", config, artifacts)
+        execute("cluster", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def bound(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None) -> None:
+    def bound(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
         """Per-cluster uncertainty bounds and held-out coverage -> bounds.h5, uncertainty.png."""
-        execute("bound", config, artifacts)
+        execute("bound", config, artifacts, allow_stale=allow_stale)
 
     @app.command()
     @handle_errors
-    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, backend: BackendOpt = None,
-              scheduler: SchedulerOpt = None) -> None:  # fmt: skip
+    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False,
+             backend: BackendOpt = None, scheduler: SchedulerOpt = None) -> None:  # fmt: skip
         """Tune a certified robust PD controller per cluster -> gains.h5, beta.png (exit 1 if any beta < beta_min)."""
-        execute("tune", config, artifacts, backend=backend, scheduler=scheduler)
+        execute("tune", config, artifacts, allow_stale=allow_stale, backend=backend, scheduler=scheduler)
 
     @app.command()
     @handle_errors
-    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, backend: BackendOpt = None,
-              scheduler: SchedulerOpt = None) -> None:  # fmt: skip
-        """Dense-grid beta (general mu routine), held-out coverage, closed-loop Monte Carlo -> validation.h5 (exit 1 on fail)."""
-        execute("validate", config, artifacts, backend=backend, scheduler=scheduler)
+    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False,
+                 backend: BackendOpt = None, scheduler: SchedulerOpt = None) -> None:  # fmt: skip
+        """Dense-grid beta (general mu routine), envelope coverage, closed-loop Monte Carlo -> validation.h5 (exit 1 on fail)."""
+        execute("validate", config, artifacts, allow_stale=allow_stale, backend=backend, scheduler=scheduler)
 
     @app.command()
     @handle_errors
@@ -109,10 +115,21 @@ def register(app: typer.Typer) -> None:
         artifacts: ArtifactsOpt = None,
         controller: Annotated[
             Optional[str],
-            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque | scheduled-c [default: from config]."),
+            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque | scheduled-c (default: simulate.controller of the config)."),
         ] = None,
         compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
-        engine: Annotated[Optional[str], typer.Option("--engine", help="compiled | python [default: from config].")] = None,
+        strict_envelope: Annotated[
+            bool, typer.Option("--strict-envelope", help="Refuse (exit 2) a scenario that leaves the envelope the design covers.")
+        ] = False,
+        design: Annotated[
+            Optional[Path],
+            typer.Option("--design", help=r"Fly the mission -c on this finished design folder (read only); the mission needs only \[scenario] and \[simulate]."),
+        ] = None,
+        out: Annotated[
+            Optional[Path], typer.Option("--out", help="With --design: the mission's folder (default: runs/<mission file stem>/).", show_default=False)
+        ] = None,
+        engine: Annotated[Optional[str], typer.Option("--engine", help="compiled | python (default: simulate.engine of the config).")] = None,
+        allow_stale: AllowStaleOpt = False,
     ) -> None:
         """Closed-loop run on the true plant -> simulation.h5, tracking.png, clusters.png, rmse.png (exit 1 on divergence)."""
         sim = {"controller": controller} if controller else {}
@@ -120,4 +137,31 @@ def register(app: typer.Typer) -> None:
             sim["engine"] = engine
         if compare:
             sim["comparison"] = True
-        execute("simulate", config, artifacts, overrides={"simulate": sim} if sim else None)
+        if strict_envelope:
+            sim["strict_envelope"] = True
+        overrides = {"simulate": sim} if sim else None
+        if design is not None:
+            fly_mission(design, config, out, artifacts, overrides)
+            return
+        if out is not None:
+            raise InputError("--out goes with --design (a stage writes into --artifacts)")
+        execute("simulate", config, artifacts, overrides=overrides, allow_stale=allow_stale)
+
+
+def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts: Optional[Path], overrides) -> StageResult:
+    """``simulate --design D -c mission.toml --out O``: the design is only read."""
+    from ..mission import load_design, mission_config
+
+    if artifacts is not None:
+        raise InputError("--artifacts and --design exclude each other: a mission writes to --out")
+    design = load_design(design_dir)
+    declared, notes = mission_config(design, mission)
+    cfg = apply_overrides(declared, overrides) if overrides else declared
+    folder = Path(os.path.abspath(out if out is not None else Path("runs") / Path(mission).stem))
+    if folder == design.folder:
+        raise InputError(f"--out {folder} is the design folder: a mission never writes into its design")
+    for note in notes:
+        warn(note)
+    hint = f" --design {design_dir} -c {mission}" + (f" --out {out}" if out is not None else "")
+    with progress_bars() as progress:
+        return run_and_show("simulate", cfg, folder, hint, progress, declared=declared, inputs_dir=design.folder)
