@@ -36,7 +36,7 @@ from aerogs_cli.execution.dask_backend import DaskExecutor
 from aerogs_cli.execution.settings import check_address
 from aerogs_cli.tuning import effort_weight, make_problem, nominal_inertia, tune
 
-from .conftest import QUICK, ROOT
+from .conftest import CERTIFIED, ROOT
 from .helpers import ENV, assert_same_datasets, copy_folder, invoke, one_line, slow_tune_config, variant
 from .test_execution import assert_same_fields, dense_of
 
@@ -86,7 +86,7 @@ def dask_run(cluster, pipeline, tmp_path_factory):
     folder = copy_folder(pipeline, tmp_path_factory.mktemp(f"dask-{n}") / "arts")
     for stage in ("elbow", "tune", "validate"):
         (folder / FILENAMES[stage]).unlink()
-    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--scheduler", cluster.scheduler_address)
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", folder, "--scheduler", cluster.scheduler_address)
     assert res.exit_code == 0, res.output
     return folder, res
 
@@ -200,7 +200,7 @@ def kill_group(proc: subprocess.Popen) -> None:
 
 def test_scheduler_lost_stops_with_one_line_and_a_rerun_resumes(pipeline, slow, tmp_path):
     cfg_path = variant(tmp_path / "slow.toml", {"tune.chunk": 2, "tune.n_jobs": 1, "tune.generations": 40,
-                                                "execution.connect_timeout": 2.0}, base=QUICK)  # fmt: skip
+                                                "execution.connect_timeout": 2.0}, base=CERTIFIED)  # fmt: skip
     folder = copy_folder(pipeline, tmp_path / "arts")
     (folder / "gains.h5").unlink()
     proc, address = spawn_cluster(tmp_path, 1)
@@ -318,7 +318,7 @@ def test_tls_client_with_certificate_gets_identical_results_and_no_secret_is_pri
     (folder / "gains.h5").unlink()
     for k, v in tls_env(pki).items():
         monkeypatch.setenv(k, v)
-    res = invoke("tune", "-c", QUICK, "--artifacts", folder, "--scheduler", tls_cluster)
+    res = invoke("tune", "-c", CERTIFIED, "--artifacts", folder, "--scheduler", tls_cluster)
     assert res.exit_code == 0, res.output
     assert f"execution: dask (scheduler {tls_cluster}, 2 worker threads)" in res.stdout
     assert_same_datasets(folder / "gains.h5", pipeline / "gains.h5")
@@ -327,7 +327,7 @@ def test_tls_client_with_certificate_gets_identical_results_and_no_secret_is_pri
     for k, v in tls_env(pki, "rogue").items():
         if k != "AEROGS_TLS_CA_FILE":
             monkeypatch.setenv(k, v)
-    line = one_line(invoke("tune", "-c", QUICK, "--artifacts", folder, "--scheduler", tls_cluster))
+    line = one_line(invoke("tune", "-c", CERTIFIED, "--artifacts", folder, "--scheduler", tls_cluster))
     assert "TLS handshake refused" in line
     key_body = (pki / "rogue-node.key").read_text().splitlines()[1]
     assert "PRIVATE KEY" not in line and key_body not in line
@@ -346,7 +346,7 @@ def test_plain_tcp_to_another_host_is_refused_unless_allowed():
 
 def test_remote_plain_tcp_refused_by_the_cli_in_one_line(pipeline, tmp_path):
     folder = copy_folder(pipeline, tmp_path / "arts")
-    line = one_line(invoke("tune", "-c", QUICK, "--artifacts", folder, "--scheduler", "tcp://10.1.2.3:8786"))
+    line = one_line(invoke("tune", "-c", CERTIFIED, "--artifacts", folder, "--scheduler", "tcp://10.1.2.3:8786"))
     assert "refusing plain tcp:// to 10.1.2.3" in line
 
 

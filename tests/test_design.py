@@ -18,7 +18,7 @@ from aerogs_cli.design import load_design
 from aerogs_cli.errors import ArtifactError, InputError
 from aerogs_cli.sampling import envelope_states
 
-from .helpers import invoke, variant
+from .helpers import copy_folder, invoke, variant
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_a_design_folder_is_self_describing(pipeline, tmp_path):
 
 
 def test_mixed_or_missing_artifacts_are_refused(pipeline, tmp_path):
-    with pytest.raises(ArtifactError, match="not exist"):
+    with pytest.raises(ArtifactError, match="not found"):
         load_design(tmp_path / "nowhere")
     d = tmp_path / "partial"
     d.mkdir()
@@ -95,10 +95,9 @@ def test_mixed_or_missing_artifacts_are_refused(pipeline, tmp_path):
     with pytest.raises(ArtifactError, match="clusters.h5"):
         load_design(d)
     # bounds remade with another percentile, gains not: refused, not silently combined
-    for f in ("samples.h5", "clusters.h5", "bounds.h5", "gains.h5"):
-        shutil.copy(pipeline / f, d / f)
+    d = copy_folder(pipeline, tmp_path / "remade")
     cfg = variant(tmp_path / "p98.toml", {"bound.percentile": 98.0})
     res = invoke("bound", "-c", cfg, "--artifacts", d)
     assert res.exit_code == 0, res.output
-    with pytest.raises(ArtifactError, match="another bounds.h5"):
+    with pytest.raises(ArtifactError, match="inconsistent: gains.h5 was made from another bounds.h5"):
         load_design(d)
