@@ -3,7 +3,7 @@
 Every row of the tables below was a traceback with exit 1 (PermissionError,
 FileExistsError, NotADirectoryError, a zero-size array, a cKDTree ValueError,
 OverflowError, "Unable to allocate 3.64 TiB", LinAlgError, UnicodeDecodeError), or a
-silent acceptance (``sample.max_z_rate = inf`` wrote ``samples.h5`` full of infinities and
+silent acceptance (``sample.max_z_rate = inf``, now ``envelope.z_rate``, wrote ``samples.h5`` full of infinities and
 exited 0; ``population = "24"`` was taken as 24), or a wrong message (``k_max = 100000``
 ran 56 s, then named another field; a NaN hold value said "u must be finite").  Each
 case must now exit 2 with exactly one line on stderr naming the field or the path,
@@ -25,7 +25,7 @@ from .conftest import QUICK
 from .helpers import ENV, copy_folder, invoke, snapshot, variant
 
 INF, NAN = float("inf"), float("nan")
-QUICK_SAMPLES = 735  # 7^2 joint grid x 5 payloads x 3 velocity vectors
+QUICK_SAMPLES = 343  # 7^2 joint grid x 7 payloads (empty + 3 masses x 2 dimension sets), box velocity
 
 
 def assert_refused(res, *fragments: str) -> str:
@@ -59,13 +59,23 @@ FIELDS = [
     ("model.link1_length", INF, "run", ["model.link1_length", "finite"]),
     ("model.thrust_max", NAN, "simulate", ["model.thrust_max", "finite"]),
     ("model.joint_torque_max", "20", "simulate", ["model.joint_torque_max", "must be a number", "'20'"]),
+    # [envelope] (the joint range and rates moved here from [sample])
+    ("envelope.joint_high", INF, "sample", ["envelope.joint_high", "finite"]),
+    ("envelope.joint_low", -10.0, "sample", ["envelope.joint_low", "greater than or equal to -3.14"]),
+    ("envelope.z_rate", INF, "sample", ["envelope.z_rate", "finite"]),
+    ("envelope.joint_rate", NAN, "run", ["envelope.joint_rate", "finite"]),
+    ("envelope.body_rate", -1.0, "bound", ["envelope.body_rate", "greater than or equal to 0"]),
+    ("envelope.attitude", 1.0, "validate", ["envelope.attitude", "less than or equal to 0.5"]),
+    ("envelope.mass_max", INF, "bound", ["envelope.mass_max", "finite"]),
+    ("envelope.empty_fraction", 1.0, "validate", ["envelope.empty_fraction", "less than 1"]),
+    ("envelope.dims_high", [0.6, NAN, 0.08], "run", ["envelope.dims_high[1]", "finite"]),
+    # the moved keys are refused in [sample], not silently ignored
+    ("sample.joint_high", 1.0, "sample", ["sample.joint_high", "unknown key"]),
+    ("sample.max_z_rate", 0.5, "sample", ["sample.max_z_rate", "unknown key"]),
     # [sample]
-    ("sample.joint_high", INF, "sample", ["sample.joint_high", "finite"]),
-    ("sample.joint_low", -10.0, "sample", ["sample.joint_low", "greater than or equal to -3.14"]),
     ("sample.joint_grid", 7.5, "sample", ["sample.joint_grid", "whole number", "7.5"]),
     ("sample.joint_grid", "7", "sample", ["sample.joint_grid", "whole number", "'7'"]),
-    ("sample.max_z_rate", INF, "sample", ["sample.max_z_rate", "finite"]),
-    ("sample.max_joint_rate", NAN, "run", ["sample.max_joint_rate", "finite"]),
+    ("sample.velocity", "grid", "sample", ["sample.velocity", "'box'", "'vectors'"]),
     ("sample.masses", [0.0, INF], "sample", ["sample.masses[1]", "finite"]),
     ("sample.dimensions", [[0.1, NAN, 0.02]], "sample", ["sample.dimensions[0][1]", "finite"]),
     ("sample.n_velocities", True, "sample", ["sample.n_velocities", "whole number", "true"]),
@@ -83,7 +93,10 @@ FIELDS = [
     # [bound]
     ("bound.percentile", NAN, "bound", ["bound.percentile", "finite"]),
     ("bound.percentile", 0.0, "bound", ["bound.percentile", "greater than 0"]),
-    ("bound.coverage_samples", 10**12, "bound", ["bound.coverage_samples", "less than or equal to"]),
+    ("bound.calibration_batch", 10**12, "bound", ["bound.calibration_batch", "less than or equal to"]),
+    ("bound.calibration_max", 99, "bound", ["bound.calibration_max", "greater than or equal to 100"]),
+    ("bound.alpha", NAN, "bound", ["bound.alpha", "finite"]),
+    ("bound.delta", 0.5, "bound", ["bound.delta", "less than 0.5"]),
     # [scheduler]
     ("scheduler.weights", [INF] + [1.0] * 11, "simulate", ["scheduler.weights[0]", "finite"]),
     ("scheduler.eps", 0.0, "simulate", ["scheduler.eps", "greater than 0"]),
@@ -122,7 +135,10 @@ FIELDS = [
     ("validate.mc_duration", INF, "validate", ["validate.mc_duration", "finite"]),
     ("validate.mc_duration", 0.001, "validate", ["validate.mc_duration", "shorter than two control periods"]),
     ("validate.mc_scenarios", "4", "validate", ["validate.mc_scenarios", "whole number"]),
-    ("validate.coverage_samples", 0, "validate", ["validate.coverage_samples", "greater than or equal to 1"]),
+    ("validate.envelope_samples", 0, "validate", ["validate.envelope_samples", "greater than or equal to 1"]),
+    ("validate.envelope_samples", 10**7, "validate", ["validate.envelope_samples", "less than or equal to"]),
+    ("validate.min_envelope_coverage", NAN, "validate", ["validate.min_envelope_coverage", "finite"]),
+    ("validate.min_mu_coverage", 1.5, "validate", ["validate.min_mu_coverage", "less than or equal to 1"]),
     ("validate.max_joint_error", NAN, "validate", ["validate.max_joint_error", "finite"]),
 ]  # fmt: skip
 FIELD_IDS = [f"{k}={v!r}"[:60] for k, v, *_ in FIELDS]
@@ -212,15 +228,22 @@ LIMITS = [
      ["simulate", "plant steps"]),
     ({"validate.mc_scenarios": 100000, "validate.mc_duration": 86400.0}, "validate",
      ["validate", "plant steps", "validate.mc_scenarios"]),
-    ({"validate.coverage_samples": 10**7}, "validate", ["validate would need about", "GiB of memory"]),
-    ({"sample.joint_grid": 1000, "sample.n_velocities": 1000}, "sample", ["sample would need about", "memory"]),
+    # at their largest valid values, 5e6 test (or calibration) states need about 15 GiB
+    ({"validate.envelope_samples": 5_000_000}, "validate", ["validate would need about", "GiB of memory"]),
+    ({"bound.calibration_batch": 5_000_000, "bound.calibration_max": 50_000_000}, "bound",
+     ["bound would need about", "GiB of memory", "bound.calibration_batch"]),
+    ({"sample.joint_grid": 1000, "sample.velocity": "vectors", "sample.n_velocities": 1000}, "sample",
+     ["sample would need about", "memory"]),
     ({"sample.joint_grid": 400, "elbow.k_max": 2000}, "elbow", ["elbow", "samples x elbow.k_max"]),
     ({"tune.population": 100000, "tune.elite": 2}, "tune", ["tune would need about", "tune.population"]),
 ]  # fmt: skip
 
 
 @pytest.mark.parametrize("changes,command,fragments", LIMITS, ids=[f"limit{i}-{c}" for i, (_, c, _) in enumerate(LIMITS)])
-def test_resource_limit_is_checked_before_work(copy, tmp_path, changes, command, fragments):
+def test_resource_limit_is_checked_before_work(copy, tmp_path, monkeypatch, changes, command, fragments):
+    # the memory budget is half this machine's memory: pin it (to the fallback, 8 GiB) so
+    # that the rows refuse on any machine
+    monkeypatch.setattr("aerogs_cli.limits.memory_budget", lambda: 8 * 2.0**30)
     cfg = variant(tmp_path / "big.toml", changes)
     before = snapshot(copy, with_stat=True)
     assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), *fragments)
