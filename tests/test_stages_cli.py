@@ -242,7 +242,7 @@ def test_cluster_k_above_sample_count_exits_2(copy_run, tmp_path):
     assert n == 1
     cfg = tmp_path / "huge-k.toml"
     cfg.write_text(new)
-    with pytest.raises(ConfigError, match="cluster.k: 100000 is more than the 735 samples"):
+    with pytest.raises(ConfigError, match=f"cluster.k: 100000 is more than the {_sizes()[0]} samples of \\[sample\\]"):
         load_config(cfg)  # refused at load now, before any command starts work
     before = _snapshot(copy_run)
     res = invoke("cluster", "-c", cfg, "--artifacts", copy_run)
