@@ -25,11 +25,11 @@ import pytest
 from aerogs_cli.config import load_config
 from aerogs_cli.pipeline import _write_output, outputs_record, status
 
-from .conftest import QUICK
+from .conftest import CERTIFIED
 from .helpers import ENV, LOCK, PNG, invoke, slow_tune_config, snapshot, variant
 
 
-def states(folder: Path, cfg=QUICK, verify=False) -> dict[str, tuple[str, tuple[str, ...]]]:
+def states(folder: Path, cfg=CERTIFIED, verify=False) -> dict[str, tuple[str, tuple[str, ...]]]:
     return {r.stage: (r.state, r.reasons) for r in status(load_config(cfg), folder, verify=verify)}
 
 
@@ -47,13 +47,13 @@ def one_error(res) -> str:
 
 
 def test_tune_refuses_a_stale_bounds_file(copy, tmp_path):
-    # (the example was bound.percentile; coverage_samples makes only bound stale, so
+    # (the example was bound.percentile; calibration_seed makes only bound stale, so
     # that remaking it below is quick)
-    cfg = variant(tmp_path / "cov.toml", {"bound.coverage_samples": 400})
+    cfg = variant(tmp_path / "seed.toml", {"bound.calibration_seed": 4})
     before = snapshot(copy, with_stat=True)
     line = one_error(invoke("tune", "-c", cfg, "--artifacts", copy))
     assert f"input {copy / 'bounds.h5'} is stale" in line
-    assert "bound.coverage_samples changed" in line
+    assert "bound.calibration_seed changed" in line
     assert f"aerogs run -c {cfg} --artifacts {copy} --until bound" in line
     assert "--allow-stale" in line
     assert snapshot(copy, with_stat=True) == before
@@ -109,7 +109,7 @@ def test_status_verify_names_the_damaged_artifact(copy, name, dataset, damage, s
     damage(copy / name, dataset)
     plain = states(copy)
     assert plain[stage][0] == "fresh"  # the cheap status reads attributes only ...
-    res = invoke("status", "-c", QUICK, "--artifacts", copy, "--verify")
+    res = invoke("status", "-c", CERTIFIED, "--artifacts", copy, "--verify")
     assert res.exit_code == 0, res.output
     rows = states(copy, verify=True)  # ... --verify reads everything back
     state, reasons = rows[stage]
@@ -120,7 +120,7 @@ def test_status_verify_names_the_damaged_artifact(copy, name, dataset, damage, s
 
 def test_run_verifies_and_remakes_an_edited_gains_file(copy):
     _edit(copy / "gains.h5", "Kp")
-    res = invoke("run", "-c", QUICK, "--artifacts", copy)
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", copy)
     assert res.exit_code == 0, res.output
     assert "tune: damaged" in res.stdout
     assert "nothing to do" not in res.stdout
@@ -139,7 +139,7 @@ def test_a_truncated_figure_makes_its_stage_stale_and_run_redraws_it(copy):
     rows = states(copy)
     assert rows["simulate"] == ("stale", ("output clusters.png is damaged or was modified",))
     assert rows["tune"] == ("stale", ("output beta.png is missing",))
-    res = invoke("run", "-c", QUICK, "--artifacts", copy)
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", copy)
     assert res.exit_code == 0, res.output
     assert (copy / "clusters.png").read_bytes().startswith(PNG) and len((copy / "clusters.png").read_bytes()) > 1000
     assert (copy / "beta.png").exists()
@@ -204,18 +204,18 @@ def test_status_shows_the_running_process(copy, tmp_path):
 
 
 def test_cli_flags_do_not_make_results_stale_and_leftovers_are_removed(copy):
-    res = invoke("simulate", "-c", QUICK, "--artifacts", copy, "--compare")
+    res = invoke("simulate", "-c", CERTIFIED, "--artifacts", copy, "--compare")
     assert res.exit_code == 0, res.output
     assert (copy / "comparison.md").exists() and (copy / "comparison.csv").exists()
     assert all(s == "fresh" for s, _ in states(copy).values()), states(copy)
     with h5py.File(copy / "simulation.h5") as f:
         assert '"comparison":true' in f.attrs["config_json"]  # recorded as run
-    res = invoke("simulate", "-c", QUICK, "--artifacts", copy, "--controller", "computed-torque")
+    res = invoke("simulate", "-c", CERTIFIED, "--artifacts", copy, "--controller", "computed-torque")
     assert res.exit_code == 0, res.output
     assert not (copy / "comparison.md").exists() and not (copy / "comparison.csv").exists()
     assert not (copy / "clusters.png").exists()  # computed torque has no clusters
     assert all(s == "fresh" for s, _ in states(copy).values()), states(copy)
-    res = invoke("run", "-c", QUICK, "--artifacts", copy)
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", copy)
     assert "nothing to do" in res.stdout, res.stdout
     with h5py.File(copy / "simulation.h5") as f:
         assert f.attrs["controller"] == "computed-torque"
