@@ -22,7 +22,7 @@ from aerogs_cli.envelope import NAMES, waypoint_overshoots
 from aerogs_cli.simulation.scenario import reference
 from aerogs_cli.validation import mc_scenarios
 
-from .conftest import PAPER, QUICK
+from .conftest import CERTIFIED, PAPER
 from .helpers import invoke, snapshot, variant
 
 SHORT = """
@@ -42,9 +42,11 @@ def mission(tmp_path, name="m", mass=0.25, amp=0.5, freq=1.0, extra=""):
 
 def test_missions_fly_on_a_finished_design_without_touching_it(pipeline, tmp_path):
     before = snapshot(pipeline, with_stat=True)
-    for name, mass in (("light", 0.25), ("heavy", 1.0)):
+    # both inside the design's envelope (tests/certified.toml: payloads up to 0.25 kg)
+    for name, mass in (("light", 0.05), ("heavy", 0.25)):
         res = invoke("simulate", "--design", pipeline, "-c", mission(tmp_path, name, mass=mass), "--out", tmp_path / name)
         assert res.exit_code == 0, res.output
+        assert "leaves the envelope" not in res.stderr, res.stderr
         assert f"wrote {tmp_path / name / 'simulation.h5'}" in res.stdout
         for f in ("simulation.h5", "tracking.png", "rmse.png", "clusters.png"):
             assert (tmp_path / name / f).exists(), f
@@ -54,9 +56,9 @@ def test_missions_fly_on_a_finished_design_without_touching_it(pipeline, tmp_pat
                               (("sample", "samples.h5"), ("cluster", "clusters.h5"), ("bound", "bounds.h5"), ("tune", "gains.h5"))}
             assert np.allclose(f["payload"][:, 0], mass)
             cfg = json.loads(f.attrs["config_json"])
-            assert cfg["tune"] == json.loads(load_config(QUICK).tune.model_dump_json())  # the design's
+            assert cfg["tune"] == json.loads(load_config(CERTIFIED).tune.model_dump_json())  # the design's
     assert snapshot(pipeline, with_stat=True) == before
-    assert all(r.state == "fresh" for r in __import__("aerogs_cli.pipeline").pipeline.status(load_config(QUICK), pipeline))
+    assert all(r.state == "fresh" for r in __import__("aerogs_cli.pipeline").pipeline.status(load_config(CERTIFIED), pipeline))
 
 
 def test_a_copy_of_paper_toml_is_a_mission_and_its_other_tables_are_ignored(pipeline, tmp_path, monkeypatch):
@@ -86,8 +88,8 @@ def test_a_mission_never_writes_into_its_design(pipeline, tmp_path, args, fragme
 
 
 def test_an_inconsistent_design_is_refused(copy, tmp_path):
-    variant(tmp_path / "cov.toml", {"bound.coverage_samples": 400})
-    assert invoke("bound", "-c", tmp_path / "cov.toml", "--artifacts", copy).exit_code == 0  # gains.h5 now from other bounds
+    variant(tmp_path / "seed.toml", {"bound.calibration_seed": 4})
+    assert invoke("bound", "-c", tmp_path / "seed.toml", "--artifacts", copy).exit_code == 0  # gains.h5 now from other bounds
     res = invoke("simulate", "--design", copy, "-c", mission(tmp_path), "--out", tmp_path / "out")
     assert res.exit_code == 2, res.output
     assert "is inconsistent: gains.h5 was made from another bounds.h5" in res.stderr
@@ -104,9 +106,11 @@ def test_a_missing_design_leaves_no_empty_folder(tmp_path):
 # the envelope check
 # --------------------------------------------------------------------------------------
 
+# the session design's declared [envelope] (tests/certified.toml): joints +-0.5 rad,
+# joint rates 1.571 rad/s (the default), payloads up to 0.25 kg
 OUTSIDE = [
-    (dict(mass=3.0), "m_p", "m_p above 1 kg (reaches 3)"),
-    (dict(amp=2.5), "eps1", "eps1 above 1.571 rad (reaches 2.1"),
+    (dict(mass=3.0), "m_p", "m_p above 0.25 kg (reaches 3)"),
+    (dict(amp=2.5), "eps1", "eps1 above 0.5 rad (reaches 2.1"),
     (dict(amp=0.5, freq=12.0), "eps1_dot", "eps1_dot above 1.571 rad/s (reaches 6"),
 ]
 
@@ -135,10 +139,17 @@ def test_strict_envelope_refuses_before_flying(pipeline, tmp_path, kw, coord, te
     assert not out.exists()
 
 
-def test_inside_the_envelope_nothing_is_said_and_zero_is_stored(pipeline):
-    with h5py.File(pipeline / "simulation.h5") as f:
+def test_inside_the_envelope_nothing_is_said_and_zero_is_stored(pipeline, tmp_path):
+    # a mission inside the design's envelope (payload 0.25 kg, joints within +-0.5 rad);
+    # the session pipeline's own scenario (quick's joint sines of 1.571 rad) leaves it
+    out = tmp_path / "out"
+    res = invoke("simulate", "--design", pipeline, "-c", mission(tmp_path, mass=0.25, amp=0.5), "--out", out)
+    assert res.exit_code == 0, res.output
+    assert "envelope" not in res.stderr, res.stderr
+    with h5py.File(out / "simulation.h5") as f:
         assert np.all(f["envelope/time_outside_reference"][()] == 0)
         assert np.all(f["envelope/time_outside"][()] == 0)
+        assert f.attrs["envelope_time_outside_reference"] == 0
 
 
 def test_overshooting_waypoints_warn_and_monotone_stays_between(pipeline, tmp_path):
