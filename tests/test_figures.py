@@ -21,7 +21,7 @@ from aerogs_cli.artifacts import read_artifact
 from aerogs_cli.elbow import certifiable_k
 from aerogs_cli.simulation.scenario import payload_switch_times
 
-from .conftest import QUICK
+from .conftest import CERTIFIED
 
 
 def tick_texts(fig) -> list[str]:
@@ -138,7 +138,7 @@ def test_recorded_certifiable_k_follows_the_rule(pipeline, quick_cfg):
 def test_cluster_says_when_it_ignores_the_elbow(copy):
     from .helpers import invoke
 
-    res = invoke("cluster", "-c", QUICK, "--artifacts", copy)
+    res = invoke("cluster", "-c", CERTIFIED, "--artifacts", copy)
     assert res.exit_code == 0, res.output
     assert "elbow stage (ignored: cluster.k is explicit)" in res.stdout
 
@@ -179,7 +179,7 @@ def test_validation_report_tables_are_well_formed_with_units(pipeline):
 def test_comparison_effort_separates_controllers_and_switches_say_dash(copy):
     from .helpers import invoke
 
-    res = invoke("simulate", "-c", QUICK, "--artifacts", copy, "--compare")
+    res = invoke("simulate", "-c", CERTIFIED, "--artifacts", copy, "--compare")
     assert res.exit_code == 0, res.output
     rows = _table_rows((copy / "comparison.md").read_text())
     head, body = rows[0], rows[2:]
