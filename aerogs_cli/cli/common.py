@@ -199,8 +199,13 @@ def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
             tasks[task] = prog.add_task(task, total=total)
         prog.update(tasks[task], completed=done, total=total)
 
+    global _live_console
     with prog:
-        yield update
+        _live_console = live_console
+        try:
+            yield update
+        finally:
+            _live_console = None
 
 
 def print_summary(title: str, rows: list[tuple[str, str]], footer: str = "") -> None:
@@ -214,6 +219,15 @@ def print_summary(title: str, rows: list[tuple[str, str]], footer: str = "") -> 
         console.print(escape(footer), highlight=False, soft_wrap=True)
 
 
+#: The console that draws the progress bars while they are shown (on a terminal).
+_live_console: Console | None = None
+
+
 def warn(text: str) -> None:
-    """A warning on stderr (one line)."""
-    err_console.print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False, soft_wrap=True)
+    """A warning on stderr (one line).
+
+    While progress bars are drawn on the terminal it is printed by their console, above
+    them: rich writes another console's text straight to the terminal, where it would be
+    glued to the bars' last line and overwritten by their next refresh.
+    """
+    (_live_console or err_console).print(f"[bold yellow]warning:[/] {escape(text)}", highlight=False, soft_wrap=True)
