@@ -26,7 +26,7 @@ from aerogs_cli import __version__
 from aerogs_cli.config import Config, load_config
 from aerogs_cli.toml_writer import config_to_toml
 
-from .conftest import PAPER, QUICK, ROOT
+from .conftest import CERTIFIED, PAPER, QUICK, ROOT
 from .helpers import copy_folder, invoke
 
 
@@ -61,7 +61,7 @@ def test_summaries_are_never_overwritten_in_an_80x40_terminal(pipeline, tmp_path
     for name in ("gains.h5", "validation.h5", "simulation.h5"):
         (folder / name).unlink()  # tune, validate and simulate run, with progress bars
     env = f"COLUMNS= LINES= TERM=xterm-256color {sys.executable} -m aerogs_cli"
-    screen = _screen_of(f"{env} run -c {QUICK} --artifacts {folder}", tmp_path)
+    screen = _screen_of(f"{env} run -c {CERTIFIED} --artifacts {folder}", tmp_path)
     lines = screen.splitlines()
     # every stage's header, every table's last row and bottom border, every "wrote" line
     for stage, last_row in (("tune", "Kp range / Kd range"), ("validate", "result"), ("simulate", "controller compute time")):
@@ -71,8 +71,10 @@ def test_summaries_are_never_overwritten_in_an_80x40_terminal(pipeline, tmp_path
     assert sum(ln.startswith("└") for ln in lines) == 3, screen
     passed = [ln for ln in lines if ln.startswith("│ result")]
     assert len(passed) == 1 and "PASSED" in passed[0], screen
-    # no progress bar left glued to text ("0:00:08elbow")
+    # no progress bar left glued to text ("0:00:08elbow"), nor to a warning printed while
+    # the bars are shown (e.g. simulate's envelope warning)
     assert not re.search(r"\d:\d\d:\d\d\S", screen), screen
+    assert all(ln.startswith("warning: ") for ln in lines if "warning: " in ln), screen
     closing = [ln for ln in lines if ln.startswith("done: ")]
     assert closing == [f"done: 3 stages in {closing[0].split(' in ')[1].split(',')[0]}, results in {folder}, "
                        f"report {folder / 'validation.md'}"], screen  # fmt: skip
@@ -89,7 +91,7 @@ FILES = {"tune": "gains.h5", "validate": "validation.h5", "simulate": "simulatio
 def test_progress_lines_when_not_a_terminal(copy, monkeypatch):
     (copy / "gains.h5").unlink()
     monkeypatch.setenv("AEROGS_PROGRESS_INTERVAL", "0")
-    res = invoke("run", "-c", QUICK, "--artifacts", copy)
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", copy)
     assert res.exit_code == 0, res.output
     progress = [ln for ln in res.stderr.splitlines() if ln.startswith("  tune: ")]
     assert len(progress) >= 2, res.stderr  # a line per chunk (2 chunks of 6 clusters)
@@ -98,13 +100,13 @@ def test_progress_lines_when_not_a_terminal(copy, monkeypatch):
 
 def test_quick_stages_print_no_progress_lines_by_default(copy):
     (copy / "gains.h5").unlink()
-    res = invoke("tune", "-c", QUICK, "--artifacts", copy)
+    res = invoke("tune", "-c", CERTIFIED, "--artifacts", copy)
     assert res.exit_code == 0, res.output
     assert res.stderr == ""  # a stage shorter than the interval (15 s) says nothing extra
 
 
 def test_run_ends_with_one_closing_line(pipeline):
-    res = invoke("run", "-c", QUICK, "--artifacts", pipeline)
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", pipeline)
     assert res.exit_code == 0, res.output
     last = res.stdout.strip().splitlines()[-1]
     assert re.fullmatch(rf"done: 0 stages in [\d.]+ s, results in {re.escape(str(pipeline))}, "
