@@ -850,12 +850,30 @@ def _describe(value) -> str:
     return repr(value)
 
 
+#: Keys that moved or were replaced in aerogs 0.2: ``(section, key) -> hint``.
+MOVED_KEYS = {
+    ("sample", "joint_low"): "moved to [envelope] joint_low",
+    ("sample", "joint_high"): "moved to [envelope] joint_high",
+    ("sample", "max_z_rate"): "moved to [envelope] z_rate",
+    ("sample", "max_attitude_rate"): "moved to [envelope] body_rate",
+    ("sample", "max_joint_rate"): "moved to [envelope] joint_rate",
+    ("bound", "coverage_samples"): "replaced by the calibration: [bound] calibration_batch, calibration_max",
+    ("bound", "coverage_seed"): "replaced by [bound] calibration_seed",
+    ("validate", "coverage_samples"): "renamed [validate] envelope_samples",
+    ("validate", "coverage_seed"): "renamed [validate] envelope_seed",
+    ("validate", "max_coverage_exceed"): "replaced by [validate] min_envelope_coverage",
+}
+
+
 def _suggest(loc) -> str:
-    """`` (did you mean x?)`` for a misspelt key of a section."""
+    """`` (did you mean x?)`` for a misspelt key of a section, or where a moved key went."""
     import difflib
 
     if len(loc) != 2 or not isinstance(loc[1], str):
         return ""
+    moved = MOVED_KEYS.get((str(loc[0]), loc[1]))
+    if moved:
+        return f" ({moved})"
     section = "validation" if loc[0] == "validate" else loc[0]
     field = Config.model_fields.get(section)
     model = getattr(field, "annotation", None)

@@ -70,8 +70,8 @@ FIELDS = [
     ("envelope.empty_fraction", 1.0, "validate", ["envelope.empty_fraction", "less than 1"]),
     ("envelope.dims_high", [0.6, NAN, 0.08], "run", ["envelope.dims_high[1]", "finite"]),
     # the moved keys are refused in [sample], not silently ignored
-    ("sample.joint_high", 1.0, "sample", ["sample.joint_high", "unknown key"]),
-    ("sample.max_z_rate", 0.5, "sample", ["sample.max_z_rate", "unknown key"]),
+    ("sample.joint_high", 1.0, "sample", ["sample.joint_high", "unknown key", "moved to [envelope] joint_high"]),
+    ("sample.max_z_rate", 0.5, "sample", ["sample.max_z_rate", "unknown key", "moved to [envelope] z_rate"]),
     # [sample]
     ("sample.joint_grid", 7.5, "sample", ["sample.joint_grid", "whole number", "7.5"]),
     ("sample.joint_grid", "7", "sample", ["sample.joint_grid", "whole number", "'7'"]),

@@ -214,7 +214,9 @@ def test_computed_torque_tracks_and_recovers_from_rest(cert_cfg):
     t = r.t
     e = np.abs(r.q_des - r.q).max(axis=1)
     ed = np.abs(r.qd_des - r.qd).max(axis=1)
-    assert ed[0] == pytest.approx(np.pi / 2)  # eps1, eps2 sines start at full speed
+    # eps1, eps2 sines start at full speed, amplitude x frequency
+    peak = max(cfg.scenario.eps1.amplitude * cfg.scenario.eps1.frequency, cfg.scenario.eps2.amplitude * cfg.scenario.eps2.frequency)
+    assert ed[0] == pytest.approx(peak)
     assert e[t >= 1.0].max() < 0.25 * e[t < 0.1].max()
     assert ed[(t >= 0.5) & (t < 1.0)].max() < 0.01 * ed[0]
     # the transient dies out: after 1 s both runs follow the same trajectory
