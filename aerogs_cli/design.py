@@ -26,14 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from .artifacts import FILENAMES, Artifact, read_artifact
-from .config import Config, EnvelopeConfig, ModelConfig
+from .config import Config, EnvelopeConfig, ModelConfig, SchedulerConfig
 from .control.controllers import Actuation, FlightController
 from .control.design import ControllerDesign
 from .control.scheduler import Neighbours, ScheduleLookup
 from .errors import ArtifactError, InputError
 from .tuning import nominal_inertia
 
-__all__ = ["ClusterModel", "Design", "load_design", "DESIGN_STAGES"]
+__all__ = ["ClusterModel", "Design", "load_design", "design_of", "DESIGN_STAGES"]
 
 #: The stages whose artifacts make a design.
 DESIGN_STAGES = ("sample", "cluster", "bound", "tune")
@@ -132,9 +132,16 @@ class Design:
     def n_clusters(self) -> int:
         return self.law.n_clusters
 
-    def lookup(self, k: int | None = None) -> ScheduleLookup:
-        """The scheduler's lookup with ``k`` neighbours (default: the design's ``k_neighbors``)."""
-        sc = self.config.scheduler
+    def lookup(self, k: int | None = None, *, scheduler: SchedulerConfig | None = None) -> ScheduleLookup:
+        """The scheduler's lookup with ``k`` neighbours (default: the scheduler's ``k_neighbors``).
+
+        Parameters
+        ----------
+        k : int, optional
+        scheduler : SchedulerConfig, optional
+            Lookup settings chosen at flight time (default: the design's recorded ones).
+        """
+        sc = self.config.scheduler if scheduler is None else scheduler
         s, c = self.artifacts["sample"], self.artifacts["cluster"]
         return ScheduleLookup(
             s.attrs["schedule_low"], s.attrs["schedule_high"], c["schedule_centroids"], sc.weights,
@@ -165,12 +172,19 @@ class Design:
                             self.Kp[k], self.Kd[k], d.Kp_q[k], d.Kd_q[k], float(self.beta[k]),
                             int(self._counts[k]))  # fmt: skip
 
-    def controller(self, name: str = "scheduled"):
-        """A control law of the design by name (``BuiltController``: law, k, note)."""
-        from .control.factory import build_controller
+    def controller(self, name: str = "scheduled", cfg: Config | None = None):
+        """A control law of the design by name (``BuiltController``: law, k, note, T).
 
-        arts = {key: self.artifacts[st] for key, st in (("samples", "sample"), ("clusters", "cluster"), ("bounds", "bound"), ("gains", "tune"))}
-        return build_controller(name, self.config, **arts)
+        Parameters
+        ----------
+        name : str
+        cfg : Config, optional
+            Flight-time choices only (``[scheduler]``, ``simulate.computed_torque_wn``);
+            the law's constants always come from the design.  Default: the recorded config.
+        """
+        from .control.factory import build_from_design
+
+        return build_from_design(name, self, cfg)
 
     def flight_controller(self, name: str = "scheduled", *, control_rate: float | None = None,
                           saturation: bool | None = None) -> FlightController:  # fmt: skip
@@ -222,3 +236,13 @@ def load_design(folder: str | Path) -> Design:
                     f"{FILENAMES[rec['stage']]}; remake it with `aerogs run -c CONFIG --artifacts {folder} --until tune`"
                 )
     return Design(folder, arts)
+
+
+def design_of(samples: Artifact, clusters: Artifact, bounds: Artifact, gains: Artifact) -> Design:
+    """A :class:`Design` of four artifacts already read (a stage's inputs).
+
+    Unlike :func:`load_design` it does not check that they are one design: a stage's
+    inputs are checked for staleness before its builder runs.
+    """
+    arts = dict(zip(DESIGN_STAGES, (samples, clusters, bounds, gains)))
+    return Design(Path(gains.path).parent, arts)

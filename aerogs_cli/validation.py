@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Config, PayloadEvent, ScenarioConfig, SineRef
-from .errors import DivergenceError
+from .errors import DivergenceError, InputError
 from .execution import Executor, LocalExecutor
 from .robust import peak_mu
 from .robust.closed_form import mu_two_block
@@ -185,17 +185,22 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
                 executor: Executor | None = None, batch: int | None = None) -> MonteCarlo:  # fmt: skip
     """Run the scenarios in closed loop with the built controller (``BuiltController``).
 
+    The filter constant is the design's (``built.T``, from ``gains.h5``); ``cfg`` gives
+    the model, ``[simulate]`` and ``[validation]``.
+
     Scenarios run in batches of ``batch`` (default :data:`MC_BATCH`; lock-step,
     vectorised), the batches are the work items of ``executor`` (by default ``n_jobs``
     local processes); scenario i uses noise seed ``mc_seed + i`` whatever its batch.
     """
+    if built.T is None:
+        raise InputError(f"controller {built.name!r} was built without a design: its filter constant T is unknown")
     v = cfg.validation
     sim_cfg = cfg.simulate.model_copy(update=dict(noise_q=v.mc_noise_q, noise_qd=v.mc_noise_qd))
     n = len(scenarios)
     size = MC_BATCH if batch is None else batch
     chunks = [list(range(i, min(i + size, n))) for i in range(0, n, size)]
     items = [([scenarios[i] for i in c], [v.mc_seed + i for i in c]) for c in chunks]
-    shared = dict(model=cfg.model, controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=cfg.tune.T)
+    shared = dict(model=cfg.model, controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T)
     executor = executor if executor is not None else LocalExecutor()
     rmse = np.full((n, 6), np.nan)
     mx = np.full((n, 6), np.nan)

@@ -26,8 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from aerogs_cli.artifacts import read_artifact  # noqa: E402
 from aerogs_cli.config import load_config  # noqa: E402
-from aerogs_cli.control import Actuation, FlightController  # noqa: E402
-from aerogs_cli.control.factory import build_controller  # noqa: E402
+from aerogs_cli.design import load_design  # noqa: E402
 from aerogs_cli.simulation import reference  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results"
@@ -57,16 +56,13 @@ def op_counts() -> dict[str, int]:
 def main() -> None:
     cfg = load_config(ROOT / "configs" / "paper.toml")
     A = ROOT / "artifacts" / "paper"
-    arts = {k: read_artifact(A / f, s) for k, f, s in (
-        ("samples", "samples.h5", "sample"), ("clusters", "clusters.h5", "cluster"),
-        ("bounds", "bounds.h5", "bound"), ("gains", "gains.h5", "tune"))}  # fmt: skip
+    design = load_design(A)  # the law's constants, T included, come from the design folder
     sim = read_artifact(A / "simulation.h5", "simulate")
     rows = np.linspace(0, len(sim["t"]) - 1, 2000).astype(int)
     qdd = reference(cfg.scenario, sim["t"][rows])[2]
     results = {}
     for name in ("scheduled", "hard-switch", "global", "computed-torque"):
-        bc = build_controller(name, cfg, **arts)
-        fc = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1.0 / cfg.simulate.control_rate)
+        fc = design.flight_controller(name, control_rate=cfg.simulate.control_rate, saturation=True)
         for j, i in enumerate(rows[:50]):  # warm up caches
             fc.step(sim["q"][i], sim["qd"][i], sim["q_des"][i], sim["qd_des"][i], qdd[j], sim["payload_declared"][i])
         times = []

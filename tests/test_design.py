@@ -101,3 +101,30 @@ def test_mixed_or_missing_artifacts_are_refused(pipeline, tmp_path):
     assert res.exit_code == 0, res.output
     with pytest.raises(ArtifactError, match="inconsistent: gains.h5 was made from another bounds.h5"):
         load_design(d)
+
+
+def test_simulate_flies_the_designs_recorded_bias_formulation_and_T(copy, tmp_path):
+    """``tune.T`` and ``bound.bias`` changed after the design was made: simulate (run
+    stale on purpose) still flies the law recorded in the folder, not the config's."""
+    from aerogs_cli.artifacts import read_artifact
+    from aerogs_cli.config import load_config
+    from aerogs_cli.design import design_of
+    from aerogs_cli.pipeline import run_stage
+
+    before = read_artifact(copy / "simulation.h5", "simulate")
+    q0, u0 = before["q"], before["u"]
+    design = load_design(copy)
+    assert design.gravity_online and design.T == 0.01
+    cfg = load_config(variant(tmp_path / "changed.toml", {"tune.T": 0.05, "bound.bias": "constant"}))
+    arts = [read_artifact(copy / f, s) for f, s in (("samples.h5", "sample"), ("clusters.h5", "cluster"),
+                                                     ("bounds.h5", "bound"), ("gains.h5", "tune"))]  # fmt: skip
+    for name in ("scheduled", "hard-switch", "computed-torque"):
+        bc = design_of(*arts).controller(name, cfg)
+        assert bc.T == design.T != cfg.tune.T
+        if name != "computed-torque":
+            assert bc.controller.design.gravity_online  # bounds.h5's bias, not the config's "constant"
+            np.testing.assert_array_equal(bc.controller.design.N_hat, design.law.N_hat)
+    run_stage("simulate", cfg, copy, allow_stale=True, lock=False)
+    after = read_artifact(copy / "simulation.h5", "simulate")
+    np.testing.assert_array_equal(after["q"], q0)
+    np.testing.assert_array_equal(after["u"], u0)

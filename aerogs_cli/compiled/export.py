@@ -399,7 +399,7 @@ def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
         raise InputError(f"--controller: {controller!r} cannot be exported (scheduled, hard-switch or global)")
     arts = read_design_artifacts(artifacts)
     bc, schedule, labels = design_controller(controller, cfg, arts)
-    t = law_tables(bc.controller, cfg.model, saturation=cfg.simulate.saturation, T=cfg.tune.T,
+    t = law_tables(bc.controller, cfg.model, saturation=cfg.simulate.saturation, T=bc.T,
                    dt=1.0 / cfg.simulate.control_rate, samples_schedule=schedule, labels=labels)  # fmt: skip
     import hashlib
 
@@ -409,6 +409,6 @@ def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
         "config_sha256": hashlib.sha256(config_to_json(cfg).encode()).hexdigest(),
         "inputs": {k: str(a.attrs.get("content_sha256", "")) for k, a in arts.items()},
         "control_rate_hz": cfg.simulate.control_rate,
-        "filter_T_s": cfg.tune.T,
+        "filter_T_s": bc.T,
     }
     return export_tables(t, out, meta=meta, heap=heap)

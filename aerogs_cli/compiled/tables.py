@@ -143,8 +143,8 @@ def read_design_artifacts(folder: Path) -> dict:
 def design_controller(name: str, cfg: Config, arts: dict):
     """The Python controller ``name`` of a design and the training arrays its lookup uses.
 
-    The one place that gets a design's constants (swap for ``aerogs_cli.design.load_design``
-    when it lands).  Returns ``(BuiltController, samples_schedule or None, labels or None)``.
+    The design's constants (``T`` too) come from the artifacts through
+    :class:`aerogs_cli.design.Design`.  Returns ``(BuiltController, samples_schedule or None, labels or None)``.
     """
     from ..control.factory import build_controller
 

@@ -15,13 +15,14 @@ if TYPE_CHECKING:
 
 
 def _run(ctx: Context, name: str):
-    from ..control.factory import build_controller
+    from ..design import design_of
     from ..simulation import run_metrics, simulate
 
     cfg = ctx.cfg
-    arts = {k: ctx.input(s) for k, s in (("samples", "sample"), ("clusters", "cluster"), ("bounds", "bound"), ("gains", "tune"))}
-    bc = build_controller(name, cfg, **arts)
-    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=cfg.tune.T, progress=ctx.report)
+    # the design's artifacts alone give the law (bias, formulation, T); cfg the flight-time choices
+    design = design_of(*(ctx.input(s) for s in ("sample", "cluster", "bound", "tune")))
+    bc = design.controller(name, cfg)
+    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=bc.T, progress=ctx.report)
     return bc, res, run_metrics(res)
 
 

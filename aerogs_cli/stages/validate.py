@@ -10,7 +10,7 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..control.factory import build_controller
+    from ..design import design_of
     from ..coverage import envelope_coverage
     from ..plots import validation_figure
     from ..sampling import envelope_states
@@ -29,7 +29,7 @@ def build(ctx: Context) -> StageOutput:
     # envelope coverage on fresh test states, with the scheduler's own lookup and blend
     sc = cfg.scheduler
     gravity_online = str(b.attrs["bias"]) == "gravity"
-    built = build_controller("scheduled", cfg, s, c, b, g)
+    built = design_of(s, c, b, g).controller("scheduled", cfg)
     law = built.controller
     states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
     grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
