@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import Config, PayloadEvent, ScenarioConfig, SineRef
+from .config import Config, PayloadEvent, ScenarioConfig, SineRef, ValidateConfig
 from .errors import DivergenceError, InputError
 from .execution import Executor, LocalExecutor
 from .robust import peak_mu
@@ -31,7 +31,7 @@ from .robust.loops import interconnection, pd_blocks
 from .robust.ssv import mu_bounds
 from .simulation import run_metrics, simulate_batch
 
-__all__ = ["DenseBeta", "dense_beta", "mc_scenarios", "MonteCarlo", "monte_carlo"]
+__all__ = ["DenseBeta", "dense_beta", "mc_scenarios", "MonteCarlo", "monte_carlo", "ValidationReport", "verdict"]
 
 
 @dataclass(frozen=True)
@@ -220,3 +220,109 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
     freq = np.array([[sc.eps1.frequency, sc.eps2.frequency] for sc in scenarios]).reshape(n, 2)
     ph = np.array([[sc.eps1.phase, sc.eps2.phase] for sc in scenarios]).reshape(n, 2)
     return MonteCarlo(rmse, mx, np.isfinite(div_at), div_at, sat, pay, amp, freq, ph)
+
+
+@dataclass(frozen=True)
+class ValidationReport:
+    """The verdict of :func:`verdict`.
+
+    Attributes
+    ----------
+    passed : bool
+        No rule failed.
+    reasons : tuple of str
+        One sentence per failed rule (empty when passed).
+    beta_dense_min : float
+        Smallest dense beta over the clusters (1).
+    beta_max_rel_diff : float
+        Largest ``|beta_dense - beta_tune| / beta_tune`` (1).
+    mc_diverged : int
+        Monte Carlo runs that diverged.
+    mc_max_joint_error : float
+        Largest joint error of the finished runs, rad (NaN if none finished).
+    mc_max_body_error : float
+        Largest body error (z in m, attitude in rad) of the finished runs (NaN if none).
+    mc_max_saturated_fraction : float
+        Largest fraction of a finished run at an actuator limit (NaN if none).
+    """
+
+    passed: bool
+    reasons: tuple[str, ...]
+    beta_dense_min: float
+    beta_max_rel_diff: float
+    mc_diverged: int
+    mc_max_joint_error: float
+    mc_max_body_error: float
+    mc_max_saturated_fraction: float
+
+
+def verdict(rules: ValidateConfig, beta_tune, dense: DenseBeta, coverage, mc: MonteCarlo,
+            n_under_calibrated: int = 0) -> ValidationReport:  # fmt: skip
+    """Whether a design passes validation, and why not.
+
+    The rules (each one a reason when it fails): every cluster's dense beta at least
+    ``min_beta``; dense beta within ``beta_rel_tol`` of tune's; the general mu routine's
+    lower bound not above its upper bound; envelope coverage (inside both bounds) at
+    least ``min_envelope_coverage``; mu < 1 at the actual error sizes for at least
+    ``min_mu_coverage`` of the test states, top-1 and blended law; no under-calibrated
+    cluster; at most ``max_diverged`` diverged Monte Carlo runs; over the finished runs,
+    joint error at most ``max_joint_error`` (rad), body error at most ``max_body_error``,
+    saturated fraction of a run (``saturated_time / mc_duration``) at most
+    ``max_saturated_fraction``.
+
+    Parameters
+    ----------
+    rules : ValidateConfig
+        The thresholds (``[validation]``).
+    beta_tune : ndarray, shape (K,)
+        Beta recorded by ``tune``.
+    dense : DenseBeta
+        From :func:`dense_beta` (``beta_dense``, ``ssv_lower``, ``ssv_upper`` are read).
+    coverage : EnvelopeCoverage
+        From :func:`aerogs_cli.coverage.envelope_coverage` (its ``coverage_inside``,
+        ``coverage_mu`` and ``coverage_mu_blend`` fractions are read).
+    mc : MonteCarlo
+        From :func:`monte_carlo` (``diverged``, ``max_error`` (N, 6), ``saturated_time`` (N,) s).
+    n_under_calibrated : int
+        Clusters with too few calibration states (``bounds.h5``).
+
+    Returns
+    -------
+    ValidationReport
+    """
+    v = rules
+    beta_tune = np.asarray(beta_tune, float)
+    rel = np.abs(dense.beta_dense - beta_tune) / beta_tune
+    finished = ~np.asarray(mc.diverged, bool)
+    n_diverged = int(np.asarray(mc.diverged).sum())
+    reasons = []
+    n_low = int((dense.beta_dense < v.min_beta).sum())
+    if n_low:
+        reasons.append(f"{n_low} clusters have dense beta < {v.min_beta:g} (worst {dense.beta_dense.min():.4g})")
+    if rel.max() > v.beta_rel_tol:
+        reasons.append(f"dense beta differs from tune's by up to {100 * rel.max():.2f} % (> {100 * v.beta_rel_tol:g} %)")
+    if not np.all(dense.ssv_lower <= dense.ssv_upper * (1 + 1e-9)):
+        reasons.append("general mu routine: lower bound above upper bound")
+    if coverage.coverage_inside < v.min_envelope_coverage:
+        reasons.append(f"envelope coverage {100 * coverage.coverage_inside:.2f} % of test states inside both bounds (< {100 * v.min_envelope_coverage:g} %)")
+    for label, frac in (("top-1", coverage.coverage_mu), ("blended", coverage.coverage_mu_blend)):
+        if frac < v.min_mu_coverage:
+            reasons.append(f"mu < 1 at actual error sizes for {100 * frac:.2f} % of test states, {label} law (< {100 * v.min_mu_coverage:g} %)")
+    if n_under_calibrated:
+        reasons.append(f"{n_under_calibrated} clusters have too few calibration states for the guarantee (raise bound.calibration_max)")
+    if n_diverged > v.max_diverged:
+        reasons.append(f"{n_diverged} Monte Carlo runs diverged (allowed {v.max_diverged})")
+    if finished.any():
+        jmax = float(np.nanmax(mc.max_error[finished][:, 4:6]))
+        bmax = float(np.nanmax(mc.max_error[finished][:, 0:4]))
+        satmax = float(np.nanmax(mc.saturated_time[finished])) / v.mc_duration
+        if jmax > v.max_joint_error:
+            reasons.append(f"max joint error {jmax:.3g} rad > {v.max_joint_error:g}")
+        if bmax > v.max_body_error:
+            reasons.append(f"max body error {bmax:.3g} > {v.max_body_error:g}")
+        if satmax > v.max_saturated_fraction:
+            reasons.append(f"saturated {100 * satmax:.1f} % of a run (> {100 * v.max_saturated_fraction:g} %)")
+    else:
+        jmax = bmax = satmax = float("nan")
+    return ValidationReport(not reasons, tuple(reasons), float(dense.beta_dense.min()), float(rel.max()),
+                            n_diverged, jmax, bmax, satmax)  # fmt: skip

@@ -176,3 +176,100 @@ def test_global_design_is_tuned_on_the_calibrated_global_bounds(arts, cert_cfg):
                  w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks).mu_peak  # fmt: skip
     assert beta == pytest.approx(1.0 / pk[0], rel=1e-6)
     assert np.all(b["global/gamma_m"] >= b["global/gamma_m_normalized"])
+
+
+def _passing_inputs():
+    """Synthetic results of a design that passes every rule of the default ``[validation]``
+    (min_beta 1, beta_rel_tol 2 %, coverage 99 %, joint 0.1 rad, body 0.5, saturation 5 %)."""
+    from aerogs_cli.config import ValidateConfig
+    from aerogs_cli.coverage import EnvelopeCoverage
+    from aerogs_cli.validation import DenseBeta, MonteCarlo
+
+    rules = ValidateConfig(max_diverged=0, max_joint_error=0.1, max_body_error=0.5, max_saturated_fraction=0.05,
+                             min_envelope_coverage=0.99, min_mu_coverage=0.99, mc_duration=10.0)  # fmt: skip
+    K, n, N = 3, 200, 4
+    beta_t = np.array([1.5, 1.2, 2.0])
+    dense = DenseBeta(beta_dense=beta_t * 1.005, mu_closed=1 / beta_t, w_peak=np.ones(K), ssv_upper=np.full(K, 0.8),
+                      ssv_lower=np.full(K, 0.79), w_crit=np.ones(K), det_residual=np.zeros(K))  # fmt: skip
+    z = np.zeros(n)
+    cov = EnvelopeCoverage(None, np.zeros((n, 1), int), np.ones((n, 1)), z, z, np.ones(n, bool), np.full(n, 0.5), z, z,
+                           np.full(n, 0.6))  # fmt: skip
+    err = np.tile([0.1, 0.05, 0.05, 0.05, 0.02, 0.03], (N, 1))
+    mc = MonteCarlo(err / 3, err, np.zeros(N, bool), np.full(N, np.nan), np.full(N, 0.1), np.zeros((N, 2, 4)),
+                    np.zeros((N, 2)), np.zeros((N, 2)), np.zeros((N, 2)))  # fmt: skip
+    return rules, beta_t, dense, cov, mc
+
+
+def _spoil(rule, rules, beta_t, dense, cov, mc):
+    """Break exactly one rule; returns (inputs, n_under_calibrated)."""
+    from dataclasses import replace
+
+    n_under = 0
+    if rule == "min_beta":
+        dense = replace(dense, beta_dense=np.r_[0.99, dense.beta_dense[1:]])
+        beta_t = np.r_[0.99, beta_t[1:]]
+    elif rule == "beta_rel_tol":
+        dense = replace(dense, beta_dense=dense.beta_dense * np.r_[1.0, 1.05, 1.0])
+    elif rule == "ssv_bounds":
+        dense = replace(dense, ssv_lower=np.r_[0.79, 0.81, 0.79])
+    elif rule == "envelope_coverage":
+        cov = replace(cov, inside=np.arange(len(cov.inside)) >= 3)  # 98.5 % inside
+    elif rule == "mu_top1":
+        cov = replace(cov, mu_actual=np.where(np.arange(len(cov.mu_actual)) < 3, 1.2, 0.5))
+    elif rule == "mu_blended":
+        cov = replace(cov, mu_blend=np.where(np.arange(len(cov.mu_blend)) < 3, 1.2, 0.6))
+    elif rule == "under_calibrated":
+        n_under = 2
+    elif rule == "diverged":
+        mc = replace(mc, diverged=np.r_[True, False, False, False], diverged_at=np.r_[3.0, np.nan, np.nan, np.nan])
+    elif rule == "joint_error":
+        mx = mc.max_error.copy()
+        mx[2, 5] = 0.11
+        mc = replace(mc, max_error=mx)
+    elif rule == "body_error":
+        mx = mc.max_error.copy()
+        mx[1, 0] = 0.6
+        mc = replace(mc, max_error=mx)
+    elif rule == "saturation":
+        mc = replace(mc, saturated_time=np.r_[0.1, 0.6, 0.1, 0.1])  # 6 % of a 10 s run
+    return (rules, beta_t, dense, cov, mc), n_under
+
+
+RULES = {
+    "min_beta": "dense beta < 1", "beta_rel_tol": "differs from tune's by up to 5.52 %",
+    "ssv_bounds": "lower bound above upper bound", "envelope_coverage": "envelope coverage 98.50 %",
+    "mu_top1": "98.50 % of test states, top-1 law", "mu_blended": "98.50 % of test states, blended law",
+    "under_calibrated": "2 clusters have too few calibration states", "diverged": "1 Monte Carlo runs diverged",
+    "joint_error": "max joint error 0.11 rad > 0.1", "body_error": "max body error 0.6 > 0.5",
+    "saturation": "saturated 6.0 % of a run (> 5 %)",
+}  # fmt: skip
+
+
+def test_verdict_passes_synthetic_results_inside_every_rule():
+    from aerogs_cli.validation import verdict
+
+    rep = verdict(*_passing_inputs())
+    assert rep.passed and rep.reasons == ()
+    assert rep.beta_dense_min == pytest.approx(1.2 * 1.005) and rep.beta_max_rel_diff == pytest.approx(0.005)
+    assert rep.mc_diverged == 0 and rep.mc_max_joint_error == 0.03 and rep.mc_max_body_error == 0.1
+    assert rep.mc_max_saturated_fraction == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize("rule", list(RULES))
+def test_verdict_each_rule_failing_alone_is_the_one_reason(rule):
+    from aerogs_cli.validation import verdict
+
+    inputs, n_under = _spoil(rule, *_passing_inputs())
+    rep = verdict(*inputs, n_under_calibrated=n_under)
+    assert not rep.passed
+    assert len(rep.reasons) == 1 and RULES[rule] in rep.reasons[0], rep.reasons
+
+
+def test_verdict_with_every_run_diverged_has_no_error_maxima():
+    from dataclasses import replace
+
+    from aerogs_cli.validation import verdict
+
+    rules, beta_t, dense, cov, mc = _passing_inputs()
+    rep = verdict(rules.model_copy(update={"max_diverged": 4}), beta_t, dense, cov, replace(mc, diverged=np.ones(4, bool)))
+    assert rep.passed and np.isnan(rep.mc_max_joint_error) and np.isnan(rep.mc_max_saturated_fraction)

@@ -14,7 +14,7 @@ def build(ctx: Context) -> StageOutput:
     from ..coverage import envelope_coverage
     from ..plots import validation_figure
     from ..sampling import envelope_states
-    from ..validation import dense_beta, mc_scenarios, monte_carlo
+    from ..validation import dense_beta, mc_scenarios, monte_carlo, verdict
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
     gm, ga = b["gamma_m"], b["gamma_a"]
@@ -41,39 +41,9 @@ def build(ctx: Context) -> StageOutput:
     mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor)
 
     beta_t = g["beta"]
-    rel = np.abs(db.beta_dense - beta_t) / beta_t
-    finished = ~mc.diverged
-    reasons = []
-    n_low = int((db.beta_dense < v.min_beta).sum())
-    if n_low:
-        reasons.append(f"{n_low} clusters have dense beta < {v.min_beta:g} (worst {db.beta_dense.min():.4g})")
-    if rel.max() > v.beta_rel_tol:
-        reasons.append(f"dense beta differs from tune's by up to {100 * rel.max():.2f} % (> {100 * v.beta_rel_tol:g} %)")
-    if not np.all(db.ssv_lower <= db.ssv_upper * (1 + 1e-9)):
-        reasons.append("general mu routine: lower bound above upper bound")
-    if cov.coverage_inside < v.min_envelope_coverage:
-        reasons.append(f"envelope coverage {100 * cov.coverage_inside:.2f} % of test states inside both bounds (< {100 * v.min_envelope_coverage:g} %)")
-    for label, frac in (("top-1", cov.coverage_mu), ("blended", cov.coverage_mu_blend)):
-        if frac < v.min_mu_coverage:
-            reasons.append(f"mu < 1 at actual error sizes for {100 * frac:.2f} % of test states, {label} law (< {100 * v.min_mu_coverage:g} %)")
-    n_under = int(b.attrs.get("n_under_calibrated", 0))
-    if n_under:
-        reasons.append(f"{n_under} clusters have too few calibration states for the guarantee (raise bound.calibration_max)")
-    if int(mc.diverged.sum()) > v.max_diverged:
-        reasons.append(f"{int(mc.diverged.sum())} Monte Carlo runs diverged (allowed {v.max_diverged})")
-    if finished.any():
-        jmax = float(np.nanmax(mc.max_error[finished][:, 4:6]))
-        bmax = float(np.nanmax(mc.max_error[finished][:, 0:4]))
-        satmax = float(np.nanmax(mc.saturated_time[finished])) / v.mc_duration
-        if jmax > v.max_joint_error:
-            reasons.append(f"max joint error {jmax:.3g} rad > {v.max_joint_error:g}")
-        if bmax > v.max_body_error:
-            reasons.append(f"max body error {bmax:.3g} > {v.max_body_error:g}")
-        if satmax > v.max_saturated_fraction:
-            reasons.append(f"saturated {100 * satmax:.1f} % of a run (> {100 * v.max_saturated_fraction:g} %)")
-    else:
-        jmax = bmax = satmax = float("nan")
-    passed = not reasons
+    rep = verdict(v, beta_t, db, cov, mc, n_under_calibrated=int(b.attrs.get("n_under_calibrated", 0)))
+    passed, reasons = rep.passed, list(rep.reasons)
+    jmax, bmax, satmax = rep.mc_max_joint_error, rep.mc_max_body_error, rep.mc_max_saturated_fraction
 
     datasets = {
         "beta_dense": Dataset(db.beta_dense, "1", "beta on the 10x grid, max of closed form and general routine"),
@@ -111,25 +81,25 @@ def build(ctx: Context) -> StageOutput:
     attrs = {
         "passed": passed,
         "reasons": reasons or ["all checks passed"],
-        "beta_dense_min": float(db.beta_dense.min()),
-        "beta_max_rel_diff": float(rel.max()),
+        "beta_dense_min": rep.beta_dense_min,
+        "beta_max_rel_diff": rep.beta_max_rel_diff,
         "coverage_lookup": sc.lookup,
         "coverage_inside": cov.coverage_inside,
         "coverage_mu": cov.coverage_mu,
         "coverage_mu_blend": cov.coverage_mu_blend,
         "envelope_samples": v.envelope_samples,
         "mc_runs": v.mc_scenarios,
-        "mc_diverged": int(mc.diverged.sum()),
+        "mc_diverged": rep.mc_diverged,
         "mc_max_joint_error": jmax,
         "mc_max_body_error": bmax,
         "mc_max_saturated_fraction": satmax,
     }
     summary = [
-        ("dense beta min (general routine agrees)", f"{db.beta_dense.min():.4g} (max rel. diff to tune {100 * rel.max():.3f} %)"),
+        ("dense beta min (general routine agrees)", f"{rep.beta_dense_min:.4g} (max rel. diff to tune {100 * rep.beta_max_rel_diff:.3f} %)"),
         ("general mu routine: max (upper - lower)", f"{np.max(db.ssv_upper - db.ssv_lower):.2e}"),
         (f"envelope coverage ({v.envelope_samples:,} test states, {sc.lookup} lookup)",
          f"inside both bounds {100 * cov.coverage_inside:.2f} %; mu < 1 at actual sizes: top-1 {100 * cov.coverage_mu:.2f} %, blended {100 * cov.coverage_mu_blend:.2f} %"),
-        ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {int(mc.diverged.sum())}"),
+        ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {rep.mc_diverged}"),
         ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
         ("MC max joint / body error", f"{jmax:.4g} rad / {bmax:.4g}"),
         ("MC max saturated fraction", f"{100 * satmax:.2f} %"),
