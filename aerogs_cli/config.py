@@ -14,8 +14,9 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
+from pydantic import AfterValidator, AllowInfNan, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
+from .controllers import check_controller_name
 from .errors import ConfigError
 
 __all__ = [
@@ -586,13 +587,18 @@ class ScenarioConfig(_Section):
 Force = Annotated[Real, Field(ge=-1e6, le=1e6)]
 
 
+#: A registered controller's name (:mod:`aerogs_cli.controllers`)
+ControllerName = Annotated[str, AfterValidator(check_controller_name)]
+
+
 class SimulateConfig(_Section):
     """Closed-loop simulation on the true plant (``simulate`` stage, paper section 4.2).
 
     Attributes
     ----------
-    controller : {"scheduled", "hard-switch", "global", "computed-torque", "scheduled-c"}
-        ``scheduled-c`` flies the exported C step (filter, law, actuation) of the
+    controller : str
+        A key of :data:`aerogs_cli.controllers.CONTROLLERS` (``scheduled``,
+        ``hard-switch``, ``global``, ``computed-torque``, ``scheduled-c``). ``scheduled-c`` flies the exported C step (filter, law, actuation) of the
         scheduled design (software in the loop).
     engine : {"compiled", "python"}
         ``compiled``: plant and law in C (built with the system compiler on first use),
@@ -628,7 +634,7 @@ class SimulateConfig(_Section):
         ``--strict-envelope`` flag sets it); otherwise ``simulate`` warns.
     """
 
-    controller: Literal["scheduled", "hard-switch", "global", "computed-torque", "scheduled-c"] = "scheduled"
+    controller: ControllerName = "scheduled"
     engine: Literal["compiled", "python"] = "compiled"
     plant_rate: Annotated[Pos, Field(le=1e6)] = 2000.0
     control_rate: Annotated[Pos, Field(le=1e6)] = 500.0
@@ -644,7 +650,7 @@ class SimulateConfig(_Section):
     disturbance_end: Seconds = 0.0
     computed_torque_wn: Annotated[Pos, Field(le=1e5)] = 20.0
     divergence_error: Annotated[Pos, Field(le=1e3)] = 3.0
-    compare: tuple[Literal["scheduled", "hard-switch", "global", "computed-torque", "scheduled-c"], ...] = (
+    compare: tuple[ControllerName, ...] = (
         "scheduled",
         "hard-switch",
         "global",

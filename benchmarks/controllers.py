@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from aerogs_cli.artifacts import read_artifact  # noqa: E402
 from aerogs_cli.config import load_config  # noqa: E402
+from aerogs_cli.controllers import CONTROLLERS  # noqa: E402
 from aerogs_cli.design import load_design  # noqa: E402
 from aerogs_cli.simulation import reference  # noqa: E402
 
@@ -61,7 +62,7 @@ def main() -> None:
     rows = np.linspace(0, len(sim["t"]) - 1, 2000).astype(int)
     qdd = reference(cfg.scenario, sim["t"][rows])[2]
     results = {}
-    for name in ("scheduled", "hard-switch", "global", "computed-torque"):
+    for name in CONTROLLERS:  # every registered controller
         fc = design.flight_controller(name, control_rate=cfg.simulate.control_rate, saturation=True)
         for j, i in enumerate(rows[:50]):  # warm up caches
             fc.step(sim["q"][i], sim["qd"][i], sim["q_des"][i], sim["qd_des"][i], qdd[j], sim["payload_declared"][i])

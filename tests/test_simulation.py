@@ -319,8 +319,9 @@ def test_actuation_saturation_and_allocation(cert_cfg):
 
 
 class _Zero:
-    def __call__(self, q, qd, q_des, qd_des, qdd_des, payload):
-        return Command(Q=np.zeros(6), clusters=np.zeros(0, dtype=np.int64), weights=np.zeros(0))
+    def batch(self, q, qd, q_des, qd_des, qdd_des, payload):
+        B = len(q)
+        return Command(Q=np.zeros((B, 6)), clusters=np.zeros((B, 0), dtype=np.int64), weights=np.zeros((B, 0)))
 
 
 def test_free_fall_raises_divergence_with_a_finite_state(cert_cfg):

@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from ..controllers import CONTROLLERS
 from ..errors import CheckFailed, InputError
 from ..pipeline import StageResult, run_stage
 from .common import (
@@ -115,7 +116,7 @@ def register(app: typer.Typer) -> None:
         artifacts: ArtifactsOpt = None,
         controller: Annotated[
             Optional[str],
-            typer.Option("--controller", help="scheduled | hard-switch | global | computed-torque | scheduled-c (default: simulate.controller of the config)."),
+            typer.Option("--controller", help=" | ".join(CONTROLLERS) + " (default: simulate.controller of the config)."),
         ] = None,
         compare: Annotated[bool, typer.Option("--compare", help="Also run every controller of simulate.compare; write comparison.md/.csv.")] = False,
         strict_envelope: Annotated[

@@ -21,6 +21,7 @@ declared payload), so their measured compute times compare like with like.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from .scheduler import ScheduleLookup
 
 __all__ = [
     "Command",
+    "ControlLaw",
     "ScheduledController",
     "ComputedTorque",
     "Actuation",
@@ -96,11 +98,39 @@ class _OnlineModel:
         return M, N
 
 
-class _Controller:
-    """Common interface: ``batch`` on (B, .) arrays; calling it on one state."""
+@runtime_checkable
+class ControlLaw(Protocol):
+    """What the simulator, the flight controller and the registry need of a control law.
 
-    def batch(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:  # pragma: no cover - abstract
-        raise NotImplementedError
+    A law maps B measured states, references and declared payloads to B generalised
+    forces in one call; register a builder of it in :mod:`aerogs_cli.controllers`.
+    """
+
+    def batch(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
+              qdd_des: np.ndarray, payload: np.ndarray) -> Command:  # fmt: skip
+        """One control step for B states.
+
+        Parameters
+        ----------
+        q, qd : ndarray, shape (B, 6)
+            Measured (filtered) ``[z, phi, theta, psi, eps1, eps2]`` in m, rad and their
+            rates in m/s, rad/s.
+        q_des, qd_des, qdd_des : ndarray, shape (B, 6)
+            Reference position (m, rad), velocity (m/s, rad/s), acceleration (m/s^2, rad/s^2).
+        payload : ndarray, shape (B, 4)
+            Declared payload ``[m_p, a, b, c]`` in kg, m, m, m.
+
+        Returns
+        -------
+        Command
+            ``Q`` (B, 6) in N and N m; ``clusters``, ``weights`` (B, k) (k = 0 for a
+            law without clusters).
+        """
+        ...
+
+
+class _OneStep:
+    """``law(q, qd, q_des, qd_des, qdd_des, payload)`` on one state, through ``batch``."""
 
     def __call__(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
         """One step: q, qd, q_des, qd_des, qdd_des of shape (6,), payload (4,)."""
@@ -108,7 +138,7 @@ class _Controller:
         return self.batch(*(np.asarray(a, float)[None] for a in args)).row(0)
 
 
-class ScheduledController(_Controller):
+class ScheduledController(_OneStep):
     """Gain-scheduled inverse-dynamics PD law over the k nearest clusters.
 
     Parameters
@@ -150,7 +180,7 @@ class ScheduledController(_Controller):
         return Command(Q=Q, clusters=idx, weights=w)
 
 
-class ComputedTorque(_Controller):
+class ComputedTorque(_OneStep):
     """Exact computed-torque law with uniform gains ``Kp = wn^2``, ``Kd = 2 wn``."""
 
     def __init__(self, model: ModelConfig, wn: float):

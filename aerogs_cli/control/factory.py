@@ -1,11 +1,8 @@
-"""Controllers built from the pipeline's artifacts (and, for ``global``, one more tuning).
+"""Controllers built from a design's artifacts: the builders behind the registry.
 
-``scheduled``     the k nearest clusters blended (paper).
-``hard-switch``   the nearest cluster only.
-``global``        one nominal model for the whole space (K = 1), its bounds, and gains
-                  tuned by the same GA under the same constraint.
-``computed-torque`` exact M and N online with uniform gains (no artifacts needed).
-``scheduled-c``   the scheduled design's exported C step (software in the loop).
+The names and what they build are in :mod:`aerogs_cli.controllers`
+(``scheduled``, ``hard-switch``, ``global``, ``computed-torque``, ``scheduled-c``);
+this module holds the builders' shared pieces and :func:`build_controller`.
 """
 
 from __future__ import annotations
@@ -15,16 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Config
-from ..errors import InputError
 from ..tuning import effort_weight, make_problem, nominal_inertia, tune
 from .controllers import ComputedTorque, ScheduledController
 from .design import ControllerDesign
 from .scheduler import ScheduleLookup
 
-__all__ = ["CONTROLLERS", "BuiltController", "cluster_design", "global_design", "build_controller", "build_from_design",
-           "computed_torque"]
-
-CONTROLLERS = ("scheduled", "hard-switch", "global", "computed-torque", "scheduled-c")
+__all__ = ["BuiltController", "cluster_design", "global_design", "build_controller", "build_from_design",
+           "computed_torque", "scheduled_law", "global_law"]
 
 #: Seed offset of the global model's tuning, apart from every cluster's ``seed + k``.
 GLOBAL_SEED_OFFSET = 1_000_003
@@ -95,12 +89,38 @@ def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds
     The law's constants (bias model, formulation, filter constant, nominal models) come
     from the artifacts through :class:`aerogs_cli.design.Design`; ``cfg`` gives only
     what is chosen at flight time (``[scheduler]``, ``simulate.computed_torque_wn``).
+
+    Raises
+    ------
+    InputError
+        An unknown name, or a design-made controller without the artifacts.
     """
-    if name == "computed-torque" and samples is None:
-        return computed_torque(cfg)
+    from ..controllers import build
+
+    if samples is None:
+        return build(name, None, cfg)
     from ..design import design_of
 
     return build_from_design(name, design_of(samples, clusters, bounds, gains), cfg)
+
+
+def build_from_design(name: str, design, cfg: Config | None = None) -> BuiltController:
+    """Build the registered controller ``name`` from a :class:`aerogs_cli.design.Design`.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`aerogs_cli.controllers.CONTROLLERS`.
+    design : Design
+        Gives the law's constants: nominal models, gains, bias model (``bounds.h5``),
+        formulation and filter constant ``T`` (``gains.h5``), model constants.
+    cfg : Config, optional
+        Flight-time choices: ``[scheduler]`` and ``simulate.computed_torque_wn``
+        (default: the config recorded with the design).
+    """
+    from ..controllers import build
+
+    return build(name, design, design.config if cfg is None else cfg)
 
 
 def computed_torque(cfg: Config, T: float | None = None) -> BuiltController:
@@ -110,40 +130,22 @@ def computed_torque(cfg: Config, T: float | None = None) -> BuiltController:
                            f"exact M, N online; uniform gains wn = {wn:g} rad/s", T)  # fmt: skip
 
 
-def build_from_design(name: str, design, cfg: Config | None = None) -> BuiltController:
-    """Build a controller by name from a :class:`aerogs_cli.design.Design`.
-
-    Parameters
-    ----------
-    name : str
-    design : Design
-        Gives the law's constants: nominal models, gains, bias model (``bounds.h5``),
-        formulation and filter constant ``T`` (``gains.h5``), model constants.
-    cfg : Config, optional
-        Flight-time choices: ``[scheduler]`` and ``simulate.computed_torque_wn``
-        (default: the config recorded with the design).
-    """
-    cfg = design.config if cfg is None else cfg
+def scheduled_law(design, cfg: Config, *, k: int, name: str = "scheduled") -> BuiltController:
+    """The design's scheduled law blending the ``k`` nearest clusters (``cfg.scheduler``'s lookup)."""
     sc = cfg.scheduler
-    if name == "computed-torque":
-        return computed_torque(cfg, design.T)
-    s = design.artifacts["sample"]
-    if name == "global":
-        low = np.asarray(s.attrs["schedule_low"], float)
-        high = np.asarray(s.attrs["schedule_high"], float)
-        g_design, beta = global_design(design.config, design.artifacts["bound"])
-        lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1)
-        return BuiltController(name, ScheduledController(design.model, g_design, lookup), 1,
-                               f"one model (K = 1), beta = {beta:.3g}", design.T)  # fmt: skip
-    if name not in ("scheduled", "hard-switch", "scheduled-c"):
-        raise InputError(f"unknown controller {name!r} (one of {', '.join(CONTROLLERS)})")
-    k = sc.k_neighbors if name in ("scheduled", "scheduled-c") else 1
     lookup = design.lookup(k, scheduler=sc)
-    lookup.training_ = (s["schedule"], design.artifacts["cluster"]["labels"])  # the C lookup's tables are built from them
+    # the C lookup's tables are built from them
+    lookup.training_ = (design.artifacts["sample"]["schedule"], design.artifacts["cluster"]["labels"])
     note = f"{k} nearest clusters ({sc.lookup} lookup)" if k > 1 else f"nearest cluster only ({sc.lookup} lookup)"
-    law = ScheduledController(design.model, design.law, lookup)
-    if name == "scheduled-c":
-        from ..compiled.sil import SoftwareInTheLoop
+    return BuiltController(name, ScheduledController(design.model, design.law, lookup), k, note, design.T)
 
-        return BuiltController(name, SoftwareInTheLoop(law), k, note + ", exported C step", design.T)
-    return BuiltController(name, law, k, note, design.T)
+
+def global_law(design, cfg: Config) -> BuiltController:
+    """One model for the whole envelope, tuned with the design's recorded config."""
+    s = design.artifacts["sample"]
+    low = np.asarray(s.attrs["schedule_low"], float)
+    high = np.asarray(s.attrs["schedule_high"], float)
+    g_design, beta = global_design(design.config, design.artifacts["bound"])
+    lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), cfg.scheduler.weights, lookup="centroids", k=1)
+    return BuiltController("global", ScheduledController(design.model, g_design, lookup), 1,
+                           f"one model (K = 1), beta = {beta:.3g}", design.T)  # fmt: skip

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from ..config import ModelConfig, ScenarioConfig, SimulateConfig
-from ..control.controllers import Actuation, Command, FlightController
+from ..control.controllers import Actuation, ControlLaw, FlightController
 from ..errors import DivergenceError, InputError
 from ..model import PinocchioPlant, generalized_force
 from .scenario import payload_at, reference
@@ -84,11 +84,9 @@ def simulate(
 
     Parameters
     ----------
-    controller : controller object
+    controller : ControlLaw
         ``controller.batch(q, qd, q_des, qd_des, qdd_des, payload) -> Command`` on
-        (B, 6) arrays (every controller of :mod:`aerogs_cli.control` has it), or any
-        callable ``controller(q, qd, q_des, qd_des, qdd_des, payload) -> Command`` on
-        one state.
+        (B, 6) arrays (:class:`aerogs_cli.control.ControlLaw`).
     k : int
         Number of clusters the controller reports per step (for the log's shape).
     T : float
@@ -103,22 +101,6 @@ def simulate(
     if isinstance(out, DivergenceError):
         raise out
     return out
-
-
-class _Batched:
-    """A law with ``batch``; a one-state callable gets a per-row loop."""
-
-    def __init__(self, controller):
-        self.controller = controller
-        self.batch = controller.batch if hasattr(controller, "batch") else self._rows
-
-    def _rows(self, *arrays):
-        cmds = [self.controller(*(a[j] for a in arrays)) for j in range(len(arrays[0]))]
-        return Command(
-            Q=np.stack([c.Q for c in cmds]),
-            clusters=np.stack([np.asarray(c.clusters, dtype=np.int64) for c in cmds]),
-            weights=np.stack([np.asarray(c.weights, float) for c in cmds]),
-        )
 
 
 @dataclass(frozen=True)
@@ -220,7 +202,14 @@ def simulate_batch(
     ``cfg.engine == "compiled"`` runs plant and law in C instead (same results to
     rounding, scenarios in parallel threads; :mod:`aerogs_cli.compiled.closed_loop`)
     for the project's laws; any other controller runs in this Python loop.
+
+    Raises
+    ------
+    TypeError
+        ``controller`` is not a :class:`aerogs_cli.control.ControlLaw`.
     """
+    if not isinstance(controller, ControlLaw):
+        raise TypeError(f"{type(controller).__name__} is not a ControlLaw (no batch(q, qd, q_des, qd_des, qdd_des, payload))")
     inp = batch_inputs(scenarios, cfg, noise_seeds)
     if getattr(cfg, "engine", "python") == "compiled":
         from ..compiled.closed_loop import simulate_compiled, supports
@@ -235,7 +224,7 @@ def simulate_batch(
     if hasattr(controller, "flight_controller"):  # a C law brings its own step (filter, law, actuation)
         fc = controller.flight_controller(saturation=cfg.saturation, T=T, dt=dt_c)
     else:
-        fc = FlightController(_Batched(controller), Actuation(model, saturation=cfg.saturation), T, dt_c)
+        fc = FlightController(controller, Actuation(model, saturation=cfg.saturation), T, dt_c)
     plants = [PinocchioPlant(model) for _ in range(B)]
     pay_changed = np.ones((B, n), dtype=bool)  # the true payload is set where it changes
     pay_changed[:, 1:] = (pay_true[:, 1:] != pay_true[:, :-1]).any(axis=2)

@@ -7,6 +7,7 @@ import io
 from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
+from ..controllers import CONTROLLERS
 from ..envelope import NAMES, UNITS
 from ..pipeline import Context, StageOutput, StageSpec, register
 
@@ -137,7 +138,7 @@ def build(ctx: Context) -> StageOutput:
     primary = sim.controller
     bc, res, m = _run(ctx, primary)
     compared: dict[str, RunMetrics | str] = {primary: m}
-    extras = {primary: {"thrust_dev_rms": thrust_deviation_rms(res, cfg.model), "scheduled": bc.k > 1 or primary == "hard-switch"}}
+    extras = {primary: {"thrust_dev_rms": thrust_deviation_rms(res, cfg.model), "scheduled": CONTROLLERS[primary].switching}}
     if sim.comparison:
         for name in sim.compare:
             if name == primary:
@@ -145,7 +146,7 @@ def build(ctx: Context) -> StageOutput:
             try:
                 bc_i, res_i, compared[name] = _run(ctx, name)
                 extras[name] = {"thrust_dev_rms": thrust_deviation_rms(res_i, cfg.model),
-                                "scheduled": bc_i.k > 1 or name == "hard-switch"}  # fmt: skip
+                                "scheduled": CONTROLLERS[name].switching}  # fmt: skip
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
     # the flown states (tracking errors allowed: 2 % of each range)

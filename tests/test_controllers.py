@@ -1,0 +1,87 @@
+"""The controller registry and the ControlLaw protocol: a controller added in a test alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aerogs_cli.control import Command, ComputedTorque, ControlLaw
+from aerogs_cli.control.factory import BuiltController
+from aerogs_cli.controllers import CONTROLLERS, build, register_controller
+from aerogs_cli.errors import DivergenceError, InputError
+from aerogs_cli.simulation import simulate_batch
+
+
+class ScaledComputedTorque:
+    """Computed torque with its generalised force scaled (a toy law: only ``batch``)."""
+
+    def __init__(self, model, wn: float, scale: float):
+        self.inner = ComputedTorque(model, wn)
+        self.scale = scale
+
+    def batch(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
+        c = self.inner.batch(q, qd, q_des, qd_des, qdd_des, payload)
+        return Command(self.scale * c.Q, c.clusters, c.weights)
+
+
+@pytest.fixture
+def scaled_ct():
+    """Register ``scaled-ct`` for one test (a design is not needed; ``cfg`` gives wn)."""
+
+    @register_controller("scaled-ct", "computed torque, force scaled by 1", needs_design=False, switching=False)
+    def _build(design, cfg):
+        law = ScaledComputedTorque(cfg.model, cfg.simulate.computed_torque_wn, 1.0)
+        return BuiltController("scaled-ct", law, 0, "toy", None if design is None else design.T)
+
+    yield "scaled-ct"
+    del CONTROLLERS["scaled-ct"]
+
+
+def _short(cfg, controller="scheduled"):
+    sim = cfg.simulate.model_copy(update={"engine": "python", "controller": controller})
+    return sim, cfg.scenario.model_copy(update={"duration": 0.5})
+
+
+def test_a_registered_toy_controller_is_accepted_and_flies(scaled_ct, cert_cfg):
+    from aerogs_cli.config import SimulateConfig
+
+    assert SimulateConfig(controller=scaled_ct, compare=("scheduled", scaled_ct)).controller == scaled_ct
+    bc = build(scaled_ct, None, cert_cfg)
+    assert isinstance(bc.controller, ControlLaw)
+    sim, sc = _short(cert_cfg)
+    T = cert_cfg.tune.T
+    toy, = simulate_batch(cert_cfg.model, bc.controller, [sc], sim, noise_seeds=[0], k=1, T=T)
+    ref, = simulate_batch(cert_cfg.model, build("computed-torque", None, cert_cfg).controller, [sc], sim,
+                          noise_seeds=[0], k=1, T=T)  # fmt: skip
+    np.testing.assert_array_equal(toy.q, ref.q)  # scale 1: the same law
+    assert np.max(np.abs(toy.q - toy.q_des)) < 0.05
+    # scale 0: no force at all, the vehicle falls: the scaled force is what flies
+    bc.controller.scale = 0.0
+    out, = simulate_batch(cert_cfg.model, bc.controller, [sc.model_copy(update={"duration": 3.0})], sim,
+                          noise_seeds=[0], k=1, T=T)  # fmt: skip
+    assert isinstance(out, DivergenceError)
+
+
+def test_unknown_or_design_less_controllers_are_refused(cert_cfg):
+    from aerogs_cli.config import SimulateConfig
+
+    with pytest.raises(ValueError, match="unknown controller 'scaled-ct'"):
+        SimulateConfig(controller="scaled-ct")
+    with pytest.raises(InputError, match="unknown controller"):
+        build("scaled-ct", None, cert_cfg)
+    with pytest.raises(InputError, match="made from a design"):
+        build("scheduled", None, cert_cfg)
+    with pytest.raises(ValueError, match="already registered"):
+        register_controller("scheduled", "again")(lambda design, cfg: None)
+
+
+def test_the_simulator_refuses_an_object_without_batch(cert_cfg):
+    sim, sc = _short(cert_cfg)
+
+    class OneState:
+        def __call__(self, *args):
+            return None
+
+    assert not isinstance(OneState(), ControlLaw)
+    with pytest.raises(TypeError, match="not a ControlLaw"):
+        simulate_batch(cert_cfg.model, OneState(), [sc], sim, noise_seeds=[0], k=1, T=cert_cfg.tune.T)
