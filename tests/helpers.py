@@ -132,3 +132,29 @@ def quick_pipeline(tmp_path_factory) -> tuple[Path, object]:
         folder = tmp_path_factory.mktemp("pipeline-quick")
         _SHARED["quick"] = (folder, invoke("run", "-c", CERTIFIED, "--artifacts", folder))
     return _SHARED["quick"]
+
+
+def quick_pipeline_folder(tmp_path_factory) -> Path:
+    """sample .. simulate of the certified config once per session, in a fixed folder under
+    the session's base temp dir (test_tuning and test_simulation share it); check failures kept."""
+    from aerogs_cli.config import load_config
+    from aerogs_cli.errors import CheckFailed
+
+    folder = tmp_path_factory.getbasetemp() / "aerogs-quick-pipeline"
+    done = folder / "DONE"
+    if done.exists():
+        return folder
+    import aerogs_cli.stages  # noqa: F401  (registers the stages)
+    from aerogs_cli.pipeline import run_stage
+
+    cfg = load_config(CERTIFIED)
+    if folder.exists():
+        shutil.rmtree(folder)
+    stages = ["sample"] + (["elbow"] if cfg.cluster.k == "elbow" else []) + ["cluster", "bound", "tune", "simulate"]
+    for stage in stages:
+        try:
+            run_stage(stage, cfg, folder)
+        except CheckFailed:
+            pass  # the artifact is written; the tests below check the certificates themselves
+    done.write_text("ok")
+    return folder

@@ -31,7 +31,7 @@ from aerogs_cli.model import (
 )
 from aerogs_cli.simulation import SimulationResult, payload_at, reference, run_metrics, simulate
 
-from .test_tuning import quick_pipeline_folder
+from .helpers import quick_pipeline_folder
 
 #: Replay tolerances (max abs over coordinates) of one control period: RK4 at 2 kHz on
 #: the Pinocchio plant vs DOP853 (rtol 1e-11) on the generated model; observed ~1e-13.

@@ -26,7 +26,6 @@ from aerogs_cli.errors import ConfigError
 from .conftest import QUICK
 
 STAGES = ("sample", "elbow", "cluster", "bound")
-PNG = b"\x89PNG\r\n\x1a\n"
 # a wide terminal, so that rich does not fold the tables that are parsed below
 ENV = {"COLUMNS": "400", "TERM": "xterm"}
 
@@ -210,12 +209,25 @@ def test_stored_standardisation_reproduces_the_clustered_features(arts):
     assert c.attrs["sse"] == pytest.approx(sse, rel=1e-9)
 
 
-def test_figures_are_png(quick_run):
+def test_uncertainty_figure_is_drawn_from_the_bounds_artifact(quick_run, arts, tmp_path):
+    """The stored figure decodes to the image redrawn from bounds.h5's gamma_m, gamma_a
+    alone (and to another one when a cluster's bound changes)."""
+    import matplotlib.image as mpimg
+
+    from aerogs_cli.plots import uncertainty_figure
+    from aerogs_cli.stages.bound import A_UNITS
+
     folder, _ = quick_run
-    for name in ("elbow.png", "uncertainty.png"):
-        p = folder / name
-        assert p.is_file() and p.stat().st_size > 1000
-        assert p.read_bytes()[:8] == PNG
+    b = arts["bound"]
+    form = str(b.attrs["formulation"])
+    stored = mpimg.imread(folder / "uncertainty.png")
+    assert stored.shape == (672, 960, 4)  # 8 x 5.6 in at 120 dpi
+    uncertainty_figure(tmp_path / "again.png", b["gamma_m"], b["gamma_a"], form, A_UNITS[form], load_config(QUICK).bound.percentile)
+    np.testing.assert_array_equal(mpimg.imread(tmp_path / "again.png"), stored)
+    gm = b["gamma_m"].copy()
+    gm[0] *= 3.0
+    uncertainty_figure(tmp_path / "other.png", gm, b["gamma_a"], form, A_UNITS[form], load_config(QUICK).bound.percentile)
+    assert not np.array_equal(mpimg.imread(tmp_path / "other.png"), stored)
 
 
 def test_rerunning_sample_is_identical(quick_run, arts, copy_run):

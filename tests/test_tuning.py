@@ -14,7 +14,6 @@ Independent references used here:
 
 from __future__ import annotations
 
-import shutil
 import zipfile
 from pathlib import Path
 
@@ -24,8 +23,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from aerogs_cli.artifacts import FILENAMES, read_artifact
-from aerogs_cli.config import TuneConfig, load_config
-from aerogs_cli.errors import CheckFailed
+from aerogs_cli.config import TuneConfig
 from aerogs_cli.robust import mu_bounds
 from aerogs_cli.tuning import (
     BatchGA,
@@ -36,7 +34,7 @@ from aerogs_cli.tuning import (
     tune,
 )
 
-from .conftest import CERTIFIED
+from .helpers import quick_pipeline_folder
 
 T_DEFAULT = 0.01
 H_DEFAULT = 2.0
@@ -46,27 +44,6 @@ H_DEFAULT = 2.0
 # the quick pipeline, run once per session (shared with test_simulation.py through a
 # fixed folder under the session's base temp dir)
 # --------------------------------------------------------------------------------------
-
-
-def quick_pipeline_folder(tmp_path_factory) -> Path:
-    folder = tmp_path_factory.getbasetemp() / "aerogs-quick-pipeline"
-    done = folder / "DONE"
-    if done.exists():
-        return folder
-    import aerogs_cli.stages  # noqa: F401  (registers the stages)
-    from aerogs_cli.pipeline import run_stage
-
-    cfg = load_config(CERTIFIED)
-    if folder.exists():
-        shutil.rmtree(folder)
-    stages = ["sample"] + (["elbow"] if cfg.cluster.k == "elbow" else []) + ["cluster", "bound", "tune", "simulate"]
-    for stage in stages:
-        try:
-            run_stage(stage, cfg, folder)
-        except CheckFailed:
-            pass  # the artifact is written; the tests below check the certificates themselves
-    done.write_text("ok")
-    return folder
 
 
 @pytest.fixture(scope="session")
