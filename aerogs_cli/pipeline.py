@@ -154,6 +154,14 @@ def register(spec: StageSpec) -> StageSpec:
     return spec
 
 
+def registry() -> dict[str, StageSpec]:
+    """The declared stages, registered on first use (importing :mod:`aerogs_cli.stages`),
+    so that a library user needs no import of the CLI or of the stage modules."""
+    from . import stages  # noqa: F401  (each stage module registers itself)
+
+    return REGISTRY
+
+
 @dataclass
 class StageResult:
     stage: str
@@ -417,7 +425,7 @@ def run_stage(
     """
     from .limits import check_resources
 
-    spec = REGISTRY[stage]
+    spec = registry()[stage]
     folder = Path(artifacts_dir)
     declared = declared if declared is not None else cfg
     check_resources(cfg, (stage,))
@@ -481,7 +489,7 @@ def _write_outputs(folder: Path, stage: str, spec: StageSpec, out: StageOutput, 
 def _refuse_stale_inputs(stage: str, declared: Config, folder: Path, config_hint: str) -> None:
     """Raise :class:`StaleInputError` when an input of ``stage`` is stale (not when missing:
     reading it then says so)."""
-    wanted = set(REGISTRY[stage].inputs(declared))
+    wanted = set(registry()[stage].inputs(declared))
     for row in status(declared, folder):
         if row.stage in wanted and row.state == "stale":
             raise StaleInputError(
@@ -526,10 +534,11 @@ def status(cfg: Config, artifacts_dir: str | Path, *, verify: bool = False, cach
     out: list[StageStatus] = []
     current: dict[str, str | None] = {}  # stage -> content hash on disk (None if missing/unreadable)
     upstream_bad: dict[str, bool] = {}
+    reg = registry()
     for stage in STAGES:
-        if stage not in REGISTRY:
+        if stage not in reg:
             continue
-        spec = REGISTRY[stage]
+        spec = reg[stage]
         path = folder / FILENAMES[stage]
         reasons: list[str] = []
         try:

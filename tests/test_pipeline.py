@@ -437,3 +437,22 @@ def test_second_tune_process_on_the_same_folder_exits_2(copy, tmp_path):
     rows = {r.stage: r.state for r in status(load_config(cfg), copy)}
     assert rows["tune"] == "fresh"
     assert not list((copy / ".checkpoints").glob("tune-*"))
+
+
+def test_library_users_get_the_stages_without_importing_them(pipeline, tmp_path):
+    """A fresh interpreter that imports only aerogs_cli.pipeline (not the CLI, not
+    aerogs_cli.stages) can ask for the status and run a stage."""
+    code = (
+        "import sys\n"
+        "from aerogs_cli.config import load_config\n"
+        "from aerogs_cli.pipeline import run_stage, status\n"
+        f"cfg = load_config({str(CERTIFIED)!r})\n"
+        f"rows = status(cfg, {str(pipeline)!r})\n"
+        "assert [r.stage for r in rows] == ['sample', 'elbow', 'cluster', 'bound', 'tune', 'validate', 'simulate'], rows\n"
+        "assert all(r.state == 'fresh' for r in rows), rows\n"
+        "assert 'aerogs_cli.cli' not in sys.modules\n"
+        f"run_stage('sample', cfg, {str(tmp_path)!r})\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "samples.h5").is_file()
