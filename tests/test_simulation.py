@@ -31,7 +31,7 @@ from aerogs_cli.model import (
 )
 from aerogs_cli.simulation import SimulationResult, payload_at, reference, run_metrics, simulate
 
-from .test_tuning import quick_pipeline_folder
+from .helpers import quick_pipeline_folder
 
 #: Replay tolerances (max abs over coordinates) of one control period: RK4 at 2 kHz on
 #: the Pinocchio plant vs DOP853 (rtol 1e-11) on the generated model; observed ~1e-13.
@@ -321,8 +321,9 @@ def test_actuation_saturation_and_allocation(cert_cfg):
 
 
 class _Zero:
-    def __call__(self, q, qd, q_des, qd_des, qdd_des, payload):
-        return Command(Q=np.zeros(6), clusters=np.zeros(0, dtype=np.int64), weights=np.zeros(0))
+    def batch(self, q, qd, q_des, qd_des, qdd_des, payload):
+        B = len(q)
+        return Command(Q=np.zeros((B, 6)), clusters=np.zeros((B, 0), dtype=np.int64), weights=np.zeros((B, 0)))
 
 
 def test_free_fall_raises_divergence_with_a_finite_state(cert_cfg):
