@@ -1,17 +1,10 @@
 """Local uncertainty of each cluster's nominal model (paper eqs. 12-15).
 
 With a cluster's nominal model ``(M_hat, N_hat)`` in the inverse-dynamics law, a member
-state's plant is ``x_ddot = (I + Delta_m) v + Delta_a``.  Two formulations:
-
-``paper`` (eqs. 13-14 literally), ``x = q``
-    ``Delta_m = M^-1 M_hat - I``, ``Delta_a = M^-1 (N_hat - N)``.
-``normalized``, ``x = R q`` with ``R = M_hat^(1/2)`` (symmetric square root)
-    ``Delta_m = R M^-1 R - I`` (symmetric; same eigenvalues as the paper's, 2-norm
-    ``max |lambda(M^-1 M_hat) - 1|``), ``Delta_a = R M^-1 (N_hat - N)``.
-
-The mass normalisation matters: ``M^-1 M_hat`` is not symmetric, and its 2-norm mixes
-the coordinates' very different inertia scales (kg, kg m^2 of a light link), so that
-``||M^-1 M_hat - I||`` exceeds 1 even when every eigenvalue is close to 1.
+state's plant is ``x_ddot = (I + Delta_m) v + Delta_a``.  The formulations (what ``x``
+is, and the norms of ``Delta_m`` and ``Delta_a`` in it) live in
+:mod:`aerogs_cli.formulations`; every registered one is computed here (``normalized``,
+``x = R q``, and ``paper``, ``x = q``, eqs. 13-14 literally).
 
 Bias (``bias = "gravity"``): G is computed exactly online, so N and N_hat are replaced
 by their velocity parts ``N - G`` and ``N_hat_velocity``.
@@ -37,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ModelConfig
+from .formulations import REGISTRY, MemberPieces, formulation, sqrtm_spd
 from .velocity_box import box_bound, velocity_coefficients
 
 __all__ = [
@@ -116,29 +110,21 @@ class VelocityBox:
         return out
 
 
-def sqrtm_spd(A: np.ndarray) -> np.ndarray:
-    """Symmetric square root of a batch of SPD matrices, (..., 6, 6)."""
-    lam, V = np.linalg.eigh(A)
-    return np.einsum("...ij,...j,...kj->...ik", V, np.sqrt(lam), V)
-
-
 @dataclass(frozen=True)
 class MemberUncertainty:
     """Per-sample uncertainty norms against the assigned cluster's nominal model.
 
     Attributes
     ----------
-    dm_paper, da_paper, dm_normalized, da_normalized : ndarray, shape (n,)
-        ``||Delta_m||_2`` (1) and ``||Delta_a||_2`` (m/s^2 or rad/s^2 for ``paper``;
-        sqrt(kg) m/s^2 for ``normalized``) in each formulation.
+    dm, da : dict of str to ndarray, shape (n,)
+        ``||Delta_m||_2`` (1) and ``||Delta_a||_2`` (the formulation's ``a_units``) by
+        formulation name, every registered formulation.
     eig : ndarray, shape (n, 6)
         Eigenvalues of ``R M^-1 R`` with the *unscaled* member-mean nominal.
     """
 
-    dm_paper: np.ndarray
-    da_paper: np.ndarray
-    dm_normalized: np.ndarray
-    da_normalized: np.ndarray
+    dm: dict[str, np.ndarray]
+    da: dict[str, np.ndarray]
     eig: np.ndarray
 
 
@@ -151,7 +137,7 @@ def member_uncertainty(
     scale: np.ndarray | None = None,
     box: VelocityBox | None = None,
 ) -> MemberUncertainty:
-    """Uncertainty of each state against its cluster's nominal model, both formulations.
+    """Uncertainty of each state against its cluster's nominal model, every formulation.
 
     Parameters
     ----------
@@ -174,36 +160,35 @@ def member_uncertainty(
 
 
 class _Pieces:
-    """The scale-independent parts, computed once: ``M^-1``, ``R``, ``eig(R M^-1 R)``."""
+    """The scale-independent parts, computed once: ``M^-1``, ``R``, ``eig(R M^-1 R)``, and
+    each formulation's additive norm at unit scale."""
 
     def __init__(self, M, N_b, labels, M_hat, N_hat_b, Minv=None, box: VelocityBox | None = None):
         self.labels, self.M_hat = labels, M_hat
-        self.Minv = np.linalg.inv(M) if Minv is None else Minv
+        Minv = np.linalg.inv(M) if Minv is None else Minv
         R = sqrtm_spd(M_hat)[labels]
-        X = R @ self.Minv @ R
-        self.eig = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
+        X = R @ Minv @ R
+        eig = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
+        self.eig = eig
+        self.members = MemberPieces(Minv, M_hat[labels], R, eig)
+        self.a: dict[str, np.ndarray] = {}
         if box is None:
-            Minv_r = np.einsum("nij,nj->ni", self.Minv, N_hat_b[labels] - N_b)
-            self.a_paper = np.linalg.norm(Minv_r, axis=1)
-            self.a_normalized = np.linalg.norm(np.einsum("nij,nj->ni", R, Minv_r), axis=1)
+            Minv_r = np.einsum("nij,nj->ni", Minv, N_hat_b[labels] - N_b)
+            for name, f in REGISTRY.items():
+                self.a[name] = np.linalg.norm(f.additive_error(Minv_r, R), axis=1)
         else:
-            self.a_paper = box.bounds(self.Minv, N_hat_b[labels], N_b)
-            self.a_normalized = box.bounds(R @ self.Minv, N_hat_b[labels], N_b)
+            for name, f in REGISTRY.items():
+                self.a[name] = box.bounds(f.additive_map(Minv, R), N_hat_b[labels], N_b)
 
-    def dm(self, scale: np.ndarray, formulation: str) -> np.ndarray:
-        si = scale[self.labels]
-        if formulation == "normalized":
-            return np.abs(si[:, None] * self.eig - 1.0).max(axis=1)
-        P = si[:, None, None] * (self.Minv @ self.M_hat[self.labels]) - np.eye(6)
-        return np.linalg.norm(P, ord=2, axis=(1, 2))
+    def dm(self, scale: np.ndarray, name: str) -> np.ndarray:
+        return formulation(name).delta_m_norm(self.members, scale[self.labels])
 
     def norms(self, scale: np.ndarray | None) -> MemberUncertainty:
         s = np.ones(len(self.M_hat)) if scale is None else np.asarray(scale, float)
-        da_norm = np.sqrt(s[self.labels]) * self.a_normalized
-        da_paper = self.a_paper
-        return MemberUncertainty(
-            self.dm(s, "paper"), da_paper, self.dm(s, "normalized"), da_norm, self.eig
-        )
+        si = s[self.labels]
+        dm = {name: f.delta_m_norm(self.members, si) for name, f in REGISTRY.items()}
+        da = {name: f.additive_scale(si) * self.a[name] for name, f in REGISTRY.items()}
+        return MemberUncertainty(dm, da, self.eig)
 
 
 def gamma_m_only(
@@ -236,26 +221,25 @@ def centered_scale(eig: np.ndarray, labels: np.ndarray, k: int, percentile: floa
 
 @dataclass(frozen=True)
 class LocalBounds:
-    """Per-cluster bounds, both formulations.
+    """Per-cluster bounds, every registered formulation.
 
     Attributes
     ----------
     nominal_scale : ndarray, shape (K,)
-    gamma_m_paper, gamma_a_paper, gamma_m_normalized, gamma_a_normalized : ndarray, shape (K,)
+    gamma_m, gamma_a : dict of str to ndarray, shape (K,)
+        Training percentiles of ``||Delta_m||`` and ``||Delta_a||`` by formulation name.
     members : MemberUncertainty
         The per-sample norms the percentiles were taken over (with the scale applied).
     """
 
     nominal_scale: np.ndarray
-    gamma_m_paper: np.ndarray
-    gamma_a_paper: np.ndarray
-    gamma_m_normalized: np.ndarray
-    gamma_a_normalized: np.ndarray
+    gamma_m: dict[str, np.ndarray]
+    gamma_a: dict[str, np.ndarray]
     members: MemberUncertainty
 
     def gamma(self, formulation: str) -> tuple[np.ndarray, np.ndarray]:
-        """``(gamma_m, gamma_a)`` of one formulation."""
-        return getattr(self, f"gamma_m_{formulation}"), getattr(self, f"gamma_a_{formulation}")
+        """``(gamma_m, gamma_a)`` of one formulation, each shape (K,)."""
+        return self.gamma_m[formulation], self.gamma_a[formulation]
 
 
 def local_bounds(
@@ -269,7 +253,7 @@ def local_bounds(
     nominal: str = "centered",
     box: VelocityBox | None = None,
 ) -> LocalBounds:
-    """gamma_m and gamma_a per cluster in both formulations (see module docstring).
+    """gamma_m and gamma_a per cluster in every registered formulation (see module docstring).
 
     With ``box``, each member's additive norm is its bound over the velocity box and
     ``N_b`` holds the members' biases at the box centre.
@@ -283,12 +267,9 @@ def local_bounds(
     else:
         raise ValueError(f"unknown nominal {nominal!r}")
     mem = pieces.norms(scale)
-    p = percentile
     return LocalBounds(
         nominal_scale=scale,
-        gamma_m_paper=group_percentile(mem.dm_paper, labels, K, p),
-        gamma_a_paper=group_percentile(mem.da_paper, labels, K, p),
-        gamma_m_normalized=group_percentile(mem.dm_normalized, labels, K, p),
-        gamma_a_normalized=group_percentile(mem.da_normalized, labels, K, p),
+        gamma_m={name: group_percentile(v, labels, K, percentile) for name, v in mem.dm.items()},
+        gamma_a={name: group_percentile(v, labels, K, percentile) for name, v in mem.da.items()},
         members=mem,
     )

@@ -24,6 +24,7 @@ import numpy as np
 from sklearn.cluster import KMeans, MiniBatchKMeans
 
 from .errors import InputError
+from .formulations import bias_model
 
 __all__ = [
     "vech",
@@ -229,7 +230,7 @@ def sample_features(M, N, G, *, kind: str, w_n: float, bias: str) -> tuple[np.nd
     ``N_v = N - G`` enters the ``inertia`` map when ``bias == "gravity"`` (gravity is then
     computed online, so clusters need not separate it); the ``paper`` map always uses N.
     """
-    Nf = N - G if (kind == "inertia" and bias == "gravity") else N
+    Nf = bias_model(bias).member_bias(N, G) if kind == "inertia" else N
     X, block = raw_features(M, Nf, kind)
     w = w_n if kind == "inertia" else 1.0
     scaler = FeatureScaler.fit(X, block, w)

@@ -17,6 +17,7 @@ from typing import Annotated, Literal
 from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
 from .errors import ConfigError
+from .formulations import BIAS_MODELS, REGISTRY
 
 __all__ = [
     "ModelConfig",
@@ -309,9 +310,11 @@ class BoundConfig(_Section):
 
     Attributes
     ----------
-    formulation : {"normalized", "paper"}
-        Which bound drives ``tune`` (both are always stored).
-    bias : {"gravity", "constant"}
+    formulation : str
+        Which bound drives ``tune`` (every one is always stored): a key of
+        :data:`aerogs_cli.formulations.REGISTRY` (``normalized``, ``paper``).
+    bias : str
+        A key of :data:`aerogs_cli.formulations.BIAS_MODELS`.
         ``gravity``: G is computed exactly online and ``N_hat`` covers the velocity terms;
         ``constant``: the whole of N is in the cluster's constant ``N_hat`` (paper).
     nominal : {"centered", "mean"}
@@ -333,8 +336,8 @@ class BoundConfig(_Section):
         for the guarantee, or ``calibration_max`` states have been drawn.
     """
 
-    formulation: Literal["normalized", "paper"] = "normalized"
-    bias: Literal["gravity", "constant"] = "gravity"
+    formulation: str = "normalized"
+    bias: str = "gravity"
     nominal: Literal["centered", "mean"] = "centered"
     percentile: Annotated[Real, Field(gt=0, le=100)] = 99.0
     gamma_m_target: Annotated[Pos, Field(le=1e3)] = 0.8
@@ -343,6 +346,14 @@ class BoundConfig(_Section):
     calibration_seed: Seed = 3
     calibration_batch: Annotated[Whole, Field(ge=100, le=5_000_000)] = 200_000
     calibration_max: Annotated[Whole, Field(ge=100, le=50_000_000)] = 2_000_000
+
+    @field_validator("formulation", "bias")
+    @classmethod
+    def _registered(cls, v, info):
+        table = REGISTRY if info.field_name == "formulation" else BIAS_MODELS
+        if v not in table:
+            raise ValueError(f"must be one of {', '.join(repr(k) for k in table)}, got {v!r}")
+        return v
 
 
 Weight = Annotated[NonNeg, Field(le=1e6)]

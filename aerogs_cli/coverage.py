@@ -23,10 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bounds import member_uncertainty, sqrtm_spd
+from .bounds import member_uncertainty
 from .config import ModelConfig
 from .control.design import ControllerDesign
 from .control.scheduler import ScheduleLookup
+from .formulations import formulation as _formulation
 from .model import bias_forces, gravity, mass_matrix
 from .robust import peak_mu
 from .sampling import EnvelopeStates
@@ -58,7 +59,7 @@ def state_uncertainty(model: ModelConfig, states: EnvelopeStates, clusters, M_ha
     if gravity_online:
         N = N - gravity(model, states.q, states.payload)
     mem = member_uncertainty(M, N, np.asarray(clusters, dtype=np.int64), M_hat, N_hat_b, nominal_scale)
-    return getattr(mem, f"dm_{formulation}"), getattr(mem, f"da_{formulation}")
+    return mem.dm[formulation], mem.da[formulation]
 
 
 def _blended_loop(design: ControllerDesign, clusters, weights, M, N_b):
@@ -69,19 +70,8 @@ def _blended_loop(design: ControllerDesign, clusters, weights, M, N_b):
     Kdb = np.einsum("nk,nkij->nij", w, design.Kd_q[clusters])
     Nb = np.einsum("nk,nki->ni", w, design.N_hat[clusters])
     Minv = np.linalg.inv(M)
-    if design.formulation == "normalized":
-        L = sqrtm_spd(Mb)
-        Linv = np.linalg.inv(L)
-        Kp = Linv @ Kpb @ Linv
-        Kd = Linv @ Kdb @ Linv
-        Dm = L @ Minv @ L - np.eye(6)
-    else:  # paper: x = q
-        L = np.broadcast_to(np.eye(6), Mb.shape)
-        Mbinv = np.linalg.inv(Mb)
-        Kp = Mbinv @ Kpb
-        Kd = Mbinv @ Kdb
-        Dm = Minv @ Mb - np.eye(6)
-    da = np.linalg.norm(np.einsum("nij,nj->ni", L @ Minv, Nb - N_b), axis=1)
+    Kp, Kd, Dm, A = _formulation(design.formulation).blended_loop(Mb, Kpb, Kdb, Minv)
+    da = np.linalg.norm(np.einsum("nij,nj->ni", A, Nb - N_b), axis=1)
     dm = np.linalg.norm(Dm, ord=2, axis=(1, 2))
     return Kp, Kd, dm, da
 

@@ -31,6 +31,7 @@ from .control.controllers import Actuation, FlightController
 from .control.design import ControllerDesign
 from .control.scheduler import Neighbours, ScheduleLookup
 from .errors import ArtifactError, InputError
+from .formulations import bias_model
 from .tuning import nominal_inertia
 
 __all__ = ["ClusterModel", "Design", "load_design", "DESIGN_STAGES"]
@@ -115,14 +116,15 @@ class Design:
         self.model = self.config.model
         self.envelope = self.config.envelope
         self.formulation = str(g.attrs["formulation"])
-        self.gravity_online = str(b.attrs["bias"]) == "gravity"
+        bias = bias_model(str(b.attrs["bias"]))
+        self.gravity_online = bias.gravity_online
         self.T = float(g.attrs["T"])
         self.e_tol = float(g.attrs["e_tol"])
         self.gamma_m, self.gamma_a = b["gamma_m"], b["gamma_a"]
         self.beta = g["beta"]
         self.Kp, self.Kd = g["Kp"], g["Kd"]
         M_hat = nominal_inertia(c["M_hat"], b["nominal_scale"])
-        N_hat = c["N_hat_velocity"] if self.gravity_online else c["N_hat"]
+        N_hat = bias.nominal_bias(c["N_hat"], c["N_hat_velocity"])
         self.law = ControllerDesign.from_gains(
             M_hat, N_hat, self.Kp, self.Kd, formulation=self.formulation, gravity_online=self.gravity_online
         )

@@ -280,16 +280,16 @@ def test_normalized_delta_m_has_the_paper_eigenvalues():
         np.testing.assert_allclose(mem.eig[i], ev_norm + 1.0, rtol=1e-8, atol=1e-10)
         # ||Delta_m|| (scaled): 2-norm of a symmetric matrix = largest |eigenvalue| ...
         dm_n = np.abs(scale[k] * (ev_paper + 1.0) - 1.0).max()
-        assert mem.dm_normalized[i] == pytest.approx(dm_n, rel=1e-9)
+        assert mem.dm["normalized"][i] == pytest.approx(dm_n, rel=1e-9)
         # ... and the non-symmetric paper matrix's 2-norm is at least its spectral radius
         dm_p = np.linalg.norm(np.linalg.solve(M[i], scale[k] * M_hat[k]) - np.eye(6), 2)
-        assert mem.dm_paper[i] == pytest.approx(dm_p, rel=1e-9)
-        assert mem.dm_paper[i] >= mem.dm_normalized[i] * (1 - 1e-12)
+        assert mem.dm["paper"][i] == pytest.approx(dm_p, rel=1e-9)
+        assert mem.dm["paper"][i] >= mem.dm["normalized"][i] * (1 - 1e-12)
         # additive parts, with the scaled nominal's root sqrt(s) R
         r = N_hat[k] - N_b[i]
-        assert mem.da_paper[i] == pytest.approx(np.linalg.norm(np.linalg.solve(M[i], r)), rel=1e-9)
+        assert mem.da["paper"][i] == pytest.approx(np.linalg.norm(np.linalg.solve(M[i], r)), rel=1e-9)
         Rs = np.real(scipy.linalg.sqrtm(scale[k] * M_hat[k]))
-        assert mem.da_normalized[i] == pytest.approx(np.linalg.norm(Rs @ np.linalg.solve(M[i], r)), rel=1e-9)
+        assert mem.da["normalized"][i] == pytest.approx(np.linalg.norm(Rs @ np.linalg.solve(M[i], r)), rel=1e-9)
 
 
 @pytest.mark.parametrize("bias", ["gravity", "constant"])

@@ -84,7 +84,7 @@ def test_box_members_bound_every_velocity_of_the_box(configurations):
         qd = rng.uniform(-1, 1, size=(n, 6)) * np.asarray(env.rates)
         Nv = bias_forces(MODEL, q, qd, P) - G
         r = np.einsum("nij,nj->ni", np.linalg.inv(M), N_centre.mean(axis=0) - Nv)
-        assert np.all(np.linalg.norm(r, axis=1) <= lb.members.da_paper * (1 + 1e-12))
+        assert np.all(np.linalg.norm(r, axis=1) <= lb.members.da["paper"] * (1 + 1e-12))
 
 
 def test_pac_rank_matches_the_beta_law():

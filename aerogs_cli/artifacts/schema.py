@@ -42,7 +42,7 @@ REQUIRED_DATASETS = {
         "nominal_scale",
         "gamma_m",
         "gamma_a",
-        "gamma_m_paper",
+        "gamma_m_paper",  # every registered formulation's (aerogs_cli.formulations) is stored
         "gamma_a_paper",
         "gamma_m_normalized",
         "gamma_a_normalized",

@@ -1,12 +1,8 @@
 """The controller's constants: per-cluster nominal models and q-space gain matrices.
 
-From the diagonal gains tuned in the formulation's coordinates ``x`` (``gains.h5``):
-
-``normalized`` (``x = R q``, ``R = M_hat^(1/2)``)
-    ``Kp' = R Kp R``, ``Kd' = R Kd R`` (symmetric positive definite).
-``paper`` (``x = q``)
-    ``Kp' = M_hat Kp``, ``Kd' = M_hat Kd`` (paper eq. 16).
-
+From the diagonal gains tuned in the formulation's coordinates ``x`` (``gains.h5``), the
+formulation (:mod:`aerogs_cli.formulations`) gives the q-space gain matrices, e.g.
+``Kp' = R Kp R`` (``normalized``, ``R = M_hat^(1/2)``) or ``Kp' = M_hat Kp`` (``paper``, eq. 16),
 so that, with a perfect nominal model, every cluster's law gives
 ``x_ddot = x_ddot_des + Kd e_x_dot + Kp e_x``.
 """
@@ -17,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bounds import sqrtm_spd
+from ..formulations import formulation as _formulation
 
 __all__ = ["ControllerDesign"]
 
@@ -52,17 +48,13 @@ class ControllerDesign:
 
     @classmethod
     def from_gains(cls, M_hat, N_hat, Kp, Kd, *, formulation: str, gravity_online: bool) -> "ControllerDesign":
-        """Build from nominal models (K,6,6), (K,6) and diagonal gains (K,6) in x coordinates."""
+        """Build from nominal models (K,6,6), (K,6) and diagonal gains (K,6) in x coordinates.
+
+        ``formulation`` is a key of :data:`aerogs_cli.formulations.REGISTRY`
+        (:class:`~aerogs_cli.errors.ConfigError` otherwise).
+        """
         M_hat = np.asarray(M_hat, float)
         Kp = np.asarray(Kp, float)
         Kd = np.asarray(Kd, float)
-        if formulation == "normalized":
-            R = sqrtm_spd(M_hat)
-            Kp_q = R @ (Kp[:, :, None] * R)
-            Kd_q = R @ (Kd[:, :, None] * R)
-        elif formulation == "paper":
-            Kp_q = M_hat * Kp[:, None, :]
-            Kd_q = M_hat * Kd[:, None, :]
-        else:
-            raise ValueError(f"unknown formulation {formulation!r}")
+        Kp_q, Kd_q = _formulation(formulation).q_gains(M_hat, Kp, Kd)
         return cls(M_hat, np.asarray(N_hat, float), Kp_q, Kd_q, bool(gravity_online), formulation)

@@ -1,13 +1,12 @@
-"""``bound``: training bounds (both formulations), calibration on held-out states -> bounds.h5."""
+"""``bound``: training bounds (every formulation), calibration on held-out states -> bounds.h5."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ..artifacts import Dataset
+from ..formulations import REGISTRY, bias_model, formulation
 from ..pipeline import Context, StageOutput, StageSpec, register
-
-A_UNITS = {"paper": "m/s^2 | rad/s^2", "normalized": "sqrt(kg) m/s^2"}
 
 
 def _stats(x: np.ndarray) -> str:
@@ -25,9 +24,10 @@ def build(ctx: Context) -> StageOutput:
 
     cfg, b = ctx.cfg, ctx.cfg.bound
     s, c = ctx.input("sample"), ctx.input("cluster")
-    gravity_online = b.bias == "gravity"
-    N_b = s["N_center"] - s["G"] if gravity_online else s["N_center"]
-    N_hat_b = c["N_hat_velocity"] if gravity_online else c["N_hat"]
+    bias, form = bias_model(b.bias), formulation(b.formulation)
+    gravity_online = bias.gravity_online
+    N_b = bias.member_bias(s["N_center"], s["G"])
+    N_hat_b = bias.nominal_bias(c["N_hat"], c["N_hat_velocity"])
     labels = c["labels"]
     K = len(c["counts"])
     box_mode = str(s.attrs["velocity"]) == "box"
@@ -68,7 +68,7 @@ def build(ctx: Context) -> StageOutput:
     ctx.report("bound", 3, 3)
     gm, ga = gm_t * cal.m.factor, ga_t * cal.a.factor
     gm1, ga1 = gm1_t * cal1.m.factor, ga1_t * cal1.a.factor
-    au = A_UNITS[b.formulation]
+    au = form.a_units
     what = "bound over the whole velocity box" if box_mode else "percentile over members"
     datasets = {
         "nominal_scale": Dataset(lb.nominal_scale, "1", f"scale of the member-mean M_hat ({b.nominal})"),
@@ -76,10 +76,6 @@ def build(ctx: Context) -> StageOutput:
         "gamma_a": Dataset(ga, au, f"calibrated additive bound, driving formulation ({b.formulation})"),
         "gamma_m_train": Dataset(gm_t, "1", f"training {b.percentile:g}th percentile of ||Delta_m|| ({b.formulation})"),
         "gamma_a_train": Dataset(ga_t, au, f"training {b.percentile:g}th percentile of the {what} ({b.formulation})"),
-        "gamma_m_paper": Dataset(lb.gamma_m_paper, "1", "training percentile of ||M^-1 M_hat - I||_2"),
-        "gamma_a_paper": Dataset(lb.gamma_a_paper, A_UNITS["paper"], "training percentile of ||M^-1 (N_hat - N)||_2"),
-        "gamma_m_normalized": Dataset(lb.gamma_m_normalized, "1", "training percentile of ||R M^-1 R - I||_2"),
-        "gamma_a_normalized": Dataset(lb.gamma_a_normalized, A_UNITS["normalized"], "training percentile of ||R M^-1 (N_hat - N)||_2"),
         "calibration/factor_m": Dataset(cal.m.factor, "1", "calibrated gamma_m / training gamma_m"),
         "calibration/factor_a": Dataset(cal.a.factor, "1", "calibrated gamma_a / training gamma_a"),
         "calibration/count": Dataset(cal.m.count, "1", "calibration states the scheduler assigned to each cluster"),
@@ -90,11 +86,12 @@ def build(ctx: Context) -> StageOutput:
         "global/nominal_scale": Dataset(g1.nominal_scale, "1", "one global model: nominal scale"),
         "global/gamma_m": Dataset(gm1, "1", "one global model: calibrated gamma_m"),
         "global/gamma_a": Dataset(ga1, au, "one global model: calibrated gamma_a"),
-        "global/gamma_m_paper": Dataset(g1.gamma_m_paper, "1", "one global model (K = 1), training"),
-        "global/gamma_a_paper": Dataset(g1.gamma_a_paper, A_UNITS["paper"], "one global model (K = 1), training"),
-        "global/gamma_m_normalized": Dataset(g1.gamma_m_normalized, "1", "one global model (K = 1), training"),
-        "global/gamma_a_normalized": Dataset(g1.gamma_a_normalized, A_UNITS["normalized"], "one global model (K = 1), training"),
     }
+    for f in REGISTRY.values():
+        datasets[f"gamma_m_{f.name}"] = Dataset(lb.gamma_m[f.name], "1", f"training percentile of {f.dm_text}")
+        datasets[f"gamma_a_{f.name}"] = Dataset(lb.gamma_a[f.name], f.a_units, f"training percentile of {f.da_text}")
+        datasets[f"global/gamma_m_{f.name}"] = Dataset(g1.gamma_m[f.name], "1", "one global model (K = 1), training")
+        datasets[f"global/gamma_a_{f.name}"] = Dataset(g1.gamma_a[f.name], f.a_units, "one global model (K = 1), training")
     n_cert = int((gm < 1.0).sum())
     n_under = len(cal.under_calibrated)
     attrs = {
@@ -112,8 +109,6 @@ def build(ctx: Context) -> StageOutput:
         "calibration_seed": b.calibration_seed,
         "n_under_calibrated": n_under,
     }
-    other = "paper" if b.formulation == "normalized" else "normalized"
-    go_m, go_a = lb.gamma(other)
     summary = [
         ("formulation / bias / nominal", f"{b.formulation} / {b.bias} / {b.nominal}"),
         ("velocities", "whole envelope box, by construction" if box_mode else "sampled vectors (paper)"),
@@ -126,7 +121,7 @@ def build(ctx: Context) -> StageOutput:
         ("guarantee", f"confidence {1 - b.delta:g}: >= {100 * (1 - b.alpha):g} % of each cluster's states inside both bounds"),
         ("under-calibrated clusters", str(n_under)),
         ("clusters with calibrated gamma_m < 1 (certifiable at all)", f"{n_cert} of {K}"),
-        (f"{other} formulation (training): gamma_m min / median / max", _stats(go_m)),
+        *((f"{o} formulation (training): gamma_m min / median / max", _stats(lb.gamma_m[o])) for o in REGISTRY if o != b.formulation),
         ("one global model (K = 1): calibrated gamma_m / gamma_a", f"{gm1[0]:.3g} / {ga1[0]:.3g}"),
     ]  # fmt: skip
     figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile)}
@@ -153,6 +148,6 @@ SPEC = register(
         ),
         inputs=lambda cfg: ("sample", "cluster"),
         build=build,
-        description="per-cluster training bounds (both formulations) calibrated on held-out envelope states",
+        description="per-cluster training bounds (every formulation) calibrated on held-out envelope states",
     )
 )

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..artifacts import Dataset
 from ..config import config_to_json
+from ..formulations import formulation as get_formulation
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
@@ -45,9 +46,8 @@ def build(ctx: Context) -> StageOutput:
         "M_nominal": Dataset(M_hat, "kg | kg m | kg m^2", "nominal inertia used by the controller (M_hat * nominal_scale)"),
         "history": Dataset(res.history, "1", "best J per generation and cluster"),
     }
-    if formulation == "normalized":
-        bound_q = t.e_tol * np.sqrt(np.diagonal(np.linalg.inv(M_hat), axis1=1, axis2=2))
-        datasets["error_bound_q"] = Dataset(bound_q, "m | rad", "per-coordinate error bound e_tol sqrt((M_hat^-1)_jj)")
+    for name, (values, units, text) in get_formulation(formulation).gain_datasets(M_hat, t.e_tol).items():
+        datasets[name] = Dataset(values, units, text)
     attrs = {
         "T": t.T,
         "e_tol": t.e_tol,

@@ -23,9 +23,9 @@ def build(ctx: Context) -> StageOutput:
                     n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
                     n_critical=v.n_critical, progress=ctx.report, executor=ctx.executor,
                     n_jobs=v.n_jobs)  # fmt: skip
-    from .bound import A_UNITS
+    from ..formulations import formulation
 
-    au = A_UNITS[str(b.attrs["formulation"])]
+    au = formulation(str(b.attrs["formulation"])).a_units
     # envelope coverage on fresh test states, with the scheduler's own lookup and blend
     sc = cfg.scheduler
     gravity_online = str(b.attrs["bias"]) == "gravity"

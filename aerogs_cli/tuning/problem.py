@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..formulations import formulation as _formulation
 from ..robust import peak_mu
 from .step import step_metrics
 
@@ -30,8 +31,9 @@ def nominal_inertia(M_hat: np.ndarray, nominal_scale: np.ndarray) -> np.ndarray:
 
 
 def effort_weight(M_hat: np.ndarray, formulation: str) -> np.ndarray:
-    """``W`` with ``tau^T tau = v^T W v``: ``M_hat`` (tau = R v) or ``M_hat^2`` (tau = M_hat y)."""
-    return M_hat if formulation == "normalized" else M_hat @ M_hat
+    """``W`` (K, 6, 6) with ``tau^T tau = v^T W v``, the formulation's (e.g. ``M_hat`` for
+    ``normalized``, tau = R v; ``M_hat^2`` for ``paper``, tau = M_hat v)."""
+    return _formulation(formulation).effort_weight(M_hat)
 
 
 @dataclass(frozen=True)
