@@ -21,6 +21,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from aerogs_cli.artifacts import FILENAMES, read_artifact
@@ -575,3 +576,36 @@ def test_gains_beta_agrees_with_general_mu_on_a_dense_grid(pipeline):
         assert lo == pytest.approx(up, rel=1e-6), k  # two full blocks: the bounds meet
         # the reported sup is not below a value mu really takes (beta is not optimistic)
         assert up <= inv_beta * (1 + 1e-6), (k, up, inv_beta)
+
+
+# --------------------------------------------------------------------------------------
+# the global (K = 1) model, tuned once in the tune stage
+# --------------------------------------------------------------------------------------
+
+
+def test_global_gains_are_tuned_in_tune_and_only_read_by_the_controller(pipeline, cert_cfg, monkeypatch):
+    """gains.h5 ``global/*`` holds the one-model gains (regression numbers of the certified
+    config, unchanged from when ``simulate`` re-tuned them); building the ``global``
+    controller runs no GA."""
+    import aerogs_cli.tuning as tuning
+    from aerogs_cli.control.factory import global_design
+
+    _, arts = pipeline
+    g, b = arts["tune"], arts["bound"]
+    assert g["global/Kp"].shape == g["global/Kd"].shape == (1, 6)
+    np.testing.assert_allclose(
+        g["global/Kp"][0], [215.34283339, 458.59160518, 282.5942581, 516.43307809, 843.43047767, 410.95647635],
+        rtol=1e-8,
+    )  # fmt: skip
+    assert g["global/beta"][0] == pytest.approx(1.05881201, rel=1e-8)
+    np.testing.assert_allclose(g["global/beta"], 1.0 / g["global/mu"], rtol=1e-12)
+
+    def no_tuning(*a, **k):
+        raise AssertionError("the global controller must not re-tune")
+
+    monkeypatch.setattr(tuning, "tune", no_tuning)
+    monkeypatch.setattr(BatchGA, "run", no_tuning)
+    design, beta = global_design(cert_cfg, b, g)
+    assert beta == g["global/beta"][0]
+    R = np.real(scipy.linalg.sqrtm(design.M_hat[0]))
+    np.testing.assert_allclose(design.Kp_q[0], R @ np.diag(g["global/Kp"][0]) @ R, rtol=1e-9, atol=1e-9)

@@ -159,13 +159,13 @@ def test_blended_mu_upper_equals_the_closed_form_on_one_diagonal_loop(arts, cert
 
 
 def test_global_design_is_tuned_on_the_calibrated_global_bounds(arts, cert_cfg):
-    """The one-model comparison controller reads bounds.h5 ``global/*``: its nominal is
-    the scaled member mean of every sample, and its beta is the certificate at the
-    calibrated global bounds (recomputed from its q-space gains by the closed form)."""
+    """The one-model comparison controller reads bounds.h5 and gains.h5 ``global/*``: its
+    nominal is the scaled member mean of every sample, and its beta is the certificate at
+    the calibrated global bounds (recomputed from its q-space gains by the closed form)."""
     from aerogs_cli.control.factory import global_design
 
-    s, b, t = arts["sample"], arts["bound"], cert_cfg.tune
-    design, beta = global_design(cert_cfg, b)
+    s, b, g, t = arts["sample"], arts["bound"], arts["tune"], cert_cfg.tune
+    design, beta = global_design(cert_cfg, b, g)
     np.testing.assert_allclose(design.M_hat[0], s["M"].mean(axis=0) * b["global/nominal_scale"][0], rtol=1e-12)
     np.testing.assert_allclose(design.N_hat[0], (s["N_center"] - s["G"]).mean(axis=0), rtol=1e-12, atol=1e-12)
     # back to the normalised coordinates: R^-1 Kp_q R^-1 is the diagonal of tuned gains

@@ -1,9 +1,9 @@
-"""Controllers built from the pipeline's artifacts (and, for ``global``, one more tuning).
+"""Controllers built from the pipeline's artifacts.
 
 ``scheduled``     the k nearest clusters blended (paper).
 ``hard-switch``   the nearest cluster only.
-``global``        one nominal model for the whole space (K = 1), its bounds, and gains
-                  tuned by the same GA under the same constraint.
+``global``        one nominal model for the whole space (K = 1), its bounds, and the gains
+                  the tune stage tuned for it by the same GA under the same constraint.
 ``computed-torque`` exact M and N online with uniform gains (no artifacts needed).
 ``scheduled-c``   the scheduled design's exported C step (software in the loop).
 """
@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Config
-from ..tuning import effort_weight, make_problem, nominal_inertia, tune
+from ..formulations import bias_model
+from ..tuning import GLOBAL_SEED_OFFSET, nominal_inertia  # noqa: F401 (GLOBAL_SEED_OFFSET: re-export)
 from .controllers import ComputedTorque, ScheduledController
 from .design import ControllerDesign
 from .scheduler import ScheduleLookup
@@ -23,9 +24,6 @@ from .scheduler import ScheduleLookup
 __all__ = ["CONTROLLERS", "BuiltController", "cluster_design", "global_design", "build_controller"]
 
 CONTROLLERS = ("scheduled", "hard-switch", "global", "computed-torque", "scheduled-c")
-
-#: Seed offset of the global model's tuning, apart from every cluster's ``seed + k``.
-GLOBAL_SEED_OFFSET = 1_000_003
 
 
 @dataclass(frozen=True)
@@ -53,20 +51,16 @@ def cluster_design(cfg: Config, clusters, bounds, gains) -> ControllerDesign:
     )
 
 
-def global_design(cfg: Config, bounds) -> tuple[ControllerDesign, float]:
+def global_design(cfg: Config, bounds, gains) -> tuple[ControllerDesign, float]:
     """One model for the whole envelope (``bounds.h5`` ``global/*``, calibrated like a
-    cluster), tuned like a cluster; returns (design, beta)."""
-    b = cfg.bound
-    gm, ga = bounds["global/gamma_m"], bounds["global/gamma_a"]
-    N_mean = bounds["global/N_hat"]
+    cluster) with the gains tuned for it in the tune stage (``gains.h5`` ``global/*``);
+    returns (design, beta)."""
     M_hat = nominal_inertia(bounds["global/M_hat"], bounds["global/nominal_scale"])
-    W = effort_weight(M_hat, b.formulation)
-    t = cfg.tune.model_copy(update={"seed": cfg.tune.seed + GLOBAL_SEED_OFFSET, "n_jobs": 1})
-    res = tune(t, make_problem(t, gm, ga, W))
     design = ControllerDesign.from_gains(
-        M_hat, N_mean, res.Kp, res.Kd, formulation=b.formulation, gravity_online=b.bias == "gravity"
-    )
-    return design, float(1.0 / res.final.mu[0])
+        M_hat, bounds["global/N_hat"], gains["global/Kp"], gains["global/Kd"],
+        formulation=str(gains.attrs["formulation"]), gravity_online=bias_model(cfg.bound.bias).gravity_online,
+    )  # fmt: skip
+    return design, float(gains["global/beta"][0])
 
 
 def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds=None, gains=None) -> BuiltController:
@@ -78,7 +72,7 @@ def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds
     low = np.asarray(samples.attrs["schedule_low"], float)
     high = np.asarray(samples.attrs["schedule_high"], float)
     if name == "global":
-        design, beta = global_design(cfg, bounds)
+        design, beta = global_design(cfg, bounds, gains)
         lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1)
         return BuiltController(name, ScheduledController(cfg.model, design, lookup), 1, f"one model (K = 1), beta = {beta:.3g}")
     design = cluster_design(cfg, clusters, bounds, gains)

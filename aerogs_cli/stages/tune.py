@@ -1,4 +1,4 @@
-"""``tune``: robust PD gains for every cluster -> gains.h5, beta.png."""
+"""``tune``: robust PD gains for every cluster and for the one global model -> gains.h5, beta.png."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
     from ..plots import beta_figure
-    from ..tuning import effort_weight, make_problem, nominal_inertia, tune
+    from ..tuning import GLOBAL_SEED_OFFSET, effort_weight, make_problem, nominal_inertia, tune
     from ..tuning.checkpoint import Checkpoints
     t = ctx.cfg.tune
     c, b = ctx.input("cluster"), ctx.input("bound")
@@ -31,6 +31,13 @@ def build(ctx: Context) -> StageOutput:
     res = tune(t, problem, checkpoint_root=ckpt_root, key=key, progress=ctx.report, executor=ctx.executor)
     f = res.final
     beta = np.where(f.mu > 0, 1.0 / f.mu, np.inf)
+    # one global model (K = 1, bounds.h5 global/*) for the comparison controller: same GA, own seed
+    M_glob = nominal_inertia(b["global/M_hat"], b["global/nominal_scale"])
+    t1 = t.model_copy(update={"seed": t.seed + GLOBAL_SEED_OFFSET, "n_jobs": 1})
+    p1 = make_problem(t1, b["global/gamma_m"], b["global/gamma_a"], effort_weight(M_glob, formulation))
+    res1 = tune(t1, p1)
+    mu1 = res1.final.mu
+    beta1 = np.where(mu1 > 0, 1.0 / mu1, np.inf)
     uncertifiable = np.flatnonzero(gm >= 1.0)
     failing = np.flatnonzero(beta < t.beta_min)
     datasets = {
@@ -45,6 +52,10 @@ def build(ctx: Context) -> StageOutput:
         "J": Dataset(f.J, "1", "scalar fitness a1 rmse/rmse_ref + a2 effort + a3 max(0, mu - 1/beta_min)"),
         "M_nominal": Dataset(M_hat, "kg | kg m | kg m^2", "nominal inertia used by the controller (M_hat * nominal_scale)"),
         "history": Dataset(res.history, "1", "best J per generation and cluster"),
+        "global/Kp": Dataset(res1.Kp, "1/s^2", f"one global model (K = 1): proportional gains ({formulation} coordinates)"),
+        "global/Kd": Dataset(res1.Kd, "1/s", f"one global model (K = 1): derivative gains ({formulation} coordinates)"),
+        "global/mu": Dataset(mu1, "1", "one global model: sup over frequency of the structured singular value (dense grid)"),
+        "global/beta": Dataset(beta1, "1", "one global model: robustness margin 1/mu"),
     }
     for name, (values, units, text) in get_formulation(formulation).gain_datasets(M_hat, t.e_tol).items():
         datasets[name] = Dataset(values, units, text)
@@ -66,6 +77,7 @@ def build(ctx: Context) -> StageOutput:
         ("beta min / median / max", q(beta)),
         ("stability-only margin min / median / max", q(f.beta_stability)),
         ("median step RMSE / effort (vs reference)", f"{np.median(f.rmse):.3g} / {np.median(f.effort):.3g}"),
+        ("one global model (K = 1): beta", f"{beta1[0]:.3g}"),
         ("Kp range / Kd range", f"{res.Kp.min():.3g}..{res.Kp.max():.3g} / {res.Kd.min():.3g}..{res.Kd.max():.3g}"),
     ]  # fmt: skip
     if res.resumed_chunks:

@@ -38,10 +38,14 @@ __all__ = [
     "step_metrics",
     "closed_loop_poles",
     "FINAL_GRID",
+    "GLOBAL_SEED_OFFSET",
 ]
 
 #: Frequency grid of the reported mu/beta (denser than the search grid).
 FINAL_GRID = dict(n_grid=400, n_res=9, n_peaks=5)
+
+#: Seed offset of the global model's (K = 1) tuning, apart from every cluster's ``seed + k``.
+GLOBAL_SEED_OFFSET = 1_000_003
 
 
 @dataclass(frozen=True)
