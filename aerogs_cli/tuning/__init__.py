@@ -136,10 +136,8 @@ def tune(
 
 
 def _dense(problem: TuningProblem) -> TuningProblem:
-    fine = problem.subset(np.arange(problem.n_clusters))
-    fine.grid = dict(problem.grid, **FINAL_GRID)
-    fine.margin = 0.0
-    return fine
+    """The problem on :data:`FINAL_GRID` without the search margin (a new object)."""
+    return problem.with_grid(FINAL_GRID, margin=0.0)
 
 
 def final_evaluation(problem: TuningProblem, X: np.ndarray) -> Evaluation:

@@ -14,7 +14,7 @@ same cluster, so both performance terms are of order one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,55 +65,91 @@ class Evaluation:
         return Evaluation(**{f: getattr(self, f)[rows, idx] for f in self.__dataclass_fields__})
 
 
+@dataclass(frozen=True, eq=False)
 class TuningProblem:
-    """The tuning problem of a set of clusters.
+    """The tuning problem of a set of clusters: constants only, changed with
+    :func:`dataclasses.replace` (as :meth:`subset` does).
 
     Parameters
     ----------
     gamma_m, gamma_a : ndarray, shape (k,)
-        Cluster bounds in the driving formulation.
+        Cluster bounds in the driving formulation (1; the formulation's ``a_units``).
     W : ndarray, shape (k, 6, 6)
         Effort weights.
     kp_bounds, kd_bounds : (float, float)
+        Gain ranges, 1/s^2 and 1/s.
     T, e_tol, beta_min, horizon : float
+        Derivative filter time constant (s), error tolerance, required margin, step horizon (s).
     a1, a2, a3 : float
     reference_wn : float
+        Natural frequency of the reference design, rad/s.
     grid : dict
         Options of :func:`peak_mu` (``n_grid``, ``n_res``, ``n_peaks``, ``w_min``, ``w_max``).
     margin : float
         The constraint is ``mu <= (1 - margin) / beta_min`` (0 for the reported values).
+    rmse_ref, effort_ref : ndarray, shape (k,), optional
+        Step metrics of the reference design on each cluster; computed when omitted.
+
+    Attributes
+    ----------
+    xl, xu : ndarray, shape (12,)
+        Gene bounds (log gains).
     """
 
     n_var = 12
 
-    def __init__(self, gamma_m, gamma_a, W, *, kp_bounds, kd_bounds, T, e_tol, beta_min, horizon,
-                 a1, a2, a3, reference_wn, grid, margin=0.0):  # fmt: skip
-        self.gamma_m = np.asarray(gamma_m, float)
-        self.gamma_a = np.asarray(gamma_a, float)
-        self.W = np.asarray(W, float)
-        self.T, self.e_tol, self.beta_min, self.horizon = float(T), float(e_tol), float(beta_min), float(horizon)
-        self.a1, self.a2, self.a3 = float(a1), float(a2), float(a3)
-        self.grid = dict(grid)
-        self.margin = float(margin)
-        self.xl = np.log(np.r_[[kp_bounds[0]] * 6, [kd_bounds[0]] * 6])
-        self.xu = np.log(np.r_[[kp_bounds[1]] * 6, [kd_bounds[1]] * 6])
-        self.reference_wn = float(reference_wn)
-        wn = self.reference_wn
-        ref_kp = np.full((len(self.gamma_m), 6), wn**2)
-        ref_kd = np.full((len(self.gamma_m), 6), 2.0 * wn)
-        self.rmse_ref, self.effort_ref = step_metrics(ref_kp, ref_kd, self.T, self.horizon, self.W)
+    gamma_m: np.ndarray
+    gamma_a: np.ndarray
+    W: np.ndarray
+    kp_bounds: tuple[float, float]
+    kd_bounds: tuple[float, float]
+    T: float
+    e_tol: float
+    beta_min: float
+    horizon: float
+    a1: float
+    a2: float
+    a3: float
+    reference_wn: float
+    grid: dict
+    margin: float = 0.0
+    rmse_ref: np.ndarray | None = None
+    effort_ref: np.ndarray | None = None
+    xl: np.ndarray = field(init=False, repr=False)
+    xu: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        def put(name, value):  # normalising the arguments of a frozen instance
+            object.__setattr__(self, name, value)
+
+        for name in ("gamma_m", "gamma_a", "W"):
+            put(name, np.asarray(getattr(self, name), float))
+        for name in ("T", "e_tol", "beta_min", "horizon", "a1", "a2", "a3", "reference_wn", "margin"):
+            put(name, float(getattr(self, name)))
+        put("kp_bounds", tuple(float(v) for v in self.kp_bounds))
+        put("kd_bounds", tuple(float(v) for v in self.kd_bounds))
+        put("grid", dict(self.grid))
+        put("xl", np.log(np.r_[[self.kp_bounds[0]] * 6, [self.kd_bounds[0]] * 6]))
+        put("xu", np.log(np.r_[[self.kp_bounds[1]] * 6, [self.kd_bounds[1]] * 6]))
+        if self.rmse_ref is None or self.effort_ref is None:
+            wn = self.reference_wn
+            ref_kp = np.full((len(self.gamma_m), 6), wn**2)
+            ref_kd = np.full((len(self.gamma_m), 6), 2.0 * wn)
+            rmse_ref, effort_ref = step_metrics(ref_kp, ref_kd, self.T, self.horizon, self.W)
+            put("rmse_ref", rmse_ref)
+            put("effort_ref", effort_ref)
 
     @property
     def n_clusters(self) -> int:
         return len(self.gamma_m)
 
     def subset(self, idx: np.ndarray) -> "TuningProblem":
-        """The problem restricted to some clusters (same options)."""
-        sub = object.__new__(TuningProblem)
-        sub.__dict__.update(self.__dict__)
-        for name in ("gamma_m", "gamma_a", "W", "rmse_ref", "effort_ref"):
-            setattr(sub, name, getattr(self, name)[idx])
-        return sub
+        """The problem restricted to the clusters ``idx`` (k',) (same options, same references)."""
+        return replace(self, **{n: getattr(self, n)[idx] for n in ("gamma_m", "gamma_a", "W", "rmse_ref", "effort_ref")})
+
+    def with_grid(self, grid: dict, margin: float) -> "TuningProblem":
+        """The same problem on another frequency grid (options merged into :attr:`grid`) and margin."""
+        return replace(self, grid={**self.grid, **grid}, margin=margin)
 
     @staticmethod
     def gains(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
