@@ -21,7 +21,6 @@ from aerogs_cli.robust import (
     pd_blocks,
     peak_mu,
     resonance_frequencies,
-    two_block_scales,
 )
 
 
@@ -429,11 +428,7 @@ def test_resonance_frequency_is_where_real_part_vanishes():
     assert np.all(zeta > 0)
 
 
-def test_two_block_scales_and_errors():
-    gm, ga = two_block_scales(0.8, 0.3, 0.05)
-    assert gm == 0.8 and ga == pytest.approx(6.0)
-    with pytest.raises(InputError):
-        two_block_scales(0.8, 0.3, 0.0)
+def test_closed_form_refuses_negative_scales():
     with pytest.raises(InputError):
         peak_mu([1.0] * 6, [1.0] * 6, 0.01, -1.0, 1.0)
     with pytest.raises(InputError):

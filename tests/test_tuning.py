@@ -31,6 +31,7 @@ from aerogs_cli.robust import mu_bounds
 from aerogs_cli.tuning import (
     BatchGA,
     MaxGenerations,
+    TuningProblem,
     closed_loop_poles,
     make_problem,
     step_metrics,
@@ -71,16 +72,18 @@ def quick_pipeline_folder(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def pipeline(tmp_path_factory):
+def tune_arts(tmp_path_factory):
+    """The stage-by-stage certified pipeline (sample .. simulate) and its design artifacts
+    (not conftest's ``pipeline``, which is one ``aerogs run``)."""
     folder = quick_pipeline_folder(tmp_path_factory)
     arts = {st: read_artifact(folder / FILENAMES[st], st) for st in ("sample", "cluster", "bound", "tune")}
     return folder, arts
 
 
 @pytest.fixture(scope="module")
-def quick_problem(pipeline, cert_cfg):
+def quick_problem(tune_arts, cert_cfg):
     """The tuning problem of the quick pipeline's clusters (W recomputed by hand)."""
-    _, arts = pipeline
+    _, arts = tune_arts
     c, b = arts["cluster"], arts["bound"]
     M_hat = c["M_hat"] * b["nominal_scale"][:, None, None]
     assert str(b.attrs["formulation"]) == "normalized" == cert_cfg.bound.formulation
@@ -278,25 +281,48 @@ def test_step_metrics_nearly_double_root_just_above_nudge_threshold():
 # --------------------------------------------------------------------------------------
 
 
-def test_evaluate_recomputes_J_from_its_parts(quick_problem, cert_cfg):
+def _mu_peak_dense(Kp, Kd, T, gm, ga, n=1500):
+    """Peak over a dense log grid of the D-scaled bound of the two-block loop (independent
+    of the closed form and of its frequency refinement), refined around the maximum."""
+    w = np.geomspace(1e-2, 1e4, n)
+    for _ in range(2):
+        a, b = _blocks(Kp, Kd, T, w)
+        mu = _screen(a, b, gm, ga)
+        i = int(np.argmax(mu))
+        w = np.linspace(w[max(i - 1, 0)], w[min(i + 1, len(w) - 1)], 101)
+    a, b = _blocks(Kp, Kd, T, w)
+    return float(_screen(a, b, gm, ga).max())
+
+
+def test_evaluate_J_agrees_with_an_independent_computation(quick_problem, cert_cfg):
+    """J of a few candidates from step responses of python-control transfer functions and
+    a dense-grid D-scaled mu, not from the library's step metrics or closed form."""
     prob = quick_problem
     t = cert_cfg.tune
     rng = np.random.default_rng(0)
     K = prob.n_clusters
-    X = prob.xl + rng.uniform(size=(K, 5, 12)) * (prob.xu - prob.xl)
+    X = prob.xl + rng.uniform(size=(K, 3, 12)) * (prob.xu - prob.xl)
     ev = prob.evaluate(X)
-    for name in ("rmse", "effort", "effort_raw", "mu", "beta_stability", "violation", "J"):
-        assert getattr(ev, name).shape == (K, 5)
-    Kp, Kd = np.exp(X[..., :6]), np.exp(X[..., 6:])
-    rmse, eff_raw = step_metrics(Kp, Kd, t.T, t.horizon, prob.W[:, None])
-    np.testing.assert_allclose(ev.rmse, rmse, rtol=1e-13)
-    np.testing.assert_allclose(ev.effort_raw, eff_raw, rtol=1e-13)
-    np.testing.assert_allclose(ev.effort, eff_raw / prob.effort_ref[:, None], rtol=1e-13)
-    viol = np.maximum(0.0, ev.mu - (1.0 - t.search_margin) / t.beta_min)
-    np.testing.assert_allclose(ev.violation, viol, rtol=1e-13, atol=0)
-    J = t.a1 * ev.rmse / prob.rmse_ref[:, None] + t.a2 * ev.effort + t.a3 * ev.violation
-    np.testing.assert_allclose(ev.J, J, rtol=1e-13)
-    assert np.all(np.isfinite(ev.J))
+    assert ev.J.shape == (K, 3) and np.all(np.isfinite(ev.J))
+    wn = t.reference_wn
+    seen_violation = False
+    for k in (K - 1,):
+        W = prob.W[k]
+        tr, er, vr = _responses(np.full(6, wn * wn), np.full(6, 2 * wn), t.T, t.horizon)
+        rmse_ref, effort_ref = _metrics_from(tr, er, vr, W)
+        for j in range(X.shape[1]):
+            Kp, Kd = np.exp(X[k, j, :6]), np.exp(X[k, j, 6:])
+            ts, e, v = _responses(Kp, Kd, t.T, t.horizon)
+            rmse, effort_raw = _metrics_from(ts, e, v, W)
+            mu = _mu_peak_dense(Kp, Kd, t.T, prob.gamma_m[k], prob.gamma_a[k] / t.e_tol)
+            violation = max(0.0, mu - (1.0 - t.search_margin) / t.beta_min)
+            seen_violation |= violation > 0
+            J = t.a1 * rmse / rmse_ref + t.a2 * effort_raw / effort_ref + t.a3 * violation
+            assert ev.rmse[k, j] == pytest.approx(rmse, rel=1e-5)
+            assert ev.effort_raw[k, j] == pytest.approx(effort_raw, rel=1e-5)
+            assert ev.mu[k, j] == pytest.approx(mu, rel=2e-3)
+            assert ev.J[k, j] == pytest.approx(J, rel=2e-3)
+    assert seen_violation  # the constraint term is exercised
 
 
 def test_problem_is_frozen_and_changed_by_replace(quick_problem):
@@ -504,17 +530,35 @@ def test_damaged_zip_checkpoint_is_recomputed(ckpt_setup, quick_problem, tmp_pat
 # --------------------------------------------------------------------------------------
 
 
-def test_nsga2_runs_and_returns_gains_within_bounds(quick_problem, cert_cfg):
-    t = cert_cfg.tune.model_copy(update=dict(method="nsga2", population=8, generations=3, n_jobs=1))
+def test_nsga2_improves_on_its_initial_population_and_keeps_the_constraint(quick_problem, cert_cfg):
+    """The final point is feasible (mu <= 1/beta_min on the search grid) and no worse in J
+    than the best feasible candidate of the initial population (J grows with both
+    objectives on feasible points, and NSGA-II keeps a point weakly dominating it)."""
+    from aerogs_cli.tuning.ga import seed_candidates
+    from aerogs_cli.tuning.nsga import nsga2_tune
+
+    pop, gens = 8, 4
+    t = cert_cfg.tune.model_copy(update=dict(method="nsga2", population=pop, generations=gens, n_jobs=1))
     sub = quick_problem.subset(np.array([0, 1]))
-    res = tune(t, sub)
-    assert res.Kp.shape == res.Kd.shape == (2, 6)
-    for G, (lo, hi) in ((res.Kp, t.kp_bounds), (res.Kd, t.kd_bounds)):
-        assert np.all(np.isfinite(G))
+    seeds = t.seed + np.arange(2)
+    res = nsga2_tune(sub, seeds, pop, gens)
+    for k in range(2):
+        one = sub.subset(np.array([k]))
+        rng = np.random.default_rng(int(seeds[k]))  # the initial population nsga2_tune samples
+        init = one.xl + rng.uniform(size=(pop, 12)) * (one.xu - one.xl)
+        sp = seed_candidates()[:pop]
+        init[: len(sp)] = np.clip(sp, one.xl, one.xu)
+        ev0 = one.evaluate(init[None])
+        feasible = ev0.mu[0] <= 1.0 / one.beta_min
+        assert feasible.any(), k  # else the property below is vacuous
+        final = one.evaluate(res.X[k][None, None])
+        assert final.mu[0, 0] <= 1.0 / one.beta_min, k
+        assert final.J[0, 0] <= ev0.J[0, feasible].min() * (1 + 1e-12), k
+    Kp, Kd = TuningProblem.gains(res.X)
+    for G, (lo, hi) in ((Kp, t.kp_bounds), (Kd, t.kd_bounds)):
         assert np.all(G >= lo * (1 - 1e-12)) and np.all(G <= hi * (1 + 1e-12))
-    assert np.all(np.isfinite(res.final.J)) and np.all(np.isfinite(res.final.mu))
-    again = tune(t, sub)
-    assert np.array_equal(res.Kp, again.Kp) and np.array_equal(res.Kd, again.Kd)
+    via = tune(t, sub)  # the tune stage's path (method = "nsga2") gives the same, deterministically
+    assert np.array_equal(via.Kp, Kp) and np.array_equal(via.Kd, Kd)
 
 
 # --------------------------------------------------------------------------------------
@@ -568,8 +612,8 @@ def _grid_max_mu(M, screen):
     return best_u, best_l, arg
 
 
-def test_gains_beta_reaches_beta_min(pipeline):
-    _, arts = pipeline
+def test_gains_beta_reaches_beta_min(tune_arts):
+    _, arts = tune_arts
     g = arts["tune"]
     beta_min = float(g.attrs["beta_min"])
     assert np.all(g["beta"] >= beta_min), g["beta"]
@@ -577,8 +621,8 @@ def test_gains_beta_reaches_beta_min(pipeline):
     assert int(g.attrs["n_certified"]) == int((g["beta"] >= beta_min).sum())
 
 
-def test_gains_beta_agrees_with_general_mu_on_a_dense_grid(pipeline):
-    _, arts = pipeline
+def test_gains_beta_agrees_with_general_mu_on_a_dense_grid(tune_arts):
+    _, arts = tune_arts
     g, b = arts["tune"], arts["bound"]
     T, e_tol = float(g.attrs["T"]), float(g.attrs["e_tol"])
     w = np.logspace(-2, 4, 2000)
@@ -604,14 +648,14 @@ def test_gains_beta_agrees_with_general_mu_on_a_dense_grid(pipeline):
 # --------------------------------------------------------------------------------------
 
 
-def test_global_gains_are_tuned_in_tune_and_only_read_by_the_controller(pipeline, cert_cfg, monkeypatch):
+def test_global_gains_are_tuned_in_tune_and_only_read_by_the_controller(tune_arts, cert_cfg, monkeypatch):
     """gains.h5 ``global/*`` holds the one-model gains (regression numbers of the certified
     config, unchanged from when ``simulate`` re-tuned them); building the ``global``
     controller runs no GA."""
     import aerogs_cli.tuning as tuning
     from aerogs_cli.control.factory import global_design
 
-    _, arts = pipeline
+    _, arts = tune_arts
     g, b = arts["tune"], arts["bound"]
     assert g["global/Kp"].shape == g["global/Kd"].shape == (1, 6)
     np.testing.assert_allclose(

@@ -20,7 +20,7 @@ Shape convention: gains ``batch + (n_axes,)``; frequencies (rad/s) ``(nw,)`` or
 ``batch + (nw,)``; frequency responses ``batch + (nw, n_axes)``.
 """
 
-from .closed_form import PeakMu, mu2_two_block, mu_two_block, peak_mu, two_block_scales
+from .closed_form import PeakMu, mu2_two_block, mu_two_block, peak_mu
 from .frequency import (
     grid_sup,
     log_grid,
@@ -51,7 +51,6 @@ __all__ = [
     "closed_loop_poly",
     "nominal_stable",
     # closed form
-    "two_block_scales",
     "mu2_two_block",
     "mu_two_block",
     "PeakMu",

@@ -57,7 +57,6 @@ from .frequency import log_grid, merge_grids, refine_maxima, resonance_points, t
 from .loops import DEFAULT_T, block_gains_sq_aligned, broadcast_gains, nominal_stable
 
 __all__ = [
-    "two_block_scales",
     "mu2_two_block",
     "mu_two_block",
     "PeakMu",
@@ -74,35 +73,6 @@ def _pairs(n: int):
     if n not in _PAIRS:
         _PAIRS[n] = np.triu_indices(n, 1)
     return _PAIRS[n]
-
-
-def two_block_scales(gamma_m, gamma_a, e_tol):
-    """Scales of the two uncertainty blocks: ``gm = gamma_m``, ``ga = gamma_a / e_tol``.
-
-    Parameters
-    ----------
-    gamma_m : float or array_like
-        Multiplicative inertia bound (dimensionless), ``>= 0``.
-    gamma_a : float or array_like
-        Additive bound, ``>= 0``, in the unit of ``e_tol``.
-    e_tol : float or array_like
-        Tolerance that normalises ``gamma_a``, ``> 0``.
-
-    Returns
-    -------
-    gm, ga : numpy.ndarray
-        Broadcast float arrays.
-    """
-    gm = np.asarray(gamma_m, dtype=float)
-    ga = np.asarray(gamma_a, dtype=float)
-    et = np.asarray(e_tol, dtype=float)
-    if not (np.all(np.isfinite(gm)) and np.all(gm >= 0)):
-        raise InputError("gamma_m must be finite and >= 0")
-    if not (np.all(np.isfinite(ga)) and np.all(ga >= 0)):
-        raise InputError("gamma_a must be finite and >= 0")
-    if not (np.all(np.isfinite(et)) and np.all(et > 0)):
-        raise InputError("e_tol must be finite and > 0")
-    return np.broadcast_arrays(gm, ga / et)
 
 
 # --------------------------------------------------------------------------------------
@@ -449,7 +419,7 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
     T : float or array_like broadcastable to ``Kp``
         Derivative filter time constant, s.
     gm, ga : float or array_like broadcastable to ``batch``
-        Block scales ``gamma_m`` and ``gamma_a / e_tol`` (see :func:`two_block_scales`).
+        Block scales ``gamma_m`` and ``gamma_a / e_tol`` (finite, >= 0).
     w_min, w_max : float
         Ends of the log grid, rad/s.
     n_grid : int
