@@ -215,18 +215,18 @@ def test_uncertainty_figure_is_drawn_from_the_bounds_artifact(quick_run, arts, t
     import matplotlib.image as mpimg
 
     from aerogs_cli.plots import uncertainty_figure
-    from aerogs_cli.stages.bound import A_UNITS
+    from aerogs_cli.formulations import formulation
 
     folder, _ = quick_run
     b = arts["bound"]
     form = str(b.attrs["formulation"])
     stored = mpimg.imread(folder / "uncertainty.png")
     assert stored.shape == (672, 960, 4)  # 8 x 5.6 in at 120 dpi
-    uncertainty_figure(tmp_path / "again.png", b["gamma_m"], b["gamma_a"], form, A_UNITS[form], load_config(QUICK).bound.percentile)
+    uncertainty_figure(tmp_path / "again.png", b["gamma_m"], b["gamma_a"], form, formulation(form).a_units, load_config(QUICK).bound.percentile)
     np.testing.assert_array_equal(mpimg.imread(tmp_path / "again.png"), stored)
     gm = b["gamma_m"].copy()
     gm[0] *= 3.0
-    uncertainty_figure(tmp_path / "other.png", gm, b["gamma_a"], form, A_UNITS[form], load_config(QUICK).bound.percentile)
+    uncertainty_figure(tmp_path / "other.png", gm, b["gamma_a"], form, formulation(form).a_units, load_config(QUICK).bound.percentile)
     assert not np.array_equal(mpimg.imread(tmp_path / "other.png"), stored)
 
 
