@@ -245,6 +245,23 @@ class _Lumper:
         return _horner(terms, self.state_syms, first)
 
 
+def _reduce(outputs, nstate):
+    """Lump the parameter parts and run the two cse passes shared by both emitters.
+
+    Returns ``(lumps, prepl, lump_exprs, repl, reduced)``: the lump symbols with their
+    parameter expressions, the parameter cse (replacements, reduced lumps) and the state
+    cse (replacements, reduced outputs).
+    """
+    lumper = _Lumper(outputs[0][1].ring, nstate)
+    exprs = [lumper(p) for _, p in outputs]
+    lumps = list(lumper.lumps.values())
+    # Parameters first (one cse pass), then the state part with the lumps as atoms.
+    prepl, lump_exprs = sp.cse([e for _, e in lumps], symbols=sp.numbered_symbols("p"),
+                               order="canonical")
+    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("x"), order="canonical")
+    return lumps, prepl, lump_exprs, repl, reduced
+
+
 def _emit(name, doc, args, outputs, shape, nstate, symmetric=False):
     """Code of one function.
 
@@ -253,13 +270,7 @@ def _emit(name, doc, args, outputs, shape, nstate, symmetric=False):
     generators that are state variables (the rest are parameters).
     """
     printer = _Printer()
-    lumper = _Lumper(outputs[0][1].ring, nstate)
-    exprs = [lumper(p) for _, p in outputs]
-    lumps = list(lumper.lumps.values())
-    # Parameters first (one cse pass), then the state part with the lumps as atoms.
-    prepl, lump_exprs = sp.cse([e for _, e in lumps], symbols=sp.numbered_symbols("p"),
-                               order="canonical")
-    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("x"), order="canonical")
+    lumps, prepl, lump_exprs, repl, reduced = _reduce(outputs, nstate)
     used = set()
     for e in reduced + [e for _, e in repl]:
         used |= e.free_symbols
@@ -383,12 +394,7 @@ def _emit_c(name, doc, inputs, outputs, nstate, out_name, out_len, symmetric=Fal
     ``out_len`` entries (row-major 6 x 6 for matrices), zeros included.
     """
     printer = _CPrinter()
-    lumper = _Lumper(outputs[0][1].ring, nstate)
-    exprs = [lumper(p) for _, p in outputs]
-    lumps = list(lumper.lumps.values())
-    prepl, lump_exprs = sp.cse([e for _, e in lumps], symbols=sp.numbered_symbols("p"),
-                               order="canonical")
-    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("x"), order="canonical")
+    lumps, prepl, lump_exprs, repl, reduced = _reduce(outputs, nstate)
     used = set()
     for e in list(reduced) + [e for _, e in repl] + list(lump_exprs) + [e for _, e in prepl]:
         used |= e.free_symbols
