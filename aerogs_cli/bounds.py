@@ -136,8 +136,10 @@ def member_uncertainty(
     N_hat_b: np.ndarray,
     scale: np.ndarray | None = None,
     box: VelocityBox | None = None,
+    names: tuple[str, ...] | None = None,
 ) -> MemberUncertainty:
-    """Uncertainty of each state against its cluster's nominal model, every formulation.
+    """Uncertainty of each state against its cluster's nominal model, every formulation
+    (or only those of ``names``).
 
     Parameters
     ----------
@@ -155,16 +157,19 @@ def member_uncertainty(
         Nominal scale ``s`` (1 when omitted).
     box : VelocityBox, optional
         The additive norms are bounds over this velocity box (``N_b`` at its centre).
+    names : tuple of str, optional
+        Formulations to compute (default: every registered one).
     """
-    return _Pieces(M, N_b, labels, M_hat, N_hat_b, box=box).norms(scale)
+    return _Pieces(M, N_b, labels, M_hat, N_hat_b, box=box, names=names).norms(scale)
 
 
 class _Pieces:
     """The scale-independent parts, computed once: ``M^-1``, ``R``, ``eig(R M^-1 R)``, and
     each formulation's additive norm at unit scale."""
 
-    def __init__(self, M, N_b, labels, M_hat, N_hat_b, Minv=None, box: VelocityBox | None = None):
+    def __init__(self, M, N_b, labels, M_hat, N_hat_b, Minv=None, box: VelocityBox | None = None, names=None):
         self.labels, self.M_hat = labels, M_hat
+        self.forms = {n: REGISTRY[n] for n in (REGISTRY if names is None else names)}
         Minv = np.linalg.inv(M) if Minv is None else Minv
         R = sqrtm_spd(M_hat)[labels]
         X = R @ Minv @ R
@@ -174,10 +179,10 @@ class _Pieces:
         self.a: dict[str, np.ndarray] = {}
         if box is None:
             Minv_r = np.einsum("nij,nj->ni", Minv, N_hat_b[labels] - N_b)
-            for name, f in REGISTRY.items():
+            for name, f in self.forms.items():
                 self.a[name] = np.linalg.norm(f.additive_error(Minv_r, R), axis=1)
         else:
-            for name, f in REGISTRY.items():
+            for name, f in self.forms.items():
                 self.a[name] = box.bounds(f.additive_map(Minv, R), N_hat_b[labels], N_b)
 
     def dm(self, scale: np.ndarray, name: str) -> np.ndarray:
@@ -186,8 +191,8 @@ class _Pieces:
     def norms(self, scale: np.ndarray | None) -> MemberUncertainty:
         s = np.ones(len(self.M_hat)) if scale is None else np.asarray(scale, float)
         si = s[self.labels]
-        dm = {name: f.delta_m_norm(self.members, si) for name, f in REGISTRY.items()}
-        da = {name: f.additive_scale(si) * self.a[name] for name, f in REGISTRY.items()}
+        dm = {name: f.delta_m_norm(self.members, si) for name, f in self.forms.items()}
+        da = {name: f.additive_scale(si) * self.a[name] for name, f in self.forms.items()}
         return MemberUncertainty(dm, da, self.eig)
 
 

@@ -32,17 +32,29 @@ from .model import bias_forces, gravity, mass_matrix
 from .robust import peak_mu
 from .sampling import EnvelopeStates
 
-__all__ = ["state_uncertainty", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
+__all__ = ["state_dynamics", "state_uncertainty", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
+
+
+def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
+    """True ``M`` (n, 6, 6) and bias ``N_b`` (n, 6) of each state, in the bias model
+    (``N - G`` when gravity is computed online), N and N m."""
+    M = mass_matrix(model, states.q, states.payload)
+    N = bias_forces(model, states.q, states.qd, states.payload)
+    if gravity_online:
+        N = N - gravity(model, states.q, states.payload)
+    return M, N
 
 
 def state_uncertainty(model: ModelConfig, states: EnvelopeStates, clusters, M_hat, N_hat_b, nominal_scale, *,
-                      formulation: str, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+                      formulation: str, gravity_online: bool, dynamics=None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Actual ``(||Delta_m||, ||Delta_a||)`` of each state against a cluster, driving formulation.
 
     Parameters
     ----------
     states : EnvelopeStates
         n states (true M and N at each).
+    dynamics : (M, N_b), optional
+        :func:`state_dynamics` of ``states``, when the caller has it already.
     clusters : ndarray of int, shape (n,)
     M_hat : ndarray, shape (K, 6, 6)
         Member-mean nominal inertia (unscaled).
@@ -54,11 +66,9 @@ def state_uncertainty(model: ModelConfig, states: EnvelopeStates, clusters, M_ha
     -------
     dm, da : ndarray, shape (n,)
     """
-    M = mass_matrix(model, states.q, states.payload)
-    N = bias_forces(model, states.q, states.qd, states.payload)
-    if gravity_online:
-        N = N - gravity(model, states.q, states.payload)
-    mem = member_uncertainty(M, N, np.asarray(clusters, dtype=np.int64), M_hat, N_hat_b, nominal_scale)
+    M, N = state_dynamics(model, states, gravity_online=gravity_online) if dynamics is None else dynamics
+    labels = np.asarray(clusters, dtype=np.int64)
+    mem = member_uncertainty(M, N, labels, M_hat, N_hat_b, nominal_scale, names=(formulation,))
     return mem.dm[formulation], mem.da[formulation]
 
 
@@ -196,18 +206,15 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     nb = lookup.query(states.schedule)
     top = nb.clusters[:, 0]
     gravity_online = design.gravity_online
+    M, N = state_dynamics(model, states, gravity_online=gravity_online)  # once, for both loops
     dm, da = state_uncertainty(model, states, top, M_hat_mean, N_hat_b, nominal_scale,
-                               formulation=design.formulation, gravity_online=gravity_online)  # fmt: skip
+                               formulation=design.formulation, gravity_online=gravity_online, dynamics=(M, N))  # fmt: skip
     inside = (dm <= gamma_m[top]) & (da <= gamma_a[top])
     if progress is not None:
         progress("validate: envelope coverage", 1, 3)
     pk = peak_mu(Kp[top], Kd[top], T, dm, da / e_tol, **grid)
     if progress is not None:
         progress("validate: envelope coverage", 2, 3)
-    M = mass_matrix(model, states.q, states.payload)
-    N = bias_forces(model, states.q, states.qd, states.payload)
-    if gravity_online:
-        N = N - gravity(model, states.q, states.payload)
     Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, nb.weights, M, N)
     mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, w_min=grid["w_min"], w_max=grid["w_max"],
                            n_grid=grid["n_grid"], n_res=max(1, grid["n_res"]))  # fmt: skip

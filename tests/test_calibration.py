@@ -106,7 +106,7 @@ def test_calibration_covers_a_known_distribution():
     alpha, delta = 0.02, 0.1
     scales = np.array([0.5, 2.0])
     rng = np.random.default_rng(3)
-    trials, misses = 200, 0
+    trials = 200
     coverages = []
     for t in range(trials):
         cl = rng.integers(0, 2, size=800)
@@ -114,10 +114,7 @@ def test_calibration_covers_a_known_distribution():
         res = calibrate_block(s, cl, 2, alpha, delta)
         assert np.all(res.rank > 0)
         # true coverage of the calibrated bound, from the known law
-        cov = 1 - np.exp(-res.factor / scales)
-        cov[res.factor == 1.0] = 1 - np.exp(-1.0 / scales[res.factor == 1.0])
-        coverages.append(cov)
-        misses += int(np.any(cov < 1 - alpha))
+        coverages.append(1 - np.exp(-res.factor / scales))
     cov = np.array(coverages)
     # per cluster: P(coverage < 1 - alpha) <= delta (binomial tolerance over 200 trials)
     for k in range(2):
@@ -145,3 +142,23 @@ def test_calibrate_draws_until_every_cluster_has_enough():
     # a cap below the need leaves the rare cluster under-calibrated, with its largest score
     capped = calibrate(batch, 2, alpha=0.02, delta=0.1, batch=500, max_states=1000)
     assert list(capped.under_calibrated) == [1] and capped.m.rank[1] == 0
+
+
+def test_one_formulation_only_equals_its_part_of_the_full_computation(configurations):
+    # calibration and validate score states in the driving formulation alone
+    from aerogs_cli.bounds import member_uncertainty
+
+    q, P = configurations
+    M = mass_matrix(MODEL, q, P)
+    rng = np.random.default_rng(5)
+    N_b = rng.normal(size=(len(q), 6))
+    labels = rng.integers(0, 3, size=len(q))
+    M_hat = np.stack([M[labels == k].mean(axis=0) for k in range(3)])
+    N_hat = rng.normal(size=(3, 6))
+    scale = np.array([0.9, 1.0, 1.1])
+    full = member_uncertainty(M, N_b, labels, M_hat, N_hat, scale)
+    for name in full.dm:
+        one = member_uncertainty(M, N_b, labels, M_hat, N_hat, scale, names=(name,))
+        assert set(one.dm) == {name}
+        np.testing.assert_array_equal(one.dm[name], full.dm[name])
+        np.testing.assert_array_equal(one.da[name], full.da[name])

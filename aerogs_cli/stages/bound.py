@@ -18,7 +18,7 @@ def build(ctx: Context) -> StageOutput:
     from ..bounds import VelocityBox, local_bounds
     from ..calibration import calibrate
     from ..control.scheduler import ScheduleLookup
-    from ..coverage import state_uncertainty
+    from ..coverage import state_dynamics, state_uncertainty
     from ..plots import uncertainty_figure
     from ..sampling import envelope_states
 
@@ -49,17 +49,27 @@ def build(ctx: Context) -> StageOutput:
     lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
                             samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
     uncert = dict(formulation=b.formulation, gravity_online=gravity_online)
+    first: dict[int, tuple] = {}  # batch 0's states and dynamics, for the global model too
+
+    def draw(i: int):
+        if i in first:
+            return first[i]
+        st = envelope_states(cfg.envelope, b.calibration_batch, (b.calibration_seed, i))
+        out = st, state_dynamics(cfg.model, st, gravity_online=gravity_online)
+        if i == 0:
+            first[0] = out
+        return out
 
     def batch_scores(i: int):
-        st = envelope_states(cfg.envelope, b.calibration_batch, (b.calibration_seed, i))
+        st, dyn = draw(i)
         k = lookup.nearest(st.schedule)
-        dm, da = state_uncertainty(cfg.model, st, k, c["M_hat"], N_hat_b, lb.nominal_scale, **uncert)
+        dm, da = state_uncertainty(cfg.model, st, k, c["M_hat"], N_hat_b, lb.nominal_scale, dynamics=dyn, **uncert)
         return k, dm / gm_t[k], da / ga_t[k]
 
     def global_scores(i: int):
-        st = envelope_states(cfg.envelope, b.calibration_batch, (b.calibration_seed, i))
+        st, dyn = draw(i)
         k = np.zeros(len(st), dtype=np.int64)
-        dm, da = state_uncertainty(cfg.model, st, k, M_glob, N_glob, g1.nominal_scale, **uncert)
+        dm, da = state_uncertainty(cfg.model, st, k, M_glob, N_glob, g1.nominal_scale, dynamics=dyn, **uncert)
         return k, dm / gm1_t[k], da / ga1_t[k]
 
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
