@@ -25,7 +25,7 @@ Everything is vectorised over samples (batched 6x6 linear algebra).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -95,6 +95,16 @@ class VelocityBox:
     payload: np.ndarray
     rates: tuple[float, ...]
     chunk: int = 20000
+    #: quadratic-form coefficients per chunk start, computed on first use (they depend on
+    #: the members only, and every formulation and the global model bound the same box)
+    _coefficients: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def coefficients(self, start: int) -> np.ndarray:
+        """The velocity coefficients of the members of the chunk starting at ``start``."""
+        if start not in self._coefficients:
+            sl = slice(start, start + self.chunk)
+            self._coefficients[start] = velocity_coefficients(self.model, self.q[sl], self.payload[sl])
+        return self._coefficients[start]
 
     def bounds(self, A: np.ndarray, n_hat: np.ndarray, n_b: np.ndarray) -> np.ndarray:
         """``sup over the box ||A (n_hat - n_b(q_dot))||`` per member, shapes (n,6,6), (n,6), (n,6) -> (n,).
@@ -105,8 +115,7 @@ class VelocityBox:
         out = np.empty(len(A))
         for s in range(0, len(A), self.chunk):
             sl = slice(s, s + self.chunk)
-            c = velocity_coefficients(self.model, self.q[sl], self.payload[sl])
-            out[sl] = box_bound(A[sl], n_hat[sl] - n_b[sl], c, self.rates)
+            out[sl] = box_bound(A[sl], n_hat[sl] - n_b[sl], self.coefficients(s), self.rates)
         return out
 
 

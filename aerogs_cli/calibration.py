@@ -33,7 +33,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.stats import beta as beta_dist
 
 __all__ = [
     "min_calibration_size",
@@ -62,6 +61,8 @@ def pac_rank(n: int, alpha: float, delta: float) -> int:
     """
     if n < 1:
         return 0
+    from scipy.stats import beta as beta_dist  # here: scipy.stats takes a second to import
+
     r = np.arange(1, n + 1)
     ok = beta_dist.cdf(1.0 - alpha, r, n + 1 - r) <= delta
     return int(np.argmax(ok)) + 1 if ok.any() else 0
@@ -146,7 +147,7 @@ class Calibration:
 
 
 def calibrate(
-    score_batch: Callable[[int], tuple[np.ndarray, np.ndarray, np.ndarray]],
+    score_batch: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]],
     k: int,
     *,
     alpha: float,
@@ -154,34 +155,61 @@ def calibrate(
     batch: int,
     max_states: int,
     progress: Callable[[str, int, int], None] | None = None,
+    executor=None,
+    shared: dict | None = None,
+    n_jobs: int | None = None,
 ) -> Calibration:
     """Draw calibration batches until every cluster has enough scores, then calibrate.
 
     Parameters
     ----------
     score_batch : callable
-        ``score_batch(i) -> (clusters, s_m, s_a)`` for batch ``i`` (its states seeded by
-        ``i``, so the result depends only on how many batches are drawn).
+        ``score_batch(i, **shared) -> (clusters, s_m, s_a)`` for batch ``i`` (its states
+        seeded by ``i``, so the result depends only on how many batches are drawn).
     k : int
         Number of clusters.
     alpha, delta : float
         Overall levels.
     batch, max_states : int
         States per batch; stop after this many states at most.
+    executor : Executor, optional
+        Scores as many batches at once as it has workers (``score_batch`` must then be a
+        module-level function).  Batches past the one that completes every cluster are
+        dropped, so the result is the sequential one whatever the workers.
+    shared : dict, optional
+        Keyword arguments of every ``score_batch`` call (the map's shared data).
+    n_jobs : int, optional
+        The stage's own worker count (see :meth:`Executor.imap`).
     """
     need = min_calibration_size(alpha / 2.0, delta / 2.0)
     n_batches = max(1, -(-max_states // batch))
+    shared = dict(shared or {})
+    width = 1 if executor is None else max(1, executor.workers(n_jobs))
     cl, sm, sa = [], [], []
     count = np.zeros(k, dtype=np.int64)
-    for i in range(n_batches):
-        c, m_, a_ = score_batch(i)
-        cl.append(c)
-        sm.append(m_)
-        sa.append(a_)
-        count += np.bincount(c, minlength=k)
-        if progress is not None:
-            progress("bound: calibration", int(min(count.min(), need)), need)
-        if count.min() >= need:
+    # every cluster needs `need` scores, so at least this many batches are drawn: the
+    # first round scores that many at once (no more, so K = 1 draws one batch)
+    first = max(1, min(n_batches, -(-need * k // batch)))
+    i = 0
+    while i < n_batches:
+        ids = list(range(i, min(n_batches, i + (min(width, first) if i == 0 else width))))
+        if executor is None or len(ids) == 1:
+            results = [score_batch(j, **shared) for j in ids]
+        else:
+            results = executor.map(score_batch, ids, shared=shared, n_jobs=n_jobs, task="bound: calibration batches")
+        i = ids[-1] + 1
+        complete = False
+        for c, m_, a_ in results:  # in batch order: stop at the batch the sequential loop stops at
+            cl.append(c)
+            sm.append(m_)
+            sa.append(a_)
+            count += np.bincount(c, minlength=k)
+            if progress is not None:
+                progress("bound: calibration", int(min(count.min(), need)), need)
+            if count.min() >= need:
+                complete = True
+                break
+        if complete:
             break
     clusters = np.concatenate(cl)
     bm = calibrate_block(np.concatenate(sm), clusters, k, alpha / 2.0, delta / 2.0)

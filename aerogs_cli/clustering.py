@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.cluster import KMeans, MiniBatchKMeans
 
 from .errors import InputError
 from .formulations import bias_model
@@ -138,6 +137,8 @@ def fit_kmeans(
     n = len(X)
     if k > n:
         raise InputError(f"K = {k} exceeds the number of samples ({n})")
+    from sklearn.cluster import KMeans, MiniBatchKMeans  # here: scikit-learn takes a second to import
+
     if method == "full":
         km = KMeans(n_clusters=k, n_init=n_init, max_iter=max_iter, random_state=seed)
     elif method == "minibatch":

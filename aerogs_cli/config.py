@@ -335,6 +335,8 @@ class BoundConfig(_Section):
     calibration_batch, calibration_max : int
         Calibration states are drawn in batches until every cluster holds enough of them
         for the guarantee, or ``calibration_max`` states have been drawn.
+    n_jobs : int
+        Worker processes scoring calibration batches at once (results do not depend on it).
     """
 
     formulation: str = "normalized"
@@ -347,6 +349,7 @@ class BoundConfig(_Section):
     calibration_seed: Seed = 3
     calibration_batch: Annotated[Whole, Field(ge=100, le=5_000_000)] = 200_000
     calibration_max: Annotated[Whole, Field(ge=100, le=50_000_000)] = 2_000_000
+    n_jobs: Jobs = 2
 
     @field_validator("formulation", "bias")
     @classmethod

@@ -30,9 +30,9 @@ from .control.scheduler import ScheduleLookup
 from .formulations import formulation as _formulation
 from .model import bias_forces, gravity, mass_matrix
 from .robust import peak_mu
-from .sampling import EnvelopeStates
+from .sampling import EnvelopeStates, envelope_states
 
-__all__ = ["state_dynamics", "state_uncertainty", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
+__all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
 
 
 def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -72,6 +72,28 @@ def state_uncertainty(model: ModelConfig, states: EnvelopeStates, clusters, M_ha
     return mem.dm[formulation], mem.da[formulation]
 
 
+def calibration_scores(i: int, *, model: ModelConfig, envelope, batch: int, seed: int, lookup: ScheduleLookup | None,
+                       M_hat, N_hat_b, nominal_scale, gamma_m, gamma_a, formulation: str,
+                       gravity_online: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Scores of calibration batch ``i`` (a work item of :func:`aerogs_cli.calibration.calibrate`).
+
+    The batch's ``batch`` states are drawn from ``envelope`` with seed ``(seed, i)``, put
+    on clusters by ``lookup`` (top-1; ``None``: one global model, cluster 0) and scored
+    against the clusters' training bounds.
+
+    Returns
+    -------
+    clusters : ndarray of int, shape (batch,)
+    s_m, s_a : ndarray, shape (batch,)
+        ``||Delta_m|| / gamma_m[k]`` and ``||Delta_a|| / gamma_a[k]``.
+    """
+    st = envelope_states(envelope, batch, (seed, i))
+    k = np.zeros(len(st), dtype=np.int64) if lookup is None else lookup.nearest(st.schedule)
+    dm, da = state_uncertainty(model, st, k, M_hat, N_hat_b, nominal_scale, formulation=formulation,
+                               gravity_online=gravity_online)  # fmt: skip
+    return k, dm / gamma_m[k], da / gamma_a[k]
+
+
 def _blended_loop(design: ControllerDesign, clusters, weights, M, N_b):
     """Blended nominal, loop gains in the formulation's coordinates and actual errors."""
     w = np.asarray(weights, float)
@@ -86,7 +108,8 @@ def _blended_loop(design: ControllerDesign, clusters, weights, M, N_b):
     return Kp, Kd, dm, da
 
 
-def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_res=5, chunk=1000):
+def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_res=5, chunk=1000, executor=None,
+                     n_jobs: int | None = None, progress=None):  # fmt: skip
     """Upper bound on mu of loops with full gain matrices, peak over a frequency grid.
 
     Parameters
@@ -97,6 +120,10 @@ def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_r
         Derivative filter time constant, s.
     gm, ga : ndarray, shape (n,)
         ``||Delta_m||`` and ``||Delta_a|| / e_tol``.
+    chunk : int
+        Loops per work item (each row's bound depends on that row only).
+    executor : Executor, optional
+        Runs the chunks (default: one after the other in this process).
 
     Returns
     -------
@@ -107,35 +134,45 @@ def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_r
         ``sqrt(eig(Kp))``.
     """
     n = len(Kp)
-    out = np.empty(n)
+    starts = list(range(0, n, chunk))
+    items = [(s, min(n, s + chunk)) for s in starts]
+    shared = dict(Kp=Kp, Kd=Kd, T=T, gm=gm, ga=ga, w_min=w_min, w_max=w_max, n_grid=n_grid, n_res=n_res)
+    if executor is None:
+        parts = [_blended_chunk(item, **shared) for item in items]
+    else:
+        parts = executor.map(_blended_chunk, items, shared=shared, n_jobs=n_jobs, task="validate: blended mu",
+                             progress=progress)  # fmt: skip
+    return np.concatenate(parts) if parts else np.empty(0)
+
+
+def _blended_chunk(rows, *, Kp, Kd, T, gm, ga, w_min, w_max, n_grid, n_res) -> np.ndarray:
+    """:func:`blended_mu_upper` of the rows ``rows[0]:rows[1]`` (one work item)."""
+    sl = slice(*rows)
     base = np.geomspace(w_min, w_max, n_grid)
     t_grid = np.geomspace(1e-4, 1e4, 33)
-    for s in range(0, n, chunk):
-        sl = slice(s, min(n, s + chunk))
-        kp, kd = Kp[sl], Kd[sl]
-        lam = np.linalg.eigvals(kp).real.clip(min=1e-12)
-        res = (np.sqrt(lam)[:, :, None] * np.linspace(0.7, 1.3, max(1, n_res))[None, None]).reshape(len(kp), -1)
-        w = np.concatenate([np.broadcast_to(base, (len(kp), n_grid)), res], axis=1)  # (b, nw)
-        jw = 1j * w
-        K = kp[:, None] + (jw / (1.0 + jw * T))[:, :, None, None] * kd[:, None]  # (b, nw, 6, 6)
-        Bm = np.linalg.inv(K - (w**2)[:, :, None, None] * np.eye(6))
-        Am = np.eye(6) + (w**2)[:, :, None, None] * Bm
-        sa = np.linalg.norm(Am, ord=2, axis=(2, 3))
-        sb = np.linalg.norm(Bm, ord=2, axis=(2, 3))
-        g_m, g_a = gm[sl][:, None], ga[sl][:, None]
-        mu = g_m * sa + g_a * sb  # (b, nw), the d = sqrt(gm sa / ga sb) bound
-        hard = np.argwhere(mu >= 1.0)
-        if len(hard):
-            bi, wi = hard[:, 0], hard[:, 1]
-            P = g_m[bi, 0, None, None] ** 2 * np.einsum("nji,njk->nik", Am[bi, wi].conj(), Am[bi, wi])
-            Q = g_a[bi, 0, None, None] ** 2 * np.einsum("nji,njk->nik", Bm[bi, wi].conj(), Bm[bi, wi])
-            best = np.full(len(bi), np.inf)
-            for t in t_grid:
-                lam_max = np.linalg.eigvalsh(P + t * Q)[:, -1]
-                best = np.minimum(best, np.sqrt((1.0 + 1.0 / t) * np.maximum(lam_max, 0.0)))
-            mu[bi, wi] = np.minimum(mu[bi, wi], best)
-        out[sl] = mu.max(axis=1)
-    return out
+    kp, kd = Kp[sl], Kd[sl]
+    lam = np.linalg.eigvals(kp).real.clip(min=1e-12)
+    res = (np.sqrt(lam)[:, :, None] * np.linspace(0.7, 1.3, max(1, n_res))[None, None]).reshape(len(kp), -1)
+    w = np.concatenate([np.broadcast_to(base, (len(kp), n_grid)), res], axis=1)  # (b, nw)
+    jw = 1j * w
+    K = kp[:, None] + (jw / (1.0 + jw * T))[:, :, None, None] * kd[:, None]  # (b, nw, 6, 6)
+    Bm = np.linalg.inv(K - (w**2)[:, :, None, None] * np.eye(6))
+    Am = np.eye(6) + (w**2)[:, :, None, None] * Bm
+    sa = np.linalg.norm(Am, ord=2, axis=(2, 3))
+    sb = np.linalg.norm(Bm, ord=2, axis=(2, 3))
+    g_m, g_a = gm[sl][:, None], ga[sl][:, None]
+    mu = g_m * sa + g_a * sb  # (b, nw), the d = sqrt(gm sa / ga sb) bound
+    hard = np.argwhere(mu >= 1.0)
+    if len(hard):
+        bi, wi = hard[:, 0], hard[:, 1]
+        P = g_m[bi, 0, None, None] ** 2 * np.einsum("nji,njk->nik", Am[bi, wi].conj(), Am[bi, wi])
+        Q = g_a[bi, 0, None, None] ** 2 * np.einsum("nji,njk->nik", Bm[bi, wi].conj(), Bm[bi, wi])
+        best = np.full(len(bi), np.inf)
+        for t in t_grid:
+            lam_max = np.linalg.eigvalsh(P + t * Q)[:, -1]
+            best = np.minimum(best, np.sqrt((1.0 + 1.0 / t) * np.maximum(lam_max, 0.0)))
+        mu[bi, wi] = np.minimum(mu[bi, wi], best)
+    return mu.max(axis=1)
 
 
 @dataclass(frozen=True)
@@ -185,7 +222,7 @@ class EnvelopeCoverage:
 
 def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: ScheduleLookup, design: ControllerDesign,
                       M_hat_mean, N_hat_b, nominal_scale, gamma_m, gamma_a, Kp, Kd, *, T: float, e_tol: float,
-                      grid: dict, progress=None) -> EnvelopeCoverage:  # fmt: skip
+                      grid: dict, progress=None, executor=None, n_jobs: int | None = None) -> EnvelopeCoverage:  # fmt: skip
     """Coverage of the test states (module docstring).
 
     Parameters
@@ -202,6 +239,9 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     grid : dict
         Frequency options of :func:`aerogs_cli.robust.peak_mu` (``w_min``, ``w_max``,
         ``n_grid``, ``n_res``, ``n_peaks``).
+    executor : Executor, optional
+        Runs the blended loops' bound in chunks (the costly part); the result does not
+        depend on it.
     """
     nb = lookup.query(states.schedule)
     top = nb.clusters[:, 0]
@@ -217,7 +257,7 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
         progress("validate: envelope coverage", 2, 3)
     Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, nb.weights, M, N)
     mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, w_min=grid["w_min"], w_max=grid["w_max"],
-                           n_grid=grid["n_grid"], n_res=max(1, grid["n_res"]))  # fmt: skip
+                           n_grid=grid["n_grid"], n_res=max(1, grid["n_res"]), executor=executor, n_jobs=n_jobs)  # fmt: skip
     if progress is not None:
         progress("validate: envelope coverage", 3, 3)
     return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=nb.weights, delta_m=dm, delta_a=da,

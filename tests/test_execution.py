@@ -125,3 +125,42 @@ def test_monte_carlo_does_not_depend_on_workers(design, quick_cfg):
     two = monte_carlo(quick_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=2))
     assert_same_fields(one, two)
     assert np.all(np.isfinite(one.rmse))
+
+
+def _rare_cluster_batch(i, *, calls_dir=None):
+    """A calibration batch in which cluster 1 is rare (about 10 % of 500 states)."""
+    rng = np.random.default_rng(i)
+    if calls_dir is not None:
+        open(os.path.join(calls_dir, f"batch{i}"), "w").close()
+    cl = np.where(rng.uniform(size=500) < 0.9, 0, 1)
+    return cl, rng.uniform(size=500), rng.uniform(size=500)
+
+
+def test_calibration_batches_in_parallel_give_the_sequential_result(tmp_path):
+    from aerogs_cli.calibration import calibrate
+
+    levels = dict(alpha=0.02, delta=0.1, batch=500, max_states=100_000)
+    seq = calibrate(_rare_cluster_batch, 2, **levels)
+    par = calibrate(_rare_cluster_batch, 2, **levels, executor=LocalExecutor(n_jobs=2),
+                    shared={"calls_dir": str(tmp_path)})  # fmt: skip
+    assert seq.n_states == par.n_states and seq.n_states % 500 == 0
+    for block in ("m", "a"):
+        assert_same_fields(getattr(seq, block), getattr(par, block))
+    # the workers scored whole rounds of two batches: at most one past the stopping batch
+    drawn = len(list(tmp_path.iterdir()))
+    assert seq.n_states // 500 <= drawn <= seq.n_states // 500 + 1
+
+
+def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
+    from aerogs_cli.coverage import blended_mu_upper
+
+    rng = np.random.default_rng(5)
+    n = 37
+    R = rng.normal(size=(n, 6, 6)) * 0.2 + np.eye(6)
+    Kp = np.einsum("nij,nkj->nik", R, R) * 100.0  # symmetric positive definite loop gains
+    Kd = np.einsum("nij,nkj->nik", R, R) * 15.0
+    gm, ga = rng.uniform(0.1, 0.9, n), rng.uniform(0.0, 0.5, n)
+    whole = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3)
+    parts = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3, chunk=8, executor=LocalExecutor(n_jobs=2))
+    assert np.array_equal(whole, parts) and whole.shape == (n,)
+    assert np.all(whole > 0) and np.any(whole >= 1) and np.any(whole < 1)

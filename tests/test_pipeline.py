@@ -123,6 +123,7 @@ SECTIONS = {
 #: fields that do not change results (execution only)
 IGNORE = {
     "elbow": ("elbow.n_jobs",),
+    "bound": ("bound.n_jobs",),
     "tune": ("tune.n_jobs", "tune.chunk"),
     "validate": ("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
     "simulate": ("tune.n_jobs", "tune.chunk", "scheduler.n_candidates", "simulate.strict_envelope"),
@@ -173,6 +174,7 @@ STALENESS = [
     ("bound.gamma_m_target", 0.7, {"elbow"}, {"elbow": [V("bound.gamma_m_target")]}),
     ("elbow.n_jobs", 2, set(), {}),
     ("tune.n_jobs", 2, set(), {}),
+    ("bound.n_jobs", 2, set(), {}),
     ("tune.chunk", 5, set(), {}),
     ("validate.n_jobs", 2, set(), {}),
     ("scheduler.n_candidates", 40, set(), {}),
@@ -355,18 +357,18 @@ def test_forced_rerun_gives_identical_simulation_hash(forced, pipeline):
 
 @pytest.fixture(scope="module")
 def jobs2(pipeline, tmp_path_factory):
-    """elbow and tune again with n_jobs = 2, in a copy of the quick folder (made with n_jobs = 1)."""
+    """elbow, bound and tune again with n_jobs = 2, in a copy of the quick folder (made with n_jobs = 1)."""
     one = load_config(CERTIFIED)
-    assert one.elbow.n_jobs == 1 and one.tune.n_jobs == 1
+    assert one.elbow.n_jobs == 1 and one.tune.n_jobs == 1 and one.bound.n_jobs == 1
     assert one.tune.chunk < one.cluster.k  # several chunks, so two workers really run
     root = tmp_path_factory.mktemp("jobs2")
     folder = copy_folder(pipeline, root / "arts")
-    cfg2 = variant(root / "jobs2.toml", {"elbow.n_jobs": 2, "tune.n_jobs": 2})
-    results = {stage: invoke(stage, "-c", cfg2, "--artifacts", folder) for stage in ("elbow", "tune")}
+    cfg2 = variant(root / "jobs2.toml", {"elbow.n_jobs": 2, "tune.n_jobs": 2, "bound.n_jobs": 2})
+    results = {stage: invoke(stage, "-c", cfg2, "--artifacts", folder) for stage in ("elbow", "bound", "tune")}
     return folder, results
 
 
-@pytest.mark.parametrize("stage", ["elbow", "tune"])
+@pytest.mark.parametrize("stage", ["elbow", "bound", "tune"])
 def test_n_jobs_gives_identical_datasets(jobs2, pipeline, stage):
     folder, results = jobs2
     assert results[stage].exit_code == 0, results[stage].output
@@ -375,7 +377,7 @@ def test_n_jobs_gives_identical_datasets(jobs2, pipeline, stage):
     assert_same_datasets(folder / FILENAMES[stage], pipeline / FILENAMES[stage])
 
 
-@pytest.mark.parametrize("stage", ["elbow", "tune"])
+@pytest.mark.parametrize("stage", ["elbow", "bound", "tune"])
 def test_n_jobs_gives_identical_content_hash(jobs2, pipeline, stage):
     folder, results = jobs2
     assert results[stage].exit_code == 0, results[stage].output

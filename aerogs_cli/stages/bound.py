@@ -18,9 +18,8 @@ def build(ctx: Context) -> StageOutput:
     from ..bounds import VelocityBox, local_bounds
     from ..calibration import calibrate
     from ..control.scheduler import ScheduleLookup
-    from ..coverage import state_dynamics, state_uncertainty
+    from ..coverage import calibration_scores
     from ..plots import uncertainty_figure
-    from ..sampling import envelope_states
 
     cfg, b = ctx.cfg, ctx.cfg.bound
     s, c = ctx.input("sample"), ctx.input("cluster")
@@ -48,33 +47,14 @@ def build(ctx: Context) -> StageOutput:
     low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
     lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
                             samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
-    uncert = dict(formulation=b.formulation, gravity_online=gravity_online)
-    first: dict[int, tuple] = {}  # batch 0's states and dynamics, for the global model too
-
-    def draw(i: int):
-        if i in first:
-            return first[i]
-        st = envelope_states(cfg.envelope, b.calibration_batch, (b.calibration_seed, i))
-        out = st, state_dynamics(cfg.model, st, gravity_online=gravity_online)
-        if i == 0:
-            first[0] = out
-        return out
-
-    def batch_scores(i: int):
-        st, dyn = draw(i)
-        k = lookup.nearest(st.schedule)
-        dm, da = state_uncertainty(cfg.model, st, k, c["M_hat"], N_hat_b, lb.nominal_scale, dynamics=dyn, **uncert)
-        return k, dm / gm_t[k], da / ga_t[k]
-
-    def global_scores(i: int):
-        st, dyn = draw(i)
-        k = np.zeros(len(st), dtype=np.int64)
-        dm, da = state_uncertainty(cfg.model, st, k, M_glob, N_glob, g1.nominal_scale, dynamics=dyn, **uncert)
-        return k, dm / gm1_t[k], da / ga1_t[k]
-
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
-    cal = calibrate(batch_scores, K, progress=ctx.report, **levels)
-    cal1 = calibrate(global_scores, 1, **levels)
+    common = dict(model=cfg.model, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
+                  formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
+    run = dict(executor=ctx.executor, n_jobs=b.n_jobs, **levels)
+    cal = calibrate(calibration_scores, K, progress=ctx.report, **run, shared=dict(common, lookup=lookup, M_hat=c["M_hat"], N_hat_b=N_hat_b,
+                    nominal_scale=lb.nominal_scale, gamma_m=gm_t, gamma_a=ga_t))  # fmt: skip
+    cal1 = calibrate(calibration_scores, 1, **run, shared=dict(common, lookup=None, M_hat=M_glob, N_hat_b=N_glob,
+                     nominal_scale=g1.nominal_scale, gamma_m=gm1_t, gamma_a=ga1_t))  # fmt: skip
     ctx.report("bound", 3, 3)
     gm, ga = gm_t * cal.m.factor, ga_t * cal.a.factor
     gm1, ga1 = gm1_t * cal1.m.factor, ga1_t * cal1.a.factor
@@ -156,6 +136,7 @@ SPEC = register(
             "scheduler.weights",
             "scheduler.lookup",
         ),
+        ignore=("bound.n_jobs",),  # how many batches are scored at once: never the result
         inputs=lambda cfg: ("sample", "cluster"),
         build=build,
         description="per-cluster training bounds (every formulation) calibrated on held-out envelope states",

@@ -35,7 +35,8 @@ def build(ctx: Context) -> StageOutput:
     grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
     cov = envelope_coverage(cfg.model, states, law.lookup, law.design, c["M_hat"],
                             c["N_hat_velocity"] if gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
-                            g["Kp"], g["Kd"], T=float(g.attrs["T"]), e_tol=e_tol, grid=grid, progress=ctx.report)  # fmt: skip
+                            g["Kp"], g["Kd"], T=float(g.attrs["T"]), e_tol=e_tol, grid=grid, progress=ctx.report,
+                            executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
     mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor)
