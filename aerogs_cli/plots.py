@@ -132,6 +132,20 @@ def _mark_switches(ax, switch_times, payloads=None, label: bool = False) -> None
                         textcoords="offset points", fontsize=7, color="0.3", va="bottom")  # fmt: skip
 
 
+#: Smallest vertical span of a tracking panel, m or rad: a coordinate held at zero whose
+#: error is round-off (1e-17 rad) is drawn as the flat line it is, not magnified to fill
+#: the panel.
+ERROR_SPAN_MIN = 1e-4
+
+
+def _at_least(ax, span: float) -> None:
+    """Widen the y-range of ``ax`` about its centre to at least ``span``."""
+    lo, hi = ax.get_ylim()
+    if hi - lo < span:
+        mid = 0.5 * (lo + hi)
+        ax.set_ylim(mid - span / 2, mid + span / 2)
+
+
 def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str, payloads=None):
     """Paper Fig. 8: actual and desired trajectories (left) and tracking errors (right).
 
@@ -154,14 +168,18 @@ def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str, payl
         for ax in (av, ae):
             _mark_switches(ax, st[inner], labels, label=(j == 0))
             ax.grid(alpha=0.3)
+        _at_least(ae, ERROR_SPAN_MIN)
+        _at_least(av, ERROR_SPAN_MIN)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
-    axes[0, 0].set_title("trajectory")
-    axes[0, 1].set_title("tracking error")
+    axes[0, 0].set_title("trajectory", pad=14)  # above the payload switches' labels
+    axes[0, 1].set_title("tracking error", pad=14)
     handles = axes[0, 0].get_legend_handles_labels()[0] + axes[0, 1].get_legend_handles_labels()[0]
     fig.legend(handles, [h.get_label() for h in handles] + [], loc="lower center", ncol=3, fontsize=8, frameon=False)
     fig.suptitle(f"Trajectory tracking ({controller} controller); dotted: payload switches")
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    # fixed margins for this fixed 11 x 11 in grid: tight_layout would render the twelve
+    # panels once more only to measure them (half the figure's cost)
+    fig.subplots_adjust(left=0.085, right=0.985, bottom=0.07, top=0.93, wspace=0.22, hspace=0.3)
     return _save(fig, path, tight=False)
 
 

@@ -53,10 +53,64 @@ def test_tracking_has_error_panels_legend_off_the_data_and_labelled_switches(sim
         assert np.allclose(err.get_ydata(), sim["q_des"][:, j] - sim["q"][:, j])
         lo, hi = fig.axes[2 * j + 1].get_ylim()
         span = np.ptp(sim["q_des"][:, j] - sim["q"][:, j])
-        assert hi - lo < 3 * span + 1e-12  # scaled to the error, not to the trajectory
+        assert hi - lo < max(3 * span, plots.ERROR_SPAN_MIN) + 1e-12  # scaled to the error, not to the trajectory
+        assert hi - lo >= plots.ERROR_SPAN_MIN * (1 - 1e-9)  # round-off is not magnified to fill a panel
     assert all(ax.get_legend() is None for ax in fig.axes) and len(fig.legends) == 1
     labels = [t.get_text() for t in fig.axes[0].texts]
     assert labels == [f"{e.mass:g} kg" for e in sc.payload[1:]]
+    assert_no_overlapping_text(fig)
+
+
+def visible_texts(fig):
+    """Every text drawn on ``fig`` (titles, axis and tick labels in view, offsets, notes,
+    legends) with its extent in pixels, as saved."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)  # the figure was saved and closed: lay it out again as saved
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    texts = [fig._suptitle] if fig._suptitle is not None else []
+    for ax in fig.axes:
+        texts += [ax.title, ax.xaxis.label, ax.yaxis.label, *ax.texts]
+        for axis in (ax.xaxis, ax.yaxis):
+            texts.append(axis.get_offset_text())
+            lo, hi = sorted(axis.get_view_interval())
+            tol = 1e-9 * max(1.0, abs(hi - lo))
+            for tick, loc in zip(axis.get_major_ticks(), axis.get_majorticklocs()):
+                if lo - tol <= loc <= hi + tol and tick.label1.get_visible():
+                    texts.append(tick.label1)
+    for leg in fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]:
+        texts += leg.get_texts()
+    out = []
+    for t in dict.fromkeys(texts):  # once each
+        if t.get_visible() and t.get_text().strip():
+            out.append((t.get_text(), t.get_window_extent(renderer)))
+    return out
+
+
+def assert_no_overlapping_text(fig):
+    texts = visible_texts(fig)
+    assert len(texts) > 20
+    for i, (a, ba) in enumerate(texts):
+        for b, bb in texts[i + 1 :]:
+            w = min(ba.x1, bb.x1) - max(ba.x0, bb.x0)
+            h = min(ba.y1, bb.y1) - max(ba.y0, bb.y0)
+            assert not (w > 1 and h > 1), (a, b)
+
+
+def test_round_off_errors_are_drawn_flat_not_magnified(tmp_path):
+    t = np.linspace(0, 3, 300)
+    q_des = np.zeros((300, 6))
+    q_des[:, 4] = np.sin(t)
+    q = q_des + np.random.default_rng(0).normal(size=q_des.shape) * 1e-17
+    q[:, 5] += 0.01 * np.sin(3 * t)  # a real error stays scaled to itself
+    fig = plots.tracking_figure(tmp_path / "t.png", t, q, q_des, [0.0, 1.5], "scheduled", payloads=[[0.1] * 4, [0.5] * 4])
+    for j in range(5):
+        lo, hi = fig.axes[2 * j + 1].get_ylim()
+        assert hi - lo >= plots.ERROR_SPAN_MIN * (1 - 1e-9)
+    lo, hi = fig.axes[11].get_ylim()
+    assert 0.02 <= hi - lo < 0.03
+    assert_no_overlapping_text(fig)
 
 
 def test_clusters_shows_payload_switches_and_weights_not_the_index(sim, pipeline, tmp_path, quick_cfg):
