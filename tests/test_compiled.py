@@ -234,6 +234,29 @@ def test_exhaustive_scan_gives_the_same_clusters(cfg, arts):
     assert diag["exhaustive"] == 1 and diag["visited"] == tab.lookup.labels.size
 
 
+def test_joint_factors_merged_outward_equal_the_scan_on_grid_points_midpoints_and_outside(cfg, arts):
+    """The one-value factors (each joint angle) are ranked by merging outward from the
+    key; on the awkward keys (exactly a grid value, exactly midway between two, below
+    the lowest, above the highest) the answer is the full scan's, distances included."""
+    from aerogs_cli.compiled import CDesign, CompiledLaw, load_runtime
+    from aerogs_cli.control.factory import build_controller
+
+    bc = build_controller("scheduled", cfg, **arts)
+    tab = _tables(cfg, bc, arts)
+    grid = np.unique(arts["samples"]["q"][:, 4])
+    assert len(grid) >= 5
+    mids = 0.5 * (grid[:-1] + grid[1:])
+    awkward = np.concatenate([grid, mids, [grid[0] - 0.3, grid[-1] + 0.3]])
+    x = [a.copy() for a in _trajectory_states(cfg, n=len(awkward), seed=3)]
+    rng = np.random.default_rng(4)
+    x[0][:, 4] = awkward
+    x[0][:, 5] = rng.permutation(awkward)
+    best = CompiledLaw(CDesign(tab)).batch(*x)
+    scan = CompiledLaw(CDesign(tab, load_runtime("double", heap_max=2))).batch(*x)
+    np.testing.assert_array_equal(best.clusters, scan.clusters)
+    np.testing.assert_array_equal(best.weights, scan.weights)
+
+
 def test_c_step_equals_flight_controller(cfg, arts):
     """The exported step (filter, law, actuation) against FlightController over a sequence."""
     from aerogs_cli.compiled import CDesign, CFlightController, load_runtime

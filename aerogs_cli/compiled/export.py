@@ -144,6 +144,8 @@ def _state_bytes(caps: dict) -> dict:
             unsigned short value_heap[{caps['AEROGS_VALUES_MAX']}];
             unsigned short value_order[{caps['AEROGS_VALUES_MAX']}];
             int heap_n[{caps['AEROGS_GROUPS_MAX']}]; int order_n[{caps['AEROGS_GROUPS_MAX']}];
+            int merge_key[{caps['AEROGS_GROUPS_MAX']}];
+            int merge_lo[{caps['AEROGS_GROUPS_MAX']}]; int merge_hi[{caps['AEROGS_GROUPS_MAX']}];
             int group_cached[{caps['AEROGS_GROUPS_MAX']}]; {real} group_key[16];
             node frontier[{caps['AEROGS_HEAP_MAX']}];
             {real} cluster_dist[{caps['AEROGS_CLUSTERS_MAX']}];

@@ -106,6 +106,9 @@ typedef struct {
     unsigned short value_order[AEROGS_VALUES_MAX];
     int heap_n[AEROGS_GROUPS_MAX];
     int order_n[AEROGS_GROUPS_MAX];
+    int merge_key[AEROGS_GROUPS_MAX];   /* one-value factor: its key dimension (-1: heap) */
+    int merge_lo[AEROGS_GROUPS_MAX];    /* one-value factors: next candidates below and */
+    int merge_hi[AEROGS_GROUPS_MAX];    /* above the key in their sorted values */
     int group_cached[AEROGS_GROUPS_MAX]; /* the factor's distances are those of group_key */
     aerogs_real group_key[AEROGS_KEY_MAX];
     aerogs_node frontier[AEROGS_HEAP_MAX];

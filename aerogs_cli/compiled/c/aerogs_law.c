@@ -120,9 +120,47 @@ static void ag_value_sift(const aerogs_real *dist, unsigned short *heap, int n, 
     }
 }
 
-/* value index of rank r in factor g (ranks are asked for in increasing order) */
-static unsigned short ag_rank_value(aerogs_state *st, int g, int off, int r)
+/* one-value factor (sorted values, one key column): the next value in (distance,
+ * index) order is the nearer of the next candidates below and above the key, the one
+ * below on a tie; its distance is computed when it is reached */
+static void ag_merge_next(const aerogs_design *d, aerogs_state *st, int g, int off, aerogs_real x)
 {
+    const aerogs_real *vals = d->group_values + d->group_offset[g];
+    const int lo = st->merge_lo[g], hi = st->merge_hi[g];
+    int pick;
+    if (lo >= 0) {
+        const aerogs_real t = x - vals[lo];
+        st->value_dist[off + lo] = AG_LIT(0.0) + t * t;
+    }
+    if (hi < d->group_size[g]) {
+        const aerogs_real t = x - vals[hi];
+        st->value_dist[off + hi] = AG_LIT(0.0) + t * t;
+    }
+    if (lo < 0) {
+        pick = hi;
+    } else if (hi >= d->group_size[g]) {
+        pick = lo;
+    } else {
+        pick = st->value_dist[off + hi] < st->value_dist[off + lo] ? hi : lo;
+    }
+    if (pick == lo) {
+        st->merge_lo[g] = lo - 1;
+    } else {
+        st->merge_hi[g] = hi + 1;
+    }
+    st->value_order[off + st->order_n[g]++] = (unsigned short)pick;
+}
+
+/* value index of rank r in factor g (ranks are asked for in increasing order) */
+static unsigned short ag_rank_value(const aerogs_design *d, aerogs_state *st, int g, int off, int r,
+                                    const aerogs_real key[])
+{
+    if (st->merge_key[g] >= 0) { /* a one-value factor, merged outward from the key */
+        while (st->order_n[g] <= r) {
+            ag_merge_next(d, st, g, off, key[st->merge_key[g]]);
+        }
+        return st->value_order[off + r];
+    }
     while (st->order_n[g] <= r) {
         unsigned short *heap = st->value_heap + off;
         const aerogs_real *dist = st->value_dist + off;
@@ -174,7 +212,7 @@ static aerogs_node ag_frontier_pop(aerogs_node *h, int *n)
 /* every sample, per-cluster nearest distance: exact, bounded memory, used when the
  * frontier would outgrow AEROGS_HEAP_MAX */
 static int ag_lookup_exhaustive(const aerogs_design *d, aerogs_state *st, const int voff[],
-                                int cluster[], aerogs_real dist2[])
+                                const aerogs_real key[], int cluster[], aerogs_real dist2[])
 {
     int idx[AEROGS_GROUPS_MAX];
     int g, c, n = 0;
@@ -184,6 +222,13 @@ static int ag_lookup_exhaustive(const aerogs_design *d, aerogs_state *st, const 
     }
     for (g = 0; g < G; ++g) {
         idx[g] = 0;
+        if (st->merge_key[g] >= 0) { /* a merged factor has the distances it reached only */
+            const aerogs_real *vals = d->group_values + d->group_offset[g];
+            for (c = 0; c < d->group_size[g]; ++c) {
+                const aerogs_real t = key[st->merge_key[g]] - vals[c];
+                st->value_dist[voff[g] + c] = AG_LIT(0.0) + t * t;
+            }
+        }
     }
     for (;;) {
         long flat = 0;
@@ -246,6 +291,34 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
             off += ng;
             continue;
         }
+        st->order_n[g] = 0;
+        st->merge_key[g] = -1;
+        if (dg == 1) {
+            int n_dims = 0, jk = -1;
+            for (j = 0; j < d->n_key; ++j) {
+                if (d->key_group[j] == g) {
+                    ++n_dims;
+                    jk = j;
+                }
+            }
+            if (n_dims == 1 && d->key_column[jk] == 0) {
+                /* sorted values (the export sorts them): start at the first value >= the key */
+                int lo = 0, hi = ng;
+                while (lo < hi) {
+                    const int mid = (lo + hi) / 2;
+                    if (vals[mid] < key[jk]) {
+                        lo = mid + 1;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                st->merge_key[g] = jk;
+                st->merge_lo[g] = lo - 1;
+                st->merge_hi[g] = lo;
+                off += ng;
+                continue;
+            }
+        }
         for (i = 0; i < ng; ++i) {
             st->value_dist[off + i] = AG_LIT(0.0);
             st->value_heap[off + i] = (unsigned short)i;
@@ -263,7 +336,6 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
             ag_value_sift(st->value_dist + off, st->value_heap + off, ng, i);
         }
         st->heap_n[g] = ng;
-        st->order_n[g] = 0;
         off += ng;
     }
     st->visited = 0;
@@ -272,7 +344,7 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
     node.key = AG_LIT(0.0);
     for (g = 0; g < G; ++g) {
         node.rank[g] = 0;
-        node.key += st->value_dist[voff[g] + ag_rank_value(st, g, voff[g], 0)];
+        node.key += st->value_dist[voff[g] + ag_rank_value(d, st, g, voff[g], 0, key)];
     }
     ag_frontier_push(st->frontier, &n_frontier, &node);
     while (n_frontier > 0 && found < d->k) {
@@ -281,8 +353,8 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
         short lab;
         node = ag_frontier_pop(st->frontier, &n_frontier);
         ++st->visited;
-        for (g = 0; g < G; ++g) {
-            flat += (long)ag_rank_value(st, g, voff[g], node.rank[g]) * d->group_stride[g];
+        for (g = 0; g < G; ++g) { /* every rank of a pushed node is in value_order */
+            flat += (long)st->value_order[voff[g] + node.rank[g]] * d->group_stride[g];
             if (node.rank[g] > 0) {
                 last = g;
             }
@@ -309,13 +381,16 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
             if (n_frontier >= AEROGS_HEAP_MAX) {
                 ++st->exhaustive;
                 st->visited = 0;
-                return ag_lookup_exhaustive(d, st, voff, cluster, dist2);
+                return ag_lookup_exhaustive(d, st, voff, key, cluster, dist2);
             }
             child = node;
             child.rank[g] = (unsigned short)(node.rank[g] + 1);
+            if (st->order_n[g] <= child.rank[g]) { /* the one new rank, if not reached yet */
+                ag_rank_value(d, st, g, voff[g], child.rank[g], key);
+            }
             child.key = AG_LIT(0.0);
-            for (h = 0; h < G; ++h) {
-                child.key += st->value_dist[voff[h] + ag_rank_value(st, h, voff[h], child.rank[h])];
+            for (h = 0; h < G; ++h) { /* the same sum, in the same order, as for the root */
+                child.key += st->value_dist[voff[h] + st->value_order[voff[h] + child.rank[h]]];
             }
             ag_frontier_push(st->frontier, &n_frontier, &child);
         }
