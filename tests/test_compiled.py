@@ -200,7 +200,7 @@ def _boundary_tie(lookup, x):
     q, qd, *_, pay = x
     z = lookup.normalise(schedule_vector(q, qd, pay))
     if lookup.lookup == "centroids":
-        pts, lab = np.asarray(lookup._tree.data), np.arange(lookup.n_clusters)
+        pts, lab = np.asarray(lookup.centroid_points), np.arange(lookup.n_clusters)
     else:
         pts, lab = lookup.normalise(lookup.training_[0]), np.asarray(lookup.training_[1])
     d = np.sqrt(((z[:, None, :] - pts[None]) ** 2).sum(axis=2))

@@ -140,7 +140,7 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
                   key_span=span, key_weight=weight)  # fmt: skip
     if lookup.lookup == "centroids":
         # the tree holds the weighted centroids exactly as the Python lookup compares them
-        cent = np.asarray(lookup._tree.data, float)[:, slots]
+        cent = np.asarray(lookup.centroid_points, float)[:, slots]
         return LookupTables(mode="centroids", centroids=cent, group_values=empty,
                             key_group=np.zeros(d, np.int32), key_column=np.zeros(d, np.int32),
                             labels=np.full(1, -1, np.int16), n_samples=0, **common)  # fmt: skip

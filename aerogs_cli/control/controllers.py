@@ -21,15 +21,18 @@ declared payload), so their measured compute times compare like with like.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..config import ModelConfig
-from ..model import PinocchioPlant, allocate, inputs_from_force
+from ..model import allocate, inputs_from_force
 from ..model.allocation import allocation_matrix_inverse
 from .design import ControllerDesign
 from .scheduler import ScheduleLookup
+
+if TYPE_CHECKING:
+    from ..model.pinocchio_plant import PinocchioPlant
 
 __all__ = [
     "Command",
@@ -75,12 +78,14 @@ class _OnlineModel:
 
     def __init__(self, model: ModelConfig):
         self.model = model
-        self._engines: dict[tuple, PinocchioPlant] = {}
+        self._engines: dict[tuple, "PinocchioPlant"] = {}
 
-    def engine(self, payload: np.ndarray) -> PinocchioPlant:
+    def engine(self, payload: np.ndarray) -> "PinocchioPlant":
         key = tuple(float(x) for x in payload)
         eng = self._engines.get(key)
         if eng is None:
+            from ..model.pinocchio_plant import PinocchioPlant
+
             eng = PinocchioPlant(self.model)
             eng.set_payload(payload)
             self._engines[key] = eng

@@ -28,7 +28,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..clustering import schedule_normalise
 from ..errors import InputError
@@ -127,18 +126,39 @@ class ScheduleLookup:
         else:
             self.low = np.asarray(schedule_low, float)
             self.high = np.asarray(schedule_high, float)
+        # the search trees are built at the first query (a compiled law never needs them)
+        self._index: tuple | None = None
         if lookup == "centroids":
-            self._tree = cKDTree(np.asarray(schedule_centroids) * self.w)
+            self._points = np.asarray(schedule_centroids) * self.w
             self._labels = None
         else:
             if samples_schedule is None or labels is None:
                 raise InputError(f"the {lookup!r} lookup needs the training schedule and labels")
-            z = self.normalise(np.asarray(samples_schedule, float))
+            self._points = self.normalise(np.asarray(samples_schedule, float))
             self._labels = np.asarray(labels, dtype=np.int64)
-            self.n_candidates = int(min(max(n_candidates, self.k), len(z)))
-            self._groups = _velocity_groups(z)
-            if self._groups is None:
-                self._tree = cKDTree(z)
+            self.n_candidates = int(min(max(n_candidates, self.k), len(self._points)))
+
+    def _built(self) -> tuple:
+        """``(tree, groups)``: one k-d tree, or the per-velocity groups of 6-D trees."""
+        if self._index is None:
+            from scipy.spatial import cKDTree
+
+            groups = None if self._labels is None else _velocity_groups(self._points)
+            self._index = (cKDTree(self._points) if groups is None else None, groups)
+        return self._index
+
+    @property
+    def _tree(self):
+        return self._built()[0]
+
+    @property
+    def _groups(self):
+        return self._built()[1]
+
+    @property
+    def centroid_points(self) -> np.ndarray:
+        """The weighted normalised centroids searched by the ``centroids`` lookup, (K, 12)."""
+        return self._points
 
     def normalise(self, schedule: np.ndarray) -> np.ndarray:
         """Raw schedule vectors (n, 12) -> weighted normalised coordinates (n, 12)."""
@@ -234,6 +254,8 @@ def _velocity_groups(z: np.ndarray):
     when a state's velocity is far from every training velocity.  Returns None when
     the velocities are too varied for this to pay.
     """
+    from scipy.spatial import cKDTree
+
     vel, inverse = np.unique(z[:, _VEL], axis=0, return_inverse=True)
     if len(vel) > MAX_VELOCITY_GROUPS:
         return None

@@ -20,7 +20,6 @@ from .dynamics import (
     mass_matrix,
     potential_energy,
 )
-from .pinocchio_plant import PinocchioPlant
 
 __all__ = [
     "mass_matrix",
@@ -41,3 +40,12 @@ __all__ = [
     "saturated",
     "PinocchioPlant",
 ]
+
+
+def __getattr__(name: str):
+    # the Pinocchio plant is imported on first use: the compiled loop never needs it
+    if name == "PinocchioPlant":
+        from .pinocchio_plant import PinocchioPlant
+
+        return PinocchioPlant
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -84,7 +84,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 
 from ..errors import InputError
 
@@ -259,6 +258,8 @@ def _schatten(M, st, p):
 
 def _upper_bound(M, st, d0=None):
     """Minimise sigma_max(D M D^-1) over the log-scales; returns (sigma, x_full)."""
+    from scipy import optimize  # here: scipy.optimize takes a third of a second to import
+
     if st.k == 1:
         x = np.zeros(1)
         return _sigma_max(M, st, x), x

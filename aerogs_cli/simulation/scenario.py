@@ -8,7 +8,6 @@ differentiated analytically) and the true payload ``[m_p, a, b, c]``.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 
 from ..config import HoldRef, ScenarioConfig, SineRef, WaypointsRef
 
@@ -26,6 +25,8 @@ def _one(ref, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         arg = w * t + ref.phase
         return ref.offset + A * np.sin(arg), A * w * np.cos(arg), -A * w * w * np.sin(arg)
     if isinstance(ref, WaypointsRef):
+        from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator  # here: slow to import
+
         if ref.shape == "monotone":
             slopes = PchipInterpolator(ref.times, ref.values).derivative()(ref.times)
             slopes[0] = slopes[-1] = 0.0  # still shape-preserving, and at rest at the ends

@@ -29,7 +29,7 @@ import numpy as np
 from ..config import ModelConfig, ScenarioConfig, SimulateConfig
 from ..control.controllers import Actuation, ControlLaw, FlightController
 from ..errors import DivergenceError, InputError
-from ..model import PinocchioPlant, generalized_force
+from ..model import generalized_force
 from .scenario import payload_at, reference
 
 __all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "divergence", "simulate", "simulate_batch"]
@@ -225,6 +225,8 @@ def simulate_batch(
         fc = controller.flight_controller(saturation=cfg.saturation, T=T, dt=dt_c)
     else:
         fc = FlightController(controller, Actuation(model, saturation=cfg.saturation), T, dt_c)
+    from ..model.pinocchio_plant import PinocchioPlant
+
     plants = [PinocchioPlant(model) for _ in range(B)]
     pay_changed = np.ones((B, n), dtype=bool)  # the true payload is set where it changes
     pay_changed[:, 1:] = (pay_true[:, 1:] != pay_true[:, :-1]).any(axis=2)

@@ -18,7 +18,6 @@ from ..config import TuneConfig
 from ..execution import Executor, LocalExecutor
 from .checkpoint import Checkpoints
 from .ga import BatchGA, GAResult, MaxGenerations
-from .nsga import nsga2_tune
 from .problem import Evaluation, TuningProblem, effort_weight, nominal_inertia
 from .step import closed_loop_poles, step_metrics
 
@@ -91,6 +90,8 @@ def _run_chunk(idx: np.ndarray, *, problem: TuningProblem, cfg: TuneConfig) -> d
         algo = BatchGA(cfg.population, cfg.elite, cfg.crossover_prob, cfg.mutation_prob, cfg.mutation_sigma)
         res = algo.run(sub, seeds, MaxGenerations(cfg.generations))
     else:
+        from .nsga import nsga2_tune  # here: pymoo (and scipy.spatial) take a while to import
+
         res = nsga2_tune(sub, seeds, cfg.population, cfg.generations)
     return {"X": res.X, "history": res.history, "population": res.population}
 
