@@ -7,7 +7,9 @@ Exit codes
 ----------
 0 success, 1 a check failed (:class:`CheckFailed`), 2 bad input
 (:class:`ConfigError`, :class:`ArtifactError`, :class:`InputError`) or an execution
-backend that cannot run the work (:class:`ExecutionError`, :class:`SchedulerLost`).
+backend that cannot run the work (:class:`ExecutionError`, :class:`SchedulerLost`),
+3 a bug (:class:`InternalError`: e.g. a stage that breaks its declared contract,
+:class:`StageContractError`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,12 @@ __all__ = [
     "SchedulerLost",
     "StaleInputError",
     "StorageError",
+    "InternalError",
+    "StageContractError",
+    "StageGraphError",
+    "UndeclaredRead",
+    "ConfigWriteError",
+    "UndeclaredOutput",
     "os_error_message",
 ]
 
@@ -159,3 +167,76 @@ class SchedulerLost(ExecutionError):
         self.address = address
         self.finished = finished
         self.total = total
+
+
+class InternalError(AerogsError):
+    """A bug in aerogs or in a stage module, not a problem with the user's input (exit 3)."""
+
+    exit_code = 3
+
+
+class StageContractError(InternalError):
+    """A stage broke the contract it declares (:class:`aerogs_cli.pipeline.StageSpec`), or
+    the declarations themselves do not hold together.
+
+    Attributes
+    ----------
+    stage : str
+        The stage at fault ("" when the fault is not one stage's).
+    """
+
+    def __init__(self, message: str, stage: str = ""):
+        super().__init__(message)
+        self.stage = stage
+
+    def __reduce__(self):  # raised in worker processes too: keep the attributes
+        return (type(self), (str(self), self.stage))
+
+
+class StageGraphError(StageContractError):
+    """The declared stages do not form a pipeline: an input, peek or ordering names an
+    unknown stage, or the declared inputs make a cycle."""
+
+
+class UndeclaredRead(StageContractError):
+    """A stage's builder read something it did not declare: a config section or value
+    outside its ``sections`` (and ``ignore``), an input outside its ``inputs`` (or not
+    chosen for this config), or an artifact outside its ``peeks``.
+
+    Attributes
+    ----------
+    stage : str
+    field : str
+        What was read: a dotted config path (``"bound.percentile"``) or a stage name.
+    kind : {"config", "input", "peek"}
+    """
+
+    def __init__(self, message: str, stage: str = "", field: str = "", kind: str = "config"):
+        super().__init__(message, stage)
+        self.field = field
+        self.kind = kind
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.stage, self.field, self.kind))
+
+
+class ConfigWriteError(StageContractError):
+    """A stage's builder tried to change its config (the config a stage sees is read-only).
+
+    Attributes
+    ----------
+    stage : str
+    field : str
+        The dotted config path written.
+    """
+
+    def __init__(self, message: str, stage: str = "", field: str = ""):
+        super().__init__(message, stage)
+        self.field = field
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.stage, self.field))
+
+
+class UndeclaredOutput(StageContractError):
+    """A stage wrote a figure or report it does not declare in its ``outputs``."""

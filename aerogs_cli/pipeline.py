@@ -21,9 +21,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from .artifacts import FILENAMES, SCHEMA_VERSION, STAGES, Artifact, Dataset, read_artifact, write_artifact
+from .artifacts import SCHEMA_VERSION, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash, toml_name
-from .errors import ArtifactError, CheckFailed, LockError, StaleInputError, StorageError, os_error_message
+from .errors import (ArtifactError, CheckFailed, LockError, StageContractError, StaleInputError, StorageError,
+                     os_error_message)
 from .execution import Executor, LazyExecutor, LocalExecutor, open_executor, resolve_settings
 from .workers import workers_exit_with_parent
 
@@ -35,6 +36,8 @@ __all__ = [
     "StageStatus",
     "REGISTRY",
     "register",
+    "registry",
+    "stage_order",
     "default_artifacts_dir",
     "run_stage",
     "status",
@@ -111,7 +114,7 @@ class Context:
     def input(self, stage: str) -> Artifact:
         """Read (once) the artifact of an upstream stage."""
         if stage not in self.loaded:
-            path = (self.inputs_dir or self.artifacts_dir) / FILENAMES[stage]
+            path = (self.inputs_dir or self.artifacts_dir) / registry()[stage].filename
             self.loaded[stage] = read_artifact(path, stage, self.config_hint)
         return self.loaded[stage]
 
@@ -120,36 +123,120 @@ class Context:
             self.progress(task, done, total)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StageSpec:
-    """A declared stage.
+    """A declared stage: everything it touches, in one place (its module).
 
     Attributes
     ----------
+    name : str
+        The stage (and its command).
+    filename : str
+        Its artifact's file name in the artifacts folder (``"samples.h5"``).
+    build : callable
+        ``Context -> StageOutput``.
     sections : tuple of str
-        Config sections (``"tune"``) or single values (``"bound.bias"``) the stage reads.
+        Config sections (``"tune"``) or single values (``"bound.bias"``) the stage reads;
+        their hashes make it stale.  ``[execution]`` is never declared (it never changes
+        a result) and is always readable.
     ignore : tuple of str
-        Dotted fields inside those sections that do not change the result (``n_jobs``).
-    inputs : callable
-        ``cfg -> tuple of upstream stage names`` whose artifacts the stage reads.
+        Dotted fields the stage may read that do not change its result (``n_jobs``):
+        inside a declared section they are left out of its hash; on their own they are
+        readable and never hashed.
+    inputs : tuple of str
+        Every upstream stage whose artifact the stage may read (the pipeline's graph).
+    choose_inputs : callable, optional
+        ``cfg -> tuple of stage names``, the inputs this config makes the stage read (a
+        subset of ``inputs``; default: all of them).
+    peeks : tuple of str
+        Stages whose artifact the builder may glance at for its printed summary only
+        (:meth:`Context.peek`): not an input, so it neither orders nor makes stale.
+    required_datasets, required_attrs : tuple of str
+        What the artifact must hold (:data:`aerogs_cli.artifacts.REQUIRED_DATASETS`,
+        ``REQUIRED_ATTRS``: the public schema); more may be written.
     outputs : tuple of str
-        Every file the stage may write beside its artifact; those a run does not write
-        are removed, so that nothing left over looks current.
+        Every figure or report the stage may write beside its artifact; those a run does
+        not write are removed, so that nothing left over looks current.
+    description : str
+        One line for ``--help`` and the docs.
     """
 
     name: str
-    sections: tuple[str, ...]
-    inputs: Callable[[Config], tuple[str, ...]]
+    filename: str
     build: Callable[[Context], StageOutput]
-    description: str = ""
+    sections: tuple[str, ...] = ()
     ignore: tuple[str, ...] = ()
+    inputs: tuple[str, ...] = ()
+    choose_inputs: Callable[[Config], tuple[str, ...]] | None = None
+    peeks: tuple[str, ...] = ()
+    required_datasets: tuple[str, ...] = ()
+    required_attrs: tuple[str, ...] = ()
     outputs: tuple[str, ...] = ()
+    description: str = ""
+
+    def inputs_for(self, cfg: Config) -> tuple[str, ...]:
+        """The inputs the stage reads under ``cfg`` (a subset of :attr:`inputs`).
+
+        Raises
+        ------
+        StageContractError
+            ``choose_inputs`` picked a stage that is not declared in :attr:`inputs`.
+        """
+        if self.choose_inputs is None:
+            return self.inputs
+        chosen = tuple(self.choose_inputs(cfg))
+        stray = [s for s in chosen if s not in self.inputs]
+        if stray:
+            raise StageContractError(
+                f"stage {self.name!r} chose inputs {stray} that it does not declare (inputs = {self.inputs})", self.name
+            )
+        return chosen
 
 
 REGISTRY: dict[str, StageSpec] = {}
 
 
+def _check_spec(spec: StageSpec) -> None:
+    """Refuse a declaration that cannot hold (types, config paths, file names)."""
+    from .contract import EXECUTION, config_path_error
+
+    def fail(why: str):
+        raise StageContractError(f"stage {spec.name!r}: {why}", spec.name)
+
+    if not spec.name.isidentifier():
+        fail("the name must be an identifier")
+    for name in ("sections", "ignore", "inputs", "peeks", "required_datasets", "required_attrs", "outputs"):
+        value = getattr(spec, name)
+        if not isinstance(value, tuple) or not all(isinstance(v, str) for v in value):
+            fail(f"{name} must be a tuple of str, got {value!r}")
+    for path in spec.sections + spec.ignore:
+        why = config_path_error(path)
+        if why:
+            fail(f"declares {why}")
+        if path.split(".")[0] == EXECUTION:
+            fail(f"declares {path!r}: [execution] never changes a result and is always readable")
+    if spec.name in spec.inputs or spec.name in spec.peeks:
+        fail("reads its own artifact")
+    if not spec.filename or "/" in spec.filename or spec.filename in spec.outputs:
+        fail(f"bad artifact file name {spec.filename!r}")
+    for other in REGISTRY.values():
+        clash = {other.filename, *other.outputs} & {spec.filename, *spec.outputs}
+        if other.name != spec.name and clash:
+            fail(f"writes {', '.join(sorted(clash))}, which stage {other.name!r} writes")
+
+
 def register(spec: StageSpec) -> StageSpec:
+    """Add a stage to the pipeline (its module calls this once, at import).
+
+    Raises
+    ------
+    StageContractError
+        The declaration is inconsistent, or another stage has its name or a file name.
+    """
+    old = REGISTRY.get(spec.name)
+    if old is not None and old is not spec:
+        raise StageContractError(f"stage {spec.name!r} is already registered", spec.name)
+    _check_spec(spec)
     REGISTRY[spec.name] = spec
     return spec
 
@@ -160,6 +247,11 @@ def registry() -> dict[str, StageSpec]:
     from . import stages  # noqa: F401  (each stage module registers itself)
 
     return REGISTRY
+
+
+def stage_order() -> tuple[str, ...]:
+    """The registered stages in pipeline order (the order of registration)."""
+    return tuple(registry())
 
 
 @dataclass
@@ -292,7 +384,7 @@ OUTPUTS_DIR = ".outputs"
 
 def outputs_record(folder: Path, stage: str) -> Path:
     """The hidden file that records a stage's figures and reports and their hashes."""
-    return Path(folder) / OUTPUTS_DIR / f"{FILENAMES[stage]}.json"
+    return Path(folder) / OUTPUTS_DIR / f"{registry()[stage].filename}.json"
 
 
 def _file_sha256(path: Path) -> str:
@@ -440,9 +532,9 @@ def run_stage(
         _note_lock(folder, stage)
         rec = _read_record(folder, stage) or {}
         previous = rec.get("files", {}) if isinstance(rec.get("files"), dict) else {}
-        _check_replaceable([folder / FILENAMES[stage], *(folder / n for n in (*spec.outputs, *previous))])
+        _check_replaceable([folder / spec.filename, *(folder / n for n in (*spec.outputs, *previous))])
         t0 = time.perf_counter()
-        for name in spec.inputs(cfg):
+        for name in spec.inputs_for(cfg):
             ctx.input(name)  # a missing or damaged input is refused here, naming the file
         if src is None and not allow_stale:
             _refuse_stale_inputs(stage, declared, folder, config_hint)
@@ -450,7 +542,7 @@ def run_stage(
             out = spec.build(ctx)
         out.warnings = ctx.warnings + [w for w in out.warnings if w not in ctx.warnings]
         elapsed = time.perf_counter() - t0
-        path = folder / FILENAMES[stage]
+        path = folder / spec.filename
         prov = _provenance(cfg, spec, ctx, out.seed, elapsed, declared)
         try:
             content = write_artifact(path, stage, out.datasets, out.attrs, prov, volatile_attrs=out.volatile_attrs)
@@ -489,7 +581,7 @@ def _write_outputs(folder: Path, stage: str, spec: StageSpec, out: StageOutput, 
 def _refuse_stale_inputs(stage: str, declared: Config, folder: Path, config_hint: str) -> None:
     """Raise :class:`StaleInputError` when an input of ``stage`` is stale (not when missing:
     reading it then says so)."""
-    wanted = set(registry()[stage].inputs(declared))
+    wanted = set(registry()[stage].inputs_for(declared))
     for row in status(declared, folder):
         if row.stage in wanted and row.state == "stale":
             raise StaleInputError(
@@ -535,11 +627,9 @@ def status(cfg: Config, artifacts_dir: str | Path, *, verify: bool = False, cach
     current: dict[str, str | None] = {}  # stage -> content hash on disk (None if missing/unreadable)
     upstream_bad: dict[str, bool] = {}
     reg = registry()
-    for stage in STAGES:
-        if stage not in reg:
-            continue
+    for stage in stage_order():
         spec = reg[stage]
-        path = folder / FILENAMES[stage]
+        path = folder / spec.filename
         reasons: list[str] = []
         try:
             import h5py
@@ -576,13 +666,14 @@ def status(cfg: Config, artifacts_dir: str | Path, *, verify: bool = False, cach
             if recorded.get(sec) != now[sec]:
                 reasons.append(f"config section [{toml_name(sec)}] changed" if "." not in sec else f"config value {toml_name(sec)} changed")
         rec_inputs = {d["stage"]: d["content_sha256"] for d in json.loads(attrs.get("inputs_json", "[]"))}
-        for name in spec.inputs(cfg):
+        for name in spec.inputs_for(cfg):
+            up = reg[name].filename
             if name not in rec_inputs:
-                reasons.append(f"now also reads {FILENAMES[name]}")
+                reasons.append(f"now also reads {up}")
             elif upstream_bad.get(name):
-                reasons.append(f"input {FILENAMES[name]} will be remade")
+                reasons.append(f"input {up} will be remade")
             elif current.get(name) != rec_inputs[name]:
-                reasons.append(f"input {FILENAMES[name]} changed")
+                reasons.append(f"input {up} changed")
         # a damaged figure remakes its stage, but the artifact comes out the same (the
         # runs are deterministic), so the stages downstream stay fresh
         upstream_bad[stage] = bool(reasons)

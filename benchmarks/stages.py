@@ -192,11 +192,9 @@ def now_utc() -> str:
 
 def pipeline_stages() -> list[str]:
     """Registered stages in pipeline order."""
-    import aerogs_cli.stages  # noqa: F401 - registers the stages
-    from aerogs_cli.artifacts import STAGES
-    from aerogs_cli.pipeline import REGISTRY
+    from aerogs_cli.pipeline import stage_order
 
-    return [s for s in STAGES if s in REGISTRY]
+    return list(stage_order())
 
 
 def time_stages(cfg_path: Path, stages: list[str], inputs_dir: Path, keep: bool = False, wait=None,
@@ -214,7 +212,7 @@ def time_stages(cfg_path: Path, stages: list[str], inputs_dir: Path, keep: bool 
         for stage in stages:
             spec = REGISTRY[stage]
             copied = []
-            for name in spec.inputs(cfg):
+            for name in spec.inputs_for(cfg):
                 dst = tmp / FILENAMES[name]
                 src = inputs_dir / FILENAMES[name]
                 if not dst.exists() and src.exists():

@@ -71,7 +71,7 @@ def make_inputs(cfg, cfg_path: Path, folder: Path, targets=("cluster", "bound"),
     def add(stage):
         if stage not in need:
             need.add(stage)
-            for up in REGISTRY[stage].inputs(cfg):
+            for up in REGISTRY[stage].inputs_for(cfg):
                 add(up)
 
     for t in targets:

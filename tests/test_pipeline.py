@@ -73,7 +73,7 @@ def test_every_input_recorded_is_the_artifact_on_disk(pipeline):
     arts = {s: read_artifact(pipeline / FILENAMES[s], s) for s in STAGES}
     for stage, art in arts.items():
         recorded = {d["stage"]: d["content_sha256"] for d in art.inputs}
-        assert set(recorded) == set(REGISTRY[stage].inputs(load_config(CERTIFIED))), stage
+        assert set(recorded) == set(REGISTRY[stage].inputs_for(load_config(CERTIFIED))), stage
         for up, sha in recorded.items():
             assert sha == arts[up].content_sha256, (stage, up)
 
@@ -199,10 +199,10 @@ def test_declared_dag_is_the_one_the_table_assumes(cert_cfg):
         spec = REGISTRY[stage]
         assert spec.sections == SECTIONS[stage], stage
         assert spec.ignore == IGNORE.get(stage, ()), stage
-        assert spec.inputs(cert_cfg) == INPUTS[stage], stage
+        assert spec.inputs_for(cert_cfg) == INPUTS[stage], stage
     # with cluster.k = "elbow" the cluster stage reads the elbow's choice
     elbow_cfg = cert_cfg.model_copy(update={"cluster": cert_cfg.cluster.model_copy(update={"k": "elbow"})})
-    assert set(REGISTRY["cluster"].inputs(elbow_cfg)) == {"sample", "elbow"}
+    assert set(REGISTRY["cluster"].inputs_for(elbow_cfg)) == {"sample", "elbow"}
 
 
 def _closure(key: str, cfg) -> set[str]:
@@ -214,7 +214,7 @@ def _closure(key: str, cfg) -> set[str]:
         spec = REGISTRY[stage]
         ignored = attr in spec.ignore
         direct = not ignored and any(attr == d or attr.startswith(d + ".") for d in spec.sections)
-        if direct or any(u in stale for u in spec.inputs(cfg)):
+        if direct or any(u in stale for u in spec.inputs_for(cfg)):
             stale.add(stage)
     return stale
 

@@ -17,7 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ..config import Config, load_config
-from ..errors import AerogsError, InputError, os_error_message
+from ..errors import AerogsError, InputError, InternalError, os_error_message
 from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
@@ -56,15 +56,21 @@ def _error_line(text: str) -> None:
 def handle_errors(fn: Callable) -> Callable:
     """Map errors to exit codes with a one-line message on stderr, never a traceback.
 
-    Library errors carry their exit code (1 a failed design check, 2 bad input); an
-    operating-system error the library did not anticipate is bad input too (2), named
-    by its path; anything else is a bug (exit 3; ``AEROGS_DEBUG=1`` shows the traceback).
+    Library errors carry their exit code (1 a failed design check, 2 bad input, 3 a bug
+    the library noticed: :class:`~aerogs_cli.errors.InternalError`); an operating-system
+    error the library did not anticipate is bad input too (2), named by its path;
+    anything else is a bug (exit 3; ``AEROGS_DEBUG=1`` shows the traceback).
     """
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
+        except InternalError as exc:  # a bug the library noticed (a stage breaking its contract)
+            if os.environ.get("AEROGS_DEBUG"):
+                raise
+            _error_line(f"internal error ({type(exc).__name__}: {exc}); please report it (AEROGS_DEBUG=1 shows the traceback)")
+            raise typer.Exit(exc.exit_code) from None
         except AerogsError as exc:
             _error_line(str(exc))
             raise typer.Exit(exc.exit_code) from None

@@ -10,10 +10,9 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ..artifacts import STAGES
 from ..errors import CheckFailed, InputError
 from ..limits import check_resources
-from ..pipeline import REGISTRY, artifacts_lock, lock_holder, status
+from ..pipeline import artifacts_lock, lock_holder, stage_order, status
 from .common import (
     ArtifactsOpt,
     BackendOpt,
@@ -86,7 +85,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run every missing, stale or damaged stage in order (exit 1 if a check failed)."""
         cfg, folder, hint = load(config, artifacts)
-        order = [s for s in STAGES if s in REGISTRY]
+        order = list(stage_order())
         if until is not None:
             if until not in order:
                 raise InputError(f"--until: unknown stage {until!r} (one of {', '.join(order)})")

@@ -3,6 +3,7 @@
 Importing this package registers every stage in :data:`aerogs_cli.pipeline.REGISTRY`.
 """
 
-from . import bound, cluster, elbow, sample, simulate, tune, validate  # noqa: F401
+# in pipeline order: the registration order is the pipeline's
+from . import sample, elbow, cluster, bound, tune, validate, simulate  # noqa: F401, I001
 
 __all__ = ["sample", "elbow", "cluster", "bound", "tune", "validate", "simulate"]

@@ -121,6 +121,7 @@ def build(ctx: Context) -> StageOutput:
 SPEC = register(
     StageSpec(
         name="bound",
+        filename="bounds.h5",
         sections=(
             "bound.formulation",
             "bound.bias",
@@ -137,8 +138,13 @@ SPEC = register(
             "scheduler.lookup",
         ),
         ignore=("bound.n_jobs",),  # how many batches are scored at once: never the result
-        inputs=lambda cfg: ("sample", "cluster"),
+        inputs=("sample", "cluster"),
         build=build,
+        # every registered formulation's (aerogs_cli.formulations) is stored; these two are the schema's
+        required_datasets=("nominal_scale", "gamma_m", "gamma_a", "gamma_m_paper", "gamma_a_paper",
+                           "gamma_m_normalized", "gamma_a_normalized"),
+        required_attrs=("percentile", "formulation", "bias", "nominal"),
+        outputs=("uncertainty.png",),
         description="per-cluster training bounds (every formulation) calibrated on held-out envelope states",
     )
 )

@@ -75,9 +75,15 @@ def _elbow_note(ctx: Context, k: int) -> tuple[str, str] | None:
 SPEC = register(
     StageSpec(
         name="cluster",
+        filename="clusters.h5",
         sections=("cluster", "bound.bias"),
-        inputs=lambda cfg: ("sample", "elbow") if cfg.cluster.k == "elbow" else ("sample",),
+        inputs=("sample", "elbow"),
+        # the elbow's choice of K is read only when the config asks for it
+        choose_inputs=lambda cfg: ("sample", "elbow") if cfg.cluster.k == "elbow" else ("sample",),
         build=build,
+        required_datasets=("labels", "centroids", "feature_mean", "feature_scale", "M_hat", "N_hat", "N_hat_velocity",
+                           "schedule_centroids", "counts"),
+        required_attrs=("k", "sse", "features"),
         description="K-Means partition, nominal models, schedule centroids",
     )
 )

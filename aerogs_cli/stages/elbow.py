@@ -65,6 +65,7 @@ def build(ctx: Context) -> StageOutput:
 SPEC = register(
     StageSpec(
         name="elbow",
+        filename="elbow.h5",
         sections=(
             "elbow",
             "cluster.features",
@@ -76,8 +77,11 @@ SPEC = register(
             "bound.gamma_m_target",
         ),
         ignore=("elbow.n_jobs",),
-        inputs=lambda cfg: ("sample",),
+        inputs=("sample",),
         build=build,
+        required_datasets=("k", "sse"),
+        required_attrs=("chosen_k", "rule"),
+        outputs=("elbow.png",),
         description="K sweep: SSE(K), elbow, certifiable K",
     )
 )

@@ -56,9 +56,11 @@ def _max_cond(M) -> float:
 SPEC = register(
     StageSpec(
         name="sample",
+        filename="samples.h5",
         sections=("model", "envelope", "sample"),
-        inputs=lambda cfg: (),
         build=build,
+        required_datasets=("schedule", "q", "qd", "M", "N", "B", "G"),
+        required_attrs=("schedule_names", "schedule_low", "schedule_high", "n_invalid"),
         description="configuration-space grid -> M, N, G, B per sample",
     )
 )

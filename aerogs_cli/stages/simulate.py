@@ -244,11 +244,15 @@ def build(ctx: Context) -> StageOutput:
 SPEC = register(
     StageSpec(
         name="simulate",
+        filename="simulation.h5",
         sections=("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
         # strict_envelope changes no result (it only refuses): kept out of the hash
         ignore=("tune.n_jobs", "tune.chunk", "scheduler.n_candidates", "simulate.strict_envelope"),
-        inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
+        inputs=("sample", "cluster", "bound", "tune"),
         build=build,
+        required_datasets=("t", "q", "qd", "q_des", "u", "payload", "rotor_thrust", "active_cluster", "neighbors",
+                           "weights", "rmse"),
+        required_attrs=("controller", "switches", "unique_clusters"),
         description="closed-loop run of the paper scenario (and comparisons)",
         outputs=("tracking.png", "clusters.png", "rmse.png", "comparison.md", "comparison.csv"),
     )

@@ -101,10 +101,15 @@ def _list(idx, n: int = 12) -> str:
 SPEC = register(
     StageSpec(
         name="tune",
+        filename="gains.h5",
         sections=("tune",),
         ignore=("tune.n_jobs", "tune.chunk"),
-        inputs=lambda cfg: ("cluster", "bound"),
+        inputs=("cluster", "bound"),
         build=build,
+        required_datasets=("Kp", "Kd", "mu", "beta", "beta_stability", "rmse", "effort", "J",
+                           "global/Kp", "global/Kd", "global/beta", "global/mu"),
+        required_attrs=("T", "e_tol", "beta_min", "method", "formulation"),
+        outputs=("beta.png",),
         description="GA-tuned robust PD gains per cluster",
     )
 )

@@ -139,6 +139,7 @@ def _report(summary, mc, cov) -> str:
 SPEC = register(
     StageSpec(
         name="validate",
+        filename="validation.h5",
         # the Monte Carlo sets its own noise; it runs the scheduled controller only
         sections=(
             "validation",
@@ -158,8 +159,11 @@ SPEC = register(
             "tune",
         ),
         ignore=("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
-        inputs=lambda cfg: ("sample", "cluster", "bound", "tune"),
+        inputs=("sample", "cluster", "bound", "tune"),
         build=build,
+        required_datasets=("beta_dense",),
+        required_attrs=("passed",),
+        outputs=("validation.png", "validation.md"),
         description="dense-grid beta with the general mu routine, held-out coverage, Monte Carlo",
     )
 )
