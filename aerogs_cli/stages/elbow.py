@@ -53,10 +53,11 @@ def build(ctx: Context) -> StageOutput:
         (f"certifiable K (max gamma_m < {cfg.bound.gamma_m_target} here and at every larger K)", cert),
         ("largest gamma_m at the last K", f"{r.gamma_m_max[-1]:.3f}"),
     ]
+    # the figure shows what the sweep found; the K that cluster uses is cluster's (its summary
+    # compares it with the elbow's): marking it here would make elbow.png depend on cluster.k
     figures = {
         "elbow.png": lambda p: elbow_figure(
-            p, r.k, r.sse, r.chosen_k, r.certifiable_k, r.gamma_m_max, cfg.bound.gamma_m_target, e.rule,
-            k_used=r.chosen_k if cfg.cluster.k == "elbow" else int(cfg.cluster.k),
+            p, r.k, r.sse, r.chosen_k, r.certifiable_k, r.gamma_m_max, cfg.bound.gamma_m_target, e.rule
         )
     }
     return StageOutput(datasets=datasets, attrs=attrs, seed=e.seed, summary=summary, figures=figures)
