@@ -42,11 +42,12 @@ def build(ctx: Context) -> StageOutput:
     gm_t, ga_t = lb.gamma(b.formulation)
     gm1_t, ga1_t = g1.gamma(b.formulation)
 
-    # calibration on held-out envelope states, assigned by the scheduler's own lookup
+    # calibration on held-out envelope states, assigned by the scheduler's own lookup (its
+    # top-1 cluster: the blend's eps and the sample vote's n_candidates play no part)
     sc = cfg.scheduler
     low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
-    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
-                            samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
+    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1,
+                            samples_schedule=s["schedule"], labels=labels)  # fmt: skip
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
     common = dict(model=cfg.model, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
