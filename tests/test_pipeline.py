@@ -114,10 +114,11 @@ SECTIONS = {
               "bound.calibration_seed", "bound.calibration_batch", "bound.calibration_max", "model", "envelope",
               "scheduler.weights", "scheduler.lookup"),
     "tune": ("tune",),
-    "validate": ("validation", "simulate.plant_rate", "simulate.control_rate", "simulate.saturation",
+    "validate": ("validation", "simulate.engine", "simulate.plant_rate", "simulate.control_rate", "simulate.saturation",
                  "simulate.delay_steps", "simulate.declared_lag", "simulate.declared_mass_scale",
                  "simulate.disturbance", "simulate.disturbance_start", "simulate.disturbance_end",
-                 "simulate.divergence_error", "envelope", "scheduler", "model", "tune"),
+                 "simulate.divergence_error", "envelope", "scheduler", "model",
+                 "tune.n_grid", "tune.n_resonance", "tune.n_peaks", "tune.w_min", "tune.w_max"),
     "simulate": ("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
 }  # fmt: skip
 #: fields that do not change results (execution only)
@@ -125,7 +126,7 @@ IGNORE = {
     "elbow": ("elbow.n_jobs",),
     "bound": ("bound.n_jobs",),
     "tune": ("tune.n_jobs", "tune.chunk"),
-    "validate": ("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
+    "validate": ("validation.n_jobs", "scheduler.n_candidates"),
     "simulate": ("tune.n_jobs", "tune.chunk", "scheduler.n_candidates", "simulate.strict_envelope"),
 }
 INPUTS = {
@@ -181,12 +182,16 @@ STALENESS = [
     ("scheduler.weights", [2.0] + [1.0] * 11, FROM_BOUND,
      {"bound": [V("scheduler.weights")], "validate": [S("scheduler")], "simulate": [S("scheduler")]}),
     ("scheduler.k_neighbors", 3, RUNS, {"validate": [S("scheduler")], "simulate": [S("scheduler")]}),
-    ("tune.generations", 20, FROM_TUNE, {s: [S("tune")] for s in FROM_TUNE}),
+    # validate reads gains.h5 and tune's frequency grid, not the rest of [tune]
+    ("tune.generations", 20, FROM_TUNE, {"tune": [S("tune")], "simulate": [S("tune")]}),
+    ("tune.n_grid", 60, FROM_TUNE, {"tune": [S("tune")], "validate": [V("tune.n_grid")], "simulate": [S("tune")]}),
     ("validate.mc_scenarios", 3, {"validate"}, {"validate": [S("validate")]}),
     ("validate.envelope_samples", 500, {"validate"}, {"validate": [S("validate")]}),
     ("simulate.noise_q", 1e-3, {"simulate"}, {"simulate": [S("simulate")]}),
     ("simulate.plant_rate", 1000.0, RUNS, {"validate": [V("simulate.plant_rate")], "simulate": [S("simulate")]}),
     ("simulate.comparison", True, {"simulate"}, {"simulate": [S("simulate")]}),
+    # validate's Monte Carlo runs on the configured engine (same results to rounding only)
+    ("simulate.engine", "python", RUNS, {"validate": [V("simulate.engine")], "simulate": [S("simulate")]}),
     # validate flies the built-in hover scenario and draws from the envelope: not [scenario]
     ("scenario.duration", 2.5, {"simulate"}, {"simulate": [S("scenario")]}),
     ("simulate.strict_envelope", True, set(), {}),

@@ -140,9 +140,12 @@ SPEC = register(
     StageSpec(
         name="validate",
         filename="validation.h5",
-        # the Monte Carlo sets its own noise; it runs the scheduled controller only
+        # the Monte Carlo sets its own noise and runs the scheduled controller only, on the
+        # configured engine (the compiled and Python loops agree to rounding, not bit for bit);
+        # of [tune] it reads the frequency grid (the gains, T and e_tol are gains.h5's)
         sections=(
             "validation",
+            "simulate.engine",
             "simulate.plant_rate",
             "simulate.control_rate",
             "simulate.saturation",
@@ -156,9 +159,13 @@ SPEC = register(
             "envelope",
             "scheduler",
             "model",
-            "tune",
+            "tune.n_grid",
+            "tune.n_resonance",
+            "tune.n_peaks",
+            "tune.w_min",
+            "tune.w_max",
         ),
-        ignore=("validation.n_jobs", "tune.n_jobs", "tune.chunk", "scheduler.n_candidates"),
+        ignore=("validation.n_jobs", "scheduler.n_candidates"),
         inputs=("sample", "cluster", "bound", "tune"),
         build=build,
         required_datasets=("beta_dense",),
