@@ -119,7 +119,7 @@ SECTIONS = {
                  "simulate.disturbance", "simulate.disturbance_start", "simulate.disturbance_end",
                  "simulate.divergence_error", "envelope", "scheduler", "model",
                  "tune.n_grid", "tune.n_resonance", "tune.n_peaks", "tune.w_min", "tune.w_max"),
-    "simulate": ("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
+    "simulate": ("simulate", "scenario", "scheduler", "model"),
 }  # fmt: skip
 #: fields that do not change results (execution only)
 IGNORE = {
@@ -127,7 +127,7 @@ IGNORE = {
     "bound": ("bound.n_jobs",),
     "tune": ("tune.n_jobs", "tune.chunk"),
     "validate": ("validation.n_jobs", "scheduler.n_candidates"),
-    "simulate": ("tune.n_jobs", "tune.chunk", "scheduler.n_candidates", "simulate.strict_envelope"),
+    "simulate": ("scheduler.n_candidates", "simulate.strict_envelope"),
 }
 INPUTS = {
     "sample": (),
@@ -169,7 +169,7 @@ STALENESS = [
     ("cluster.w_n", 0.5, FROM_CLUSTER | {"elbow"}, {"elbow": [V("cluster.w_n")], "cluster": [S("cluster")]}),
     ("bound.percentile", 95.0, FROM_BOUND | {"elbow"}, {"elbow": [V("bound.percentile")], "bound": [V("bound.percentile")]}),
     ("bound.bias", "constant", FROM_CLUSTER | {"elbow"},
-     {"elbow": [V("bound.bias")], "cluster": [V("bound.bias")], "bound": [V("bound.bias")], "simulate": [V("bound.bias")]}),
+     {"elbow": [V("bound.bias")], "cluster": [V("bound.bias")], "bound": [V("bound.bias")]}),
     ("bound.calibration_seed", 4, FROM_BOUND, {"bound": [V("bound.calibration_seed")]}),
     ("bound.alpha", 0.02, FROM_BOUND, {"bound": [V("bound.alpha")]}),
     ("bound.gamma_m_target", 0.7, {"elbow"}, {"elbow": [V("bound.gamma_m_target")]}),
@@ -182,9 +182,10 @@ STALENESS = [
     ("scheduler.weights", [2.0] + [1.0] * 11, FROM_BOUND,
      {"bound": [V("scheduler.weights")], "validate": [S("scheduler")], "simulate": [S("scheduler")]}),
     ("scheduler.k_neighbors", 3, RUNS, {"validate": [S("scheduler")], "simulate": [S("scheduler")]}),
-    # validate reads gains.h5 and tune's frequency grid, not the rest of [tune]
-    ("tune.generations", 20, FROM_TUNE, {"tune": [S("tune")], "simulate": [S("tune")]}),
-    ("tune.n_grid", 60, FROM_TUNE, {"tune": [S("tune")], "validate": [V("tune.n_grid")], "simulate": [S("tune")]}),
+    # validate reads gains.h5 and tune's frequency grid, not the rest of [tune]; simulate
+    # reads gains.h5 only
+    ("tune.generations", 20, FROM_TUNE, {"tune": [S("tune")]}),
+    ("tune.n_grid", 60, FROM_TUNE, {"tune": [S("tune")], "validate": [V("tune.n_grid")]}),
     ("validate.mc_scenarios", 3, {"validate"}, {"validate": [S("validate")]}),
     ("validate.envelope_samples", 500, {"validate"}, {"validate": [S("validate")]}),
     ("simulate.noise_q", 1e-3, {"simulate"}, {"simulate": [S("simulate")]}),

@@ -245,9 +245,11 @@ SPEC = register(
     StageSpec(
         name="simulate",
         filename="simulation.h5",
-        sections=("simulate", "scenario", "scheduler", "model", "bound.bias", "tune"),
-        # strict_envelope changes no result (it only refuses): kept out of the hash
-        ignore=("tune.n_jobs", "tune.chunk", "scheduler.n_candidates", "simulate.strict_envelope"),
+        # the law's constants (bias model, formulation, gains, T) come from the design's
+        # artifacts, not from [bound] or [tune]; strict_envelope changes no result (it only
+        # refuses): kept out of the hash
+        sections=("simulate", "scenario", "scheduler", "model"),
+        ignore=("scheduler.n_candidates", "simulate.strict_envelope"),
         inputs=("sample", "cluster", "bound", "tune"),
         build=build,
         required_datasets=("t", "q", "qd", "q_des", "u", "payload", "rotor_thrust", "active_cluster", "neighbors",
