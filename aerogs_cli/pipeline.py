@@ -19,12 +19,14 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from types import MappingProxyType
+from typing import Any, Callable, Iterator, Mapping
 
 from .artifacts import SCHEMA_VERSION, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash, toml_name
+from .contract import ConfigView, config_view
 from .errors import (ArtifactError, CheckFailed, LockError, StageContractError, StaleInputError, StorageError,
-                     os_error_message)
+                     UndeclaredOutput, UndeclaredRead, os_error_message)
 from .execution import Executor, LazyExecutor, LocalExecutor, open_executor, resolve_settings
 from .workers import workers_exit_with_parent
 
@@ -88,14 +90,20 @@ class StageOutput:
 
 @dataclass
 class Context:
-    """What a builder gets: the config, the folder, progress, the executor of its
-    parallel maps (:mod:`aerogs_cli.execution`), and its inputs.
+    """What a builder gets, and only what its stage declares: the config, its inputs,
+    progress, the executor of its parallel maps (:mod:`aerogs_cli.execution`).
 
-    ``inputs_dir`` is where the inputs are read (the artifacts folder unless a mission
-    flies a finished design from another folder).
+    ``cfg`` is the stage's read-only :class:`~aerogs_cli.contract.ConfigView`: a section
+    or value outside its ``sections`` and ``ignore`` (but ``[execution]``) raises
+    :class:`~aerogs_cli.errors.UndeclaredRead`, and so does :meth:`input` for a stage
+    outside ``inputs`` (those the config chose) and :meth:`peek` outside ``peeks``.
+    ``artifacts_dir`` is where the artifact is written (and a stage's scratch files,
+    such as tune's checkpoints, are kept); ``inputs_dir`` is where the inputs are read
+    (the artifacts folder unless a mission flies a finished design from another folder).
+    ``reads`` collects the declared config paths the builder read.
     """
 
-    cfg: Config
+    cfg: ConfigView
     artifacts_dir: Path
     config_hint: str = ""
     progress: ProgressFn | None = None
@@ -104,6 +112,10 @@ class Context:
     inputs_dir: Path | None = None
     on_warning: Callable[[str], None] | None = None
     warnings: list[str] = field(default_factory=list)
+    stage: str = ""
+    inputs: tuple[str, ...] = ()
+    peeks: tuple[str, ...] = ()
+    reads: set[str] = field(default_factory=set)
 
     def warn(self, text: str) -> None:
         """Something the user should know now (before a long run or a failure)."""
@@ -112,11 +124,53 @@ class Context:
             self.on_warning(text)
 
     def input(self, stage: str) -> Artifact:
-        """Read (once) the artifact of an upstream stage."""
+        """Read (once) the artifact of an upstream stage; it is recorded in the provenance.
+
+        Raises
+        ------
+        UndeclaredRead
+            ``stage`` is not an input this stage reads under this config.
+        """
+        if stage not in self.inputs:
+            raise UndeclaredRead(
+                f"stage {self.stage!r} read the input {stage!r}, which it does not declare "
+                f"(its inputs under this config: {', '.join(self.inputs) or 'none'})", self.stage, stage, "input",
+            )  # fmt: skip
         if stage not in self.loaded:
             path = (self.inputs_dir or self.artifacts_dir) / registry()[stage].filename
             self.loaded[stage] = read_artifact(path, stage, self.config_hint)
         return self.loaded[stage]
+
+    def peek(self, stage: str) -> Mapping[str, Any] | None:
+        """The root attributes of another stage's artifact, for a summary row only.
+
+        A peek is not an input: it is not recorded, orders nothing and never makes the
+        stage stale, so nothing it returns may shape a dataset or attribute (read an
+        input for that).  The stage declares it (``peeks``).
+
+        Returns
+        -------
+        mapping or None
+            Read-only root attributes; None when the artifact is missing, unreadable or
+            not that stage's.
+
+        Raises
+        ------
+        UndeclaredRead
+            ``stage`` is not in the stage's ``peeks``.
+        """
+        if stage not in self.peeks:
+            raise UndeclaredRead(f"stage {self.stage!r} peeked at {stage!r}, which it does not declare (peeks)",
+                                 self.stage, stage, "peek")  # fmt: skip
+        import h5py
+
+        path = (self.inputs_dir or self.artifacts_dir) / registry()[stage].filename
+        try:
+            with h5py.File(path, "r") as f:
+                attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        except (OSError, ValueError):
+            return None
+        return MappingProxyType(attrs) if attrs.get("stage") == stage else None
 
     def report(self, task: str, done: int, total: int) -> None:
         if self.progress is not None:
@@ -147,7 +201,7 @@ class StageSpec:
         Every upstream stage whose artifact the stage may read (the pipeline's graph).
     choose_inputs : callable, optional
         ``cfg -> tuple of stage names``, the inputs this config makes the stage read (a
-        subset of ``inputs``; default: all of them).
+        subset of ``inputs``; default: all of them).  It sees the stage's config view.
     peeks : tuple of str
         Stages whose artifact the builder may glance at for its printed summary only
         (:meth:`Context.peek`): not an input, so it neither orders nor makes stale.
@@ -184,7 +238,7 @@ class StageSpec:
         """
         if self.choose_inputs is None:
             return self.inputs
-        chosen = tuple(self.choose_inputs(cfg))
+        chosen = tuple(self.choose_inputs(config_view(cfg, self.name, self.sections, self.ignore)))
         stray = [s for s in chosen if s not in self.inputs]
         if stray:
             raise StageContractError(
@@ -256,11 +310,15 @@ def stage_order() -> tuple[str, ...]:
 
 @dataclass
 class StageResult:
+    """One stage's run: its artifact, output, time, figures, and ``config_reads``, the
+    declared config paths its builder read (figures included)."""
+
     stage: str
     path: Path
     output: StageOutput
     elapsed_s: float
     figures: list[Path]
+    config_reads: frozenset[str] = frozenset()
 
 
 def default_artifacts_dir(config_path: str | Path) -> Path:
@@ -458,6 +516,7 @@ def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: 
             }
             for name, art in sorted(ctx.loaded.items())
         ],
+        "config_reads": sorted(ctx.reads),
         "seed": seed,
         "elapsed_s": elapsed,
     }
@@ -527,19 +586,25 @@ def run_stage(
         settings = resolve_settings(cfg.execution)
         opened = LazyExecutor(lambda: open_executor(settings), settings.backend)
     with held, (_null(executor) if executor is not None else opened) as ex:
-        ctx = Context(cfg=cfg, artifacts_dir=folder, config_hint=config_hint, progress=progress, executor=ex,
-                      inputs_dir=src, on_warning=on_warning)  # fmt: skip
+        reads: set[str] = set()
+        view = config_view(cfg, stage, spec.sections, spec.ignore, reads)
+        ctx = Context(cfg=view, artifacts_dir=folder, config_hint=config_hint, progress=progress, executor=ex,
+                      inputs_dir=src, on_warning=on_warning, stage=stage, inputs=spec.inputs_for(cfg),
+                      peeks=spec.peeks, reads=reads)  # fmt: skip
         _note_lock(folder, stage)
         rec = _read_record(folder, stage) or {}
         previous = rec.get("files", {}) if isinstance(rec.get("files"), dict) else {}
         _check_replaceable([folder / spec.filename, *(folder / n for n in (*spec.outputs, *previous))])
         t0 = time.perf_counter()
-        for name in spec.inputs_for(cfg):
+        for name in ctx.inputs:
             ctx.input(name)  # a missing or damaged input is refused here, naming the file
         if src is None and not allow_stale:
             _refuse_stale_inputs(stage, declared, folder, config_hint)
         with workers_exit_with_parent():
             out = spec.build(ctx)
+        stray = sorted(set(out.figures) - set(spec.outputs))
+        if stray:
+            raise UndeclaredOutput(f"stage {stage!r} writes {', '.join(stray)}, which it does not declare (outputs)", stage)
         out.warnings = ctx.warnings + [w for w in out.warnings if w not in ctx.warnings]
         elapsed = time.perf_counter() - t0
         path = folder / spec.filename
@@ -551,7 +616,8 @@ def run_stage(
             figures = _write_outputs(folder, stage, spec, out, content)
         except OSError as exc:
             raise StorageError(os_error_message(exc, "write", getattr(exc, "filename", None) or folder)) from None
-    result = StageResult(stage=stage, path=path, output=out, elapsed_s=elapsed, figures=figures)
+    result = StageResult(stage=stage, path=path, output=out, elapsed_s=elapsed, figures=figures,
+                         config_reads=frozenset(ctx.reads))  # fmt: skip
     if out.failures:
         exc = CheckFailed(f"{stage}: " + "; ".join(out.failures))
         exc.result = result  # type: ignore[attr-defined]

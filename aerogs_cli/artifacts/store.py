@@ -6,8 +6,8 @@ never leaves a half-written artifact under the final name.
 
 Every artifact carries provenance as root attributes: schema version, stage, aerogs
 version, UTC time, the validated config (JSON) and its SHA-256, the hash of the config
-sections the stage depends on, each input artifact's path and content hash, the seed,
-and the elapsed time.  ``content_sha256`` hashes the datasets and the stage's own
+sections the stage depends on (and which of them its builder read), each input
+artifact's path and content hash, the seed, and the elapsed time.  ``content_sha256`` hashes the datasets and the stage's own
 attributes, not the volatile provenance (time, elapsed), so the same config gives the
 same content hash on every run.
 """
@@ -46,6 +46,7 @@ PROVENANCE_KEYS = (
     "elapsed_s",
     "content_sha256",
     "sections_json",
+    "config_reads_json",
     "volatile_attrs",
 )
 
@@ -177,8 +178,9 @@ def write_artifact(
         The stage's own root attributes (part of the content hash).
     provenance : dict
         ``config_json``, ``config_sha256``, ``stage_config_sha256``, ``sections`` (hash of
-        each config section or value the stage reads), ``inputs`` (list of dicts with
-        ``stage``, ``path``, ``content_sha256``), ``seed``, ``elapsed_s``.
+        each config section or value the stage declares), ``config_reads`` (those of its
+        declared sections, values and ignored fields its builder read), ``inputs`` (list
+        of dicts with ``stage``, ``path``, ``content_sha256``), ``seed``, ``elapsed_s``.
     volatile_attrs : tuple of str
         Stage attributes that differ between identical runs (left out of the hash).
 
@@ -229,6 +231,7 @@ def write_artifact(
             f.attrs["seed"] = int(provenance.get("seed", -1))
             f.attrs["elapsed_s"] = float(provenance.get("elapsed_s", 0.0))
             f.attrs["sections_json"] = json.dumps(provenance.get("sections", {}), sort_keys=True)
+            f.attrs["config_reads_json"] = json.dumps(sorted(provenance.get("config_reads", [])))
             f.attrs["volatile_attrs"] = json.dumps(list(volatile_attrs))
             f.attrs["content_sha256"] = content
             f.flush()

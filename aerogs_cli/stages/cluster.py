@@ -55,17 +55,14 @@ def build(ctx: Context) -> StageOutput:
 
 
 def _elbow_note(ctx: Context, k: int) -> tuple[str, str] | None:
-    """A summary row saying that an explicit K ignores the elbow stage (when it ran)."""
+    """A summary row saying that an explicit K ignores the elbow stage (when it ran): a
+    peek, not an input, so that a new sweep does not remake clusters made with K given."""
     if ctx.cfg.cluster.k == "elbow":
         return None
-    from ..artifacts import FILENAMES
-
+    attrs = ctx.peek("elbow")
     try:
-        import h5py
-
-        with h5py.File(ctx.artifacts_dir / FILENAMES["elbow"], "r") as f:
-            chosen, cert = int(f.attrs["chosen_k"]), int(f.attrs.get("certifiable_k", -1))
-    except (OSError, KeyError, ValueError):
+        chosen, cert = int(attrs["chosen_k"]), int(attrs.get("certifiable_k", -1))
+    except (TypeError, KeyError, ValueError):  # not made yet (None), or not an elbow.h5 we know
         return None
     cert_text = f", certifiable K {cert}" if cert > 0 else ", no certifiable K in the sweep"
     below = " (below the certifiable K)" if 0 < k < cert else ""
@@ -80,6 +77,7 @@ SPEC = register(
         inputs=("sample", "elbow"),
         # the elbow's choice of K is read only when the config asks for it
         choose_inputs=lambda cfg: ("sample", "elbow") if cfg.cluster.k == "elbow" else ("sample",),
+        peeks=("elbow",),  # the summary compares an explicit K with the elbow's
         build=build,
         required_datasets=("labels", "centroids", "feature_mean", "feature_scale", "M_hat", "N_hat", "N_hat_velocity",
                            "schedule_centroids", "counts"),
