@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import heapq
 import json
 import os
 import tempfile
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Callable, Iterator, Mapping
@@ -25,8 +27,8 @@ from typing import Any, Callable, Iterator, Mapping
 from .artifacts import SCHEMA_VERSION, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash, toml_name
 from .contract import ConfigView, config_view
-from .errors import (ArtifactError, CheckFailed, LockError, StageContractError, StaleInputError, StorageError,
-                     UndeclaredOutput, UndeclaredRead, os_error_message)
+from .errors import (ArtifactError, CheckFailed, LockError, StageContractError, StageGraphError, StaleInputError,
+                     StorageError, UndeclaredOutput, UndeclaredRead, os_error_message)
 from .execution import Executor, LazyExecutor, LocalExecutor, open_executor, resolve_settings
 from .workers import workers_exit_with_parent
 
@@ -205,6 +207,9 @@ class StageSpec:
     peeks : tuple of str
         Stages whose artifact the builder may glance at for its printed summary only
         (:meth:`Context.peek`): not an input, so it neither orders nor makes stale.
+    after : tuple of str
+        Stages that run first when both run, with no data passing (an ordering only,
+        e.g. the certificate before the flight): never an input, never makes stale.
     required_datasets, required_attrs : tuple of str
         What the artifact must hold (:data:`aerogs_cli.artifacts.REQUIRED_DATASETS`,
         ``REQUIRED_ATTRS``: the public schema); more may be written.
@@ -223,6 +228,7 @@ class StageSpec:
     inputs: tuple[str, ...] = ()
     choose_inputs: Callable[[Config], tuple[str, ...]] | None = None
     peeks: tuple[str, ...] = ()
+    after: tuple[str, ...] = ()
     required_datasets: tuple[str, ...] = ()
     required_attrs: tuple[str, ...] = ()
     outputs: tuple[str, ...] = ()
@@ -259,7 +265,7 @@ def _check_spec(spec: StageSpec) -> None:
 
     if not spec.name.isidentifier():
         fail("the name must be an identifier")
-    for name in ("sections", "ignore", "inputs", "peeks", "required_datasets", "required_attrs", "outputs"):
+    for name in ("sections", "ignore", "inputs", "peeks", "after", "required_datasets", "required_attrs", "outputs"):
         value = getattr(spec, name)
         if not isinstance(value, tuple) or not all(isinstance(v, str) for v in value):
             fail(f"{name} must be a tuple of str, got {value!r}")
@@ -269,8 +275,8 @@ def _check_spec(spec: StageSpec) -> None:
             fail(f"declares {why}")
         if path.split(".")[0] == EXECUTION:
             fail(f"declares {path!r}: [execution] never changes a result and is always readable")
-    if spec.name in spec.inputs or spec.name in spec.peeks:
-        fail("reads its own artifact")
+    if spec.name in spec.inputs + spec.peeks + spec.after:
+        fail("names itself as an input, peek or predecessor")
     if not spec.filename or "/" in spec.filename or spec.filename in spec.outputs:
         fail(f"bad artifact file name {spec.filename!r}")
     for other in REGISTRY.values():
@@ -291,6 +297,10 @@ def register(spec: StageSpec) -> StageSpec:
     if old is not None and old is not spec:
         raise StageContractError(f"stage {spec.name!r} is already registered", spec.name)
     _check_spec(spec)
+    # a cycle among the stages known so far is refused now; names not registered yet
+    # may come with a later module, and are checked at first use (stage_order)
+    known = {**REGISTRY, spec.name: spec}
+    _topological(known, {n: tuple(u for u in _edges(s) if u in known) for n, s in known.items()})
     REGISTRY[spec.name] = spec
     return spec
 
@@ -303,9 +313,53 @@ def registry() -> dict[str, StageSpec]:
     return REGISTRY
 
 
+def _edges(spec: StageSpec) -> tuple[str, ...]:
+    """The stages that come before ``spec``: every possible input, and its ``after``."""
+    return spec.inputs + spec.after
+
+
+def _topological(specs: dict[str, StageSpec], edges: dict[str, tuple[str, ...]]) -> tuple[str, ...]:
+    """A topological order of ``edges`` (stage -> its predecessors); among the stages
+    ready together, the one declared (registered) first comes first."""
+    rank = {name: i for i, name in enumerate(specs)}
+    graph = TopologicalSorter(edges)
+    try:
+        graph.prepare()
+    except CycleError as exc:
+        cycle = exc.args[1]  # each an immediate predecessor of the next
+        raise StageGraphError(f"the declared inputs make a cycle: {' -> '.join(cycle)} (each comes before the next)",
+                              cycle[0]) from None  # fmt: skip
+    ready: list[tuple[int, str]] = []
+    order: list[str] = []
+    while graph.is_active():
+        for name in graph.get_ready():
+            heapq.heappush(ready, (rank[name], name))
+        _, name = heapq.heappop(ready)
+        order.append(name)
+        graph.done(name)
+    return tuple(order)
+
+
 def stage_order() -> tuple[str, ...]:
-    """The registered stages in pipeline order (the order of registration)."""
-    return tuple(registry())
+    """The registered stages in pipeline order: a topological order of their declared
+    inputs (and ``after``), ties broken by declaration order.
+
+    Raises
+    ------
+    StageGraphError
+        A stage names an input, peek or predecessor that is not registered, or the
+        declarations make a cycle.
+    """
+    specs = registry()
+    for spec in specs.values():
+        for kind, names in (("input", spec.inputs), ("peek", spec.peeks), ("predecessor (after)", spec.after)):
+            unknown = [n for n in names if n not in specs]
+            if unknown:
+                raise StageGraphError(
+                    f"stage {spec.name!r} declares the {kind} {', '.join(map(repr, unknown))}, which is not a "
+                    f"registered stage (registered: {', '.join(specs)})", spec.name,
+                )  # fmt: skip
+    return _topological(specs, {name: _edges(spec) for name, spec in specs.items()})
 
 
 @dataclass

@@ -81,7 +81,7 @@ class _Table(Mapping):
         return repr(dict(self))
 
 
-#: Pipeline order.
+#: Pipeline order: a topological order of the declared inputs (ties in declaration order).
 STAGES: Sequence[str] = _Stages()
 
 #: ``stage -> artifact file name`` (``"sample" -> "samples.h5"``).

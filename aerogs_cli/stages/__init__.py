@@ -3,7 +3,8 @@
 Importing this package registers every stage in :data:`aerogs_cli.pipeline.REGISTRY`.
 """
 
-# in pipeline order: the registration order is the pipeline's
-from . import sample, elbow, cluster, bound, tune, validate, simulate  # noqa: F401, I001
+# the pipeline's order comes from the declared inputs (aerogs_cli.pipeline.stage_order),
+# not from this import order
+from . import bound, cluster, elbow, sample, simulate, tune, validate  # noqa: F401
 
 __all__ = ["sample", "elbow", "cluster", "bound", "tune", "validate", "simulate"]

@@ -251,6 +251,8 @@ SPEC = register(
         sections=("simulate", "scenario", "scheduler", "model"),
         ignore=("scheduler.n_candidates", "simulate.strict_envelope"),
         inputs=("sample", "cluster", "bound", "tune"),
+        # when both run, the certificate first: a failed validation stops `aerogs run` before the flight
+        after=("validate",),
         build=build,
         required_datasets=("t", "q", "qd", "q_des", "u", "payload", "rotor_thrust", "active_cluster", "neighbors",
                            "weights", "rmse"),
