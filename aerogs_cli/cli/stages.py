@@ -1,4 +1,8 @@
-"""The stage commands: each loads the config, runs one stage, prints its summary."""
+"""The stage commands: each loads the config, runs one stage, prints its summary.
+
+The built-in stages have hand-written commands (their help, simulate's options); any
+other registered stage gets :func:`stage_command`, derived from its declaration.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,7 @@ import typer
 
 from ..controllers import CONTROLLERS
 from ..errors import CheckFailed, InputError
-from ..pipeline import StageResult, run_stage
+from ..pipeline import StageResult, StageSpec, registry, run_stage
 from .common import (
     AllowStaleOpt,
     ArtifactsOpt,
@@ -69,7 +73,32 @@ def show(result: StageResult) -> None:
     print_summary(result.stage, result.output.summary, footer)
 
 
+def stage_command(stage: str):
+    """The command of a stage without a hand-written one: ``aerogs <stage> -c --artifacts
+    --allow-stale --backend --scheduler``."""
+
+    def command(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False,
+                backend: BackendOpt = None, scheduler: SchedulerOpt = None) -> None:  # fmt: skip
+        execute(stage, config, artifacts, allow_stale=allow_stale, backend=backend, scheduler=scheduler)
+
+    command.__name__ = stage
+    return handle_errors(command)
+
+
+def _help(spec: StageSpec) -> str:
+    writes = ", ".join((spec.filename, *spec.outputs))
+    return f"{spec.description[:1].upper()}{spec.description[1:]} -> {writes}." if spec.description else f"-> {writes}."
+
+
 def register(app: typer.Typer) -> None:
+    _register_builtins(app)
+    named = {c.name or c.callback.__name__ for c in app.registered_commands}
+    for name, spec in registry().items():
+        if name not in named:
+            app.command(name, help=_help(spec))(stage_command(name))
+
+
+def _register_builtins(app: typer.Typer) -> None:
     @app.command()
     @handle_errors
     def sample(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
