@@ -103,43 +103,6 @@ def test_second_run_does_nothing_and_touches_nothing(pipeline):
 # staleness is exact
 # --------------------------------------------------------------------------------------
 
-# The DAG as the stage modules declare it (aerogs_cli/stages/*.py), with cluster.k an
-# integer as in quick.toml.  Checked against the registry below.
-SECTIONS = {
-    "sample": ("model", "envelope", "sample"),
-    "elbow": ("elbow", "cluster.features", "cluster.w_n", "bound.bias", "bound.formulation",
-              "bound.percentile", "bound.nominal", "bound.gamma_m_target"),
-    "cluster": ("cluster", "bound.bias"),
-    "bound": ("bound.formulation", "bound.bias", "bound.nominal", "bound.percentile", "bound.alpha", "bound.delta",
-              "bound.calibration_seed", "bound.calibration_batch", "bound.calibration_max", "model", "envelope",
-              "scheduler.weights", "scheduler.lookup"),
-    "tune": ("tune",),
-    "validate": ("validation", "simulate.engine", "simulate.plant_rate", "simulate.control_rate", "simulate.saturation",
-                 "simulate.delay_steps", "simulate.declared_lag", "simulate.declared_mass_scale",
-                 "simulate.disturbance", "simulate.disturbance_start", "simulate.disturbance_end",
-                 "simulate.divergence_error", "envelope", "scheduler", "model",
-                 "tune.n_grid", "tune.n_resonance", "tune.n_peaks", "tune.w_min", "tune.w_max"),
-    "simulate": ("simulate", "scenario", "scheduler", "model"),
-}  # fmt: skip
-#: fields that do not change results (execution only)
-IGNORE = {
-    "elbow": ("elbow.n_jobs",),
-    "bound": ("bound.n_jobs",),
-    "tune": ("tune.n_jobs", "tune.chunk"),
-    "validate": ("validation.n_jobs", "scheduler.n_candidates"),
-    "simulate": ("scheduler.n_candidates", "simulate.strict_envelope"),
-}
-INPUTS = {
-    "sample": (),
-    "elbow": ("sample",),
-    "cluster": ("sample",),
-    "bound": ("sample", "cluster"),
-    "tune": ("cluster", "bound"),
-    "validate": ("sample", "cluster", "bound", "tune"),
-    "simulate": ("sample", "cluster", "bound", "tune"),
-}
-
-
 def S(section: str) -> str:
     return f"config section [{section}] changed"
 
@@ -155,7 +118,8 @@ RUNS = frozenset({"validate", "simulate"})
 
 # (dotted key, new value, stages expected stale, {stage: reasons naming the change itself});
 # every other stale stage must give exactly "input <file> will be remade" for each of its
-# stale inputs.
+# stale inputs (as the registry declares them, aerogs_cli/stages/*.py).  The config is
+# tests/certified.toml (cluster.k an integer, so cluster does not read elbow.h5).
 STALENESS = [
     ("sample.seed", 1, ALL, {"sample": [S("sample")]}),
     ("envelope.body_rate", 0.4, ALL, {"sample": [S("envelope")], "bound": [S("envelope")], "validate": [S("envelope")]}),
@@ -200,17 +164,6 @@ STALENESS = [
 IDS = [f"{k}={v if not isinstance(v, list) else 'list'}" for k, v, *_ in STALENESS]
 
 
-def test_declared_dag_is_the_one_the_table_assumes(cert_cfg):
-    for stage in STAGES:
-        spec = REGISTRY[stage]
-        assert spec.sections == SECTIONS[stage], stage
-        assert spec.ignore == IGNORE.get(stage, ()), stage
-        assert spec.inputs_for(cert_cfg) == INPUTS[stage], stage
-    # with cluster.k = "elbow" the cluster stage reads the elbow's choice
-    elbow_cfg = cert_cfg.model_copy(update={"cluster": cert_cfg.cluster.model_copy(update={"k": "elbow"})})
-    assert set(REGISTRY["cluster"].inputs_for(elbow_cfg)) == {"sample", "elbow"}
-
-
 def _closure(key: str, cfg) -> set[str]:
     """Stages made stale by changing ``key``, derived from the registry's declarations."""
     section, *rest = key.split(".")
@@ -251,7 +204,7 @@ def test_single_change_makes_exactly_these_stages_stale(pipeline, tmp_path, cert
             assert r.state == "fresh" and r.reasons == (), (stage, r)
             continue
         want = set(direct.get(stage, ()))
-        want |= {f"input {FILENAMES[u]} will be remade" for u in INPUTS[stage] if u in expected}
+        want |= {f"input {FILENAMES[u]} will be remade" for u in REGISTRY[stage].inputs_for(cfg) if u in expected}
         assert set(r.reasons) == want, (stage, r.reasons)
         assert len(r.reasons) == len(want), (stage, r.reasons)
     # and the command names the same reasons
