@@ -783,8 +783,11 @@ def status(cfg: Config, artifacts_dir: str | Path, *, verify: bool = False, cach
         recorded = json.loads(attrs.get("sections_json", "{}"))
         now = stage_section_hashes(cfg, spec)
         for sec in spec.sections:
-            if recorded.get(sec) != now[sec]:
-                reasons.append(f"config section [{toml_name(sec)}] changed" if "." not in sec else f"config value {toml_name(sec)} changed")
+            what = f"config section [{toml_name(sec)}]" if "." not in sec else f"config value {toml_name(sec)}"
+            if sec not in recorded:  # made before the stage declared it
+                reasons.append(f"now also reads {what}")
+            elif recorded[sec] != now[sec]:
+                reasons.append(f"{what} changed")
         rec_inputs = {d["stage"]: d["content_sha256"] for d in json.loads(attrs.get("inputs_json", "[]"))}
         for name in spec.inputs_for(cfg):
             up = reg[name].filename

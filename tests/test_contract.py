@@ -309,3 +309,16 @@ def test_a_cycle_is_refused(stages):
     with pytest.raises(StageGraphError, match="cycle"):
         stages(toy("toy_b", after=("toy_a",)))
     assert "toy_b" not in REGISTRY
+
+
+def test_an_artifact_made_before_a_new_declaration_is_stale(copy, cert_cfg):
+    """validation.h5 as made before validate declared simulate.engine: stale, and says so."""
+    import h5py
+
+    with h5py.File(copy / "validation.h5", "r+") as f:  # provenance only: the content hash holds
+        sections = json.loads(f.attrs["sections_json"])
+        del sections["simulate.engine"]
+        f.attrs["sections_json"] = json.dumps(sections, sort_keys=True)
+    rows = {r.stage: r for r in status(cert_cfg, copy, verify=True)}
+    assert rows["validate"].reasons == ("now also reads config value simulate.engine",)
+    assert rows["simulate"].state == "fresh"  # validate is no input of simulate
