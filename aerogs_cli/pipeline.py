@@ -1,11 +1,14 @@
-"""Running stages: inputs, provenance, locking, staleness.
+"""Running stages: declarations, order, inputs, provenance, locking, staleness.
 
-A stage is declared once (:class:`StageSpec`): the config sections it depends on, the
-stages whose artifacts it reads, and a builder that turns the config and those
-artifacts into datasets.  :func:`run_stage` executes one stage under the artifacts
-folder's lock and writes its artifact atomically; :func:`status` compares what the
-config declares now with what each artifact recorded when it was made (DVC-style:
-content hashes, and the reason a stage is stale).
+A stage is declared once, in its module (:class:`StageSpec`): its artifact's file name
+and schema, the config sections and values it reads, the stages whose artifacts it
+reads, its figures and reports, and a builder that turns the config and those artifacts
+into datasets.  The declaration is enforced: the builder gets a :class:`Context` that
+hands out only what was declared.  :func:`stage_order` orders the stages by their
+declared inputs; :func:`run_stage` executes one stage under the artifacts folder's lock
+and writes its artifact atomically; :func:`status` compares what the config declares
+now with what each artifact recorded when it was made (DVC-style: content hashes, and
+the reason a stage is stale).
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from typing import Any, Callable, Iterator, Mapping
 
 from .artifacts import SCHEMA_VERSION, Artifact, Dataset, read_artifact, write_artifact
 from .config import Config, config_to_json, section_hash, toml_name
-from .contract import ConfigView, config_view
+from .contract import EXECUTION, ConfigView, config_path_error, config_view
 from .errors import (ArtifactError, CheckFailed, LockError, StageContractError, StageGraphError, StaleInputError,
                      StorageError, UndeclaredOutput, UndeclaredRead, os_error_message)
 from .execution import Executor, LazyExecutor, LocalExecutor, open_executor, resolve_settings
@@ -258,7 +261,6 @@ REGISTRY: dict[str, StageSpec] = {}
 
 def _check_spec(spec: StageSpec) -> None:
     """Refuse a declaration that cannot hold (types, config paths, file names)."""
-    from .contract import EXECUTION, config_path_error
 
     def fail(why: str):
         raise StageContractError(f"stage {spec.name!r}: {why}", spec.name)
