@@ -31,6 +31,8 @@ from aerogs_cli.tuning import (
     MaxGenerations,
     TuningProblem,
     closed_loop_poles,
+    final_choice,
+    final_evaluation,
     make_problem,
     step_metrics,
     tune,
@@ -400,6 +402,45 @@ def test_tune_does_not_depend_on_jobs_or_chunks(quick_problem, cert_cfg):
     assert a.resumed_chunks == b.resumed_chunks == 0
 
 
+def test_work_items_split_only_the_chunks_left_over_for_the_last_round():
+    from aerogs_cli.tuning import _work_items
+
+    chunks = [np.arange(i, min(i + 50, 350)) for i in range(0, 350, 50)]
+    items = _work_items(chunks, list(range(7)), 2)
+    assert [i for i, _ in items] == [0, 1, 2, 3, 4, 5, 6, 6]  # 3.5 chunks per worker
+    assert np.array_equal(np.concatenate([c for _, c in items]), np.arange(350))
+    assert [len(c) for _, c in items][-2:] == [25, 25]
+    assert [i for i, _ in _work_items(chunks, list(range(6)), 2)] == list(range(6))
+    assert [i for i, _ in _work_items(chunks, list(range(7)), 1)] == list(range(7))
+    small = [np.arange(0, 5), np.arange(5, 10)]  # pieces below MIN_ITEM clusters: not split
+    assert [i for i, _ in _work_items(small, [0], 2)] == [0]
+
+
+def test_split_chunks_and_the_search_without_stability_give_the_same_result(quick_problem, cert_cfg, monkeypatch):
+    """Chunks split over the workers (a forced MIN_ITEM of 1) give the unsplit result, and the
+    stability margins, computed for the chosen gains only, equal a full evaluation's."""
+    import aerogs_cli.tuning as tuning
+
+    prob = quick_problem
+    t = _small(cert_cfg.tune, generations=3)
+    a = tune(t.model_copy(update=dict(n_jobs=1, chunk=5)), prob)
+    monkeypatch.setattr(tuning, "MIN_ITEM", 1)
+    assert len(tuning._work_items([np.arange(5), np.arange(5, 10), np.arange(10, 12)], [0, 1, 2], 2)) == 4
+    b = tune(t.model_copy(update=dict(n_jobs=2, chunk=5)), prob)
+    assert _same(a, b)
+    for f in a.final.__dataclass_fields__:
+        assert np.array_equal(getattr(a.final, f), getattr(b.final, f)), f
+    res = _ga(t).run(prob, t.seed + np.arange(prob.n_clusters), MaxGenerations(t.generations))
+    X, chosen = final_choice(prob, res.population)
+    assert np.array_equal(np.exp(X[:, :6]), a.Kp)
+    full = final_evaluation(prob, X)  # every objective, the stability margin included
+    for f in full.__dataclass_fields__:
+        assert np.array_equal(getattr(full, f), getattr(chosen, f)), f
+    best = prob.evaluate(res.X[:, None]).take(np.zeros(prob.n_clusters, dtype=int))
+    assert np.array_equal(best.beta_stability, res.best.beta_stability)
+    assert np.all(np.isnan(prob.evaluate(res.X[:, None], stability=False).beta_stability))
+
+
 # --------------------------------------------------------------------------------------
 # checkpoints
 # --------------------------------------------------------------------------------------
@@ -454,6 +495,7 @@ def test_checkpoint_of_another_key_is_not_used(ckpt_setup, quick_problem, tmp_pa
         with np.load(f) as z:
             data = {k: z[k] for k in z.files}
         data["population"] = np.broadcast_to(data["population"][:, -1:], data["population"].shape).copy()
+        data["final_X"] = data["population"][:, 0].copy()  # the chunk's choice is made on the worker
         np.savez(f, **data)
     other = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_B)
     assert other.resumed_chunks == 0
@@ -462,6 +504,19 @@ def test_checkpoint_of_another_key_is_not_used(ckpt_setup, quick_problem, tmp_pa
     used = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
     assert used.resumed_chunks == n_chunks
     assert not _same(used, plain)
+
+
+def test_checkpoint_without_the_final_choice_is_resumed(ckpt_setup, quick_problem, tmp_path):
+    """A chunk checkpointed before the final choice moved to the workers (search only):
+    the choice is made from its population, and the result is the same."""
+    t, plain, n_chunks = ckpt_setup
+    tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    for f in _chunk_files(tmp_path, KEY_A)[:1]:
+        with np.load(f) as z:
+            data = {k: z[k] for k in z.files if not k.startswith("final_")}
+        np.savez(f, **data)
+    again = tune(t, quick_problem, checkpoint_root=tmp_path, key=KEY_A)
+    assert again.resumed_chunks == n_chunks and _same(again, plain)
 
 
 def test_checkpoint_keys_sharing_a_prefix_are_distinct(ckpt_setup, quick_problem, tmp_path):

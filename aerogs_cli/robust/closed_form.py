@@ -350,8 +350,9 @@ class _Evaluator:
         mu2[bad] = np.inf
         return np.sqrt(mu2, out=mu2)
 
-    def grid(self, w):
-        """mu and max_i |a_i| on per-row grids ``w`` of shape ``(rows, m)``.
+    def grid(self, w, stability: bool = True):
+        """mu and max_i |a_i| on per-row grids ``w`` of shape ``(rows, m)`` (``amax`` is
+        ``None`` without ``stability``).
 
         mu is exact wherever it can be the row's grid maximum.  Elsewhere its cheap
         lower bound ``max_i (sqrt A_i + sqrt B_i)`` is returned: a point whose upper
@@ -360,14 +361,15 @@ class _Evaluator:
         """
         rows, m = w.shape
         mu = np.empty((rows, m))
-        amax = np.empty((rows, m))
+        amax = np.empty((rows, m)) if stability else None
         step = max(1, self.chunk // max(m, 1))
         for r0 in range(0, rows, step):
             r1 = min(rows, r0 + step)
             sl = slice(r0, r1)
             a2, b2 = self._blocks(self.Kp[:, sl, None], self.Kd[:, sl, None],
                                   self.T[:, sl, None], w[sl])
-            np.sqrt(a2.max(axis=0), out=amax[sl])
+            if stability:
+                np.sqrt(a2.max(axis=0), out=amax[sl])
             A = a2 * self.gm2[None, sl, None]
             B = b2 * self.ga2[None, sl, None]
             with np.errstate(invalid="ignore"):
@@ -409,7 +411,7 @@ class _Evaluator:
 def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
             w_max: float = 1e4, n_grid: int = 80, n_res: int = 5, res_span: float = 2.0,
             n_peaks: int = 3, rel_floor: float = 0.5, xtol: float = 1e-6,
-            max_iter: int = 40, chunk: int = DEFAULT_CHUNK) -> PeakMu:
+            max_iter: int = 40, chunk: int = DEFAULT_CHUNK, stability: bool = True) -> PeakMu:
     """Peak of the closed-form mu over frequency, robustness and stability margins.
 
     Parameters
@@ -441,6 +443,10 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
     chunk : int
         Frequency points per chunk of the evaluation (memory ~ ``100 * chunk * n_axes``
         bytes).
+    stability : bool
+        Also compute the stability-only peak (``a_peak``, ``w_a_peak``, ``beta_stab``);
+        without it those are ``nan`` and only mu is computed (what a search needs).
+        mu is the same either way.
 
     Returns
     -------
@@ -492,7 +498,7 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
     res = resonance_points(Kp2, Kd2, T2, n_res, res_span, fill=base[0])
     w = merge_grids(base, res)
     ev = _Evaluator(Kp2, Kd2, T2, gm2, ga2, chunk)
-    mu_grid, a_grid = ev.grid(w)
+    mu_grid, a_grid = ev.grid(w, stability)
     n_eval = w.shape[-1]
 
     if n_peaks > 0 and max_iter > 0 and rows.size:
@@ -500,15 +506,19 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
         mu_s, w_s, calls = refine_maxima(ev.points, w, mu_grid, idx, xtol=xtol,
                                          max_iter=max_iter)
         n_eval += calls * idx.shape[-1]
-        idx_a = top_local_maxima(a_grid, n_peaks, rel_floor)
-        a_s, wa_s, _ = refine_maxima(lambda x, r: ev.points(x, r, "a"), w, a_grid,
-                                     idx_a, xtol=xtol, max_iter=max_iter)
+        if stability:
+            idx_a = top_local_maxima(a_grid, n_peaks, rel_floor)
+            a_s, wa_s, _ = refine_maxima(lambda x, r: ev.points(x, r, "a"), w, a_grid,
+                                         idx_a, xtol=xtol, max_iter=max_iter)
     else:
         sel = np.arange(rows.size)
         j = np.argmax(np.where(np.isnan(mu_grid), -np.inf, mu_grid), axis=-1)
         mu_s, w_s = mu_grid[sel, j], w[sel, j]
-        ja = np.argmax(np.where(np.isnan(a_grid), -np.inf, a_grid), axis=-1)
-        a_s, wa_s = a_grid[sel, ja], w[sel, ja]
+        if stability:
+            ja = np.argmax(np.where(np.isnan(a_grid), -np.inf, a_grid), axis=-1)
+            a_s, wa_s = a_grid[sel, ja], w[sel, ja]
+    if not stability:
+        a_s = wa_s = np.full(rows.size, np.nan)
 
     mu_pk = np.full(n_rows, np.inf)
     w_pk = np.full(n_rows, np.nan)
@@ -520,6 +530,8 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
     with np.errstate(divide="ignore"):
         beta[rows] = 1.0 / mu_s
         beta_stab[rows] = 1.0 / (gm2 * a_s)
+    if not stability:
+        beta_stab[:] = np.nan
 
     def shape(x):
         return np.asarray(x).reshape(batch)

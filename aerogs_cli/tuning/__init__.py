@@ -17,7 +17,7 @@ import numpy as np
 from ..config import TuneConfig
 from ..execution import Executor, LocalExecutor
 from .checkpoint import Checkpoints
-from .ga import BatchGA, GAResult, MaxGenerations
+from .ga import BatchGA, GAResult, MaxGenerations, with_stability
 from .nsga import nsga2_tune
 from .problem import Evaluation, TuningProblem, effort_weight, nominal_inertia
 from .step import closed_loop_poles, step_metrics
@@ -83,8 +83,13 @@ def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, grid: dict | None = None)
     )  # fmt: skip
 
 
+#: Fewest clusters of a work item when a chunk is split (:func:`_work_items`).
+MIN_ITEM = 8
+
+
 def _run_chunk(idx: np.ndarray, *, problem: TuningProblem, cfg: TuneConfig) -> dict[str, np.ndarray]:
-    """Search the clusters ``idx`` (one work item of :func:`tune`); cluster k uses ``cfg.seed + k``."""
+    """Search the clusters ``idx`` and take their final choice (one work item of :func:`tune`);
+    cluster k uses ``cfg.seed + k``."""
     sub = problem.subset(idx)
     seeds = cfg.seed + idx
     if cfg.method == "ga":
@@ -92,7 +97,35 @@ def _run_chunk(idx: np.ndarray, *, problem: TuningProblem, cfg: TuneConfig) -> d
         res = algo.run(sub, seeds, MaxGenerations(cfg.generations))
     else:
         res = nsga2_tune(sub, seeds, cfg.population, cfg.generations)
-    return {"X": res.X, "history": res.history, "population": res.population}
+    X, final = final_choice(sub, res.population)
+    out = {"X": res.X, "history": res.history, "population": res.population, "final_X": X}
+    out.update({f"final_{f}": getattr(final, f) for f in _FIELDS})
+    return out
+
+
+_FIELDS = tuple(Evaluation.__dataclass_fields__)
+
+
+def _merge(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The result of a chunk from the results of its consecutive pieces."""
+    return {name: np.concatenate([p[name] for p in parts], axis=1 if name == "history" else 0) for name in parts[0]}
+
+
+def _work_items(chunks: list[np.ndarray], todo: list[int], workers: int) -> list[tuple[int, np.ndarray]]:
+    """``(chunk, clusters)`` work items for the chunks ``todo`` on ``workers`` workers.
+
+    ``n`` equal chunks on ``w`` workers leave workers idle in the last round unless ``w``
+    divides ``n``: the last ``n mod w`` chunks are each split in ``w`` pieces (of at least
+    :data:`MIN_ITEM` clusters), queued after the whole chunks, so every worker gets the
+    same share.  Whole chunks stay whole: a search has a fixed cost per item.
+    """
+    r = len(todo) % workers if workers > 1 else 0
+    whole, split = todo[: len(todo) - r], todo[len(todo) - r :]
+    items = [(i, chunks[i]) for i in whole]
+    for i in split:
+        n_pieces = max(1, min(workers, len(chunks[i]) // MIN_ITEM))
+        items += [(i, piece) for piece in np.array_split(chunks[i], n_pieces)]
+    return items
 
 
 def tune(
@@ -106,10 +139,14 @@ def tune(
 ) -> TuneResult:
     """Tune every cluster of ``problem``; cluster k uses seed ``cfg.seed + k``.
 
-    Chunks of ``cfg.chunk`` clusters are the work items of ``executor`` (by default
-    ``cfg.n_jobs`` local worker processes); each finished chunk is checkpointed under
-    ``checkpoint_root`` (when given) as soon as it arrives, so an interrupted run
-    resumes.  The result does not depend on the executor, its workers or ``chunk``.
+    Chunks of ``cfg.chunk`` clusters are searched by ``executor`` (by default
+    ``cfg.n_jobs`` local worker processes), each in one work item or a few (so that
+    every worker stays busy to the end, :func:`_work_items`); each chunk is checkpointed under
+    ``checkpoint_root`` (when given) as soon as it is finished, so an interrupted run
+    resumes, and ``progress`` counts chunks.  The final choice of every cluster
+    (:func:`final_choice`) is made with its search, on the worker.  The result does not
+    depend on the executor, its workers or ``chunk``: every cluster's search and choice
+    depend on its own data and seed only.
     """
     K = problem.n_clusters
     chunks = [np.arange(i, min(i + cfg.chunk, K)) for i in range(0, K, cfg.chunk)]
@@ -121,16 +158,32 @@ def tune(
             done[i] = data
     resumed = len(done)
     todo = [i for i in range(len(chunks)) if i not in done]
-    executor = executor if executor is not None else LocalExecutor()
-    results = executor.imap(_run_chunk, [chunks[i] for i in todo], shared={"problem": problem, "cfg": cfg},
-                            n_jobs=cfg.n_jobs, task="tune", progress=progress, done=resumed, total=len(chunks))  # fmt: skip
-    for j, data in results:
-        i = todo[j]
-        ckpt.save(chunks[i], data)
-        done[i] = data
-    population = np.concatenate([done[i]["population"] for i in range(len(chunks))])
+    if progress is not None:
+        progress("tune", resumed, len(chunks))
+    if todo:
+        executor = executor if executor is not None else LocalExecutor()
+        items = _work_items(chunks, todo, executor.workers(cfg.n_jobs))
+        n_parts = {i: sum(1 for c, _ in items if c == i) for i in todo}
+        pieces: dict[int, dict[int, dict]] = {i: {} for i in todo}
+        results = executor.imap(_run_chunk, [piece for _, piece in items], shared={"problem": problem, "cfg": cfg},
+                                n_jobs=cfg.n_jobs, task="tune")  # fmt: skip
+        for j, data in results:
+            i = items[j][0]
+            pieces[i][j] = data
+            if len(pieces[i]) == n_parts[i]:
+                parts = pieces.pop(i)
+                merged = _merge([parts[m] for m in sorted(parts)])
+                ckpt.save(chunks[i], merged)
+                done[i] = merged
+                if progress is not None:
+                    progress("tune", len(done), len(chunks))
+    for i in range(len(chunks)):
+        if "final_X" not in done[i]:  # a checkpoint of a version that chose in the parent
+            X, final = final_choice(problem.subset(chunks[i]), done[i]["population"])
+            done[i] = {**done[i], "final_X": X, **{f"final_{f}": getattr(final, f) for f in _FIELDS}}
     history = np.concatenate([done[i]["history"] for i in range(len(chunks))], axis=1)
-    X, final = final_choice(problem, population)
+    X = np.concatenate([done[i]["final_X"] for i in range(len(chunks))])
+    final = Evaluation(**{f: np.concatenate([done[i][f"final_{f}"] for i in range(len(chunks))]) for f in _FIELDS})
     Kp, Kd = TuningProblem.gains(X)
     return TuneResult(Kp=Kp, Kd=Kd, final=final, history=history, resumed_chunks=resumed)
 
@@ -157,6 +210,8 @@ def final_choice(problem: TuningProblem, population: np.ndarray) -> tuple[np.nda
     X : ndarray, shape (K, 12)
     final : Evaluation with arrays of shape (K,)
     """
-    ev = _dense(problem).evaluate(population)
+    dense = _dense(problem)
+    ev = dense.evaluate(population, stability=False)
     best = np.argmin(ev.J, axis=1)
-    return population[np.arange(len(best)), best], ev.take(best)
+    X = population[np.arange(len(best)), best]
+    return X, with_stability(dense, ev.take(best), X)

@@ -18,7 +18,7 @@ is close to 1 are feasible only with a flat complementary sensitivity).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -139,13 +139,14 @@ class BatchGA:
         """Evolve every cluster's population; ``seeds`` (k,) are the clusters' seeds."""
         rngs = [np.random.default_rng(int(s)) for s in seeds]
         X = self.initial(problem, rngs)
-        ev = problem.evaluate(X)
+        # the search needs J only: the stability margin is computed for the result alone
+        ev = problem.evaluate(X, stability=False)
         history = [ev.J.min(axis=1)]
         gen = 0
         n_eval = self.population
         while not termination.done(gen):
             children = self.offspring(problem, X, ev.J, rngs)
-            ev_c = problem.evaluate(children)
+            ev_c = problem.evaluate(children, stability=False)
             order = np.argsort(ev.J, axis=1, kind="stable")[:, : self.elite]
             rows = np.arange(problem.n_clusters)[:, None]
             X = np.concatenate([X[rows, order], children], axis=1)
@@ -157,13 +158,23 @@ class BatchGA:
                 progress(gen, termination.n_gen)
         order = np.argsort(ev.J, axis=1, kind="stable")
         rows = np.arange(problem.n_clusters)
+        X_best = X[rows, order[:, 0]]
+        best = with_stability(problem, ev.take(order[:, 0]), X_best)
         return GAResult(
-            X=X[rows, order[:, 0]],
-            best=ev.take(order[:, 0]),
+            X=X_best,
+            best=best,
             history=np.asarray(history),
             n_evaluations=n_eval,
             population=X[rows[:, None], order],
         )
+
+
+def with_stability(problem: TuningProblem, ev: Evaluation, X: np.ndarray) -> Evaluation:
+    """``ev`` (arrays of shape (k,)) of the candidates ``X`` (k, 12) with its stability margin filled in."""
+    if len(X) == 0:
+        return ev
+    st = problem.evaluate(X[:, None], stability=True).beta_stability[:, 0]
+    return replace(ev, beta_stability=st)
 
 
 def _concat(ev: Evaluation, order: np.ndarray, ev_c: Evaluation) -> Evaluation:

@@ -157,12 +157,17 @@ class TuningProblem:
         G = np.exp(X)
         return G[..., :6], G[..., 6:]
 
-    def evaluate(self, X: np.ndarray) -> Evaluation:
-        """Evaluate candidates ``X`` of shape (k, p, 12) (one row of candidates per cluster)."""
+    def evaluate(self, X: np.ndarray, stability: bool = True) -> Evaluation:
+        """Evaluate candidates ``X`` of shape (k, p, 12) (one row of candidates per cluster).
+
+        ``stability=False`` leaves ``beta_stability`` nan (J does not use it) and skips its
+        peak search; every other objective is the same.
+        """
         Kp, Kd = self.gains(X)
         rmse, effort_raw = step_metrics(Kp, Kd, self.T, self.horizon, self.W[:, None])
         pk = peak_mu(
-            Kp, Kd, self.T, self.gamma_m[:, None], (self.gamma_a / self.e_tol)[:, None], **self.grid
+            Kp, Kd, self.T, self.gamma_m[:, None], (self.gamma_a / self.e_tol)[:, None], **self.grid,
+            stability=stability,
         )
         effort = effort_raw / self.effort_ref[:, None]
         violation = np.maximum(0.0, pk.mu_peak - (1.0 - self.margin) / self.beta_min)
