@@ -31,6 +31,7 @@ import numpy as np
 
 from .config import ModelConfig
 from .formulations import REGISTRY, MemberPieces, formulation, sqrtm_spd
+from .formulations import formulation as _formulation
 from .velocity_box import box_bound, velocity_coefficients
 
 __all__ = [
@@ -62,8 +63,13 @@ def group_percentile(values: np.ndarray, labels: np.ndarray, k: int, q: float) -
     -------
     ndarray, shape (k,)
     """
-    order = np.lexsort((values, labels))
-    v = values[order]
+    # np.lexsort((values, labels)) in its two stable passes, the second over int16 labels
+    # when they fit (radix sort): the same permutation, faster
+    order = np.argsort(values, kind="stable")
+    lab = labels[order]
+    if k <= np.iinfo(np.int16).max:
+        lab = lab.astype(np.int16)
+    v = values[order[np.argsort(lab, kind="stable")]]
     counts = np.bincount(labels, minlength=k)
     start = np.r_[0, np.cumsum(counts)[:-1]]
     pos = (counts - 1) * (q / 100.0)
@@ -163,6 +169,15 @@ def member_uncertainty(
     return _Pieces(M, N_b, labels, M_hat, N_hat_b, box=box, names=names).norms(scale)
 
 
+def _member_pieces(Minv: np.ndarray, labels: np.ndarray, M_hat: np.ndarray) -> MemberPieces:
+    """``R = M_hat^(1/2)`` of each member's cluster and ``eig(R M^-1 R)``, the parts of the
+    multiplicative error that do not depend on the nominal scale."""
+    R = sqrtm_spd(M_hat)[labels]
+    X = R @ Minv @ R
+    eig = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
+    return MemberPieces(Minv, M_hat[labels], R, eig)
+
+
 class _Pieces:
     """The scale-independent parts, computed once: ``M^-1``, ``R``, ``eig(R M^-1 R)``, and
     each formulation's additive norm at unit scale."""
@@ -171,11 +186,9 @@ class _Pieces:
         self.labels, self.M_hat = labels, M_hat
         self.forms = {n: REGISTRY[n] for n in (REGISTRY if names is None else names)}
         Minv = np.linalg.inv(M) if Minv is None else Minv
-        R = sqrtm_spd(M_hat)[labels]
-        X = R @ Minv @ R
-        eig = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
-        self.eig = eig
-        self.members = MemberPieces(Minv, M_hat[labels], R, eig)
+        self.members = _member_pieces(Minv, labels, M_hat)
+        self.eig = eig = self.members.eig
+        R = self.members.R
         self.a: dict[str, np.ndarray] = {}
         if box is None:
             Minv_r = np.einsum("nij,nj->ni", Minv, N_hat_b[labels] - N_b)
@@ -211,10 +224,10 @@ def gamma_m_only(
     ``Minv`` is ``inv(M)``, passed in so that a sweep over K computes it once.
     """
     K = len(M_hat)
-    zeros = np.zeros((len(M), 6))
-    pieces = _Pieces(M, zeros, labels, M_hat, np.zeros((K, 6)), Minv=Minv)
-    scale = centered_scale(pieces.eig, labels, K, percentile) if nominal == "centered" else np.ones(K)
-    return group_percentile(pieces.dm(scale, formulation), labels, K, percentile)
+    members = _member_pieces(Minv, labels, M_hat)  # no additive error: gamma_m only
+    scale = centered_scale(members.eig, labels, K, percentile) if nominal == "centered" else np.ones(K)
+    dm = _formulation(formulation).delta_m_norm(members, scale[labels])
+    return group_percentile(dm, labels, K, percentile)
 
 
 def centered_scale(eig: np.ndarray, labels: np.ndarray, k: int, percentile: float) -> np.ndarray:

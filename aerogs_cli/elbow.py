@@ -98,7 +98,9 @@ def elbow_sweep(
     shared = dict(X=X, M=M, Minv=Minv, seed=seed, method=method, n_init=n_init, batch_size=batch_size,
                   bound_kw=bound_kw)  # fmt: skip
     executor = executor if executor is not None else LocalExecutor()
-    results = executor.map(_one_k, ks, shared=shared, n_jobs=n_jobs, task="elbow", progress=progress)
+    # largest K first: its clustering costs most, so the cheap ones fill the workers' last gaps
+    # (each K is seeded on its own: the order changes nothing but the balance)
+    results = executor.map(_one_k, ks[::-1], shared=shared, n_jobs=n_jobs, task="elbow", progress=progress)[::-1]
     sse, gmax, gmed = (np.asarray(v, float) for v in zip(*results))
     k = np.asarray(ks, dtype=np.int64)
     return ElbowSweep(
