@@ -433,3 +433,54 @@ def test_closed_form_refuses_negative_scales():
         peak_mu([1.0] * 6, [1.0] * 6, 0.01, -1.0, 1.0)
     with pytest.raises(InputError):
         mu2_two_block(np.ones((2, 6)), -np.ones((2, 6)))
+
+
+# --------------------------------------------------------------------------------------
+# the C evaluator of the closed-form mu: the same bits as the numpy reference
+# --------------------------------------------------------------------------------------
+
+
+def _peaks_equal(a, b) -> None:
+    for f in ("mu_peak", "w_peak", "beta", "a_peak", "w_a_peak", "beta_stab", "stable"):
+        x, y = getattr(a, f), getattr(b, f)
+        assert np.array_equal(x, y, equal_nan=True), f
+    assert a.n_eval == b.n_eval
+
+
+@pytest.mark.parametrize("n_axes", [1, 2, 6])
+@pytest.mark.parametrize("stability", [True, False])
+def test_c_mu_kernel_gives_the_numpy_bits(n_axes, stability):
+    from aerogs_cli.robust._ckernel import mu_kernel
+
+    if mu_kernel("c") is None:
+        pytest.skip("no C compiler: the numpy path is the only one")
+    rng = np.random.default_rng(7 + n_axes)
+    shape = (30, 12, n_axes)
+    Kp = np.exp(rng.uniform(np.log(1e-3), np.log(1e5), shape))
+    Kd = np.exp(rng.uniform(np.log(1e-3), np.log(1e3), shape))
+    Kp[0, 0] = -1.0  # a nominally unstable row: not analysed
+    Kd[1, :, 0] = Kd[1, :, -1]  # equal axes (ties of the pairwise reduction)
+    Kp[1, :, 0] = Kp[1, :, -1]
+    gm = rng.uniform(0.0, 1.5, (30, 1))
+    ga = rng.uniform(0.0, 80.0, (30, 1))
+    gm[2], ga[3] = 0.0, 0.0  # one block absent: the limits of the d-minimisation
+    for T in (0.01, 0.0):
+        c = peak_mu(Kp, Kd, T, gm, ga, kernel="c", stability=stability)
+        ref = peak_mu(Kp, Kd, T, gm, ga, kernel="numpy", stability=stability)
+        _peaks_equal(c, ref)
+        assert np.all(np.isnan(c.beta_stab)) != stability
+
+
+def test_c_mu_kernel_at_exact_poles_and_on_dense_grids():
+    """Frequencies where |b| is infinite (w^2 = Kp with no damping) and a dense grid."""
+    from aerogs_cli.robust._ckernel import mu_kernel
+
+    if mu_kernel("c") is None:
+        pytest.skip("no C compiler: the numpy path is the only one")
+    Kp = np.array([[4.0, 9.0, 100.0], [1.0, 1.0, 1.0]])
+    Kd = np.array([[1e-300, 2.0, 0.5], [0.3, 0.3, 0.3]])
+    for kw in (dict(n_grid=7, w_min=2.0, w_max=2.0 + 1e-9), dict(n_grid=2000)):
+        _peaks_equal(peak_mu(Kp, Kd, 0.0, 0.9, 3.0, kernel="c", **kw),
+                     peak_mu(Kp, Kd, 0.0, 0.9, 3.0, kernel="numpy", **kw))  # fmt: skip
+    with pytest.raises(InputError, match="mu kernel"):
+        peak_mu(Kp, Kd, kernel="fortran")

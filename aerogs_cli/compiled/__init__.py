@@ -3,12 +3,27 @@
 * :mod:`.tables`, :mod:`.lookup`: every constant of the law as flat tables.
 * :mod:`.build`: the C runtime library, compiled on first use and cached by content hash.
 * :mod:`.law`: the C law and the C flight step from Python (cffi).
+
+The names of :mod:`.law`, :mod:`.lookup` and :mod:`.tables` are imported on first use, so
+that :mod:`.build` alone (the robust analysis' C kernel uses it) does not import the
+controller design.
 """
 
+from importlib import import_module
+
 from .build import Runtime, load_runtime
-from .law import CDesign, CFlightController, CompiledLaw
-from .lookup import LookupTables, lookup_tables
-from .tables import LawTables, design_controller, law_tables, read_design_artifacts
+
+_LAZY = {
+    "CDesign": ".law",
+    "CompiledLaw": ".law",
+    "CFlightController": ".law",
+    "LookupTables": ".lookup",
+    "lookup_tables": ".lookup",
+    "LawTables": ".tables",
+    "law_tables": ".tables",
+    "design_controller": ".tables",
+    "read_design_artifacts": ".tables",
+}
 
 __all__ = [
     "Runtime",
@@ -23,3 +38,11 @@ __all__ = [
     "design_controller",
     "read_design_artifacts",
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -54,6 +54,7 @@ import numpy as np
 
 from ..errors import InputError
 from .frequency import log_grid, merge_grids, refine_maxima, resonance_points, top_local_maxima
+from ._ckernel import KERNELS, mu_kernel
 from .loops import DEFAULT_T, block_gains_sq_aligned, broadcast_gains, nominal_stable
 
 __all__ = [
@@ -323,15 +324,45 @@ class _Evaluator:
     ``(w[p], rows[p])`` (used by the refinement, which only keeps active points).
     """
 
-    def __init__(self, Kp, Kd, T, gm, ga, chunk):
+    def __init__(self, Kp, Kd, T, gm, ga, chunk, kernel=None):
         n = Kp.shape[-1]
         self.n = n
-        self.Kp = np.ascontiguousarray(Kp.reshape(-1, n).T)
-        self.Kd = np.ascontiguousarray(Kd.reshape(-1, n).T)
-        self.T = np.ascontiguousarray(T.reshape(-1, n).T)
-        self.gm2 = np.ascontiguousarray((gm * gm).reshape(-1))
-        self.ga2 = np.ascontiguousarray((ga * ga).reshape(-1))
+        self.Kp = np.ascontiguousarray(Kp.reshape(-1, n).T, dtype=float)
+        self.Kd = np.ascontiguousarray(Kd.reshape(-1, n).T, dtype=float)
+        self.T = np.ascontiguousarray(T.reshape(-1, n).T, dtype=float)
+        self.gm2 = np.ascontiguousarray((gm * gm).reshape(-1), dtype=float)
+        self.ga2 = np.ascontiguousarray((ga * ga).reshape(-1), dtype=float)
         self.chunk = max(1, int(chunk))
+        # the C transcription of grid/points (same bits), unless kernel="numpy" or no compiler
+        self.c = mu_kernel(kernel) if 1 <= n <= 16 else None
+
+    def _ptr(self, a):
+        return self.c[0].cast("double *", a.ctypes.data)
+
+    def _grid_c(self, w, stability):
+        rows, m = w.shape
+        w = np.ascontiguousarray(w, dtype=float)
+        mu = np.empty((rows, m))
+        amax = np.empty((rows, m)) if stability else None
+        work = np.empty(4 * self.n * max(m, 1))
+        ffi, lib = self.c
+        p = self._ptr
+        rc = lib.ag_mu_grid(self.n, rows, m, p(self.Kp), p(self.Kd), p(self.T), p(self.gm2), p(self.ga2), p(w),
+                            p(mu), p(amax) if stability else ffi.NULL, p(work))  # fmt: skip
+        assert rc == 0
+        return mu, amax
+
+    def _points_c(self, w, rows, what):
+        w = np.ascontiguousarray(w, dtype=float)
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        out = np.empty(w.shape)
+        ffi, lib = self.c
+        p = self._ptr
+        rc = lib.ag_mu_points(self.n, self.Kp.shape[1], p(self.Kp), p(self.Kd), p(self.T), p(self.gm2), p(self.ga2),
+                              w.size, p(w), ffi.cast("long long *", rows.ctypes.data), 1 if what == "a" else 0,
+                              p(out))  # fmt: skip
+        assert rc == 0
+        return out
 
     @staticmethod
     def _blocks(Kp, Kd, T, w):
@@ -359,6 +390,8 @@ class _Evaluator:
         bound ``sqrt(max_i A_i) + sqrt(max_i B_i)`` is below the largest lower bound of
         its row cannot be the maximum, so the exact minimisation is skipped there.
         """
+        if self.c is not None:
+            return self._grid_c(w, stability)
         rows, m = w.shape
         mu = np.empty((rows, m))
         amax = np.empty((rows, m)) if stability else None
@@ -395,6 +428,8 @@ class _Evaluator:
 
     def points(self, w, rows, what="mu"):
         """mu (``what="mu"``) or max_i |a_i| (``what="a"``) at 1-D points."""
+        if self.c is not None:
+            return self._points_c(w, rows, what)
         out = np.empty(w.shape)
         step = self.chunk
         for s0 in range(0, w.size, step):
@@ -411,7 +446,8 @@ class _Evaluator:
 def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
             w_max: float = 1e4, n_grid: int = 80, n_res: int = 5, res_span: float = 2.0,
             n_peaks: int = 3, rel_floor: float = 0.5, xtol: float = 1e-6,
-            max_iter: int = 40, chunk: int = DEFAULT_CHUNK, stability: bool = True) -> PeakMu:
+            max_iter: int = 40, chunk: int = DEFAULT_CHUNK, stability: bool = True,
+            kernel: str | None = None) -> PeakMu:
     """Peak of the closed-form mu over frequency, robustness and stability margins.
 
     Parameters
@@ -447,6 +483,10 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
         Also compute the stability-only peak (``a_peak``, ``w_a_peak``, ``beta_stab``);
         without it those are ``nan`` and only mu is computed (what a search needs).
         mu is the same either way.
+    kernel : {"c", "numpy"}, optional
+        How mu is evaluated at the frequency points: the C transcription of the numpy
+        evaluator (default, ``$AEROGS_MU_KERNEL`` overrides; numpy when no C compiler is
+        found) or numpy itself.  Both give the same bits.
 
     Returns
     -------
@@ -482,6 +522,8 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
     for name, val in (("n_peaks", n_peaks), ("max_iter", max_iter), ("n_res", n_res)):
         if int(val) != val or val < 0:
             raise InputError(f"{name} must be an integer >= 0 (got {val})")
+    if kernel is not None and kernel not in KERNELS:
+        raise InputError(f"unknown mu kernel {kernel!r} ({' or '.join(KERNELS)})")
     if not (xtol > 0 and 0 <= rel_floor <= 1 and res_span > 0 and chunk >= 1):
         raise InputError("need xtol > 0, 0 <= rel_floor <= 1, res_span > 0, chunk >= 1")
     base = log_grid(w_min, w_max, n_grid)
@@ -497,7 +539,7 @@ def peak_mu(Kp, Kd, T=DEFAULT_T, gm=1.0, ga=1.0, *, w_min: float = 1e-2,
 
     res = resonance_points(Kp2, Kd2, T2, n_res, res_span, fill=base[0])
     w = merge_grids(base, res)
-    ev = _Evaluator(Kp2, Kd2, T2, gm2, ga2, chunk)
+    ev = _Evaluator(Kp2, Kd2, T2, gm2, ga2, chunk, kernel)
     mu_grid, a_grid = ev.grid(w, stability)
     n_eval = w.shape[-1]
 
