@@ -164,3 +164,21 @@ def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
     parts = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3, chunk=8, executor=LocalExecutor(n_jobs=2))
     assert np.array_equal(whole, parts) and whole.shape == (n,)
     assert np.all(whole > 0) and np.any(whole >= 1) and np.any(whole < 1)
+
+
+def _budget_and_scenario_threads(i):
+    from aerogs_cli.compiled.closed_loop import _threads
+    from aerogs_cli.execution import thread_budget
+
+    return thread_budget(), _threads(25)
+
+
+def test_compiled_scenario_threads_follow_the_work_items_thread_budget(monkeypatch):
+    from aerogs_cli.execution import thread_budget
+
+    monkeypatch.delenv("AEROGS_THREADS", raising=False)
+    assert thread_budget() == host_cores()  # outside a map: the whole host
+    assert LocalExecutor(n_jobs=1, threads=1).map(_budget_and_scenario_threads, [0]) == [(1, 1)]
+    two = LocalExecutor(n_jobs=2, threads=1).map(_budget_and_scenario_threads, range(4))
+    assert two == [(1, 1)] * 4  # "one worker, one core" holds for our C threads too
+    assert thread_budget() == host_cores()  # and the budget does not leak out of the item

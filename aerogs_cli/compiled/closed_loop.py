@@ -49,8 +49,12 @@ def supports(controller) -> bool:
 
 
 def _threads(B: int) -> int:
+    """Scenario threads: ``$AEROGS_THREADS``, else the work item's thread budget (all the
+    host's cores outside an executor map), at most one per scenario."""
+    from ..execution import thread_budget
+
     env = os.environ.get("AEROGS_THREADS")
-    n = int(env) if env else (os.cpu_count() or 1)
+    n = int(env) if env else thread_budget()
     return max(1, min(B, n))
 
 

@@ -15,7 +15,8 @@ on this host, :mod:`.local`) and ``dask`` (a Dask ``distributed`` cluster,
 
 from __future__ import annotations
 
-from .base import BACKENDS, Executor, LazyExecutor, MapStats, ProgressFn, call_item, host_cores, register_backend
+from .base import (BACKENDS, Executor, LazyExecutor, MapStats, ProgressFn, call_item, host_cores, register_backend,
+                   thread_budget)
 from .local import LocalExecutor
 from .settings import open_executor, resolve_settings
 
@@ -28,6 +29,7 @@ __all__ = [
     "BACKENDS",
     "register_backend",
     "call_item",
+    "thread_budget",
     "host_cores",
     "open_executor",
     "resolve_settings",

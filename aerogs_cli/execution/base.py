@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from abc import ABC, abstractmethod
+from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Iterable, Iterator, Sequence
 
@@ -18,6 +19,7 @@ __all__ = [
     "register_backend",
     "call_item",
     "host_cores",
+    "thread_budget",
 ]
 
 ProgressFn = Callable[[str, int, int], None]
@@ -31,10 +33,27 @@ def host_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+#: Threads the work item running in this thread may use (set by :func:`call_item`).
+_BUDGET: ContextVar[int | None] = ContextVar("aerogs_thread_budget", default=None)
+
+
+def thread_budget() -> int:
+    """Threads the current code may run at once: the work item's share of its worker
+    (inside :func:`call_item`), else every core of the host.  The compiled closed loop's
+    scenario threads follow it, like the BLAS threads."""
+    n = _BUDGET.get()
+    return host_cores() if n is None else max(1, int(n))
+
+
 def call_item(fn: Callable, item: Any, threads: int, shared: dict[str, Any]) -> Any:
-    """``fn(item, **shared)`` with at most ``threads`` BLAS/OpenMP threads (runs on a worker)."""
-    with threadpool_limits(threads):
-        return fn(item, **shared)
+    """``fn(item, **shared)`` with at most ``threads`` BLAS/OpenMP threads, and as many
+    threads of our own compiled code (:func:`thread_budget`); runs on a worker."""
+    token = _BUDGET.set(threads)
+    try:
+        with threadpool_limits(threads):
+            return fn(item, **shared)
+    finally:
+        _BUDGET.reset(token)
 
 
 @dataclass(frozen=True)
