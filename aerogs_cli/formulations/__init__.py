@@ -3,16 +3,17 @@
 :data:`REGISTRY` maps ``bound.formulation`` to its :class:`Formulation`, :data:`BIAS_MODELS`
 maps ``bound.bias`` to its :class:`BiasModel`.  The configuration accepts exactly their
 keys; bounds, coverage, the controller design and tuning dispatch through them.  A new
-formulation is one module (a :class:`Formulation` subclass passed to :func:`register`)
-imported here, plus its test.
+formulation is one module of this package that passes its :class:`Formulation` to
+:func:`register` (every module here is imported, in name order), plus its test.
 """
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
+
 from ..errors import ConfigError
 from .base import BiasModel, Formulation, MemberPieces
-from .normalized import NORMALIZED, sqrtm_spd
-from .paper import PAPER
 
 __all__ = [
     "Formulation",
@@ -59,5 +60,9 @@ def bias_model(name: str) -> BiasModel:
     return _lookup(BIAS_MODELS, name, "bias model")
 
 
-register(NORMALIZED)
-register(PAPER)
+# every module of the package registers its formulation when imported (name order)
+for _mod in pkgutil.iter_modules(__path__):
+    if _mod.name != "base":
+        importlib.import_module(f"{__name__}.{_mod.name}")
+
+from .normalized import sqrtm_spd  # noqa: E402  (a helper other modules use)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import register
 from .base import Formulation, MemberPieces
 
 __all__ = ["Normalized", "NORMALIZED"]
@@ -62,3 +63,5 @@ NORMALIZED = Normalized(
     dm_text="||R M^-1 R - I||_2",
     da_text="||R M^-1 (N_hat - N)||_2",
 )
+
+register(NORMALIZED)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import register
 from .base import Formulation, MemberPieces
 
 __all__ = ["Paper", "PAPER"]
@@ -51,3 +52,5 @@ PAPER = Paper(
     dm_text="||M^-1 M_hat - I||_2",
     da_text="||M^-1 (N_hat - N)||_2",
 )
+
+register(PAPER)
