@@ -41,20 +41,27 @@ from stages import RESULTS, ROOT, busy_cores, code_fingerprint, cpu_jiffies, mac
 RUNS = {"local-1": ("local", 1), "local-2": ("local", 2), "dask-1": ("dask", 1), "dask-2": ("dask", 2)}
 
 
-def tree_cpu_s() -> float:
-    """CPU seconds (user + system) of this process and all its live descendants (the local
-    backend's loky workers, the LocalCluster's nannies and workers), via psutil."""
+def tree_cpu_s() -> dict[int, float]:
+    """CPU seconds (user + system) of this process and each of its live descendants (the
+    local backend's loky workers, the LocalCluster's nannies and workers) by pid, via psutil."""
     import psutil
 
     me = psutil.Process()
-    total = 0.0
+    out = {}
     for p in [me, *me.children(recursive=True)]:
         try:
             t = p.cpu_times()
-            total += t.user + t.system
+            out[p.pid] = t.user + t.system
         except psutil.Error:  # exited in between
             pass
-    return total
+    return out
+
+
+def cpu_since(start: dict[int, float]) -> float:
+    """CPU seconds spent since ``start`` (a :func:`tree_cpu_s`) by the processes alive now:
+    a process that exited in between is not counted (so this is a lower bound), one that
+    started in between counts in full."""
+    return sum(v - start.get(pid, 0.0) for pid, v in tree_cpu_s().items())
 
 
 def log(msg: str) -> None:
@@ -106,7 +113,7 @@ def one_run(name: str, cfg, folder: Path) -> dict:
             except CheckFailed as exc:  # the artifact is written; record the check
                 failed = str(exc)
             wall = time.perf_counter() - t1
-            cpu = tree_cpu_s() - c0  # live processes only: a worker that exited is not counted
+            cpu = cpu_since(c0)  # processes alive at the end only: a worker that exited is not counted
             art = read_artifact(folder / FILENAMES[stage], stage)
             out["stages"][stage] = {"wall_s": wall, "cpu_s": cpu, "busy_cores": busy_cores(j0),
                                     "content_sha256": art.content_sha256, "check_failed": failed}  # fmt: skip
