@@ -401,3 +401,27 @@ def test_export_without_compiler_and_simulate_without_compiler(design, tmp_path,
     folder = copy_folder(design, tmp_path / "arts")
     line = one_line(invoke("simulate", "-c", QUICK, "--artifacts", folder))
     assert "no C compiler" in line and "no-cc" in line
+
+
+@pytest.mark.parametrize("K", [1, 2, 3, 4, 255, 256, 350, 511, 512, 32767])
+def test_packed_labels_decode_to_the_labels(K):
+    """label_bits-bit fields, little-endian, all ones for no sample: decoded as the C
+    reader does (three bytes at bit // 8, shifted by bit % 8), every value comes back."""
+    from aerogs_cli.compiled.lookup import LookupTables
+
+    rng = np.random.default_rng(K)
+    labels = rng.integers(-1, K, size=1001).astype(np.int16)
+    labels[:3] = [-1, K - 1, 0]
+    z = np.zeros(1)
+    lk = LookupTables(mode="dynamics", k=1, eps=1e-6, n_clusters=K, key_source=z, key_low=z, key_span=z,
+                      key_weight=z, centroids=z, group_values=[], key_group=z, key_column=z, labels=labels,
+                      n_samples=len(labels))  # fmt: skip
+    b = lk.label_bits
+    assert 2**b - 1 >= K  # room for every cluster and the "none" value
+    packed = lk.packed_labels()
+    assert packed.dtype == np.uint8 and len(packed) == -(-len(labels) * b // 8) + 2
+    bit = np.arange(len(labels)) * b
+    p = packed.astype(np.uint32)
+    word = p[bit >> 3] | (p[(bit >> 3) + 1] << 8) | (p[(bit >> 3) + 2] << 16)
+    v = (word >> (bit & 7)) & ((1 << b) - 1)
+    np.testing.assert_array_equal(np.where(v == (1 << b) - 1, -1, v), labels)

@@ -60,7 +60,8 @@ typedef struct {
     const int *key_group;
     const int *key_column;
     const REAL *group_values;
-    const short *labels;
+    const unsigned char *labels;
+    int label_bits;
     REAL params[16];
     REAL alloc[16];
     REAL alloc_inv[16];

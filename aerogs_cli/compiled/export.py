@@ -80,7 +80,7 @@ class ExportResult:
 
 
 def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
-    """(C name, array, kind) of every table; kind is real, int or short."""
+    """(C name, array, kind) of every table; kind is real, int or byte."""
     lk = t.lookup
     sizes = lk.group_size
     dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
@@ -99,13 +99,13 @@ def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
             ("group_stride", lk.group_stride, "int"), ("key_group", lk.key_group, "int"),
             ("key_column", lk.key_column, "int"),
             ("group_values", np.concatenate([v.ravel() for v in lk.group_values]), "real"),
-            ("labels", lk.labels, "short"),
+            ("labels", lk.packed_labels(), "byte"),
         ]  # fmt: skip
     return out
 
 
-_BYTES = {"real": (8, 4), "int": (4, 4), "short": (2, 2)}
-_CTYPE = {"real": "aerogs_real", "int": "int", "short": "short"}
+_BYTES = {"real": (8, 4), "int": (4, 4), "byte": (1, 1)}
+_CTYPE = {"real": "aerogs_real", "int": "int", "byte": "unsigned char"}
 
 
 def table_sizes(t: LawTables) -> list[TableSize]:
@@ -214,6 +214,7 @@ def _source(t: LawTables) -> str:
     for name in ("group_size", "group_dims", "group_offset", "group_stride", "key_group", "key_column",
                  "group_values", "labels"):  # fmt: skip
         fields[name] = f"ag_{name}" if samples else "0"
+    fields["label_bits"] = lk.label_bits
     fields.update({
         "params": reals(np.r_[t.params, np.zeros(4)]), "alloc": reals(t.alloc), "alloc_inv": reals(t.alloc_inv),
         "thrust_min": repr(t.thrust_min), "thrust_max": repr(t.thrust_max),
@@ -328,6 +329,7 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
         doc["samples_grid"] = {
             "factors": [lst(v) for v in lk.group_values], "key_group": lst(lk.key_group),
             "key_column": lst(lk.key_column), "strides": lst(lk.group_stride), "labels": lst(lk.labels),
+            "label_bits": lk.label_bits, "labels_packed_note": "the C tables pack each label in label_bits bits (little-endian; all ones: none)",
         }  # fmt: skip
     return json.dumps(doc, separators=(",", ":")) + "\n"
 

@@ -40,11 +40,11 @@ class CDesign:
         self._keep = []
 
         def arr(x, kind):
-            a = np.ascontiguousarray(x, dtype={"real": dt, "int": np.int32, "short": np.int16}[kind])
+            a = np.ascontiguousarray(x, dtype={"real": dt, "int": np.int32, "byte": np.uint8}[kind])
             if a.size == 0:
                 a = np.zeros(1, a.dtype)
             self._keep.append(a)
-            ctype = {"real": rt.real, "int": "int", "short": "short"}[kind]
+            ctype = {"real": rt.real, "int": "int", "byte": "unsigned char"}[kind]
             return ffi.cast(f"{ctype} *", ffi.from_buffer(a))
 
         s = ffi.new("aerogs_design *")
@@ -71,7 +71,8 @@ class CDesign:
             s.group_offset, s.group_stride = arr(offsets, "int"), arr(lk.group_stride, "int")
             s.key_group, s.key_column = arr(lk.key_group, "int"), arr(lk.key_column, "int")
             s.group_values = arr(np.concatenate([v.ravel() for v in lk.group_values]), "real")
-            s.labels = arr(lk.labels, "short")
+            s.labels = arr(lk.packed_labels(), "byte")
+            s.label_bits = lk.label_bits
         for i, v in enumerate(t.params):
             s.params[i] = float(v)
         for i in range(16):

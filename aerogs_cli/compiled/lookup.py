@@ -38,6 +38,9 @@ N_SOURCES = 19
 FACTOR_OF_SOURCE = (0, 1, 2, 2, 2, 2, 2, 2) + (3,) * 11
 #: Key source of each schedule slot in the ``dynamics`` lookup (None: always zero there).
 DYNAMICS_SOURCE = (0, 1, None, None, None, None, None, None, 15, 16, 17, 18)
+#: Most clusters a C table indexes (labels are 16-bit at most, the all-ones value meaning none).
+MAX_CLUSTERS = 32767
+
 #: Largest product table accepted, as a multiple of the number of samples (holes).
 MAX_FILL = 16
 
@@ -63,7 +66,8 @@ class LookupTables:
     key_group, key_column : ndarray of int, shape (d,)
         Factor of each key dimension and its column in that factor.
     labels : ndarray of int16, shape (prod n_g,)
-        Cluster of the sample at each product index (-1: none).
+        Cluster of the sample at each product index (-1: none).  The C tables hold them
+        packed (:attr:`label_bits`, :meth:`packed_labels`).
     n_samples : int
     """
 
@@ -85,6 +89,21 @@ class LookupTables:
     @property
     def group_size(self) -> np.ndarray:
         return np.array([len(v) for v in self.group_values], dtype=np.int32)
+
+    @property
+    def label_bits(self) -> int:
+        """Bits per packed label: enough for the clusters and the all-ones "no sample"."""
+        return max(1, int(self.n_clusters).bit_length())
+
+    def packed_labels(self) -> np.ndarray:
+        """The labels as :attr:`label_bits`-bit fields, little-endian, label i at bit
+        ``i * label_bits`` (all ones: no sample), plus two zero bytes so that a reader may
+        always load three bytes; uint8, shape (ceil(n * bits / 8) + 2,)."""
+        b = self.label_bits
+        none = (1 << b) - 1
+        v = np.where(self.labels < 0, none, self.labels).astype(np.uint32)
+        bits = ((v[:, None] >> np.arange(b, dtype=np.uint32)) & 1).astype(np.uint8).ravel()
+        return np.concatenate([np.packbits(bits, bitorder="little"), np.zeros(2, np.uint8)])
 
     @property
     def group_stride(self) -> np.ndarray:
@@ -133,6 +152,8 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
     slots, source, low, span, weight = _key_transform(lookup)
     d = len(source)
     K = int(lookup.n_clusters)
+    if K > MAX_CLUSTERS:
+        raise InputError(f"the C law indexes at most {MAX_CLUSTERS} clusters (this design has {K})")
     if K > 32767:
         raise InputError(f"{K} clusters: the C tables index at most 32767")
     empty = [np.zeros((0, 1))]

@@ -68,8 +68,9 @@ typedef struct {
     /* samples lookup: the training keys are the product of n_groups factors; factor g has
      * group_size[g] values of group_dims[g] key dimensions (group_values + group_offset[g],
      * row-major); key dimension j belongs to factor key_group[j] at column key_column[j].
-     * The sample with value index i_g of every factor has label
-     * labels[sum_g i_g * group_stride[g]] (-1: no such sample). */
+     * The sample with value index i_g of every factor has the label at flat index
+     * sum_g i_g * group_stride[g]: label_bits-bit fields packed little-endian, field f at
+     * bit f * label_bits (all ones: no such sample), two zero bytes at the end. */
     int n_groups;
     const int *group_size;          /* [n_groups] */
     const int *group_dims;          /* [n_groups] */
@@ -78,7 +79,8 @@ typedef struct {
     const int *key_group;           /* [n_key] */
     const int *key_column;          /* [n_key] */
     const aerogs_real *group_values;
-    const short *labels;            /* [prod group_size] */
+    const unsigned char *labels;    /* [ceil(prod group_size * label_bits / 8) + 2] */
+    int label_bits;                 /* 1..16 */
     /* model and actuation */
     aerogs_real params[16];         /* [m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g,
                                        m_p, a, b, c]; the payload entries are per step */

@@ -91,6 +91,17 @@ static int ag_lookup_centroids(const aerogs_design *d, const aerogs_real key[], 
 
 /* ---- samples lookup: best-first enumeration of the product grid ------------------- */
 
+/* the label at flat index `flat` (-1: no sample there) */
+static short ag_label(const aerogs_design *d, long flat)
+{
+    const long bit = flat * (long)d->label_bits;
+    const unsigned char *p = d->labels + (bit >> 3);
+    const unsigned long word = (unsigned long)p[0] | ((unsigned long)p[1] << 8) | ((unsigned long)p[2] << 16);
+    const unsigned long none = (1ul << d->label_bits) - 1ul;
+    const unsigned long v = (word >> (bit & 7)) & none;
+    return v == none ? (short)-1 : (short)v;
+}
+
 /* per-factor lazy sort: a binary min-heap of value indices by distance, popped into
  * value_order as ranks are needed */
 static int ag_value_less(const aerogs_real *dist, unsigned short a, unsigned short b)
@@ -236,7 +247,7 @@ static int ag_lookup_exhaustive(const aerogs_design *d, aerogs_state *st, const 
         for (g = 0; g < G; ++g) {
             flat += (long)idx[g] * d->group_stride[g];
         }
-        lab = d->labels[flat];
+        lab = ag_label(d, flat);
         ++st->visited;
         if (lab >= 0) {
             aerogs_real s = AG_LIT(0.0);
@@ -359,7 +370,7 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
                 last = g;
             }
         }
-        lab = d->labels[flat];
+        lab = ag_label(d, flat);
         if (lab >= 0) {
             for (i = 0; i < found && cluster[i] != lab; ++i) {
             }
