@@ -7,8 +7,9 @@ computed torque) and the config of the run (flight-time choices only: ``[schedul
 :class:`~aerogs_cli.control.factory.BuiltController` whose law is a
 :class:`~aerogs_cli.control.controllers.ControlLaw`.
 
-Adding a controller is one module that calls :func:`register_controller` (and its
-test); the names ``simulate.controller`` and ``simulate.compare`` accept, the CLI's
+Adding a controller is one module of :mod:`aerogs_cli.laws` that calls
+:func:`register_controller` (every module there is imported with this one), plus its
+test; the names ``simulate.controller`` and ``simulate.compare`` accept, the CLI's
 ``--controller`` help and ``benchmarks/controllers.py`` are the registry's keys.
 
 >>> @register_controller("scaled-ct", "computed torque, gains scaled", needs_design=False)  # doctest: +SKIP
@@ -32,7 +33,8 @@ if TYPE_CHECKING:
     from .control.factory import BuiltController
     from .design import Design
 
-__all__ = ["CONTROLLERS", "ControllerEntry", "register_controller", "controller_names", "check_controller_name", "build"]
+__all__ = ["CONTROLLERS", "ControllerEntry", "register_controller", "controller_names", "check_controller_name", "build",
+           "discover_controllers"]
 
 Builder = Callable[["Design | None", "Config"], "BuiltController"]
 
@@ -160,3 +162,27 @@ def _scheduled_c(design, cfg):
 
     bc = scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors, name="scheduled-c")
     return BuiltController("scheduled-c", SoftwareInTheLoop(bc.controller), bc.k, bc.note + ", exported C step", bc.T)
+
+
+# -- plugins -----------------------------------------------------------------------------
+
+
+def discover_controllers() -> list[str]:
+    """Import every module of :mod:`aerogs_cli.laws` not imported yet (each registers its
+    controller); returns the modules imported, in name order."""
+    import importlib
+    import pkgutil
+    import sys
+
+    from . import laws
+
+    done = []
+    for mod in sorted(pkgutil.iter_modules(laws.__path__), key=lambda m: m.name):
+        name = f"{laws.__name__}.{mod.name}"
+        if name not in sys.modules:
+            importlib.import_module(name)
+            done.append(name)
+    return done
+
+
+discover_controllers()

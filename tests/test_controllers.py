@@ -85,3 +85,49 @@ def test_the_simulator_refuses_an_object_without_batch(cert_cfg):
     assert not isinstance(OneState(), ControlLaw)
     with pytest.raises(TypeError, match="not a ControlLaw"):
         simulate_batch(cert_cfg.model, OneState(), [sc], sim, noise_seeds=[0], k=1, T=cert_cfg.tune.T)
+
+
+TOY_PLUGIN = '''
+"""A toy controller: computed torque at half the natural frequency (one plugin module)."""
+from aerogs_cli.controllers import register_controller
+
+
+@register_controller("toy-ct", "computed torque at half the configured wn", needs_design=False, switching=False)
+def _toy(design, cfg):
+    from aerogs_cli.control import ComputedTorque
+    from aerogs_cli.control.factory import BuiltController
+
+    wn = cfg.simulate.computed_torque_wn / 2
+    return BuiltController("toy-ct", ComputedTorque(cfg.model, wn), 0, f"toy, wn = {wn:g} rad/s", None)
+'''
+
+
+def test_a_controller_is_one_module_of_the_plugin_package(tmp_path, monkeypatch, quick_cfg, pipeline):
+    """A module dropped in aerogs_cli/laws registers a controller that the config, the
+    library and the simulate command then accept by name, with nothing else touched."""
+    import sys
+
+    from aerogs_cli import laws
+    from aerogs_cli.config import SimulateConfig
+    from aerogs_cli.controllers import discover_controllers
+
+    from .helpers import invoke
+
+    (tmp_path / "toy_plugin.py").write_text(TOY_PLUGIN)
+    monkeypatch.setattr(laws, "__path__", [*laws.__path__, str(tmp_path)])
+    monkeypatch.setattr("aerogs_cli.controllers.CONTROLLERS", CONTROLLERS)  # restored below
+    try:
+        assert discover_controllers() == ["aerogs_cli.laws.toy_plugin"]
+        assert discover_controllers() == []  # once
+        assert SimulateConfig(controller="toy-ct").controller == "toy-ct"
+        bc = build("toy-ct", None, quick_cfg)
+        assert bc.name == "toy-ct" and isinstance(bc.controller, ControlLaw)
+        res = invoke("simulate", "--design", pipeline, "-c", "configs/quick.toml", "--controller", "toy-ct",
+                     "--out", tmp_path / "toy")
+        assert res.exit_code == 0, res.output
+        assert "toy, wn = " in res.stdout
+    finally:
+        CONTROLLERS.pop("toy-ct", None)
+        sys.modules.pop("aerogs_cli.laws.toy_plugin", None)
+    with pytest.raises(ValueError):
+        SimulateConfig(controller="toy-ct")

@@ -23,7 +23,9 @@ def _run(ctx: Context, name: str):
     # the design's artifacts alone give the law (bias, formulation, T); cfg the flight-time choices
     design = design_of(*(ctx.input(s) for s in ("sample", "cluster", "bound", "tune")))
     bc = design.controller(name, cfg)
-    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=bc.T, progress=ctx.report)
+    # a law built without the design's filter constant flies with the design's
+    T = bc.T if bc.T is not None else design.T
+    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
     return bc, res, run_metrics(res)
 
 
