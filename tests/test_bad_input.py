@@ -94,6 +94,8 @@ FIELDS = [
     ("bound.percentile", NAN, "bound", ["bound.percentile", "finite"]),
     ("bound.percentile", 0.0, "bound", ["bound.percentile", "greater than 0"]),
     ("bound.calibration_batch", 10**12, "bound", ["bound.calibration_batch", "less than or equal to"]),
+    ("bound.n_jobs", 0, "bound", ["bound.n_jobs", "greater than or equal to 1"]),
+    ("bound.n_jobs", 10**6, "bound", ["bound.n_jobs", "less than or equal to"]),
     ("bound.calibration_max", 99, "bound", ["bound.calibration_max", "greater than or equal to 100"]),
     ("bound.alpha", NAN, "bound", ["bound.alpha", "finite"]),
     ("bound.delta", 0.5, "bound", ["bound.delta", "less than 0.5"]),
