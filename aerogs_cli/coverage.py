@@ -27,6 +27,7 @@ from .bounds import member_uncertainty
 from .config import ModelConfig
 from .control.design import ControllerDesign
 from .control.scheduler import ScheduleLookup
+from .execution import LocalExecutor
 from .formulations import formulation as _formulation
 from .model import bias_forces, gravity, mass_matrix
 from .robust import peak_mu
@@ -124,6 +125,8 @@ def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_r
         Loops per work item (each row's bound depends on that row only).
     executor : Executor, optional
         Runs the chunks (default: one after the other in this process).
+    progress : callable, optional
+        ``progress(task, done, total)`` over the chunks (task ``validate: blended mu``).
 
     Returns
     -------
@@ -134,14 +137,10 @@ def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_r
         ``sqrt(eig(Kp))``.
     """
     n = len(Kp)
-    starts = list(range(0, n, chunk))
-    items = [(s, min(n, s + chunk)) for s in starts]
+    items = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
     shared = dict(Kp=Kp, Kd=Kd, T=T, gm=gm, ga=ga, w_min=w_min, w_max=w_max, n_grid=n_grid, n_res=n_res)
-    if executor is None:
-        parts = [_blended_chunk(item, **shared) for item in items]
-    else:
-        parts = executor.map(_blended_chunk, items, shared=shared, n_jobs=n_jobs, task="validate: blended mu",
-                             progress=progress)  # fmt: skip
+    parts = (executor or LocalExecutor()).map(_blended_chunk, items, shared=shared, n_jobs=n_jobs,
+                                              task="validate: blended mu", progress=progress)  # fmt: skip
     return np.concatenate(parts) if parts else np.empty(0)
 
 
@@ -257,7 +256,8 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
         progress("validate: envelope coverage", 2, 3)
     Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, nb.weights, M, N)
     mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, w_min=grid["w_min"], w_max=grid["w_max"],
-                           n_grid=grid["n_grid"], n_res=max(1, grid["n_res"]), executor=executor, n_jobs=n_jobs)  # fmt: skip
+                           n_grid=grid["n_grid"], n_res=max(1, grid["n_res"]), executor=executor, n_jobs=n_jobs,
+                           progress=progress)  # fmt: skip
     if progress is not None:
         progress("validate: envelope coverage", 3, 3)
     return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=nb.weights, delta_m=dm, delta_a=da,

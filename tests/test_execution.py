@@ -161,8 +161,11 @@ def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
     Kd = np.einsum("nij,nkj->nik", R, R) * 15.0
     gm, ga = rng.uniform(0.1, 0.9, n), rng.uniform(0.0, 0.5, n)
     whole = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3)
-    parts = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3, chunk=8, executor=LocalExecutor(n_jobs=2))
+    calls = []
+    parts = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3, chunk=8, executor=LocalExecutor(n_jobs=2),
+                             progress=lambda *a: calls.append(a))  # fmt: skip
     assert np.array_equal(whole, parts) and whole.shape == (n,)
+    assert calls[0] == ("validate: blended mu", 0, 5) and calls[-1] == ("validate: blended mu", 5, 5)
     assert np.all(whole > 0) and np.any(whole >= 1) and np.any(whole < 1)
 
 

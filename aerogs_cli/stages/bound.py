@@ -52,10 +52,12 @@ def build(ctx: Context) -> StageOutput:
     common = dict(model=cfg.model, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
     run = dict(executor=ctx.executor, n_jobs=b.n_jobs, **levels)
-    cal = calibrate(calibration_scores, K, progress=ctx.report, **run, shared=dict(common, lookup=lookup, M_hat=c["M_hat"], N_hat_b=N_hat_b,
-                    nominal_scale=lb.nominal_scale, gamma_m=gm_t, gamma_a=ga_t))  # fmt: skip
-    cal1 = calibrate(calibration_scores, 1, **run, shared=dict(common, lookup=None, M_hat=M_glob, N_hat_b=N_glob,
-                     nominal_scale=g1.nominal_scale, gamma_m=gm1_t, gamma_a=ga1_t))  # fmt: skip
+    clusters = dict(common, lookup=lookup, M_hat=c["M_hat"], N_hat_b=N_hat_b, nominal_scale=lb.nominal_scale,
+                    gamma_m=gm_t, gamma_a=ga_t)  # fmt: skip
+    one_model = dict(common, lookup=None, M_hat=M_glob, N_hat_b=N_glob, nominal_scale=g1.nominal_scale,
+                     gamma_m=gm1_t, gamma_a=ga1_t)  # fmt: skip
+    cal = calibrate(calibration_scores, K, progress=ctx.report, shared=clusters, **run)
+    cal1 = calibrate(calibration_scores, 1, shared=one_model, **run)
     ctx.report("bound", 3, 3)
     gm, ga = gm_t * cal.m.factor, ga_t * cal.a.factor
     gm1, ga1 = gm1_t * cal1.m.factor, ga1_t * cal1.a.factor
