@@ -941,6 +941,9 @@ class Config(_Section):
         k = self.elbow.k_min if self.cluster.k == "elbow" else self.cluster.k
         if self.scheduler.k_neighbors > k:
             raise ValueError(f"scheduler.k_neighbors: {self.scheduler.k_neighbors} is more than the {k} clusters")
+        if self.airframe.kind != "paper" and self.simulate.engine == "compiled":
+            raise ValueError(f"simulate.engine: \"compiled\" flies the paper airframe only, not airframe.kind = "
+                             f"\"{self.airframe.kind}\": set simulate.engine = \"python\"")  # fmt: skip
         period = 1.0 / self.simulate.control_rate
         for name, d in (("scenario.duration", self.scenario.duration), ("validate.mc_duration", self.validation.mc_duration)):
             if d < 2 * period:

@@ -29,7 +29,7 @@ from .control.design import ControllerDesign
 from .control.scheduler import ScheduleLookup
 from .execution import LocalExecutor
 from .formulations import formulation as _formulation
-from .model import bias_forces, gravity, mass_matrix
+from .airframe import as_airframe
 from .robust import peak_mu
 from .sampling import EnvelopeStates, envelope_states
 
@@ -39,10 +39,11 @@ __all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "Envelop
 def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
     """True ``M`` (n, 6, 6) and bias ``N_b`` (n, 6) of each state, in the bias model
     (``N - G`` when gravity is computed online), N and N m."""
-    M = mass_matrix(model, states.q, states.payload)
-    N = bias_forces(model, states.q, states.qd, states.payload)
+    af = as_airframe(model)
+    M = af.mass_matrix(states.q, states.payload)
+    N = af.bias_forces(states.q, states.qd, states.payload)
     if gravity_online:
-        N = N - gravity(model, states.q, states.payload)
+        N = N - af.gravity(states.q, states.payload)
     return M, N
 
 

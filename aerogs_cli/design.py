@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .airframe import airframe
 from .artifacts import FILENAMES, Artifact, read_artifact
 from .config import Config, EnvelopeConfig, ModelConfig, SchedulerConfig
 from .control.controllers import Actuation, FlightController
@@ -87,6 +88,8 @@ class Design:
     config : Config
         The config recorded by ``tune`` (what the design was made with).
     model : ModelConfig
+    airframe : Airframe
+        The vehicle (``[airframe]``; the paper's is ``[model]``).
     envelope : EnvelopeConfig
         The flight envelope the design covers.
     law : ControllerDesign
@@ -114,6 +117,7 @@ class Design:
         s, c, b, g = (artifacts[x] for x in DESIGN_STAGES)
         self.config = _recorded_config(g)
         self.model = self.config.model
+        self.airframe = airframe(self.config)
         self.envelope = self.config.envelope
         self.formulation = str(g.attrs["formulation"])
         bias = bias_model(str(b.attrs["bias"]))
@@ -204,7 +208,7 @@ class Design:
         if not (np.isfinite(rate) and rate > 0):
             raise InputError(f"control_rate must be a positive number of Hz, got {control_rate}")
         sat = sim.saturation if saturation is None else bool(saturation)
-        return FlightController(self.controller(name).controller, Actuation(self.model, sat), self.T, 1.0 / rate)
+        return FlightController(self.controller(name).controller, Actuation(self.airframe, sat), self.T, 1.0 / rate)
 
 
 def _recorded_config(art: Artifact) -> Config:

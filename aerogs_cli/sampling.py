@@ -33,7 +33,8 @@ from typing import Callable
 import numpy as np
 
 from .config import EnvelopeConfig, ModelConfig, SampleConfig
-from .model import bias_forces, gravity, input_matrix, mass_matrix
+from .errors import InputError
+from .airframe import as_airframe
 from .velocity_box import box_centre, velocity_coefficients
 
 __all__ = [
@@ -147,8 +148,8 @@ def sample(
 
     Parameters
     ----------
-    model : ModelConfig
-        Physical constants.
+    model : Airframe, Config or ModelConfig
+        The vehicle (a ModelConfig is the paper airframe).
     envelope : EnvelopeConfig
         Joint range and velocity box.
     cfg : SampleConfig
@@ -161,6 +162,9 @@ def sample(
     SampleSet
         Order: payload-major, then velocity vector, then joint grid (eps1-major).
     """
+    af = as_airframe(model)
+    if af.n != 6:
+        raise InputError(f"sample: the airframe has n = {af.n} degrees of freedom; the sampling grid is for 2 arm joints (n = 6) only")
     angles = np.linspace(envelope.joint_low, envelope.joint_high, cfg.joint_grid)
     e1, e2 = np.meshgrid(angles, angles, indexing="ij")
     joints = np.column_stack([e1.ravel(), e2.ravel()])  # (g, 2)
@@ -178,14 +182,14 @@ def sample(
         parts["q"].append(q_one)
         parts["qd"].append(qd_one)
         parts["payload"].append(P)
-        parts["M"].append(mass_matrix(model, q_one, P))
-        N = bias_forces(model, q_one, qd_one, P)
-        G = gravity(model, q_one, P)
+        parts["M"].append(af.mass_matrix(q_one, P))
+        N = af.bias_forces(q_one, qd_one, P)
+        G = af.gravity(q_one, P)
         parts["N"].append(N)
         parts["G"].append(G)
-        parts["B"].append(input_matrix(q_one))
+        parts["B"].append(af.input_matrix(q_one))
         if cfg.velocity == "box":
-            parts["N_center"].append(G + box_centre(velocity_coefficients(model, q_one, P), envelope.rates))
+            parts["N_center"].append(G + box_centre(velocity_coefficients(af, q_one, P), envelope.rates))
         else:
             parts["N_center"].append(N)
         if progress is not None:

@@ -35,8 +35,13 @@ def value_to_toml(v) -> str:
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(value_to_toml(x) for x in v) + "]"
     if isinstance(v, dict):
-        return "{ " + ", ".join(f"{k} = {value_to_toml(x)}" for k, x in v.items()) + " }"
+        return "{ " + ", ".join(f"{_key(k)} = {value_to_toml(x)}" for k, x in v.items() if x is not None) + " }"
     raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def _key(k: str) -> str:
+    """A TOML key, quoted unless bare (URDF joint names may hold any character)."""
+    return k if k.replace("_", "").replace("-", "").isalnum() and k.isascii() else json.dumps(k)
 
 
 def section_to_toml(name: str, section: BaseModel) -> str:

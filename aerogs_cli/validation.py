@@ -200,7 +200,9 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
     size = MC_BATCH if batch is None else batch
     chunks = [list(range(i, min(i + size, n))) for i in range(0, n, size)]
     items = [([scenarios[i] for i in c], [v.mc_seed + i for i in c]) for c in chunks]
-    shared = dict(model=cfg.model, controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T)
+    from .airframe import airframe
+
+    shared = dict(model=airframe(cfg), controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T)
     executor = executor if executor is not None else LocalExecutor()
     rmse = np.full((n, 6), np.nan)
     mx = np.full((n, 6), np.nan)

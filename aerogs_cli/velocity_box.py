@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .airframe import as_airframe
 from .config import ModelConfig
-from .model import bias_forces, gravity
 
 __all__ = ["velocity_coefficients", "box_centre", "box_bound", "quadratic_velocity_bias"]
 
@@ -51,17 +51,18 @@ def velocity_coefficients(model: ModelConfig, q: np.ndarray, payload: np.ndarray
         ``c[n, i, j]`` (N or N m per (unit rate)^2), symmetric in ``i, j``, such that
         ``N_v = sum_ij q_dot_i q_dot_j c[n, i, j]``.
     """
+    af = as_airframe(model)
     q = np.asarray(q, float)
     payload = np.asarray(payload, float)
     n = len(q)
-    G = gravity(model, q, payload)
+    G = af.gravity(q, payload)
     E = np.eye(6)
-    diag = np.stack([bias_forces(model, q, np.broadcast_to(E[i], (n, 6)), payload) - G for i in range(6)], axis=1)
+    diag = np.stack([af.bias_forces(q, np.broadcast_to(E[i], (n, 6)), payload) - G for i in range(6)], axis=1)
     c = np.zeros((n, 6, 6, 6))
     for i in range(6):
         c[:, i, i] = diag[:, i]
         for j in range(i + 1, 6):
-            both = bias_forces(model, q, np.broadcast_to(E[i] + E[j], (n, 6)), payload) - G
+            both = af.bias_forces(q, np.broadcast_to(E[i] + E[j], (n, 6)), payload) - G
             c[:, i, j] = c[:, j, i] = 0.5 * (both - diag[:, i] - diag[:, j])
     return c
 

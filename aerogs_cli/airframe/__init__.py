@@ -11,9 +11,7 @@
 
 from __future__ import annotations
 
-import functools
-
-from ..config import AirframeConfig, Config, ModelConfig
+from ..config import AirframeConfig, Config, ModelConfig, config_to_json
 from ..errors import InputError
 from .base import Airframe, Hover
 from .paper import PaperAirframe
@@ -22,13 +20,21 @@ from .rotors import RotorTable, plus_layout, x_layout
 __all__ = ["Airframe", "Hover", "PaperAirframe", "RotorTable", "airframe", "as_airframe", "x_layout", "plus_layout"]
 
 
-@functools.lru_cache(maxsize=16)
+_CACHE: dict[str, Airframe] = {}
+
+
 def _build(af: AirframeConfig, model: ModelConfig) -> Airframe:
+    """One airframe per configuration (keyed by the sections' JSON; a URDF is read once)."""
     if af.kind == "paper":
         return PaperAirframe(model)
-    from .urdf import UrdfAirframe
+    key = config_to_json(af) + config_to_json(model)
+    if key not in _CACHE:
+        from .urdf import UrdfAirframe
 
-    return UrdfAirframe(af, g=model.g)
+        if len(_CACHE) >= 16:
+            _CACHE.clear()
+        _CACHE[key] = UrdfAirframe(af, g=model.g)
+    return _CACHE[key]
 
 
 def airframe(cfg: Config) -> Airframe:

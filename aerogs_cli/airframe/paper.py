@@ -88,7 +88,11 @@ class PaperAirframe(Airframe):
         return _alloc.allocate(self.model, u)
 
     def thrusts_unsaturated(self, u) -> np.ndarray:
-        return np.asarray(u, float)[..., :4] @ _alloc.allocation_matrix_inverse(self.model).T
+        u = np.asarray(u, float)
+        A_inv = _alloc.allocation_matrix_inverse(self.model)
+        if u.ndim == 2:  # the same arithmetic as the simulator has always used
+            return np.einsum("ij,bj->bi", A_inv, u[:, :4])
+        return u[..., :4] @ A_inv.T
 
     def plant(self):
         from ..model.pinocchio_plant import PinocchioPlant

@@ -8,7 +8,7 @@ import typer
 
 from .. import stages as _stages  # noqa: F401  (registers the stages)
 from .._version import __version__
-from . import export_cmd, inspect_cmd, stages, workflow
+from . import airframe_cmd, export_cmd, inspect_cmd, stages, workflow
 
 app = typer.Typer(
     name="aerogs",
@@ -39,6 +39,7 @@ stages.register(app)
 workflow.register(app)
 inspect_cmd.register(app)
 export_cmd.register(app)
+airframe_cmd.register(app)
 
 
 def main() -> None:

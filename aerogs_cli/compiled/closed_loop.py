@@ -33,6 +33,9 @@ def c_design_for(controller, model: ModelConfig, *, saturation: bool, T: float, 
     """The double-precision C design of a Python law, built once per law and settings."""
     law = getattr(controller, "python_law", controller)
     per = _DESIGNS.setdefault(law, {})
+    from .tables import paper_model
+
+    model = paper_model(model)
     key = (model, bool(saturation), float(T), float(dt))
     if key not in per:
         schedule, labels = getattr(getattr(law, "lookup", None), "training_", (None, None))

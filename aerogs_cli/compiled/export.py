@@ -403,7 +403,9 @@ def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
         raise InputError(f"--controller: {controller!r} cannot be exported (scheduled, hard-switch or global)")
     arts = read_design_artifacts(artifacts)
     bc, schedule, labels = design_controller(controller, cfg, arts)
-    t = law_tables(bc.controller, cfg.model, saturation=cfg.simulate.saturation, T=bc.T,
+    from ..airframe import airframe
+
+    t = law_tables(bc.controller, airframe(cfg), saturation=cfg.simulate.saturation, T=bc.T,
                    dt=1.0 / cfg.simulate.control_rate, samples_schedule=schedule, labels=labels)  # fmt: skip
     import hashlib
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Config, ModelConfig
+from ..errors import InputError
 from ..model.allocation import allocation_matrix, allocation_matrix_inverse
 from .lookup import LookupTables, lookup_tables
 
@@ -98,6 +99,22 @@ def filter_alpha(T: float, dt: float) -> float:
     return float(1.0 - np.exp(-dt / T))
 
 
+def paper_model(model) -> ModelConfig:
+    """The ``[model]`` constants the C runtime flies, from a ModelConfig or the paper airframe.
+
+    Raises
+    ------
+    InputError
+        For any other airframe: the compiled rigid-body code is the paper chain's.
+    """
+    if isinstance(model, ModelConfig):
+        return model
+    if getattr(model, "kind", None) == "paper":
+        return model.model
+    raise InputError(f"the compiled engine flies the paper airframe only, not this {getattr(model, 'kind', type(model).__name__)} "
+                     "airframe: set simulate.engine = \"python\"")  # fmt: skip
+
+
 def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt: float,
                samples_schedule=None, labels=None) -> LawTables:  # fmt: skip
     """Tables of a Python law.
@@ -114,6 +131,7 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
     """
     from ..control.controllers import ComputedTorque, ScheduledController
 
+    model = paper_model(model)
     common = dict(params=model_params(model), alloc=allocation_matrix(model), alloc_inv=allocation_matrix_inverse(model),
                   thrust_min=float(model.thrust_min), thrust_max=float(model.thrust_max),
                   joint_torque_max=float(model.joint_torque_max), saturation=bool(saturation),

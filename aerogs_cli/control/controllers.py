@@ -26,13 +26,12 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 from ..config import ModelConfig
-from ..model import allocate, inputs_from_force
-from ..model.allocation import allocation_matrix_inverse
+from ..airframe import as_airframe
 from .design import ControllerDesign
 from .scheduler import ScheduleLookup
 
 if TYPE_CHECKING:
-    from ..model.pinocchio_plant import PinocchioPlant
+    from ..airframe import Airframe
 
 __all__ = [
     "Command",
@@ -74,19 +73,17 @@ def schedule_vector(q: np.ndarray, qd: np.ndarray, payload: np.ndarray) -> np.nd
 
 
 class _OnlineModel:
-    """Exact model terms for a declared payload: one Pinocchio model per distinct payload."""
+    """Exact model terms for a declared payload: one Pinocchio plant of the airframe per distinct payload."""
 
-    def __init__(self, model: ModelConfig):
-        self.model = model
-        self._engines: dict[tuple, "PinocchioPlant"] = {}
+    def __init__(self, model: "Airframe | ModelConfig"):
+        self.airframe = as_airframe(model)
+        self._engines: dict[tuple, object] = {}
 
-    def engine(self, payload: np.ndarray) -> "PinocchioPlant":
+    def engine(self, payload: np.ndarray):
         key = tuple(float(x) for x in payload)
         eng = self._engines.get(key)
         if eng is None:
-            from ..model.pinocchio_plant import PinocchioPlant
-
-            eng = PinocchioPlant(self.model)
+            eng = self.airframe.plant()
             eng.set_payload(payload)
             self._engines[key] = eng
         return eng
@@ -223,17 +220,18 @@ class Actuated:
 class Actuation:
     """``Q -> u = B(q)^-1 Q -> rotor thrusts -> saturation -> u applied``."""
 
-    def __init__(self, model: ModelConfig, saturation: bool = True):
+    def __init__(self, model: "Airframe | ModelConfig", saturation: bool = True):
         self.model = model
+        self.airframe = as_airframe(model)
         self.saturation = saturation
-        self.A_inv = allocation_matrix_inverse(model)
 
     def batch(self, q: np.ndarray, Q: np.ndarray) -> Actuated:
-        """q, Q of shape (B, 6) -> u (B, 6), thrusts (B, 4), saturated (B,)."""
-        u = inputs_from_force(q, Q)
+        """q, Q of shape (B, n) -> u (B, n), thrusts (B, r), saturated (B,)."""
+        af = self.airframe
+        u = af.inputs_from_force(q, Q)
         if not self.saturation:
-            return Actuated(u=u, thrusts=np.einsum("ij,bj->bi", self.A_inv, u[:, :4]), saturated=np.zeros(len(q), bool))
-        thrusts, applied, flags = allocate(self.model, u)
+            return Actuated(u=u, thrusts=af.thrusts_unsaturated(u), saturated=np.zeros(len(q), bool))
+        thrusts, applied, flags = af.allocate(u)
         return Actuated(u=applied, thrusts=thrusts, saturated=flags.any(axis=1))
 
     def __call__(self, q: np.ndarray, Q: np.ndarray) -> Actuated:

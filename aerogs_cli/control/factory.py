@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..airframe import airframe
 from ..config import Config
 from ..formulations import bias_model
 from ..tuning import GLOBAL_SEED_OFFSET, nominal_inertia  # noqa: F401 (GLOBAL_SEED_OFFSET: re-export)
@@ -120,7 +121,7 @@ def build_from_design(name: str, design, cfg: Config | None = None) -> BuiltCont
 def computed_torque(cfg: Config, T: float | None = None) -> BuiltController:
     """Computed torque with the exact model of ``cfg.model`` and ``simulate.computed_torque_wn``."""
     wn = cfg.simulate.computed_torque_wn
-    return BuiltController("computed-torque", ComputedTorque(cfg.model, wn), 0,
+    return BuiltController("computed-torque", ComputedTorque(airframe(cfg), wn), 0,
                            f"exact M, N online; uniform gains wn = {wn:g} rad/s", T)  # fmt: skip
 
 
@@ -131,7 +132,7 @@ def scheduled_law(design, cfg: Config, *, k: int, name: str = "scheduled") -> Bu
     # the C lookup's tables are built from them
     lookup.training_ = (design.artifacts["sample"]["schedule"], design.artifacts["cluster"]["labels"])
     note = f"{k} nearest clusters ({sc.lookup} lookup)" if k > 1 else f"nearest cluster only ({sc.lookup} lookup)"
-    return BuiltController(name, ScheduledController(design.model, design.law, lookup), k, note, design.T)
+    return BuiltController(name, ScheduledController(design.airframe, design.law, lookup), k, note, design.T)
 
 
 def global_law(design, cfg: Config) -> BuiltController:
@@ -141,5 +142,5 @@ def global_law(design, cfg: Config) -> BuiltController:
     high = np.asarray(s.attrs["schedule_high"], float)
     g_design, beta = global_design(design.config, design.artifacts["bound"], design.artifacts["tune"])
     lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), cfg.scheduler.weights, lookup="centroids", k=1)
-    return BuiltController("global", ScheduledController(design.model, g_design, lookup), 1,
+    return BuiltController("global", ScheduledController(design.airframe, g_design, lookup), 1,
                            f"one model (K = 1), beta = {beta:.3g}", design.T)  # fmt: skip

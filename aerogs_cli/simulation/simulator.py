@@ -29,7 +29,7 @@ import numpy as np
 from ..config import ModelConfig, ScenarioConfig, SimulateConfig
 from ..control.controllers import Actuation, ControlLaw, FlightController
 from ..errors import DivergenceError, InputError
-from ..model import generalized_force
+from ..airframe import as_airframe
 from .scenario import payload_at, reference
 
 __all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "divergence", "simulate", "simulate_batch"]
@@ -216,6 +216,7 @@ def simulate_batch(
 
         if supports(controller):
             return simulate_compiled(model, controller, inp, cfg, k=k, T=T, progress=progress)
+    af = as_airframe(model)
     B = len(scenarios)
     n, dt_c, sub, h, t = inp.n, inp.dt_c, inp.sub, inp.h, inp.t
     q_des, qd_des, qdd_des = inp.q_des, inp.qd_des, inp.qdd_des
@@ -224,16 +225,14 @@ def simulate_batch(
     if hasattr(controller, "flight_controller"):  # a C law brings its own step (filter, law, actuation)
         fc = controller.flight_controller(saturation=cfg.saturation, T=T, dt=dt_c)
     else:
-        fc = FlightController(controller, Actuation(model, saturation=cfg.saturation), T, dt_c)
-    from ..model.pinocchio_plant import PinocchioPlant
-
-    plants = [PinocchioPlant(model) for _ in range(B)]
+        fc = FlightController(controller, Actuation(af, saturation=cfg.saturation), T, dt_c)
+    plants = [af.plant() for _ in range(B)]
     pay_changed = np.ones((B, n), dtype=bool)  # the true payload is set where it changes
     pay_changed[:, 1:] = (pay_true[:, 1:] != pay_true[:, :-1]).any(axis=2)
     x_q, x_qd = inp.x_q.copy(), inp.x_qd.copy()
 
     log_q, log_qd, log_u, log_Q = (np.zeros((B, n, 6)) for _ in range(4))
-    log_thrust = np.zeros((B, n, 4))
+    log_thrust = np.zeros((B, n, af.rotors.count))
     log_nb = np.zeros((B, n, k), dtype=np.int64)
     log_w = np.zeros((B, n, k))
     log_sat = np.zeros((B, n), dtype=bool)
@@ -258,7 +257,7 @@ def simulate_batch(
         log_ct[rows, i] = (_time.perf_counter() - t0) / len(rows)
         u = st.u
         log_u[rows, i], log_thrust[rows, i], log_sat[rows, i] = u, st.rotor_thrusts, st.saturated
-        log_Q[rows, i] = generalized_force(x_q[rows], u)
+        log_Q[rows, i] = af.generalized_force(x_q[rows], u)
         m = st.clusters.shape[1]
         if m:
             log_nb[rows, i, :m], log_w[rows, i, :m] = st.clusters, st.weights

@@ -30,7 +30,10 @@ def build(ctx: Context) -> StageOutput:
     labels = c["labels"]
     K = len(c["counts"])
     box_mode = str(s.attrs["velocity"]) == "box"
-    box = VelocityBox(cfg.model, s["q"], s["payload"], cfg.envelope.rates) if box_mode else None
+    from ..airframe import airframe
+
+    af = airframe(cfg)
+    box = VelocityBox(af, s["q"], s["payload"], cfg.envelope.rates) if box_mode else None
     ctx.report("bound", 0, 3)
     lb = local_bounds(s["M"], N_b, labels, c["M_hat"], N_hat_b, percentile=b.percentile, nominal=b.nominal, box=box)
     ctx.report("bound", 1, 3)
@@ -49,7 +52,7 @@ def build(ctx: Context) -> StageOutput:
     lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1,
                             samples_schedule=s["schedule"], labels=labels)  # fmt: skip
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
-    common = dict(model=cfg.model, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
+    common = dict(model=af, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
     run = dict(executor=ctx.executor, n_jobs=b.n_jobs, **levels)
     clusters = dict(common, lookup=lookup, M_hat=c["M_hat"], N_hat_b=N_hat_b, nominal_scale=lb.nominal_scale,
@@ -136,6 +139,7 @@ SPEC = register(
             "bound.calibration_batch",
             "bound.calibration_max",
             "model",
+            "airframe",
             "envelope",
             "scheduler.weights",
             "scheduler.lookup",

@@ -10,9 +10,11 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
+    from ..airframe import airframe
     from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, envelope_ranges, sample
+
     cfg = ctx.cfg
-    s = sample(cfg.model, cfg.envelope, cfg.sample, progress=ctx.report)
+    s = sample(airframe(cfg), cfg.envelope, cfg.sample, progress=ctx.report)
     env_low, env_high = envelope_ranges(cfg.envelope)
     units_q = "m, rad, rad, rad, rad, rad"
     datasets = {
@@ -57,7 +59,7 @@ SPEC = register(
     StageSpec(
         name="sample",
         filename="samples.h5",
-        sections=("model", "envelope", "sample"),
+        sections=("model", "airframe", "envelope", "sample"),
         build=build,
         required_datasets=("schedule", "q", "qd", "M", "N", "B", "G"),
         required_attrs=("schedule_names", "schedule_low", "schedule_high", "n_invalid"),

@@ -25,7 +25,9 @@ def _run(ctx: Context, name: str):
     bc = design.controller(name, cfg)
     # a law built without the design's filter constant flies with the design's
     T = bc.T if bc.T is not None else design.T
-    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
+    from ..airframe import airframe
+
+    res = simulate(airframe(cfg), bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
     return bc, res, run_metrics(res)
 
 
@@ -38,8 +40,11 @@ def thrust_deviation_rms(res, model) -> float:
     """
     import numpy as np
 
-    m_total = model.m_uav + model.link1_mass + model.link2_mass + res.payload[:, 0]
-    return float(np.sqrt(np.mean((res.u[:, 0] - m_total * model.g) ** 2)))
+    from ..airframe import as_airframe
+
+    af = as_airframe(model)
+    m_total = af.total_mass() + res.payload[:, 0]
+    return float(np.sqrt(np.mean((res.u[:, 0] - m_total * af.g) ** 2)))
 
 
 def comparison_rows(results: dict[str, RunMetrics | str], extras: dict[str, dict] | None = None) -> list[dict]:
@@ -250,7 +255,7 @@ SPEC = register(
         # the law's constants (bias model, formulation, gains, T) come from the design's
         # artifacts, not from [bound] or [tune]; strict_envelope changes no result (it only
         # refuses): kept out of the hash
-        sections=("simulate", "scenario", "scheduler", "model"),
+        sections=("simulate", "scenario", "scheduler", "model", "airframe"),
         ignore=("scheduler.n_candidates", "simulate.strict_envelope"),
         inputs=("sample", "cluster", "bound", "tune"),
         # when both run, the certificate first: a failed validation stops `aerogs run` before the flight

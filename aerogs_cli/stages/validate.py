@@ -33,7 +33,9 @@ def build(ctx: Context) -> StageOutput:
     law = built.controller
     states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
     grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
-    cov = envelope_coverage(cfg.model, states, law.lookup, law.design, c["M_hat"],
+    from ..airframe import airframe
+
+    cov = envelope_coverage(airframe(cfg), states, law.lookup, law.design, c["M_hat"],
                             c["N_hat_velocity"] if gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
                             g["Kp"], g["Kd"], T=float(g.attrs["T"]), e_tol=e_tol, grid=grid, progress=ctx.report,
                             executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
@@ -159,6 +161,7 @@ SPEC = register(
             "envelope",
             "scheduler",
             "model",
+            "airframe",
             "tune.n_grid",
             "tune.n_resonance",
             "tune.n_peaks",
