@@ -165,6 +165,9 @@ def sample(
     af = as_airframe(model)
     if af.n != 6:
         raise InputError(f"sample: the airframe has n = {af.n} degrees of freedom; the sampling grid is for 2 arm joints (n = 6) only")
+    if envelope.joint_low < af.joint_low.max() or envelope.joint_high > af.joint_high.min():
+        raise InputError(f"envelope joint range [{envelope.joint_low:g}, {envelope.joint_high:g}] rad leaves the airframe's joint "
+                         f"limits [{af.joint_low.max():g}, {af.joint_high.min():g}] rad")  # fmt: skip
     angles = np.linspace(envelope.joint_low, envelope.joint_high, cfg.joint_grid)
     e1, e2 = np.meshgrid(angles, angles, indexing="ij")
     joints = np.column_stack([e1.ravel(), e2.ravel()])  # (g, 2)

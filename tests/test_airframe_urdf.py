@@ -175,3 +175,15 @@ def test_velocity_map_derivative_is_the_time_derivative():
     h = 1e-6
     dS = (velocity_map(q + h * qd, held=False) - velocity_map(q - h * qd, held=False)) / (2 * h)
     np.testing.assert_allclose(velocity_map_dot(q, qd, (0.0, 0.0)), dS[:, 2:] @ qd, atol=1e-8)
+
+
+def test_velocity_part_of_urdf_bias_is_the_polarised_quadratic_form():
+    """The velocity-box bound needs N - G quadratic in q_dot: the coefficients by
+    polarisation reproduce N - G at random rates for a URDF airframe."""
+    from aerogs_cli.velocity_box import quadratic_velocity_bias, velocity_coefficients
+
+    af = borinot()
+    rng = np.random.default_rng(7)
+    q, qd, p = random_states(rng, 6, k=12)
+    c = velocity_coefficients(af, q, p)
+    np.testing.assert_allclose(quadratic_velocity_bias(c, qd), af.bias_forces(q, qd, p) - af.gravity(q, p), atol=1e-12)

@@ -1,0 +1,135 @@
+"""``aerogs airframe -c CONFIG``: the report, and the bad-airframe table (each case one
+line on stderr, exit 2)."""
+
+from __future__ import annotations
+
+import re
+import shutil
+
+import pytest
+from typer.testing import CliRunner
+
+from aerogs_cli.cli import app
+
+from .conftest import ROOT
+
+AIRFRAMES = ROOT / "configs" / "airframes"
+ENV = {"COLUMNS": "400", "TERM": "xterm"}
+
+BODY = """
+  <link name="body"><inertial><origin xyz="0 0 0"/><mass value="{mass}"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.03"/></inertial></link>
+"""
+ARM = """
+  <link name="arm"><inertial><origin xyz="0 0 -0.1"/><mass value="0.2"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.0001"/></inertial></link>
+  <joint name="j1" type="revolute"><origin xyz="0 0 -0.05"/><parent link="body"/><child link="arm"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="2" velocity="10"/></joint>
+  <link name="tool"/>
+  <joint name="jt" type="fixed"><origin xyz="0 0 -0.2"/><parent link="arm"/><child link="tool"/></joint>
+"""
+
+
+def urdf(body=BODY.format(mass=1.5), arm=ARM, extra="") -> str:
+    return f'<?xml version="1.0"?>\n<robot name="t">{body}{arm}{extra}\n</robot>\n'
+
+
+def rotors(thrust_max=10.0, tilt=None) -> str:
+    rows = []
+    for i, (x, y, s) in enumerate([(0.2, 0.2, "ccw"), (-0.2, 0.2, "cw"), (-0.2, -0.2, "ccw"), (0.2, -0.2, "cw")]):
+        axis = f", axis = {tilt}" if tilt and i == 2 else ""
+        rows.append(f'  {{ name = "r{i}", position = [{x}, {y}, 0.0], spin = "{s}", k = 0.02, thrust_max = {thrust_max}{axis} }},')
+    return "rotors = [\n" + "\n".join(rows) + "\n]\n"
+
+
+def config(urdf_name="v.urdf", grasp="tool", rotor_text=None, extra="") -> str:
+    return (f'[airframe]\nkind = "urdf"\nurdf = "{urdf_name}"\ngrasp_frame = "{grasp}"\n{extra}'
+            f'{rotors() if rotor_text is None else rotor_text}\n[simulate]\nengine = "python"\n')  # fmt: skip
+
+
+def run(tmp_path, cfg_text, urdf_text=None):
+    if urdf_text is not None:
+        (tmp_path / "v.urdf").write_text(urdf_text)
+    (tmp_path / "c.toml").write_text(cfg_text)
+    return CliRunner().invoke(app, ["airframe", "-c", str(tmp_path / "c.toml")], env=ENV)
+
+
+def test_good_airframe_report(tmp_path):
+    res = run(tmp_path, config(), urdf())
+    assert res.exit_code == 0, res.output
+    assert "n = 5 degrees of freedom" in res.output and "total mass 1.7 kg" in res.output
+    assert "allocation rank 4 of 4" in res.output and "hover feasible" in res.output
+    # hover thrust per rotor: 1.7 kg * 9.81 / 4 with the arm hanging under the centre
+    assert len(re.findall(r"4\.169", res.output)) == 4
+
+
+def test_borinot_report():
+    res = CliRunner().invoke(app, ["airframe", "-c", str(ROOT / "configs" / "borinot.toml")], env=ENV)
+    assert res.exit_code == 0, res.output
+    assert "total mass 2.9105 kg" in res.output and "rotor5" in res.output and "rank 4 of 4" in res.output
+
+
+CASES = {
+    "missing file": (config(urdf_name="nowhere.urdf"), None, "URDF not found"),
+    "not XML": (config(), "<robot><link name='a'>", "not valid XML"),
+    "not a URDF": (config(), "<?xml version='1.0'?><sdf/>", "not a URDF"),
+    "missing inertia": (config(), urdf(arm=ARM.replace('<inertial><origin xyz="0 0 -0.1"/><mass value="0.2"/>\n'
+                                                       '    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.0001"/></inertial>', "")),
+                        "link 'arm' (moved by joint 'j1') has no <inertial>"),
+    "zero mass": (config(), urdf(body=BODY.format(mass=0.0)), "base link 'body' has zero mass"),
+    "negative mass": (config(), urdf(arm=ARM.replace('mass value="0.2"', 'mass value="-0.2"')), "negative mass"),
+    "closed chain": (config(), urdf(extra='<joint name="loop" type="fixed"><parent link="body"/><child link="tool"/></joint>'),
+                     "closed chain: link 'tool'"),
+    "floating joint inside": (config(), urdf(extra='<link name="m"><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" ixz="0" '
+                                               'iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link><joint name="fl" type="floating">'
+                                               '<parent link="arm"/><child link="m"/></joint>'),
+                              "joint 'fl' is floating inside the tree"),
+    "grasp frame missing": (config(grasp="hand"), urdf(), "grasp frame 'hand' does not exist"),
+    "cannot hover": (config(rotor_text=rotors(thrust_max=3.0)), urdf(), "cannot hover the vehicle"),
+    "tilted rotor": (config(rotor_text=rotors(tilt="[0.0, 0.3, 0.95]")), urdf(), "rotor 'r2' is tilted"),
+    "rotor-like joint": (config(), urdf(extra='<link name="prop0"><inertial><mass value="0.01"/><inertia ixx="1e-6" ixy="0" ixz="0" '
+                                            'iyy="1e-6" iyz="0" izz="1e-6"/></inertial></link><joint name="jp" type="continuous">'
+                                            '<parent link="body"/><child link="prop0"/><axis xyz="0 0 1"/></joint>'),
+                         "looks like a rotor"),
+    "unknown joint": (config(extra='joints = ["j9"]\n'), urdf(), "no joint named 'j9'"),
+    "compiled engine": (config().replace('engine = "python"', 'engine = "compiled"'), urdf(), "flies the paper airframe only"),
+    "paper with urdf keys": ('[airframe]\ngrasp_frame = "tool"\n', None, "only for kind"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_airframe_is_one_line_exit_2(tmp_path, case):
+    cfg_text, urdf_text, message = CASES[case]
+    res = run(tmp_path, cfg_text, urdf_text)
+    assert res.exit_code == 2, (case, res.output)
+    out = res.output.strip()
+    assert "Traceback" not in out and len(out.splitlines()) == 1, out
+    assert message in out, out
+
+
+def test_rotors_from_urdf_frames_lock_rotor_joints(tmp_path):
+    """Rotors named by URDF links: their joints are locked, the positions come from the tree."""
+    extra = "".join(
+        f'<link name="rotor_{i}"><inertial><mass value="0.01"/><inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" '
+        f'izz="1e-6"/></inertial></link><joint name="jr{i}" type="continuous"><origin xyz="{x} {y} 0.03"/>'
+        f'<parent link="body"/><child link="rotor_{i}"/><axis xyz="0 0 1"/></joint>'
+        for i, (x, y) in enumerate([(0.2, 0.2), (-0.2, 0.2), (-0.2, -0.2), (0.2, -0.2)])
+    )
+    rot = "rotors = [\n" + "\n".join(
+        f'  {{ name = "r{i}", frame = "rotor_{i}", spin = "{s}", k = 0.02, thrust_max = 10.0 }},'
+        for i, s in enumerate(["ccw", "cw", "ccw", "cw"])
+    ) + "\n]\n"
+    res = run(tmp_path, config(rotor_text=rot), urdf(extra=extra))
+    assert res.exit_code == 0, res.output
+    assert "n = 5 degrees of freedom" in res.output  # the four continuous rotor joints are not DOFs
+    assert res.output.count("0.03 ") >= 4 or res.output.count("0.03") >= 4
+
+
+def test_urdf_path_is_relative_to_the_config(tmp_path):
+    sub = tmp_path / "cfg"
+    sub.mkdir()
+    shutil.copy(AIRFRAMES / "borinot_flying_arm_2.urdf", sub / "b.urdf")
+    text = (ROOT / "configs" / "borinot.toml").read_text().replace("airframes/borinot_flying_arm_2.urdf", "b.urdf")
+    (sub / "c.toml").write_text(text)
+    res = CliRunner().invoke(app, ["airframe", "-c", str(sub / "c.toml")], env=ENV)
+    assert res.exit_code == 0, res.output
