@@ -1,0 +1,59 @@
+"""Stages on the Airframe interface: the paper vehicle as a URDF gives the same samples
+and flies the same as the generated paper airframe; airframes the stages cannot do yet
+are refused in one line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aerogs_cli.airframe import PaperAirframe
+from aerogs_cli.config import EnvelopeConfig, ModelConfig, SampleConfig, ScenarioConfig, SimulateConfig
+from aerogs_cli.control.controllers import ComputedTorque
+from aerogs_cli.errors import InputError
+from aerogs_cli.sampling import sample
+from aerogs_cli.simulation.simulator import simulate
+
+from .test_airframe_urdf import paper_urdf
+
+
+def test_sampling_the_paper_urdf_equals_sampling_the_generated_model():
+    env = EnvelopeConfig(joint_low=-0.5, joint_high=0.5)
+    cfg = SampleConfig(joint_grid=3, masses=(0.0, 0.3), dimensions=((0.1, 0.02, 0.02),))
+    a, b = sample(ModelConfig(), env, cfg), sample(paper_urdf(), env, cfg)
+    for name in ("M", "N", "G", "B", "N_center"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.abs(x - y).max() <= 1e-12 * np.abs(x).max(), name
+    np.testing.assert_array_equal(a.schedule, b.schedule)
+
+
+def test_the_paper_urdf_flies_like_the_paper_airframe():
+    """Computed torque on both plants (hand-built chain vs composite-root URDF): same flight to rounding."""
+    scen = ScenarioConfig(duration=0.3)
+    sim = SimulateConfig(engine="python")
+    runs = [simulate(af, ComputedTorque(af, 8.0), scen, sim, k=1, T=0.01) for af in (PaperAirframe(ModelConfig()), paper_urdf())]
+    np.testing.assert_allclose(runs[1].q, runs[0].q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(runs[1].rotor_thrust, runs[0].rotor_thrust, rtol=1e-9, atol=1e-9)
+    assert np.ptp(runs[0].q[:, 4]) > 1e-3  # the arm moved
+
+
+def test_sample_refuses_an_airframe_with_other_than_two_joints(tmp_path):
+    from aerogs_cli.airframe.urdf import UrdfAirframe
+    from aerogs_cli.config import AirframeConfig, RotorConfig
+
+    from .test_airframe_cli import urdf
+
+    (tmp_path / "one.urdf").write_text(urdf())
+    rot = tuple(RotorConfig(name=f"r{i}", position=(x, y, 0.0), spin=s, k=0.02, thrust_max=10.0)
+                for i, (x, y, s) in enumerate([(0.2, 0.2, "ccw"), (-0.2, 0.2, "cw"), (-0.2, -0.2, "ccw"), (0.2, -0.2, "cw")]))  # fmt: skip
+    af = UrdfAirframe(AirframeConfig(kind="urdf", urdf=str(tmp_path / "one.urdf"), grasp_frame="tool", rotors=rot))
+    assert af.n == 5
+    with pytest.raises(InputError, match="n = 5 degrees of freedom"):
+        sample(af, EnvelopeConfig(joint_low=-0.5, joint_high=0.5), SampleConfig(joint_grid=2, masses=(0.0,)))
+
+
+def test_envelope_outside_the_joint_limits_is_refused():
+    from .test_airframe_urdf import borinot
+
+    with pytest.raises(InputError, match="leaves the airframe's joint limits"):
+        sample(borinot(), EnvelopeConfig(joint_low=-2.0, joint_high=0.5), SampleConfig(joint_grid=2, masses=(0.0,)))
