@@ -173,7 +173,7 @@ def build(ctx: Context) -> StageOutput:
         "disturbance": Dataset(res.disturbance, "N, N m", "external generalised force on [t_i, t_i+1)"),
         "payload": Dataset(res.payload, "kg, m, m, m", "true payload [m_p, a, b, c]"),
         "payload_declared": Dataset(res.payload_declared, "kg, m, m, m", "payload declared to the controller"),
-        "rotor_thrust": Dataset(res.rotor_thrust, "N", "rotor thrusts T1..T4"),
+        "rotor_thrust": Dataset(res.rotor_thrust, "N", "rotor thrusts, one column per rotor of the airframe (T1..T4 for the paper)"),
         "active_cluster": Dataset(active, "1", "top-1 cluster"),
         "neighbors": Dataset(res.neighbors, "1", "blended clusters, nearest first"),
         "weights": Dataset(res.weights, "1", "blending weights"),
