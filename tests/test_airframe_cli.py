@@ -133,3 +133,13 @@ def test_urdf_path_is_relative_to_the_config(tmp_path):
     (sub / "c.toml").write_text(text)
     res = CliRunner().invoke(app, ["airframe", "-c", str(sub / "c.toml")], env=ENV)
     assert res.exit_code == 0, res.output
+
+
+def test_five_dof_arm_is_described_and_run_refuses_in_one_line(tmp_path):
+    cfg = ROOT / "configs" / "borinot-arm5.toml"
+    res = CliRunner().invoke(app, ["airframe", "-c", str(cfg)], env=ENV)
+    assert res.exit_code == 0, res.output
+    assert "n = 9 degrees of freedom" in res.output and "flying_arm_5__j_link_4_link_5" in res.output
+    res = CliRunner().invoke(app, ["run", "-c", str(cfg), "--artifacts", str(tmp_path / "a")], env=ENV)
+    assert res.exit_code == 2, res.output
+    assert "n = 9 degrees of freedom" in res.output and "Traceback" not in res.output

@@ -42,7 +42,15 @@ def borinot() -> UrdfAirframe:
     return UrdfAirframe(cfg)
 
 
-def random_states(rng, n, k=40, nj=2):
+def borinot_arm5() -> UrdfAirframe:
+    """Borinot's base with hextilt's 5-DOF arm (n = 9)."""
+    b = borinot().config
+    cfg = b.model_copy(update={"urdf": str(AIRFRAMES / "borinot_flying_arm_5.urdf"), "grasp_frame": "flying_arm_5__gripper"})
+    return UrdfAirframe(cfg)
+
+
+def random_states(rng, n, k=40, nj=None):
+    nj = n - 4 if nj is None else nj
     q = np.column_stack([rng.uniform(-1, 1, k), rng.uniform(-0.6, 0.6, (k, 2)), rng.uniform(-np.pi, np.pi, k),
                          rng.uniform(-1.5, 1.5, (k, nj))])  # fmt: skip
     qd = rng.normal(0.0, 1.0, (k, n))
@@ -69,7 +77,7 @@ def test_paper_as_urdf_equals_generated_model():
     assert urdf.total_mass() == pytest.approx(gen.total_mass(), rel=1e-15)
 
 
-@pytest.mark.parametrize("make", [borinot, paper_urdf], ids=["borinot", "paper"])
+@pytest.mark.parametrize("make", [borinot, paper_urdf, borinot_arm5], ids=["borinot", "paper", "arm5"])
 def test_dynamics_against_aba_on_the_free_floating_model(make):
     """M q_ddot + N = Q with q_ddot from Pinocchio's aba (x, y free), mapped to the Euler coordinates."""
     af = make()
