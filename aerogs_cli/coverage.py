@@ -39,11 +39,9 @@ __all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "Envelop
 def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
     """True ``M`` (n, 6, 6) and bias ``N_b`` (n, 6) of each state, in the bias model
     (``N - G`` when gravity is computed online), N and N m."""
-    af = as_airframe(model)
-    M = af.mass_matrix(states.q, states.payload)
-    N = af.bias_forces(states.q, states.qd, states.payload)
+    M, N, G = as_airframe(model).dynamics(states.q, states.qd, states.payload)
     if gravity_online:
-        N = N - af.gravity(states.q, states.payload)
+        N = N - G
     return M, N
 
 

@@ -195,3 +195,12 @@ def test_velocity_part_of_urdf_bias_is_the_polarised_quadratic_form():
     q, qd, p = random_states(rng, 6, k=12)
     c = velocity_coefficients(af, q, p)
     np.testing.assert_allclose(quadratic_velocity_bias(c, qd), af.bias_forces(q, qd, p) - af.gravity(q, p), atol=1e-12)
+
+
+def test_dynamics_in_one_pass_equals_the_three_calls():
+    af = borinot()
+    q, qd, p = random_states(np.random.default_rng(8), 6, k=9)
+    M, N, G = af.dynamics(q, qd, p)
+    np.testing.assert_array_equal(M, af.mass_matrix(q, p))
+    np.testing.assert_array_equal(N, af.bias_forces(q, qd, p))
+    np.testing.assert_array_equal(G, af.gravity(q, p))

@@ -144,6 +144,14 @@ class Airframe(ABC):
     def gravity(self, q, payload) -> np.ndarray:
         """G(q, payload), shape (k, n): N and N m."""
 
+    def dynamics(self, q, qd, payload) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(M, N, G)`` at the same states in one call, shapes (k, n, n), (k, n), (k, n).
+
+        The same values as :meth:`mass_matrix`, :meth:`bias_forces` and :meth:`gravity`
+        (an airframe may compute them in one pass).
+        """
+        return self.mass_matrix(q, payload), self.bias_forces(q, qd, payload), self.gravity(q, payload)
+
     @abstractmethod
     def plant(self):
         """A new single-state plant (working buffers of its own) for the simulator.

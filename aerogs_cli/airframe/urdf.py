@@ -58,6 +58,7 @@ class _Built:
         frame = model.frames[fid]
         self.joint = int(frame.parentJoint)
         self.place = frame.placement * pin.SE3(np.eye(3), offset)
+        self._R, self._c = self.place.rotation.copy(), self.place.translation.copy()
         self.inertia0 = model.inertias[self.joint].copy()
         self.payload = None
         self.set_payload(np.zeros(4))
@@ -66,8 +67,18 @@ class _Built:
         key = tuple(float(x) for x in p)
         if key == self.payload:
             return
-        self.model.inertias[self.joint] = self.inertia0 + self.place.act(cuboid_inertia(key))
+        m, a, b, c = key
+        # place.act(cuboid_inertia(key)) written out: centre at the placement, R diag(I) R^T
+        Ib = (m / 12.0) * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+        R = self._R
+        self.model.inertias[self.joint] = self.inertia0 + pin.Inertia(m, self._c, (R * Ib) @ R.T)
         self.payload = key
+
+
+def _project(S: np.ndarray, Mp: np.ndarray) -> np.ndarray:
+    """``S^T M_p S`` per row: (k, nv, n), (k, nv, nv) -> (k, n, n); M_p from its upper triangle."""
+    Mp = np.triu(Mp) + np.swapaxes(np.triu(Mp, 1), 1, 2)
+    return np.swapaxes(S, 1, 2) @ Mp @ S
 
 
 class UrdfAirframe(Airframe):
@@ -239,12 +250,15 @@ class UrdfAirframe(Airframe):
             raise InputError(f"batch sizes do not broadcast: {[a.shape[0] for a in arrays]}")
         return [np.broadcast_to(a, (k, a.shape[1])) for a in arrays]
 
-    def _groups(self, p: np.ndarray):
-        """Row indices per distinct payload (the model's inertia is set once per group)."""
+    @staticmethod
+    def _groups(p: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``(payload, row indices)`` per distinct payload: the model's inertia is set once per group."""
         if len(p) == 1 or np.all(p == p[0]):
-            return [(p[0], slice(None))]
+            return [(p[0], np.arange(len(p)))]
         uniq, inv = np.unique(p, axis=0, return_inverse=True)
-        return [(uniq[g], np.flatnonzero(inv.ravel() == g)) for g in range(len(uniq))]
+        order = np.argsort(inv.ravel(), kind="stable")
+        cuts = np.flatnonzero(np.diff(inv.ravel()[order])) + 1
+        return [(uniq[g], rows) for g, rows in enumerate(np.split(order, cuts))]
 
     def mass_matrix(self, q, payload) -> np.ndarray:
         q, p = self._states(q, None, payload)
@@ -254,10 +268,9 @@ class UrdfAirframe(Airframe):
         crba, model, data = pin.crba, b.model, b.data
         for pay, rows in self._groups(p):
             b.set_payload(pay)
-            for i in np.arange(len(q))[rows]:
+            for i in rows:
                 Mp[i] = crba(model, data, qp[i])
-        Mp = np.triu(Mp) + np.swapaxes(np.triu(Mp, 1), 1, 2)
-        return np.einsum("kai,kab,kbj->kij", S, Mp, S)
+        return _project(S, Mp)
 
     def bias_forces(self, q, qd, payload) -> np.ndarray:
         q, qd, p = self._states(q, qd, payload)
@@ -267,9 +280,9 @@ class UrdfAirframe(Airframe):
         rnea, model, data = pin.rnea, b.model, b.data
         for pay, rows in self._groups(p):
             b.set_payload(pay)
-            for i in np.arange(len(q))[rows]:
+            for i in rows:
                 tau[i] = rnea(model, data, qp[i], vp[i], Sd[i])
-        return np.einsum("kai,ka->ki", S, tau)
+        return (np.swapaxes(S, 1, 2) @ tau[..., None])[..., 0]
 
     def gravity(self, q, payload) -> np.ndarray:
         q, p = self._states(q, None, payload)
@@ -279,9 +292,27 @@ class UrdfAirframe(Airframe):
         grav, model, data = pin.computeGeneralizedGravity, b.model, b.data
         for pay, rows in self._groups(p):
             b.set_payload(pay)
-            for i in np.arange(len(q))[rows]:
+            for i in rows:
                 tau[i] = grav(model, data, qp[i])
-        return np.einsum("kai,ka->ki", S, tau)
+        return (np.swapaxes(S, 1, 2) @ tau[..., None])[..., 0]
+
+    def dynamics(self, q, qd, payload) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """M, N and G in one pass over the states (one payload setting per state)."""
+        q, qd, p = self._states(q, qd, payload)
+        b = self._ff
+        qp, vp, S, Sd = batch_maps(q, qd, self._joint_nq)
+        k, nv = vp.shape
+        Mp, tn, tg = np.empty((k, nv, nv)), np.empty((k, nv)), np.empty((k, nv))
+        model, data = b.model, b.data
+        crba, rnea, grav = pin.crba, pin.rnea, pin.computeGeneralizedGravity
+        for pay, rows in self._groups(p):
+            b.set_payload(pay)
+            for i in rows:
+                Mp[i] = crba(model, data, qp[i])
+                tn[i] = rnea(model, data, qp[i], vp[i], Sd[i])
+                tg[i] = grav(model, data, qp[i])
+        St = np.swapaxes(S, 1, 2)
+        return _project(S, Mp), (St @ tn[..., None])[..., 0], (St @ tg[..., None])[..., 0]
 
     def free_flyer(self) -> tuple[pin.Model, pin.Data]:
         """The free-flyer Pinocchio model (payload as last set) and its data, for tests."""
