@@ -25,7 +25,7 @@ import re
 import numpy as np
 import pinocchio as pin
 
-from ..config import AirframeConfig
+from ..config import AirframeConfig, config_to_json
 from ..errors import InputError
 from .base import Airframe, batch, payload_batch
 from .freeflyer import batch_maps, to_pinocchio
@@ -95,8 +95,8 @@ class UrdfAirframe(Airframe):
     ------
     InputError
         One line for every bad airframe: see :mod:`.urdf_tree` and, here, a base link
-        that is not the root, an unknown joint or frame, a continuous joint left as an
-        arm joint, a rotor frame that moves, a tilted or rank-deficient rotor layout, a
+        that is not the root, an unknown joint or frame, a joint that looks like a
+        rotor's left as an arm joint, a rotor frame that moves, a tilted or rank-deficient rotor layout, a
         joint without a torque limit, or rotors that cannot hover the empty vehicle.
     """
 
@@ -121,7 +121,7 @@ class UrdfAirframe(Airframe):
         return isinstance(other, UrdfAirframe) and (other.config, other.g) == (self.config, self.g)
 
     def __hash__(self) -> int:
-        return hash(("urdf", self.config, self.g))
+        return hash(("urdf", config_to_json(self.config), self.g))
 
     # -- construction --------------------------------------------------------------------
     def _setup(self) -> None:
@@ -162,8 +162,6 @@ class UrdfAirframe(Airframe):
         m = self._ff.model
         ids = [m.getJointId(j) for j in arm]
         self._joint_nq = tuple(int(m.nqs[i]) for i in ids)
-        self._joint_q = [int(m.idx_qs[i]) for i in ids]
-        self._joint_v = [int(m.idx_vs[i]) for i in ids]
         self.n = 4 + len(arm)
         self.names = ("z", "phi", "theta", "psi") + self.arm_joints
         self.units = ("m", "rad", "rad", "rad") + tuple(
