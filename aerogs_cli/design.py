@@ -19,26 +19,23 @@ constants recorded with the gains.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .artifacts import FILENAMES, Artifact, read_artifact
+from .artifacts import Artifact
+from .artifacts.store import PLACEHOLDER_CONFIG
 from .config import Config, EnvelopeConfig, ModelConfig, SchedulerConfig
 from .control.controllers import Actuation, FlightController
 from .control.design import ControllerDesign
 from .control.scheduler import Neighbours, ScheduleLookup
+from .design_check import DESIGN_STAGES, DesignCheck, check_design
 from .errors import ArtifactError, InputError
 from .formulations import bias_model
 from .tuning import nominal_inertia
 
 __all__ = ["ClusterModel", "Design", "load_design", "design_of", "DESIGN_STAGES"]
-
-#: The stages whose artifacts make a design.
-DESIGN_STAGES = ("sample", "cluster", "bound", "tune")
-
 
 @dataclass(frozen=True)
 class ClusterModel:
@@ -108,11 +105,12 @@ class Design:
         """Alias of :attr:`config`."""
         return self.config
 
-    def __init__(self, folder: Path, artifacts: dict[str, Artifact]):
+    def __init__(self, folder: Path, artifacts: dict[str, Artifact], check: DesignCheck | None = None):
         self.folder = Path(folder)
         self.artifacts = artifacts
+        self.check = check
         s, c, b, g = (artifacts[x] for x in DESIGN_STAGES)
-        self.config = _recorded_config(g)
+        self.config = _flight_config(artifacts) if check is not None else _recorded_config(g)
         self.model = self.config.model
         self.envelope = self.config.envelope
         self.formulation = str(g.attrs["formulation"])
@@ -129,6 +127,18 @@ class Design:
             M_hat, N_hat, self.Kp, self.Kd, formulation=self.formulation, gravity_online=self.gravity_online
         )
         self._counts = c["counts"]
+
+    @property
+    def uncertified(self) -> str:
+        """Why the design is not certified ("" when it is; read by :func:`load_design`)."""
+        if self.check is None:
+            return "not checked (read as a stage's inputs)"
+        return "" if self.check.refusal is None else str(self.check.refusal)
+
+    @property
+    def hint(self) -> str:
+        """`` -c CONFIG --artifacts DIR`` that remakes this design (its recorded config file)."""
+        return self.check.hint if self.check is not None else f" -c {PLACEHOLDER_CONFIG} --artifacts {self.folder}"
 
     @property
     def n_clusters(self) -> int:
@@ -207,37 +217,54 @@ class Design:
         return FlightController(self.controller(name).controller, Actuation(self.model, sat), self.T, 1.0 / rate)
 
 
+def _flight_config(arts: dict[str, Artifact]) -> Config:
+    """The config the flight code is made of: ``validation.h5``'s (it declares the model,
+    envelope, scheduler and the control rate, saturation and engine it flew), else
+    ``gains.h5``'s; the airframe (``[model]``, ``[envelope]``) is always ``samples.h5``'s
+    (the design identity check makes them equal when the design is certified)."""
+    base = arts.get("validate", arts["tune"])
+    cfg = _recorded_config(base)
+    sample = _recorded_config(arts["sample"])
+    if cfg.model == sample.model and cfg.envelope == sample.envelope:
+        return cfg
+    return cfg.model_copy(update={"model": sample.model, "envelope": sample.envelope})
+
+
 def _recorded_config(art: Artifact) -> Config:
     try:
         return Config.model_validate(json.loads(art.attrs["config_json"]))
     except (ValueError, TypeError, KeyError) as exc:  # pydantic's ValidationError is a ValueError
-        raise ArtifactError(f"{art.path} records a config this aerogs cannot read ({type(exc).__name__}): remake the design") from None
+        hint = f" -c {PLACEHOLDER_CONFIG} --artifacts {Path(art.path).parent}"
+        raise ArtifactError(f"{art.path} records a config this aerogs cannot read ({type(exc).__name__}): "
+                            f"remake the design with `aerogs run{hint}` ({PLACEHOLDER_CONFIG}: its config)") from None
 
 
-def load_design(folder: str | Path) -> Design:
-    """Read a design folder (``samples.h5``, ``clusters.h5``, ``bounds.h5``, ``gains.h5``).
+def load_design(folder: str | Path, *, allow_uncertified: bool = False) -> Design:
+    """Read a design folder (``samples.h5``, ``clusters.h5``, ``bounds.h5``, ``gains.h5``
+    and ``validation.h5``), checked by the one design-identity rule
+    (:func:`aerogs_cli.design_check.check_design`).
+
+    Parameters
+    ----------
+    allow_uncertified : bool
+        Accept a design that is not validated, whose validation checked other files or
+        another config, or whose validation failed; the reason is then
+        :attr:`Design.uncertified`.  A folder that is not one design is always refused.
 
     Raises
     ------
     ArtifactError
-        A file is missing, damaged or of another schema, or the artifacts are not one
-        design (an artifact was made from inputs other than the ones in the folder).
+        The folder or a file is missing, damaged or of another schema.
+    InconsistentDesign
+        The artifacts are not one design (an artifact was made from inputs other than the
+        ones in the folder, or two were made with different values of a shared section).
+    UncertifiedDesign, FailedDesign
+        Not certified (unless ``allow_uncertified``).
     """
-    folder = Path(os.path.abspath(folder))
-    if not folder.is_dir():
-        raise ArtifactError(f"design folder {folder} not found (make one with `aerogs run -c CONFIG --until tune`)")
-    hint = f" --artifacts {folder}"
-    arts = {st: read_artifact(folder / FILENAMES[st], st, hint) for st in DESIGN_STAGES}
-    # one design: every artifact was made from the inputs that sit beside it
-    for st, art in arts.items():
-        for rec in art.inputs:
-            up = arts.get(rec["stage"])
-            if up is not None and up.content_sha256 != rec["content_sha256"]:
-                raise ArtifactError(
-                    f"design {folder} is inconsistent: {FILENAMES[st]} was made from another "
-                    f"{FILENAMES[rec['stage']]}; remake it with `aerogs run -c CONFIG --artifacts {folder} --until tune`"
-                )
-    return Design(folder, arts)
+    check = check_design(folder)
+    if check.refusal is not None and not allow_uncertified:
+        raise check.refusal
+    return Design(check.folder, check.artifacts, check=check)
 
 
 def design_of(samples: Artifact, clusters: Artifact, bounds: Artifact, gains: Artifact) -> Design:

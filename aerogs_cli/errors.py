@@ -26,6 +26,10 @@ __all__ = [
     "ExecutionError",
     "SchedulerLost",
     "StaleInputError",
+    "DesignRefused",
+    "InconsistentDesign",
+    "UncertifiedDesign",
+    "FailedDesign",
     "StorageError",
     "InternalError",
     "StageContractError",
@@ -136,6 +140,57 @@ class DivergenceError(CheckFailed):
         super().__init__(message)
         self.time = time
         self.state = state
+
+
+class DesignRefused(AerogsError):
+    """A design folder is refused by the design-identity check (:mod:`aerogs_cli.design_check`).
+
+    Attributes
+    ----------
+    reason : {"stale", "mixed", "unvalidated", "unchecked", "failed"}
+        ``stale``: an artifact was made from inputs other than the files beside it;
+        ``mixed``: two artifacts were made with different values of a config section
+        both depend on; ``unvalidated``: no readable ``validation.h5``; ``unchecked``:
+        ``validation.h5`` checked other artifacts or another config than the design's;
+        ``failed``: the validation did not pass.
+    folder : str
+    remake : str
+        The complete command that remakes the design.
+    overridable : bool
+        ``--allow-uncertified`` may pass it (not for a stale or mixed design: its law
+        does not hold together).
+    """
+
+    def __init__(self, message: str, reason: str = "", folder: str = "", remake: str = ""):
+        super().__init__(message)
+        self.reason = reason
+        self.folder = folder
+        self.remake = remake
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.reason, self.folder, self.remake))
+
+    @property
+    def overridable(self) -> bool:
+        return self.reason in ("unvalidated", "unchecked", "failed")
+
+
+class InconsistentDesign(DesignRefused, ArtifactError):
+    """The design's artifacts are not one design (stale or mixed): never flown or exported."""
+
+    exit_code = 2
+
+
+class UncertifiedDesign(DesignRefused, ArtifactError):
+    """The design has no validation, or its validation checked something else."""
+
+    exit_code = 2
+
+
+class FailedDesign(DesignRefused, CheckFailed):
+    """The design's validation failed (a design check: exit 1)."""
+
+    exit_code = 1
 
 
 class ExecutionError(AerogsError):

@@ -13,7 +13,7 @@ The design is read by :func:`aerogs_cli.design.load_design` (the public design A
 
 from __future__ import annotations
 
-import json
+import hashlib
 import os
 import tomllib
 from dataclasses import dataclass
@@ -23,9 +23,10 @@ from pydantic import ValidationError
 
 from .config import Config, load_config, toml_name, validation_message
 from .design import DESIGN_STAGES, Design, load_design
-from .errors import ConfigError
+from .errors import ConfigError, InputError
 
-__all__ = ["DESIGN_STAGES", "MISSION_SECTIONS", "Design", "load_design", "mission_config"]
+__all__ = ["DESIGN_STAGES", "MISSION_SECTIONS", "Design", "load_design", "mission_config", "default_run_folder",
+           "refuse_other_mission"]
 
 #: The only tables a mission file contributes.
 MISSION_SECTIONS = ("scenario", "simulate")
@@ -78,3 +79,43 @@ def _whole_config(path: Path) -> Config | None:
         if "not found" in text or "cannot read" in text or "not UTF-8" in text or "not valid TOML" in text:
             raise
         return None
+
+
+def default_run_folder(mission: str | Path) -> Path:
+    """``runs/<mission file stem>`` (relative to the working directory)."""
+    return Path("runs") / Path(mission).stem
+
+
+def refuse_other_mission(folder: Path, mission: str | Path, design_dir: str | Path) -> None:
+    """Refuse the default run folder when it holds the run of another mission file.
+
+    Two missions named ``m.toml`` in two folders share the default ``runs/m``; the run
+    records its mission file (``config_path``), so the second is refused (with an
+    ``--out`` of its own to pass) instead of overwriting the first.  The same mission
+    file again replaces its own run.
+
+    Raises
+    ------
+    InputError
+    """
+    import h5py
+
+    run = Path(folder) / "simulation.h5"
+    if not run.exists():
+        return
+    try:
+        with h5py.File(run, "r") as f:
+            recorded = f.attrs.get("config_path", "")
+    except (OSError, ValueError):
+        recorded = ""
+    recorded = recorded.decode() if isinstance(recorded, bytes) else str(recorded)
+    mine = os.path.abspath(mission)
+    if recorded == mine:
+        return
+    shown = default_run_folder(mission)
+    other = f"of {recorded}" if recorded else "of another mission"
+    tag = hashlib.sha256(os.path.realpath(mission).encode()).hexdigest()[:6]
+    raise InputError(
+        f"{shown} holds the run {other}: fly this one into its own folder with "
+        f"`aerogs simulate --design {design_dir} -c {mission} --out {shown}-{tag}`"
+    )

@@ -555,12 +555,14 @@ def stage_section_hashes(cfg: Config, spec: "StageSpec") -> dict[str, str]:
     return {s: section_hash(cfg, (s,), spec.ignore) for s in spec.sections}
 
 
-def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: float, declared: Config) -> dict:
+def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: float, declared: Config,
+                config_path: str = "") -> dict:  # fmt: skip
     # the sections' hashes are those of the declared config (the file), so that a
     # command-line option (--compare, --controller) does not make the result stale;
     # config_json is the config the stage actually ran with
     return {
         "config_json": config_to_json(cfg),
+        "config_path": config_path,
         "config_sha256": section_hash(cfg, tuple(Config.model_fields)),
         "stage_config_sha256": section_hash(declared, spec.sections, spec.ignore),
         "sections": stage_section_hashes(declared, spec),
@@ -591,6 +593,7 @@ def run_stage(
     inputs_dir: str | Path | None = None,
     on_warning: Callable[[str], None] | None = None,
     executor: Executor | None = None,
+    config_path: str | Path | None = None,
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
 
@@ -615,6 +618,9 @@ def run_stage(
         Runs the stage's parallel maps (default: one opened from the config's
         ``[execution]`` section and the environment, closed after the stage); it never
         changes the artifact.
+    config_path : path-like, optional
+        The file ``cfg`` was read from, recorded (absolute, not hashed) so that a hint
+        about this design can name it.
 
     Raises
     ------
@@ -664,7 +670,8 @@ def run_stage(
         out.warnings = ctx.warnings + [w for w in out.warnings if w not in ctx.warnings]
         elapsed = time.perf_counter() - t0
         path = folder / spec.filename
-        prov = _provenance(cfg, spec, ctx, out.seed, elapsed, declared)
+        prov = _provenance(cfg, spec, ctx, out.seed, elapsed, declared,
+                           os.path.abspath(config_path) if config_path is not None else "")  # fmt: skip
         try:
             content = write_artifact(path, stage, out.datasets, out.attrs, prov, volatile_attrs=out.volatile_attrs)
             if out.after_write is not None:
@@ -703,6 +710,9 @@ def _write_outputs(folder: Path, stage: str, spec: StageSpec, out: StageOutput, 
 def _refuse_stale_inputs(stage: str, declared: Config, folder: Path, config_hint: str) -> None:
     """Raise :class:`StaleInputError` when an input of ``stage`` is stale (not when missing:
     reading it then says so)."""
+    from .artifacts.store import PLACEHOLDER_CONFIG
+
+    config_hint = config_hint or f" -c {PLACEHOLDER_CONFIG} --artifacts {folder}"
     wanted = set(registry()[stage].inputs_for(declared))
     for row in status(declared, folder):
         if row.stage in wanted and row.state == "stale":

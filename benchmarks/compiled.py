@@ -237,7 +237,9 @@ def main() -> None:
     res["ops"] = {"generated": gen, "per_step": law_ops(gen, tab.k, tab.n_clusters, tab.symmetric)}
 
     # export sizes
-    ex = export_design(cfg, ART, Path("/tmp") / "aerogs-bench-export")
+    from aerogs_cli.design import load_design
+
+    ex = export_design(load_design(ART, allow_uncertified=True), Path("/tmp") / "aerogs-bench-export")
     res["export"] = {"tables": {t.name: {"shape": t.shape, "double": t.bytes_double, "float": t.bytes_float} for t in ex.tables},
                      "total_double": ex.total_double, "total_float": ex.total_float, "state_bytes": ex.state_bytes,
                      "capacities": ex.capacities}  # fmt: skip

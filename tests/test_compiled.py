@@ -358,8 +358,9 @@ def _run_example(folder, precision):
     return np.array([float(v) for v in first[3:7] + first[8:10]])
 
 
-def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_path):
-    """`aerogs export`: both builds compile with -Werror -pedantic; example.c's thrusts equal Python's."""
+def test_export_compiles_pedantic_and_example_matches_python(cfg, pipeline, tmp_path):
+    """`aerogs export` of a certified design: both builds compile with -Werror -pedantic;
+    example.c's thrusts equal Python's (tests/certified.toml has quick's model, rates and T)."""
     import json
 
     from aerogs_cli.compiled.export import EXAMPLE_INPUT, EXPORT_SCHEMA
@@ -369,7 +370,8 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_pa
     from .helpers import invoke
 
     out = tmp_path / "export"
-    res = invoke("export", "-c", QUICK, "--artifacts", design, "--out", out)
+    design = pipeline
+    res = invoke("export", "--design", design, "--out", out)
     assert res.exit_code == 0, res.output
     assert "labels" in res.output and "tables, total" in res.output
     assert sorted(p.name for p in out.iterdir()) == ["aerogs.c", "aerogs.h", "aerogs_tables.json", "example.c"]
@@ -391,12 +393,12 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_pa
     assert _rel(_run_example(out, "float"), ref) < 1e-4
 
 
-def test_export_without_compiler_and_simulate_without_compiler(design, tmp_path, monkeypatch):
+def test_export_without_compiler_and_simulate_without_compiler(design, pipeline, tmp_path, monkeypatch):
     """The export itself needs no compiler; the compiled engine fails with one line, exit 2."""
     from .helpers import copy_folder, invoke, one_line
 
     monkeypatch.setenv("CC", str(tmp_path / "no-cc"))
-    res = invoke("export", "-c", QUICK, "--artifacts", design, "--out", tmp_path / "e")
+    res = invoke("export", "--design", pipeline, "--out", tmp_path / "e")
     assert res.exit_code == 0, res.output
     folder = copy_folder(design, tmp_path / "arts")
     line = one_line(invoke("simulate", "-c", QUICK, "--artifacts", folder))

@@ -76,10 +76,10 @@ def test_flight_controller_steps_like_the_law_and_actuation_by_hand(design):
 
 
 def test_a_design_folder_is_self_describing(pipeline, tmp_path):
-    # only the four design artifacts, no config file anywhere
+    # only the design artifacts and their validation, no config file anywhere
     d = tmp_path / "design"
     d.mkdir()
-    for f in ("samples.h5", "clusters.h5", "bounds.h5", "gains.h5"):
+    for f in ("samples.h5", "clusters.h5", "bounds.h5", "gains.h5", "validation.h5"):
         shutil.copy(pipeline / f, d / f)
     a, b = load_design(d), load_design(pipeline)
     np.testing.assert_array_equal(a.law.Kp_q, b.law.Kp_q)

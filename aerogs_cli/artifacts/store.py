@@ -39,6 +39,7 @@ PROVENANCE_KEYS = (
     "aerogs_version",
     "created_utc",
     "config_json",
+    "config_path",
     "config_sha256",
     "stage_config_sha256",
     "inputs_json",
@@ -98,6 +99,11 @@ class Artifact:
     @property
     def inputs(self) -> list[dict]:
         return json.loads(self.attrs.get("inputs_json", "[]"))
+
+
+#: What a hint names when the config a command needs is not known (a plain word: a
+#: shell runs it as a missing file, exit 2, never as a redirection).
+PLACEHOLDER_CONFIG = "CONFIG.toml"
 
 
 def command_for(stage: str) -> str:
@@ -177,7 +183,8 @@ def write_artifact(
     attrs : dict
         The stage's own root attributes (part of the content hash).
     provenance : dict
-        ``config_json``, ``config_sha256``, ``stage_config_sha256``, ``sections`` (hash of
+        ``config_json``, ``config_path`` (the file it was read from, absolute; "" if
+        none: not hashed, it only names the file in hints), ``config_sha256``, ``stage_config_sha256``, ``sections`` (hash of
         each config section or value the stage declares), ``config_reads`` (those of its
         declared sections, values and ignored fields its builder read), ``inputs`` (list
         of dicts with ``stage``, ``path``, ``content_sha256``), ``seed``, ``elapsed_s``.
@@ -225,6 +232,7 @@ def write_artifact(
             f.attrs["aerogs_version"] = __version__
             f.attrs["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
             f.attrs["config_json"] = provenance.get("config_json", "{}")
+            f.attrs["config_path"] = str(provenance.get("config_path") or "")
             f.attrs["config_sha256"] = provenance.get("config_sha256", "")
             f.attrs["stage_config_sha256"] = provenance.get("stage_config_sha256", "")
             f.attrs["inputs_json"] = json.dumps(provenance.get("inputs", []), sort_keys=True)
@@ -253,10 +261,14 @@ def read_artifact(path: str | Path, stage: str, config_hint: str = "") -> Artifa
     ArtifactError
         Missing, truncated or corrupt file, wrong stage, other schema version, or a
         required dataset or attribute absent.  The one-line message names the file and
-        the command that makes it.
+        the command that makes it (``config_hint``: its `` -c CONFIG --artifacts DIR``
+        part; default: a placeholder config and the file's folder).
     """
     path = Path(path)
-    remake = f"run `{command_for(stage)}{config_hint}`"
+    # a complete command: without the caller's ``-c ... --artifacts ...``, a placeholder
+    # config the user must fill (never the default config, which is another design's)
+    hint = config_hint or f" -c {PLACEHOLDER_CONFIG} --artifacts {path.parent}"
+    remake = f"run `{command_for(stage)}{hint}`"
     if not path.exists():
         raise ArtifactError(f"{path} not found: {remake} first")
     try:

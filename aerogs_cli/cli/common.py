@@ -96,10 +96,11 @@ def handle_errors(fn: Callable) -> Callable:
 
 
 def load(config: Path, artifacts: Optional[Path]) -> tuple[Config, Path, str]:
-    """The config, the artifacts folder (absolute) and the ``-c ... --artifacts ...`` hint."""
+    """The config, the artifacts folder (absolute) and the ``-c ... --artifacts ...`` hint
+    (both always named, so that a hint is a complete command)."""
     cfg = load_config(config)
     folder = artifacts if artifacts is not None else default_artifacts_dir(config)
-    hint = f" -c {config}" + (f" --artifacts {artifacts}" if artifacts is not None else "")
+    hint = f" -c {config} --artifacts {folder}"
     return cfg, Path(os.path.abspath(folder)), hint
 
 

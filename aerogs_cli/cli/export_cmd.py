@@ -1,4 +1,9 @@
-"""``aerogs export``: a finished design as a C99 flight-code folder and JSON tables."""
+"""``aerogs export``: a finished design as a C99 flight-code folder and JSON tables.
+
+The design folder alone defines the flight code: ``--design DIR`` names it.  ``-c CONFIG
+[--artifacts DIR]`` names it too (``artifacts/<config stem>/`` by default), and is
+refused when the config is not the one the design was made with.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,15 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import ArtifactsOpt, ConfigOpt, DEFAULT_CONFIG, handle_errors, load, print_summary
+from ..errors import InputError
+from .common import DEFAULT_CONFIG, ArtifactsOpt, handle_errors, print_summary, warn
+
+AllowUncertifiedOpt = Annotated[
+    bool,
+    typer.Option("--allow-uncertified", help="Accept a design that is not validated, was edited after its validation, or "
+                 "failed it (never one whose artifacts do not belong together); the flight code then builds only with "
+                 "-DAEROGS_ACK_UNCERTIFIED."),
+]  # fmt: skip
 
 
 def _kb(n: int) -> str:
@@ -18,20 +31,40 @@ def register(app: typer.Typer) -> None:
     @app.command("export")
     @handle_errors
     def export_cmd(
-        config: ConfigOpt = DEFAULT_CONFIG,
+        design: Annotated[Optional[Path], typer.Option("--design", help="The finished design folder to export.")] = None,
+        config: Annotated[
+            Optional[Path],
+            typer.Option("--config", "-c", help="Instead of --design: the design's config (its folder is --artifacts, "
+                         f"default artifacts/<stem>/; refused if the design was made with another) [default: {DEFAULT_CONFIG} "
+                         "without --design]."),
+        ] = None,  # fmt: skip
         artifacts: ArtifactsOpt = None,
-        out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder [default: <artifacts>/export/].")] = None,
+        out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder, replaced as a whole [default: <design>/export/].")] = None,
         controller: Annotated[str, typer.Option("--controller", help="scheduled | hard-switch | global.")] = "scheduled",
+        allow_uncertified: AllowUncertifiedOpt = False,
     ) -> None:
         """Export the online law as C99 (aerogs.h, aerogs.c, example.c) and JSON tables; print every table's size."""
-        from ..compiled.export import export_design
+        from ..compiled.export import ACK_MACRO, export_design
+        from ..design import load_design
+        from .common import load
 
-        cfg, folder, _ = load(config, artifacts)
-        dest = out if out is not None else folder / "export"
-        res = export_design(cfg, folder, dest, controller=controller)
+        if design is not None and (config is not None or artifacts is not None):
+            raise InputError("--design names the design and -c/--artifacts name it another way: give one of them")
+        if design is None:
+            cfg, folder, _ = load(config if config is not None else DEFAULT_CONFIG, artifacts)
+        d = load_design(design if design is not None else folder, allow_uncertified=allow_uncertified)
+        if design is None:
+            from ..design_config import refuse_other_config
+
+            again = f"aerogs export --design {d.folder}" + (f" --out {out}" if out is not None else "")
+            refuse_other_config(cfg, config if config is not None else DEFAULT_CONFIG, d, again)
+        if d.uncertified:
+            warn(f"{d.uncertified}; exporting it anyway (--allow-uncertified): the code is marked not certified and builds only with -D{ACK_MACRO}")
+        res = export_design(d, out, controller=controller)
         rows = [(f"table {t.name} {'x'.join(map(str, t.shape))} ({t.ctype})", f"{t.bytes_double} B double / {t.bytes_float} B float")
                 for t in res.tables]  # fmt: skip
         rows.append(("tables, total", f"{_kb(res.total_double)} double / {_kb(res.total_float)} float"))
         rows.append(("aerogs_state per vehicle (this host)", f"{res.state_bytes['double']} B double / {res.state_bytes['float']} B float"))
         rows.append(("capacities", ", ".join(f"{k} = {v}" for k, v in res.capacities.items())))
-        print_summary("export", rows, f"wrote {dest}: " + ", ".join(p.name for p in res.files))
+        rows.append(("design", f"{d.folder} ({'certified' if not d.uncertified else 'NOT certified'})"))
+        print_summary("export", rows, f"wrote {res.folder}: " + ", ".join(p.name for p in res.files))

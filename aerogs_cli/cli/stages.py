@@ -45,7 +45,8 @@ def execute(stage: str, config, artifacts, overrides=None, *, allow_stale: bool 
     declared, folder, hint = load(config, artifacts)
     cfg = apply_overrides(declared, overrides) if overrides else declared
     with executor_for(cfg, backend, scheduler) as ex, progress_bars() as progress:
-        return run_and_show(stage, cfg, folder, hint, progress, declared=declared, allow_stale=allow_stale, executor=ex)
+        return run_and_show(stage, cfg, folder, hint, progress, declared=declared, allow_stale=allow_stale, executor=ex,
+                            config_path=config)  # fmt: skip
 
 
 def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True, executor=None, **kw) -> StageResult:
@@ -160,6 +161,10 @@ def _register_builtins(app: typer.Typer) -> None:
         ] = None,
         engine: Annotated[Optional[str], typer.Option("--engine", help="compiled | python (default: simulate.engine of the config).")] = None,
         allow_stale: AllowStaleOpt = False,
+        allow_uncertified: Annotated[
+            bool, typer.Option("--allow-uncertified", help="With --design: fly a design that is not validated, was edited "
+                               "after its validation, or failed it (with a warning).")
+        ] = False,  # fmt: skip
     ) -> None:
         """Closed-loop run on the true plant -> simulation.h5, tracking.png, clusters.png, rmse.png (exit 1 on divergence)."""
         sim = {"controller": controller} if controller else {}
@@ -171,27 +176,40 @@ def _register_builtins(app: typer.Typer) -> None:
             sim["strict_envelope"] = True
         overrides = {"simulate": sim} if sim else None
         if design is not None:
-            fly_mission(design, config, out, artifacts, overrides)
+            fly_mission(design, config, out, artifacts, overrides, allow_uncertified=allow_uncertified)
             return
         if out is not None:
             raise InputError("--out goes with --design (a stage writes into --artifacts)")
+        if allow_uncertified:
+            raise InputError("--allow-uncertified goes with --design (the simulate stage flies its own artifacts folder)")
         execute("simulate", config, artifacts, overrides=overrides, allow_stale=allow_stale)
 
 
-def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts: Optional[Path], overrides) -> StageResult:
-    """``simulate --design D -c mission.toml --out O``: the design is only read."""
-    from ..mission import load_design, mission_config
+def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts: Optional[Path], overrides, *,
+                allow_uncertified: bool = False) -> StageResult:  # fmt: skip
+    """``simulate --design D -c mission.toml --out O``: the design is only read.
+
+    The design passes the design-identity check (:func:`aerogs_cli.design.load_design`);
+    ``--out`` may not be a design folder (symlinks followed); the default run folder
+    ``runs/<mission stem>/`` is refused when it holds the run of another mission file of
+    the same name.
+    """
+    from ..design_check import refuse_design_destination
+    from ..mission import default_run_folder, load_design, mission_config, refuse_other_mission
 
     if artifacts is not None:
         raise InputError("--artifacts and --design exclude each other: a mission writes to --out")
-    design = load_design(design_dir)
+    design = load_design(design_dir, allow_uncertified=allow_uncertified)
     declared, notes = mission_config(design, mission)
     cfg = apply_overrides(declared, overrides) if overrides else declared
-    folder = Path(os.path.abspath(out if out is not None else Path("runs") / Path(mission).stem))
-    if folder == design.folder:
-        raise InputError(f"--out {folder} is the design folder: a mission never writes into its design")
+    folder = Path(os.path.abspath(out if out is not None else default_run_folder(mission)))
+    refuse_design_destination(out if out is not None else folder, design.folder)
+    if out is None:
+        refuse_other_mission(folder, mission, design_dir)
+    if design.uncertified:
+        warn(f"{design.uncertified}; flying it anyway (--allow-uncertified)")
     for note in notes:
         warn(note)
-    hint = f" --design {design_dir} -c {mission}" + (f" --out {out}" if out is not None else "")
     with progress_bars() as progress:
-        return run_and_show("simulate", cfg, folder, hint, progress, declared=declared, inputs_dir=design.folder)
+        return run_and_show("simulate", cfg, folder, design.hint, progress, declared=declared, inputs_dir=design.folder,
+                            config_path=mission)  # fmt: skip
