@@ -396,3 +396,18 @@ def test_a_stale_input_hint_names_the_config_and_the_folder(copy, tmp_path):
     assert res.exit_code == 2, res.output
     cmd = _remake_command(res.output.replace("\n", " "))
     assert cmd == f"aerogs run -c {other} --artifacts {copy} --until bound", cmd
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["export", "--design", "{design}", "-c", CERTIFIED], "give one of them"),
+    (["export", "--design", "{design}", "--artifacts", "{design}"], "give one of them"),
+    (["export", "--design", "{design}", "--out", "{tmp}/file.txt"], "is a file, not a folder"),
+    (["simulate", "-c", CERTIFIED, "--artifacts", "{tmp}/x", "--allow-uncertified"], "--allow-uncertified goes with --design"),
+])  # fmt: skip
+def test_option_misuse_is_one_line_exit_2(pipeline, tmp_path, args, fragment):
+    from .helpers import one_line
+
+    (tmp_path / "file.txt").write_text("mine")
+    line = one_line(invoke(*[str(a).format(design=pipeline, tmp=tmp_path) for a in args]))
+    assert fragment in line, line
+    assert (tmp_path / "file.txt").read_text() == "mine" and not (tmp_path / "x").exists()
