@@ -35,15 +35,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from aerogs_cli.compiled import CDesign, CFlightController, load_runtime, read_design_artifacts  # noqa: E402
-from aerogs_cli.compiled.closed_loop import c_design_for  # noqa: E402
-from aerogs_cli.compiled.export import export_design  # noqa: E402
-from aerogs_cli.config import load_config  # noqa: E402
-from aerogs_cli.control import Actuation, FlightController  # noqa: E402
-from aerogs_cli.control.factory import build_controller  # noqa: E402
-from aerogs_cli.model import PinocchioPlant  # noqa: E402
+from aerogs_cli.flight import CDesign, CFlightController, load_runtime, read_design_artifacts  # noqa: E402
+from aerogs_cli.flight.closed_loop import c_design_for  # noqa: E402
+from aerogs_cli.flight.export import export_design  # noqa: E402
+from aerogs_cli.core.config import load_config  # noqa: E402
+from aerogs_cli.laws.base import Actuation, FlightController  # noqa: E402
+from aerogs_cli.laws.factory import build_controller  # noqa: E402
+from aerogs_cli.airframe import PinocchioPlant  # noqa: E402
 from aerogs_cli.simulation import simulate  # noqa: E402
-from aerogs_cli.validation import mc_scenarios, monte_carlo  # noqa: E402
+from aerogs_cli.validation.checks import mc_scenarios, monte_carlo  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results"
 ART = ROOT / "artifacts" / "paper"
@@ -79,7 +79,7 @@ def generated_ops() -> dict[str, dict[str, int]]:
     additions and subtractions (unary minus included), divisions, sin/cos calls."""
     import re
 
-    text = (ROOT / "aerogs_cli" / "compiled" / "c" / "dynamics.inc").read_text()
+    text = (ROOT / "aerogs_cli" / "flight" / "c" / "dynamics.inc").read_text()
     out = {}
     for m in re.finditer(r"static void (ag_\w+)\(.*?\)\n\{(.*?)\n\}", text, flags=re.S):
         body = re.sub(r"AG_LIT\(([^)]*)\)", r"\1", m.group(2))

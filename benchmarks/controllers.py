@@ -4,7 +4,7 @@ Times :meth:`FlightController.step` (velocity filter + control law + actuation, 
 vehicle) for each law on 2,000 states of the logged paper-scenario run
 (``artifacts/paper/simulation.h5``), and counts the floating-point operations of the
 model terms each law evaluates online, from the generated dynamics code
-(``aerogs_cli/model/_generated.py``): gravity G for the scheduled law, M and N for
+(``aerogs_cli/airframe/_generated.py``): gravity G for the scheduled law, M and N for
 computed torque.  Writes ``benchmarks/results/controllers.{json,md}``.
 
 Usage: ``python benchmarks/controllers.py`` (after ``aerogs run -c configs/paper.toml``).
@@ -25,9 +25,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from aerogs_cli.artifacts import read_artifact  # noqa: E402
-from aerogs_cli.config import load_config  # noqa: E402
-from aerogs_cli.controllers import CONTROLLERS  # noqa: E402
-from aerogs_cli.design import load_design  # noqa: E402
+from aerogs_cli.core.config import load_config  # noqa: E402
+from aerogs_cli.laws.registry import CONTROLLERS  # noqa: E402
+from aerogs_cli.design.folder import load_design  # noqa: E402
 from aerogs_cli.simulation import reference  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results"
@@ -35,7 +35,7 @@ OUT = ROOT / "benchmarks" / "results"
 
 def op_counts() -> dict[str, int]:
     """Arithmetic operations (binary ops, unary minus, sin/cos calls) per generated function."""
-    tree = ast.parse((ROOT / "aerogs_cli" / "model" / "_generated.py").read_text())
+    tree = ast.parse((ROOT / "aerogs_cli" / "airframe" / "_generated.py").read_text())
     counts = {}
     for fn in (n for n in tree.body if isinstance(n, ast.FunctionDef)):
         c = 0

@@ -18,12 +18,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from aerogs_cli.config import load_config
-from aerogs_cli.control.design import ControllerDesign
-from aerogs_cli.control.scheduler import ScheduleLookup
-from aerogs_cli.coverage import envelope_coverage
-from aerogs_cli.sampling import envelope_states
-from aerogs_cli.tuning import nominal_inertia
+from aerogs_cli.core.config import load_config
+from aerogs_cli.design.constants import ControllerDesign
+from aerogs_cli.design.scheduler import ScheduleLookup
+from aerogs_cli.validation.coverage import envelope_coverage
+from aerogs_cli.design.sampling import envelope_states
+from aerogs_cli.design.tuning import nominal_inertia
 
 
 def _read(path: Path) -> dict:

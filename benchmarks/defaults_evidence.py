@@ -25,9 +25,9 @@ sys.path.insert(0, str(ROOT))
 
 import aerogs_cli.stages  # noqa: E402,F401
 from aerogs_cli.artifacts import read_artifact  # noqa: E402
-from aerogs_cli.config import Config, load_config  # noqa: E402
-from aerogs_cli.control.factory import build_controller  # noqa: E402
-from aerogs_cli.errors import DivergenceError  # noqa: E402
+from aerogs_cli.core.config import Config, load_config  # noqa: E402
+from aerogs_cli.laws.factory import build_controller  # noqa: E402
+from aerogs_cli.core.errors import DivergenceError  # noqa: E402
 from aerogs_cli.pipeline import run_stage, status  # noqa: E402
 from aerogs_cli.simulation import run_metrics, simulate  # noqa: E402
 

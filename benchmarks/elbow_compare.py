@@ -2,7 +2,7 @@
 
 The ``elbow`` stage sweeps K with mini-batch K-Means (``configs/paper.toml``: K = 10..500
 step 10, 28,880 samples).  This benchmark runs, on the same standardised features
-(:func:`aerogs_cli.clustering.sample_features`) and the same K values and seed:
+(:func:`aerogs_cli.design.clustering.sample_features`) and the same K values and seed:
 
 * the configured mini-batch sweep (``fit_kmeans(method="minibatch")`` with the config's
   ``batch_size`` and ``n_init``, as the stage does);
@@ -14,7 +14,7 @@ difference between the two SSE curves, and the wall times.  Both sweeps run one 
 the other in this process with ``--threads`` BLAS/OpenMP threads (default 1: what each of
 the stage's ``n_jobs = 2`` workers gets on a 2-core machine; small K-Means fits with more
 threads than free cores lose most of their time spin-waiting).
-Optionally (``--stage``) it also times :func:`aerogs_cli.elbow.elbow_sweep` exactly as
+Optionally (``--stage``) it also times :func:`aerogs_cli.design.ksweep.elbow_sweep` exactly as
 the stage runs it (with the gamma_m bounds and the configured ``n_jobs``).
 
 If ``samples.h5`` is missing from the artifacts folder, the ``sample`` stage is run first.
@@ -43,9 +43,9 @@ from threadpoolctl import threadpool_limits
 
 import aerogs_cli.stages  # noqa: F401  (registers the stages)
 from aerogs_cli.artifacts import read_artifact
-from aerogs_cli.clustering import ELBOW_RULES, fit_kmeans, group_mean, max_chord_elbow, sample_features
-from aerogs_cli.config import load_config
-from aerogs_cli.elbow import elbow_sweep
+from aerogs_cli.design.clustering import ELBOW_RULES, fit_kmeans, group_mean, max_chord_elbow, sample_features
+from aerogs_cli.core.config import load_config
+from aerogs_cli.design.ksweep import elbow_sweep
 from aerogs_cli.pipeline import default_artifacts_dir, run_stage
 
 ROOT = Path(__file__).resolve().parents[1]

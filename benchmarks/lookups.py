@@ -22,12 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from aerogs_cli.artifacts import read_artifact
-from aerogs_cli.calibration import calibrate
-from aerogs_cli.config import load_config
-from aerogs_cli.control.scheduler import LOOKUPS, ScheduleLookup
-from aerogs_cli.coverage import state_uncertainty
+from aerogs_cli.design.calibration import calibrate
+from aerogs_cli.core.config import load_config
+from aerogs_cli.design.scheduler import LOOKUPS, ScheduleLookup
+from aerogs_cli.validation.coverage import state_uncertainty
 from aerogs_cli.pipeline import default_artifacts_dir
-from aerogs_cli.sampling import envelope_states
+from aerogs_cli.design.sampling import envelope_states
 
 OUT = Path(__file__).parent / "results"
 

@@ -94,7 +94,7 @@ def prepare(cfg, folder: Path) -> dict:
 
 def one_run(name: str, cfg, folder: Path) -> dict:
     from aerogs_cli.artifacts import FILENAMES, read_artifact
-    from aerogs_cli.errors import CheckFailed
+    from aerogs_cli.core.errors import CheckFailed
     from aerogs_cli.pipeline import run_stage
 
     kind, n = RUNS[name]
@@ -189,7 +189,7 @@ def main() -> None:
     args = ap.parse_args()
 
     import aerogs_cli.stages  # noqa: F401 - registers the stages
-    from aerogs_cli.config import load_config
+    from aerogs_cli.core.config import load_config
 
     base = load_config(args.config)
     cfg = base

@@ -5,7 +5,7 @@ are registered in :data:`aerogs_cli.pipeline.REGISTRY`) with :func:`run_stage` i
 fresh temporary artifacts folder, so ``artifacts/<config>/`` is never touched.  For each
 stage it records the StageResult's ``elapsed_s`` (input reading + build) and the wall
 time of the whole ``run_stage`` call (adds the HDF5 write, the figures and the lock).
-A stage raising :class:`aerogs_cli.errors.CheckFailed` still counts: its artifact was
+A stage raising :class:`aerogs_cli.core.errors.CheckFailed` still counts: its artifact was
 written and its time is recorded, with the failed check.
 
 When ``--stages`` selects stages whose inputs are not made in the same run, the inputs
@@ -200,8 +200,8 @@ def pipeline_stages() -> list[str]:
 def time_stages(cfg_path: Path, stages: list[str], inputs_dir: Path, keep: bool = False, wait=None,
                 log=print) -> dict:  # fmt: skip
     from aerogs_cli.artifacts import FILENAMES
-    from aerogs_cli.config import load_config
-    from aerogs_cli.errors import CheckFailed
+    from aerogs_cli.core.config import load_config
+    from aerogs_cli.core.errors import CheckFailed
     from aerogs_cli.pipeline import REGISTRY, run_stage
 
     cfg = load_config(cfg_path)

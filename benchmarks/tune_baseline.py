@@ -63,7 +63,7 @@ def make_inputs(cfg, cfg_path: Path, folder: Path, targets=("cluster", "bound"),
     """Run the stages ``targets`` need (and themselves) into ``folder``; untimed."""
     import aerogs_cli.stages  # noqa: F401 - registers the stages
     from aerogs_cli.artifacts import STAGES
-    from aerogs_cli.errors import CheckFailed
+    from aerogs_cli.core.errors import CheckFailed
     from aerogs_cli.pipeline import REGISTRY, run_stage
 
     need: set[str] = set()
@@ -88,8 +88,8 @@ def make_inputs(cfg, cfg_path: Path, folder: Path, targets=("cluster", "bound"),
 
 def load_problem(cfg, artifacts_dir: Path):
     from aerogs_cli.artifacts import FILENAMES, read_artifact
-    from aerogs_cli.tuning import effort_weight, nominal_inertia
-    from aerogs_cli.tuning import make_problem
+    from aerogs_cli.design.tuning import effort_weight, nominal_inertia
+    from aerogs_cli.design.tuning import make_problem
 
     c = read_artifact(artifacts_dir / FILENAMES["cluster"], "cluster")
     b = read_artifact(artifacts_dir / FILENAMES["bound"], "bound")
@@ -160,14 +160,14 @@ def run_baseline(problem, idx: np.ndarray, cfg) -> dict:
 
 def _final_choice():
     try:
-        from aerogs_cli.tuning import final_choice
+        from aerogs_cli.design.tuning import final_choice
     except ImportError:  # older library: the stage reports GAResult.X
         return None
     return final_choice
 
 
 def run_batched(problem, idx: np.ndarray, cfg) -> dict:
-    from aerogs_cli.tuning import BatchGA, MaxGenerations
+    from aerogs_cli.design.tuning import BatchGA, MaxGenerations
 
     final_choice = _final_choice()
 
@@ -189,7 +189,7 @@ def run_stage_once(cfg, cfg_path: Path, artifacts_dir: Path) -> dict:
 
     import aerogs_cli.stages  # noqa: F401
     from aerogs_cli.artifacts import FILENAMES
-    from aerogs_cli.errors import CheckFailed
+    from aerogs_cli.core.errors import CheckFailed
     from aerogs_cli.pipeline import run_stage
 
     tmp = Path(tempfile.mkdtemp(prefix="aerogs-bench-tune-"))
@@ -233,7 +233,7 @@ def summary(J, mu, violation) -> dict:
 
 
 def evaluate_both_grids(problem, idx, X) -> dict:
-    from aerogs_cli.tuning import final_evaluation
+    from aerogs_cli.design.tuning import final_evaluation
 
     sub = problem.subset(idx)
     search = sub.evaluate(X[:, None]).take(np.zeros(len(idx), dtype=int))
@@ -247,8 +247,8 @@ def evaluate_both_grids(problem, idx, X) -> dict:
 
 def seed_reference(problem, idx) -> dict:
     """J of the best of the GA's four structured initial candidates (no search at all)."""
-    from aerogs_cli.tuning import final_evaluation
-    from aerogs_cli.tuning.ga import SEED_WN
+    from aerogs_cli.design.tuning import final_evaluation
+    from aerogs_cli.design.tuning.ga import SEED_WN
 
     S = np.array([np.r_[[np.log(w * w)] * 6, [np.log(2 * w)] * 6] for w in SEED_WN])
     S = np.clip(S, problem.xl, problem.xu)
@@ -365,7 +365,7 @@ def main(argv=None) -> int:
 
     from threadpoolctl import threadpool_limits
 
-    from aerogs_cli.config import load_config
+    from aerogs_cli.core.config import load_config
 
     cfg = load_config(args.config)
     made = []

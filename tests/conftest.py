@@ -19,14 +19,14 @@ CERTIFIED = ROOT / "tests" / "certified.toml"
 
 @pytest.fixture(scope="session")
 def quick_cfg():
-    from aerogs_cli.config import load_config
+    from aerogs_cli.core.config import load_config
 
     return load_config(QUICK)
 
 
 @pytest.fixture(scope="session")
 def cert_cfg():
-    from aerogs_cli.config import load_config
+    from aerogs_cli.core.config import load_config
 
     return load_config(CERTIFIED)
 

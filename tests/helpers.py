@@ -137,8 +137,8 @@ def quick_pipeline(tmp_path_factory) -> tuple[Path, object]:
 def quick_pipeline_folder(tmp_path_factory) -> Path:
     """sample .. simulate of the certified config once per session, in a fixed folder under
     the session's base temp dir (test_tuning and test_simulation share it); check failures kept."""
-    from aerogs_cli.config import load_config
-    from aerogs_cli.errors import CheckFailed
+    from aerogs_cli.core.config import load_config
+    from aerogs_cli.core.errors import CheckFailed
 
     folder = tmp_path_factory.getbasetemp() / "aerogs-quick-pipeline"
     done = folder / "DONE"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from aerogs_cli.artifacts import Dataset, read_artifact, write_artifact
-from aerogs_cli.errors import ArtifactError
+from aerogs_cli.core.errors import ArtifactError
 
 
 def _elbow(path, sse=(3.0, 2.0, 1.5)):

@@ -245,7 +245,7 @@ LIMITS = [
 def test_resource_limit_is_checked_before_work(copy, tmp_path, monkeypatch, changes, command, fragments):
     # the memory budget is half this machine's memory: pin it (to the fallback, 8 GiB) so
     # that the rows refuse on any machine
-    monkeypatch.setattr("aerogs_cli.limits.memory_budget", lambda: 8 * 2.0**30)
+    monkeypatch.setattr("aerogs_cli.core.limits.memory_budget", lambda: 8 * 2.0**30)
     cfg = variant(tmp_path / "big.toml", changes)
     before = snapshot(copy, with_stat=True)
     assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), *fragments)

@@ -22,14 +22,14 @@ import aerogs_cli.stages  # noqa: F401  (registers the stages)
 from aerogs_cli.artifacts import read_artifact
 from scipy.special import betainc
 
-from aerogs_cli.bounds import group_percentile, local_bounds, member_uncertainty, sqrtm_spd
-from aerogs_cli.config import Config, load_config
-from aerogs_cli.control.scheduler import ScheduleLookup, dynamics_key
-from aerogs_cli.coverage import state_uncertainty
-from aerogs_cli.errors import InputError
-from aerogs_cli.model import bias_forces, gravity, mass_matrix
+from aerogs_cli.design.bounds import group_percentile, local_bounds, member_uncertainty, sqrtm_spd
+from aerogs_cli.core.config import Config, load_config
+from aerogs_cli.design.scheduler import ScheduleLookup, dynamics_key
+from aerogs_cli.validation.coverage import state_uncertainty
+from aerogs_cli.core.errors import InputError
+from aerogs_cli.airframe import bias_forces, gravity, mass_matrix
 from aerogs_cli.pipeline import run_stage
-from aerogs_cli.sampling import envelope_states
+from aerogs_cli.design.sampling import envelope_states
 
 from .conftest import QUICK
 

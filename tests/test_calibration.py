@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from scipy.stats import beta as beta_dist
 
-from aerogs_cli.bounds import VelocityBox, local_bounds
-from aerogs_cli.calibration import calibrate, calibrate_block, min_calibration_size, pac_rank
-from aerogs_cli.config import EnvelopeConfig, ModelConfig
-from aerogs_cli.model import bias_forces, gravity, mass_matrix
-from aerogs_cli.sampling import envelope_states
-from aerogs_cli.velocity_box import box_bound, box_centre, quadratic_velocity_bias, velocity_coefficients
+from aerogs_cli.design.bounds import VelocityBox, local_bounds
+from aerogs_cli.design.calibration import calibrate, calibrate_block, min_calibration_size, pac_rank
+from aerogs_cli.core.config import EnvelopeConfig, ModelConfig
+from aerogs_cli.airframe import bias_forces, gravity, mass_matrix
+from aerogs_cli.design.sampling import envelope_states
+from aerogs_cli.design.velocity_box import box_bound, box_centre, quadratic_velocity_bias, velocity_coefficients
 
 MODEL = ModelConfig()
 
@@ -146,7 +146,7 @@ def test_calibrate_draws_until_every_cluster_has_enough():
 
 def test_one_formulation_only_equals_its_part_of_the_full_computation(configurations):
     # calibration and validate score states in the driving formulation alone
-    from aerogs_cli.bounds import member_uncertainty
+    from aerogs_cli.design.bounds import member_uncertainty
 
     q, P = configurations
     M = mass_matrix(MODEL, q, P)

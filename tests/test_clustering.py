@@ -15,7 +15,7 @@ import scipy.linalg
 from sklearn.datasets import make_blobs
 from threadpoolctl import threadpool_limits
 
-from aerogs_cli.clustering import (
+from aerogs_cli.design.clustering import (
     FeatureScaler,
     fit_kmeans,
     group_mean,
@@ -26,9 +26,9 @@ from aerogs_cli.clustering import (
     schedule_normalise,
     vech,
 )
-from aerogs_cli.config import EnvelopeConfig, ModelConfig, SampleConfig
-from aerogs_cli.errors import InputError
-from aerogs_cli.sampling import sample
+from aerogs_cli.core.config import EnvelopeConfig, ModelConfig, SampleConfig
+from aerogs_cli.core.errors import InputError
+from aerogs_cli.design.sampling import sample
 
 
 @pytest.fixture(autouse=True)
@@ -305,7 +305,7 @@ def test_schedule_normalise():
 def test_smooth_elbow_is_robust_to_kmeans_noise():
     """On a smooth SSE curve with a few percent of noise, the smoothed rule keeps the
     noise-free curve's elbow while the raw rule wanders (the situation of the paper grid)."""
-    from aerogs_cli.clustering import max_chord_elbow, smooth_chord_elbow
+    from aerogs_cli.design.clustering import max_chord_elbow, smooth_chord_elbow
 
     k = np.arange(10, 501, 10)
     clean = 1.3e5 * (k / 10.0) ** -0.55 * np.exp(-0.05 * np.log(k / 10.0) ** 2)

@@ -12,8 +12,8 @@ import importlib.util
 import numpy as np
 import pytest
 
-from aerogs_cli.config import load_config
-from aerogs_cli.errors import CompilerError
+from aerogs_cli.core.config import load_config
+from aerogs_cli.core.errors import CompilerError
 
 from .conftest import QUICK, ROOT
 
@@ -26,7 +26,7 @@ def _generator():
 
 
 def test_generated_c_is_current():
-    text = (ROOT / "aerogs_cli" / "compiled" / "c" / "dynamics.inc").read_text(encoding="utf-8")
+    text = (ROOT / "aerogs_cli" / "flight" / "c" / "dynamics.inc").read_text(encoding="utf-8")
     assert _generator().render_c() == text, "run python tools/generate_dynamics.py"
 
 
@@ -37,7 +37,7 @@ def cfg():
 
 @pytest.fixture(scope="module")
 def runtime():
-    from aerogs_cli.compiled import load_runtime
+    from aerogs_cli.flight import load_runtime
 
     return load_runtime("double")
 
@@ -51,8 +51,8 @@ def _states(rng, n):
 
 def test_c_dynamics_match_generated_numpy(cfg, runtime):
     """M, N and G from the generated C equal the generated numpy code (via computed torque)."""
-    from aerogs_cli.compiled.tables import model_params
-    from aerogs_cli.model import bias_forces, gravity, mass_matrix
+    from aerogs_cli.flight.tables import model_params
+    from aerogs_cli.airframe import bias_forces, gravity, mass_matrix
 
     ffi, lib = runtime.ffi, runtime.lib
     rng = np.random.default_rng(3)
@@ -81,8 +81,8 @@ def test_c_dynamics_match_generated_numpy(cfg, runtime):
 
 def test_c_plant_matches_pinocchio(cfg, runtime):
     """RK4 on the generated M, N equals RK4 on Pinocchio's ABA (the independent plant)."""
-    from aerogs_cli.compiled.tables import model_params
-    from aerogs_cli.model import PinocchioPlant
+    from aerogs_cli.flight.tables import model_params
+    from aerogs_cli.airframe import PinocchioPlant
 
     ffi, lib = runtime.ffi, runtime.lib
     rng = np.random.default_rng(4)
@@ -102,7 +102,7 @@ def test_c_plant_matches_pinocchio(cfg, runtime):
 
 
 def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
-    from aerogs_cli.compiled import build
+    from aerogs_cli.flight import build
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.raises(CompilerError, match="no C compiler") as info:
@@ -129,7 +129,7 @@ def design(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def arts(design):
-    from aerogs_cli.compiled import read_design_artifacts
+    from aerogs_cli.flight import read_design_artifacts
 
     return read_design_artifacts(design)
 
@@ -148,7 +148,7 @@ def _trajectory_states(cfg, n=600, seed=0):
 
 
 def _tables(cfg, bc, arts):
-    from aerogs_cli.compiled import law_tables
+    from aerogs_cli.flight import law_tables
 
     return law_tables(bc.controller, cfg.model, saturation=True, T=cfg.tune.T, dt=1 / cfg.simulate.control_rate,
                       samples_schedule=arts["samples"]["schedule"], labels=arts["clusters"]["labels"])  # fmt: skip
@@ -168,8 +168,8 @@ def _same_clusters(a, b, *, axis=-1):
 @pytest.mark.parametrize("name", ["scheduled", "hard-switch"])
 def test_c_law_equals_python_law(cfg, arts, lookup, name):
     """Same clusters, Q to 1e-12 (double) and 1e-4 (float) relative to the largest |Q|."""
-    from aerogs_cli.compiled import CDesign, CompiledLaw, load_runtime
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.flight import CDesign, CompiledLaw, load_runtime
+    from aerogs_cli.laws.factory import build_controller
 
     c = cfg.model_copy(update={"scheduler": cfg.scheduler.model_copy(update={"lookup": lookup})})
     bc = build_controller(name, c, **arts)
@@ -195,7 +195,7 @@ def _boundary_tie(lookup, x):
     which one is blended is then decided by rounding or k-d tree order in the Python
     lookup.  The quick design has such ties on its scenario: two clusters with one
     schedule centroid, and a 0.25 kg payload midway between the 0.1 and 0.4 kg samples."""
-    from aerogs_cli.control import schedule_vector
+    from aerogs_cli.laws.base import schedule_vector
 
     q, qd, *_, pay = x
     z = lookup.normalise(schedule_vector(q, qd, pay))
@@ -217,8 +217,8 @@ def _boundary_tie(lookup, x):
 
 def test_exhaustive_scan_gives_the_same_clusters(cfg, arts):
     """A frontier of 2 nodes forces the scan of every sample: same answer as best-first."""
-    from aerogs_cli.compiled import CDesign, CompiledLaw, CFlightController, load_runtime
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.flight import CDesign, CompiledLaw, CFlightController, load_runtime
+    from aerogs_cli.laws.factory import build_controller
 
     bc = build_controller("scheduled", cfg, **arts)
     tab = _tables(cfg, bc, arts)
@@ -238,8 +238,8 @@ def test_joint_factors_merged_outward_equal_the_scan_on_grid_points_midpoints_an
     """The one-value factors (each joint angle) are ranked by merging outward from the
     key; on the awkward keys (exactly a grid value, exactly midway between two, below
     the lowest, above the highest) the answer is the full scan's, distances included."""
-    from aerogs_cli.compiled import CDesign, CompiledLaw, load_runtime
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.flight import CDesign, CompiledLaw, load_runtime
+    from aerogs_cli.laws.factory import build_controller
 
     bc = build_controller("scheduled", cfg, **arts)
     tab = _tables(cfg, bc, arts)
@@ -259,9 +259,9 @@ def test_joint_factors_merged_outward_equal_the_scan_on_grid_points_midpoints_an
 
 def test_c_step_equals_flight_controller(cfg, arts):
     """The exported step (filter, law, actuation) against FlightController over a sequence."""
-    from aerogs_cli.compiled import CDesign, CFlightController, load_runtime
-    from aerogs_cli.control import Actuation, FlightController
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.flight import CDesign, CFlightController, load_runtime
+    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.laws.factory import build_controller
 
     bc = build_controller("scheduled", cfg, **arts)
     tab = _tables(cfg, bc, arts)
@@ -288,7 +288,7 @@ def test_c_step_equals_flight_controller(cfg, arts):
 
 @pytest.mark.parametrize("name", ["scheduled", "computed-torque", "global", "scheduled-c"])
 def test_compiled_loop_equals_pinocchio_loop(cfg, arts, name):
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.laws.factory import build_controller
     from aerogs_cli.simulation import simulate
 
     bc = build_controller(name, cfg, **arts)
@@ -306,8 +306,8 @@ def test_compiled_loop_equals_pinocchio_loop(cfg, arts, name):
 
 
 def test_compiled_monte_carlo_equals_python(cfg, arts):
-    from aerogs_cli.control.factory import build_controller
-    from aerogs_cli.validation import mc_scenarios, monte_carlo
+    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.validation.checks import mc_scenarios, monte_carlo
 
     bc = build_controller("scheduled", cfg, **arts)
     scen = mc_scenarios(cfg, 3, 1.0, 5)
@@ -320,8 +320,8 @@ def test_compiled_monte_carlo_equals_python(cfg, arts):
 
 
 def test_compiled_divergence_is_reported_like_python(cfg, arts):
-    from aerogs_cli.control.factory import build_controller
-    from aerogs_cli.errors import DivergenceError
+    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.core.errors import DivergenceError
     from aerogs_cli.simulation import simulate
 
     bc = build_controller("scheduled", cfg, **arts)
@@ -347,7 +347,7 @@ CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
 def _run_example(folder, precision):
     import subprocess
 
-    from aerogs_cli.compiled.build import compiler
+    from aerogs_cli.flight.build import compiler
 
     exe = folder / f"example-{precision}"
     flags = ["-DAEROGS_FLOAT"] if precision == "float" else []
@@ -362,9 +362,9 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_pa
     """`aerogs export`: both builds compile with -Werror -pedantic; example.c's thrusts equal Python's."""
     import json
 
-    from aerogs_cli.compiled.export import EXAMPLE_INPUT, EXPORT_SCHEMA
-    from aerogs_cli.control import Actuation, FlightController
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.flight.export import EXAMPLE_INPUT, EXPORT_SCHEMA
+    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.laws.factory import build_controller
 
     from .helpers import invoke
 
@@ -378,7 +378,7 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_pa
     doc = json.loads((out / "aerogs_tables.json").read_text())
     assert doc["schema_version"] == EXPORT_SCHEMA and doc["lookup"] == cfg.scheduler.lookup
 
-    from aerogs_cli.compiled import read_design_artifacts
+    from aerogs_cli.flight import read_design_artifacts
 
     bc = build_controller("scheduled", cfg, **read_design_artifacts(design))
     iu = np.triu_indices(6)
@@ -407,7 +407,7 @@ def test_export_without_compiler_and_simulate_without_compiler(design, tmp_path,
 def test_packed_labels_decode_to_the_labels(K):
     """label_bits-bit fields, little-endian, all ones for no sample: decoded as the C
     reader does (three bytes at bit // 8, shifted by bit % 8), every value comes back."""
-    from aerogs_cli.compiled.lookup import LookupTables
+    from aerogs_cli.flight.lookup import LookupTables
 
     rng = np.random.default_rng(K)
     labels = rng.integers(-1, K, size=1001).astype(np.int16)

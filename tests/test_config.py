@@ -6,8 +6,8 @@ import pytest
 from typer.testing import CliRunner
 
 from aerogs_cli.cli import app
-from aerogs_cli.config import Config, load_config, section_hash
-from aerogs_cli.errors import ConfigError
+from aerogs_cli.core.config import Config, load_config, section_hash
+from aerogs_cli.core.errors import ConfigError
 
 from .conftest import PAPER, QUICK
 

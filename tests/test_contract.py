@@ -23,9 +23,9 @@ import pytest
 import typer
 
 from aerogs_cli.artifacts import FILENAMES, REQUIRED_DATASETS, STAGES, Dataset, read_artifact
-from aerogs_cli.config import ScenarioConfig, load_config
-from aerogs_cli.contract import config_view
-from aerogs_cli.errors import (ConfigWriteError, InternalError, StageContractError, StageGraphError, UndeclaredOutput,
+from aerogs_cli.core.config import ScenarioConfig, load_config
+from aerogs_cli.pipeline.contract import config_view
+from aerogs_cli.core.errors import (ConfigWriteError, InternalError, StageContractError, StageGraphError, UndeclaredOutput,
                                UndeclaredRead)  # fmt: skip
 from aerogs_cli.pipeline import REGISTRY, StageOutput, StageSpec, register, registry, run_stage, stage_order, status
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aerogs_cli.control import Command, ComputedTorque, ControlLaw
-from aerogs_cli.control.factory import BuiltController
-from aerogs_cli.controllers import CONTROLLERS, build, register_controller
-from aerogs_cli.errors import DivergenceError, InputError
+from aerogs_cli.laws.base import Command, ComputedTorque, ControlLaw
+from aerogs_cli.laws.factory import BuiltController
+from aerogs_cli.laws.registry import CONTROLLERS, build, register_controller
+from aerogs_cli.core.errors import DivergenceError, InputError
 from aerogs_cli.simulation import simulate_batch
 
 
@@ -43,7 +43,7 @@ def _short(cfg, controller="scheduled"):
 
 
 def test_a_registered_toy_controller_is_accepted_and_flies(scaled_ct, cert_cfg):
-    from aerogs_cli.config import SimulateConfig
+    from aerogs_cli.core.config import SimulateConfig
 
     assert SimulateConfig(controller=scaled_ct, compare=("scheduled", scaled_ct)).controller == scaled_ct
     bc = build(scaled_ct, None, cert_cfg)
@@ -63,7 +63,7 @@ def test_a_registered_toy_controller_is_accepted_and_flies(scaled_ct, cert_cfg):
 
 
 def test_unknown_or_design_less_controllers_are_refused(cert_cfg):
-    from aerogs_cli.config import SimulateConfig
+    from aerogs_cli.core.config import SimulateConfig
 
     with pytest.raises(ValueError, match="unknown controller 'scaled-ct'"):
         SimulateConfig(controller="scaled-ct")
@@ -89,13 +89,13 @@ def test_the_simulator_refuses_an_object_without_batch(cert_cfg):
 
 TOY_PLUGIN = '''
 """A toy controller: computed torque at half the natural frequency (one plugin module)."""
-from aerogs_cli.controllers import register_controller
+from aerogs_cli.laws.registry import register_controller
 
 
 @register_controller("toy-ct", "computed torque at half the configured wn", needs_design=False, switching=False)
 def _toy(design, cfg):
-    from aerogs_cli.control import ComputedTorque
-    from aerogs_cli.control.factory import BuiltController
+    from aerogs_cli.laws.base import ComputedTorque
+    from aerogs_cli.laws.factory import BuiltController
 
     wn = cfg.simulate.computed_torque_wn / 2
     return BuiltController("toy-ct", ComputedTorque(cfg.model, wn), 0, f"toy, wn = {wn:g} rad/s", None)
@@ -108,14 +108,14 @@ def test_a_controller_is_one_module_of_the_plugin_package(tmp_path, monkeypatch,
     import sys
 
     from aerogs_cli import laws
-    from aerogs_cli.config import SimulateConfig
-    from aerogs_cli.controllers import discover_controllers
+    from aerogs_cli.core.config import SimulateConfig
+    from aerogs_cli.laws.registry import discover_controllers
 
     from .helpers import invoke
 
     (tmp_path / "toy_plugin.py").write_text(TOY_PLUGIN)
     monkeypatch.setattr(laws, "__path__", [*laws.__path__, str(tmp_path)])
-    monkeypatch.setattr("aerogs_cli.controllers.CONTROLLERS", CONTROLLERS)  # restored below
+    monkeypatch.setattr("aerogs_cli.laws.registry.CONTROLLERS", CONTROLLERS)  # restored below
     try:
         assert discover_controllers() == ["aerogs_cli.laws.toy_plugin"]
         assert discover_controllers() == []  # once

@@ -29,12 +29,12 @@ import numpy as np
 import pytest
 
 from aerogs_cli.artifacts import FILENAMES, read_artifact
-from aerogs_cli.config import ExecutionConfig, load_config
-from aerogs_cli.errors import ExecutionError, InputError
+from aerogs_cli.core.config import ExecutionConfig, load_config
+from aerogs_cli.core.errors import ExecutionError, InputError
 from aerogs_cli.execution import LocalExecutor, open_executor, resolve_settings
 from aerogs_cli.execution.dask_backend import DaskExecutor
 from aerogs_cli.execution.settings import check_address
-from aerogs_cli.tuning import effort_weight, make_problem, nominal_inertia, tune
+from aerogs_cli.design.tuning import effort_weight, make_problem, nominal_inertia, tune
 
 from .conftest import CERTIFIED, ROOT
 from .helpers import ENV, assert_same_datasets, copy_folder, invoke, one_line, slow_tune_config, variant
@@ -112,8 +112,8 @@ def test_dask_gives_identical_datasets_and_content_hash(dask_run, pipeline, stag
 
 def test_dask_maps_with_many_chunks_match_local(cluster, pipeline, quick_cfg):
     """Dense beta in chunks of 3 clusters and Monte Carlo one scenario per task."""
-    from aerogs_cli.control.factory import build_controller
-    from aerogs_cli.validation import mc_scenarios, monte_carlo
+    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.validation.checks import mc_scenarios, monte_carlo
 
     design = {st: read_artifact(pipeline / FILENAMES[st], st) for st in ("sample", "cluster", "bound", "tune")}
     with distributed.Client(cluster, set_as_default=False) as client, DaskExecutor(client, owns_client=False) as ex:

@@ -13,10 +13,10 @@ import h5py
 import numpy as np
 import pytest
 
-from aerogs_cli.bounds import sqrtm_spd
-from aerogs_cli.design import load_design
-from aerogs_cli.errors import ArtifactError, InputError
-from aerogs_cli.sampling import envelope_states
+from aerogs_cli.design.bounds import sqrtm_spd
+from aerogs_cli.design.folder import load_design
+from aerogs_cli.core.errors import ArtifactError, InputError
+from aerogs_cli.design.sampling import envelope_states
 
 from .helpers import copy_folder, invoke, variant
 
@@ -47,7 +47,7 @@ def test_design_constants_from_the_raw_files(design, pipeline):
 
 def test_neighbours_match_the_pipelines_own_controller(design, pipeline, cert_cfg):
     from aerogs_cli.artifacts import read_artifact
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.laws.factory import build_controller
 
     arts = [read_artifact(pipeline / f, s) for f, s in (("samples.h5", "sample"), ("clusters.h5", "cluster"), ("bounds.h5", "bound"), ("gains.h5", "tune"))]
     ref = build_controller("scheduled", cert_cfg, *arts).controller
@@ -107,8 +107,8 @@ def test_simulate_flies_the_designs_recorded_bias_formulation_and_T(copy, tmp_pa
     """``tune.T`` and ``bound.bias`` changed after the design was made: simulate (run
     stale on purpose) still flies the law recorded in the folder, not the config's."""
     from aerogs_cli.artifacts import read_artifact
-    from aerogs_cli.config import load_config
-    from aerogs_cli.design import design_of
+    from aerogs_cli.core.config import load_config
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.pipeline import run_stage
 
     before = read_artifact(copy / "simulation.h5", "simulate")

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aerogs_cli.config import ModelConfig
-from aerogs_cli.errors import InputError
-from aerogs_cli.model import (
+from aerogs_cli.core.config import ModelConfig
+from aerogs_cli.core.errors import InputError
+from aerogs_cli.airframe import (
     PinocchioPlant,
     allocation_matrix,
     bias_forces,
@@ -32,7 +32,7 @@ from aerogs_cli.model import (
     rotor_thrusts,
     saturated,
 )
-from aerogs_cli.model import _generated as gen
+from aerogs_cli.airframe import _generated as gen
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -485,12 +485,12 @@ def test_generated_file_is_current():
     spec = importlib.util.spec_from_file_location("_aerogs_generate_dynamics", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    text = (ROOT / "aerogs_cli" / "model" / "_generated.py").read_text(encoding="utf-8")
+    text = (ROOT / "aerogs_cli" / "airframe" / "_generated.py").read_text(encoding="utf-8")
     assert module.render() == text, "run python tools/generate_dynamics.py"
 
 
 def test_generalized_force_matches_input_matrix():
-    from aerogs_cli.model import generalized_force, input_matrix
+    from aerogs_cli.airframe import generalized_force, input_matrix
 
     rng = np.random.default_rng(11)
     for _ in range(50):
@@ -500,7 +500,7 @@ def test_generalized_force_matches_input_matrix():
 
 
 def test_generalized_force_batched_equals_single():
-    from aerogs_cli.model import generalized_force
+    from aerogs_cli.airframe import generalized_force
 
     rng = np.random.default_rng(12)
     q = rng.uniform(-1.2, 1.2, (20, 6))
@@ -511,7 +511,7 @@ def test_generalized_force_batched_equals_single():
 
 
 def test_inputs_from_force_inverts_the_input_matrix():
-    from aerogs_cli.model import generalized_force, input_matrix_inverse, inputs_from_force
+    from aerogs_cli.airframe import generalized_force, input_matrix_inverse, inputs_from_force
 
     rng = np.random.default_rng(13)
     q = rng.uniform(-1.2, 1.2, (30, 6))
@@ -524,7 +524,7 @@ def test_inputs_from_force_inverts_the_input_matrix():
 
 
 def test_allocate_matches_rotor_thrusts_and_saturated():
-    from aerogs_cli.model import allocate, rotor_thrusts, saturated
+    from aerogs_cli.airframe import allocate, rotor_thrusts, saturated
 
     m = ModelConfig()
     rng = np.random.default_rng(14)

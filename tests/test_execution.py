@@ -91,7 +91,7 @@ def design(pipeline, quick_cfg):
 
 
 def dense_of(design, cfg, **kw):
-    from aerogs_cli.validation import dense_beta
+    from aerogs_cli.validation.checks import dense_beta
 
     g, b = design["tune"], design["bound"]
     t, v = cfg.tune, cfg.validation
@@ -115,8 +115,8 @@ def test_dense_beta_does_not_depend_on_chunks_or_workers(design, quick_cfg):
 
 
 def test_monte_carlo_does_not_depend_on_workers(design, quick_cfg):
-    from aerogs_cli.control.factory import build_controller
-    from aerogs_cli.validation import mc_scenarios, monte_carlo
+    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.validation.checks import mc_scenarios, monte_carlo
 
     built = build_controller("scheduled", quick_cfg, *(design[s] for s in ("sample", "cluster", "bound", "tune")))
     v = quick_cfg.validation
@@ -137,7 +137,7 @@ def _rare_cluster_batch(i, *, calls_dir=None):
 
 
 def test_calibration_batches_in_parallel_give_the_sequential_result(tmp_path):
-    from aerogs_cli.calibration import calibrate
+    from aerogs_cli.design.calibration import calibrate
 
     levels = dict(alpha=0.02, delta=0.1, batch=500, max_states=100_000)
     seq = calibrate(_rare_cluster_batch, 2, **levels)
@@ -152,7 +152,7 @@ def test_calibration_batches_in_parallel_give_the_sequential_result(tmp_path):
 
 
 def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
-    from aerogs_cli.coverage import blended_mu_upper
+    from aerogs_cli.validation.coverage import blended_mu_upper
 
     rng = np.random.default_rng(5)
     n = 37
@@ -170,7 +170,7 @@ def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
 
 
 def _budget_and_scenario_threads(i):
-    from aerogs_cli.compiled.closed_loop import _threads
+    from aerogs_cli.flight.closed_loop import _threads
     from aerogs_cli.execution import thread_budget
 
     return thread_budget(), _threads(25)

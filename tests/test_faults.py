@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from aerogs_cli.artifacts import FILENAMES, REQUIRED_DATASETS, STAGES, read_artifact
-from aerogs_cli.config import load_config
+from aerogs_cli.core.config import load_config
 
 from .conftest import CERTIFIED
 from .helpers import (
@@ -186,7 +186,7 @@ def test_sigkill_during_the_hdf5_write_leaves_no_partial_file(pipeline, copy, tm
 
 def test_resumed_tune_has_the_content_hash_of_an_uninterrupted_one(pipeline, copy, monkeypatch):
     from aerogs_cli.pipeline import run_stage
-    from aerogs_cli.tuning.checkpoint import Checkpoints
+    from aerogs_cli.design.tuning.checkpoint import Checkpoints
 
     cfg = load_config(CERTIFIED)
     with monkeypatch.context() as m:  # a first run that keeps its checkpoints (as if killed after them)

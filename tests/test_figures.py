@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aerogs_cli import plots
+from aerogs_cli.plots import figures as plots
 from aerogs_cli.artifacts import read_artifact
-from aerogs_cli.elbow import certifiable_k
+from aerogs_cli.design.ksweep import certifiable_k
 from aerogs_cli.simulation.scenario import payload_switch_times
 
 from .conftest import CERTIFIED

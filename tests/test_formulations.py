@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from aerogs_cli.bounds import gamma_m_only, local_bounds
-from aerogs_cli.config import BoundConfig
-from aerogs_cli.control.design import ControllerDesign
-from aerogs_cli.errors import ConfigError
-from aerogs_cli.formulations import BIAS_MODELS, REGISTRY, bias_model, formulation, register
-from aerogs_cli.formulations.normalized import Normalized
-from aerogs_cli.tuning import effort_weight, make_problem
+from aerogs_cli.design.bounds import gamma_m_only, local_bounds
+from aerogs_cli.core.config import BoundConfig
+from aerogs_cli.design.constants import ControllerDesign
+from aerogs_cli.core.errors import ConfigError
+from aerogs_cli.design.formulations import BIAS_MODELS, REGISTRY, bias_model, formulation, register
+from aerogs_cli.design.formulations.normalized import Normalized
+from aerogs_cli.design.tuning import effort_weight, make_problem
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ def test_design_and_tuning_use_a_registered_formulation(toy, quick_cfg):
 
 
 def test_register_replaces_by_name(monkeypatch):
-    monkeypatch.setattr("aerogs_cli.formulations.REGISTRY", dict(REGISTRY))
-    from aerogs_cli import formulations
+    monkeypatch.setattr("aerogs_cli.design.formulations.REGISTRY", dict(REGISTRY))
+    from aerogs_cli.design import formulations
 
     assert register(TOY) is TOY and formulations.REGISTRY["toy"] is TOY

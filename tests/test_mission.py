@@ -17,10 +17,10 @@ import h5py
 import numpy as np
 import pytest
 
-from aerogs_cli.config import ScenarioConfig, WaypointsRef, load_config
-from aerogs_cli.envelope import NAMES, waypoint_overshoots
+from aerogs_cli.core.config import ScenarioConfig, WaypointsRef, load_config
+from aerogs_cli.validation.envelope import NAMES, waypoint_overshoots
 from aerogs_cli.simulation.scenario import reference
-from aerogs_cli.validation import mc_scenarios
+from aerogs_cli.validation.checks import mc_scenarios
 
 from .conftest import CERTIFIED, PAPER
 from .helpers import invoke, snapshot, variant

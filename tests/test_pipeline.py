@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from aerogs_cli.artifacts import FILENAMES, STAGES, read_artifact
-from aerogs_cli.config import load_config
+from aerogs_cli.core.config import load_config
 from aerogs_cli.pipeline import REGISTRY, artifacts_lock, run_stage, status
 
 from .conftest import CERTIFIED
@@ -405,7 +405,7 @@ def test_library_users_get_the_stages_without_importing_them(pipeline, tmp_path)
     aerogs_cli.stages) can ask for the status and run a stage."""
     code = (
         "import sys\n"
-        "from aerogs_cli.config import load_config\n"
+        "from aerogs_cli.core.config import load_config\n"
         "from aerogs_cli.pipeline import run_stage, status\n"
         f"cfg = load_config({str(CERTIFIED)!r})\n"
         f"rows = status(cfg, {str(pipeline)!r})\n"

@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from aerogs_cli.errors import InputError
+from aerogs_cli.core.errors import InputError
 from aerogs_cli.robust import (
     interconnection,
     log_grid,

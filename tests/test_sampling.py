@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aerogs_cli.config import EnvelopeConfig, ModelConfig, SampleConfig, load_config
-from aerogs_cli.model import bias_forces, gravity, input_matrix, mass_matrix
-from aerogs_cli.sampling import envelope_ranges, envelope_states, payload_grid, sample, velocity_vectors
+from aerogs_cli.core.config import EnvelopeConfig, ModelConfig, SampleConfig, load_config
+from aerogs_cli.airframe import bias_forces, gravity, input_matrix, mass_matrix
+from aerogs_cli.design.sampling import envelope_ranges, envelope_states, payload_grid, sample, velocity_vectors
 
 from .conftest import PAPER
 

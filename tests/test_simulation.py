@@ -12,14 +12,14 @@ import pytest
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from aerogs_cli.model import generalized_force
+from aerogs_cli.airframe import generalized_force
 from aerogs_cli.artifacts import FILENAMES, read_artifact
-from aerogs_cli.config import ScenarioConfig
-from aerogs_cli.control import Actuation, ComputedTorque
-from aerogs_cli.control.controllers import Command
-from aerogs_cli.control.factory import build_controller
-from aerogs_cli.errors import DivergenceError
-from aerogs_cli.model import (
+from aerogs_cli.core.config import ScenarioConfig
+from aerogs_cli.laws.base import Actuation, ComputedTorque
+from aerogs_cli.laws.base import Command
+from aerogs_cli.laws.factory import build_controller
+from aerogs_cli.core.errors import DivergenceError
+from aerogs_cli.airframe import (
     PinocchioPlant,
     allocation_matrix,
     bias_forces,
@@ -379,7 +379,7 @@ def test_sensor_noise_is_seeded(cert_cfg):
 def test_plant_integrate_matches_rk4_on_the_generated_model(cert_cfg):
     """PinocchioPlant.integrate (the simulator's inner loop) against RK4 written here on
     the generated model: same scheme, two implementations of the dynamics."""
-    from aerogs_cli.model import PinocchioPlant, forward_dynamics, generalized_force
+    from aerogs_cli.airframe import PinocchioPlant, forward_dynamics, generalized_force
 
     m = cert_cfg.model
     pay = np.array([0.7, 0.4, 0.05, 0.06])
@@ -410,7 +410,7 @@ def test_plant_integrate_matches_rk4_on_the_generated_model(cert_cfg):
 
 def test_flight_controller_steps_one_vehicle_like_the_simulator(cert_cfg, arts):
     """The user-facing step API gives the same inputs as the simulator logged."""
-    from aerogs_cli.control import Actuation, FlightController
+    from aerogs_cli.laws.base import Actuation, FlightController
 
     cfg = cert_cfg
     bc = build_controller("scheduled", cfg, arts["samples"], arts["clusters"], arts["bounds"], arts["gains"])

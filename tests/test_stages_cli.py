@@ -19,9 +19,9 @@ from typer.testing import CliRunner
 from aerogs_cli.artifacts import read_artifact
 from aerogs_cli.artifacts.schema import FILENAMES, REQUIRED_ATTRS, REQUIRED_DATASETS, SCHEMA_VERSION
 from aerogs_cli.cli import app
-from aerogs_cli.clustering import group_mean, sample_features, schedule_normalise
-from aerogs_cli.config import load_config
-from aerogs_cli.errors import ConfigError
+from aerogs_cli.design.clustering import group_mean, sample_features, schedule_normalise
+from aerogs_cli.core.config import load_config
+from aerogs_cli.core.errors import ConfigError
 
 from .conftest import QUICK
 
@@ -33,7 +33,7 @@ ENV = {"COLUMNS": "400", "TERM": "xterm"}
 def _sizes():
     """Samples and clusters of the quick config, counted from the config (343 and 12:
     box sampling, one configuration at rest per grid point)."""
-    from aerogs_cli.sampling import payload_grid, velocity_vectors
+    from aerogs_cli.design.sampling import payload_grid, velocity_vectors
 
     cfg = load_config(QUICK)
     sc = cfg.sample
@@ -214,8 +214,8 @@ def test_uncertainty_figure_is_drawn_from_the_bounds_artifact(quick_run, arts, t
     alone (and to another one when a cluster's bound changes)."""
     import matplotlib.image as mpimg
 
-    from aerogs_cli.plots import uncertainty_figure
-    from aerogs_cli.formulations import formulation
+    from aerogs_cli.plots.figures import uncertainty_figure
+    from aerogs_cli.design.formulations import formulation
 
     folder, _ = quick_run
     b = arts["bound"]

@@ -22,7 +22,7 @@ import h5py
 import numpy as np
 import pytest
 
-from aerogs_cli.config import load_config
+from aerogs_cli.core.config import load_config
 from aerogs_cli.pipeline import _write_output, outputs_record, status
 
 from .conftest import CERTIFIED

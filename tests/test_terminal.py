@@ -23,8 +23,8 @@ from pathlib import Path
 import pytest
 
 from aerogs_cli import __version__
-from aerogs_cli.config import Config, load_config
-from aerogs_cli.toml_writer import config_to_toml
+from aerogs_cli.core.config import Config, load_config
+from aerogs_cli.core.toml_writer import config_to_toml
 
 from .conftest import CERTIFIED, PAPER, QUICK, ROOT
 from .helpers import copy_folder, invoke

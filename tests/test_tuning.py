@@ -24,9 +24,9 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from aerogs_cli.artifacts import FILENAMES, read_artifact
-from aerogs_cli.config import TuneConfig
+from aerogs_cli.core.config import TuneConfig
 from aerogs_cli.robust import mu_bounds
-from aerogs_cli.tuning import (
+from aerogs_cli.design.tuning import (
     BatchGA,
     MaxGenerations,
     TuningProblem,
@@ -307,7 +307,7 @@ def test_evaluate_J_agrees_with_an_independent_computation(quick_problem, cert_c
 def test_problem_is_frozen_and_changed_by_replace(quick_problem):
     import dataclasses
 
-    from aerogs_cli.tuning import FINAL_GRID, final_evaluation
+    from aerogs_cli.design.tuning import FINAL_GRID, final_evaluation
 
     prob = quick_problem
     grid, margin = dict(prob.grid), prob.margin
@@ -403,7 +403,7 @@ def test_tune_does_not_depend_on_jobs_or_chunks(quick_problem, cert_cfg):
 
 
 def test_work_items_split_only_the_chunks_left_over_for_the_last_round():
-    from aerogs_cli.tuning import _work_items
+    from aerogs_cli.design.tuning import _work_items
 
     chunks = [np.arange(i, min(i + 50, 350)) for i in range(0, 350, 50)]
     items = _work_items(chunks, list(range(7)), 2)
@@ -419,7 +419,7 @@ def test_work_items_split_only_the_chunks_left_over_for_the_last_round():
 def test_split_chunks_and_the_search_without_stability_give_the_same_result(quick_problem, cert_cfg, monkeypatch):
     """Chunks split over the workers (a forced MIN_ITEM of 1) give the unsplit result, and the
     stability margins, computed for the chosen gains only, equal a full evaluation's."""
-    import aerogs_cli.tuning as tuning
+    import aerogs_cli.design.tuning as tuning
 
     prob = quick_problem
     t = _small(cert_cfg.tune, generations=3)
@@ -450,7 +450,7 @@ KEY_B = "b7c2" * 16
 
 
 def _chunk_files(root: Path, key: str) -> list[Path]:
-    from aerogs_cli.tuning.checkpoint import Checkpoints
+    from aerogs_cli.design.tuning.checkpoint import Checkpoints
 
     return sorted(Checkpoints(root, key).folder.glob("chunk-*.npz"))
 
@@ -566,8 +566,8 @@ def test_nsga2_improves_on_its_initial_population_and_keeps_the_constraint(quick
     """The final point is feasible (mu <= 1/beta_min on the search grid) and no worse in J
     than the best feasible candidate of the initial population (J grows with both
     objectives on feasible points, and NSGA-II keeps a point weakly dominating it)."""
-    from aerogs_cli.tuning.ga import seed_candidates
-    from aerogs_cli.tuning.nsga import nsga2_tune
+    from aerogs_cli.design.tuning.ga import seed_candidates
+    from aerogs_cli.design.tuning.nsga import nsga2_tune
 
     pop, gens = 8, 4
     t = cert_cfg.tune.model_copy(update=dict(method="nsga2", population=pop, generations=gens, n_jobs=1))
@@ -684,8 +684,8 @@ def test_global_gains_are_tuned_in_tune_and_only_read_by_the_controller(tune_art
     """gains.h5 ``global/*`` holds the one-model gains (regression numbers of the certified
     config, unchanged from when ``simulate`` re-tuned them); building the ``global``
     controller runs no GA."""
-    import aerogs_cli.tuning as tuning
-    from aerogs_cli.control.factory import global_design
+    import aerogs_cli.design.tuning as tuning
+    from aerogs_cli.laws.factory import global_design
 
     _, arts = tune_arts
     g, b = arts["tune"], arts["bound"]

@@ -17,10 +17,10 @@ import pytest
 import scipy.linalg
 
 from aerogs_cli.artifacts import read_artifact
-from aerogs_cli.coverage import blended_mu_upper
-from aerogs_cli.model import bias_forces, gravity, mass_matrix
+from aerogs_cli.validation.coverage import blended_mu_upper
+from aerogs_cli.airframe import bias_forces, gravity, mass_matrix
 from aerogs_cli.robust import peak_mu
-from aerogs_cli.sampling import envelope_states
+from aerogs_cli.design.sampling import envelope_states
 
 
 @pytest.fixture(scope="module")
@@ -162,7 +162,7 @@ def test_global_design_is_tuned_on_the_calibrated_global_bounds(arts, cert_cfg):
     """The one-model comparison controller reads bounds.h5 and gains.h5 ``global/*``: its
     nominal is the scaled member mean of every sample, and its beta is the certificate at
     the calibrated global bounds (recomputed from its q-space gains by the closed form)."""
-    from aerogs_cli.control.factory import global_design
+    from aerogs_cli.laws.factory import global_design
 
     s, b, g, t = arts["sample"], arts["bound"], arts["tune"], cert_cfg.tune
     design, beta = global_design(cert_cfg, b, g)
@@ -181,9 +181,9 @@ def test_global_design_is_tuned_on_the_calibrated_global_bounds(arts, cert_cfg):
 def _passing_inputs():
     """Synthetic results of a design that passes every rule of the default ``[validation]``
     (min_beta 1, beta_rel_tol 2 %, coverage 99 %, joint 0.1 rad, body 0.5, saturation 5 %)."""
-    from aerogs_cli.config import ValidateConfig
-    from aerogs_cli.coverage import EnvelopeCoverage
-    from aerogs_cli.validation import DenseBeta, MonteCarlo
+    from aerogs_cli.core.config import ValidateConfig
+    from aerogs_cli.validation.coverage import EnvelopeCoverage
+    from aerogs_cli.validation.checks import DenseBeta, MonteCarlo
 
     rules = ValidateConfig(max_diverged=0, max_joint_error=0.1, max_body_error=0.5, max_saturated_fraction=0.05,
                              min_envelope_coverage=0.99, min_mu_coverage=0.99, mc_duration=10.0)  # fmt: skip
@@ -246,7 +246,7 @@ RULES = {
 
 
 def test_verdict_passes_synthetic_results_inside_every_rule():
-    from aerogs_cli.validation import verdict
+    from aerogs_cli.validation.checks import verdict
 
     rep = verdict(*_passing_inputs())
     assert rep.passed and rep.reasons == ()
@@ -257,7 +257,7 @@ def test_verdict_passes_synthetic_results_inside_every_rule():
 
 @pytest.mark.parametrize("rule", list(RULES))
 def test_verdict_each_rule_failing_alone_is_the_one_reason(rule):
-    from aerogs_cli.validation import verdict
+    from aerogs_cli.validation.checks import verdict
 
     inputs, n_under = _spoil(rule, *_passing_inputs())
     rep = verdict(*inputs, n_under_calibrated=n_under)
@@ -268,7 +268,7 @@ def test_verdict_each_rule_failing_alone_is_the_one_reason(rule):
 def test_verdict_with_every_run_diverged_has_no_error_maxima():
     from dataclasses import replace
 
-    from aerogs_cli.validation import verdict
+    from aerogs_cli.validation.checks import verdict
 
     rules, beta_t, dense, cov, mc = _passing_inputs()
     rep = verdict(rules.model_copy(update={"max_diverged": 4}), beta_t, dense, cov, replace(mc, diverged=np.ones(4, bool)))

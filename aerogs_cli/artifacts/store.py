@@ -27,7 +27,7 @@ import h5py
 import numpy as np
 
 from .._version import __version__
-from ..errors import ArtifactError
+from ..core.errors import ArtifactError
 from .schema import FILENAMES, REQUIRED_ATTRS, REQUIRED_DATASETS, SCHEMA_VERSION, STAGES
 
 __all__ = ["Dataset", "Artifact", "write_artifact", "read_artifact", "artifact_path", "command_for"]

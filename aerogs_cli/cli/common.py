@@ -16,8 +16,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from ..config import Config, load_config
-from ..errors import AerogsError, InputError, InternalError, os_error_message
+from ..core.config import Config, load_config
+from ..core.errors import AerogsError, InputError, InternalError, os_error_message
 from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
@@ -57,7 +57,7 @@ def handle_errors(fn: Callable) -> Callable:
     """Map errors to exit codes with a one-line message on stderr, never a traceback.
 
     Library errors carry their exit code (1 a failed design check, 2 bad input, 3 a bug
-    the library noticed: :class:`~aerogs_cli.errors.InternalError`); an operating-system
+    the library noticed: :class:`~aerogs_cli.core.errors.InternalError`); an operating-system
     error the library did not anticipate is bad input too (2), named by its path;
     anything else is a bug (exit 3; ``AEROGS_DEBUG=1`` shows the traceback).
     """
@@ -107,7 +107,7 @@ def apply_overrides(cfg: Config, overrides: dict) -> Config:
     """A config with some values replaced, validated like a file (ConfigError on bad values)."""
     from pydantic import ValidationError
 
-    from ..config import ConfigError, validation_message
+    from ..core.config import ConfigError, validation_message
 
     data = cfg.model_dump()
     for section, values in overrides.items():

@@ -24,7 +24,7 @@ def register(app: typer.Typer) -> None:
         controller: Annotated[str, typer.Option("--controller", help="scheduled | hard-switch | global.")] = "scheduled",
     ) -> None:
         """Export the online law as C99 (aerogs.h, aerogs.c, example.c) and JSON tables; print every table's size."""
-        from ..compiled.export import export_design
+        from ..flight.export import export_design
 
         cfg, folder, _ = load(config, artifacts)
         dest = out if out is not None else folder / "export"

@@ -13,9 +13,9 @@ import typer
 from rich.table import Table
 
 from ..artifacts import STAGES, read_artifact
-from ..config import load_config
-from ..errors import ArtifactError
-from ..toml_writer import config_to_toml
+from ..core.config import load_config
+from ..core.errors import ArtifactError
+from ..core.toml_writer import config_to_toml
 from .common import ConfigOpt, DEFAULT_CONFIG, console, handle_errors
 
 _SKIP = {"config_json"}

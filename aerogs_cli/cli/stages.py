@@ -12,8 +12,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..controllers import CONTROLLERS
-from ..errors import CheckFailed, InputError
+from ..laws.registry import CONTROLLERS
+from ..core.errors import CheckFailed, InputError
 from ..pipeline import StageResult, StageSpec, registry, run_stage
 from .common import (
     AllowStaleOpt,
@@ -180,7 +180,7 @@ def _register_builtins(app: typer.Typer) -> None:
 
 def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts: Optional[Path], overrides) -> StageResult:
     """``simulate --design D -c mission.toml --out O``: the design is only read."""
-    from ..mission import load_design, mission_config
+    from ..simulation.mission import load_design, mission_config
 
     if artifacts is not None:
         raise InputError("--artifacts and --design exclude each other: a mission writes to --out")

@@ -10,8 +10,8 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ..errors import CheckFailed, InputError
-from ..limits import check_resources
+from ..core.errors import CheckFailed, InputError
+from ..core.limits import check_resources
 from ..pipeline import artifacts_lock, lock_holder, stage_order, status
 from .common import (
     ArtifactsOpt,

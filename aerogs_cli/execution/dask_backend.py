@@ -30,7 +30,7 @@ import uuid
 from concurrent.futures import CancelledError
 from typing import Any, Callable, Iterator, Sequence
 
-from ..errors import ExecutionError, SchedulerLost
+from ..core.errors import ExecutionError, SchedulerLost
 from .base import Executor, MapStats, call_item
 
 __all__ = ["DaskExecutor", "worker_versions"]

@@ -21,8 +21,8 @@ from urllib.parse import urlsplit
 
 from pydantic import ValidationError
 
-from ..config import ExecutionConfig
-from ..errors import ConfigError, ExecutionError, InputError
+from ..core.config import ExecutionConfig
+from ..core.errors import ConfigError, ExecutionError, InputError
 from .base import BACKENDS, Executor, register_backend
 
 __all__ = [

@@ -1,10 +1,10 @@
-"""The C transcription of the closed-form mu evaluator (``compiled/c/mu_kernel.c``), loaded on first use.
+"""The C transcription of the closed-form mu evaluator (``flight/c/mu_kernel.c``), loaded on first use.
 
 :func:`mu_kernel` returns the loaded library, or ``None`` when it cannot be had (no C
 compiler, a failed build) or when ``$AEROGS_MU_KERNEL`` is ``numpy``; callers then take the
 numpy path, which is the reference: both give the same bits (``tests/test_robust.py``).
 The library is built with the runtime's flags (no FMA contraction, no fast-math) and
-cached under :func:`aerogs_cli.compiled.build.cache_dir` by the SHA-256 of its source.
+cached under :func:`aerogs_cli.flight.build.cache_dir` by the SHA-256 of its source.
 """
 
 from __future__ import annotations
@@ -48,8 +48,8 @@ def mu_kernel(kernel: str | None = None):
 
 
 def _load():
-    from ..compiled.build import C_DIR, CFLAGS, cache_dir, compile_shared, compiler
-    from ..errors import CompilerError
+    from ..flight.build import C_DIR, CFLAGS, cache_dir, compile_shared, compiler
+    from ..core.errors import CompilerError
 
     try:
         import cffi

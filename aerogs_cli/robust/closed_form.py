@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 from .frequency import log_grid, merge_grids, refine_maxima, resonance_points, top_local_maxima
 from ._ckernel import KERNELS, mu_kernel
 from .loops import DEFAULT_T, block_gains_sq_aligned, broadcast_gains, nominal_stable

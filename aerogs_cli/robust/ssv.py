@@ -85,7 +85,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 
 __all__ = ["MuBounds", "MuSweep", "mu_bounds", "mu_sweep"]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import HoldRef, ScenarioConfig, SineRef, WaypointsRef
+from ..core.config import HoldRef, ScenarioConfig, SineRef, WaypointsRef
 
 __all__ = ["COORDS", "reference", "payload_at", "payload_switch_times"]
 

@@ -26,10 +26,10 @@ from typing import Callable
 
 import numpy as np
 
-from ..config import ModelConfig, ScenarioConfig, SimulateConfig
-from ..control.controllers import Actuation, ControlLaw, FlightController
-from ..errors import DivergenceError, InputError
-from ..model import generalized_force
+from ..core.config import ModelConfig, ScenarioConfig, SimulateConfig
+from ..laws.base import Actuation, ControlLaw, FlightController
+from ..core.errors import DivergenceError, InputError
+from ..airframe import generalized_force
 from .scenario import payload_at, reference
 
 __all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "divergence", "simulate", "simulate_batch"]
@@ -86,7 +86,7 @@ def simulate(
     ----------
     controller : ControlLaw
         ``controller.batch(q, qd, q_des, qd_des, qdd_des, payload) -> Command`` on
-        (B, 6) arrays (:class:`aerogs_cli.control.ControlLaw`).
+        (B, 6) arrays (:class:`aerogs_cli.laws.base.ControlLaw`).
     k : int
         Number of clusters the controller reports per step (for the log's shape).
     T : float
@@ -200,19 +200,19 @@ def simulate_batch(
     """Run B scenarios in lock step; returns, per scenario, its log or its divergence.
 
     ``cfg.engine == "compiled"`` runs plant and law in C instead (same results to
-    rounding, scenarios in parallel threads; :mod:`aerogs_cli.compiled.closed_loop`)
+    rounding, scenarios in parallel threads; :mod:`aerogs_cli.flight.closed_loop`)
     for the project's laws; any other controller runs in this Python loop.
 
     Raises
     ------
     TypeError
-        ``controller`` is not a :class:`aerogs_cli.control.ControlLaw`.
+        ``controller`` is not a :class:`aerogs_cli.laws.base.ControlLaw`.
     """
     if not isinstance(controller, ControlLaw):
         raise TypeError(f"{type(controller).__name__} is not a ControlLaw (no batch(q, qd, q_des, qd_des, qdd_des, payload))")
     inp = batch_inputs(scenarios, cfg, noise_seeds)
     if getattr(cfg, "engine", "python") == "compiled":
-        from ..compiled.closed_loop import simulate_compiled, supports
+        from ..flight.closed_loop import simulate_compiled, supports
 
         if supports(controller):
             return simulate_compiled(model, controller, inp, cfg, k=k, T=T, progress=progress)
@@ -225,7 +225,7 @@ def simulate_batch(
         fc = controller.flight_controller(saturation=cfg.saturation, T=T, dt=dt_c)
     else:
         fc = FlightController(controller, Actuation(model, saturation=cfg.saturation), T, dt_c)
-    from ..model.pinocchio_plant import PinocchioPlant
+    from ..airframe.pinocchio_plant import PinocchioPlant
 
     plants = [PinocchioPlant(model) for _ in range(B)]
     pay_changed = np.ones((B, n), dtype=bool)  # the true payload is set where it changes

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..artifacts import Dataset
-from ..formulations import REGISTRY, bias_model, formulation
+from ..design.formulations import REGISTRY, bias_model, formulation
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
@@ -15,11 +15,11 @@ def _stats(x: np.ndarray) -> str:
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..bounds import VelocityBox, local_bounds
-    from ..calibration import calibrate
-    from ..control.scheduler import ScheduleLookup
-    from ..coverage import calibration_scores
-    from ..plots import uncertainty_figure
+    from ..design.bounds import VelocityBox, local_bounds
+    from ..design.calibration import calibrate
+    from ..design.scheduler import ScheduleLookup
+    from ..validation.coverage import calibration_scores
+    from ..plots.figures import uncertainty_figure
 
     cfg, b = ctx.cfg, ctx.cfg.bound
     s, c = ctx.input("sample"), ctx.input("cluster")
@@ -143,7 +143,7 @@ SPEC = register(
         ignore=("bound.n_jobs",),  # how many batches are scored at once: never the result
         inputs=("sample", "cluster"),
         build=build,
-        # every registered formulation's (aerogs_cli.formulations) is stored; these two are the schema's
+        # every registered formulation's (aerogs_cli.design.formulations) is stored; these two are the schema's
         required_datasets=("nominal_scale", "gamma_m", "gamma_a", "gamma_m_paper", "gamma_a_paper",
                            "gamma_m_normalized", "gamma_a_normalized"),
         required_attrs=("percentile", "formulation", "bias", "nominal"),

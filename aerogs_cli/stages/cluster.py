@@ -15,7 +15,7 @@ def chosen_k(ctx: Context) -> int:
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..clustering import fit_kmeans, group_mean, sample_features, schedule_normalise
+    from ..design.clustering import fit_kmeans, group_mean, sample_features, schedule_normalise
     cfg, c = ctx.cfg, ctx.cfg.cluster
     s = ctx.input("sample")
     k = chosen_k(ctx)

@@ -8,9 +8,9 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..clustering import sample_features
-    from ..elbow import elbow_sweep
-    from ..plots import elbow_figure
+    from ..design.clustering import sample_features
+    from ..design.ksweep import elbow_sweep
+    from ..plots.figures import elbow_figure
     cfg = ctx.cfg
     s = ctx.input("sample")
     X, _ = sample_features(s["M"], s["N"], s["G"], kind=cfg.cluster.features, w_n=cfg.cluster.w_n, bias=cfg.bound.bias)

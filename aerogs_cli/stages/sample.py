@@ -10,7 +10,7 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, envelope_ranges, sample
+    from ..design.sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, envelope_ranges, sample
     cfg = ctx.cfg
     s = sample(cfg.model, cfg.envelope, cfg.sample, progress=ctx.report)
     env_low, env_high = envelope_ranges(cfg.envelope)

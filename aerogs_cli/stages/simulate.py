@@ -7,8 +7,8 @@ import io
 from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
-from ..controllers import CONTROLLERS
-from ..envelope import NAMES, UNITS
+from ..laws.registry import CONTROLLERS
+from ..validation.envelope import NAMES, UNITS
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 if TYPE_CHECKING:
@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 
 
 def _run(ctx: Context, name: str):
-    from ..design import design_of
+    from ..design.folder import design_of
     from ..simulation import run_metrics, simulate
 
     cfg = ctx.cfg
@@ -104,21 +104,21 @@ def _declared_envelope(samples):
     """The ``[envelope]`` recorded in samples.h5 (the design's, in a mission)."""
     import json
 
-    from ..config import EnvelopeConfig
+    from ..core.config import EnvelopeConfig
 
     return EnvelopeConfig.model_validate(json.loads(samples.attrs["config_json"])["envelope"])
 
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..errors import DivergenceError
-    from ..plots import clusters_figure, rmse_figure, tracking_figure
+    from ..core.errors import DivergenceError
+    from ..plots.figures import clusters_figure, rmse_figure, tracking_figure
     from ..simulation import RunMetrics
     from ..simulation.scenario import payload_switch_times
     import numpy as np
 
-    from ..envelope import describe, design_envelope, schedule_of, time_outside, waypoint_overshoots
-    from ..errors import InputError
+    from ..validation.envelope import describe, design_envelope, schedule_of, time_outside, waypoint_overshoots
+    from ..core.errors import InputError
     from ..simulation.scenario import payload_at, reference
 
     cfg, sim = ctx.cfg, ctx.cfg.simulate

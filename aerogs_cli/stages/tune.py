@@ -7,16 +7,16 @@ import hashlib
 import numpy as np
 
 from ..artifacts import Dataset
-from ..config import config_to_json
-from ..formulations import formulation as get_formulation
+from ..core.config import config_to_json
+from ..design.formulations import formulation as get_formulation
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..plots import beta_figure
-    from ..tuning import GLOBAL_SEED_OFFSET, effort_weight, make_problem, nominal_inertia, tune
-    from ..tuning.checkpoint import Checkpoints
+    from ..plots.figures import beta_figure
+    from ..design.tuning import GLOBAL_SEED_OFFSET, effort_weight, make_problem, nominal_inertia, tune
+    from ..design.tuning.checkpoint import Checkpoints
     t = ctx.cfg.tune
     c, b = ctx.input("cluster"), ctx.input("bound")
     formulation = str(b.attrs["formulation"])

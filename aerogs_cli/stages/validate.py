@@ -10,11 +10,11 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..design import design_of
-    from ..coverage import envelope_coverage
-    from ..plots import validation_figure
-    from ..sampling import envelope_states
-    from ..validation import dense_beta, mc_scenarios, monte_carlo, verdict
+    from ..design.folder import design_of
+    from ..validation.coverage import envelope_coverage
+    from ..plots.figures import validation_figure
+    from ..design.sampling import envelope_states
+    from ..validation.checks import dense_beta, mc_scenarios, monte_carlo, verdict
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
     gm, ga = b["gamma_m"], b["gamma_a"]
@@ -23,7 +23,7 @@ def build(ctx: Context) -> StageOutput:
                     n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
                     n_critical=v.n_critical, progress=ctx.report, executor=ctx.executor,
                     n_jobs=v.n_jobs)  # fmt: skip
-    from ..formulations import formulation
+    from ..design.formulations import formulation
 
     au = formulation(str(b.attrs["formulation"])).a_units
     # envelope coverage on fresh test states, with the scheduler's own lookup and blend

@@ -1,0 +1,1 @@
+"""Ground floor: typed errors, the config models, the TOML writer, resource limits."""

@@ -1,0 +1,241 @@
+"""Build and load the C runtime library (the flight law plus the closed loop).
+
+The sources in ``aerogs_cli/flight/c/`` are compiled once per precision with the system
+C compiler (``$CC``, default ``cc``) into a shared library, cached under
+``$AEROGS_CACHE`` (default ``~/.cache/aerogs``) by the SHA-256 of the sources, the flags
+and the compiler; later runs load the cached file.  The library is loaded with cffi in
+ABI mode (``ffi.dlopen``): no Python headers are needed, and every call releases the
+GIL, so scenarios run in parallel threads.
+
+The design tables are not compiled in: they are passed at run time as a struct of
+pointers (:mod:`.tables`), so one build serves every design.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..core.errors import CompilerError
+
+__all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler", "compile_shared"]
+
+C_DIR = Path(__file__).resolve().parent / "c"
+#: Every file the runtime library is built from (the content hash covers them all).
+SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "runtime.c")
+#: Flags of every build: no value-changing optimisation (results must equal the Python
+#: law to rounding), no fused multiply-add contraction.
+CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra")
+
+_DESIGN_CDEF = """
+typedef struct {
+    int n_clusters;
+    int k;
+    int gravity_online;
+    const REAL *M_hat;
+    const REAL *N_hat;
+    const REAL *Kp;
+    const REAL *Kd;
+    int packed;
+    REAL eps;
+    int n_key;
+    const int *key_source;
+    const REAL *key_low;
+    const REAL *key_span;
+    const REAL *key_weight;
+    int lookup;
+    const REAL *centroids;
+    int n_groups;
+    const int *group_size;
+    const int *group_dims;
+    const int *group_offset;
+    const int *group_stride;
+    const int *key_group;
+    const int *key_column;
+    const REAL *group_values;
+    const unsigned char *labels;
+    int label_bits;
+    REAL params[16];
+    REAL alloc[16];
+    REAL alloc_inv[16];
+    REAL thrust_min, thrust_max, joint_torque_max;
+    int saturation;
+    REAL alpha;
+} aerogs_design;
+
+size_t ag_state_size(void);
+size_t ag_real_size(void);
+void ag_state_diagnostics(const void *st, long out[3]);
+void aerogs_reset(void *state);
+void ag_step_rows(const aerogs_design *d, void *states, int n, const REAL *q, const REAL *qd,
+                  const REAL *q_des, const REAL *qd_des, const REAL *qdd_des, const REAL *payload,
+                  int law_only, REAL *thrust, REAL *u, REAL *Q, long long *cluster, REAL *weight,
+                  unsigned char *saturated);
+void ag_computed_torque(const REAL params[12], REAL kp, REAL kd, const REAL q[6], const REAL qd[6],
+                        const REAL q_des[6], const REAL qd_des[6], const REAL qdd_des[6],
+                        const REAL payload[4], REAL Q[6]);
+void ag_integrate(const REAL p[16], REAL x[6], REAL v[6], const REAL u[6], const REAL dist[6],
+                  REAL h, int steps);
+double ag_bench(const aerogs_design *d, void *st, int what, int n, int reps, const REAL *q, const REAL *qd,
+                const REAL *q_des, const REAL *qd_des, const REAL *qdd_des, const REAL *payload, REAL ct_kp,
+                REAL ct_kd, REAL h, double *checksum);
+"""
+
+_SIM_CDEF = """
+typedef struct {
+    int n_steps;
+    int substeps;
+    double h;
+    int delay_steps;
+    double divergence_error;
+    int law;
+    double ct_kp, ct_kd;
+    int k_log;
+} ag_sim_config;
+
+int ag_simulate(const aerogs_design *d, void *st, const ag_sim_config *c,
+                const double *q0, const double *qd0, const double *q_des, const double *qd_des,
+                const double *qdd_des, const double *pay_true, const double *pay_decl,
+                const double *dist, const double *noise_q, const double *noise_qd,
+                double *log_q, double *log_qd, double *log_u, double *log_Q, double *log_thrust,
+                long long *log_nb, double *log_w, unsigned char *log_sat, double *log_ct,
+                double *x_end, int *failed);
+"""
+
+_LOCK = threading.Lock()
+_LOADED: dict[tuple[str, str], "Runtime"] = {}
+
+
+@dataclass(frozen=True)
+class Runtime:
+    """A loaded runtime library.
+
+    Attributes
+    ----------
+    ffi : cffi.FFI
+    lib : cffi library object
+        ``aerogs_reset``, ``ag_step_rows``, ``ag_computed_torque``, ``ag_integrate`` and
+        (double only) ``ag_simulate``.
+    precision : {"double", "float"}
+    path : Path
+        The cached shared library.
+    state_size : int
+        Bytes of one ``aerogs_state``.
+    """
+
+    ffi: object
+    lib: object
+    precision: str
+    path: Path
+    state_size: int
+
+    @property
+    def real(self) -> str:
+        return "double" if self.precision == "double" else "float"
+
+
+def cache_dir() -> Path:
+    """Where built libraries are kept: ``$AEROGS_CACHE`` or ``~/.cache/aerogs``."""
+    env = os.environ.get("AEROGS_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "aerogs"
+
+
+def compiler() -> list[str]:
+    """The C compiler command (``$CC``, default ``cc``), checked to exist.
+
+    Raises
+    ------
+    CompilerError
+        No such compiler on ``PATH``.
+    """
+    cmd = shlex.split(os.environ.get("CC") or "cc")
+    if not cmd or shutil.which(cmd[0]) is None:
+        name = cmd[0] if cmd else ""
+        raise CompilerError(
+            f"no C compiler: {name!r} not found (install gcc or clang, set CC, "
+            "or use the Python engine: [simulate] engine = \"python\")"
+        )
+    return cmd
+
+
+def compile_shared(sources: list[Path], out: Path, flags: tuple[str, ...] = ()) -> None:
+    """Compile C sources into the shared library ``out`` (atomically: temp file, rename).
+
+    Raises
+    ------
+    CompilerError
+        No compiler, or it failed (the message holds its first error line).
+    """
+    cc = compiler()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
+    os.close(fd)
+    cmd = [*cc, *CFLAGS, *flags, "-I", str(C_DIR), "-o", tmp, *map(str, sources), "-lm"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr.strip()[:200])
+            raise CompilerError(f"C compiler {cc[0]!r} failed building {out.name}: {first}")
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise CompilerError(f"C compiler {cc[0]!r} could not run: {exc}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _digest(flags: tuple[str, ...], cc: list[str]) -> str:
+    h = hashlib.sha256()
+    for name in SOURCES:
+        h.update(name.encode())
+        h.update((C_DIR / name).read_bytes())
+    h.update(repr((CFLAGS, flags, cc)).encode())
+    return h.hexdigest()[:20]
+
+
+def load_runtime(precision: str = "double", *, heap_max: int | None = None) -> Runtime:
+    """The runtime library for ``precision`` ("double" or "float"), built on first use.
+
+    ``heap_max`` overrides the frontier capacity of the samples lookup (tests use a tiny
+    one to exercise the exhaustive scan).
+
+    Raises
+    ------
+    CompilerError
+        The library is not cached and cannot be built.
+    """
+    if precision not in ("double", "float"):
+        raise ValueError(f"unknown precision {precision!r}")
+    import cffi
+
+    cc = compiler()
+    flags = ("-DAEROGS_FLOAT",) if precision == "float" else ()
+    if heap_max is not None:
+        flags += (f"-DAEROGS_HEAP_MAX={int(heap_max)}",)
+    digest = _digest(flags, cc)
+    key = (precision, digest)
+    with _LOCK:
+        if key in _LOADED:
+            return _LOADED[key]
+        path = cache_dir() / f"libaerogs-{precision}-{digest}.so"
+        if not path.exists():
+            compile_shared([C_DIR / "runtime.c"], path, flags)
+        ffi = cffi.FFI()
+        real = "double" if precision == "double" else "float"
+        ffi.cdef(_DESIGN_CDEF.replace("REAL", real) + (_SIM_CDEF if precision == "double" else ""))
+        lib = ffi.dlopen(str(path))
+        if lib.ag_real_size() != ffi.sizeof(real):
+            raise CompilerError(f"{path} was built for another precision; delete it and retry")
+        rt = Runtime(ffi, lib, precision, path, int(lib.ag_state_size()))
+        _LOADED[key] = rt
+        return rt

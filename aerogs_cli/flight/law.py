@@ -1,0 +1,193 @@
+"""The C law from Python: a design struct over numpy tables, stepped through cffi.
+
+:class:`CDesign` fills the C ``aerogs_design`` struct from :class:`LawTables` (keeping
+the arrays alive); :class:`CompiledLaw` is a drop-in for a Python law (``batch`` ->
+``Command``); :class:`CFlightController` is a drop-in for
+:class:`~aerogs_cli.laws.base.FlightController` that runs the whole exported step (filter,
+law, B^-1, allocation, saturation) in C.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..laws.base import Command, Step
+from .build import Runtime, load_runtime
+from .tables import LawTables
+
+__all__ = ["CDesign", "CompiledLaw", "CFlightController"]
+
+_LOOKUP_CODE = {"centroids": 0, "samples": 1, "dynamics": 1}
+
+
+class CDesign:
+    """A C ``aerogs_design`` filled from tables, for one runtime (precision).
+
+    Parameters
+    ----------
+    tables : LawTables
+    runtime : Runtime, optional
+        Default: the double-precision runtime.
+    """
+
+    def __init__(self, tables: LawTables, runtime: Runtime | None = None):
+        self.tables = tables
+        self.runtime = runtime or load_runtime("double")
+        rt = self.runtime
+        ffi = rt.ffi
+        dt = np.float64 if rt.precision == "double" else np.float32
+        self.dtype = dt
+        self._keep = []
+
+        def arr(x, kind):
+            a = np.ascontiguousarray(x, dtype={"real": dt, "int": np.int32, "byte": np.uint8}[kind])
+            if a.size == 0:
+                a = np.zeros(1, a.dtype)
+            self._keep.append(a)
+            ctype = {"real": rt.real, "int": "int", "byte": "unsigned char"}[kind]
+            return ffi.cast(f"{ctype} *", ffi.from_buffer(a))
+
+        s = ffi.new("aerogs_design *")
+        t = tables
+        s.n_clusters = t.n_clusters
+        s.k = t.k
+        s.gravity_online = int(t.gravity_online)
+        s.M_hat, s.Kp, s.Kd = (arr(t.packed(x), "real") for x in ("M_hat", "Kp", "Kd"))
+        s.N_hat = arr(t.N_hat, "real")
+        s.packed = int(t.symmetric)
+        lk = t.lookup
+        if lk is not None:
+            s.eps = lk.eps
+            s.n_key = len(lk.key_source)
+            s.key_source = arr(lk.key_source, "int")
+            s.key_low, s.key_span, s.key_weight = (arr(x, "real") for x in (lk.key_low, lk.key_span, lk.key_weight))
+            s.lookup = _LOOKUP_CODE[lk.mode]
+            s.centroids = arr(lk.centroids, "real")
+            sizes = lk.group_size
+            dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
+            offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
+            s.n_groups = len(sizes) if lk.mode != "centroids" else 0
+            s.group_size, s.group_dims = arr(sizes, "int"), arr(dims, "int")
+            s.group_offset, s.group_stride = arr(offsets, "int"), arr(lk.group_stride, "int")
+            s.key_group, s.key_column = arr(lk.key_group, "int"), arr(lk.key_column, "int")
+            s.group_values = arr(np.concatenate([v.ravel() for v in lk.group_values]), "real")
+            s.labels = arr(lk.packed_labels(), "byte")
+            s.label_bits = lk.label_bits
+        for i, v in enumerate(t.params):
+            s.params[i] = float(v)
+        for i in range(16):
+            s.alloc[i] = float(t.alloc.ravel()[i])
+            s.alloc_inv[i] = float(t.alloc_inv.ravel()[i])
+        s.thrust_min, s.thrust_max, s.joint_torque_max = t.thrust_min, t.thrust_max, t.joint_torque_max
+        s.saturation = int(t.saturation)
+        s.alpha = t.alpha
+        self.struct = s
+
+    def new_states(self, n: int):
+        """``n`` zeroed ``aerogs_state`` (contiguous) as a cffi buffer."""
+        return self.runtime.ffi.new("char[]", max(1, n) * self.runtime.state_size)
+
+    def ptr(self, a: np.ndarray, ctype: str | None = None):
+        return self.runtime.ffi.cast(f"{ctype or self.runtime.real} *", self.runtime.ffi.from_buffer(a))
+
+
+def _rows(dtype, *arrays):
+    return [np.ascontiguousarray(np.atleast_2d(a), dtype=dtype) for a in arrays]
+
+
+class _Stepper:
+    def __init__(self, design: CDesign):
+        self.design = design
+        if design.tables.kind != "scheduled":
+            raise TypeError("the C step runs a scheduled design (computed torque runs in the compiled closed loop)")
+
+    def _call(self, states, q, qd, q_des, qd_des, qdd_des, payload, law_only: bool):
+        d = self.design
+        dt = d.dtype
+        q, qd, q_des, qd_des, qdd_des, payload = _rows(dt, q, qd, q_des, qd_des, qdd_des, payload)
+        n, k = len(q), d.tables.k
+        thrust, u, Q = np.zeros((n, 4), dt), np.zeros((n, 6), dt), np.zeros((n, 6), dt)
+        cl, w, sat = np.zeros((n, k), np.int64), np.zeros((n, k), dt), np.zeros(n, np.uint8)
+        p = d.ptr
+        d.runtime.lib.ag_step_rows(d.struct, states, n, p(q), p(qd), p(q_des), p(qd_des), p(qdd_des), p(payload),
+                                   int(law_only), p(thrust), p(u), p(Q), p(cl, "long long"), p(w),
+                                   p(sat, "unsigned char"))  # fmt: skip
+        return thrust, u, Q, cl, w, sat.astype(bool)
+
+
+class CompiledLaw(_Stepper):
+    """The C blended law with the Python law's interface (``batch`` -> ``Command``).
+
+    Parameters
+    ----------
+    design : CDesign
+    """
+
+    def __init__(self, design: CDesign):
+        super().__init__(design)
+        self._work = design.new_states(1)
+
+    @property
+    def k(self) -> int:
+        return self.design.tables.k
+
+    def batch(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
+        """Q (B, 6) for B states (arrays (B, 6), payload (B, 4)), in float64."""
+        _, _, Q, cl, w, _ = self._call(self._work, q, qd, q_des, qd_des, qdd_des, payload, True)
+        return Command(Q=Q.astype(float), clusters=cl, weights=w.astype(float))
+
+    def __call__(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
+        return self.batch(q, qd, q_des, qd_des, qdd_des, payload).row(0)
+
+
+class CFlightController(_Stepper):
+    """The exported C step (filter, law, actuation) with FlightController's interface.
+
+    Parameters
+    ----------
+    design : CDesign
+        Its tables carry the filter gain, the limits and whether to saturate.
+    """
+
+    def __init__(self, design: CDesign):
+        super().__init__(design)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the filter state of every vehicle."""
+        self._states = None
+        self._n = 0
+
+    def step_batch(self, q, qd, q_des, qd_des, qdd_des, payload, rows=None) -> Step:
+        """One step for B vehicles (arrays (B, 6), payload (B, 4)); ``rows`` as FlightController."""
+        q = np.atleast_2d(q)
+        if self._states is None:
+            self._n = len(q)
+            self._states = self.design.new_states(self._n)
+        sel = np.arange(self._n) if rows is None else np.asarray(rows)
+        size = self.design.runtime.state_size
+        outs = []
+        # one call per contiguous run of rows, each row on its own filter state
+        for b in sel:
+            st = self.design.runtime.ffi.cast("char *", self._states) + int(b) * size
+            outs.append(self._call(st, q[b], qd[b], q_des[b], qd_des[b], qdd_des[b], payload[b], False))
+        thrust, u, Q, cl, w, sat = (np.concatenate([o[i] for o in outs]) for i in range(6))
+        f = float
+        return Step(thrust.astype(f), u[:, 4:6].astype(f), u.astype(f), Q.astype(f), cl, w.astype(f), sat)
+
+    def step(self, q, qd, q_des, qd_des, qdd_des, payload) -> Step:
+        """One step of one vehicle: arrays (6,), payload (4,)."""
+        s = self.step_batch(*(np.asarray(a, float)[None] for a in (q, qd, q_des, qd_des, qdd_des, payload)))
+        return Step(s.rotor_thrusts[0], s.joint_torques[0], s.u[0], s.Q[0], s.clusters[0], s.weights[0],
+                    bool(s.saturated[0]))  # fmt: skip
+
+    def diagnostics(self, row: int = 0) -> dict:
+        """Samples visited by the last and the largest lookup, and exhaustive scans, of one vehicle."""
+        ffi = self.design.runtime.ffi
+        return _diagnostics(ffi, ffi.cast("char *", self._states) + row * self.design.runtime.state_size, self.design)
+
+
+def _diagnostics(ffi, state_ptr, design: CDesign) -> dict:
+    out = ffi.new("long[3]")
+    design.runtime.lib.ag_state_diagnostics(state_ptr, out)
+    return {"visited": int(out[0]), "visited_max": int(out[1]), "exhaustive": int(out[2])}

@@ -1,0 +1,202 @@
+"""The scheduler lookup as tables for the C law (every lookup specific lives here).
+
+The C lookup is data driven.  A *key* is computed from the schedule vector
+``s = [eps1, eps2, q_dot (6), m_p, a, b, c]`` extended by the payload's central inertia
+``[m (b^2+c^2)/12, m (a^2+c^2)/12, m (a^2+b^2)/12]`` (sources 12-14): key dimension j is
+``(f[source_j] - low_j) / span_j * weight_j``, the same arithmetic as
+:meth:`ScheduleLookup.normalise`; sources 15-18 are the square roots of the payload
+mass and central inertias (the ``dynamics`` key).  Dimensions that are always zero
+(weight zero, or velocity slots of the ``dynamics`` key) are dropped: they add exact
+zeros to every distance.
+
+``centroids``
+    brute force over the K weighted centroids, k nearest: exact, K n_key operations.
+``samples``, ``dynamics`` (the nearest-sample vote in the schedule or the dynamics key)
+    the training keys must form a product of a few factors (each joint angle, the
+    velocity vectors, the payloads; the grid need not be regular and may have holes).
+    A squared distance is then a sum of one term per factor, and the C code enumerates
+    samples in increasing distance best-first over the factors' sorted values until it
+    has met ``k`` distinct clusters -- the same answer as a search over every sample.
+    Its memory is bounded by the factors' sizes plus a fixed frontier; a lookup that
+    would outgrow the frontier scans every sample instead (still exact; counted).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.errors import InputError
+
+__all__ = ["LookupTables", "lookup_tables", "FACTOR_OF_SOURCE", "N_SOURCES"]
+
+#: Sources of the key: 12 schedule variables, the payload's central inertia (12-14), the
+#: square roots of the payload mass and of those inertias (15-18).
+N_SOURCES = 19
+#: Product-grid factor of each key source: eps1, eps2, velocities, payload.
+FACTOR_OF_SOURCE = (0, 1, 2, 2, 2, 2, 2, 2) + (3,) * 11
+#: Key source of each schedule slot in the ``dynamics`` lookup (None: always zero there).
+DYNAMICS_SOURCE = (0, 1, None, None, None, None, None, None, 15, 16, 17, 18)
+#: Most clusters a C table indexes (labels are 16-bit at most, the all-ones value meaning none).
+MAX_CLUSTERS = 32767
+
+#: Largest product table accepted, as a multiple of the number of samples (holes).
+MAX_FILL = 16
+
+
+@dataclass(frozen=True)
+class LookupTables:
+    """Tables of one lookup.
+
+    Attributes
+    ----------
+    mode : {"centroids", "samples", "dynamics"}
+        The Python lookup's name; the last two are the C samples lookup.
+    k : int
+        Clusters blended.
+    eps : float
+    n_clusters : int
+    key_source : ndarray of int, shape (d,)
+    key_low, key_span, key_weight : ndarray, shape (d,)
+    centroids : ndarray, shape (K, d)
+        Weighted centroid keys (centroids mode; zeros otherwise).
+    group_values : list of ndarray, shape (n_g, d_g)
+        The factors' distinct key values (samples mode).
+    key_group, key_column : ndarray of int, shape (d,)
+        Factor of each key dimension and its column in that factor.
+    labels : ndarray of int16, shape (prod n_g,)
+        Cluster of the sample at each product index (-1: none).  The C tables hold them
+        packed (:attr:`label_bits`, :meth:`packed_labels`).
+    n_samples : int
+    """
+
+    mode: str
+    k: int
+    eps: float
+    n_clusters: int
+    key_source: np.ndarray
+    key_low: np.ndarray
+    key_span: np.ndarray
+    key_weight: np.ndarray
+    centroids: np.ndarray
+    group_values: list
+    key_group: np.ndarray
+    key_column: np.ndarray
+    labels: np.ndarray
+    n_samples: int
+
+    @property
+    def group_size(self) -> np.ndarray:
+        return np.array([len(v) for v in self.group_values], dtype=np.int32)
+
+    @property
+    def label_bits(self) -> int:
+        """Bits per packed label: enough for the clusters and the all-ones "no sample"."""
+        return max(1, int(self.n_clusters).bit_length())
+
+    def packed_labels(self) -> np.ndarray:
+        """The labels as :attr:`label_bits`-bit fields, little-endian, label i at bit
+        ``i * label_bits`` (all ones: no sample), plus two zero bytes so that a reader may
+        always load three bytes; uint8, shape (ceil(n * bits / 8) + 2,)."""
+        b = self.label_bits
+        none = (1 << b) - 1
+        v = np.where(self.labels < 0, none, self.labels).astype(np.uint32)
+        bits = ((v[:, None] >> np.arange(b, dtype=np.uint32)) & 1).astype(np.uint8).ravel()
+        return np.concatenate([np.packbits(bits, bitorder="little"), np.zeros(2, np.uint8)])
+
+    @property
+    def group_stride(self) -> np.ndarray:
+        size = self.group_size
+        stride = np.ones(len(size), dtype=np.int64)
+        for g in range(len(size) - 2, -1, -1):
+            stride[g] = stride[g + 1] * size[g + 1]
+        return stride.astype(np.int32)
+
+
+def _key_transform(lookup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(slot, source, low, span, weight) of the key dimensions that can be non-zero.
+
+    As :meth:`ScheduleLookup.normalise`: slot j of the weighted key is
+    ``(f_j(s) - low_j) / span_j * w_j`` with ``f_j`` the schedule variable j, or for the
+    ``dynamics`` lookup :data:`DYNAMICS_SOURCE` (velocity slots are zero there).
+    """
+    low, high, w = (np.asarray(x, float) for x in (lookup.low, lookup.high, lookup.w))
+    span = np.where(high - low > 0, high - low, 1.0)
+    if lookup.lookup == "dynamics":
+        sources = DYNAMICS_SOURCE
+    else:
+        sources = tuple(range(12))
+    keep = np.array([j for j in range(12) if w[j] > 0 and sources[j] is not None], dtype=np.int64)
+    source = np.array([sources[j] for j in keep], dtype=np.int32)
+    return keep, source, low[keep], span[keep], w[keep]
+
+
+def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables:
+    """Tables of a :class:`~aerogs_cli.design.scheduler.ScheduleLookup`.
+
+    Parameters
+    ----------
+    lookup : ScheduleLookup
+    samples_schedule : ndarray, shape (n, 12), optional
+        Training schedule vectors (raw units), for the samples lookup.
+    labels : ndarray of int, shape (n,), optional
+        Their clusters.
+
+    Raises
+    ------
+    InputError
+        The training keys do not form a product grid (or repeat a key), or a size
+        exceeds what the C tables index.
+    """
+    slots, source, low, span, weight = _key_transform(lookup)
+    d = len(source)
+    K = int(lookup.n_clusters)
+    if K > MAX_CLUSTERS:
+        raise InputError(f"the C law indexes at most {MAX_CLUSTERS} clusters (this design has {K})")
+    if K > 32767:
+        raise InputError(f"{K} clusters: the C tables index at most 32767")
+    empty = [np.zeros((0, 1))]
+    common = dict(k=int(lookup.k), eps=float(lookup.eps), n_clusters=K, key_source=source, key_low=low,
+                  key_span=span, key_weight=weight)  # fmt: skip
+    if lookup.lookup == "centroids":
+        # the tree holds the weighted centroids exactly as the Python lookup compares them
+        cent = np.asarray(lookup.centroid_points, float)[:, slots]
+        return LookupTables(mode="centroids", centroids=cent, group_values=empty,
+                            key_group=np.zeros(d, np.int32), key_column=np.zeros(d, np.int32),
+                            labels=np.full(1, -1, np.int16), n_samples=0, **common)  # fmt: skip
+    if lookup.lookup not in ("samples", "dynamics"):
+        raise InputError(f"unknown scheduler lookup {lookup.lookup!r}")
+    if samples_schedule is None or labels is None:
+        raise InputError("the samples lookup needs the training schedule and labels")
+    z = lookup.normalise(np.asarray(samples_schedule, float))[:, slots]
+    lab = np.asarray(labels, dtype=np.int64)
+    factor = np.array([FACTOR_OF_SOURCE[s] for s in source])
+    groups = [g for g in range(max(FACTOR_OF_SOURCE) + 1) if np.any(factor == g)]
+    key_group = np.empty(d, np.int32)
+    key_column = np.empty(d, np.int32)
+    values, inverse = [], []
+    for gi, g in enumerate(groups):
+        dims = np.flatnonzero(factor == g)
+        key_group[dims] = gi
+        key_column[dims] = np.arange(len(dims))
+        v, inv = np.unique(z[:, dims], axis=0, return_inverse=True)
+        if len(v) >= 65535:
+            raise InputError(f"factor {gi} of the sample grid has {len(v)} values (the C lookup indexes 65535)")
+        values.append(v)
+        inverse.append(inv.reshape(-1))
+    sizes = [len(v) for v in values]
+    total = int(np.prod(sizes))
+    n = len(z)
+    if total > MAX_FILL * n:
+        raise InputError(f"the training samples are not a product grid ({n} samples, product of factors "
+                         f"{' x '.join(map(str, sizes))} = {total}); the C samples lookup needs one")  # fmt: skip
+    flat = np.zeros(n, dtype=np.int64)
+    for inv, size in zip(inverse, sizes):
+        flat = flat * size + inv
+    if len(np.unique(flat)) != n:
+        raise InputError("two training samples share one lookup key: the nearest-sample vote is ambiguous")
+    table = np.full(total, -1, dtype=np.int16)
+    table[flat] = lab
+    return LookupTables(mode=lookup.lookup, centroids=np.zeros((K, d)), group_values=values, key_group=key_group,
+                        key_column=key_column, labels=table, n_samples=n, **common)  # fmt: skip

@@ -1,0 +1,154 @@
+"""Every constant of the online law as flat tables: per-cluster law, lookup, model, actuation.
+
+:func:`law_tables` turns a Python controller (``ScheduledController`` or
+``ComputedTorque``) into :class:`LawTables`; :func:`design_controller` is the one place
+that builds that controller from a finished design's artifacts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.config import Config, ModelConfig
+from ..airframe.allocation import allocation_matrix, allocation_matrix_inverse
+from .lookup import LookupTables, lookup_tables
+
+__all__ = ["LawTables", "law_tables", "model_params", "filter_alpha", "design_controller", "read_design_artifacts"]
+
+
+@dataclass(frozen=True)
+class LawTables:
+    """Constants of one online law (K clusters; K = 0 for computed torque).
+
+    Attributes
+    ----------
+    kind : {"scheduled", "computed-torque"}
+    M_hat, Kp, Kd : ndarray, shape (K, 6, 6)
+        Nominal inertia and q-space gain matrices.
+    symmetric : bool
+        All three are symmetric (to 1e-14 relative): the C tables then hold their upper
+        triangles (21 of 36 entries).
+    N_hat : ndarray, shape (K, 6)
+    gravity_online : bool
+    lookup : LookupTables or None
+    params : ndarray, shape (12,)
+        ``[m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g]`` (kg, kg m^2, m, m/s^2).
+    alloc, alloc_inv : ndarray, shape (4, 4)
+    thrust_min, thrust_max, joint_torque_max : float
+        N, N, N m.
+    saturation : bool
+    alpha : float
+        Velocity filter gain per control step, ``1 - exp(-dt / T)``.
+    ct_gains : tuple of float
+        ``(kp, kd)`` of computed torque (1/s^2, 1/s); unused otherwise.
+    """
+
+    kind: str
+    M_hat: np.ndarray
+    N_hat: np.ndarray
+    Kp: np.ndarray
+    Kd: np.ndarray
+    gravity_online: bool
+    lookup: LookupTables | None
+    params: np.ndarray
+    alloc: np.ndarray
+    alloc_inv: np.ndarray
+    thrust_min: float
+    thrust_max: float
+    joint_torque_max: float
+    saturation: bool
+    alpha: float
+    ct_gains: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def symmetric(self) -> bool:
+        mats = [np.asarray(m) for m in (self.M_hat, self.Kp, self.Kd)]
+        return all(np.max(np.abs(m - m.transpose(0, 2, 1)), initial=0.0) <= 1e-14 * np.max(np.abs(m), initial=0.0)
+                   for m in mats)  # fmt: skip
+
+    def packed(self, name: str) -> np.ndarray:
+        """``M_hat``, ``Kp`` or ``Kd`` as the C tables hold it: (K, 21) upper triangles if
+        :attr:`symmetric`, else (K, 36)."""
+        m = np.asarray(getattr(self, name))
+        if self.symmetric:
+            iu = np.triu_indices(6)
+            return m[:, iu[0], iu[1]]
+        return m.reshape(len(m), 36)
+
+    @property
+    def k(self) -> int:
+        return 0 if self.lookup is None else self.lookup.k
+
+    @property
+    def n_clusters(self) -> int:
+        return len(self.M_hat)
+
+
+def model_params(model: ModelConfig) -> np.ndarray:
+    """The airframe constants of the generated code, shape (12,)."""
+    return np.array([model.m_uav, *model.inertia_uav, *model.r0, model.link1_length, model.link1_mass,
+                     model.link2_length, model.link2_mass, model.g], float)  # fmt: skip
+
+
+def filter_alpha(T: float, dt: float) -> float:
+    """Gain of the exactly discretised filter ``1/(T s + 1)`` at period ``dt`` (as FlightController)."""
+    return float(1.0 - np.exp(-dt / T))
+
+
+def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt: float,
+               samples_schedule=None, labels=None) -> LawTables:  # fmt: skip
+    """Tables of a Python law.
+
+    Parameters
+    ----------
+    controller : ScheduledController or ComputedTorque
+    model : ModelConfig
+    saturation : bool
+    T, dt : float
+        Derivative filter time constant and control period, s.
+    samples_schedule, labels : ndarray, optional
+        Training schedule (n, 12) and labels (n,), for a samples lookup.
+    """
+    from ..laws.base import ComputedTorque, ScheduledController
+
+    common = dict(params=model_params(model), alloc=allocation_matrix(model), alloc_inv=allocation_matrix_inverse(model),
+                  thrust_min=float(model.thrust_min), thrust_max=float(model.thrust_max),
+                  joint_torque_max=float(model.joint_torque_max), saturation=bool(saturation),
+                  alpha=filter_alpha(T, dt))  # fmt: skip
+    if isinstance(controller, ComputedTorque):
+        z3, z2 = np.zeros((0, 6, 6)), np.zeros((0, 6))
+        return LawTables(kind="computed-torque", M_hat=z3, N_hat=z2, Kp=z3, Kd=z3, gravity_online=False, lookup=None,
+                         ct_gains=(float(controller.kp), float(controller.kd)), **common)  # fmt: skip
+    if not isinstance(controller, ScheduledController):
+        raise TypeError(f"no C tables for {type(controller).__name__}")
+    d = controller.design
+    lk = lookup_tables(controller.lookup, samples_schedule=samples_schedule, labels=labels)
+    return LawTables(kind="scheduled", M_hat=np.asarray(d.M_hat, float), N_hat=np.asarray(d.N_hat, float),
+                     Kp=np.asarray(d.Kp_q, float), Kd=np.asarray(d.Kd_q, float), gravity_online=bool(d.gravity_online),
+                     lookup=lk, **common)  # fmt: skip
+
+
+def read_design_artifacts(folder: Path) -> dict:
+    """The artifacts a law needs from a finished design folder (samples, clusters, bounds, gains)."""
+    from ..artifacts import FILENAMES, read_artifact
+
+    folder = Path(folder)
+    return {k: read_artifact(folder / FILENAMES[s], s)
+            for k, s in (("samples", "sample"), ("clusters", "cluster"), ("bounds", "bound"), ("gains", "tune"))}  # fmt: skip
+
+
+def design_controller(name: str, cfg: Config, arts: dict):
+    """The Python controller ``name`` of a design and the training arrays its lookup uses.
+
+    The design's constants (``T`` too) come from the artifacts through
+    :class:`aerogs_cli.design.folder.Design`.  Returns ``(BuiltController, samples_schedule or None, labels or None)``.
+    """
+    from ..laws.factory import build_controller
+
+    bc = build_controller(name, cfg, **arts)
+    if name == "computed-torque" or arts.get("samples") is None or arts.get("clusters") is None:
+        return bc, None, None
+    return bc, np.asarray(arts["samples"]["schedule"], float), np.asarray(arts["clusters"]["labels"])
