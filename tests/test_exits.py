@@ -154,8 +154,8 @@ def test_simulate_design_refuses_a_design_that_is_not_certified(copy, tmp_path, 
 
 @pytest.mark.parametrize("damage,code,fragment,allowed", REFUSALS, ids=IDS)
 def test_load_design_refuses_with_a_typed_error(copy, damage, code, fragment, allowed):
-    from aerogs_cli.design import load_design
-    from aerogs_cli.errors import DesignRefused
+    from aerogs_cli.design.folder import load_design
+    from aerogs_cli.core.errors import DesignRefused
 
     damage(copy)
     with pytest.raises(DesignRefused) as info:
@@ -171,7 +171,7 @@ def test_load_design_refuses_with_a_typed_error(copy, damage, code, fragment, al
 
 
 def test_a_certified_design_loads_with_no_refusal(pipeline):
-    from aerogs_cli.design import load_design
+    from aerogs_cli.design.folder import load_design
 
     assert load_design(pipeline).uncertified == ""
 
@@ -186,8 +186,8 @@ def _export_doc(folder: Path) -> dict:
 
 
 def test_export_of_a_design_folder_needs_no_config(pipeline, tmp_path, monkeypatch):
-    from aerogs_cli.compiled.tables import filter_alpha, model_params
-    from aerogs_cli.config import load_config
+    from aerogs_cli.flight.tables import filter_alpha, model_params
+    from aerogs_cli.core.config import load_config
 
     monkeypatch.chdir(tmp_path)  # no configs/ here: nothing but the design folder
     res = invoke("export", "--design", pipeline, "--out", "e")
@@ -215,8 +215,8 @@ def test_export_with_a_config_other_than_the_designs_is_refused_naming_the_value
     same = variant(tmp_path / "same.toml", {"scenario.duration": 1.0})
     res = invoke("export", "-c", same, "--artifacts", pipeline, "--out", tmp_path / "e")
     assert res.exit_code == 0, res.output
-    from aerogs_cli.compiled.tables import model_params
-    from aerogs_cli.config import load_config
+    from aerogs_cli.flight.tables import model_params
+    from aerogs_cli.core.config import load_config
 
     np.testing.assert_array_equal(_export_doc(tmp_path / "e")["model"]["params"], model_params(load_config(CERTIFIED).model))
 
@@ -284,8 +284,8 @@ def test_export_replaces_the_folder_as_a_whole(pipeline, tmp_path):
 
 
 def test_a_failure_mid_export_leaves_the_previous_export_intact(pipeline, tmp_path, monkeypatch):
-    import aerogs_cli.compiled.export as ex
-    from aerogs_cli.design import load_design
+    import aerogs_cli.flight.export as ex
+    from aerogs_cli.design.folder import load_design
 
     out = tmp_path / "e"
     assert invoke("export", "--design", pipeline, "--out", out).exit_code == 0

@@ -12,7 +12,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..errors import InputError
+from ..core.errors import InputError
 from .common import DEFAULT_CONFIG, ArtifactsOpt, handle_errors, print_summary, warn
 
 AllowUncertifiedOpt = Annotated[
@@ -44,8 +44,8 @@ def register(app: typer.Typer) -> None:
         allow_uncertified: AllowUncertifiedOpt = False,
     ) -> None:
         """Export the online law as C99 (aerogs.h, aerogs.c, example.c) and JSON tables; print every table's size."""
-        from ..compiled.export import ACK_MACRO, export_design
-        from ..design import load_design
+        from ..design.folder import load_design
+        from ..flight.export import ACK_MACRO, export_design
         from .common import load
 
         if design is not None and (config is not None or artifacts is not None):
@@ -54,7 +54,7 @@ def register(app: typer.Typer) -> None:
             cfg, folder, _ = load(config if config is not None else DEFAULT_CONFIG, artifacts)
         d = load_design(design if design is not None else folder, allow_uncertified=allow_uncertified)
         if design is None:
-            from ..design_config import refuse_other_config
+            from ..pipeline.design_config import refuse_other_config
 
             again = f"aerogs export --design {d.folder}" + (f" --out {out}" if out is not None else "")
             refuse_other_config(cfg, config if config is not None else DEFAULT_CONFIG, d, again)

@@ -12,8 +12,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..controllers import CONTROLLERS
-from ..errors import CheckFailed, InputError
+from ..laws.registry import CONTROLLERS
+from ..core.errors import CheckFailed, InputError
 from ..pipeline import StageResult, StageSpec, registry, run_stage
 from .common import (
     AllowStaleOpt,
@@ -189,13 +189,13 @@ def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts:
                 allow_uncertified: bool = False) -> StageResult:  # fmt: skip
     """``simulate --design D -c mission.toml --out O``: the design is only read.
 
-    The design passes the design-identity check (:func:`aerogs_cli.design.load_design`);
+    The design passes the design-identity check (:func:`aerogs_cli.design.folder.load_design`);
     ``--out`` may not be a design folder (symlinks followed); the default run folder
     ``runs/<mission stem>/`` is refused when it holds the run of another mission file of
     the same name.
     """
-    from ..design_check import refuse_design_destination
-    from ..mission import default_run_folder, load_design, mission_config, refuse_other_mission
+    from ..design.check import refuse_design_destination
+    from ..simulation.mission import default_run_folder, load_design, mission_config, refuse_other_mission
 
     if artifacts is not None:
         raise InputError("--artifacts and --design exclude each other: a mission writes to --out")
