@@ -710,7 +710,7 @@ def _write_outputs(folder: Path, stage: str, spec: StageSpec, out: StageOutput, 
 def _refuse_stale_inputs(stage: str, declared: Config, folder: Path, config_hint: str) -> None:
     """Raise :class:`StaleInputError` when an input of ``stage`` is stale (not when missing:
     reading it then says so)."""
-    from .artifacts.store import PLACEHOLDER_CONFIG
+    from ..artifacts.store import PLACEHOLDER_CONFIG
 
     config_hint = config_hint or f" -c {PLACEHOLDER_CONFIG} --artifacts {folder}"
     wanted = set(registry()[stage].inputs_for(declared))
