@@ -34,7 +34,7 @@ def scaled_ct():
         return BuiltController("scaled-ct", law, 0, "toy", None if design is None else design.T)
 
     yield "scaled-ct"
-    del CONTROLLERS["scaled-ct"]
+    CONTROLLERS.unregister("scaled-ct")
 
 
 def _short(cfg, controller="scheduled"):
@@ -109,13 +109,12 @@ def test_a_controller_is_one_module_of_the_plugin_package(tmp_path, monkeypatch,
 
     from aerogs_cli import laws
     from aerogs_cli.core.config import SimulateConfig
-    from aerogs_cli.laws.registry import discover_controllers
+    from aerogs_cli.laws import discover_controllers
 
     from .helpers import invoke
 
     (tmp_path / "toy_plugin.py").write_text(TOY_PLUGIN)
     monkeypatch.setattr(laws, "__path__", [*laws.__path__, str(tmp_path)])
-    monkeypatch.setattr("aerogs_cli.laws.registry.CONTROLLERS", CONTROLLERS)  # restored below
     try:
         assert discover_controllers() == ["aerogs_cli.laws.toy_plugin"]
         assert discover_controllers() == []  # once
@@ -127,7 +126,7 @@ def test_a_controller_is_one_module_of_the_plugin_package(tmp_path, monkeypatch,
         assert res.exit_code == 0, res.output
         assert "toy, wn = " in res.stdout
     finally:
-        CONTROLLERS.pop("toy-ct", None)
+        CONTROLLERS.unregister("toy-ct")
         sys.modules.pop("aerogs_cli.laws.toy_plugin", None)
     with pytest.raises(ValueError):
         SimulateConfig(controller="toy-ct")

@@ -409,9 +409,9 @@ def test_dashboard_link_only_when_a_dashboard_answers(cluster):
 
 
 def test_workers_with_other_versions_are_refused(cluster, monkeypatch):
-    import aerogs_cli
+    from aerogs_cli import _version
 
-    monkeypatch.setattr(aerogs_cli, "__version__", "0.0.0-other")  # this client, not the workers
+    monkeypatch.setattr(_version, "__version__", "0.0.0-other")  # this client, not the workers
     with distributed.Client(cluster, set_as_default=False) as client, DaskExecutor(client, owns_client=False) as ex:
         with pytest.raises(ExecutionError, match=r"runs aerogs \S+ \(here 0.0.0-other\): results would not be reproducible"):
             ex.check_workers(10)

@@ -37,9 +37,10 @@ TOY = Toy(name="toy", coordinates="x = R q", a_units="sqrt(kg) m/s^2", dm_text="
 
 
 @pytest.fixture
-def toy(monkeypatch):
-    monkeypatch.setitem(REGISTRY, "toy", TOY)
-    return TOY
+def toy():
+    register(TOY)
+    yield TOY
+    REGISTRY.unregister("toy")
 
 
 def _members(n=60, K=3, seed=0):
@@ -63,7 +64,7 @@ def test_builtins_are_registered():
 
 def test_config_accepts_exactly_the_registry(toy, monkeypatch):
     assert BoundConfig(formulation="toy").formulation == "toy"
-    monkeypatch.delitem(REGISTRY, "toy")
+    REGISTRY.unregister("toy")
     with pytest.raises(ValidationError, match="'normalized', 'paper', got 'toy'"):
         BoundConfig(formulation="toy")
     with pytest.raises(ValidationError, match="'gravity', 'constant'"):
@@ -96,8 +97,12 @@ def test_design_and_tuning_use_a_registered_formulation(toy, quick_cfg):
     np.testing.assert_allclose(p_toy.effort_ref, 3.0 * p_ref.effort_ref, rtol=1e-12)
 
 
-def test_register_replaces_by_name(monkeypatch):
-    monkeypatch.setattr("aerogs_cli.design.formulations.REGISTRY", dict(REGISTRY))
-    from aerogs_cli.design import formulations
-
-    assert register(TOY) is TOY and formulations.REGISTRY["toy"] is TOY
+def test_register_refuses_a_taken_name(toy):
+    assert REGISTRY["toy"] is TOY and formulation("toy") is TOY
+    assert register(TOY) is TOY  # the same formulation again (a module imported twice) is no change
+    other = Toy(name="toy", coordinates="x = q", a_units="m/s^2", dm_text="||other||", da_text="||other||")
+    with pytest.raises(ValueError, match="formulation 'toy' is already registered"):
+        register(other)
+    with pytest.raises(ValueError, match="formulation 'normalized' is already registered"):
+        register(Toy(name="normalized", coordinates="", a_units="", dm_text="", da_text=""))
+    assert REGISTRY["toy"] is TOY and type(REGISTRY["normalized"]).__name__ == "Normalized"

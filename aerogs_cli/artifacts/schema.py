@@ -6,25 +6,35 @@ their meaning.  More datasets may be added.
 Each stage declares its file name, required datasets and attributes in its own module
 (``aerogs_cli/stages/*.py``, :class:`aerogs_cli.pipeline.StageSpec`); the tables here
 are live, read-only views of those declarations in pipeline order, so that they have
-one home and a new stage appears in them by being registered.  They read the registry
-when used, not at import (the stage modules import this package).
+one home and a new stage appears in them by being registered.  The pipeline hands this
+module its declarations (:func:`attach`) when it is imported; this floor never imports
+the pipeline.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, Callable
 
-__all__ = ["SCHEMA_VERSION", "STAGES", "FILENAMES", "REQUIRED_DATASETS", "REQUIRED_ATTRS"]
+__all__ = ["SCHEMA_VERSION", "STAGES", "FILENAMES", "REQUIRED_DATASETS", "REQUIRED_ATTRS", "attach"]
 
 #: Bumped whenever a stored name or meaning changes; readers refuse other versions.
 SCHEMA_VERSION = 2
 
 
-def _order() -> tuple[str, ...]:
-    from ..pipeline import stage_order
+#: Where the declarations come from: ``order() -> stage names`` and ``declaration(name)``
+#: (an object with ``filename``, ``required_datasets``, ``required_attrs``, or None).
+_SOURCE: dict[str, Callable] = {"order": lambda: (), "declaration": lambda name: None}
 
-    return stage_order()
+
+def attach(order: Callable[[], tuple[str, ...]], declaration: Callable[[str], Any]) -> None:
+    """Read the stages from ``order()`` and ``declaration(name)`` from now on (the pipeline
+    calls this once, at its import)."""
+    _SOURCE.update(order=order, declaration=declaration)
+
+
+def _order() -> tuple[str, ...]:
+    return tuple(_SOURCE["order"]())
 
 
 class _Stages(Sequence):
@@ -64,9 +74,7 @@ class _Table(Mapping):
         self._attribute = attribute
 
     def __getitem__(self, stage: str) -> Any:
-        from ..pipeline import registry
-
-        spec = registry().get(stage)
+        spec = _SOURCE["declaration"](stage)
         if spec is None:
             raise KeyError(stage)
         return getattr(spec, self._attribute)

@@ -16,9 +16,8 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, AllowInfNan, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
-from ..laws.registry import check_controller_name
 from .errors import ConfigError
-from ..design.formulations import BIAS_MODELS, REGISTRY
+from .registry import BIAS_MODELS, CONTROLLERS, FORMULATIONS
 
 __all__ = [
     "ModelConfig",
@@ -313,9 +312,9 @@ class BoundConfig(_Section):
     ----------
     formulation : str
         Which bound drives ``tune`` (every one is always stored): a key of
-        :data:`aerogs_cli.design.formulations.REGISTRY` (``normalized``, ``paper``).
+        :data:`aerogs_cli.core.registry.FORMULATIONS` (``normalized``, ``paper``).
     bias : str
-        A key of :data:`aerogs_cli.design.formulations.BIAS_MODELS`.
+        A key of :data:`aerogs_cli.core.registry.BIAS_MODELS`.
         ``gravity``: G is computed exactly online and ``N_hat`` covers the velocity terms;
         ``constant``: the whole of N is in the cluster's constant ``N_hat`` (paper).
     nominal : {"centered", "mean"}
@@ -354,7 +353,7 @@ class BoundConfig(_Section):
     @field_validator("formulation", "bias")
     @classmethod
     def _registered(cls, v, info):
-        table = REGISTRY if info.field_name == "formulation" else BIAS_MODELS
+        table = FORMULATIONS if info.field_name == "formulation" else BIAS_MODELS
         if v not in table:
             raise ValueError(f"must be one of {', '.join(repr(k) for k in table)}, got {v!r}")
         return v
@@ -601,8 +600,8 @@ class ScenarioConfig(_Section):
 Force = Annotated[Real, Field(ge=-1e6, le=1e6)]
 
 
-#: A registered controller's name (:mod:`aerogs_cli.laws.registry`)
-ControllerName = Annotated[str, AfterValidator(check_controller_name)]
+#: A registered controller's name (:data:`aerogs_cli.core.registry.CONTROLLERS`, filled by :mod:`aerogs_cli.laws`)
+ControllerName = Annotated[str, AfterValidator(CONTROLLERS.check)]
 
 
 class SimulateConfig(_Section):
@@ -611,7 +610,7 @@ class SimulateConfig(_Section):
     Attributes
     ----------
     controller : str
-        A key of :data:`aerogs_cli.laws.registry.CONTROLLERS` (``scheduled``,
+        A key of :data:`aerogs_cli.core.registry.CONTROLLERS` (``scheduled``,
         ``hard-switch``, ``global``, ``computed-torque``, ``scheduled-c``). ``scheduled-c`` flies the exported C step (filter, law, actuation) of the
         scheduled design (software in the loop).
     engine : {"compiled", "python"}

@@ -27,7 +27,9 @@ import numpy as np
 
 from ..artifacts import FILENAMES, Artifact, read_artifact
 from ..core.config import Config, EnvelopeConfig, ModelConfig, SchedulerConfig
-from ..laws.base import Actuation, FlightController
+from ..airframe.actuation import Actuation
+from ..core.registry import CONTROLLERS
+from .online import FlightController
 from .constants import ControllerDesign
 from .scheduler import Neighbours, ScheduleLookup
 from ..core.errors import ArtifactError, InputError
@@ -184,9 +186,8 @@ class Design:
             Flight-time choices only (``[scheduler]``, ``simulate.computed_torque_wn``);
             the law's constants always come from the design.  Default: the recorded config.
         """
-        from ..laws.factory import build_from_design
-
-        return build_from_design(name, self, cfg)
+        entry = CONTROLLERS.lookup(name, InputError)
+        return entry(self, self.config if cfg is None else cfg)
 
     def flight_controller(self, name: str = "scheduled", *, control_rate: float | None = None,
                           saturation: bool | None = None) -> FlightController:  # fmt: skip

@@ -52,7 +52,7 @@ def worker_versions() -> dict[str, str]:
     import scipy
     import sklearn
 
-    from .. import __version__
+    from .._version import __version__
 
     return {"aerogs": __version__, "python": platform.python_version(), "numpy": numpy.__version__,
             "scipy": scipy.__version__, "scikit-learn": sklearn.__version__}  # fmt: skip
@@ -150,7 +150,7 @@ class DaskExecutor(Executor):
             Refused address or security settings, a scheduler that cannot be reached
             within ``connect_timeout``, no workers, or workers running other versions.
         """
-        from .settings import check_address
+        from .security import check_address
 
         threads = settings.threads_per_worker or 1
         if settings.address is None:

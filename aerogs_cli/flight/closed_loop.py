@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.config import ModelConfig, SimulateConfig
 from ..core.errors import DivergenceError
-from ..simulation.simulator import BatchInputs, SimulationResult, divergence
+from ..simulation.simulator import ENGINES, BatchInputs, Engine, SimulationResult, divergence
 from .law import CDesign
 from .tables import law_tables
 
@@ -143,3 +143,6 @@ def simulate_compiled(
         for _ in as_completed(futures):
             tick()
         return [f.result() for f in futures]
+
+
+ENGINES.register("compiled", Engine(supports, simulate_compiled))

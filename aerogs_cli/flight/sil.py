@@ -1,4 +1,5 @@
-"""Software in the loop: the scheduled design's C step flown by the Python simulator.
+"""Software in the loop: the scheduled design's C step flown by the Python simulator
+(controller ``scheduled-c``, registered here).
 
 ``--controller scheduled-c`` wraps the Python law in :class:`SoftwareInTheLoop`; the
 simulator then asks it for its flight controller, which runs the exported C step
@@ -9,6 +10,8 @@ tables, while the plant stays whatever the engine is (Pinocchio with ``engine =
 
 from __future__ import annotations
 
+from ..laws.factory import scheduled_law
+from ..laws.registry import BuiltController, register_controller
 from .closed_loop import c_design_for
 from .law import CFlightController, CompiledLaw
 
@@ -37,3 +40,9 @@ class SoftwareInTheLoop:
         """The C law alone (no filter, no actuation): ``Command`` for (B, 6) arrays."""
         design = c_design_for(self.python_law, self.model, saturation=True, T=1.0, dt=1.0)
         return CompiledLaw(design).batch(q, qd, q_des, qd_des, qdd_des, payload)
+
+
+@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)")
+def _scheduled_c(design, cfg):
+    bc = scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors, name="scheduled-c")
+    return BuiltController("scheduled-c", SoftwareInTheLoop(bc.controller), bc.k, bc.note + ", exported C step", bc.T)

@@ -1,13 +1,12 @@
 """Controllers built from a design's artifacts: the builders behind the registry.
 
-The names and what they build are in :mod:`aerogs_cli.laws.registry`
-(``scheduled``, ``hard-switch``, ``global``, ``computed-torque``, ``scheduled-c``);
-this module holds the builders' shared pieces and :func:`build_controller`.
+The names and what they build are registered by the modules of :mod:`aerogs_cli.laws`
+(``scheduled``, ``hard-switch``, ``global``, ``computed-torque``) and by
+:mod:`aerogs_cli.flight.sil` (``scheduled-c``); this module holds the builders' shared
+pieces and :func:`build_controller`.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -15,36 +14,12 @@ from ..core.config import Config
 from ..design.formulations import bias_model
 from ..design.tuning import GLOBAL_SEED_OFFSET, nominal_inertia  # noqa: F401 (GLOBAL_SEED_OFFSET: re-export)
 from .base import ComputedTorque, ScheduledController
+from .registry import BuiltController, build
 from ..design.constants import ControllerDesign
 from ..design.scheduler import ScheduleLookup
 
 __all__ = ["BuiltController", "cluster_design", "global_design", "build_controller", "build_from_design",
            "computed_torque", "scheduled_law", "global_law"]
-
-
-@dataclass(frozen=True)
-class BuiltController:
-    """A control law built by name.
-
-    Attributes
-    ----------
-    name : str
-    controller : object
-        The law (``batch(q, qd, q_des, qd_des, qdd_des, payload) -> Command``).
-    k : int
-        Clusters blended per step (0 for computed torque).
-    note : str
-        One line for the summary.
-    T : float or None
-        Derivative filter time constant the law was designed with, s (``gains.h5``);
-        None for a law built without a design.
-    """
-
-    name: str
-    controller: object
-    k: int
-    note: str
-    T: float | None = None
 
 
 def cluster_design(cfg: Config, clusters, bounds, gains) -> ControllerDesign:
@@ -89,8 +64,6 @@ def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds
     InputError
         An unknown name, or a design-made controller without the artifacts.
     """
-    from .registry import build
-
     if samples is None:
         return build(name, None, cfg)
     from ..design.folder import design_of
@@ -104,7 +77,7 @@ def build_from_design(name: str, design, cfg: Config | None = None) -> BuiltCont
     Parameters
     ----------
     name : str
-        A key of :data:`aerogs_cli.laws.registry.CONTROLLERS`.
+        A key of :data:`aerogs_cli.core.registry.CONTROLLERS`.
     design : Design
         Gives the law's constants: nominal models, gains, bias model (``bounds.h5``),
         formulation and filter constant ``T`` (``gains.h5``), model constants.
@@ -112,8 +85,6 @@ def build_from_design(name: str, design, cfg: Config | None = None) -> BuiltCont
         Flight-time choices: ``[scheduler]`` and ``simulate.computed_torque_wn``
         (default: the config recorded with the design).
     """
-    from .registry import build
-
     return build(name, design, design.config if cfg is None else cfg)
 
 

@@ -16,9 +16,9 @@ test; the names ``simulate.controller`` and ``simulate.compare`` accept, the CLI
 ... def _scaled(design, cfg):
 ...     return BuiltController("scaled-ct", MyLaw(cfg.model), 0, "my note")
 
-This module sits outside :mod:`aerogs_cli.control` and imports nothing heavy (the
-built-in builders import their modules when called), so that the config can check
-names against it.
+The names live in :data:`aerogs_cli.core.registry.CONTROLLERS` (the ground floor), so
+that the config checks ``simulate.controller`` against them without importing a law;
+this module holds what an entry is and how one is registered and built.
 """
 
 from __future__ import annotations
@@ -27,14 +27,39 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
 from ..core.errors import InputError
+from ..core.registry import CONTROLLERS
 
 if TYPE_CHECKING:
     from ..core.config import Config
-    from .factory import BuiltController
     from ..design.folder import Design
 
-__all__ = ["CONTROLLERS", "ControllerEntry", "register_controller", "controller_names", "check_controller_name", "build",
-           "discover_controllers"]
+__all__ = ["CONTROLLERS", "BuiltController", "ControllerEntry", "register_controller", "controller_names", "build"]
+
+
+@dataclass(frozen=True)
+class BuiltController:
+    """A control law built by name.
+
+    Attributes
+    ----------
+    name : str
+    controller : object
+        The law (``batch(q, qd, q_des, qd_des, qdd_des, payload) -> Command``).
+    k : int
+        Clusters blended per step (0 for computed torque).
+    note : str
+        One line for the summary.
+    T : float or None
+        Derivative filter time constant the law was designed with, s (``gains.h5``);
+        None for a law built without a design.
+    """
+
+    name: str
+    controller: object
+    k: int
+    note: str
+    T: float | None = None
+
 
 Builder = Callable[["Design | None", "Config"], "BuiltController"]
 
@@ -68,10 +93,6 @@ class ControllerEntry:
         return self.build(design, cfg)
 
 
-#: Every controller by name, in registration order (the built-ins first).
-CONTROLLERS: dict[str, ControllerEntry] = {}
-
-
 def register_controller(name: str, help: str, *, needs_design: bool = True, switching: bool = True):
     """Decorator: register ``build(design, cfg) -> BuiltController`` under ``name``.
 
@@ -82,9 +103,7 @@ def register_controller(name: str, help: str, *, needs_design: bool = True, swit
     """
 
     def deco(build: Builder) -> Builder:
-        if name in CONTROLLERS:
-            raise ValueError(f"controller {name!r} is already registered")
-        CONTROLLERS[name] = ControllerEntry(name, build, help, needs_design, switching)
+        CONTROLLERS.register(name, ControllerEntry(name, build, help, needs_design, switching))
         return build
 
     return deco
@@ -93,19 +112,6 @@ def register_controller(name: str, help: str, *, needs_design: bool = True, swit
 def controller_names() -> tuple[str, ...]:
     """The registered names, in registration order."""
     return tuple(CONTROLLERS)
-
-
-def check_controller_name(name: str) -> str:
-    """``name`` if registered (the config's validator).
-
-    Raises
-    ------
-    ValueError
-        An unregistered name (pydantic reports it as a validation error).
-    """
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown controller {name!r} (one of {', '.join(CONTROLLERS)})")
-    return name
 
 
 def build(name: str, design: "Design | None", cfg: "Config") -> "BuiltController":
@@ -118,75 +124,7 @@ def build(name: str, design: "Design | None", cfg: "Config") -> "BuiltController
     """
     entry = CONTROLLERS.get(name)
     if entry is None:
-        raise InputError(f"unknown controller {name!r} (one of {', '.join(CONTROLLERS)})")
+        raise InputError(f"unknown controller {name!r} (one of {CONTROLLERS.known()})")
     if entry.needs_design and design is None:
         raise InputError(f"controller {name!r} is made from a design: give the design's artifacts")
     return entry.build(design, cfg)
-
-
-# -- the built-ins ---------------------------------------------------------------------
-
-
-@register_controller("scheduled", "the k nearest clusters blended (paper)")
-def _scheduled(design, cfg):
-    from .factory import scheduled_law
-
-    return scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors)
-
-
-@register_controller("hard-switch", "the nearest cluster only")
-def _hard_switch(design, cfg):
-    from .factory import scheduled_law
-
-    return scheduled_law(design, cfg, k=1, name="hard-switch")
-
-
-@register_controller("global", "one model (K = 1) for the whole envelope, tuned like a cluster", switching=False)
-def _global(design, cfg):
-    from .factory import global_law
-
-    return global_law(design, cfg)
-
-
-@register_controller("computed-torque", "exact M and N online, uniform gains", needs_design=False, switching=False)
-def _computed_torque(design, cfg):
-    from .factory import computed_torque
-
-    return computed_torque(cfg, None if design is None else design.T)
-
-
-@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)")
-def _scheduled_c(design, cfg):
-    from ..flight.sil import SoftwareInTheLoop
-    from .factory import BuiltController, scheduled_law
-
-    bc = scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors, name="scheduled-c")
-    return BuiltController("scheduled-c", SoftwareInTheLoop(bc.controller), bc.k, bc.note + ", exported C step", bc.T)
-
-
-# -- plugins -----------------------------------------------------------------------------
-
-
-#: The modules of :mod:`aerogs_cli.laws` that are not plugins (the laws, the registry, the builders).
-_NOT_PLUGINS = ("base", "factory", "registry")
-
-
-def discover_controllers() -> list[str]:
-    """Import every module of :mod:`aerogs_cli.laws` not imported yet (each registers its
-    controller); returns the modules imported, in name order."""
-    import importlib
-    import pkgutil
-    import sys
-
-    from .. import laws
-
-    done = []
-    for mod in sorted(pkgutil.iter_modules(laws.__path__), key=lambda m: m.name):
-        name = f"{laws.__name__}.{mod.name}"
-        if mod.name not in _NOT_PLUGINS and name not in sys.modules:
-            importlib.import_module(name)
-            done.append(name)
-    return done
-
-
-discover_controllers()

@@ -28,6 +28,7 @@ from types import MappingProxyType
 from typing import Any, Callable, Iterator, Mapping
 
 from ..artifacts import SCHEMA_VERSION, Artifact, Dataset, read_artifact, write_artifact
+from ..artifacts.schema import attach as _attach_schema
 from ..core.config import Config, config_to_json, section_hash, toml_name
 from .contract import EXECUTION, ConfigView, config_path_error, config_view
 from ..core.errors import (ArtifactError, CheckFailed, LockError, StageContractError, StageGraphError, StaleInputError,
@@ -308,10 +309,9 @@ def register(spec: StageSpec) -> StageSpec:
 
 
 def registry() -> dict[str, StageSpec]:
-    """The declared stages, registered on first use (importing :mod:`aerogs_cli.stages`),
-    so that a library user needs no import of the CLI or of the stage modules."""
-    from .. import stages  # noqa: F401  (each stage module registers itself)
-
+    """The declared stages.  Each stage module registers itself when imported; the
+    package's front door (:mod:`aerogs_cli`) imports them all, so a library user needs
+    no import of the CLI or of the stage modules."""
     return REGISTRY
 
 
@@ -375,6 +375,10 @@ class StageResult:
     elapsed_s: float
     figures: list[Path]
     config_reads: frozenset[str] = frozenset()
+
+
+# the artifact schema's tables read the declarations registered here
+_attach_schema(stage_order, REGISTRY.get)
 
 
 def default_artifacts_dir(config_path: str | Path) -> Path:

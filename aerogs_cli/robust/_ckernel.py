@@ -1,10 +1,10 @@
-"""The C transcription of the closed-form mu evaluator (``flight/c/mu_kernel.c``), loaded on first use.
+"""The C transcription of the closed-form mu evaluator (``robust/c/mu_kernel.c``), loaded on first use.
 
 :func:`mu_kernel` returns the loaded library, or ``None`` when it cannot be had (no C
 compiler, a failed build) or when ``$AEROGS_MU_KERNEL`` is ``numpy``; callers then take the
 numpy path, which is the reference: both give the same bits (``tests/test_robust.py``).
 The library is built with the runtime's flags (no FMA contraction, no fast-math) and
-cached under :func:`aerogs_cli.flight.build.cache_dir` by the SHA-256 of its source.
+cached under :func:`aerogs_cli.core.toolchain.cache_dir` by the SHA-256 of its source.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import os
 import threading
+from pathlib import Path
 
 __all__ = ["mu_kernel", "KERNELS"]
 
@@ -48,14 +49,14 @@ def mu_kernel(kernel: str | None = None):
 
 
 def _load():
-    from ..flight.build import C_DIR, CFLAGS, cache_dir, compile_shared, compiler
     from ..core.errors import CompilerError
+    from ..core.toolchain import CFLAGS, cache_dir, compile_shared, compiler
 
     try:
         import cffi
 
         cc = compiler()
-        src = C_DIR / "mu_kernel.c"
+        src = Path(__file__).resolve().parent / "c" / "mu_kernel.c"
         h = hashlib.sha256(src.read_bytes())
         h.update(repr((CFLAGS, cc)).encode())
         path = cache_dir() / f"libaerogs-mu-{h.hexdigest()[:20]}.so"

@@ -27,12 +27,15 @@ from typing import Callable
 import numpy as np
 
 from ..core.config import ModelConfig, ScenarioConfig, SimulateConfig
-from ..laws.base import Actuation, ControlLaw, FlightController
+from ..airframe.actuation import Actuation
 from ..core.errors import DivergenceError, InputError
+from ..core.registry import Registry
+from ..design.online import ControlLaw, FlightController
 from ..airframe import generalized_force
 from .scenario import payload_at, reference
 
-__all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "divergence", "simulate", "simulate_batch"]
+__all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "divergence", "simulate", "simulate_batch", "ENGINES",
+           "Engine"]
 
 
 @dataclass(frozen=True)
@@ -86,7 +89,7 @@ def simulate(
     ----------
     controller : ControlLaw
         ``controller.batch(q, qd, q_des, qd_des, qdd_des, payload) -> Command`` on
-        (B, 6) arrays (:class:`aerogs_cli.laws.base.ControlLaw`).
+        (B, 6) arrays (:class:`aerogs_cli.design.online.ControlLaw`).
     k : int
         Number of clusters the controller reports per step (for the log's shape).
     T : float
@@ -186,6 +189,28 @@ def divergence(i: int, dt_c: float, q: np.ndarray, qd: np.ndarray, err: np.ndarr
     )
 
 
+@dataclass(frozen=True)
+class Engine:
+    """A closed loop other than this module's Python one.
+
+    Attributes
+    ----------
+    supports : callable
+        ``supports(controller) -> bool``: whether it can run this law.
+    run : callable
+        ``run(model, controller, inputs, cfg, *, k, T, progress)``, the signature and
+        results of :func:`simulate_batch` after its inputs are computed.
+    """
+
+    supports: Callable
+    run: Callable
+
+
+#: Closed-loop engines by ``simulate.engine`` name, besides ``python`` (this module's
+#: loop); the compiled one registers itself (:mod:`aerogs_cli.flight.closed_loop`).
+ENGINES: Registry = Registry("simulation engine")
+
+
 def simulate_batch(
     model: ModelConfig,
     controller,
@@ -200,22 +225,21 @@ def simulate_batch(
     """Run B scenarios in lock step; returns, per scenario, its log or its divergence.
 
     ``cfg.engine == "compiled"`` runs plant and law in C instead (same results to
-    rounding, scenarios in parallel threads; :mod:`aerogs_cli.flight.closed_loop`)
-    for the project's laws; any other controller runs in this Python loop.
+    rounding, scenarios in parallel threads; :mod:`aerogs_cli.flight.closed_loop`
+    registers it in :data:`ENGINES`) for the project's laws; any other controller runs
+    in this Python loop.
 
     Raises
     ------
     TypeError
-        ``controller`` is not a :class:`aerogs_cli.laws.base.ControlLaw`.
+        ``controller`` is not a :class:`aerogs_cli.design.online.ControlLaw`.
     """
     if not isinstance(controller, ControlLaw):
         raise TypeError(f"{type(controller).__name__} is not a ControlLaw (no batch(q, qd, q_des, qd_des, qdd_des, payload))")
     inp = batch_inputs(scenarios, cfg, noise_seeds)
-    if getattr(cfg, "engine", "python") == "compiled":
-        from ..flight.closed_loop import simulate_compiled, supports
-
-        if supports(controller):
-            return simulate_compiled(model, controller, inp, cfg, k=k, T=T, progress=progress)
+    engine = ENGINES.get(getattr(cfg, "engine", "python"))
+    if engine is not None and engine.supports(controller):
+        return engine.run(model, controller, inp, cfg, k=k, T=T, progress=progress)
     B = len(scenarios)
     n, dt_c, sub, h, t = inp.n, inp.dt_c, inp.sub, inp.h, inp.t
     q_des, qd_des, qdd_des = inp.q_des, inp.qd_des, inp.qdd_des

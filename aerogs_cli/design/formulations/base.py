@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...core.registry import BIAS_MODELS, FORMULATIONS
+
 __all__ = ["Formulation", "MemberPieces", "BiasModel"]
 
 
@@ -150,3 +152,28 @@ class BiasModel:
     def nominal_bias(self, N_hat: np.ndarray, N_hat_velocity: np.ndarray) -> np.ndarray:
         """The clusters' nominal bias in this model, (K, 6): ``N_hat_velocity`` or ``N_hat``."""
         return N_hat_velocity if self.gravity_online else N_hat
+
+
+def register(f: Formulation) -> Formulation:
+    """Add ``f`` to the formulations under ``f.name``; returns it.
+
+    Raises
+    ------
+    ValueError
+        Another formulation has that name.
+    """
+    return FORMULATIONS.register(f.name, f)
+
+
+def formulation(name: str) -> Formulation:
+    """The registered formulation ``name``; :class:`~aerogs_cli.core.errors.ConfigError` if none."""
+    return FORMULATIONS.lookup(name)
+
+
+def bias_model(name: str) -> BiasModel:
+    """The bias model ``name``; :class:`~aerogs_cli.core.errors.ConfigError` if none."""
+    return BIAS_MODELS.lookup(name)
+
+
+BIAS_MODELS.register("gravity", BiasModel("gravity", True, "G computed exactly online; the nominal covers N - G"))
+BIAS_MODELS.register("constant", BiasModel("constant", False, "the whole of N in the cluster's constant nominal (paper)"))

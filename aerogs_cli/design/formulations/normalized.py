@@ -11,8 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import register
-from .base import Formulation, MemberPieces
+from .base import Formulation, MemberPieces, register
 
 __all__ = ["Normalized", "NORMALIZED"]
 

@@ -1,0 +1,11 @@
+"""Computed torque with the exact model (``computed-torque``): needs no design."""
+
+from __future__ import annotations
+
+from .factory import computed_torque
+from .registry import register_controller
+
+
+@register_controller("computed-torque", "exact M and N online, uniform gains", needs_design=False, switching=False)
+def _computed_torque(design, cfg):
+    return computed_torque(cfg, None if design is None else design.T)
