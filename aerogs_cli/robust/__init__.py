@@ -6,8 +6,9 @@ loops
     Axis blocks ``a_i = K_i/(s^2+K_i)``, ``b_i = 1/(s^2+K_i)`` of the filtered PD on a
     double integrator, the 12x12 interconnection and Routh-Hurwitz nominal stability.
 closed_form
-    Exact, vectorised mu of the two-full-block structure and its peak over frequency
-    (``beta``, ``beta_stab``).
+    Exact, vectorised mu of the two-full-block structure.
+peak
+    Its peak over frequency (``beta``, ``beta_stab``).
 frequency
     Frequency grids (log grid plus resonance points) and vectorised refinement of the
     supremum.
@@ -20,7 +21,8 @@ Shape convention: gains ``batch + (n_axes,)``; frequencies (rad/s) ``(nw,)`` or
 ``batch + (nw,)``; frequency responses ``batch + (nw, n_axes)``.
 """
 
-from .closed_form import PeakMu, mu2_two_block, mu_two_block, peak_mu
+from .closed_form import mu2_two_block, mu_two_block
+from .peak import PeakMu, peak_mu
 from .frequency import (
     grid_sup,
     log_grid,

@@ -1,6 +1,6 @@
 /* The closed-form mu of the two-full-block PD interconnection at many frequency points.
  *
- * A line-by-line C transcription of aerogs_cli/robust/closed_form.py's numpy evaluator
+ * A line-by-line C transcription of aerogs_cli/robust/peak.py's numpy evaluator
  * (_Evaluator.grid / _Evaluator.points, block_gains_sq_aligned and _mu2_pairs_T): the same
  * IEEE operations in the same order on every element (no FMA contraction, no fast-math;
  * max reductions propagate nan as numpy's do), so the results are bit for bit those of the
