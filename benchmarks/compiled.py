@@ -40,7 +40,7 @@ from aerogs_cli.flight.closed_loop import c_design_for  # noqa: E402
 from aerogs_cli.flight.export import export_design  # noqa: E402
 from aerogs_cli.core.config import load_config  # noqa: E402
 from aerogs_cli.laws.base import Actuation, FlightController  # noqa: E402
-from aerogs_cli.laws.factory import build_controller  # noqa: E402
+from aerogs_cli.design.folder import design_of  # noqa: E402
 from aerogs_cli.airframe import PinocchioPlant  # noqa: E402
 from aerogs_cli.simulation import simulate  # noqa: E402
 from aerogs_cli.validation.checks import mc_scenarios, monte_carlo  # noqa: E402
@@ -126,7 +126,7 @@ def main() -> None:
                              "load_average_at_start": os.getloadavg()}}  # fmt: skip
 
     # the paper run, compiled and Python/Pinocchio
-    bc = {n: build_controller(n, cfg, **arts) for n in ("scheduled", "hard-switch", "global", "computed-torque")}
+    bc = {n: design_of(**arts).controller(n, cfg) for n in ("scheduled", "hard-switch", "global", "computed-torque")}
     runs, walls = {}, {}
     for engine in ("compiled", "python"):
         sim = cfg.simulate.model_copy(update={"engine": engine})
@@ -180,7 +180,7 @@ def main() -> None:
         c = {}
         for lk in lookups:
             cfg_l = cfg.model_copy(update={"scheduler": cfg.scheduler.model_copy(update={"lookup": lk})})
-            law = build_controller("scheduled", cfg_l, **arts).controller
+            law = design_of(**arts).controller("scheduled", cfg_l).controller
             d = CDesign(c_design_for(law, cfg.model, saturation=True, T=T, dt=dt).tables, rt)
             c[f"scheduled ({lk} lookup)"] = c_cost(d, 0, st, 3)
             c[f"lookup alone ({lk})"] = c_cost(d, 1, st, 3)

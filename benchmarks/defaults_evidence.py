@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 import aerogs_cli.stages  # noqa: E402,F401
 from aerogs_cli.artifacts import read_artifact  # noqa: E402
 from aerogs_cli.core.config import Config, load_config  # noqa: E402
-from aerogs_cli.laws.factory import build_controller  # noqa: E402
+from aerogs_cli.design.folder import design_of  # noqa: E402
 from aerogs_cli.core.errors import DivergenceError  # noqa: E402
 from aerogs_cli.pipeline import run_stage, status  # noqa: E402
 from aerogs_cli.simulation import run_metrics, simulate  # noqa: E402
@@ -46,7 +46,7 @@ def variant(cfg: Config, folder: Path) -> dict:
     arts = {k: read_artifact(folder / f, s) for k, f, s in (
         ("samples", "samples.h5", "sample"), ("clusters", "clusters.h5", "cluster"),
         ("bounds", "bounds.h5", "bound"), ("gains", "gains.h5", "tune"))}  # fmt: skip
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     try:
         r = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=bc.k, T=cfg.tune.T)
     except DivergenceError as exc:

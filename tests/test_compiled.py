@@ -169,10 +169,10 @@ def _same_clusters(a, b, *, axis=-1):
 def test_c_law_equals_python_law(cfg, arts, lookup, name):
     """Same clusters, Q to 1e-12 (double) and 1e-4 (float) relative to the largest |Q|."""
     from aerogs_cli.flight import CDesign, CompiledLaw, load_runtime
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
     c = cfg.model_copy(update={"scheduler": cfg.scheduler.model_copy(update={"lookup": lookup})})
-    bc = build_controller(name, c, **arts)
+    bc = design_of(**arts).controller(name, c)
     tab = _tables(c, bc, arts)
     assert tab.lookup.mode == lookup
     x = _trajectory_states(c)
@@ -218,9 +218,9 @@ def _boundary_tie(lookup, x):
 def test_exhaustive_scan_gives_the_same_clusters(cfg, arts):
     """A frontier of 2 nodes forces the scan of every sample: same answer as best-first."""
     from aerogs_cli.flight import CDesign, CompiledLaw, CFlightController, load_runtime
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     tab = _tables(cfg, bc, arts)
     x = _trajectory_states(cfg, n=200, seed=1)
     best = CompiledLaw(CDesign(tab)).batch(*x)
@@ -239,9 +239,9 @@ def test_joint_factors_merged_outward_equal_the_scan_on_grid_points_midpoints_an
     key; on the awkward keys (exactly a grid value, exactly midway between two, below
     the lowest, above the highest) the answer is the full scan's, distances included."""
     from aerogs_cli.flight import CDesign, CompiledLaw, load_runtime
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     tab = _tables(cfg, bc, arts)
     grid = np.unique(arts["samples"]["q"][:, 4])
     assert len(grid) >= 5
@@ -261,9 +261,9 @@ def test_c_step_equals_flight_controller(cfg, arts):
     """The exported step (filter, law, actuation) against FlightController over a sequence."""
     from aerogs_cli.flight import CDesign, CFlightController, load_runtime
     from aerogs_cli.laws.base import Actuation, FlightController
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     tab = _tables(cfg, bc, arts)
     py = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1 / cfg.simulate.control_rate)
     cd = CFlightController(CDesign(tab))
@@ -288,10 +288,10 @@ def test_c_step_equals_flight_controller(cfg, arts):
 
 @pytest.mark.parametrize("name", ["scheduled", "computed-torque", "global", "scheduled-c"])
 def test_compiled_loop_equals_pinocchio_loop(cfg, arts, name):
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.simulation import simulate
 
-    bc = build_controller(name, cfg, **arts)
+    bc = design_of(**arts).controller(name, cfg)
     sc = cfg.scenario.model_copy(update={"duration": 1.5})
     runs = {}
     for engine in ("python", "compiled"):
@@ -306,10 +306,10 @@ def test_compiled_loop_equals_pinocchio_loop(cfg, arts, name):
 
 
 def test_compiled_monte_carlo_equals_python(cfg, arts):
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.validation.checks import mc_scenarios, monte_carlo
 
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     scen = mc_scenarios(cfg, 3, 1.0, 5)
     out = {}
     for engine in ("python", "compiled"):
@@ -320,11 +320,11 @@ def test_compiled_monte_carlo_equals_python(cfg, arts):
 
 
 def test_compiled_divergence_is_reported_like_python(cfg, arts):
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.core.errors import DivergenceError
     from aerogs_cli.simulation import simulate
 
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     errs = []
     for engine in ("python", "compiled"):
         sim = cfg.simulate.model_copy(update={"engine": engine, "disturbance": (0, 0, 0, 0, 80.0, 0),
@@ -364,7 +364,7 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_pa
 
     from aerogs_cli.flight.export import EXAMPLE_INPUT, EXPORT_SCHEMA
     from aerogs_cli.laws.base import Actuation, FlightController
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
     from .helpers import invoke
 
@@ -380,7 +380,7 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_pa
 
     from aerogs_cli.flight import read_design_artifacts
 
-    bc = build_controller("scheduled", cfg, **read_design_artifacts(design))
+    bc = design_of(**read_design_artifacts(design)).controller("scheduled", cfg)
     iu = np.triu_indices(6)
     np.testing.assert_array_equal(np.asarray(doc["M_hat"]), bc.controller.design.M_hat[:, iu[0], iu[1]])
     assert doc["packed"]

@@ -47,10 +47,10 @@ def test_design_constants_from_the_raw_files(design, pipeline):
 
 def test_neighbours_match_the_pipelines_own_controller(design, pipeline, cert_cfg):
     from aerogs_cli.artifacts import read_artifact
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
     arts = [read_artifact(pipeline / f, s) for f, s in (("samples.h5", "sample"), ("clusters.h5", "cluster"), ("bounds.h5", "bound"), ("gains.h5", "tune"))]
-    ref = build_controller("scheduled", cert_cfg, *arts).controller
+    ref = design_of(*arts).controller("scheduled", cert_cfg).controller
     st = envelope_states(design.envelope, 300, seed=5)
     a, b = design.neighbours(st.schedule), ref.lookup.query(st.schedule)
     np.testing.assert_array_equal(a.clusters, b.clusters)

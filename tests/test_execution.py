@@ -115,10 +115,10 @@ def test_dense_beta_does_not_depend_on_chunks_or_workers(design, quick_cfg):
 
 
 def test_monte_carlo_does_not_depend_on_workers(design, quick_cfg):
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.validation.checks import mc_scenarios, monte_carlo
 
-    built = build_controller("scheduled", quick_cfg, *(design[s] for s in ("sample", "cluster", "bound", "tune")))
+    built = design_of(*(design[s] for s in ("sample", "cluster", "bound", "tune"))).controller("scheduled", quick_cfg)
     v = quick_cfg.validation
     sc = mc_scenarios(quick_cfg, 4, 0.5, v.mc_seed)
     one = monte_carlo(quick_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=1))

@@ -17,7 +17,7 @@ from aerogs_cli.artifacts import FILENAMES, read_artifact
 from aerogs_cli.core.config import ScenarioConfig
 from aerogs_cli.laws.base import Actuation, ComputedTorque
 from aerogs_cli.laws.base import Command
-from aerogs_cli.laws.factory import build_controller
+from aerogs_cli.design.folder import design_of
 from aerogs_cli.core.errors import DivergenceError
 from aerogs_cli.airframe import (
     PinocchioPlant,
@@ -227,7 +227,7 @@ def test_computed_torque_tracks_and_recovers_from_rest(cert_cfg):
 def test_scheduled_controller_weights_and_law(arts, cert_cfg):
     cfg = cert_cfg
     samples, clusters, bounds, gains, sim = (arts[k] for k in ("samples", "clusters", "bounds", "gains", "sim"))
-    bc = build_controller("scheduled", cfg, samples, clusters, bounds, gains)
+    bc = design_of(samples, clusters, bounds, gains).controller("scheduled", cfg)
     ctrl = bc.controller
     k = cfg.scheduler.k_neighbors
     assert bc.k == k
@@ -413,7 +413,7 @@ def test_flight_controller_steps_one_vehicle_like_the_simulator(cert_cfg, arts):
     from aerogs_cli.laws.base import Actuation, FlightController
 
     cfg = cert_cfg
-    bc = build_controller("scheduled", cfg, arts["samples"], arts["clusters"], arts["bounds"], arts["gains"])
+    bc = design_of(arts["samples"], arts["clusters"], arts["bounds"], arts["gains"]).controller("scheduled", cfg)
     sim = arts["sim"]
     fc = FlightController(bc.controller, Actuation(cfg.model), cfg.tune.T, 1.0 / cfg.simulate.control_rate)
     for i in range(60):  # noise-free log: the measured state is the logged state

@@ -24,7 +24,7 @@ class SoftwareInTheLoop:
     Parameters
     ----------
     python_law : ScheduledController
-        Built by :func:`aerogs_cli.laws.factory.build_controller` (its lookup carries
+        Built by :meth:`aerogs_cli.design.folder.Design.controller` (its lookup carries
         the training samples the C tables are made from).
     """
 

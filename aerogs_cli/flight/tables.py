@@ -132,12 +132,18 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
 
 
 def read_design_artifacts(folder: Path) -> dict:
-    """The artifacts a law needs from a finished design folder (samples, clusters, bounds, gains)."""
-    from ..artifacts import FILENAMES, read_artifact
+    """The artifacts a law needs from a finished design folder (samples, clusters, bounds,
+    gains), read and checked to be one design by :func:`aerogs_cli.design.folder.load_design`.
 
-    folder = Path(folder)
-    return {k: read_artifact(folder / FILENAMES[s], s)
-            for k, s in (("samples", "sample"), ("clusters", "cluster"), ("bounds", "bound"), ("gains", "tune"))}  # fmt: skip
+    Raises
+    ------
+    ArtifactError
+        A file is missing or damaged, or the files are not one design.
+    """
+    from ..design.folder import DESIGN_STAGES, load_design
+
+    arts = load_design(folder).artifacts
+    return {k: arts[s] for k, s in zip(("samples", "clusters", "bounds", "gains"), DESIGN_STAGES)}
 
 
 def design_controller(name: str, cfg: Config, arts: dict):
@@ -146,9 +152,10 @@ def design_controller(name: str, cfg: Config, arts: dict):
     The design's constants (``T`` too) come from the artifacts through
     :class:`aerogs_cli.design.folder.Design`.  Returns ``(BuiltController, samples_schedule or None, labels or None)``.
     """
-    from ..laws.factory import build_controller
+    from ..design.folder import design_of
+    from ..laws.registry import build
 
-    bc = build_controller(name, cfg, **arts)
+    bc = build(name, None, cfg) if arts.get("samples") is None else design_of(**arts).controller(name, cfg)
     if name == "computed-torque" or arts.get("samples") is None or arts.get("clusters") is None:
         return bc, None, None
     return bc, np.asarray(arts["samples"]["schedule"], float), np.asarray(arts["clusters"]["labels"])

@@ -3,7 +3,8 @@
 The names and what they build are registered by the modules of :mod:`aerogs_cli.laws`
 (``scheduled``, ``hard-switch``, ``global``, ``computed-torque``) and by
 :mod:`aerogs_cli.flight.sil` (``scheduled-c``); this module holds the builders' shared
-pieces and :func:`build_controller`.
+pieces.  A controller is built by :meth:`aerogs_cli.design.folder.Design.controller`
+(or, without a design, :func:`aerogs_cli.laws.registry.build`).
 """
 
 from __future__ import annotations
@@ -14,30 +15,11 @@ from ..core.config import Config
 from ..design.formulations import bias_model
 from ..design.tuning import GLOBAL_SEED_OFFSET, nominal_inertia  # noqa: F401 (GLOBAL_SEED_OFFSET: re-export)
 from .base import ComputedTorque, ScheduledController
-from .registry import BuiltController, build
+from .registry import BuiltController
 from ..design.constants import ControllerDesign
 from ..design.scheduler import ScheduleLookup
 
-__all__ = ["BuiltController", "cluster_design", "global_design", "build_controller", "build_from_design",
-           "computed_torque", "scheduled_law", "global_law"]
-
-
-def cluster_design(cfg: Config, clusters, bounds, gains) -> ControllerDesign:
-    """The scheduled design: every cluster's nominal model and tuned gains.
-
-    Everything comes from the artifacts (``cfg`` is not read): the bias model from
-    ``bounds.h5``, the formulation from ``gains.h5`` (as :class:`aerogs_cli.design.folder.Design`).
-    """
-    M_hat = nominal_inertia(clusters["M_hat"], bounds["nominal_scale"])
-    gravity_online = str(bounds.attrs["bias"]) == "gravity"
-    return ControllerDesign.from_gains(
-        M_hat,
-        clusters["N_hat_velocity"] if gravity_online else clusters["N_hat"],
-        gains["Kp"],
-        gains["Kd"],
-        formulation=str(gains.attrs["formulation"]),
-        gravity_online=gravity_online,
-    )
+__all__ = ["BuiltController", "global_design", "computed_torque", "scheduled_law", "global_law"]
 
 
 def global_design(cfg: Config, bounds, gains) -> tuple[ControllerDesign, float]:
@@ -50,42 +32,6 @@ def global_design(cfg: Config, bounds, gains) -> tuple[ControllerDesign, float]:
         formulation=str(gains.attrs["formulation"]), gravity_online=bias_model(str(bounds.attrs["bias"])).gravity_online,
     )  # fmt: skip
     return design, float(gains["global/beta"][0])
-
-
-def build_controller(name: str, cfg: Config, samples=None, clusters=None, bounds=None, gains=None) -> BuiltController:
-    """Build a controller by name from a design's artifacts (all four, or none for computed torque).
-
-    The law's constants (bias model, formulation, filter constant, nominal models) come
-    from the artifacts through :class:`aerogs_cli.design.folder.Design`; ``cfg`` gives only
-    what is chosen at flight time (``[scheduler]``, ``simulate.computed_torque_wn``).
-
-    Raises
-    ------
-    InputError
-        An unknown name, or a design-made controller without the artifacts.
-    """
-    if samples is None:
-        return build(name, None, cfg)
-    from ..design.folder import design_of
-
-    return build_from_design(name, design_of(samples, clusters, bounds, gains), cfg)
-
-
-def build_from_design(name: str, design, cfg: Config | None = None) -> BuiltController:
-    """Build the registered controller ``name`` from a :class:`aerogs_cli.design.folder.Design`.
-
-    Parameters
-    ----------
-    name : str
-        A key of :data:`aerogs_cli.core.registry.CONTROLLERS`.
-    design : Design
-        Gives the law's constants: nominal models, gains, bias model (``bounds.h5``),
-        formulation and filter constant ``T`` (``gains.h5``), model constants.
-    cfg : Config, optional
-        Flight-time choices: ``[scheduler]`` and ``simulate.computed_torque_wn``
-        (default: the config recorded with the design).
-    """
-    return build(name, design, design.config if cfg is None else cfg)
 
 
 def computed_torque(cfg: Config, T: float | None = None) -> BuiltController:
