@@ -51,7 +51,7 @@ def main() -> None:
     rows = []
     for name in LOOKUPS:
         t0 = time.perf_counter()
-        lk = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=name, k=1,
+        lk = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=name, k=1, eps=sc.eps,
                             samples_schedule=s["schedule"], labels=c["labels"], n_candidates=sc.n_candidates)  # fmt: skip
 
         def scores(i, lk=lk):

@@ -379,7 +379,8 @@ def test_calibration_recomputed_from_its_states(runs, key):
     assert np.all(np.abs(qd) <= np.asarray(e.rates)) and np.all(pay[:, 0] <= e.mass_max)
     # the scheduler's assignment is the cluster of a nearest sample in the dynamics key
     lookup = ScheduleLookup(s.attrs["schedule_low"], s.attrs["schedule_high"], c["schedule_centroids"], sc.weights,
-                            lookup="dynamics", k=1, samples_schedule=s["schedule"], labels=c["labels"])  # fmt: skip
+                            lookup="dynamics", k=1, eps=sc.eps, samples_schedule=s["schedule"],
+                            labels=c["labels"], n_candidates=sc.n_candidates)  # fmt: skip
     cl = lookup.nearest(sched)
     tied = _brute_dynamics_nearest(s["schedule"], c["labels"], sched, sc.weights)
     assert tied[np.arange(len(cl)), cl].all()
@@ -467,7 +468,7 @@ def lookup_data(runs):
 def test_centroids_lookup_is_the_true_nearest_centroid(lookup_data):
     s, c, low, high, w, query = lookup_data
     cent = c["schedule_centroids"]
-    lk = ScheduleLookup(low, high, cent, w, lookup="centroids", k=3, eps=1e-6)
+    lk = ScheduleLookup(low, high, cent, w, lookup="centroids", k=3, eps=1e-6, n_candidates=1)
     z = (query - low) / np.where(high > low, high - low, 1.0) * w
     d = np.array([[np.sqrt(((zi - cj * w) ** 2).sum()) for cj in cent] for zi in z])
     rows = np.arange(len(z))[:, None]
@@ -534,7 +535,7 @@ def test_samples_lookup_k_nearest_distinct_clusters(lookup_data, n_candidates):
 def test_lookup_k_outside_one_to_K_is_refused(lookup_data, lookup):
     s, c, low, high, w, query = lookup_data
     K = len(c["counts"])
-    kw = dict(samples_schedule=s["schedule"], labels=c["labels"], n_candidates=8)
+    kw = dict(eps=1e-6, samples_schedule=s["schedule"], labels=c["labels"], n_candidates=8)
     for k in (0, K + 1, K + 5):
         with pytest.raises(InputError, match="k = "):
             ScheduleLookup(low, high, c["schedule_centroids"], w, lookup=lookup, k=k, **kw)
@@ -549,10 +550,10 @@ def test_lookup_k_outside_one_to_K_is_refused(lookup_data, lookup):
 def test_lookup_unknown_name_or_missing_samples_is_refused(lookup_data):
     s, c, low, high, w, query = lookup_data
     with pytest.raises(InputError, match="unknown scheduler lookup"):
-        ScheduleLookup(low, high, c["schedule_centroids"], w, lookup="nearest", k=1)
+        ScheduleLookup(low, high, c["schedule_centroids"], w, lookup="nearest", k=1, eps=1e-6, n_candidates=8)
     for name in ("samples", "dynamics"):
         with pytest.raises(InputError, match="needs the training schedule"):
-            ScheduleLookup(low, high, c["schedule_centroids"], w, lookup=name, k=1)
+            ScheduleLookup(low, high, c["schedule_centroids"], w, lookup=name, k=1, eps=1e-6, n_candidates=8)
 
 
 def test_dynamics_key_written_out(lookup_data):

@@ -102,12 +102,13 @@ class ScheduleLookup:
         schedule_high,
         schedule_centroids,
         weights,
-        lookup: str = "samples",
-        k: int = 4,
-        eps: float = 1e-6,
+        *,
+        lookup: str,
+        k: int,
+        eps: float,
         samples_schedule=None,
         labels=None,
-        n_candidates: int = 64,
+        n_candidates: int,
     ):
         self.w = np.asarray(weights, float)
         self.lookup = lookup

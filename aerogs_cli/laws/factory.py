@@ -13,7 +13,7 @@ import numpy as np
 
 from ..core.config import Config
 from ..design.formulations import bias_model
-from ..design.tuning import GLOBAL_SEED_OFFSET, nominal_inertia  # noqa: F401 (GLOBAL_SEED_OFFSET: re-export)
+from ..design.tuning import nominal_inertia
 from .base import ComputedTorque, ScheduledController
 from .registry import BuiltController
 from ..design.constants import ControllerDesign
@@ -57,6 +57,8 @@ def global_law(design, cfg: Config) -> BuiltController:
     low = np.asarray(s.attrs["schedule_low"], float)
     high = np.asarray(s.attrs["schedule_high"], float)
     g_design, beta = global_design(design.config, design.artifacts["bound"], design.artifacts["tune"])
-    lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), cfg.scheduler.weights, lookup="centroids", k=1)
+    sc = cfg.scheduler
+    lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1, eps=sc.eps,
+                            n_candidates=sc.n_candidates)
     return BuiltController("global", ScheduledController(design.model, g_design, lookup), 1,
                            f"one model (K = 1), beta = {beta:.3g}", design.T)  # fmt: skip

@@ -46,8 +46,8 @@ def build(ctx: Context) -> StageOutput:
     # top-1 cluster: the blend's eps and the sample vote's n_candidates play no part)
     sc = cfg.scheduler
     low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
-    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1,
-                            samples_schedule=s["schedule"], labels=labels)  # fmt: skip
+    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
+                            samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
     common = dict(model=cfg.model, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
@@ -140,7 +140,9 @@ SPEC = register(
             "scheduler.weights",
             "scheduler.lookup",
         ),
-        ignore=("bound.n_jobs",),  # how many batches are scored at once: never the result
+        # how many batches are scored at once, and the blend's eps and the sample vote's
+        # candidates of a top-1 assignment: never the result
+        ignore=("bound.n_jobs", "scheduler.eps", "scheduler.n_candidates"),
         inputs=("sample", "cluster"),
         build=build,
         # every registered formulation's (aerogs_cli.design.formulations) is stored; these two are the schema's

@@ -79,9 +79,10 @@ class BatchGA:
     ----------
     population, elite : int
     crossover_prob, mutation_prob, mutation_sigma : float
+        No defaults here: they are :class:`~aerogs_cli.core.config.TuneConfig`'s.
     """
 
-    def __init__(self, population=40, elite=2, crossover_prob=0.9, mutation_prob=0.15, mutation_sigma=0.1):
+    def __init__(self, population: int, elite: int, crossover_prob: float, mutation_prob: float, mutation_sigma: float):
         self.population = population
         self.elite = elite
         self.crossover_prob = crossover_prob
