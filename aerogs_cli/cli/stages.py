@@ -1,7 +1,9 @@
 """The stage commands: each loads the config, runs one stage, prints its summary.
 
-The built-in stages have hand-written commands (their help, simulate's options); any
-other registered stage gets :func:`stage_command`, derived from its declaration.
+Every registered stage gets :func:`stage_command`, derived from its declaration (help
+from its description and files; ``-c``, ``--artifacts``, ``--allow-stale``,
+``--backend``, ``--scheduler``); ``simulate`` has its own command for its options
+(``--controller``, ``--compare``, ``--design`` ...).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import typer
 
 from ..laws.registry import CONTROLLERS
 from ..core.errors import CheckFailed, InputError
-from ..pipeline import StageResult, StageSpec, registry, run_stage
+from ..pipeline import StageResult, StageSpec, registry, run_stage, stage_order
 from .common import (
     AllowStaleOpt,
     ArtifactsOpt,
@@ -91,53 +93,16 @@ def _help(spec: StageSpec) -> str:
 
 
 def register(app: typer.Typer) -> None:
-    _register_builtins(app)
-    named = {c.name or c.callback.__name__ for c in app.registered_commands}
-    for name, spec in registry().items():
-        if name not in named:
-            app.command(name, help=_help(spec))(stage_command(name))
+    """One command per registered stage, in pipeline order: :func:`stage_command` for
+    every stage but ``simulate``, whose command has its own options."""
+    for name in stage_order():
+        if name == "simulate":
+            _register_simulate(app)
+        else:
+            app.command(name, help=_help(registry()[name]))(stage_command(name))
 
 
-def _register_builtins(app: typer.Typer) -> None:
-    @app.command()
-    @handle_errors
-    def sample(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
-        """Sample the configuration space: M, N, G, B per state -> samples.h5."""
-        execute("sample", config, artifacts, allow_stale=allow_stale)
-
-    @app.command()
-    @handle_errors
-    def elbow(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False,
-              backend: BackendOpt = None, scheduler: SchedulerOpt = None) -> None:  # fmt: skip
-        """Sweep K: SSE(K), the elbow and the certifiable K -> elbow.h5, elbow.png."""
-        execute("elbow", config, artifacts, allow_stale=allow_stale, backend=backend, scheduler=scheduler)
-
-    @app.command()
-    @handle_errors
-    def cluster(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
-        """K-Means partition and nominal models -> clusters.h5."""
-        execute("cluster", config, artifacts, allow_stale=allow_stale)
-
-    @app.command()
-    @handle_errors
-    def bound(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False) -> None:
-        """Per-cluster uncertainty bounds and held-out coverage -> bounds.h5, uncertainty.png."""
-        execute("bound", config, artifacts, allow_stale=allow_stale)
-
-    @app.command()
-    @handle_errors
-    def tune(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False,
-             backend: BackendOpt = None, scheduler: SchedulerOpt = None) -> None:  # fmt: skip
-        """Tune a certified robust PD controller per cluster -> gains.h5, beta.png (exit 1 if any beta < beta_min)."""
-        execute("tune", config, artifacts, allow_stale=allow_stale, backend=backend, scheduler=scheduler)
-
-    @app.command()
-    @handle_errors
-    def validate(config: ConfigOpt = DEFAULT_CONFIG, artifacts: ArtifactsOpt = None, allow_stale: AllowStaleOpt = False,
-                 backend: BackendOpt = None, scheduler: SchedulerOpt = None) -> None:  # fmt: skip
-        """Dense-grid beta (general mu routine), envelope coverage, closed-loop Monte Carlo -> validation.h5 (exit 1 on fail)."""
-        execute("validate", config, artifacts, allow_stale=allow_stale, backend=backend, scheduler=scheduler)
-
+def _register_simulate(app: typer.Typer) -> None:
     @app.command()
     @handle_errors
     def simulate(

@@ -150,6 +150,6 @@ SPEC = register(
                            "gamma_m_normalized", "gamma_a_normalized"),
         required_attrs=("percentile", "formulation", "bias", "nominal"),
         outputs=("uncertainty.png",),
-        description="per-cluster training bounds (every formulation) calibrated on held-out envelope states",
+        description="per-cluster uncertainty bounds and held-out coverage",
     )
 )

@@ -82,6 +82,6 @@ SPEC = register(
         required_datasets=("labels", "centroids", "feature_mean", "feature_scale", "M_hat", "N_hat", "N_hat_velocity",
                            "schedule_centroids", "counts"),
         required_attrs=("k", "sse", "features"),
-        description="K-Means partition, nominal models, schedule centroids",
+        description="K-Means partition and nominal models",
     )
 )

@@ -83,6 +83,6 @@ SPEC = register(
         required_datasets=("k", "sse"),
         required_attrs=("chosen_k", "rule"),
         outputs=("elbow.png",),
-        description="K sweep: SSE(K), elbow, certifiable K",
+        description="sweep K: SSE(K), the elbow and the certifiable K",
     )
 )

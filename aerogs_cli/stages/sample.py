@@ -61,6 +61,6 @@ SPEC = register(
         build=build,
         required_datasets=("schedule", "q", "qd", "M", "N", "B", "G"),
         required_attrs=("schedule_names", "schedule_low", "schedule_high", "n_invalid"),
-        description="configuration-space grid -> M, N, G, B per sample",
+        description="sample the configuration space: M, N, G, B per state",
     )
 )

@@ -110,6 +110,6 @@ SPEC = register(
                            "global/Kp", "global/Kd", "global/beta", "global/mu"),
         required_attrs=("T", "e_tol", "beta_min", "method", "formulation"),
         outputs=("beta.png",),
-        description="GA-tuned robust PD gains per cluster",
+        description="tune a certified robust PD controller per cluster (exit 1 if any beta < beta_min)",
     )
 )

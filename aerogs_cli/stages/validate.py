@@ -171,6 +171,6 @@ SPEC = register(
         required_datasets=("beta_dense",),
         required_attrs=("passed",),
         outputs=("validation.png", "validation.md"),
-        description="dense-grid beta with the general mu routine, held-out coverage, Monte Carlo",
+        description="dense-grid beta (general mu routine), envelope coverage, closed-loop Monte Carlo (exit 1 on fail)",
     )
 )
