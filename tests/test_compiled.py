@@ -195,7 +195,7 @@ def _boundary_tie(lookup, x):
     which one is blended is then decided by rounding or k-d tree order in the Python
     lookup.  The quick design has such ties on its scenario: two clusters with one
     schedule centroid, and a 0.25 kg payload midway between the 0.1 and 0.4 kg samples."""
-    from aerogs_cli.laws.base import schedule_vector
+    from aerogs_cli.design.sampling import schedule_vector
 
     q, qd, *_, pay = x
     z = lookup.normalise(schedule_vector(q, qd, pay))

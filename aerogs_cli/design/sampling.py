@@ -37,6 +37,7 @@ from ..airframe import bias_forces, gravity, input_matrix, mass_matrix
 from .velocity_box import box_centre, velocity_coefficients
 
 __all__ = [
+    "schedule_vector",
     "SCHEDULE_NAMES",
     "SCHEDULE_UNITS",
     "SampleSet",
@@ -47,6 +48,12 @@ __all__ = [
     "envelope_states",
     "envelope_ranges",
 ]
+
+
+def schedule_vector(q: np.ndarray, qd: np.ndarray, payload: np.ndarray) -> np.ndarray:
+    """The schedule vector ``[eps1, eps2, q_dot (6), m_p, a, b, c]``: (6,), (6,), (4,) -> (12,),
+    or batched (..., 12); the one definition every lookup, sampler and envelope check uses."""
+    return np.concatenate([q[..., 4:6], qd, payload], axis=-1)
 
 SCHEDULE_NAMES = (
     "eps1", "eps2", "z_dot", "phi_dot", "theta_dot", "psi_dot",
@@ -258,5 +265,5 @@ def envelope_states(envelope: EnvelopeConfig, n: int, seed: int | tuple[int, ...
     mass[empty] = 0.0
     dims[empty] = 0.0
     payload = np.column_stack([mass, dims])
-    schedule = np.column_stack([q[:, 4:6], qd, payload])
+    schedule = schedule_vector(q, qd, payload)
     return EnvelopeStates(schedule=schedule, q=q, qd=qd, payload=payload)

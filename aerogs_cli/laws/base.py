@@ -29,6 +29,7 @@ from ..core.config import ModelConfig
 from ..airframe.actuation import Actuated, Actuation  # noqa: F401  (re-exported: the laws' public names)
 from ..design.constants import ControllerDesign
 from ..design.online import Command, ControlLaw, FlightController, Step  # noqa: F401  (re-exported)
+from ..design.sampling import schedule_vector
 from ..design.scheduler import ScheduleLookup
 
 if TYPE_CHECKING:
@@ -43,13 +44,7 @@ __all__ = [
     "Actuated",
     "FlightController",
     "Step",
-    "schedule_vector",
 ]
-
-
-def schedule_vector(q: np.ndarray, qd: np.ndarray, payload: np.ndarray) -> np.ndarray:
-    """``[eps1, eps2, q_dot (6), m_p, a, b, c]``: (6,), (6,), (4,) -> (12,), or batched (B, 12)."""
-    return np.concatenate([q[..., 4:6], qd, payload], axis=-1)
 
 
 class _OnlineModel:

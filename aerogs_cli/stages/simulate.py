@@ -117,7 +117,8 @@ def build(ctx: Context) -> StageOutput:
     from ..simulation.scenario import payload_switch_times
     import numpy as np
 
-    from ..validation.envelope import describe, design_envelope, schedule_of, time_outside, waypoint_overshoots
+    from ..design.sampling import schedule_vector
+    from ..validation.envelope import describe, design_envelope, time_outside, waypoint_overshoots
     from ..core.errors import InputError
     from ..simulation.scenario import payload_at, reference
 
@@ -128,7 +129,7 @@ def build(ctx: Context) -> StageOutput:
     dt = 1.0 / sim.control_rate
     t_ref = np.arange(int(round(cfg.scenario.duration * sim.control_rate))) * dt
     q_r, qd_r, _ = reference(cfg.scenario, t_ref)
-    sched_ref = schedule_of(q_r, qd_r, payload_at(cfg.scenario, t_ref))
+    sched_ref = schedule_vector(q_r, qd_r, payload_at(cfg.scenario, t_ref))
     out_ref = time_outside(env, sched_ref, dt)
     for text in waypoint_overshoots(cfg.scenario):
         ctx.warn(text)
@@ -152,7 +153,7 @@ def build(ctx: Context) -> StageOutput:
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
     # the flown states (tracking errors allowed: 2 % of each range)
-    sched_flown = schedule_of(res.q, res.qd, res.payload)
+    sched_flown = schedule_vector(res.q, res.qd, res.payload)
     out_flown = time_outside(env, sched_flown, dt, margin=0.02)
     if out_flown.any() and not out_ref.any():
         ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, out_flown)}")

@@ -17,9 +17,9 @@ def build(ctx: Context) -> StageOutput:
     from ..validation.checks import dense_beta, mc_scenarios, monte_carlo, verdict
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
-    gm, ga = b["gamma_m"], b["gamma_a"]
-    e_tol = float(g.attrs["e_tol"])
-    db = dense_beta(g["Kp"], g["Kd"], float(g.attrs["T"]), gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
+    design = design_of(s, c, b, g)  # the design, read once: every constant below is its
+    gm, ga, e_tol, T = design.gamma_m, design.gamma_a, design.e_tol, design.T
+    db = dense_beta(design.Kp, design.Kd, T, gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
                     n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
                     n_critical=v.n_critical, progress=ctx.report, executor=ctx.executor,
                     n_jobs=v.n_jobs)  # fmt: skip
@@ -28,14 +28,13 @@ def build(ctx: Context) -> StageOutput:
     au = formulation(str(b.attrs["formulation"])).a_units
     # envelope coverage on fresh test states, with the scheduler's own lookup and blend
     sc = cfg.scheduler
-    gravity_online = str(b.attrs["bias"]) == "gravity"
-    built = design_of(s, c, b, g).controller("scheduled", cfg)
+    built = design.controller("scheduled", cfg)
     law = built.controller
     states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
     grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
     cov = envelope_coverage(cfg.model, states, law.lookup, law.design, c["M_hat"],
-                            c["N_hat_velocity"] if gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
-                            g["Kp"], g["Kd"], T=float(g.attrs["T"]), e_tol=e_tol, grid=grid, progress=ctx.report,
+                            c["N_hat_velocity"] if design.gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
+                            design.Kp, design.Kd, T=T, e_tol=e_tol, grid=grid, progress=ctx.report,
                             executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..core.config import EnvelopeConfig, ScenarioConfig, WaypointsRef
 
-__all__ = ["NAMES", "UNITS", "Envelope", "design_envelope", "schedule_of", "time_outside", "describe", "waypoint_overshoots"]
+__all__ = ["NAMES", "UNITS", "Envelope", "design_envelope", "time_outside", "describe", "waypoint_overshoots"]
 
 NAMES = ("eps1", "eps2", "z_dot", "phi_dot", "theta_dot", "psi_dot", "eps1_dot", "eps2_dot", "m_p", "a", "b", "c")
 UNITS = ("rad", "rad", "m/s", "rad/s", "rad/s", "rad/s", "rad/s", "rad/s", "kg", "m", "m", "m")
@@ -56,11 +56,6 @@ def design_envelope(envelope: EnvelopeConfig) -> Envelope:
     low = low.copy()
     low[9:12] = envelope.dims_low
     return Envelope(low=low, high=high, source="the design's declared [envelope]")
-
-
-def schedule_of(q: np.ndarray, qd: np.ndarray, payload: np.ndarray) -> np.ndarray:
-    """Schedule vectors (n, 12) of states ``q``, ``qd`` (n, 6) and payloads (n, 4)."""
-    return np.concatenate([q[:, 4:6], qd, payload], axis=1)
 
 
 def time_outside(env: Envelope, schedule: np.ndarray, dt: float, margin: float = 0.0) -> np.ndarray:
