@@ -1,6 +1,6 @@
 """Envelope coverage of a v0.1 design folder (five velocity vectors, training percentiles).
 
-The "before" column of the README's coverage table: the v0.1 paper design
+The "before" column of the coverage table in docs/results.md: the v0.1 paper design
 (``aerogs`` 0.1.0 artifacts: samples, clusters, bounds, gains with the ``samples`` lookup)
 checked on the same fresh test states and with the same routine as today's ``validate``.
 

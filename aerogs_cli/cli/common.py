@@ -83,7 +83,7 @@ def handle_errors(fn: Callable) -> Callable:
             _error_line(os_error_message(exc))
             raise typer.Exit(2) from None
         except MemoryError:
-            _error_line("out of memory: reduce the sizes in the config (see the resource limits in the README)")
+            _error_line("out of memory: reduce the sizes in the config (see the resource limits in docs/pipeline.md)")
             raise typer.Exit(2) from None
         except Exception as exc:  # a bug: still one line, but say so
             if os.environ.get("AEROGS_DEBUG"):
