@@ -27,9 +27,11 @@ import numpy as np
 from ..artifacts import Artifact
 from ..artifacts.store import PLACEHOLDER_CONFIG
 from ..core.config import Config, EnvelopeConfig, ModelConfig, SchedulerConfig
+from ..airframe.actuation import Actuation
 from ..core.errors import ArtifactError, InputError
-from ..laws.base import Actuation, FlightController
+from ..core.registry import CONTROLLERS
 from .check import DESIGN_STAGES, DesignCheck, check_design
+from .online import FlightController
 from .constants import ControllerDesign
 from .scheduler import Neighbours, ScheduleLookup
 from .formulations import bias_model
@@ -194,9 +196,8 @@ class Design:
             Flight-time choices only (``[scheduler]``, ``simulate.computed_torque_wn``);
             the law's constants always come from the design.  Default: the recorded config.
         """
-        from ..laws.factory import build_from_design
-
-        return build_from_design(name, self, cfg)
+        entry = CONTROLLERS.lookup(name, InputError)
+        return entry(self, self.config if cfg is None else cfg)
 
     def flight_controller(self, name: str = "scheduled", *, control_rate: float | None = None,
                           saturation: bool | None = None) -> FlightController:  # fmt: skip
