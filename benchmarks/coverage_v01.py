@@ -1,6 +1,6 @@
 """Envelope coverage of a v0.1 design folder (five velocity vectors, training percentiles).
 
-The "before" column of the README's coverage table: the v0.1 paper design
+The "before" column of the coverage table in docs/results.md: the v0.1 paper design
 (``aerogs`` 0.1.0 artifacts: samples, clusters, bounds, gains with the ``samples`` lookup)
 checked on the same fresh test states and with the same routine as today's ``validate``.
 
@@ -18,12 +18,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from aerogs_cli.config import load_config
-from aerogs_cli.control.design import ControllerDesign
-from aerogs_cli.control.scheduler import ScheduleLookup
-from aerogs_cli.coverage import envelope_coverage
-from aerogs_cli.sampling import envelope_states
-from aerogs_cli.tuning import nominal_inertia
+from aerogs_cli.core.config import load_config
+from aerogs_cli.design.constants import ControllerDesign
+from aerogs_cli.design.scheduler import ScheduleLookup
+from aerogs_cli.validation.coverage import envelope_coverage
+from aerogs_cli.design.sampling import envelope_states
+from aerogs_cli.design.tuning import nominal_inertia
 
 
 def _read(path: Path) -> dict:

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from aerogs_cli.airframe.urdf import UrdfAirframe
-from aerogs_cli.config import AirframeConfig, RotorConfig
-from aerogs_cli.errors import InputError
+from aerogs_cli.core.config import AirframeConfig, RotorConfig
+from aerogs_cli.core.errors import InputError
 
 from .conftest import ROOT
 

@@ -8,8 +8,8 @@ import pytest
 
 from aerogs_cli.airframe import PaperAirframe, plus_layout, x_layout
 from aerogs_cli.airframe.rotors import RotorTable
-from aerogs_cli.config import ModelConfig
-from aerogs_cli.errors import InputError
+from aerogs_cli.core.config import ModelConfig
+from aerogs_cli.core.errors import InputError
 
 
 @pytest.mark.parametrize("layout", [x_layout, plus_layout], ids=["x", "plus"])
@@ -41,7 +41,7 @@ def test_saturation_clips_and_flags():
 def test_paper_rotor_table_matches_the_exact_x_inverse():
     af = PaperAirframe(ModelConfig())
     u = np.random.default_rng(0).normal(0, 3, (30, 6)) + [50, 0, 0, 0, 0, 0]
-    from aerogs_cli.model.allocation import allocation_matrix, allocation_matrix_inverse
+    from aerogs_cli.airframe.allocation import allocation_matrix, allocation_matrix_inverse
 
     np.testing.assert_allclose(af.rotors.allocation_matrix(), allocation_matrix(ModelConfig()), atol=1e-15)
     np.testing.assert_allclose(af.rotors.allocation_pinv(), allocation_matrix_inverse(ModelConfig()), atol=1e-13)

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from aerogs_cli.airframe import PaperAirframe
-from aerogs_cli.config import EnvelopeConfig, ModelConfig, SampleConfig, ScenarioConfig, SimulateConfig
-from aerogs_cli.control.controllers import ComputedTorque
-from aerogs_cli.errors import InputError
-from aerogs_cli.sampling import sample
+from aerogs_cli.core.config import EnvelopeConfig, ModelConfig, SampleConfig, ScenarioConfig, SimulateConfig
+from aerogs_cli.laws.base import ComputedTorque
+from aerogs_cli.core.errors import InputError
+from aerogs_cli.design.sampling import sample
 from aerogs_cli.simulation.simulator import simulate
 
 from .test_airframe_urdf import paper_urdf
@@ -39,7 +39,7 @@ def test_the_paper_urdf_flies_like_the_paper_airframe():
 
 def test_sample_refuses_an_airframe_with_other_than_two_joints(tmp_path):
     from aerogs_cli.airframe.urdf import UrdfAirframe
-    from aerogs_cli.config import AirframeConfig, RotorConfig
+    from aerogs_cli.core.config import AirframeConfig, RotorConfig
 
     from .test_airframe_cli import urdf
 

@@ -12,7 +12,7 @@ from aerogs_cli.airframe import PaperAirframe
 from aerogs_cli.airframe.freeflyer import from_pinocchio, to_pinocchio, velocity_map, velocity_map_dot
 from aerogs_cli.airframe.paper import paper_rotors
 from aerogs_cli.airframe.urdf import UrdfAirframe
-from aerogs_cli.config import AirframeConfig, ModelConfig, RotorConfig
+from aerogs_cli.core.config import AirframeConfig, ModelConfig, RotorConfig
 
 from .conftest import ROOT
 
@@ -188,7 +188,7 @@ def test_velocity_map_derivative_is_the_time_derivative():
 def test_velocity_part_of_urdf_bias_is_the_polarised_quadratic_form():
     """The velocity-box bound needs N - G quadratic in q_dot: the coefficients by
     polarisation reproduce N - G at random rates for a URDF airframe."""
-    from aerogs_cli.velocity_box import quadratic_velocity_bias, velocity_coefficients
+    from aerogs_cli.design.velocity_box import quadratic_velocity_bias, velocity_coefficients
 
     af = borinot()
     rng = np.random.default_rng(7)

@@ -13,10 +13,10 @@ import h5py
 import numpy as np
 import pytest
 
-from aerogs_cli.bounds import sqrtm_spd
-from aerogs_cli.design import load_design
-from aerogs_cli.errors import ArtifactError, InputError
-from aerogs_cli.sampling import envelope_states
+from aerogs_cli.design.bounds import sqrtm_spd
+from aerogs_cli.design.folder import load_design
+from aerogs_cli.core.errors import ArtifactError, InputError
+from aerogs_cli.design.sampling import envelope_states
 
 from .helpers import copy_folder, invoke, variant
 
@@ -47,10 +47,10 @@ def test_design_constants_from_the_raw_files(design, pipeline):
 
 def test_neighbours_match_the_pipelines_own_controller(design, pipeline, cert_cfg):
     from aerogs_cli.artifacts import read_artifact
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
     arts = [read_artifact(pipeline / f, s) for f, s in (("samples.h5", "sample"), ("clusters.h5", "cluster"), ("bounds.h5", "bound"), ("gains.h5", "tune"))]
-    ref = build_controller("scheduled", cert_cfg, *arts).controller
+    ref = design_of(*arts).controller("scheduled", cert_cfg).controller
     st = envelope_states(design.envelope, 300, seed=5)
     a, b = design.neighbours(st.schedule), ref.lookup.query(st.schedule)
     np.testing.assert_array_equal(a.clusters, b.clusters)
@@ -76,10 +76,10 @@ def test_flight_controller_steps_like_the_law_and_actuation_by_hand(design):
 
 
 def test_a_design_folder_is_self_describing(pipeline, tmp_path):
-    # only the four design artifacts, no config file anywhere
+    # only the design artifacts and their validation, no config file anywhere
     d = tmp_path / "design"
     d.mkdir()
-    for f in ("samples.h5", "clusters.h5", "bounds.h5", "gains.h5"):
+    for f in ("samples.h5", "clusters.h5", "bounds.h5", "gains.h5", "validation.h5"):
         shutil.copy(pipeline / f, d / f)
     a, b = load_design(d), load_design(pipeline)
     np.testing.assert_array_equal(a.law.Kp_q, b.law.Kp_q)
@@ -107,8 +107,8 @@ def test_simulate_flies_the_designs_recorded_bias_formulation_and_T(copy, tmp_pa
     """``tune.T`` and ``bound.bias`` changed after the design was made: simulate (run
     stale on purpose) still flies the law recorded in the folder, not the config's."""
     from aerogs_cli.artifacts import read_artifact
-    from aerogs_cli.config import load_config
-    from aerogs_cli.design import design_of
+    from aerogs_cli.core.config import load_config
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.pipeline import run_stage
 
     before = read_artifact(copy / "simulation.h5", "simulate")

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 from .rotors import RotorTable
 
 __all__ = ["Airframe", "Hover", "euler_rate_matrix", "batch", "payload_batch"]

@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from ..config import ModelConfig
-from ..errors import InputError
-from ..model import allocation as _alloc
-from ..model import dynamics as _dyn
+from ..core.config import ModelConfig
+from ..core.errors import InputError
+from . import allocation as _alloc
+from . import dynamics as _dyn
 from .base import Airframe
 from .rotors import RotorTable
 
@@ -95,7 +95,7 @@ class PaperAirframe(Airframe):
         return u[..., :4] @ A_inv.T
 
     def plant(self):
-        from ..model.pinocchio_plant import PinocchioPlant
+        from .pinocchio_plant import PinocchioPlant
 
         return PinocchioPlant(self.model)
 

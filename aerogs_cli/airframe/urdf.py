@@ -25,8 +25,8 @@ import re
 import numpy as np
 import pinocchio as pin
 
-from ..config import AirframeConfig, config_to_json
-from ..errors import InputError
+from ..core.config import AirframeConfig, config_to_json
+from ..core.errors import InputError
 from .base import Airframe, batch, payload_batch
 from .freeflyer import batch_maps, to_pinocchio
 from .rotors import RotorTable

@@ -8,7 +8,7 @@ from rich.table import Table
 
 from ..airframe import airframe
 from ..airframe.report import describe
-from ..config import load_config
+from ..core.config import load_config
 from .common import ConfigOpt, DEFAULT_CONFIG, console, handle_errors
 
 

@@ -10,8 +10,8 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from ..errors import CheckFailed, InputError
-from ..limits import check_resources
+from ..core.errors import CheckFailed, InputError
+from ..core.limits import check_resources
 from ..pipeline import artifacts_lock, lock_holder, stage_order, status
 from .common import (
     ArtifactsOpt,
@@ -105,7 +105,8 @@ def register(app: typer.Typer) -> None:
                 console.print(f"[bold]{stage}[/]: {escape(why)}", highlight=False)
                 ran += 1
                 try:
-                    run_and_show(stage, cfg, folder, hint, progress, lock=False, allow_stale=True, executor=ex)
+                    run_and_show(stage, cfg, folder, hint, progress, lock=False, allow_stale=True, executor=ex,
+                                 config_path=config)  # fmt: skip
                 except CheckFailed as exc:
                     failed.append(str(exc))
                     if not keep_going:

@@ -15,7 +15,7 @@ def chosen_k(ctx: Context) -> int:
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..clustering import fit_kmeans, group_mean, sample_features, schedule_normalise
+    from ..design.clustering import fit_kmeans, group_mean, sample_features, schedule_normalise
     cfg, c = ctx.cfg, ctx.cfg.cluster
     s = ctx.input("sample")
     k = chosen_k(ctx)
@@ -82,6 +82,6 @@ SPEC = register(
         required_datasets=("labels", "centroids", "feature_mean", "feature_scale", "M_hat", "N_hat", "N_hat_velocity",
                            "schedule_centroids", "counts"),
         required_attrs=("k", "sse", "features"),
-        description="K-Means partition, nominal models, schedule centroids",
+        description="K-Means partition and nominal models",
     )
 )

@@ -11,7 +11,7 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
     from ..airframe import airframe
-    from ..sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, envelope_ranges, sample
+    from ..design.sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, envelope_ranges, sample
 
     cfg = ctx.cfg
     s = sample(airframe(cfg), cfg.envelope, cfg.sample, progress=ctx.report)
@@ -63,6 +63,6 @@ SPEC = register(
         build=build,
         required_datasets=("schedule", "q", "qd", "M", "N", "B", "G"),
         required_attrs=("schedule_names", "schedule_low", "schedule_high", "n_invalid"),
-        description="configuration-space grid -> M, N, G, B per sample",
+        description="sample the configuration space: M, N, G, B per state",
     )
 )

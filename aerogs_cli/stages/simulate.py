@@ -7,8 +7,8 @@ import io
 from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
-from ..controllers import CONTROLLERS
-from ..envelope import NAMES, UNITS
+from ..laws.registry import CONTROLLERS
+from ..validation.envelope import NAMES, UNITS
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 if TYPE_CHECKING:
@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 
 
 def _run(ctx: Context, name: str):
-    from ..design import design_of
+    from ..design.folder import design_of
     from ..simulation import run_metrics, simulate
 
     cfg = ctx.cfg
@@ -109,21 +109,22 @@ def _declared_envelope(samples):
     """The ``[envelope]`` recorded in samples.h5 (the design's, in a mission)."""
     import json
 
-    from ..config import EnvelopeConfig
+    from ..core.config import EnvelopeConfig
 
     return EnvelopeConfig.model_validate(json.loads(samples.attrs["config_json"])["envelope"])
 
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..errors import DivergenceError
-    from ..plots import clusters_figure, rmse_figure, tracking_figure
+    from ..core.errors import DivergenceError
+    from ..plots.figures import clusters_figure, rmse_figure, tracking_figure
     from ..simulation import RunMetrics
     from ..simulation.scenario import payload_switch_times
     import numpy as np
 
-    from ..envelope import describe, design_envelope, schedule_of, time_outside, waypoint_overshoots
-    from ..errors import InputError
+    from ..design.sampling import schedule_vector
+    from ..validation.envelope import describe, design_envelope, time_outside, waypoint_overshoots
+    from ..core.errors import InputError
     from ..simulation.scenario import payload_at, reference
 
     cfg, sim = ctx.cfg, ctx.cfg.simulate
@@ -133,7 +134,7 @@ def build(ctx: Context) -> StageOutput:
     dt = 1.0 / sim.control_rate
     t_ref = np.arange(int(round(cfg.scenario.duration * sim.control_rate))) * dt
     q_r, qd_r, _ = reference(cfg.scenario, t_ref)
-    sched_ref = schedule_of(q_r, qd_r, payload_at(cfg.scenario, t_ref))
+    sched_ref = schedule_vector(q_r, qd_r, payload_at(cfg.scenario, t_ref))
     out_ref = time_outside(env, sched_ref, dt)
     for text in waypoint_overshoots(cfg.scenario):
         ctx.warn(text)
@@ -157,7 +158,7 @@ def build(ctx: Context) -> StageOutput:
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
     # the flown states (tracking errors allowed: 2 % of each range)
-    sched_flown = schedule_of(res.q, res.qd, res.payload)
+    sched_flown = schedule_vector(res.q, res.qd, res.payload)
     out_flown = time_outside(env, sched_flown, dt, margin=0.02)
     if out_flown.any() and not out_ref.any():
         ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, out_flown)}")
