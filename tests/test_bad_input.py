@@ -25,7 +25,7 @@ from .conftest import QUICK
 from .helpers import ENV, copy_folder, invoke, snapshot, variant
 
 INF, NAN = float("inf"), float("nan")
-QUICK_SAMPLES = 343  # 7^2 joint grid x 7 payloads (empty + 3 masses x 2 dimension sets), box velocity
+QUICK_SAMPLES = 1936  # 11^2 joint grid x 16 payloads (empty + 5 masses x 3 dimension sets), box velocity
 
 
 def assert_refused(res, *fragments: str) -> str:
@@ -102,7 +102,7 @@ FIELDS = [
     # [scheduler]
     ("scheduler.weights", [INF] + [1.0] * 11, "simulate", ["scheduler.weights[0]", "finite"]),
     ("scheduler.eps", 0.0, "simulate", ["scheduler.eps", "greater than 0"]),
-    ("scheduler.k_neighbors", 100, "simulate", ["scheduler.k_neighbors", "12 clusters"]),
+    ("scheduler.k_neighbors", 100, "simulate", ["scheduler.k_neighbors", "24 clusters"]),
     # [tune]
     ("tune.kp_bounds", [10.0, INF], "tune", ["tune.kp_bounds[1]", "finite"]),
     ("tune.population", "24", "tune", ["tune.population", "whole number", "'24'"]),

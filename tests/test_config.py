@@ -21,17 +21,32 @@ def test_paper_config_equals_defaults():
 
 
 def test_quick_config_differs_only_where_it_says():
-    quick = load_config(QUICK)
-    assert quick.model == Config().model
-    assert quick.envelope == Config().envelope  # quick covers the default envelope
-    assert quick.sample.joint_grid == 7
+    """quick is the paper's physics and rules over a narrower envelope (the default rates,
+    attitude and empty share); its training payloads and scenario lie inside that envelope."""
+    quick, d = load_config(QUICK), Config()
+    assert quick.model == d.model and quick.scheduler == d.scheduler
+    rules = ("min_beta", "beta_rel_tol", "min_envelope_coverage", "min_mu_coverage", "max_diverged",
+             "max_joint_error", "max_body_error", "max_saturated_fraction")  # fmt: skip
+    assert {r: getattr(quick.validation, r) for r in rules} == {r: getattr(d.validation, r) for r in rules}
+    assert quick.bound.model_dump(exclude={"calibration_batch", "calibration_max", "n_jobs"}) == \
+        d.bound.model_dump(exclude={"calibration_batch", "calibration_max", "n_jobs"})  # same thresholds
+    e, de = quick.envelope, d.envelope
+    assert de.joint_low < e.joint_low < e.joint_high < de.joint_high and e.mass_max < de.mass_max
+    assert e.rates == de.rates and e.attitude == de.attitude and e.empty_fraction == de.empty_fraction
+    assert max(quick.sample.masses) <= e.mass_max
+    for dims in quick.sample.dimensions:
+        assert all(lo <= x <= hi for lo, x, hi in zip(e.dims_low, dims, e.dims_high))
+    assert all(ev.mass <= e.mass_max for ev in quick.scenario.payload)
+    assert quick.sample.joint_grid == 11 and quick.cluster.k == 24
 
 
 def test_certified_test_config_is_quick_over_a_narrower_envelope():
+    """tests/certified.toml: quick's rules and budgets over a narrower envelope still, with
+    its own (smaller) grid and K."""
     from .conftest import CERTIFIED
 
     quick, cert = load_config(QUICK), load_config(CERTIFIED)
-    for name in ("model", "elbow", "cluster", "bound", "tune", "validation", "simulate", "scheduler"):
+    for name in ("model", "bound", "tune", "validation", "simulate", "scheduler"):
         assert getattr(cert, name) == getattr(quick, name), name
     e, d = cert.envelope, quick.envelope
     assert d.joint_low < e.joint_low < e.joint_high < d.joint_high and e.mass_max < d.mass_max
