@@ -88,9 +88,9 @@ def visible_texts(fig):
     return out
 
 
-def assert_no_overlapping_text(fig):
+def assert_no_overlapping_text(fig, min_texts: int = 20):
     texts = visible_texts(fig)
-    assert len(texts) > 20
+    assert len(texts) > min_texts
     for i, (a, ba) in enumerate(texts):
         for b, bb in texts[i + 1 :]:
             w = min(ba.x1, bb.x1) - max(ba.x0, bb.x0)
@@ -137,13 +137,39 @@ def test_clusters_shows_payload_switches_and_weights_not_the_index(sim, pipeline
 def test_rmse_bars_start_below_the_data_behind_the_grid(tmp_path):
     rmse = np.array([[1e-3, 2e-3, 5e-3, 1e-3, 1e-2, 2e-2], [1e-4, 1e-4, 1e-4, 0.0, 3e-3, 3e-3]])
     fig = plots.rmse_figure(tmp_path / "r.png", ["a", "b"], rmse)
-    ax = fig.axes[0]
-    assert ax.get_axisbelow() is True
-    assert ax.get_ylim()[0] == plots.rmse_floor(rmse) == 1e-5
-    tops = sorted(p.get_y() + p.get_height() for p in ax.patches)
-    assert np.allclose(sorted(tops), sorted(np.where(rmse > 0, rmse, 1e-5).ravel()))
-    assert [t.get_text() for t in ax.texts] == ["0"]
+    az, aq = fig.axes
+    for ax, cols in ((az, [0]), (aq, [1, 2, 3, 4, 5])):
+        assert ax.get_axisbelow() is True
+        floor = plots.rmse_floor(rmse[:, cols], rmse.max())
+        assert ax.get_ylim()[0] == floor
+        drawn = [p.get_y() + p.get_height() for p in ax.patches if p.get_height() > 0]
+        want = rmse[:, cols].ravel()
+        assert np.allclose(sorted(drawn), sorted(want[want > 0]))
+    assert plots.rmse_floor(rmse[:, [0]], rmse.max()) == plots.rmse_floor(rmse[:, 1:], rmse.max()) == 1e-5
+    assert [t.get_text() for t in aq.texts] == ["0"] and not az.texts
     assert_plain_log_labels(fig)
+
+
+def test_rmse_separates_metres_from_radians_and_shows_round_off_as_near_zero(sim, tmp_path):
+    """Before: one log axis from 1e-18 (phi, psi RMSE ~1e-17 rad, round-off) to 1e-2, with
+    z in m beside the angles in rad.  Now z has its own axis in m, the angles one in rad;
+    each axis starts just below its smallest error that is not round-off, and a round-off
+    RMSE is written as such ("~0") instead of a 14-decade bar."""
+    err = sim["q_des"] - sim["q"]
+    rmse = np.sqrt(np.mean(err**2, axis=0))[None, :]
+    rmse[0, 1] = rmse[0, 3] = 1e-17  # phi, psi held at zero: round-off
+    fig = plots.rmse_figure(tmp_path / "r.png", ["scheduled"], rmse)
+    az, aq = fig.axes
+    assert "[m]" in az.get_ylabel() and "[rad]" in aq.get_ylabel()
+    assert [t.get_text() for t in az.get_xticklabels()] == ["z"]
+    assert [t.get_text() for t in aq.get_xticklabels()] == ["phi", "theta", "psi", "eps1", "eps2"]
+    for ax in (az, aq):
+        lo, hi = ax.get_ylim()
+        assert lo >= rmse.max() * plots.NEGLIGIBLE / 10 and hi / lo < 1e6  # a few decades, not 16
+    notes = [t.get_text() for t in aq.texts]
+    assert len(notes) == 2 and all(n.startswith("~0") and "1e-17" in n for n in notes)
+    assert sum(p.get_height() > 0 for p in aq.patches) == 3  # theta, eps1, eps2
+    assert_legends_off_the_data(fig)
 
 
 def test_uncertainty_has_one_panel_per_bound_with_plain_log_labels(pipeline, tmp_path):
@@ -155,6 +181,29 @@ def test_uncertainty_has_one_panel_per_bound_with_plain_log_labels(pipeline, tmp
     assert "[1]" in am.get_ylabel() and "sqrt(kg)" in aa.get_ylabel()
     assert_plain_log_labels(fig)
     assert any(t for t in tick_texts(fig))  # labelled at all
+
+
+def test_uncertainty_title_says_calibrated_bounds_not_the_percentile(pipeline, tmp_path):
+    """Before: titled "99th percentile" over the calibrated bounds (the training 99th
+    percentile inflated by calibration).  Now the title names the calibrated bounds and
+    their guarantee; the training percentiles are drawn beside them, labelled as such."""
+    b = read_artifact(pipeline / "bounds.h5", "bound")
+    fig = plots.uncertainty_figure(tmp_path / "u.png", b["gamma_m"], b["gamma_a"], "normalized", "sqrt(kg) m/s^2",
+                                   float(b.attrs["percentile"]), alpha=float(b.attrs["alpha"]),
+                                   delta=float(b.attrs["delta"]), gamma_m_train=b["gamma_m_train"],
+                                   gamma_a_train=b["gamma_a_train"])  # fmt: skip
+    am, aa = fig.axes
+    title = am.get_title()
+    assert "Calibrated" in title and "percentile" not in title
+    assert ">= 99 %" in title and "confidence 0.95" in title
+    for ax, used, train in ((am, b["gamma_m"], b["gamma_m_train"]), (aa, b["gamma_a"], b["gamma_a_train"])):
+        by = {ln.get_label(): ln for ln in ax.get_lines()}
+        (cal,) = [ln for lbl, ln in by.items() if lbl.startswith("calibrated")]
+        np.testing.assert_allclose(cal.get_ydata(), used)
+        np.testing.assert_allclose(by["training 99th percentile"].get_ydata(), train)
+    assert np.all(b["gamma_m"] >= b["gamma_m_train"])  # what the two markers show: the inflation
+    assert_legends_off_the_data(fig)
+    assert_no_overlapping_text(fig, min_texts=8)
 
 
 def test_beta_and_validation_figures_have_plain_log_labels(pipeline, tmp_path):
@@ -174,6 +223,138 @@ def test_elbow_right_axis_starts_at_zero_and_marks_the_k_used(pipeline, tmp_path
     assert np.allclose(ax2.get_lines()[0].get_ydata(), e["gamma_m_max"])
     used = [ln for ln in ax.get_lines() if ln.get_label().startswith("K used")]
     assert len(used) == 1 and np.allclose(used[0].get_xdata(), 12)
+
+
+def test_elbow_legend_leaves_the_target_line_and_the_curves_visible(pipeline, tmp_path):
+    """Before: the legend (upper right) sat on the gamma_m target line and the first SSE point."""
+    e = read_artifact(pipeline / "elbow.h5", "elbow")
+    fig = plots.elbow_figure(tmp_path / "e.png", e["k"], e["sse"], e.attrs["chosen_k"], e.attrs["certifiable_k"],
+                             e["gamma_m_max"], 0.8, "max-chord-smooth")  # fmt: skip
+    target = [ln for ln in fig.axes[1].get_lines() if "target" in ln.get_label()]
+    assert len(target) == 1
+    assert_legends_off_the_data(fig)
+    assert_no_overlapping_text(fig, min_texts=8)
+
+
+def _legends(fig):
+    return list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+
+
+def _drawn_points(fig, renderer):
+    """Display coordinates (n, 2) of what the axes draw: every line densified along its
+    segments, marker positions, bar and box rectangles' corners and centres, scatter
+    offsets; only what lies inside its axes (the rest is clipped, not drawn)."""
+    out = []
+    for ax in fig.axes:
+        box = ax.bbox
+        pts = []
+        for ln in ax.get_lines():
+            xy = ln.get_transform().transform(np.asarray(ln.get_xydata(), float))
+            xy = xy[np.isfinite(xy).all(axis=1)]
+            if len(xy) > 1 and ln.get_linestyle() not in ("None", "none", ""):
+                s = np.linspace(0, 1, 40)[:, None, None]
+                xy = np.concatenate([xy, (xy[:-1] + s * (xy[1:] - xy[:-1])).reshape(-1, 2)])
+            pts.append(xy)
+        for patch in ax.patches:
+            ext = patch.get_window_extent(renderer)
+            if ext.width > 0 and ext.height > 0:
+                xs, ys = np.linspace(ext.x0, ext.x1, 5), np.linspace(ext.y0, ext.y1, 5)
+                pts.append(np.array([(x, y) for x in xs for y in ys]))
+        for col in ax.collections:
+            offs = col.get_offsets()
+            if len(offs):
+                pts.append(col.get_offset_transform().transform(np.asarray(offs, float)))
+            for path in col.get_paths():
+                v = col.get_transform().transform(path.vertices)
+                pts.append(v[np.isfinite(v).all(axis=1)])
+        if pts:
+            xy = np.concatenate(pts)
+            inside = (xy[:, 0] >= box.x0) & (xy[:, 0] <= box.x1) & (xy[:, 1] >= box.y0) & (xy[:, 1] <= box.y1)
+            out.append(xy[inside])
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def assert_legends_off_the_data(fig):
+    """No legend's box (as saved) covers a point of a drawn line, marker, bar or area."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    legends = _legends(fig)
+    assert legends
+    xy = _drawn_points(fig, renderer)
+    assert len(xy) > 10
+    for leg in legends:
+        bb = leg.get_window_extent(renderer)
+        hit = (xy[:, 0] > bb.x0) & (xy[:, 0] < bb.x1) & (xy[:, 1] > bb.y0) & (xy[:, 1] < bb.y1)
+        assert not hit.any(), ([t.get_text() for t in leg.get_texts()], xy[hit][:3], bb)
+        w, h = fig.bbox.width, fig.bbox.height
+        assert bb.x0 >= -1 and bb.y0 >= -1 and bb.x1 <= w + 1 and bb.y1 <= h + 1  # inside the saved image
+
+
+def test_no_figure_has_a_legend_on_its_data_or_overlapping_text(pipeline, sim, quick_cfg, tmp_path):
+    """Every figure the pipeline draws, from the session design's artifacts."""
+    from aerogs_cli.config import load_config
+
+    from .conftest import CERTIFIED
+
+    cfg = load_config(CERTIFIED)
+    b = read_artifact(pipeline / "bounds.h5", "bound")
+    g = read_artifact(pipeline / "gains.h5", "tune")
+    v = read_artifact(pipeline / "validation.h5", "validate")
+    e = read_artifact(pipeline / "elbow.h5", "elbow")
+    s = read_artifact(pipeline / "samples.h5", "sample")
+    c = read_artifact(pipeline / "clusters.h5", "cluster")
+    sc = cfg.scenario
+    lo, hi = s.attrs["schedule_low"][8], s.attrs["schedule_high"][8]
+    mass = lo + c["schedule_centroids"][:, 8] * (hi - lo)
+    err = sim["q_des"] - sim["q"]
+    figs = {
+        "elbow": plots.elbow_figure(tmp_path / "e.png", e["k"], e["sse"], e.attrs["chosen_k"], e.attrs["certifiable_k"],
+                                    e["gamma_m_max"], 0.8, "max-chord-smooth", k_used=12),
+        "uncertainty": plots.uncertainty_figure(tmp_path / "u.png", b["gamma_m"], b["gamma_a"], "normalized", "sqrt(kg) m/s^2",
+                                                99.0, alpha=0.01, delta=0.05, gamma_m_train=b["gamma_m_train"],
+                                                gamma_a_train=b["gamma_a_train"]),
+        "beta": plots.beta_figure(tmp_path / "b.png", g["beta"], 1.0, np.ones(len(g["beta"]), bool)),
+        "validation": plots.validation_figure(tmp_path / "v.png", g["beta"], v["beta_dense"], v["mc/rmse"], v["mc/max_error"]),
+        "rmse": plots.rmse_figure(tmp_path / "r.png", ["scheduled"], np.sqrt(np.mean(err**2, axis=0))[None, :]),
+        "clusters": plots.clusters_figure(tmp_path / "c.png", sim["t"], sim["active_cluster"], payload_switch_times(sc),
+                                          int(sim.attrs["switches"]), int(sim.attrs["unique_clusters"]),
+                                          weights=sim["weights"], cluster_mass=mass, payloads=sim["payload"]),
+        "tracking": plots.tracking_figure(tmp_path / "t.png", sim["t"], sim["q"], sim["q_des"], payload_switch_times(sc),
+                                          "scheduled", payloads=[[ev.mass, *ev.dims] for ev in sc.payload]),
+    }  # fmt: skip
+    for name, fig in figs.items():
+        assert_legends_off_the_data(fig)
+        assert fig.axes[0].get_title() or fig._suptitle is not None, name
+        for ax in fig.axes:
+            assert ax.get_ylabel(), (name, "y label")
+        assert_no_overlapping_text(fig, min_texts=8)
+
+
+def test_every_y_axis_names_its_unit(pipeline, sim, tmp_path):
+    """m, rad, kg or [1] (unitless) on every y axis of the tracking, rmse and validation figures."""
+    g = read_artifact(pipeline / "gains.h5", "tune")
+    v = read_artifact(pipeline / "validation.h5", "validate")
+    err = sim["q_des"] - sim["q"]
+    for fig in (plots.validation_figure(tmp_path / "v.png", g["beta"], v["beta_dense"], v["mc/rmse"], v["mc/max_error"]),
+                plots.rmse_figure(tmp_path / "r.png", ["scheduled"], np.sqrt(np.mean(err**2, axis=0))[None, :]),
+                plots.beta_figure(tmp_path / "b.png", g["beta"], 1.0, np.ones(len(g["beta"]), bool))):  # fmt: skip
+        for ax in fig.axes:
+            label = ax.get_ylabel()
+            assert any(u in label for u in ("[m]", "[rad]", "[1]", "[kg]")), label
+            assert "m or rad" not in label
+
+
+def test_trajectory_panels_show_the_value_not_an_offset(sim, quick_cfg, tmp_path):
+    """z flies at 1 m: its panel's ticks read 1.0002, not "+1" over 0.0002."""
+    fig = plots.tracking_figure(tmp_path / "t.png", sim["t"], sim["q"], sim["q_des"], [0.0], "scheduled")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    assert fig.axes[0].yaxis.get_offset_text().get_text() == ""
+    assert any(t.get_text().startswith("1.0") for t in fig.axes[0].get_yticklabels())
 
 
 def test_certifiable_k_means_every_larger_k_too():

@@ -222,11 +222,14 @@ def test_uncertainty_figure_is_drawn_from_the_bounds_artifact(quick_run, arts, t
     form = str(b.attrs["formulation"])
     stored = mpimg.imread(folder / "uncertainty.png")
     assert stored.shape == (672, 960, 4)  # 8 x 5.6 in at 120 dpi
-    uncertainty_figure(tmp_path / "again.png", b["gamma_m"], b["gamma_a"], form, formulation(form).a_units, load_config(QUICK).bound.percentile)
+    recorded = dict(alpha=float(b.attrs["alpha"]), delta=float(b.attrs["delta"]), gamma_m_train=b["gamma_m_train"],
+                    gamma_a_train=b["gamma_a_train"])  # fmt: skip
+    pct = float(b.attrs["percentile"])
+    uncertainty_figure(tmp_path / "again.png", b["gamma_m"], b["gamma_a"], form, formulation(form).a_units, pct, **recorded)
     np.testing.assert_array_equal(mpimg.imread(tmp_path / "again.png"), stored)
     gm = b["gamma_m"].copy()
     gm[0] *= 3.0
-    uncertainty_figure(tmp_path / "other.png", gm, b["gamma_a"], form, formulation(form).a_units, load_config(QUICK).bound.percentile)
+    uncertainty_figure(tmp_path / "other.png", gm, b["gamma_a"], form, formulation(form).a_units, pct, **recorded)
     assert not np.array_equal(mpimg.imread(tmp_path / "other.png"), stored)
 
 

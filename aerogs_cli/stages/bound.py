@@ -117,7 +117,8 @@ def build(ctx: Context) -> StageOutput:
         *((f"{o} formulation (training): gamma_m min / median / max", _stats(lb.gamma_m[o])) for o in REGISTRY if o != b.formulation),
         ("one global model (K = 1): calibrated gamma_m / gamma_a", f"{gm1[0]:.3g} / {ga1[0]:.3g}"),
     ]  # fmt: skip
-    figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile)}
+    figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile, alpha=b.alpha,
+                                                               delta=b.delta, gamma_m_train=gm_t, gamma_a_train=ga_t)}  # fmt: skip
     return StageOutput(datasets=datasets, attrs=attrs, seed=b.calibration_seed, summary=summary, figures=figures)
 
 
