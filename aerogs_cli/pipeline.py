@@ -105,12 +105,17 @@ class Context:
     ``artifacts_dir`` is where the artifact is written (and a stage's scratch files,
     such as tune's checkpoints, are kept); ``inputs_dir`` is where the inputs are read
     (the artifacts folder unless a mission flies a finished design from another folder).
-    ``reads`` collects the declared config paths the builder read.
+    ``reads`` collects the declared config paths the builder read.  ``config_path`` (the
+    file the config was loaded from, "" if none) and ``config_sha256`` (the hash of the
+    whole config the stage runs with, as recorded in its provenance) name the config in
+    a stage's reports.
     """
 
     cfg: ConfigView
     artifacts_dir: Path
     config_hint: str = ""
+    config_path: str = ""
+    config_sha256: str = ""
     progress: ProgressFn | None = None
     loaded: dict[str, Artifact] = field(default_factory=dict)
     executor: Executor = field(default_factory=LocalExecutor)
@@ -412,10 +417,12 @@ def _check_replaceable(paths) -> None:
 
 
 @contextmanager
-def artifacts_lock(folder: Path) -> Iterator[None]:
+def artifacts_lock(folder: Path, option: str = "--artifacts") -> Iterator[None]:
     """Hold an exclusive lock on an artifacts folder, or refuse at once.
 
     The lock file holds ``"<pid> <stage>"``, so that ``status`` can say who runs what.
+    ``option`` is the command-line option that names the folder, for the message
+    (``--out`` for a mission's folder).
 
     Raises
     ------
@@ -440,7 +447,7 @@ def artifacts_lock(folder: Path) -> Iterator[None]:
             holder = os.pread(fd, 64, 0).decode(errors="replace").split()
             pid = holder[0] if holder else "unknown"
             raise LockError(
-                f"{folder} is in use by another aerogs process (pid {pid}); wait for it or use another --artifacts folder"
+                f"{folder} is in use by another aerogs process (pid {pid}); wait for it or give another folder with {option}"
             ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
@@ -591,6 +598,8 @@ def run_stage(
     inputs_dir: str | Path | None = None,
     on_warning: Callable[[str], None] | None = None,
     executor: Executor | None = None,
+    config_path: str | Path | None = None,
+    folder_option: str = "--artifacts",
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
 
@@ -615,6 +624,10 @@ def run_stage(
         Runs the stage's parallel maps (default: one opened from the config's
         ``[execution]`` section and the environment, closed after the stage); it never
         changes the artifact.
+    config_path : path-like, optional
+        The file ``cfg`` was loaded from, named in the stage's reports (never in the artifact).
+    folder_option : str
+        The command-line option that named ``artifacts_dir`` (``--out`` for a mission), for messages.
 
     Raises
     ------
@@ -637,7 +650,7 @@ def run_stage(
     declared = declared if declared is not None else cfg
     check_resources(cfg, (stage,))
     src = Path(inputs_dir) if inputs_dir is not None else None
-    held = artifacts_lock(folder) if lock else _null()
+    held = artifacts_lock(folder, folder_option) if lock else _null()
     if executor is None:
         settings = resolve_settings(cfg.execution)
         opened = LazyExecutor(lambda: open_executor(settings), settings.backend)
@@ -645,6 +658,8 @@ def run_stage(
         reads: set[str] = set()
         view = config_view(cfg, stage, spec.sections, spec.ignore, reads)
         ctx = Context(cfg=view, artifacts_dir=folder, config_hint=config_hint, progress=progress, executor=ex,
+                      config_path=str(config_path) if config_path is not None else "",
+                      config_sha256=section_hash(cfg, tuple(Config.model_fields)),
                       inputs_dir=src, on_warning=on_warning, stage=stage, inputs=spec.inputs_for(cfg),
                       peeks=spec.peeks, reads=reads)  # fmt: skip
         _note_lock(folder, stage)

@@ -31,7 +31,7 @@ from .robust.loops import interconnection, pd_blocks
 from .robust.ssv import mu_bounds
 from .simulation import run_metrics, simulate_batch
 
-__all__ = ["DenseBeta", "dense_beta", "mc_scenarios", "MonteCarlo", "monte_carlo", "ValidationReport", "verdict"]
+__all__ = ["Check", "DenseBeta", "dense_beta", "mc_scenarios", "MonteCarlo", "monte_carlo", "ValidationReport", "verdict"]
 
 
 @dataclass(frozen=True)
@@ -223,6 +223,30 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
 
 
 @dataclass(frozen=True)
+class Check:
+    """One rule of :func:`verdict`: what was measured against which threshold.
+
+    Attributes
+    ----------
+    rule : str
+        What is checked, with its unit (``"Monte Carlo: largest joint error [rad]"``).
+    measured : str
+        The measured value, formatted in that unit.
+    threshold : str
+        The pass condition (``"<= 0.25"``).
+    source : str
+        Where the threshold comes from (``"validation.max_joint_error"``, or ``"fixed"``).
+    passed : bool
+    """
+
+    rule: str
+    measured: str
+    threshold: str
+    source: str
+    passed: bool
+
+
+@dataclass(frozen=True)
 class ValidationReport:
     """The verdict of :func:`verdict`.
 
@@ -244,6 +268,8 @@ class ValidationReport:
         Largest body error (z in m, attitude in rad) of the finished runs (NaN if none).
     mc_max_saturated_fraction : float
         Largest fraction of a finished run at an actuator limit (NaN if none).
+    checks : tuple of Check
+        Every rule of the decision, passed or not, in the order of ``reasons``.
     """
 
     passed: bool
@@ -254,6 +280,7 @@ class ValidationReport:
     mc_max_joint_error: float
     mc_max_body_error: float
     mc_max_saturated_fraction: float
+    checks: tuple[Check, ...] = ()
 
 
 def verdict(rules: ValidateConfig, beta_tune, dense: DenseBeta, coverage, mc: MonteCarlo,
@@ -295,34 +322,49 @@ def verdict(rules: ValidateConfig, beta_tune, dense: DenseBeta, coverage, mc: Mo
     rel = np.abs(dense.beta_dense - beta_tune) / beta_tune
     finished = ~np.asarray(mc.diverged, bool)
     n_diverged = int(np.asarray(mc.diverged).sum())
-    reasons = []
+    reasons: list[str] = []
+    checks: list[Check] = []
+
+    def check(ok: bool, rule: str, measured: str, threshold: str, source: str, reason: str) -> None:
+        checks.append(Check(rule, measured, threshold, source, bool(ok)))
+        if not ok:
+            reasons.append(reason)
+
     n_low = int((dense.beta_dense < v.min_beta).sum())
-    if n_low:
-        reasons.append(f"{n_low} clusters have dense beta < {v.min_beta:g} (worst {dense.beta_dense.min():.4g})")
-    if rel.max() > v.beta_rel_tol:
-        reasons.append(f"dense beta differs from tune's by up to {100 * rel.max():.2f} % (> {100 * v.beta_rel_tol:g} %)")
-    if not np.all(dense.ssv_lower <= dense.ssv_upper * (1 + 1e-9)):
-        reasons.append("general mu routine: lower bound above upper bound")
-    if coverage.coverage_inside < v.min_envelope_coverage:
-        reasons.append(f"envelope coverage {100 * coverage.coverage_inside:.2f} % of test states inside both bounds (< {100 * v.min_envelope_coverage:g} %)")
+    check(not n_low, "dense beta, smallest over the clusters [1]", f"{dense.beta_dense.min():.4g}", f">= {v.min_beta:g}",
+          "validation.min_beta", f"{n_low} clusters have dense beta < {v.min_beta:g} (worst {dense.beta_dense.min():.4g})")
+    check(rel.max() <= v.beta_rel_tol, "dense beta against tune's, largest relative difference [%]",
+          f"{100 * rel.max():.3f}", f"<= {100 * v.beta_rel_tol:g}", "validation.beta_rel_tol",
+          f"dense beta differs from tune's by up to {100 * rel.max():.2f} % (> {100 * v.beta_rel_tol:g} %)")
+    excess = float(np.max((dense.ssv_lower - dense.ssv_upper) / dense.ssv_upper))
+    check(np.all(dense.ssv_lower <= dense.ssv_upper * (1 + 1e-9)), "general mu routine: (lower - upper bound) / upper, largest [1]",
+          f"{excess:.2e}", "<= 1e-9", "fixed", "general mu routine: lower bound above upper bound")
+    check(coverage.coverage_inside >= v.min_envelope_coverage, "envelope test states inside both bounds [%]",
+          f"{100 * coverage.coverage_inside:.2f}", f">= {100 * v.min_envelope_coverage:g}", "validation.min_envelope_coverage",
+          f"envelope coverage {100 * coverage.coverage_inside:.2f} % of test states inside both bounds (< {100 * v.min_envelope_coverage:g} %)")
     for label, frac in (("top-1", coverage.coverage_mu), ("blended", coverage.coverage_mu_blend)):
-        if frac < v.min_mu_coverage:
-            reasons.append(f"mu < 1 at actual error sizes for {100 * frac:.2f} % of test states, {label} law (< {100 * v.min_mu_coverage:g} %)")
-    if n_under_calibrated:
-        reasons.append(f"{n_under_calibrated} clusters have too few calibration states for the guarantee (raise bound.calibration_max)")
-    if n_diverged > v.max_diverged:
-        reasons.append(f"{n_diverged} Monte Carlo runs diverged (allowed {v.max_diverged})")
+        check(frac >= v.min_mu_coverage, f"envelope test states with mu < 1 at their actual error sizes, {label} law [%]",
+              f"{100 * frac:.2f}", f">= {100 * v.min_mu_coverage:g}", "validation.min_mu_coverage",
+              f"mu < 1 at actual error sizes for {100 * frac:.2f} % of test states, {label} law (< {100 * v.min_mu_coverage:g} %)")
+    check(not n_under_calibrated, "clusters with too few calibration states", str(n_under_calibrated), "0", "fixed",
+          f"{n_under_calibrated} clusters have too few calibration states for the guarantee (raise bound.calibration_max)")
+    check(n_diverged <= v.max_diverged, "Monte Carlo runs diverged", f"{n_diverged} of {len(finished)}",
+          f"<= {v.max_diverged}", "validation.max_diverged", f"{n_diverged} Monte Carlo runs diverged (allowed {v.max_diverged})")
     if finished.any():
-        jmax = float(np.nanmax(mc.max_error[finished][:, 4:6]))
-        bmax = float(np.nanmax(mc.max_error[finished][:, 0:4]))
+        err = np.asarray(mc.max_error)[finished]
+        jmax = float(np.nanmax(err[:, 4:6]))
+        bmax = float(np.nanmax(err[:, 0:4]))
+        zmax, amax = float(np.nanmax(err[:, 0])), float(np.nanmax(err[:, 1:4]))
         satmax = float(np.nanmax(mc.saturated_time[finished])) / v.mc_duration
-        if jmax > v.max_joint_error:
-            reasons.append(f"max joint error {jmax:.3g} rad > {v.max_joint_error:g}")
-        if bmax > v.max_body_error:
-            reasons.append(f"max body error {bmax:.3g} > {v.max_body_error:g}")
-        if satmax > v.max_saturated_fraction:
-            reasons.append(f"saturated {100 * satmax:.1f} % of a run (> {100 * v.max_saturated_fraction:g} %)")
+        check(jmax <= v.max_joint_error, "Monte Carlo: largest joint error [rad]", f"{jmax:.4g}",
+              f"<= {v.max_joint_error:g}", "validation.max_joint_error", f"max joint error {jmax:.3g} rad > {v.max_joint_error:g}")
+        check(bmax <= v.max_body_error, "Monte Carlo: largest body error, z [m] and attitude [rad]",
+              f"z {zmax:.4g} m, attitude {amax:.4g} rad", f"<= {v.max_body_error:g} (m for z, rad for attitude)",
+              "validation.max_body_error", f"max body error {bmax:.3g} > {v.max_body_error:g} (m for z, rad for attitude)")
+        check(satmax <= v.max_saturated_fraction, "Monte Carlo: largest share of a run at an actuator limit [%]",
+              f"{100 * satmax:.2f}", f"<= {100 * v.max_saturated_fraction:g}", "validation.max_saturated_fraction",
+              f"saturated {100 * satmax:.1f} % of a run (> {100 * v.max_saturated_fraction:g} %)")
     else:
         jmax = bmax = satmax = float("nan")
     return ValidationReport(not reasons, tuple(reasons), float(dense.beta_dense.min()), float(rel.max()),
-                            n_diverged, jmax, bmax, satmax)  # fmt: skip
+                            n_diverged, jmax, bmax, satmax, tuple(checks))  # fmt: skip

@@ -394,8 +394,7 @@ def _table_rows(text: str) -> list[list[str]]:
     return rows
 
 
-def test_validation_report_tables_are_well_formed_with_units(pipeline):
-    text = (pipeline / "validation.md").read_text()
+def _tables(text: str) -> list[list[list[str]]]:
     tables, current = [], []
     for ln in text.splitlines() + [""]:
         if ln.startswith("|"):
@@ -403,12 +402,60 @@ def test_validation_report_tables_are_well_formed_with_units(pipeline):
         elif current:
             tables.append(_table_rows("\n".join(current)))
             current = []
-    assert len(tables) == 2
+    return tables
+
+
+def test_validation_report_tables_are_well_formed_with_units(pipeline):
+    text = (pipeline / "validation.md").read_text()
+    tables = _tables(text)
+    assert len(tables) == 4
     for rows in tables:
         assert len({len(r) for r in rows}) == 1, rows  # every row as wide as the header
-    head = tables[1][0]
+    head = tables[3][0]
     assert head == ["coordinate", "unit", "RMSE p50", "RMSE p95", "largest abs. error"]
-    assert [r[1] for r in tables[1][2:]] == ["m"] + ["rad"] * 5
+    assert [r[1] for r in tables[3][2:]] == ["m"] + ["rad"] * 5
+
+
+def test_validation_report_names_the_config_the_design_and_every_threshold(pipeline, cert_cfg):
+    """Before: validation.md named neither the config nor the design's identity nor the
+    thresholds, and "body error" had no unit.  Now: the config file and its hash, each
+    checked artifact's content hash, one row per rule with measured value, threshold,
+    the config key it comes from and the result; units on every row."""
+    from aerogs_cli.config import Config, section_hash
+
+    from .conftest import CERTIFIED
+
+    text = (pipeline / "validation.md").read_text()
+    ident, rules, summary, _ = _tables(text)
+    what = {r[0]: r[1] for r in ident[2:]}
+    assert str(CERTIFIED) in what["config"]
+    assert section_hash(cert_cfg, tuple(Config.model_fields))[:12] in what["config"]
+    design = what["design checked (content sha256, first 12 hex digits)"]
+    for name, stage in (("samples.h5", "sample"), ("clusters.h5", "cluster"), ("bounds.h5", "bound"), ("gains.h5", "tune")):
+        assert f"{name} {read_artifact(pipeline / name, stage).content_sha256[:12]}" in design
+    assert rules[0] == ["rule", "measured", "threshold", "from", "result"]
+    by_source = {}
+    for r in rules[2:]:
+        by_source.setdefault(r[3], []).append(r)
+        assert r[4] == "pass"
+        assert "[" in r[0] or r[0].startswith(("clusters with", "Monte Carlo runs")), r  # a unit, or a count
+    v = cert_cfg.validation
+    pct = lambda x: f"{100 * x:g}"  # noqa: E731
+    expected = {
+        "validation.min_beta": f">= {v.min_beta:g}", "validation.beta_rel_tol": f"<= {pct(v.beta_rel_tol)}",
+        "validation.min_envelope_coverage": f">= {pct(v.min_envelope_coverage)}",
+        "validation.min_mu_coverage": f">= {pct(v.min_mu_coverage)}", "validation.max_diverged": f"<= {v.max_diverged}",
+        "validation.max_joint_error": f"<= {v.max_joint_error:g}", "validation.max_body_error": f"<= {v.max_body_error:g}",
+        "validation.max_saturated_fraction": f"<= {pct(v.max_saturated_fraction)}",
+    }  # fmt: skip
+    for source, threshold in expected.items():
+        assert source in by_source, source
+        assert all(r[2].startswith(threshold) for r in by_source[source]), (source, by_source[source])
+    body = by_source["validation.max_body_error"][0]
+    assert " m," in body[1] and body[1].endswith(" rad") and "m for z, rad for attitude" in body[2]
+    rows = {r[0]: r[1] for r in summary[2:]}
+    assert rows["MC max joint error / body error"].count(" rad") == 2 and " m," in rows["MC max joint error / body error"]
+    assert "**PASSED**" in text
 
 
 def test_comparison_effort_separates_controllers_and_switches_say_dash(copy):

@@ -249,7 +249,7 @@ def test_verdict_passes_synthetic_results_inside_every_rule():
     from aerogs_cli.validation import verdict
 
     rep = verdict(*_passing_inputs())
-    assert rep.passed and rep.reasons == ()
+    assert rep.passed and rep.reasons == () and len(rep.checks) == 11 and all(ch.passed for ch in rep.checks)
     assert rep.beta_dense_min == pytest.approx(1.2 * 1.005) and rep.beta_max_rel_diff == pytest.approx(0.005)
     assert rep.mc_diverged == 0 and rep.mc_max_joint_error == 0.03 and rep.mc_max_body_error == 0.1
     assert rep.mc_max_saturated_fraction == pytest.approx(0.01)
@@ -263,6 +263,14 @@ def test_verdict_each_rule_failing_alone_is_the_one_reason(rule):
     rep = verdict(*inputs, n_under_calibrated=n_under)
     assert not rep.passed
     assert len(rep.reasons) == 1 and RULES[rule] in rep.reasons[0], rep.reasons
+    failed = [ch for ch in rep.checks if not ch.passed]  # the report's rule table says the same
+    assert len(failed) == 1 and len(rep.checks) == 11, rep.checks
+    assert failed[0].source == ("fixed" if rule in ("ssv_bounds", "under_calibrated") else f"validation.{SOURCES.get(rule, rule)}")
+
+
+SOURCES = {"envelope_coverage": "min_envelope_coverage", "mu_top1": "min_mu_coverage", "mu_blended": "min_mu_coverage",
+           "diverged": "max_diverged", "joint_error": "max_joint_error", "body_error": "max_body_error",
+           "saturation": "max_saturated_fraction"}  # fmt: skip
 
 
 def test_verdict_with_every_run_diverged_has_no_error_maxima():

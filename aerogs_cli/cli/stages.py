@@ -45,7 +45,8 @@ def execute(stage: str, config, artifacts, overrides=None, *, allow_stale: bool 
     declared, folder, hint = load(config, artifacts)
     cfg = apply_overrides(declared, overrides) if overrides else declared
     with executor_for(cfg, backend, scheduler) as ex, progress_bars() as progress:
-        return run_and_show(stage, cfg, folder, hint, progress, declared=declared, allow_stale=allow_stale, executor=ex)
+        return run_and_show(stage, cfg, folder, hint, progress, declared=declared, allow_stale=allow_stale, executor=ex,
+                            config_path=config)  # fmt: skip
 
 
 def run_and_show(stage: str, cfg, folder, hint: str, progress, *, lock: bool = True, executor=None, **kw) -> StageResult:
@@ -194,4 +195,5 @@ def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts:
         warn(note)
     hint = f" --design {design_dir} -c {mission}" + (f" --out {out}" if out is not None else "")
     with progress_bars() as progress:
-        return run_and_show("simulate", cfg, folder, hint, progress, declared=declared, inputs_dir=design.folder)
+        return run_and_show("simulate", cfg, folder, hint, progress, declared=declared, inputs_dir=design.folder,
+                            config_path=mission, folder_option="--out")  # fmt: skip

@@ -105,7 +105,8 @@ def register(app: typer.Typer) -> None:
                 console.print(f"[bold]{stage}[/]: {escape(why)}", highlight=False)
                 ran += 1
                 try:
-                    run_and_show(stage, cfg, folder, hint, progress, lock=False, allow_stale=True, executor=ex)
+                    run_and_show(stage, cfg, folder, hint, progress, lock=False, allow_stale=True, executor=ex,
+                                 config_path=config)  # fmt: skip
                 except CheckFailed as exc:
                     failed.append(str(exc))
                     if not keep_going:

@@ -102,11 +102,17 @@ def build(ctx: Context) -> StageOutput:
          f"inside both bounds {100 * cov.coverage_inside:.2f} %; mu < 1 at actual sizes: top-1 {100 * cov.coverage_mu:.2f} %, blended {100 * cov.coverage_mu_blend:.2f} %"),
         ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {rep.mc_diverged}"),
         ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
-        ("MC max joint / body error", f"{jmax:.4g} rad / {bmax:.4g}"),
+        ("MC max joint error / body error", f"{jmax:.4g} rad / " + _body_error(mc)),
         ("MC max saturated fraction", f"{100 * satmax:.2f} %"),
         ("result", "PASSED" if passed else "FAILED: " + "; ".join(reasons)),
     ]  # fmt: skip
-    report = _report(summary, mc, cov)
+    identity = [
+        ("config", f"{ctx.config_path or '(not from a file)'} (sha256 {ctx.config_sha256[:12]})"),
+        ("design checked (content sha256, first 12 hex digits)",
+         ", ".join(f"{a.path.name} {a.content_sha256[:12]}" for a in (s, c, b, g))),
+        ("clusters", f"{len(beta_t)} ({b.attrs['formulation']} formulation, e_tol {e_tol:g})"),
+    ]
+    report = _report(identity, rep.checks, summary, mc, cov)
     figures = {
         "validation.png": lambda p: validation_figure(p, beta_t, db.beta_dense, mc.rmse, mc.max_error),
         "validation.md": lambda p: p.write_text(report),
@@ -115,15 +121,33 @@ def build(ctx: Context) -> StageOutput:
                        failures=[] if passed else reasons, figures=figures)  # fmt: skip
 
 
+def _body_error(mc) -> str:
+    """The largest body errors of the finished runs, z and attitude apart (m, rad)."""
+    ok = ~np.asarray(mc.diverged, bool)
+    if not ok.any():
+        return "none finished"
+    err = mc.max_error[ok]
+    return f"z {np.nanmax(err[:, 0]):.4g} m, attitude {np.nanmax(err[:, 1:4]):.4g} rad"
+
+
 def _cell(text) -> str:
     """A Markdown table cell: a literal | would end the cell."""
     return str(text).replace("|", "\\|")
 
 
-def _report(summary, mc, cov) -> str:
+def _report(identity, checks, summary, mc, cov) -> str:
+    """validation.md: which design and config, every rule of the verdict with its threshold,
+    the summary, and the Monte Carlo error per coordinate (units in every header)."""
     from ..simulation import COORDS
 
-    lines = ["# aerogs validation report", "", "| check | result |", "|---|---|"]
+    passed = all(ch.passed for ch in checks)
+    lines = ["# aerogs validation report", "", f"**{'PASSED' if passed else 'FAILED'}**", "",
+             "| what | value |", "|---|---|"]  # fmt: skip
+    lines += [f"| {_cell(k)} | {_cell(v)} |" for k, v in identity]
+    lines += ["", "## Rules of the decision", "", "| rule | measured | threshold | from | result |", "|---|---|---|---|---|"]
+    lines += [f"| {_cell(ch.rule)} | {_cell(ch.measured)} | {_cell(ch.threshold)} | {_cell(ch.source)} | "
+              f"{'pass' if ch.passed else 'FAIL'} |" for ch in checks]  # fmt: skip
+    lines += ["", "## Summary", "", "| check | result |", "|---|---|"]
     lines += [f"| {_cell(k)} | {_cell(v)} |" for k, v in summary]
     lines += ["", "## Monte Carlo tracking error per coordinate (finished runs)", "",
               "| coordinate | unit | RMSE p50 | RMSE p95 | largest abs. error |", "|---|---|---|---|---|"]  # fmt: skip
