@@ -17,7 +17,7 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, AllowInfNan, BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator, model_validator
 
 from .controllers import check_controller_name
-from .errors import ConfigError
+from .errors import ConfigError, shorten
 from .formulations import BIAS_MODELS, REGISTRY
 
 __all__ = [
@@ -933,10 +933,11 @@ def _message(e: dict) -> str:
 
 
 def validation_message(err: ValidationError) -> str:
-    """The first error of a validation as one line in TOML terms (``tune.population: ...``)."""
+    """The first error of a validation as one line in TOML terms (``tune.population: ...``);
+    an over-long value or key is cut (:func:`~aerogs_cli.errors.shorten`)."""
     errors = err.errors()
     extra = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    return _message(errors[0]) + extra
+    return shorten(_message(errors[0])) + extra
 
 
 def _format_error(path: Path, err: ValidationError) -> str:

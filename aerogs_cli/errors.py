@@ -14,6 +14,8 @@ backend that cannot run the work (:class:`ExecutionError`, :class:`SchedulerLost
 
 from __future__ import annotations
 
+import re
+
 __all__ = [
     "AerogsError",
     "InputError",
@@ -34,7 +36,28 @@ __all__ = [
     "ConfigWriteError",
     "UndeclaredOutput",
     "os_error_message",
+    "shorten",
+    "VALUE_CHARS",
 ]
+
+#: Longest run of non-blank characters an error message echoes whole (a value, a key).
+VALUE_CHARS = 60
+
+_LONG_RUN = re.compile(r"\S{%d,}" % (VALUE_CHARS + 1))
+
+
+def shorten(text: str, limit: int = VALUE_CHARS) -> str:
+    """``text`` with every run of more than ``limit`` non-blank characters cut to its first
+    ``limit - 3`` and ``...``, then its length (``'xxxx...' (100,002 characters)``), so that
+    a 100,000-character value does not fill the terminal."""
+    pattern = _LONG_RUN if limit == VALUE_CHARS else re.compile(r"\S{%d,}" % (limit + 1))
+
+    def cut(m: re.Match) -> str:
+        run = m.group(0)
+        end = len(run.rstrip(":,;"))  # keep the punctuation that follows the value
+        return f"{run[: limit - 3]}... ({end:,} characters){run[end:]}"
+
+    return pattern.sub(cut, text)
 
 
 class AerogsError(Exception):

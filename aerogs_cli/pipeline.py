@@ -541,10 +541,22 @@ def _read_record(folder: Path, stage: str) -> dict | None:
 
 
 def _outputs_reasons(folder: Path, stage: str, content_sha256: str) -> list[str]:
-    """Why a stage's recorded figures and reports are not what its artifact made."""
+    """Why a stage's recorded figures and reports are not what its artifact made.
+
+    A stage that declares none is never stale for them.  Without a record (the ``*.h5``
+    files copied alone) the reason names each declared output not in the folder, and
+    those present, which cannot be checked without their recorded hashes.
+    """
+    spec = registry()[stage]
     rec = _read_record(folder, stage)
     if rec is None or not isinstance(rec.get("files"), dict):
-        return ["its figures and reports are not recorded (remake them)"]
+        if not spec.outputs:
+            return []
+        absent = [n for n in spec.outputs if not (Path(folder) / n).is_file()]
+        present = [n for n in spec.outputs if n not in absent]
+        parts = ([f"{', '.join(absent)} not in the folder"] if absent else []) + (
+            [f"{', '.join(present)} present but unverifiable"] if present else [])  # fmt: skip
+        return [f"its outputs have no record in {OUTPUTS_DIR}/ ({'; '.join(parts)})"]
     if rec.get("artifact_sha256") != content_sha256:
         return ["its figures and reports were made from another artifact"]
     reasons = []

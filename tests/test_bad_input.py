@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import QUICK
+from .conftest import CERTIFIED, QUICK
 from .helpers import ENV, copy_folder, invoke, snapshot, variant
 
 INF, NAN = float("inf"), float("nan")
@@ -339,3 +339,66 @@ def test_read_only_artifacts_folder_exits_2(pipeline, tmp_path, command):
         for p in root.rglob("*"):
             if p.is_dir():
                 os.chmod(p, 0o755)
+
+
+# --------------------------------------------------------------------------------------
+# what a newcomer types (issue 17, section 4): huge values, a folder given to inspect,
+# a busy mission folder
+# --------------------------------------------------------------------------------------
+
+HUGE = 100_000
+LONG_VALUES = [
+    ("tune.population", "x" * HUGE, "tune", "tune.population"),
+    ("sample.velocity", "y" * HUGE, "sample", "sample.velocity"),
+    ("cluster.k", "e" * HUGE, "cluster", "cluster.k"),
+    ("model.m_uav", "1" * HUGE, "sample", "model.m_uav"),
+    ("scenario.eps1", {"type": "z" * HUGE}, "simulate", "scenario.eps1"),
+    ("tune." + "k" * HUGE, 1, "tune", "tune.kkkk"),  # an unknown key of 100,000 characters
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("key,value,command,field", LONG_VALUES, ids=[f"{k[:20]}={str(v)[:8]}" for k, v, *_ in LONG_VALUES])
+def test_a_huge_value_is_cut_in_the_error_line(copy, tmp_path, key, value, command, field):
+    """Before: a 100,000-character value was echoed whole (a 100 kB error line)."""
+    cfg = bad_config(tmp_path / "bad.toml", key, value)
+    line = assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), str(cfg), field, "characters)")
+    assert len(line) < 400 + len(str(cfg)), len(line)
+    import re
+
+    counts = [int(n.replace(",", "")) for n in re.findall(r"\(([\d,]+) characters\)", line)]
+    assert counts and HUGE <= counts[0] <= HUGE + 10, line  # the value's length (with its quotes or key)
+
+
+def test_a_huge_command_line_value_is_cut_too(copy):
+    line = assert_refused(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy, "--controller", "c" * HUGE), "characters)")
+    assert len(line) < 1000, len(line)
+
+
+def test_inspect_on_a_design_folder_lists_its_artifacts(pipeline):
+    """Before: "<folder> is truncated or corrupt (not a readable HDF5 file)"."""
+    line = assert_refused(invoke("inspect", pipeline), f"{pipeline} is a folder, not an artifact", "samples.h5",
+                          "gains.h5", "validation.h5", f"aerogs inspect {pipeline / 'samples.h5'}", "aerogs status")  # fmt: skip
+    assert "corrupt" not in line
+
+
+def test_inspect_on_an_empty_folder_says_so(tmp_path):
+    line = assert_refused(invoke("inspect", tmp_path), f"{tmp_path} is a folder with no artifacts")
+    assert "corrupt" not in line
+
+
+def test_inspect_on_a_file_that_is_not_hdf5_still_says_corrupt(tmp_path):
+    f = tmp_path / "notes.h5"
+    f.write_text("not hdf5")
+    assert_refused(invoke("inspect", f), str(f), "truncated or corrupt")
+
+
+def test_a_busy_mission_folder_names_the_option_that_chose_it(pipeline, tmp_path):
+    """Before: "... use another --artifacts folder", where a mission's folder is --out."""
+    from aerogs_cli.pipeline import artifacts_lock
+
+    mission = tmp_path / "m.toml"
+    mission.write_text('[scenario]\nduration = 1.0\npayload = [{ t = 0.0, mass = 0.1, dims = [0.1, 0.02, 0.02] }]\n')
+    out = tmp_path / "out"
+    with artifacts_lock(out):  # another process flying into the same folder
+        line = assert_refused(invoke("simulate", "--design", pipeline, "-c", mission, "--out", out), "in use", "--out")
+    assert "--artifacts" not in line

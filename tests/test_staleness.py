@@ -26,7 +26,7 @@ from aerogs_cli.config import load_config
 from aerogs_cli.pipeline import _write_output, outputs_record, status
 
 from .conftest import CERTIFIED
-from .helpers import ENV, LOCK, PNG, invoke, slow_tune_config, snapshot, variant
+from .helpers import ENV, LOCK, PNG, invoke, slow_tune_config, snapshot, stage_lines, variant
 
 
 def states(folder: Path, cfg=CERTIFIED, verify=False) -> dict[str, tuple[str, tuple[str, ...]]]:
@@ -220,3 +220,31 @@ def test_cli_flags_do_not_make_results_stale_and_leftovers_are_removed(copy):
     with h5py.File(copy / "simulation.h5") as f:
         assert f.attrs["controller"] == "computed-torque"
         assert np.all(f["weights"][()] == 0) or f["neighbors"].shape[1] == 0
+
+
+# --------------------------------------------------------------------------------------
+# a design copied as its *.h5 files alone
+# --------------------------------------------------------------------------------------
+
+
+def test_copied_h5_files_alone_leave_figureless_stages_fresh_and_name_the_missing_figures(pipeline, tmp_path):
+    """Before: every stage was stale ("sample: its figures and reports are not recorded",
+    though sample draws none) and ``run`` recomputed all seven.  Now a stage without
+    figures stays fresh, and one with figures names each missing file."""
+    import shutil
+
+    folder = tmp_path / "h5-only"
+    folder.mkdir()
+    for p in pipeline.glob("*.h5"):
+        shutil.copy2(p, folder / p.name)
+    st = states(folder)
+    assert st["sample"] == ("fresh", ()) and st["cluster"] == ("fresh", ())
+    assert st["elbow"] == ("stale", ("its outputs have no record in .outputs/ (elbow.png not in the folder)",))
+    assert st["validate"] == ("stale", ("its outputs have no record in .outputs/ (validation.png, validation.md not in the folder)",))
+    # a figure copied too, but not its record: present, yet unverifiable
+    shutil.copy2(pipeline / "beta.png", folder / "beta.png")
+    assert states(folder)["tune"] == ("stale", ("its outputs have no record in .outputs/ (beta.png present but unverifiable)",))
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", folder, "--until", "cluster")
+    assert res.exit_code == 0, res.output
+    assert [s for s, _ in stage_lines(res.stdout)] == ["elbow"]  # sample and cluster are not recomputed
+    assert (folder / "elbow.png").read_bytes().startswith(PNG) and states(folder)["elbow"] == ("fresh", ())

@@ -188,3 +188,36 @@ def test_paper_toml_spells_out_every_key():
         # written in TOML and is documented as a comment instead
         valued = {k for k, f in fields.items() if f.default is not None}
         assert valued <= set(data[table]) <= set(fields), table
+
+
+# --------------------------------------------------------------------------------------
+# a 40-column terminal: numbers and paths are never split
+# --------------------------------------------------------------------------------------
+
+_TOKEN = re.compile(r"(?:/[\w.\-]+)+|\d[\d,]*(?:\.\d+)?(?:e[+-]\d+)?")
+
+
+def _tokens(text: str) -> set[str]:
+    """Paths and numbers of an output, its table borders removed."""
+    plain = re.sub(r"[│┃┌┐└┘├┤┬┴┼─━┏┓┗┛┡┩╇┳╋]", " ", text)
+    return {t for t in _TOKEN.findall(plain) if len(t) > 3}
+
+
+@pytest.mark.parametrize("args", [("status",), ("tune",), ("validate",)])
+def test_numbers_and_paths_are_whole_in_a_40_column_terminal(copy, args):
+    """Before: rich folded cells mid-value at 40 columns ("/tmp/.../validation." and
+    "h5", "(max-chord-smoot" and "h)"); now every path and number of the wide output
+    appears whole in the narrow one (a narrow terminal gets one value per line)."""
+    from typer.testing import CliRunner
+
+    from aerogs_cli.cli import app
+
+    cmd = [*args, "-c", str(CERTIFIED), "--artifacts", str(copy)]
+    wide = CliRunner().invoke(app, cmd, env={"COLUMNS": "400", "TERM": "xterm"})
+    narrow = CliRunner().invoke(app, cmd, env={"COLUMNS": "40", "TERM": "xterm"})
+    assert wide.exit_code == narrow.exit_code == 0, narrow.output
+    want = _tokens(wide.stdout) - {t for t in _tokens(wide.stdout) if t.endswith(" s")}
+    want = {t for t in want if not re.fullmatch(r"\d+\.\d\d", t)}  # elapsed seconds differ between the runs
+    assert want and {t for t in want if t.startswith("/")}, wide.stdout
+    missing = sorted(t for t in want if t not in narrow.stdout)
+    assert not missing, (missing, narrow.stdout)

@@ -17,7 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ..config import Config, load_config
-from ..errors import AerogsError, InputError, InternalError, os_error_message
+from ..errors import AerogsError, InputError, InternalError, os_error_message, shorten
 from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
@@ -49,8 +49,13 @@ SchedulerOpt = Annotated[
 ]  # fmt: skip
 
 
+#: Longest run of non-blank characters an error line prints whole: any path fits, a pasted
+#: 100,000-character value does not (config values are cut to 60 where they are named).
+ERROR_RUN_CHARS = 400
+
+
 def _error_line(text: str) -> None:
-    err_console.print(f"[bold red]error:[/] {escape(text)}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(shorten(text, ERROR_RUN_CHARS))}", highlight=False, soft_wrap=True)
 
 
 def handle_errors(fn: Callable) -> Callable:
@@ -214,13 +219,47 @@ def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
             _live_console = None
 
 
+def _longest_word(cell: str) -> int:
+    """Width of the longest run without a space in a cell of rich markup."""
+    from rich.text import Text
+
+    return max((len(w) for w in Text.from_markup(cell).plain.split()), default=0)
+
+
+def print_rows(title: str, rows: list[tuple[str, ...]], headers: tuple[str, ...] | None = None,
+               styles: tuple[str | None, ...] = ()) -> None:  # fmt: skip
+    """A table of rich-markup cells whose numbers and paths are never split.
+
+    Each column is at least as wide as its longest word, so that cells wrap between words
+    only.  When the terminal is too narrow for that, each row is printed as its first
+    cell followed by the others on indented lines (wrapped between words, by the header
+    when there is one); a line with a word wider than the terminal (a long path) is
+    written whole, for the terminal to wrap.
+    """
+    ncol = len(rows[0]) if rows else len(headers or ())
+    widths = [max([_longest_word(r[j]) for r in rows] + ([_longest_word(headers[j])] if headers else [0]))
+              for j in range(ncol)]  # fmt: skip
+    style = list(styles) + [None] * (ncol - len(styles))
+    if sum(widths) + 3 * ncol + 1 <= console.width:
+        table = Table(title=title, show_header=headers is not None, title_justify="left")
+        for j in range(ncol):
+            table.add_column(headers[j] if headers else "", style=style[j], min_width=widths[j], overflow="fold")
+        for r in rows:
+            table.add_row(*r)
+        console.print(table)
+        return
+    console.print(f"[italic]{escape(title)}[/]", highlight=False)
+    for r in rows:
+        console.print(f"[bold]{r[0]}[/]", highlight=False)
+        for j in range(1, ncol):
+            if r[j]:
+                line = f"  {escape(f'{headers[j]}: ' if headers else '')}{r[j]}"
+                # a word wider than the terminal is left to the terminal to wrap, whole
+                console.print(line, highlight=False, soft_wrap=_longest_word(line) > console.width - 2)
+
+
 def print_summary(title: str, rows: list[tuple[str, str]], footer: str = "") -> None:
-    table = Table(title=title, show_header=False, title_justify="left")
-    table.add_column(style="bold", overflow="fold")
-    table.add_column(overflow="fold")
-    for k, v in rows:
-        table.add_row(escape(k), escape(v))
-    console.print(table)
+    print_rows(title, [(escape(k), escape(v)) for k, v in rows], styles=("bold",))
     if footer:
         console.print(escape(footer), highlight=False, soft_wrap=True)
 

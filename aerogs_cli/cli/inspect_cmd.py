@@ -12,7 +12,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from ..artifacts import STAGES, read_artifact
+from ..artifacts import FILENAMES, STAGES, read_artifact
 from ..config import load_config
 from ..errors import ArtifactError
 from ..toml_writer import config_to_toml
@@ -21,9 +21,24 @@ from .common import ConfigOpt, DEFAULT_CONFIG, console, handle_errors
 _SKIP = {"config_json"}
 
 
+def _folder_message(path: Path) -> str:
+    """What to say when ``inspect`` is given a folder: the artifacts in it, and where to look next."""
+    names = sorted(p.name for p in path.glob("*.h5") if p.is_file())
+    known = [FILENAMES[s] for s in STAGES if FILENAMES[s] in names]
+    others = [n for n in names if n not in known]
+    found = known + others
+    if found:
+        listed = ", ".join(found[:12]) + (f" and {len(found) - 12} more" if len(found) > 12 else "")
+        return (f"{path} is a folder, not an artifact: inspect one of its files ({listed}), e.g. "
+                f"`aerogs inspect {path / found[0]}`; `aerogs status -c CONFIG --artifacts {path}` shows every stage")
+    return f"{path} is a folder with no artifacts (.h5 files) in it; `aerogs inspect` reads one artifact file"
+
+
 def _stage_of(path: Path) -> str:
     if not path.exists():
         raise ArtifactError(f"{path} not found")
+    if path.is_dir():
+        raise ArtifactError(_folder_message(path))
     try:
         with h5py.File(path, "r") as f:
             stage = f.attrs.get("stage")

@@ -8,7 +8,6 @@ from typing import Annotated, Optional
 
 import typer
 from rich.markup import escape
-from rich.table import Table
 
 from ..errors import CheckFailed, InputError
 from ..limits import check_resources
@@ -23,6 +22,7 @@ from .common import (
     executor_for,
     handle_errors,
     load,
+    print_rows,
     progress_bars,
 )
 from .stages import run_and_show
@@ -30,17 +30,15 @@ from .stages import run_and_show
 _STYLE = {"fresh": "green", "stale": "yellow", "missing": "red"}
 
 
-def _status_table(rows, running: tuple[int, str] | None = None) -> Table:
-    table = Table(title="pipeline status", title_justify="left")
-    for col in ("stage", "state", "why", "artifact"):
-        table.add_column(col, overflow="fold")
+def _status_rows(rows, running: tuple[int, str] | None = None) -> list[tuple[str, str, str, str]]:
+    out = []
     for r in rows:
         why = escape("; ".join(r.reasons)) if r.state != "fresh" else ""
         state = f"[{_STYLE[r.state]}]{r.state}[/]"
         if running is not None and running[1] == r.stage:
             state += f" [bold]running (pid {running[0]})[/]"
-        table.add_row(r.stage, state, why, escape(str(r.path)))
-    return table
+        out.append((r.stage, state, why, escape(str(r.path))))
+    return out
 
 
 def _duration(seconds: float) -> str:
@@ -70,7 +68,8 @@ def register(app: typer.Typer) -> None:
         if running is not None:
             what = f", stage {running[1]}" if running[1] else ""
             console.print(f"[bold]running (pid {running[0]}){escape(what)}[/] in {escape(str(folder))}", highlight=False)
-        console.print(_status_table(status(cfg, folder, verify=verify), running))
+        print_rows("pipeline status", _status_rows(status(cfg, folder, verify=verify), running),
+                   headers=("stage", "state", "why", "artifact"))  # fmt: skip
 
     @app.command("run")
     @handle_errors
