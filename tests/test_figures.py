@@ -295,7 +295,7 @@ def assert_legends_off_the_data(fig):
 
 def test_no_figure_has_a_legend_on_its_data_or_overlapping_text(pipeline, sim, quick_cfg, tmp_path):
     """Every figure the pipeline draws, from the session design's artifacts."""
-    from aerogs_cli.config import load_config
+    from aerogs_cli.core.config import load_config
 
     from .conftest import CERTIFIED
 
@@ -421,7 +421,7 @@ def test_validation_report_names_the_config_the_design_and_every_threshold(pipel
     thresholds, and "body error" had no unit.  Now: the config file and its hash, each
     checked artifact's content hash, one row per rule with measured value, threshold,
     the config key it comes from and the result; units on every row."""
-    from aerogs_cli.config import Config, section_hash
+    from aerogs_cli.core.config import Config, section_hash
 
     from .conftest import CERTIFIED
 

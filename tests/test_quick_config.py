@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from aerogs_cli.artifacts import read_artifact
-from aerogs_cli.config import load_config
+from aerogs_cli.core.config import load_config
 from aerogs_cli.pipeline import status
 
 from .conftest import QUICK
