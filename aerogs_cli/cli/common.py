@@ -88,7 +88,7 @@ def handle_errors(fn: Callable) -> Callable:
             _error_line(os_error_message(exc))
             raise typer.Exit(2) from None
         except MemoryError:
-            _error_line("out of memory: reduce the sizes in the config (see the resource limits in the README)")
+            _error_line("out of memory: reduce the sizes in the config (see the resource limits in docs/pipeline.md)")
             raise typer.Exit(2) from None
         except Exception as exc:  # a bug: still one line, but say so
             if os.environ.get("AEROGS_DEBUG"):
@@ -101,10 +101,11 @@ def handle_errors(fn: Callable) -> Callable:
 
 
 def load(config: Path, artifacts: Optional[Path]) -> tuple[Config, Path, str]:
-    """The config, the artifacts folder (absolute) and the ``-c ... --artifacts ...`` hint."""
+    """The config, the artifacts folder (absolute) and the ``-c ... --artifacts ...`` hint
+    (both always named, so that a hint is a complete command)."""
     cfg = load_config(config)
     folder = artifacts if artifacts is not None else default_artifacts_dir(config)
-    hint = f" -c {config}" + (f" --artifacts {artifacts}" if artifacts is not None else "")
+    hint = f" -c {config} --artifacts {folder}"
     return cfg, Path(os.path.abspath(folder)), hint
 
 
