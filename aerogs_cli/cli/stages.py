@@ -177,4 +177,4 @@ def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts:
         warn(note)
     with progress_bars() as progress:
         return run_and_show("simulate", cfg, folder, design.hint, progress, declared=declared, inputs_dir=design.folder,
-                            config_path=mission)  # fmt: skip
+                            config_path=mission, folder_option="--out")  # fmt: skip

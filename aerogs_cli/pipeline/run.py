@@ -76,6 +76,7 @@ def run_stage(
     on_warning: Callable[[str], None] | None = None,
     executor: Executor | None = None,
     config_path: str | Path | None = None,
+    folder_option: str = "--artifacts",
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
 
@@ -102,7 +103,9 @@ def run_stage(
         changes the artifact.
     config_path : path-like, optional
         The file ``cfg`` was read from, recorded (absolute, not hashed) so that a hint
-        about this design can name it.
+        about this design can name it; the stage's reports name it too.
+    folder_option : str
+        The command-line option that named ``artifacts_dir`` (``--out`` for a mission), for messages.
 
     Raises
     ------
@@ -125,7 +128,7 @@ def run_stage(
     declared = declared if declared is not None else cfg
     check_resources(cfg, (stage,))
     src = Path(inputs_dir) if inputs_dir is not None else None
-    held = artifacts_lock(folder) if lock else _null()
+    held = artifacts_lock(folder, folder_option) if lock else _null()
     if executor is None:
         settings = resolve_settings(cfg.execution)
         opened = LazyExecutor(lambda: open_executor(settings), settings.backend)
@@ -133,7 +136,8 @@ def run_stage(
         reads: set[str] = set()
         view = config_view(cfg, stage, spec.sections, spec.ignore, reads)
         ctx = Context(cfg=view, artifacts_dir=folder, config_hint=config_hint, progress=progress, executor=ex,
-                      inputs_dir=src, on_warning=on_warning, stage=stage, inputs=spec.inputs_for(cfg),
+                      config_path=str(config_path) if config_path is not None else "",
+                      config_sha256=section_hash(cfg, tuple(Config.model_fields)), inputs_dir=src, on_warning=on_warning, stage=stage, inputs=spec.inputs_for(cfg),
                       peeks=spec.peeks, reads=reads)  # fmt: skip
         _note_lock(folder, stage)
         rec = _read_record(folder, stage) or {}
