@@ -67,7 +67,7 @@ def test_config_accepts_exactly_the_registry(toy, monkeypatch):
     REGISTRY.unregister("toy")
     with pytest.raises(ValidationError, match="'normalized', 'paper', got 'toy'"):
         BoundConfig(formulation="toy")
-    with pytest.raises(ValidationError, match="'gravity', 'constant'"):
+    with pytest.raises(ValidationError, match="'constant', 'gravity', got 'online'"):
         BoundConfig(bias="online")
 
 
@@ -106,3 +106,35 @@ def test_register_refuses_a_taken_name(toy):
     with pytest.raises(ValueError, match="formulation 'normalized' is already registered"):
         register(Toy(name="normalized", coordinates="", a_units="", dm_text="", da_text=""))
     assert REGISTRY["toy"] is TOY and type(REGISTRY["normalized"]).__name__ == "Normalized"
+
+
+TOY_BIAS = '''
+"""A toy bias model: like ``constant`` (one module, dropped into the package)."""
+from aerogs_cli.design.formulations.base import BiasModel, register_bias
+
+register_bias(BiasModel("toy-bias", False, "toy: the whole of N in the nominal"))
+'''
+
+
+def test_a_bias_model_is_one_module_of_the_package(tmp_path, monkeypatch):
+    """A module dropped in aerogs_cli/design/formulations registers a bias model that the
+    config and the library then accept by name, with nothing else touched."""
+    import sys
+
+    from aerogs_cli.design import formulations
+
+    (tmp_path / "toy_bias.py").write_text(TOY_BIAS)
+    monkeypatch.setattr(formulations, "__path__", [*formulations.__path__, str(tmp_path)])
+    try:
+        assert formulations.discover_plugins() == ["aerogs_cli.design.formulations.toy_bias"]
+        assert formulations.discover_plugins() == []  # once
+        assert BoundConfig(bias="toy-bias").bias == "toy-bias"
+        b = bias_model("toy-bias")
+        N, G = np.ones((3, 6)), np.full((3, 6), 0.25)
+        np.testing.assert_array_equal(b.member_bias(N, G), N)  # not gravity-online: all of N
+        np.testing.assert_array_equal(bias_model("gravity").member_bias(N, G), N - G)
+    finally:
+        BIAS_MODELS.unregister("toy-bias")
+        sys.modules.pop("aerogs_cli.design.formulations.toy_bias", None)
+    with pytest.raises(ValidationError):
+        BoundConfig(bias="toy-bias")

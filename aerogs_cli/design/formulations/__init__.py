@@ -4,14 +4,15 @@
 to its :class:`Formulation`, :data:`BIAS_MODELS` maps ``bound.bias`` to its :class:`BiasModel`.  The configuration accepts exactly their
 keys; bounds, coverage, the controller design and tuning dispatch through them.  A new
 formulation is one module of this package that passes its :class:`Formulation` to
-:func:`register` (every module here is imported, in name order), plus its test.
+:func:`register`, a new bias model one that passes its :class:`BiasModel` to
+:func:`register_bias` (every module here is imported, in name order), plus its test.
 """
 
 from __future__ import annotations
 
 from ...core.registry import BIAS_MODELS, discover
 from ...core.registry import FORMULATIONS as REGISTRY
-from .base import BiasModel, Formulation, MemberPieces, bias_model, formulation, register
+from .base import BiasModel, Formulation, MemberPieces, bias_model, formulation, register, register_bias
 
 __all__ = [
     "Formulation",
@@ -20,12 +21,20 @@ __all__ = [
     "REGISTRY",
     "BIAS_MODELS",
     "register",
+    "register_bias",
+    "discover_plugins",
     "formulation",
     "bias_model",
     "sqrtm_spd",
 ]
 
-# every module of the package registers its formulation when imported (name order)
-discover(__name__, __path__, skip=("base",))
+
+def discover_plugins() -> list[str]:
+    """Import every module of this package not imported yet (each registers its
+    formulation or bias model); returns the modules imported, in name order."""
+    return discover(__name__, __path__, skip=("base",))
+
+
+discover_plugins()
 
 from .normalized import sqrtm_spd  # noqa: E402  (a helper other modules use)

@@ -175,5 +175,13 @@ def bias_model(name: str) -> BiasModel:
     return BIAS_MODELS.lookup(name)
 
 
-BIAS_MODELS.register("gravity", BiasModel("gravity", True, "G computed exactly online; the nominal covers N - G"))
-BIAS_MODELS.register("constant", BiasModel("constant", False, "the whole of N in the cluster's constant nominal (paper)"))
+
+def register_bias(b: BiasModel) -> BiasModel:
+    """Add ``b`` to the bias models under ``b.name``; returns it.
+
+    Raises
+    ------
+    ValueError
+        Another bias model has that name.
+    """
+    return BIAS_MODELS.register(b.name, b)
