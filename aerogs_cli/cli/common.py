@@ -108,7 +108,8 @@ def apply_overrides(cfg: Config, overrides: dict) -> Config:
     """A config with some values replaced, validated like a file (ConfigError on bad values)."""
     from pydantic import ValidationError
 
-    from ..core.config import ConfigError, validation_message
+    from ..core.config import validation_message
+    from ..core.errors import ConfigError
 
     data = cfg.model_dump()
     for section, values in overrides.items():

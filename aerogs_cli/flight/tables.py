@@ -133,7 +133,9 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
 
 def read_design_artifacts(folder: Path) -> dict:
     """The artifacts a law needs from a finished design folder (samples, clusters, bounds,
-    gains), read and checked to be one design by :func:`aerogs_cli.design.folder.load_design`.
+    gains), read and checked to be one design by :func:`aerogs_cli.design.folder.load_design`
+    (certified or not: this reads a law to compare or time it; what flies or ships goes
+    through ``load_design`` without ``allow_uncertified``).
 
     Raises
     ------
@@ -142,7 +144,7 @@ def read_design_artifacts(folder: Path) -> dict:
     """
     from ..design.folder import DESIGN_STAGES, load_design
 
-    arts = load_design(folder).artifacts
+    arts = load_design(folder, allow_uncertified=True).artifacts
     return {k: arts[s] for k, s in zip(("samples", "clusters", "bounds", "gains"), DESIGN_STAGES)}
 
 

@@ -36,7 +36,7 @@ def _at(data: dict, dotted: str):
 def config_differences(cfg: Config, design) -> list[str]:
     """``"model.link2_mass = 0.9 (design: 0.5)"`` for each value of ``cfg`` that differs
     from the design's record in a section or value one of its artifacts depends on."""
-    from . import registry, stage_section_hashes
+    from .spec import registry, stage_section_hashes
 
     reg = registry()
     now_data = cfg.model_dump(mode="json")
