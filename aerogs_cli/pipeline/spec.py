@@ -79,12 +79,17 @@ class Context:
     ``artifacts_dir`` is where the artifact is written (and a stage's scratch files,
     such as tune's checkpoints, are kept); ``inputs_dir`` is where the inputs are read
     (the artifacts folder unless a mission flies a finished design from another folder).
-    ``reads`` collects the declared config paths the builder read.
+    ``reads`` collects the declared config paths the builder read.  ``config_path`` (the
+    file the config was loaded from, "" if none) and ``config_sha256`` (the hash of the
+    whole config the stage runs with, as recorded in its provenance) name the config in
+    a stage's reports.
     """
 
     cfg: ConfigView
     artifacts_dir: Path
     config_hint: str = ""
+    config_path: str = ""
+    config_sha256: str = ""
     progress: ProgressFn | None = None
     loaded: dict[str, Artifact] = field(default_factory=dict)
     executor: Executor = field(default_factory=LocalExecutor)

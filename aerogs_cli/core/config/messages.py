@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
+from ..errors import shorten
 from .root import Config
 
 __all__ = ["MOVED_KEYS", "validation_message", "toml_name"]
@@ -103,10 +104,11 @@ def _message(e: dict) -> str:
 
 
 def validation_message(err: ValidationError) -> str:
-    """The first error of a validation as one line in TOML terms (``tune.population: ...``)."""
+    """The first error of a validation as one line in TOML terms (``tune.population: ...``);
+    an over-long value or key is cut (:func:`~aerogs_cli.core.errors.shorten`)."""
     errors = err.errors()
     extra = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    return _message(errors[0]) + extra
+    return shorten(_message(errors[0])) + extra
 
 
 def _format_error(path: Path, err: ValidationError) -> str:
