@@ -117,13 +117,13 @@ def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
 
 @pytest.fixture(scope="module")
 def design(tmp_path_factory):
-    """A quick design up to tune (the law needs nothing after it); a failed beta check
-    still writes gains.h5, and the law's equality does not depend on it."""
+    """The quick design, validated (a law is read only from a validated design, and quick
+    certifies and validates)."""
     from .helpers import invoke
 
     folder = tmp_path_factory.mktemp("design-quick")
-    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "tune", "--keep-going")
-    assert (folder / "gains.h5").exists(), res.output
+    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "validate")
+    assert res.exit_code == 0, res.output
     return folder
 
 
