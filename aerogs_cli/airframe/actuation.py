@@ -8,8 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.config import ModelConfig
-from .allocation import allocate, allocation_matrix_inverse
-from .dynamics import inputs_from_force
 
 __all__ = ["Actuated", "Actuation"]
 
@@ -36,17 +34,20 @@ class Actuated:
 class Actuation:
     """``Q -> u = B(q)^-1 Q -> rotor thrusts -> saturation -> u applied``."""
 
-    def __init__(self, model: ModelConfig, saturation: bool = True):
+    def __init__(self, model, saturation: bool = True):
+        from . import as_airframe
+
         self.model = model
+        self.airframe = as_airframe(model)
         self.saturation = saturation
-        self.A_inv = allocation_matrix_inverse(model)
 
     def batch(self, q: np.ndarray, Q: np.ndarray) -> Actuated:
-        """q, Q of shape (B, 6) -> u (B, 6), thrusts (B, 4), saturated (B,)."""
-        u = inputs_from_force(q, Q)
+        """q, Q of shape (B, n) -> u (B, n), thrusts (B, r), saturated (B,)."""
+        af = self.airframe
+        u = af.inputs_from_force(q, Q)
         if not self.saturation:
-            return Actuated(u=u, thrusts=np.einsum("ij,bj->bi", self.A_inv, u[:, :4]), saturated=np.zeros(len(q), bool))
-        thrusts, applied, flags = allocate(self.model, u)
+            return Actuated(u=u, thrusts=af.thrusts_unsaturated(u), saturated=np.zeros(len(q), bool))
+        thrusts, applied, flags = af.allocate(u)
         return Actuated(u=applied, thrusts=thrusts, saturated=flags.any(axis=1))
 
     def __call__(self, q: np.ndarray, Q: np.ndarray) -> Actuated:

@@ -459,7 +459,9 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     cfg = design.config
     bc = design.controller(controller)
     samples, clusters = design.artifacts["sample"], design.artifacts["cluster"]
-    t = law_tables(bc.controller, cfg.model, saturation=cfg.simulate.saturation, T=bc.T,
+    from ..airframe import airframe
+
+    t = law_tables(bc.controller, airframe(cfg), saturation=cfg.simulate.saturation, T=bc.T,
                    dt=1.0 / cfg.simulate.control_rate, samples_schedule=np.asarray(samples["schedule"], float),
                    labels=np.asarray(clusters["labels"]))  # fmt: skip
     import hashlib

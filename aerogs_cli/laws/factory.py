@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..airframe import airframe
 from ..core.config import Config
 from ..design.formulations import bias_model
 from ..design.tuning import nominal_inertia
@@ -37,7 +38,7 @@ def global_design(cfg: Config, bounds, gains) -> tuple[ControllerDesign, float]:
 def computed_torque(cfg: Config, T: float | None = None) -> BuiltController:
     """Computed torque with the exact model of ``cfg.model`` and ``simulate.computed_torque_wn``."""
     wn = cfg.simulate.computed_torque_wn
-    return BuiltController("computed-torque", ComputedTorque(cfg.model, wn), 0,
+    return BuiltController("computed-torque", ComputedTorque(airframe(cfg), wn), 0,
                            f"exact M, N online; uniform gains wn = {wn:g} rad/s", T)  # fmt: skip
 
 
@@ -48,7 +49,7 @@ def scheduled_law(design, cfg: Config, *, k: int, name: str = "scheduled") -> Bu
     # the C lookup's tables are built from them
     lookup.training_ = (design.artifacts["sample"]["schedule"], design.artifacts["cluster"]["labels"])
     note = f"{k} nearest clusters ({sc.lookup} lookup)" if k > 1 else f"nearest cluster only ({sc.lookup} lookup)"
-    return BuiltController(name, ScheduledController(design.model, design.law, lookup), k, note, design.T)
+    return BuiltController(name, ScheduledController(design.airframe, design.law, lookup), k, note, design.T)
 
 
 def global_law(design, cfg: Config) -> BuiltController:
@@ -60,5 +61,5 @@ def global_law(design, cfg: Config) -> BuiltController:
     sc = cfg.scheduler
     lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1, eps=sc.eps,
                             n_candidates=sc.n_candidates)
-    return BuiltController("global", ScheduledController(design.model, g_design, lookup), 1,
+    return BuiltController("global", ScheduledController(design.airframe, g_design, lookup), 1,
                            f"one model (K = 1), beta = {beta:.3g}", design.T)  # fmt: skip

@@ -49,6 +49,12 @@ def load_config(path: str | Path) -> Config:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config {path} is not valid TOML: {exc}") from None
     try:
-        return Config.model_validate(data)
+        cfg = Config.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(_format_error(path, exc)) from None
+    af = cfg.airframe
+    if af.urdf is not None and not Path(af.urdf).is_absolute():
+        # relative to the config file; recorded absolute so a design folder reads it anywhere
+        resolved = str((path.parent / af.urdf).resolve())
+        cfg = cfg.model_copy(update={"airframe": af.model_copy(update={"urdf": resolved})})
+    return cfg
