@@ -14,6 +14,8 @@ backend that cannot run the work (:class:`ExecutionError`, :class:`SchedulerLost
 
 from __future__ import annotations
 
+import re
+
 __all__ = [
     "AerogsError",
     "InputError",
@@ -26,6 +28,10 @@ __all__ = [
     "ExecutionError",
     "SchedulerLost",
     "StaleInputError",
+    "DesignRefused",
+    "InconsistentDesign",
+    "UncertifiedDesign",
+    "FailedDesign",
     "StorageError",
     "InternalError",
     "StageContractError",
@@ -34,7 +40,28 @@ __all__ = [
     "ConfigWriteError",
     "UndeclaredOutput",
     "os_error_message",
+    "shorten",
+    "VALUE_CHARS",
 ]
+
+#: Longest run of non-blank characters an error message echoes whole (a value, a key).
+VALUE_CHARS = 60
+
+_LONG_RUN = re.compile(r"\S{%d,}" % (VALUE_CHARS + 1))
+
+
+def shorten(text: str, limit: int = VALUE_CHARS) -> str:
+    """``text`` with every run of more than ``limit`` non-blank characters cut to its first
+    ``limit - 3`` and ``...``, then its length (``'xxxx...' (100,002 characters)``), so that
+    a 100,000-character value does not fill the terminal."""
+    pattern = _LONG_RUN if limit == VALUE_CHARS else re.compile(r"\S{%d,}" % (limit + 1))
+
+    def cut(m: re.Match) -> str:
+        run = m.group(0)
+        end = len(run.rstrip(":,;"))  # keep the punctuation that follows the value
+        return f"{run[: limit - 3]}... ({end:,} characters){run[end:]}"
+
+    return pattern.sub(cut, text)
 
 
 class AerogsError(Exception):
@@ -136,6 +163,57 @@ class DivergenceError(CheckFailed):
         super().__init__(message)
         self.time = time
         self.state = state
+
+
+class DesignRefused(AerogsError):
+    """A design folder is refused by the design-identity check (:mod:`aerogs_cli.design_check`).
+
+    Attributes
+    ----------
+    reason : {"stale", "mixed", "unvalidated", "unchecked", "failed"}
+        ``stale``: an artifact was made from inputs other than the files beside it;
+        ``mixed``: two artifacts were made with different values of a config section
+        both depend on; ``unvalidated``: no readable ``validation.h5``; ``unchecked``:
+        ``validation.h5`` checked other artifacts or another config than the design's;
+        ``failed``: the validation did not pass.
+    folder : str
+    remake : str
+        The complete command that remakes the design.
+    overridable : bool
+        ``--allow-uncertified`` may pass it (not for a stale or mixed design: its law
+        does not hold together).
+    """
+
+    def __init__(self, message: str, reason: str = "", folder: str = "", remake: str = ""):
+        super().__init__(message)
+        self.reason = reason
+        self.folder = folder
+        self.remake = remake
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.reason, self.folder, self.remake))
+
+    @property
+    def overridable(self) -> bool:
+        return self.reason in ("unvalidated", "unchecked", "failed")
+
+
+class InconsistentDesign(DesignRefused, ArtifactError):
+    """The design's artifacts are not one design (stale or mixed): never flown or exported."""
+
+    exit_code = 2
+
+
+class UncertifiedDesign(DesignRefused, ArtifactError):
+    """The design has no validation, or its validation checked something else."""
+
+    exit_code = 2
+
+
+class FailedDesign(DesignRefused, CheckFailed):
+    """The design's validation failed (a design check: exit 1)."""
+
+    exit_code = 1
 
 
 class ExecutionError(AerogsError):

@@ -49,10 +49,12 @@ def _check_replaceable(paths) -> None:
 
 
 @contextmanager
-def artifacts_lock(folder: Path) -> Iterator[None]:
+def artifacts_lock(folder: Path, option: str = "--artifacts") -> Iterator[None]:
     """Hold an exclusive lock on an artifacts folder, or refuse at once.
 
     The lock file holds ``"<pid> <stage>"``, so that ``status`` can say who runs what.
+    ``option`` is the command-line option that names the folder, for the message
+    (``--out`` for a mission's folder).
 
     Raises
     ------
@@ -77,7 +79,7 @@ def artifacts_lock(folder: Path) -> Iterator[None]:
             holder = os.pread(fd, 64, 0).decode(errors="replace").split()
             pid = holder[0] if holder else "unknown"
             raise LockError(
-                f"{folder} is in use by another aerogs process (pid {pid}); wait for it or use another --artifacts folder"
+                f"{folder} is in use by another aerogs process (pid {pid}); wait for it or give another folder with {option}"
             ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
