@@ -29,7 +29,7 @@ __all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "runtime.c")
+SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "runtime.c")
 #: Flags of every build: no value-changing optimisation (results must equal the Python
 #: law to rounding), no fused multiply-add contraction.
 CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra")
@@ -68,6 +68,10 @@ typedef struct {
     REAL thrust_min, thrust_max, joint_torque_max;
     int saturation;
     REAL alpha;
+    int n_joint_factors;
+    const REAL *slice_radius2;
+    const REAL *key_box_low;
+    const REAL *key_box_high;
 } aerogs_design;
 
 size_t ag_state_size(void);

@@ -22,6 +22,7 @@ lowest overwritten byte gives the depth reached below the stack pointer at
 
 from __future__ import annotations
 
+import bisect
 import struct
 from dataclasses import dataclass
 
@@ -84,6 +85,9 @@ class Emulator:
     Parameters
     ----------
     build : TargetBuild
+    profile : bool
+        Also count the instructions of every function (:attr:`profile`, by the symbol
+        whose code holds each block), for the cost breakdown of a step.
 
     Raises
     ------
@@ -91,7 +95,7 @@ class Emulator:
         unicorn or pyelftools missing.
     """
 
-    def __init__(self, build: TargetBuild):
+    def __init__(self, build: TargetBuild, *, profile: bool = False):
         why = emulator_available()
         if why:
             raise CompilerError(f"no Cortex-M7 emulator: {why}")
@@ -130,6 +134,11 @@ class Emulator:
         self._count = 0
         self._region = dict.fromkeys(_REGIONS, 0)
         self._sp_entry = 0
+        funcs = sorted((a & ~1, n) for n, (a, size) in sym.items() if size and FLASH_BASE <= a < FLASH_BASE + FLASH_SIZE)
+        self._func_start = [a for a, _ in funcs] if profile else None
+        self._func_name = [n for _, n in funcs]
+        #: instructions per function since the last :meth:`clear_profile` (``profile=True``)
+        self.profile: dict = {}
         uc.hook_add(UC_HOOK_BLOCK, self._block)
 
     # -- counting ---------------------------------------------------------------------
@@ -152,6 +161,9 @@ class Emulator:
             name, _, start = self._open.pop()
             self._region[name] += self._count - start
         self._count += n
+        if self._func_start is not None:
+            f = self._func_name[bisect.bisect_right(self._func_start, addr) - 1]
+            self.profile[f] = self.profile.get(f, 0) + n
 
     def _call(self, name: str) -> None:
         A, uc = self._A, self.uc

@@ -79,7 +79,7 @@ class ExportResult:
         return sum(t.bytes_float for t in self.tables)
 
 
-def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
+def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     """(C name, array, kind) of every table; kind is real, int or byte."""
     lk = t.lookup
     sizes = lk.group_size
@@ -91,6 +91,9 @@ def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
+    if bt is not None:
+        out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
+                ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
     if lk.mode == "centroids":
         out.append(("centroids", lk.centroids, "real"))
     else:
@@ -104,14 +107,15 @@ def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
     return out
 
 
-_BYTES = {"real": (8, 4), "int": (4, 4), "byte": (1, 1)}
-_CTYPE = {"real": "aerogs_real", "int": "int", "byte": "unsigned char"}
+_BYTES = {"real": (8, 4), "int": (4, 4), "u16": (2, 2), "byte": (1, 1)}
+_CTYPE = {"real": "aerogs_real", "int": "int", "u16": "unsigned short", "byte": "unsigned char"}
 
 
-def table_sizes(t: LawTables) -> list[TableSize]:
-    """Size of every table of the exported design, in both builds."""
+def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
+    """Size of every table of the exported design, in both builds (``bt``: the bounded
+    lookup's tables, if exported)."""
     out = []
-    for name, a, kind in _named_tables(t):
+    for name, a, kind in _named_tables(t, bt):
         bd, bf = _BYTES[kind]
         out.append(TableSize(name, tuple(np.shape(a)), _CTYPE[kind], int(np.size(a)) * bd, int(np.size(a)) * bf))
     return out
@@ -186,15 +190,16 @@ void aerogs_step(aerogs_state *state, const aerogs_real q[6], const aerogs_real 
     return "\n".join(lines) + "\n" + body + api.lstrip("\n")
 
 
-def _source(t: LawTables) -> str:
+def _source(t: LawTables, bt) -> str:
     law = (C_DIR / "aerogs_law.c").read_text()
     dyn = (C_DIR / "dynamics.inc").read_text()
     # the flight law needs the gravity term only (M and N are behind AEROGS_WITH_MASS_BIAS)
     dyn = re.sub(r"#ifdef AEROGS_WITH_MASS_BIAS.*?#endif /\* AEROGS_WITH_MASS_BIAS \*/\n", "", dyn, flags=re.S)
     law = law.replace('#include "dynamics.inc"\n', dyn)
+    law = law.replace('#include "lookup_bounded.inc"\n', (C_DIR / "lookup_bounded.inc").read_text())
     lk = t.lookup
     parts = [law, "\n/* ---- the design's tables ---- */\n"]
-    for name, a, kind in _named_tables(t):
+    for name, a, kind in _named_tables(t, bt):
         parts.append(_c_array(name, a, kind))
 
     def reals(x):
@@ -207,7 +212,8 @@ def _source(t: LawTables) -> str:
         "eps": repr(lk.eps),
         "n_key": len(lk.key_source), "key_source": "ag_key_source", "key_low": "ag_key_low",
         "key_span": "ag_key_span", "key_weight": "ag_key_weight",
-        "lookup": "AEROGS_LOOKUP_SAMPLES" if samples else "AEROGS_LOOKUP_CENTROIDS",
+        "lookup": ("AEROGS_LOOKUP_BOUNDED" if bt is not None else "AEROGS_LOOKUP_SAMPLES") if samples
+        else "AEROGS_LOOKUP_CENTROIDS",
         "centroids": "0" if samples else "ag_centroids",
         "n_groups": len(lk.group_values) if samples else 0,
     }  # fmt: skip
@@ -220,6 +226,9 @@ def _source(t: LawTables) -> str:
         "thrust_min": repr(t.thrust_min), "thrust_max": repr(t.thrust_max),
         "joint_torque_max": repr(t.joint_torque_max), "saturation": int(t.saturation), "alpha": repr(t.alpha),
     })  # fmt: skip
+    fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
+    for name in ("slice_radius2", "key_box_low", "key_box_high"):
+        fields[name] = f"ag_{name}" if bt is not None else "0"
     init = ",\n    ".join(f".{k} = {v}" for k, v in fields.items())
     parts.append(f"\nconst aerogs_design aerogs_default_design = {{\n    {init}\n}};\n")
     parts.append("""
@@ -334,7 +343,8 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
     return json.dumps(doc, separators=(",", ":")) + "\n"
 
 
-def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap: int = DEFAULT_HEAP) -> ExportResult:
+def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap: int = DEFAULT_HEAP,
+                  lookup: str = "bounded") -> ExportResult:
     """Write the flight-code folder of a scheduled law.
 
     Parameters
@@ -347,6 +357,10 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         Provenance recorded in the header comment and the JSON (e.g. config hash).
     heap : int
         Frontier capacity of a samples lookup.
+    lookup : {"bounded", "best-first"}
+        How the exported code searches the samples: the bounded scan
+        (``lookup_bounded.inc``, where the design's grid allows it) or the best-first
+        enumeration; same neighbours.
 
     Returns
     -------
@@ -354,14 +368,24 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     """
     if t.kind != "scheduled":
         raise ValueError("only a scheduled law is exported")
+    if lookup not in ("bounded", "best-first"):
+        raise ValueError(f"unknown export lookup {lookup!r}")
+    bounded = lookup == "bounded" and t.lookup.mode != "centroids" and t.lookup.bounded_supported
+    bt = None
+    if bounded:
+        from .bounded import bounded_tables
+
+        bt = bounded_tables(t.lookup)
     meta = dict(meta or {})
+    if t.lookup.mode != "centroids":
+        meta["samples_search"] = "bounded" if bounded else "best-first"
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     caps = _capacities(t, heap)
-    sizes = table_sizes(t)
+    sizes = table_sizes(t, bt)
     files = {
         "aerogs.h": _header(t, caps, meta),
-        "aerogs.c": _source(t),
+        "aerogs.c": _source(t, bt),
         "example.c": _example(),
         "aerogs_tables.json": _json(t, caps, meta, sizes),
     }
@@ -375,7 +399,8 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     return ExportResult(folder, paths, sizes, _state_bytes(caps), caps)
 
 
-def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP) -> ExportResult:
+def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP,
+                  lookup: str = "bounded") -> ExportResult:
     """Export a finished design (``artifacts`` folder of ``cfg``) to the folder ``out``.
 
     Parameters
@@ -387,6 +412,8 @@ def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
     controller : {"scheduled", "hard-switch", "global"}
     heap : int
         Frontier capacity of a samples lookup.
+    lookup : {"bounded", "best-first"}
+        See :func:`export_tables`.
 
     Raises
     ------
@@ -415,4 +442,4 @@ def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
         "control_rate_hz": cfg.simulate.control_rate,
         "filter_T_s": bc.T,
     }
-    return export_tables(t, out, meta=meta, heap=heap)
+    return export_tables(t, out, meta=meta, heap=heap, lookup=lookup)

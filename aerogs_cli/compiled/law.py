@@ -18,6 +18,7 @@ from .tables import LawTables
 __all__ = ["CDesign", "CompiledLaw", "CFlightController"]
 
 _LOOKUP_CODE = {"centroids": 0, "samples": 1, "dynamics": 1}
+_BOUNDED = 2
 
 
 class CDesign:
@@ -28,9 +29,18 @@ class CDesign:
     tables : LawTables
     runtime : Runtime, optional
         Default: the double-precision runtime.
+    bounded : bool
+        Search the samples with the bounded lookup (``lookup_bounded.inc``, what the
+        export flies) instead of the best-first one (the simulator's engine); same
+        neighbours and distances.
+
+    Raises
+    ------
+    ValueError
+        ``bounded`` for a lookup the bounded search does not cover.
     """
 
-    def __init__(self, tables: LawTables, runtime: Runtime | None = None):
+    def __init__(self, tables: LawTables, runtime: Runtime | None = None, *, bounded: bool = False):
         self.tables = tables
         self.runtime = runtime or load_runtime("double")
         rt = self.runtime
@@ -62,6 +72,17 @@ class CDesign:
             s.key_source = arr(lk.key_source, "int")
             s.key_low, s.key_span, s.key_weight = (arr(x, "real") for x in (lk.key_low, lk.key_span, lk.key_weight))
             s.lookup = _LOOKUP_CODE[lk.mode]
+            if bounded:
+                if not lk.bounded_supported:
+                    raise ValueError(f"the bounded lookup does not cover this {lk.mode!r} lookup")
+                from .bounded import bounded_tables
+
+                bt = bounded_tables(lk)
+                s.lookup = _BOUNDED
+                s.n_joint_factors = bt.n_joint_factors
+                s.slice_radius2 = arr(bt.radius2, "real")
+                s.key_box_low, s.key_box_high = arr(bt.key_box_low, "real"), arr(bt.key_box_high, "real")
+                self.bounded_tables = bt
             s.centroids = arr(lk.centroids, "real")
             sizes = lk.group_size
             dims = np.array([v.shape[1] for v in lk.group_values], np.int32)

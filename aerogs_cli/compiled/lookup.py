@@ -106,6 +106,26 @@ class LookupTables:
         return np.concatenate([np.packbits(bits, bitorder="little"), np.zeros(2, np.uint8)])
 
     @property
+    def joint_factors(self) -> int:
+        """Leading factors that are one key column each (sorted values): the joint angles
+        the bounded lookup walks outward (0 for a centroids lookup)."""
+        if self.mode == "centroids":
+            return 0
+        n = 0
+        for g, v in enumerate(self.group_values):
+            if v.shape[1] != 1 or int(np.sum(self.key_group == g)) != 1:
+                break
+            n += 1
+        return n
+
+    @property
+    def bounded_supported(self) -> bool:
+        """The bounded lookup applies: at least one joint factor and at most one other
+        factor with more than one value (``lookup_bounded.inc``)."""
+        J = self.joint_factors
+        return J >= 1 and sum(len(v) > 1 for v in self.group_values[J:]) <= 1
+
+    @property
     def group_stride(self) -> np.ndarray:
         size = self.group_size
         stride = np.ones(len(size), dtype=np.int64)

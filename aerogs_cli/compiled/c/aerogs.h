@@ -40,6 +40,7 @@ typedef double aerogs_real;
 
 #define AEROGS_LOOKUP_CENTROIDS 0
 #define AEROGS_LOOKUP_SAMPLES 1
+#define AEROGS_LOOKUP_BOUNDED 2 /* the samples, scanned with a bounded worst case */
 
 /* The constants of one design: per-cluster law, lookup tables, model, actuation.
  * Arrays are row-major; K = n_clusters. */
@@ -63,7 +64,7 @@ typedef struct {
     const aerogs_real *key_low;     /* [n_key] */
     const aerogs_real *key_span;    /* [n_key] */
     const aerogs_real *key_weight;  /* [n_key] */
-    int lookup;                     /* AEROGS_LOOKUP_CENTROIDS or AEROGS_LOOKUP_SAMPLES */
+    int lookup;                     /* AEROGS_LOOKUP_CENTROIDS, _SAMPLES or _BOUNDED */
     const aerogs_real *centroids;   /* [K][n_key] (centroids lookup) */
     /* samples lookup: the training keys are the product of n_groups factors; factor g has
      * group_size[g] values of group_dims[g] key dimensions (group_values + group_offset[g],
@@ -89,6 +90,12 @@ typedef struct {
     aerogs_real thrust_min, thrust_max, joint_torque_max; /* N, N, N m */
     int saturation;                 /* clip thrusts and joint torques */
     aerogs_real alpha;              /* velocity filter: qf += alpha (qd - qf) */
+    /* bounded lookup (lookup_bounded.inc) */
+    int n_joint_factors;            /* the leading factors that are one sorted key column each */
+    const aerogs_real *slice_radius2; /* [n_slices] the k-th distinct cluster of slice s is
+                                       nearer than this to any key inside the box */
+    const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
+    const aerogs_real *key_box_high;
 } aerogs_design;
 
 /* Node of the best-first enumeration of the sample product grid. */

@@ -409,6 +409,8 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
     return found;
 }
 
+#include "lookup_bounded.inc"
+
 void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[12],
                    int cluster[], aerogs_real distance[], aerogs_real weight[])
 {
@@ -420,6 +422,8 @@ void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_rea
     if (d->lookup == AEROGS_LOOKUP_CENTROIDS) {
         n = ag_lookup_centroids(d, key, cluster, dist2);
         state->visited = d->n_clusters;
+    } else if (d->lookup == AEROGS_LOOKUP_BOUNDED) {
+        n = ag_lookup_bounded(d, state, key, cluster, dist2);
     } else {
         n = ag_lookup_samples(d, state, key, cluster, dist2);
     }

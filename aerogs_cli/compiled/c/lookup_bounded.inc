@@ -1,0 +1,363 @@
+/* aerogs: the bounded samples lookup (AEROGS_LOOKUP_BOUNDED), included by aerogs_law.c.
+ *
+ * The training keys are a product of factors (aerogs.h): the leading n_joint_factors
+ * factors are one key column each with sorted values (the joint angles), the others
+ * ("slice" factors: velocity vectors, payloads) hold at most one factor with more than
+ * one value.  A squared distance is then
+ *     d = ((((0 + t_0^2) + t_1^2) + ...) + s_v) + s_p
+ * (t_j = key_j - joint value, s_v and s_p the slice factors' terms), summed in factor
+ * order exactly as the best-first lookup sums it, so both give the same distances to
+ * the bit.  The k nearest distinct clusters (each at its nearest sample) are kept in a
+ * sorted list; once it holds k, a candidate whose lower bound is not below the k-th
+ * distance cannot change it:
+ *   - a slice whose term alone is >= the k-th distance is skipped (a sum of
+ *     non-negative terms, rounded upward-monotonically, is >= each term);
+ *   - inside the box, nothing at or beyond cap = ds(nearest slice) + slice_radius2 of
+ *     it can be among the k (the k-th distance is below it, by construction);
+ *   - in a slice, each joint factor is walked outward from the key's place among its
+ *     sorted values (t^2 grows outward), and a direction stops at the first value whose
+ *     partial sum plus the slice terms reaches the k-th distance.
+ * The nearest slice (smallest term) is scanned first, then the slices whose term is
+ * below cap (listed when the slice key changes); outside the box every slice, without
+ * cap (still exact).  A slice where only the nearest joint grid point can be below the
+ * limit visits that point alone.  Nothing is allocated, no frontier, no fallback (the
+ * bound: docs/flight-code-target.md).  The working memory reuses the best-first
+ * lookup's: value_dist, group_cached, group_key; for the slice factor merge_lo holds
+ * its nearest value, merge_hi its offset in value_dist, value_order[0..order_n) the
+ * listed slices. */
+
+/* (cluster c at squared distance dd): keep the k nearest distinct clusters, each at
+ * its nearest sample, sorted; ties keep the one met first */
+static void ag_vote(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real dd)
+{
+    int i;
+    for (i = 0; i < *n && cluster[i] != c; ++i) {
+    }
+    if (i < *n) {
+        if (!(dd < dist2[i])) {
+            return;
+        }
+        while (i > 0 && dd < dist2[i - 1]) {
+            cluster[i] = cluster[i - 1];
+            dist2[i] = dist2[i - 1];
+            --i;
+        }
+        cluster[i] = c;
+        dist2[i] = dd;
+        return;
+    }
+    ag_top_insert(k, n, cluster, dist2, c, dd);
+}
+
+/* the samples of one slice (flat label offset base, slice terms ts[0..S-1]) */
+static void ag_scan_slice(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                          const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
+                          aerogs_real dist2[])
+{
+    const int J = d->n_joint_factors, k = d->k;
+    int cur[AEROGS_GROUPS_MAX], dir[AEROGS_GROUPS_MAX];
+    aerogs_real pre[AEROGS_GROUPS_MAX];
+    long off[AEROGS_GROUPS_MAX];
+    int lvl = 0;
+    pre[0] = AG_LIT(0.0);
+    off[0] = base;
+    cur[0] = pos[0] - 1;
+    dir[0] = -1;
+    for (;;) {
+        const int i = cur[lvl];
+        int open = 0;
+        if (i >= 0 && i < d->group_size[lvl]) {
+            const aerogs_real t = xj[lvl] - d->group_values[d->group_offset[lvl] + i];
+            const aerogs_real part = pre[lvl] + (AG_LIT(0.0) + t * t);
+            aerogs_real low = part;
+            int s;
+            for (s = 0; s < S; ++s) {
+                low += ts[s];
+            }
+            if (low < cap && (*n < k || low < dist2[k - 1])) {
+                const long o = off[lvl] + (long)i * d->group_stride[lvl];
+                open = 1;
+                if (lvl == J - 1) {
+                    const short lab = ag_label(d, o);
+                    ++st->visited;
+                    if (lab >= 0) {
+                        ag_vote(k, n, cluster, dist2, lab, low);
+                    }
+                    cur[lvl] += dir[lvl];
+                } else {
+                    ++lvl;
+                    pre[lvl] = part;
+                    off[lvl] = o;
+                    cur[lvl] = pos[lvl] - 1;
+                    dir[lvl] = -1;
+                }
+            }
+        }
+        if (!open) {
+            if (dir[lvl] < 0) { /* downward done: upward from the key's place */
+                dir[lvl] = 1;
+                cur[lvl] = pos[lvl];
+            } else if (lvl == 0) {
+                return;
+            } else {
+                --lvl;
+                cur[lvl] += dir[lvl];
+            }
+        }
+    }
+}
+
+static aerogs_real ag_add_terms(aerogs_real x, const aerogs_real ts[], int S)
+{
+    int s;
+    for (s = 0; s < S; ++s) {
+        x += ts[s];
+    }
+    return x;
+}
+
+/* ag_scan_slice for two joint factors (the same visits in the same order, tighter code) */
+static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                           const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
+                           aerogs_real dist2[])
+{
+    const aerogs_real *v0 = d->group_values + d->group_offset[0], *v1 = d->group_values + d->group_offset[1];
+    const int n0 = d->group_size[0], n1 = d->group_size[1], k = d->k;
+    const long s0 = d->group_stride[0], s1 = d->group_stride[1];
+    const aerogs_real x0 = xj[0], x1 = xj[1];
+    int dir0, dir1, i, j;
+    for (dir0 = -1; dir0 <= 1; dir0 += 2) {
+        for (i = dir0 < 0 ? pos[0] - 1 : pos[0]; i >= 0 && i < n0; i += dir0) {
+            const aerogs_real t = x0 - v0[i];
+            const aerogs_real part = AG_LIT(0.0) + (AG_LIT(0.0) + t * t);
+            const long row = base + (long)i * s0;
+            aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+            if (!(ag_add_terms(part, ts, S) < lim)) {
+                break;
+            }
+            for (dir1 = -1; dir1 <= 1; dir1 += 2) {
+                for (j = dir1 < 0 ? pos[1] - 1 : pos[1]; j >= 0 && j < n1; j += dir1) {
+                    const aerogs_real u = x1 - v1[j];
+                    const aerogs_real low = ag_add_terms(part + (AG_LIT(0.0) + u * u), ts, S);
+                    short lab;
+                    lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+                    if (!(low < lim)) {
+                        break;
+                    }
+                    lab = ag_label(d, row + (long)j * s1);
+                    ++st->visited;
+                    if (lab >= 0) {
+                        ag_vote(k, n, cluster, dist2, lab, low);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/* the terms of every value of slice factor g (vd, in the order the best-first lookup
+ * sums them: key dimensions in key order); returns the index of the smallest */
+static int ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real vd[])
+{
+    const int ng = d->group_size[g], dg = d->group_dims[g];
+    const aerogs_real *vals = d->group_values + d->group_offset[g];
+    aerogs_real kv[AEROGS_KEY_MAX];
+    int col[AEROGS_KEY_MAX];
+    int i, j, c, nd = 0, best = 0;
+    for (j = 0; j < d->n_key; ++j) {
+        if (d->key_group[j] == g) {
+            kv[nd] = key[j];
+            col[nd++] = d->key_column[j];
+        }
+    }
+    if (nd == 4 && dg == 4 && col[0] == 0 && col[1] == 1 && col[2] == 2 && col[3] == 3) {
+        const aerogs_real k0 = kv[0], k1 = kv[1], k2 = kv[2], k3 = kv[3];
+        for (i = 0; i < ng; ++i) { /* the payload factor of the dynamics key, unrolled */
+            const aerogs_real *r = vals + 4 * i;
+            const aerogs_real t0 = k0 - r[0], t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
+            vd[i] = (((AG_LIT(0.0) + t0 * t0) + t1 * t1) + t2 * t2) + t3 * t3;
+        }
+    } else {
+        for (i = 0; i < ng; ++i) {
+            const aerogs_real *r = vals + (long)i * dg;
+            aerogs_real acc = AG_LIT(0.0);
+            for (c = 0; c < nd; ++c) {
+                const aerogs_real t = kv[c] - r[col[c]];
+                acc += t * t;
+            }
+            vd[i] = acc;
+        }
+    }
+    for (i = 1; i < ng; ++i) {
+        if (vd[i] < vd[best]) {
+            best = i;
+        }
+    }
+    return best;
+}
+
+#define AG_SCAN(d, ...) ((d)->n_joint_factors == 2 ? ag_scan_slice2(d, __VA_ARGS__) : ag_scan_slice(d, __VA_ARGS__))
+
+static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aerogs_real key[], int cluster[],
+                             aerogs_real dist2[])
+{
+    const int G = d->n_groups, J = d->n_joint_factors, k = d->k;
+    const aerogs_real huge = AG_LIT(1e30);
+    aerogs_real xj[AEROGS_GROUPS_MAX], ts[AEROGS_GROUPS_MAX];
+    aerogs_real t1[AEROGS_GROUPS_MAX], t2[AEROGS_GROUPS_MAX];
+    aerogs_real near = AG_LIT(0.0), near2 = huge, cap;
+    int pos[AEROGS_GROUPS_MAX];
+    int g, h, i, j, n = 0, many = -1, off = 0, inside = 1, changed = 0;
+    long near_off = 0;
+    for (g = 0; g < G; ++g) {
+        const int ng = d->group_size[g];
+        const aerogs_real *vals = d->group_values + d->group_offset[g];
+        const int voff = off;
+        off += ng;
+        if (g < J) { /* a joint factor: the key's place among the sorted values */
+            int lo = 0, hi = ng, a, b;
+            for (j = 0; j < d->n_key && d->key_group[j] != g; ++j) {
+            }
+            xj[g] = key[j];
+            inside = inside && xj[g] >= vals[0] && xj[g] <= vals[ng - 1];
+            while (lo < hi) {
+                const int mid = (lo + hi) / 2;
+                if (vals[mid] < xj[g]) {
+                    lo = mid + 1;
+                } else {
+                    hi = mid;
+                }
+            }
+            pos[g] = lo;
+            /* the nearest value (a) and the next nearest (b) of this factor */
+            a = lo < ng ? lo : ng - 1;
+            if (lo > 0 && (lo == ng || xj[g] - vals[lo - 1] < vals[lo] - xj[g])) {
+                a = lo - 1;
+            }
+            b = a + 1 < ng && (a == 0 || vals[a + 1] - xj[g] < xj[g] - vals[a - 1]) ? a + 1 : a - 1;
+            {
+                const aerogs_real ta = xj[g] - vals[a];
+                t1[g] = AG_LIT(0.0) + ta * ta;
+                if (b >= 0 && b < ng) {
+                    const aerogs_real tb = xj[g] - vals[b];
+                    t2[g] = AG_LIT(0.0) + tb * tb;
+                } else {
+                    t2[g] = huge;
+                }
+            }
+            near_off += (long)a * d->group_stride[g];
+            near = near + t1[g];
+            continue;
+        }
+        if (ng > 1) {
+            many = g;
+        }
+        {   /* a slice factor: every value's term, kept while its key part is unchanged */
+            int same = st->group_cached[g];
+            for (j = 0; j < d->n_key; ++j) {
+                if (d->key_group[j] == g) {
+                    same = same && st->group_key[j] == key[j];
+                    st->group_key[j] = key[j];
+                }
+            }
+            st->group_cached[g] = 1;
+            if (!same) {
+                st->merge_lo[g] = ag_slice_terms(d, key, g, st->value_dist + voff);
+                changed = 1;
+            }
+            st->merge_hi[g] = voff;
+        }
+        ts[g - J] = st->value_dist[voff];
+    }
+    /* a lower bound of the joint part of every joint grid point but the nearest */
+    for (g = 0; g < J; ++g) {
+        aerogs_real s2 = AG_LIT(0.0);
+        for (h = 0; h < J; ++h) {
+            s2 = s2 + (h == g ? t2[h] : t1[h]);
+        }
+        near2 = s2 < near2 ? s2 : near2;
+    }
+    st->visited = 0;
+    if (many < 0) { /* one slice */
+        cap = huge;
+        if (inside) {
+            cap = AG_LIT(0.0);
+            for (g = 0; g < G - J; ++g) {
+                cap += ts[g];
+            }
+            cap += d->slice_radius2[0];
+        }
+        AG_SCAN(d, st, xj, pos, ts, G - J, 0, cap, &n, cluster, dist2);
+        return n;
+    }
+    {
+        const aerogs_real *sd = st->value_dist + st->merge_hi[many];
+        const int best = st->merge_lo[many], ns = d->group_size[many];
+        const long stride = d->group_stride[many];
+        int pay_inside = 1, full, m;
+        for (j = 0; j < d->n_key; ++j) {
+            if (d->key_group[j] == many) {
+                pay_inside = pay_inside && key[j] >= d->key_box_low[j] && key[j] <= d->key_box_high[j];
+            }
+        }
+        /* inside the box the k-th distance is below cap = the nearest slice's term plus
+         * its radius, and only the slices whose term is below cap can hold a nearer
+         * sample: listed once per slice key (they do not depend on the joints) */
+        cap = sd[best] + d->slice_radius2[best];
+        if (changed) {
+            m = 0;
+            for (i = 0; i < ns && pay_inside; ++i) {
+                if (i != best && sd[i] < cap) {
+                    st->value_order[m++] = (unsigned short)i;
+                }
+            }
+            st->order_n[many] = m;
+        }
+        full = !(inside && pay_inside);
+        if (full) { /* outside the box: every slice (still exact) */
+            cap = huge;
+            if (pay_inside) {
+                /* joints outside by delta: the nearest slice's k clusters within its radius
+                 * of the box point nearest the key are within delta + radius of the key */
+                aerogs_real e2 = AG_LIT(0.0);
+                for (g = 0; g < J; ++g) {
+                    const aerogs_real *vals = d->group_values + d->group_offset[g];
+                    const aerogs_real e = xj[g] < vals[0] ? vals[0] - xj[g]
+                                          : (xj[g] > vals[d->group_size[g] - 1] ? xj[g] - vals[d->group_size[g] - 1]
+                                                                                : AG_LIT(0.0));
+                    e2 += e * e;
+                }
+                cap = sd[best] + (d->slice_radius2[best] + AG_LIT(1.001) * (e2 + AG_LIT(2.0) *
+                                  AG_SQRT(e2 * d->slice_radius2[best])));
+            }
+        }
+        ts[many - J] = sd[best];
+        AG_SCAN(d, st, xj, pos, ts, G - J, (long)best * stride, cap, &n, cluster, dist2);
+        m = full ? ns : st->order_n[many];
+        for (i = 0; i < m; ++i) {
+            const int s = full ? i : st->value_order[i];
+            const aerogs_real lim = (n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+            if (s == best || !(near + sd[s] < lim)) {
+                continue;
+            }
+            ts[many - J] = sd[s];
+            if (near2 + sd[s] < lim) {
+                AG_SCAN(d, st, xj, pos, ts, G - J, (long)s * stride, cap, &n, cluster, dist2);
+            } else { /* only the nearest joint grid point can be nearer than the limit */
+                aerogs_real low = near;
+                int q;
+                for (q = 0; q < G - J; ++q) {
+                    low += ts[q];
+                }
+                if (low < lim) {
+                    const short lab = ag_label(d, (long)s * stride + near_off);
+                    ++st->visited;
+                    if (lab >= 0) {
+                        ag_vote(k, &n, cluster, dist2, lab, low);
+                    }
+                }
+            }
+        }
+    }
+    return n;
+}
