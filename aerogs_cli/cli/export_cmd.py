@@ -29,7 +29,7 @@ def register(app: typer.Typer) -> None:
 
         With --target cortex-m7: build it with arm-none-eabi-gcc in float and double and
         count the instructions of each step in an emulator (docs/flight-code-target.md)."""
-        from ..compiled.export import export_design
+        from ..flight.export import export_design
 
         cfg, folder, _ = load(config, artifacts)
         dest = out if out is not None else folder / "export"
@@ -46,9 +46,9 @@ def register(app: typer.Typer) -> None:
 
 
 def _target(cfg, folder: Path, dest: Path, controller: str, target: str, every: int) -> None:
-    from ..compiled.target import TARGET
-    from ..compiled.target_check import TOLERANCE, export_target
-    from ..errors import InputError
+    from ..flight.target import TARGET
+    from ..flight.target_check import TOLERANCE, export_target
+    from ..core.errors import InputError
 
     if target != TARGET:
         raise InputError(f"--target: {target!r} is not a known flight computer (one of: {TARGET})")
