@@ -1,0 +1,219 @@
+"""The flight computer target: Cortex-M7 build, emulator, and the bounded lookup it flies.
+
+* The bounded lookup (x86 runtime, always run): the same clusters, weights and Q to the
+  bit as the best-first lookup on grid values, midpoints, outside the grid and random
+  states; the same clusters as the Python ScheduleLookup (away from exact ties); its
+  per-slice radius really bounds the k-th distinct cluster (brute force).
+* The target (when ``arm-none-eabi-gcc`` and ``unicorn`` are installed; else skipped,
+  saying which is missing): the exported law cross-compiled in float and double, a few
+  steps in the emulator equal to x86's (double 1e-12, float 1e-5 relative), sane
+  instruction counts, the measured stack within the static bound, flash holding the
+  tables; ``aerogs export --target cortex-m7`` end to end.
+* Hostile inputs: no cross compiler, no emulator, an unknown target: one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from aerogs_cli.core.config import load_config
+from aerogs_cli.core.errors import CompilerError
+
+from .conftest import CERTIFIED
+
+
+def _missing() -> str | None:
+    from aerogs_cli.flight.emulator import emulator_available
+
+    if shutil.which("arm-none-eabi-gcc") is None:
+        return "arm-none-eabi-gcc not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi)"
+    return emulator_available()
+
+
+needs_target = pytest.mark.skipif(_missing() is not None, reason=f"Cortex-M7 target: {_missing()}")
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(CERTIFIED)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    """sample .. simulate of the certified config (shared with other test modules)."""
+    from .helpers import quick_pipeline_folder
+
+    return quick_pipeline_folder(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def law(cfg, folder):
+    from aerogs_cli.flight import read_design_artifacts
+    from aerogs_cli.flight.closed_loop import c_design_for
+    from aerogs_cli.laws.factory import build_controller
+
+    bc = build_controller("scheduled", cfg, **read_design_artifacts(folder))
+    tables = c_design_for(bc.controller, cfg.model, saturation=True, T=cfg.tune.T, dt=1 / cfg.simulate.control_rate).tables
+    return bc.controller, tables
+
+
+def _awkward_states(cfg, tables, n_random=400, seed=5):
+    """Grid values, midpoints, outside the grid (both joints), and random envelope states."""
+    from aerogs_cli.flight.target_check import random_states
+
+    x = random_states(cfg.envelope, n_random, seed)
+    lk = tables.lookup
+    # the joint factors' values back in radians (key = (eps - low) / span * weight)
+    grid = lk.group_values[0][:, 0] / lk.key_weight[0] * lk.key_span[0] + lk.key_low[0]
+    mids = 0.5 * (grid[:-1] + grid[1:])
+    special = np.concatenate([grid, mids, [grid[0] - 0.3, grid[-1] + 0.3, grid[-1] + 2.0]])
+    y = np.repeat(x[: len(special)], 1, axis=0).copy()
+    y[:, 4] = special
+    y[:, 5] = np.random.default_rng(seed).permutation(special)
+    return np.concatenate([y, x])
+
+
+def _batch(law_c, x):
+    return law_c.batch(*(x[:, 6 * i : 6 * i + 6] for i in range(5)), x[:, 30:34])
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_bounded_lookup_equals_best_first_to_the_bit(cfg, law, precision):
+    from aerogs_cli.flight import CDesign, CompiledLaw, load_runtime
+
+    _, tables = law
+    assert tables.lookup.bounded_supported
+    x = _awkward_states(cfg, tables)
+    rt = load_runtime(precision)
+    best = _batch(CompiledLaw(CDesign(tables, rt)), x)
+    bounded = _batch(CompiledLaw(CDesign(tables, rt, bounded=True)), x)
+    # the same distances to the bit; at exactly equal distances (a tie among the k, or
+    # between the k-th and the next) either cluster is right and the two searches may
+    # take different ones (the blend then differs); ties are rare, more so in double
+    np.testing.assert_array_equal(bounded.weights, best.weights)
+    same = (bounded.clusters == best.clusters).all(axis=1)
+    assert same.mean() >= (0.99 if precision == "float" else 0.995), np.flatnonzero(~same)
+    np.testing.assert_array_equal(bounded.Q[same], best.Q[same])
+
+
+def test_bounded_lookup_equals_the_python_lookup(cfg, law):
+    """Same clusters as ScheduleLookup (rows with an exact k-th/(k+1)-th tie excluded)."""
+    from aerogs_cli.flight import CDesign, CompiledLaw
+
+    from .test_compiled import _boundary_tie
+
+    controller, tables = law
+    x = _awkward_states(cfg, tables)
+    args = [x[:, 6 * i : 6 * i + 6] for i in range(5)] + [x[:, 30:34]]
+    keep = ~_boundary_tie(controller.lookup, args)
+    assert keep.sum() > 300
+    ref = controller.batch(*(a[keep] for a in args))
+    got = _batch(CompiledLaw(CDesign(tables, bounded=True)), x[keep])
+    np.testing.assert_array_equal(np.sort(got.clusters, axis=1), np.sort(ref.clusters, axis=1))
+    by = np.take_along_axis
+    np.testing.assert_allclose(by(got.weights, np.argsort(got.clusters, 1), 1),
+                               by(ref.weights, np.argsort(ref.clusters, 1), 1), rtol=0, atol=1e-12)  # fmt: skip
+
+
+def test_slice_radius_bounds_the_kth_cluster_of_every_slice(law):
+    """Brute force on random joint keys in the grid's box: in every slice the k-th nearest
+    distinct cluster is nearer than the slice's radius (the bound the lookup prunes by)."""
+    from aerogs_cli.flight.bounded import bounded_tables, visit_bound
+
+    _, tables = law
+    lk = tables.lookup
+    bt = bounded_tables(lk)
+    J, sf = bt.n_joint_factors, bt.slice_factor
+    vals = [lk.group_values[g][:, 0] for g in range(J)]
+    rng = np.random.default_rng(0)
+    q = np.column_stack([rng.uniform(v.min(), v.max(), 300) for v in vals])
+    q = np.vstack([q, np.array(np.meshgrid(*vals)).reshape(J, -1).T])  # and every grid point
+    pts = np.array(np.meshgrid(*vals, indexing="ij")).reshape(J, -1).T
+    d2 = ((q[:, None, :] - pts[None]) ** 2).sum(axis=2)
+    stride = lk.group_stride
+    flat_j = sum(np.meshgrid(*[np.arange(len(v)) * stride[g] for g, v in enumerate(vals)], indexing="ij")).reshape(-1)
+    for p in range(len(bt.radius2)):
+        lab = lk.labels[flat_j + p * (stride[sf] if sf >= 0 else 0)]
+        per = np.stack([d2[:, lab == c].min(axis=1) for c in np.unique(lab[lab >= 0])], axis=1)
+        if per.shape[1] < lk.k:
+            assert bt.radius2[p] >= 1e29
+            continue
+        kth = np.sort(per, axis=1)[:, lk.k - 1]
+        assert np.all(kth < bt.radius2[p]), p
+    vb = visit_bound(lk, bt)
+    assert vb.samples <= vb.n_slices * vb.n_joint and vb.slices == vb.n_slices
+
+
+def test_no_cross_compiler_is_one_line_naming_the_packages(monkeypatch, tmp_path):
+    from aerogs_cli.flight.target import build_target
+
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(CompilerError, match="gcc-arm-none-eabi and libnewlib-arm-none-eabi") as info:
+        build_target(tmp_path, tmp_path / "out", "float")
+    assert "\n" not in str(info.value) and info.value.exit_code == 2
+
+
+def test_no_emulator_is_one_line(monkeypatch):
+    import sys
+
+    from aerogs_cli.flight import emulator
+
+    monkeypatch.setitem(sys.modules, "unicorn", None)
+    why = emulator.emulator_available()
+    assert why and "unicorn" in why and "\n" not in why
+
+
+def test_unknown_target_is_one_line(folder, tmp_path):
+    from .helpers import invoke
+
+    res = invoke("export", "-c", CERTIFIED, "--artifacts", folder, "-o", tmp_path / "exp", "--target", "avr")
+    assert res.exit_code == 2
+    assert "cortex-m7" in res.output and len(res.output.strip().splitlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def builds(cfg, folder, tmp_path_factory):
+    from aerogs_cli.flight.export import export_design
+    from aerogs_cli.flight.target import build_target
+
+    out = tmp_path_factory.mktemp("target-export")
+    res = export_design(cfg, folder, out)
+    return out, res, {p: build_target(out, out / "cortex-m7", p) for p in ("float", "double")}
+
+
+@needs_target
+@pytest.mark.parametrize("precision", ["float", "double"])
+def test_target_steps_equal_x86_with_sane_counts(cfg, folder, builds, precision):
+    from aerogs_cli.artifacts import read_artifact
+    from aerogs_cli.flight.target_check import TOLERANCE, check_target, flight_states, random_states
+
+    out, res, b = builds
+    build = b[precision]
+    sim = read_artifact(folder / "simulation.h5", "simulate")
+    x = flight_states(cfg, sim, every=97)[:40]
+    run = check_target(build, out, x, mode="sequence")
+    assert run.max_error <= TOLERANCE[precision] and run.cluster_mismatches == 0
+    assert np.all(run.instructions > 1000) and np.all(run.instructions < 200_000)
+    assert np.all(run.lookup > 50) and np.all(run.lookup < run.instructions)
+    assert np.all(run.stack > 64) and run.stack.max() <= build.static_stack
+    reset = check_target(build, out, random_states(cfg.envelope, 20, 1), mode="reset")
+    assert reset.cluster_mismatches == 0 and reset.max_error <= TOLERANCE[precision]
+    tables = res.total_float if precision == "float" else res.total_double
+    assert build.tables_bytes >= tables and build.flash > build.tables_bytes
+    assert build.ram > 0 and build.map_file.exists() and build.elf.exists()
+    assert build.stack_path[0] == "aerogs_step"
+
+
+@needs_target
+def test_export_target_command(folder, tmp_path):
+    from .helpers import invoke
+
+    res = invoke("export", "-c", CERTIFIED, "--artifacts", folder, "-o", tmp_path / "exp", "--target", "cortex-m7",
+                 "--every", "200")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "instructions per step" in res.output and "vs x86" in res.output
+    assert (tmp_path / "exp" / "cortex-m7" / "aerogs-float.elf").exists()
+    assert (tmp_path / "exp" / "cortex-m7" / "aerogs-double.map").exists()
