@@ -196,6 +196,9 @@ static int ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g
     return best;
 }
 
+/* joints this far outside the grid's box (weighted key units) still use the short list */
+#define AG_OUT_MARGIN AG_LIT(0.05)
+
 #define AG_SCAN(d, ...) ((d)->n_joint_factors == 2 ? ag_scan_slice2(d, __VA_ARGS__) : ag_scan_slice(d, __VA_ARGS__))
 
 static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aerogs_real key[], int cluster[],
@@ -304,17 +307,19 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
          * its radius, and only the slices whose term is below cap can hold a nearer
          * sample: listed once per slice key (they do not depend on the joints) */
         cap = sd[best] + d->slice_radius2[best];
-        if (changed) {
+        if (changed) { /* listed for joints up to AG_OUT_MARGIN outside the box */
+            const aerogs_real r = AG_SQRT(d->slice_radius2[best]) + AG_OUT_MARGIN;
+            const aerogs_real cap_list = sd[best] + r * r;
             m = 0;
             for (i = 0; i < ns && pay_inside; ++i) {
-                if (i != best && sd[i] < cap) {
+                if (i != best && sd[i] < cap_list) {
                     st->value_order[m++] = (unsigned short)i;
                 }
             }
             st->order_n[many] = m;
         }
-        full = !(inside && pay_inside);
-        if (full) { /* outside the box: every slice (still exact) */
+        full = !pay_inside;
+        if (!inside || !pay_inside) { /* joints outside the box: a larger cap */
             cap = huge;
             if (pay_inside) {
                 /* joints outside by delta: the nearest slice's k clusters within its radius
@@ -329,6 +334,8 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
                 }
                 cap = sd[best] + (d->slice_radius2[best] + AG_LIT(1.001) * (e2 + AG_LIT(2.0) *
                                   AG_SQRT(e2 * d->slice_radius2[best])));
+                /* beyond the margin the list does not hold: every slice */
+                full = !(e2 < AG_OUT_MARGIN * AG_OUT_MARGIN * AG_LIT(0.99));
             }
         }
         ts[many - J] = sd[best];

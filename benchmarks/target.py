@@ -1,0 +1,158 @@
+"""The exported law on the flight computer's instruction set (Cortex-M7), per law.
+
+For each exported law of a finished design (scheduled with the bounded lookup, what
+``aerogs export`` writes; scheduled with the best-first lookup, for comparison; hard
+switching; the global model), in float and double: cross-compile with
+``arm-none-eabi-gcc`` (:mod:`aerogs_cli.flight.target`), step every ``--every``-th
+state of the design's paper run in the unicorn emulator (one vehicle state carried
+through, in order) against the x86 build of the same export, and count the
+instructions per step and in the lookup; stack (static worst case over the call graph,
+measured by painting), flash and RAM.  Then ``--random`` states over the envelope with
+off-grid payloads, each from a reset state (float; double on a tenth of them), for the
+scheduled law with either lookup.  Computed torque is not exported (no table: its
+model runs in the compiled closed loop only).
+
+Writes ``benchmarks/results/target.{json,md}``.
+Usage: ``python benchmarks/target.py [--artifacts artifacts/paper] [--every 10] [--random 20000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from aerogs_cli.artifacts import read_artifact  # noqa: E402
+from aerogs_cli.core.config import load_config  # noqa: E402
+from aerogs_cli.flight.export import export_design  # noqa: E402
+from aerogs_cli.flight.target import TARGET_FLAGS, build_target  # noqa: E402
+from aerogs_cli.flight.target_check import TOLERANCE, check_target, flight_states, random_states  # noqa: E402
+
+OUT = ROOT / "benchmarks" / "results"
+LAWS = (("scheduled", "scheduled", "bounded"), ("scheduled (best-first lookup)", "scheduled", "best-first"),
+        ("hard switch", "hard-switch", "bounded"), ("global", "global", "bounded"))  # fmt: skip
+
+
+def summary(run) -> dict:
+    b = run.build
+    return {
+        "steps": int(len(run.instructions)), "mode": run.mode,
+        "instructions": run.stats(), "lookup": run.stats("lookup"),
+        "visited_max": int(run.visited.max()),
+        "stack_measured_max": int(run.stack.max()), "stack_static": int(b.static_stack),
+        "stack_path": b.stack_path, "flash": int(b.flash), "ram": int(b.ram), "tables": int(b.tables_bytes),
+        "sections": b.sections, "max_rel_error_vs_x86": run.max_error, "tolerance": TOLERANCE[run.precision],
+        "cluster_mismatches": int(run.cluster_mismatches),
+    }  # fmt: skip
+
+
+def fit(run) -> dict:
+    """instructions of the lookup ~ a + b * samples visited (least squares)."""
+    x, y = run.visited.astype(float), run.lookup.astype(float)
+    A = np.column_stack([np.ones_like(x), x])
+    (a, b), *_ = np.linalg.lstsq(A, y, rcond=None)
+    r2 = 1 - ((y - A @ [a, b]) ** 2).sum() / max(1e-300, ((y - y.mean()) ** 2).sum())
+    return {"base": float(a), "per_visit": float(b), "r2": float(r2)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--artifacts", type=Path, default=ROOT / "artifacts" / "paper")
+    ap.add_argument("--config", type=Path, default=ROOT / "configs" / "paper.toml")
+    ap.add_argument("--every", type=int, default=10)
+    ap.add_argument("--random", type=int, default=20000)
+    ap.add_argument("--work", type=Path, default=Path("/tmp/aerogs-target-bench"))
+    args = ap.parse_args()
+    cfg = load_config(args.config)
+    sim = read_artifact(args.artifacts / "simulation.h5", "simulate")
+    flight = flight_states(cfg, sim, args.every)
+    rnd = random_states(cfg.envelope, args.random, 0)
+    res: dict = {"command": f"python benchmarks/target.py --artifacts {args.artifacts} --every {args.every} "
+                            f"--random {args.random}",
+                 "flags": " ".join(TARGET_FLAGS), "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                 "load_average_at_start": os.getloadavg()}, "laws": {}, "random": {}}  # fmt: skip
+    t_start = time.perf_counter()
+    for label, controller, lookup in LAWS:
+        out = args.work / f"{controller}-{lookup}"
+        exp = export_design(cfg, args.artifacts, out, controller=controller, lookup=lookup)
+        res["laws"][label] = {"export_tables_float": exp.total_float, "export_tables_double": exp.total_double}
+        for precision in ("float", "double"):
+            build = build_target(out, out / "cortex-m7", precision)
+            t0 = time.perf_counter()
+            run = check_target(build, out, flight, mode="sequence")
+            res["laws"][label][precision] = summary(run) | {"wall_s": time.perf_counter() - t0}
+            print(label, precision, res["laws"][label][precision]["instructions"], flush=True)
+            if controller == "scheduled":
+                n = len(rnd) if precision == "float" else max(1, len(rnd) // 10)
+                t0 = time.perf_counter()
+                rr = check_target(build, out, rnd[:n], mode="reset")
+                res["random"].setdefault(label, {})[precision] = summary(rr) | {"fit": fit(rr),
+                                                                                "wall_s": time.perf_counter() - t0}
+                print(label, precision, "random", res["random"][label][precision]["instructions"], flush=True)
+    from aerogs_cli.flight import read_design_artifacts
+    from aerogs_cli.flight.bounded import bounded_tables, visit_bound
+    from aerogs_cli.flight.tables import design_controller, law_tables
+
+    bc, schedule, labels = design_controller("scheduled", cfg, read_design_artifacts(args.artifacts))
+    t = law_tables(bc.controller, cfg.model, saturation=True, T=bc.T, dt=1 / cfg.simulate.control_rate,
+                   samples_schedule=schedule, labels=labels)  # fmt: skip
+    vb = visit_bound(t.lookup, bounded_tables(t.lookup))
+    res["visit_bound"] = vb.__dict__
+    res["wall_s"] = time.perf_counter() - t_start
+    res["machine"]["load_average_at_end"] = os.getloadavg()
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "target.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
+    (OUT / "target.md").write_text(markdown(res))
+    print(markdown(res))
+
+
+def _f(t) -> str:
+    return " / ".join(f"{v:,}" for v in t)
+
+
+def markdown(r: dict) -> str:
+    lines = ["# The exported law on a Cortex-M7 (emulated instruction counts)", "",
+             f"Command: `{r['command']}`; compiler flags `arm-none-eabi-gcc {r['flags']}`; unicorn 2.1.4 "
+             f"(Cortex-M7 model, Thumb); load average {r['machine']['load_average_at_start'][0]:.1f} at start "
+             f"(instruction counts do not depend on the load). Instructions: architecturally executed (IT-block "
+             f"instructions whose condition fails included), inside `aerogs_step`; lookup: inside `aerogs_lookup`.",
+             "", "## Paper run (every state stepped in order)", "",
+             "| law | precision | instructions per step, median / p99 / max | of which lookup | stack measured / "
+             "static worst case (B) | flash / RAM (KB) | tables (KB) | vs x86 (max rel. command diff.) |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for label, d in r["laws"].items():
+        for p in ("float", "double"):
+            s = d[p]
+            lines.append(f"| {label} | {p} | {_f(s['instructions'])} | {_f(s['lookup'])} | {s['stack_measured_max']} / "
+                         f"{s['stack_static']} | {s['flash'] / 1024:.1f} / {s['ram'] / 1024:.1f} | {s['tables'] / 1024:.1f} | "
+                         f"{s['max_rel_error_vs_x86']:.2g} (tol. {s['tolerance']:g}) |")  # fmt: skip
+    steps = next(iter(r["laws"].values()))["float"]["steps"]
+    lines += ["", f"{steps} states of the paper run.", "", "## Random envelope states, each from a reset state", "",
+              "| law | precision | states | instructions per step, median / p99 / max | of which lookup | samples "
+              "visited (max) | lookup ~ a + b x visited |", "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for label, d in r["random"].items():
+        for p, s in d.items():
+            f = s["fit"]
+            lines.append(f"| {label} | {p} | {s['steps']:,} | {_f(s['instructions'])} | {_f(s['lookup'])} | "
+                         f"{s['visited_max']} | {f['base']:,.0f} + {f['per_visit']:.0f} x (r^2 {f['r2']:.2f}) |")  # fmt: skip
+    vb = r.get("visit_bound")
+    if vb:
+        lines += ["", "## Bounded lookup: counts bounded by construction (key inside the sampled box)", "",
+                  f"slices scanned <= {vb['slices']} (of {vb['n_slices']}), samples visited <= {vb['samples']:,} "
+                  f"(of {vb['n_slices'] * vb['n_joint']:,}), failed pruning tests <= {vb['tests']:,}; largest slice "
+                  f"radius {vb['radius']:.3f}."]  # fmt: skip
+    lines += ["", f"Wall time of the benchmark: {r['wall_s']:.0f} s.", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
