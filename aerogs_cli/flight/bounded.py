@@ -30,7 +30,7 @@ from .lookup import LookupTables
 
 __all__ = ["BoundedTables", "bounded_tables", "VisitBound", "visit_bound", "SLACK"]
 
-#: Relative slack on the radii and the Voronoi test (covers float rounding of the C sums).
+#: Relative slack on the radii (far above the float rounding of the C sums).
 SLACK = 1e-4
 _HUGE = 1e30
 

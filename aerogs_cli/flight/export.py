@@ -295,7 +295,7 @@ def _example() -> str:
     return text
 
 
-def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
+def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None) -> str:
     lk = t.lookup
 
     def lst(a):
@@ -339,6 +339,13 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
             "factors": [lst(v) for v in lk.group_values], "key_group": lst(lk.key_group),
             "key_column": lst(lk.key_column), "strides": lst(lk.group_stride), "labels": lst(lk.labels),
             "label_bits": lk.label_bits, "labels_packed_note": "the C tables pack each label in label_bits bits (little-endian; all ones: none)",
+        }  # fmt: skip
+    if bt is not None:
+        doc["bounded_lookup"] = {
+            "n_joint_factors": bt.n_joint_factors, "slice_factor": bt.slice_factor,
+            "slice_radius2": lst(bt.radius2), "key_box_low": lst(bt.key_box_low), "key_box_high": lst(bt.key_box_high),
+            "note": "docs/flight-code-target.md: the k-th distinct cluster of slice s is nearer than sqrt(slice_radius2[s]) "
+                    "to every key inside the box",
         }  # fmt: skip
     return json.dumps(doc, separators=(",", ":")) + "\n"
 
@@ -387,7 +394,7 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         "aerogs.h": _header(t, caps, meta),
         "aerogs.c": _source(t, bt),
         "example.c": _example(),
-        "aerogs_tables.json": _json(t, caps, meta, sizes),
+        "aerogs_tables.json": _json(t, caps, meta, sizes, bt),
     }
     paths = []
     for name, text in files.items():
