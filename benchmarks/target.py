@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from aerogs_cli.artifacts import read_artifact  # noqa: E402
 from aerogs_cli.core.config import load_config  # noqa: E402
+from aerogs_cli.design.folder import load_design  # noqa: E402
 from aerogs_cli.flight.export import export_design  # noqa: E402
 from aerogs_cli.flight.target import TARGET_FLAGS, build_target  # noqa: E402
 from aerogs_cli.flight.target_check import TOLERANCE, check_target, flight_states, random_states  # noqa: E402
@@ -73,6 +74,7 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("/tmp/aerogs-target-bench"))
     args = ap.parse_args()
     cfg = load_config(args.config)
+    design = load_design(args.artifacts)
     sim = read_artifact(args.artifacts / "simulation.h5", "simulate")
     flight = flight_states(cfg, sim, args.every)
     rnd = random_states(cfg.envelope, args.random, 0)
@@ -83,7 +85,7 @@ def main() -> None:
     t_start = time.perf_counter()
     for label, controller, lookup in LAWS:
         out = args.work / f"{controller}-{lookup}"
-        exp = export_design(cfg, args.artifacts, out, controller=controller, lookup=lookup)
+        exp = export_design(design, out, controller=controller, lookup=lookup)
         res["laws"][label] = {"export_tables_float": exp.total_float, "export_tables_double": exp.total_double}
         for precision in ("float", "double"):
             build = build_target(out, out / "cortex-m7", precision)
@@ -102,7 +104,7 @@ def main() -> None:
     from aerogs_cli.flight.bounded import bounded_tables, visit_bound
     from aerogs_cli.flight.tables import design_controller, law_tables
 
-    bc, schedule, labels = design_controller("scheduled", cfg, read_design_artifacts(args.artifacts))
+    bc, schedule, labels = design_controller("scheduled", cfg, read_design_artifacts(args.artifacts))  # noqa: F841
     t = law_tables(bc.controller, cfg.model, saturation=True, T=bc.T, dt=1 / cfg.simulate.control_rate,
                    samples_schedule=schedule, labels=labels)  # fmt: skip
     vb = visit_bound(t.lookup, bounded_tables(t.lookup))

@@ -51,11 +51,11 @@ def folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def law(cfg, folder):
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.flight import read_design_artifacts
     from aerogs_cli.flight.closed_loop import c_design_for
-    from aerogs_cli.laws.factory import build_controller
 
-    bc = build_controller("scheduled", cfg, **read_design_artifacts(folder))
+    bc = design_of(**read_design_artifacts(folder)).controller("scheduled", cfg)
     tables = c_design_for(bc.controller, cfg.model, saturation=True, T=cfg.tune.T, dt=1 / cfg.simulate.control_rate).tables
     return bc.controller, tables
 
@@ -169,19 +169,22 @@ def test_no_emulator_is_one_line(monkeypatch):
 def test_unknown_target_is_one_line(folder, tmp_path):
     from .helpers import invoke
 
-    res = invoke("export", "-c", CERTIFIED, "--artifacts", folder, "-o", tmp_path / "exp", "--target", "avr")
+    res = invoke("export", "--design", folder, "--allow-uncertified", "-o", tmp_path / "exp", "--target", "avr")
     assert res.exit_code == 2
     assert "cortex-m7" in res.output and len(res.output.strip().splitlines()) == 1
 
 
 @pytest.fixture(scope="module")
 def builds(cfg, folder, tmp_path_factory):
-    from aerogs_cli.flight.export import export_design
+    from aerogs_cli.design.folder import load_design
+    from aerogs_cli.flight.export import ACK_MACRO, export_design
     from aerogs_cli.flight.target import build_target
 
-    out = tmp_path_factory.mktemp("target-export")
-    res = export_design(cfg, folder, out)
-    return out, res, {p: build_target(out, out / "cortex-m7", p) for p in ("float", "double")}
+    out = tmp_path_factory.mktemp("target-export") / "export"
+    d = load_design(folder, allow_uncertified=True)  # the shared folder stops before validate
+    res = export_design(d, out)
+    ack = (ACK_MACRO,) if d.uncertified else ()
+    return out, res, {p: build_target(out, out / "cortex-m7", p, defines=ack) for p in ("float", "double")}
 
 
 @needs_target
@@ -211,7 +214,7 @@ def test_target_steps_equal_x86_with_sane_counts(cfg, folder, builds, precision)
 def test_export_target_command(folder, tmp_path):
     from .helpers import invoke
 
-    res = invoke("export", "-c", CERTIFIED, "--artifacts", folder, "-o", tmp_path / "exp", "--target", "cortex-m7",
+    res = invoke("export", "--design", folder, "--allow-uncertified", "-o", tmp_path / "exp", "--target", "cortex-m7",
                  "--every", "200")  # fmt: skip
     assert res.exit_code == 0, res.output
     assert "instructions per step" in res.output and "vs x86" in res.output

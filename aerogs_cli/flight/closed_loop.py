@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.config import ModelConfig, SimulateConfig
 from ..core.errors import DivergenceError
-from ..simulation.simulator import BatchInputs, SimulationResult, divergence
+from ..simulation.simulator import ENGINES, BatchInputs, Engine, SimulationResult, divergence
 from .law import CDesign
 from .tables import law_tables
 
@@ -33,6 +33,9 @@ def c_design_for(controller, model: ModelConfig, *, saturation: bool, T: float, 
     """The double-precision C design of a Python law, built once per law and settings."""
     law = getattr(controller, "python_law", controller)
     per = _DESIGNS.setdefault(law, {})
+    from .tables import paper_model
+
+    model = paper_model(model)
     key = (model, bool(saturation), float(T), float(dt))
     if key not in per:
         schedule, labels = getattr(getattr(law, "lookup", None), "training_", (None, None))
@@ -143,3 +146,6 @@ def simulate_compiled(
         for _ in as_completed(futures):
             tick()
         return [f.result() for f in futures]
+
+
+ENGINES.register("compiled", Engine(supports, simulate_compiled))

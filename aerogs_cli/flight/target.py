@@ -140,6 +140,7 @@ class TargetBuild:
     tables_bytes: int
     k: int
     symbols: dict = field(default_factory=dict)
+    defines: tuple = ()
 
     @property
     def flash(self) -> int:
@@ -187,7 +188,7 @@ def _run(cmd: list[str], what: str, cwd: Path | None = None) -> str:
     return proc.stdout
 
 
-def build_target(export_folder: Path, out: Path, precision: str = "float") -> TargetBuild:
+def build_target(export_folder: Path, out: Path, precision: str = "float", *, defines: tuple = ()) -> TargetBuild:
     """Cross-compile the export in ``export_folder`` for the Cortex-M7.
 
     Parameters
@@ -198,6 +199,8 @@ def build_target(export_folder: Path, out: Path, precision: str = "float") -> Ta
         Receives ``aerogs-<precision>.elf``, ``.map``, the ``.su`` files, the harness and
         the linker script.
     precision : {"float", "double"}
+    defines : tuple of str
+        Extra macros (``AEROGS_ACK_UNCERTIFIED`` for an export of an uncertified design).
 
     Raises
     ------
@@ -216,7 +219,7 @@ def build_target(export_folder: Path, out: Path, precision: str = "float") -> Ta
     (out / "aerogs_m7.ld").write_text(_LINKER_SCRIPT)
     stem = f"aerogs-{precision}"
     elf, map_file = out / f"{stem}.elf", out / f"{stem}.map"
-    defs = ["-DAEROGS_FLOAT"] if precision == "float" else []
+    defs = (["-DAEROGS_FLOAT"] if precision == "float" else []) + [f"-D{m}" for m in defines]
     cmd = [gcc, *TARGET_FLAGS, *defs, "-I", str(export_folder), "-nostartfiles", "-T", str(out / "aerogs_m7.ld"),
            "-Wl,--gc-sections", f"-Wl,-Map={map_file}", "-o", str(elf), str(out / "aerogs_target.c"),
            str(export_folder / "aerogs.c"), "-lm"]  # fmt: skip
@@ -228,7 +231,8 @@ def build_target(export_folder: Path, out: Path, precision: str = "float") -> Ta
     static, path = _worst_stack("aerogs_step", frames, calls)
     sections, symbols, tables = _elf_layout(elf)
     k = _design_k(export_folder)
-    return TargetBuild(precision, elf, map_file, frames, calls, static, path, sections, tables, k, symbols)
+    return TargetBuild(precision, elf, map_file, frames, calls, static, path, sections, tables, k, symbols,
+                       tuple(defines))
 
 
 def _stack_usage(out: Path, stem: str) -> dict:

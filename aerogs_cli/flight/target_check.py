@@ -44,14 +44,14 @@ class HostBuild:
         Clusters blended.
     """
 
-    def __init__(self, export_folder: Path, precision: str, k: int):
+    def __init__(self, export_folder: Path, precision: str, k: int, defines: tuple = ()):
         import hashlib
 
         import cffi
 
         export_folder = Path(export_folder)
         src = harness_source()
-        h = hashlib.sha256(src.encode() + (export_folder / "aerogs.c").read_bytes() + precision.encode())
+        h = hashlib.sha256(src.encode() + (export_folder / "aerogs.c").read_bytes() + repr((precision, defines)).encode())
         h.update((export_folder / "aerogs.h").read_bytes())
         out = cache_dir() / "target-host" / f"libaerogs-target-{precision}-{h.hexdigest()[:20]}.so"
         if not out.exists():
@@ -59,6 +59,7 @@ class HostBuild:
             harness.parent.mkdir(parents=True, exist_ok=True)
             harness.write_text(src)
             flags = ("-I", str(export_folder)) + (("-DAEROGS_FLOAT",) if precision == "float" else ())
+            flags += tuple(f"-D{m}" for m in defines)
             compile_shared([harness, export_folder / "aerogs.c"], out, flags)
         real = "float" if precision == "float" else "double"
         ffi = cffi.FFI()
@@ -203,7 +204,7 @@ def check_target(build: TargetBuild, export_folder: Path, states: np.ndarray, *,
     CheckFailed
         The target's commands differ from x86's beyond :data:`TOLERANCE`, or other clusters.
     """
-    host = HostBuild(export_folder, build.precision, build.k)
+    host = HostBuild(export_folder, build.precision, build.k, build.defines)
     run = run_states(build, states, mode=mode, host=host, progress=progress)
     if not run.within_tolerance:
         raise CheckFailed(
@@ -232,14 +233,21 @@ class TargetReport:
     states: str
 
 
-def export_target(cfg, artifacts: Path, out: Path, *, controller: str = "scheduled", every: int = 10,
+def export_target(design, out: Path | None = None, *, controller: str = "scheduled", every: int = 10,
                   n_random: int = 2000, progress=None) -> TargetReport:  # fmt: skip
     """Export a design, cross-compile it for the Cortex-M7 in float and double, and check both
     in the emulator against x86.
 
+    Parameters
+    ----------
+    design : Design
+        From :func:`aerogs_cli.design.load_design`.
+    out : Path, optional
+        The export folder (:func:`.export.export_design`); the builds go to ``out/cortex-m7/``.
+
     The states: every ``every``-th state of the design's ``simulation.h5`` when the folder
     has one (one vehicle state carried through), else ``n_random`` states drawn over the
-    envelope, each from a reset state.  The builds go to ``out/cortex-m7/``.
+    envelope, each from a reset state.
 
     Raises
     ------
@@ -247,23 +255,21 @@ def export_target(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
         No cross toolchain or no emulator (one line naming what to install).
     CheckFailed
         A target build's commands differ from x86's (:data:`TOLERANCE`).
-    ArtifactError
-        A missing or damaged artifact.
     """
     from ..artifacts import FILENAMES, read_artifact
+    from ..core.errors import CompilerError
     from .emulator import emulator_available
-    from .export import export_design
+    from .export import ACK_MACRO, export_design
     from .target import TARGET, build_target, cross_compiler
 
     cross_compiler()
     why = emulator_available()
     if why:
-        from ..core.errors import CompilerError
-
         raise CompilerError(f"no Cortex-M7 emulator: {why}")
-    artifacts, out = Path(artifacts), Path(out)
-    res = export_design(cfg, artifacts, out, controller=controller)
-    sim_path = artifacts / FILENAMES["simulate"]
+    cfg = design.config
+    res = export_design(design, out, controller=controller)
+    folder = Path(res.folder)
+    sim_path = Path(design.folder) / FILENAMES["simulate"]
     if sim_path.exists():
         sim = read_artifact(sim_path, "simulate")
         states, mode = flight_states(cfg, sim, every), "sequence"
@@ -273,6 +279,7 @@ def export_target(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
         what = f"{n_random} random envelope states, each from a reset state"
     runs = {}
     for precision in ("float", "double"):
-        build = build_target(out, out / TARGET, precision)
-        runs[precision] = check_target(build, out, states, mode=mode, progress=progress)
+        ack = (ACK_MACRO,) if design.uncertified else ()
+        build = build_target(folder, folder / TARGET, precision, defines=ack)
+        runs[precision] = check_target(build, folder, states, mode=mode, progress=progress)
     return TargetReport(res, runs, what)

@@ -30,7 +30,10 @@ def build(ctx: Context) -> StageOutput:
     labels = c["labels"]
     K = len(c["counts"])
     box_mode = str(s.attrs["velocity"]) == "box"
-    box = VelocityBox(cfg.model, s["q"], s["payload"], cfg.envelope.rates) if box_mode else None
+    from ..airframe import airframe
+
+    af = airframe(cfg)
+    box = VelocityBox(af, s["q"], s["payload"], cfg.envelope.rates) if box_mode else None
     ctx.report("bound", 0, 3)
     lb = local_bounds(s["M"], N_b, labels, c["M_hat"], N_hat_b, percentile=b.percentile, nominal=b.nominal, box=box)
     ctx.report("bound", 1, 3)
@@ -46,10 +49,10 @@ def build(ctx: Context) -> StageOutput:
     # top-1 cluster: the blend's eps and the sample vote's n_candidates play no part)
     sc = cfg.scheduler
     low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
-    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1,
-                            samples_schedule=s["schedule"], labels=labels)  # fmt: skip
+    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
+                            samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
-    common = dict(model=cfg.model, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
+    common = dict(model=af, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
     run = dict(executor=ctx.executor, n_jobs=b.n_jobs, **levels)
     clusters = dict(common, lookup=lookup, M_hat=c["M_hat"], N_hat_b=N_hat_b, nominal_scale=lb.nominal_scale,
@@ -117,7 +120,8 @@ def build(ctx: Context) -> StageOutput:
         *((f"{o} formulation (training): gamma_m min / median / max", _stats(lb.gamma_m[o])) for o in REGISTRY if o != b.formulation),
         ("one global model (K = 1): calibrated gamma_m / gamma_a", f"{gm1[0]:.3g} / {ga1[0]:.3g}"),
     ]  # fmt: skip
-    figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile)}
+    figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile, alpha=b.alpha,
+                                                               delta=b.delta, gamma_m_train=gm_t, gamma_a_train=ga_t)}  # fmt: skip
     return StageOutput(datasets=datasets, attrs=attrs, seed=b.calibration_seed, summary=summary, figures=figures)
 
 
@@ -136,11 +140,14 @@ SPEC = register(
             "bound.calibration_batch",
             "bound.calibration_max",
             "model",
+            "airframe",
             "envelope",
             "scheduler.weights",
             "scheduler.lookup",
         ),
-        ignore=("bound.n_jobs",),  # how many batches are scored at once: never the result
+        # how many batches are scored at once, and the blend's eps and the sample vote's
+        # candidates of a top-1 assignment: never the result
+        ignore=("bound.n_jobs", "scheduler.eps", "scheduler.n_candidates"),
         inputs=("sample", "cluster"),
         build=build,
         # every registered formulation's (aerogs_cli.design.formulations) is stored; these two are the schema's
@@ -148,6 +155,6 @@ SPEC = register(
                            "gamma_m_normalized", "gamma_a_normalized"),
         required_attrs=("percentile", "formulation", "bias", "nominal"),
         outputs=("uncertainty.png",),
-        description="per-cluster training bounds (every formulation) calibrated on held-out envelope states",
+        description="per-cluster uncertainty bounds and held-out coverage",
     )
 )

@@ -25,7 +25,9 @@ def _run(ctx: Context, name: str):
     bc = design.controller(name, cfg)
     # a law built without the design's filter constant flies with the design's
     T = bc.T if bc.T is not None else design.T
-    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
+    from ..airframe import airframe
+
+    res = simulate(airframe(cfg), bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
     return bc, res, run_metrics(res)
 
 
@@ -38,8 +40,11 @@ def thrust_deviation_rms(res, model) -> float:
     """
     import numpy as np
 
-    m_total = model.m_uav + model.link1_mass + model.link2_mass + res.payload[:, 0]
-    return float(np.sqrt(np.mean((res.u[:, 0] - m_total * model.g) ** 2)))
+    from ..airframe import as_airframe
+
+    af = as_airframe(model)
+    m_total = af.total_mass() + res.payload[:, 0]
+    return float(np.sqrt(np.mean((res.u[:, 0] - m_total * af.g) ** 2)))
 
 
 def comparison_rows(results: dict[str, RunMetrics | str], extras: dict[str, dict] | None = None) -> list[dict]:
@@ -117,7 +122,8 @@ def build(ctx: Context) -> StageOutput:
     from ..simulation.scenario import payload_switch_times
     import numpy as np
 
-    from ..validation.envelope import describe, design_envelope, schedule_of, time_outside, waypoint_overshoots
+    from ..design.sampling import schedule_vector
+    from ..validation.envelope import describe, design_envelope, time_outside, waypoint_overshoots
     from ..core.errors import InputError
     from ..simulation.scenario import payload_at, reference
 
@@ -128,7 +134,7 @@ def build(ctx: Context) -> StageOutput:
     dt = 1.0 / sim.control_rate
     t_ref = np.arange(int(round(cfg.scenario.duration * sim.control_rate))) * dt
     q_r, qd_r, _ = reference(cfg.scenario, t_ref)
-    sched_ref = schedule_of(q_r, qd_r, payload_at(cfg.scenario, t_ref))
+    sched_ref = schedule_vector(q_r, qd_r, payload_at(cfg.scenario, t_ref))
     out_ref = time_outside(env, sched_ref, dt)
     for text in waypoint_overshoots(cfg.scenario):
         ctx.warn(text)
@@ -152,7 +158,7 @@ def build(ctx: Context) -> StageOutput:
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
     # the flown states (tracking errors allowed: 2 % of each range)
-    sched_flown = schedule_of(res.q, res.qd, res.payload)
+    sched_flown = schedule_vector(res.q, res.qd, res.payload)
     out_flown = time_outside(env, sched_flown, dt, margin=0.02)
     if out_flown.any() and not out_ref.any():
         ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, out_flown)}")
@@ -168,7 +174,7 @@ def build(ctx: Context) -> StageOutput:
         "disturbance": Dataset(res.disturbance, "N, N m", "external generalised force on [t_i, t_i+1)"),
         "payload": Dataset(res.payload, "kg, m, m, m", "true payload [m_p, a, b, c]"),
         "payload_declared": Dataset(res.payload_declared, "kg, m, m, m", "payload declared to the controller"),
-        "rotor_thrust": Dataset(res.rotor_thrust, "N", "rotor thrusts T1..T4"),
+        "rotor_thrust": Dataset(res.rotor_thrust, "N", "rotor thrusts, one column per rotor of the airframe (T1..T4 for the paper)"),
         "active_cluster": Dataset(active, "1", "top-1 cluster"),
         "neighbors": Dataset(res.neighbors, "1", "blended clusters, nearest first"),
         "weights": Dataset(res.weights, "1", "blending weights"),
@@ -250,7 +256,7 @@ SPEC = register(
         # the law's constants (bias model, formulation, gains, T) come from the design's
         # artifacts, not from [bound] or [tune]; strict_envelope changes no result (it only
         # refuses): kept out of the hash
-        sections=("simulate", "scenario", "scheduler", "model"),
+        sections=("simulate", "scenario", "scheduler", "model", "airframe"),
         ignore=("scheduler.n_candidates", "simulate.strict_envelope"),
         inputs=("sample", "cluster", "bound", "tune"),
         # when both run, the certificate first: a failed validation stops `aerogs run` before the flight
