@@ -49,6 +49,10 @@ def register(app: typer.Typer) -> None:
 
         With --target cortex-m7: build it with arm-none-eabi-gcc in float and double and
         count the instructions of each step in an emulator (docs/flight-code-target.md)."""
+        from ..flight.target import TARGET
+
+        if target is not None and target != TARGET:
+            raise InputError(f"--target: {target!r} is not a known flight computer (one of: {TARGET})")
         from ..design.folder import load_design
         from ..flight.export import ACK_MACRO, export_design
         from .common import load
@@ -82,8 +86,6 @@ def _target(d, out, controller: str, target: str, every: int) -> None:
     from ..flight.target import TARGET
     from ..flight.target_check import TOLERANCE, export_target
 
-    if target != TARGET:
-        raise InputError(f"--target: {target!r} is not a known flight computer (one of: {TARGET})")
     rep = export_target(d, out, controller=controller, every=every)
     rows = []
     for prec, run in rep.runs.items():
