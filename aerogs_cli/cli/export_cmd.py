@@ -42,8 +42,17 @@ def register(app: typer.Typer) -> None:
         out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder, replaced as a whole [default: <design>/export/].")] = None,
         controller: Annotated[str, typer.Option("--controller", help="scheduled | hard-switch | global.")] = "scheduled",
         allow_uncertified: AllowUncertifiedOpt = False,
+        target: Annotated[Optional[str], typer.Option("--target", help="Also cross-compile for this flight computer (cortex-m7) and check it in an emulator against x86.")] = None,
+        every: Annotated[int, typer.Option("--every", min=1, help="With --target: step every N-th state of simulation.h5.")] = 10,
     ) -> None:
-        """Export the online law as C99 (aerogs.h, aerogs.c, example.c) and JSON tables; print every table's size."""
+        """Export the online law as C99 (aerogs.h, aerogs.c, example.c) and JSON tables; print every table's size.
+
+        With --target cortex-m7: build it with arm-none-eabi-gcc in float and double and
+        count the instructions of each step in an emulator (docs/flight-code-target.md)."""
+        from ..flight.target import TARGET
+
+        if target is not None and target != TARGET:
+            raise InputError(f"--target: {target!r} is not a known flight computer (one of: {TARGET})")
         from ..design.folder import load_design
         from ..flight.export import ACK_MACRO, export_design
         from .common import load
@@ -60,6 +69,9 @@ def register(app: typer.Typer) -> None:
             refuse_other_config(cfg, config if config is not None else DEFAULT_CONFIG, d, again)
         if d.uncertified:
             warn(f"{d.uncertified}; exporting it anyway (--allow-uncertified): the code is marked not certified and builds only with -D{ACK_MACRO}")
+        if target is not None:
+            _target(d, out, controller, target, every)
+            return
         res = export_design(d, out, controller=controller)
         rows = [(f"table {t.name} {'x'.join(map(str, t.shape))} ({t.ctype})", f"{t.bytes_double} B double / {t.bytes_float} B float")
                 for t in res.tables]  # fmt: skip
@@ -68,3 +80,22 @@ def register(app: typer.Typer) -> None:
         rows.append(("capacities", ", ".join(f"{k} = {v}" for k, v in res.capacities.items())))
         rows.append(("design", f"{d.folder} ({'certified' if not d.uncertified else 'NOT certified'})"))
         print_summary("export", rows, f"wrote {res.folder}: " + ", ".join(p.name for p in res.files))
+
+
+def _target(d, out, controller: str, target: str, every: int) -> None:
+    from ..flight.target import TARGET
+    from ..flight.target_check import TOLERANCE, export_target
+
+    rep = export_target(d, out, controller=controller, every=every)
+    rows = []
+    for prec, run in rep.runs.items():
+        b = run.build
+        ins, lk = run.stats(), run.stats("lookup")
+        rows += [
+            (f"{prec}: instructions per step (median / p99 / max)", " / ".join(f"{v:,}" for v in ins)),
+            (f"{prec}: of which lookup", " / ".join(f"{v:,}" for v in lk)),
+            (f"{prec}: stack measured / static worst case", f"{int(run.stack.max())} B / {b.static_stack} B"),
+            (f"{prec}: flash / RAM (static) / tables", f"{_kb(b.flash)} / {_kb(b.ram)} / {_kb(b.tables_bytes)}"),
+            (f"{prec}: vs x86 (largest relative command difference)", f"{run.max_error:.2g} (tolerance {TOLERANCE[prec]:g})"),
+        ]
+    print_summary("export --target", rows, f"{TARGET} builds in {rep.export.folder / TARGET}; states: {rep.states}")
