@@ -29,7 +29,7 @@ __all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "runtime.c")
+SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "aerogs_rbd.h", "aerogs_rbd.c", "runtime.c")
 #: Flags of every build: no value-changing optimisation (results must equal the Python
 #: law to rounding), no fused multiply-add contraction.
 CFLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-Wextra")
@@ -86,6 +86,33 @@ void ag_integrate(const REAL p[16], REAL x[6], REAL v[6], const REAL u[6], const
 double ag_bench(const aerogs_design *d, void *st, int what, int n, int reps, const REAL *q, const REAL *qd,
                 const REAL *q_des, const REAL *qd_des, const REAL *qdd_des, const REAL *payload, REAL ct_kp,
                 REAL ct_kd, REAL h, double *checksum);
+"""
+
+_RBD_CDEF = """
+typedef struct {
+    int n;
+    const int *parent;
+    const int *kind;
+    const int *q_index;
+    const REAL *axis;
+    const REAL *rotation;
+    const REAL *translation;
+    const REAL *mass;
+    const REAL *com;
+    const REAL *inertia;
+    REAL gravity[3];
+    int payload_joint;
+    REAL payload_rotation[9];
+    REAL payload_translation[3];
+} aerogs_model;
+
+int aerogs_rnea(const aerogs_model *m, const REAL payload[4], const REAL q[], const REAL qd[], const REAL qdd[],
+                REAL tau[]);
+int aerogs_bias(const aerogs_model *m, const REAL payload[4], const REAL q[], const REAL qd[], REAL N[]);
+int aerogs_gravity(const aerogs_model *m, const REAL payload[4], const REAL q[], REAL G[]);
+int aerogs_crba(const aerogs_model *m, const REAL payload[4], const REAL q[], REAL M[]);
+int aerogs_aba(const aerogs_model *m, const REAL payload[4], const REAL q[], const REAL qd[], const REAL tau[],
+               REAL qdd[]);
 """
 
 _SIM_CDEF = """
@@ -232,7 +259,7 @@ def load_runtime(precision: str = "double", *, heap_max: int | None = None) -> R
             compile_shared([C_DIR / "runtime.c"], path, flags)
         ffi = cffi.FFI()
         real = "double" if precision == "double" else "float"
-        ffi.cdef(_DESIGN_CDEF.replace("REAL", real) + (_SIM_CDEF if precision == "double" else ""))
+        ffi.cdef((_RBD_CDEF + _DESIGN_CDEF).replace("REAL", real) + (_SIM_CDEF if precision == "double" else ""))
         lib = ffi.dlopen(str(path))
         if lib.ag_real_size() != ffi.sizeof(real):
             raise CompilerError(f"{path} was built for another precision; delete it and retry")

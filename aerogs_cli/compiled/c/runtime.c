@@ -7,6 +7,7 @@
 #include <time.h>
 
 #include "aerogs_law.c"
+#include "aerogs_rbd.c"
 
 size_t ag_state_size(void) { return sizeof(aerogs_state); }
 size_t ag_real_size(void) { return sizeof(aerogs_real); }

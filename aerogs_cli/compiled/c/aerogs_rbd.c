@@ -1,0 +1,513 @@
+/* aerogs rigid-body algorithms over model tables: RNEA, CRBA, ABA.  See aerogs_rbd.h.
+ *
+ * Notation (Featherstone, "Rigid Body Dynamics Algorithms", ch. 5-7): joint i's transform
+ * X_i = (R, t) maps its frame to its parent's (p_parent = R p + t) and is the placement
+ * times the joint motion; motions (v, w) and forces (f, n) have their linear part first.
+ * A rigid-body inertia is kept about the frame origin as (m, h = m c, I_O). */
+#include <math.h>
+
+#include "aerogs_rbd.h"
+
+#ifndef AG_LIT
+#ifdef AEROGS_FLOAT
+#define AG_LIT(x) x##f
+#define AG_SIN sinf
+#define AG_COS cosf
+#define AG_SQRT sqrtf
+#else
+#define AG_LIT(x) x
+#define AG_SIN sin
+#define AG_COS cos
+#define AG_SQRT sqrt
+#endif
+#endif
+
+#define RB_NV AEROGS_NV_MAX
+
+static void rb_cross(const aerogs_real a[3], const aerogs_real b[3], aerogs_real c[3])
+{
+    c[0] = a[1] * b[2] - a[2] * b[1];
+    c[1] = a[2] * b[0] - a[0] * b[2];
+    c[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static aerogs_real rb_dot(const aerogs_real a[3], const aerogs_real b[3])
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+/* y = R x and y = R^T x, R row-major 3 x 3 */
+static void rb_rot(const aerogs_real R[9], const aerogs_real x[3], aerogs_real y[3])
+{
+    int r;
+    for (r = 0; r < 3; ++r) {
+        y[r] = R[3 * r] * x[0] + R[3 * r + 1] * x[1] + R[3 * r + 2] * x[2];
+    }
+}
+
+static void rb_rot_t(const aerogs_real R[9], const aerogs_real x[3], aerogs_real y[3])
+{
+    int c;
+    for (c = 0; c < 3; ++c) {
+        y[c] = R[c] * x[0] + R[3 + c] * x[1] + R[6 + c] * x[2];
+    }
+}
+
+static void rb_mul3(const aerogs_real A[9], const aerogs_real B[9], aerogs_real C[9])
+{
+    int r, c;
+    for (r = 0; r < 3; ++r) {
+        for (c = 0; c < 3; ++c) {
+            C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
+        }
+    }
+}
+
+/* B = R A R^T */
+static void rb_conj3(const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
+{
+    aerogs_real T[9];
+    int r, c;
+    rb_mul3(R, A, T);
+    for (r = 0; r < 3; ++r) {
+        for (c = 0; c < 3; ++c) {
+            B[3 * r + c] = T[3 * r] * R[3 * c] + T[3 * r + 1] * R[3 * c + 1] + T[3 * r + 2] * R[3 * c + 2];
+        }
+    }
+}
+
+static void rb_skew(const aerogs_real t[3], aerogs_real S[9])
+{
+    S[0] = AG_LIT(0.0);
+    S[1] = -t[2];
+    S[2] = t[1];
+    S[3] = t[2];
+    S[4] = AG_LIT(0.0);
+    S[5] = -t[0];
+    S[6] = -t[1];
+    S[7] = t[0];
+    S[8] = AG_LIT(0.0);
+}
+
+/* the transform of joint i at coordinate x: placement times joint motion */
+static void rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerogs_real R[9], aerogs_real t[3])
+{
+    const aerogs_real *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i, *a = m->axis + 3 * i;
+    int k;
+    if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+        /* Rodrigues: Rj = I + s [a]x + (1 - c) [a]x^2 */
+        const aerogs_real s = AG_SIN(x), c = AG_COS(x), v = AG_LIT(1.0) - c;
+        aerogs_real Rj[9];
+        Rj[0] = c + v * a[0] * a[0];
+        Rj[1] = v * a[0] * a[1] - s * a[2];
+        Rj[2] = v * a[0] * a[2] + s * a[1];
+        Rj[3] = v * a[0] * a[1] + s * a[2];
+        Rj[4] = c + v * a[1] * a[1];
+        Rj[5] = v * a[1] * a[2] - s * a[0];
+        Rj[6] = v * a[0] * a[2] - s * a[1];
+        Rj[7] = v * a[1] * a[2] + s * a[0];
+        Rj[8] = c + v * a[2] * a[2];
+        rb_mul3(Rm, Rj, R);
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k];
+        }
+    } else {
+        aerogs_real d[3], Rd[3];
+        for (k = 0; k < 9; ++k) {
+            R[k] = Rm[k];
+        }
+        for (k = 0; k < 3; ++k) {
+            d[k] = a[k] * x;
+        }
+        rb_rot(Rm, d, Rd);
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k] + Rd[k];
+        }
+    }
+}
+
+/* I_O += m_p (|p|^2 1 - p p^T) for a point mass m_p at p */
+static void rb_parallel_axis(aerogs_real mp, const aerogs_real p[3], aerogs_real I[9])
+{
+    const aerogs_real pp = rb_dot(p, p);
+    int r, c;
+    for (r = 0; r < 3; ++r) {
+        for (c = 0; c < 3; ++c) {
+            I[3 * r + c] += mp * ((r == c ? pp : AG_LIT(0.0)) - p[r] * p[c]);
+        }
+    }
+}
+
+/* body i's inertia about its joint origin, the payload included on its body */
+static void rb_body(const aerogs_model *m, const aerogs_real payload[4], int i, aerogs_real *mass,
+                    aerogs_real h[3], aerogs_real I[9])
+{
+    const aerogs_real mi = m->mass[i], *c = m->com + 3 * i, *s = m->inertia + 6 * i;
+    int k;
+    I[0] = s[0];
+    I[4] = s[1];
+    I[8] = s[2];
+    I[1] = I[3] = s[3];
+    I[2] = I[6] = s[4];
+    I[5] = I[7] = s[5];
+    rb_parallel_axis(mi, c, I);
+    *mass = mi;
+    for (k = 0; k < 3; ++k) {
+        h[k] = mi * c[k];
+    }
+    if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
+        const aerogs_real mp = payload[0], a = payload[1], b = payload[2], cc = payload[3];
+        const aerogs_real *p = m->payload_translation;
+        aerogs_real D[9] = {0}, Ip[9];
+        D[0] = mp * (b * b + cc * cc) / AG_LIT(12.0);
+        D[4] = mp * (a * a + cc * cc) / AG_LIT(12.0);
+        D[8] = mp * (a * a + b * b) / AG_LIT(12.0);
+        rb_conj3(m->payload_rotation, D, Ip);
+        for (k = 0; k < 9; ++k) {
+            I[k] += Ip[k];
+        }
+        rb_parallel_axis(mp, p, I);
+        *mass += mp;
+        for (k = 0; k < 3; ++k) {
+            h[k] += mp * p[k];
+        }
+    }
+}
+
+/* motion of the parent (vp) seen in the child frame: v = X^-1 vp */
+static void rb_motion_in(const aerogs_real R[9], const aerogs_real t[3], const aerogs_real vp[6], aerogs_real v[6])
+{
+    aerogs_real wt[3], s[3];
+    int k;
+    rb_cross(vp + 3, t, wt);
+    for (k = 0; k < 3; ++k) {
+        s[k] = vp[k] + wt[k];
+    }
+    rb_rot_t(R, s, v);
+    rb_rot_t(R, vp + 3, v + 3);
+}
+
+/* force of the child (f) seen in the parent frame, added to fp */
+static void rb_force_out(const aerogs_real R[9], const aerogs_real t[3], const aerogs_real f[6], aerogs_real fp[6])
+{
+    aerogs_real lin[3], ang[3], tf[3];
+    int k;
+    rb_rot(R, f, lin);
+    rb_rot(R, f + 3, ang);
+    rb_cross(t, lin, tf);
+    for (k = 0; k < 3; ++k) {
+        fp[k] += lin[k];
+        fp[3 + k] += ang[k] + tf[k];
+    }
+}
+
+/* f = I v for the inertia (m, h, I_O): f = m v + w x h, n = I_O w + h x v */
+static void rb_inertia_mul(aerogs_real mass, const aerogs_real h[3], const aerogs_real I[9], const aerogs_real v[6],
+                           aerogs_real f[6])
+{
+    aerogs_real wh[3], hv[3], Iw[3];
+    int k;
+    rb_cross(v + 3, h, wh);
+    rb_cross(h, v, hv);
+    rb_rot(I, v + 3, Iw);
+    for (k = 0; k < 3; ++k) {
+        f[k] = mass * v[k] + wh[k];
+        f[3 + k] = Iw[k] + hv[k];
+    }
+}
+
+/* v x* f, the force cross product, added to out */
+static void rb_cross_force_add(const aerogs_real v[6], const aerogs_real f[6], aerogs_real out[6])
+{
+    aerogs_real a[3], b[3], c[3];
+    int k;
+    rb_cross(v + 3, f, a);
+    rb_cross(v + 3, f + 3, b);
+    rb_cross(v, f, c);
+    for (k = 0; k < 3; ++k) {
+        out[k] += a[k];
+        out[3 + k] += b[k] + c[k];
+    }
+}
+
+/* v x (S x): the motion cross product of v with joint i's motion for rate x, into out */
+static void rb_cross_joint(const aerogs_model *m, int i, const aerogs_real v[6], aerogs_real x, aerogs_real out[6])
+{
+    aerogs_real s[3];
+    const aerogs_real *a = m->axis + 3 * i;
+    int k;
+    for (k = 0; k < 3; ++k) {
+        s[k] = a[k] * x;
+    }
+    if (m->kind[i] == AEROGS_JOINT_REVOLUTE) { /* S x = (0, s) */
+        rb_cross(v + 3, s, out + 3);
+        rb_cross(v, s, out);
+    } else { /* S x = (s, 0) */
+        rb_cross(v + 3, s, out);
+        out[3] = out[4] = out[5] = AG_LIT(0.0);
+    }
+}
+
+/* S^T f and S x added to a motion */
+static aerogs_real rb_project(const aerogs_model *m, int i, const aerogs_real f[6])
+{
+    const int off = m->kind[i] == AEROGS_JOINT_REVOLUTE ? 3 : 0;
+    return rb_dot(m->axis + 3 * i, f + off);
+}
+
+static void rb_add_joint(const aerogs_model *m, int i, aerogs_real x, aerogs_real v[6])
+{
+    const int off = m->kind[i] == AEROGS_JOINT_REVOLUTE ? 3 : 0;
+    int k;
+    for (k = 0; k < 3; ++k) {
+        v[off + k] += m->axis[3 * i + k] * x;
+    }
+}
+
+int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[],
+                const aerogs_real qd[], const aerogs_real qdd[], aerogs_real tau[])
+{
+    aerogs_real R[RB_NV][9], t[RB_NV][3], v[RB_NV][6], a[RB_NV][6], f[RB_NV][6];
+    const int n = m->n;
+    int i, k;
+    if (n > RB_NV) {
+        return -1;
+    }
+    for (i = 0; i < n; ++i) {
+        const int p = m->parent[i], c = m->q_index[i];
+        const aerogs_real rate = qd ? qd[c] : AG_LIT(0.0);
+        aerogs_real vp[6] = {0}, ap[6], mass, h[3], I[9], Iv[6];
+        rb_joint_transform(m, i, q[c], R[i], t[i]);
+        if (p < 0) {
+            for (k = 0; k < 3; ++k) {
+                ap[k] = -m->gravity[k];
+                ap[3 + k] = AG_LIT(0.0);
+            }
+        } else {
+            for (k = 0; k < 6; ++k) {
+                vp[k] = v[p][k];
+                ap[k] = a[p][k];
+            }
+        }
+        rb_motion_in(R[i], t[i], vp, v[i]);
+        rb_motion_in(R[i], t[i], ap, a[i]);
+        rb_add_joint(m, i, rate, v[i]);
+        if (qdd) {
+            rb_add_joint(m, i, qdd[c], a[i]);
+        }
+        rb_body(m, payload, i, &mass, h, I);
+        if (qd) {
+            aerogs_real cj[6];
+            rb_cross_joint(m, i, v[i], rate, cj);
+            for (k = 0; k < 6; ++k) {
+                a[i][k] += cj[k];
+            }
+        }
+        rb_inertia_mul(mass, h, I, a[i], f[i]);
+        if (qd) {
+            rb_inertia_mul(mass, h, I, v[i], Iv);
+            rb_cross_force_add(v[i], Iv, f[i]);
+        }
+    }
+    for (i = n - 1; i >= 0; --i) {
+        tau[m->q_index[i]] = rb_project(m, i, f[i]);
+        if (m->parent[i] >= 0) {
+            rb_force_out(R[i], t[i], f[i], f[m->parent[i]]);
+        }
+    }
+    return 0;
+}
+
+int aerogs_bias(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[],
+                const aerogs_real qd[], aerogs_real N[])
+{
+    return aerogs_rnea(m, payload, q, qd, 0, N);
+}
+
+int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
+{
+    return aerogs_rnea(m, payload, q, 0, 0, G);
+}
+
+/* the inertia (mass, h, I) of a child frame, seen in the parent frame (R, t), added to
+ * (pm, ph, pI): h' = R h + m t, I' = R I R^T + 2 (h'.t) 1 - t h'^T - h' t^T + m (|t|^2 1 - t t^T) */
+static void rb_inertia_out(const aerogs_real R[9], const aerogs_real t[3], aerogs_real mass, const aerogs_real h[3],
+                           const aerogs_real I[9], aerogs_real *pm, aerogs_real ph[3], aerogs_real pI[9])
+{
+    aerogs_real hr[3], Ir[9], ht;
+    int r, c;
+    rb_rot(R, h, hr);
+    rb_conj3(R, I, Ir);
+    ht = rb_dot(hr, t);
+    for (r = 0; r < 3; ++r) {
+        for (c = 0; c < 3; ++c) {
+            pI[3 * r + c] += Ir[3 * r + c] - t[r] * hr[c] - hr[r] * t[c] + (r == c ? AG_LIT(2.0) * ht : AG_LIT(0.0));
+        }
+    }
+    rb_parallel_axis(mass, t, pI);
+    for (r = 0; r < 3; ++r) {
+        ph[r] += hr[r] + mass * t[r];
+    }
+    *pm += mass;
+}
+
+int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real M[])
+{
+    aerogs_real R[RB_NV][9], t[RB_NV][3], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
+    const int n = m->n;
+    int i, k;
+    if (n > RB_NV) {
+        return -1;
+    }
+    for (i = 0; i < n; ++i) {
+        rb_joint_transform(m, i, q[m->q_index[i]], R[i], t[i]);
+        rb_body(m, payload, i, &cm[i], ch[i], cI[i]);
+    }
+    for (i = n - 1; i >= 0; --i) {
+        const int ci = m->q_index[i];
+        aerogs_real F[6], S[6] = {0};
+        int j = i;
+        rb_add_joint(m, i, AG_LIT(1.0), S);
+        rb_inertia_mul(cm[i], ch[i], cI[i], S, F);
+        M[n * ci + ci] = rb_project(m, i, F);
+        while (m->parent[j] >= 0) {
+            aerogs_real Fp[6] = {0};
+            rb_force_out(R[j], t[j], F, Fp);
+            j = m->parent[j];
+            for (k = 0; k < 6; ++k) {
+                F[k] = Fp[k];
+            }
+            M[n * ci + m->q_index[j]] = M[n * m->q_index[j] + ci] = rb_project(m, j, F);
+        }
+        if (m->parent[i] >= 0) {
+            const int p = m->parent[i];
+            rb_inertia_out(R[i], t[i], cm[i], ch[i], cI[i], &cm[p], ch[p], cI[p]);
+        }
+    }
+    return 0;
+}
+
+/* a 6 x 6 matrix (blocks A B / C D, linear first) of the child frame in the parent frame
+ * (R, t), added to P: with S = [t]x and A' = R A R^T etc.,
+ * [A', B' - A' S; C' + S A', D' + S B' - C' S - S A' S] */
+static void rb_matrix_out(const aerogs_real R[9], const aerogs_real t[3], const aerogs_real X[36], aerogs_real P[36])
+{
+    aerogs_real blk[4][9], rot[4][9], S[9], AS[9], SA[9], SB[9], CS[9], SAS[9];
+    int b, r, c;
+    for (b = 0; b < 4; ++b) {
+        const int r0 = (b / 2) * 3, c0 = (b % 2) * 3;
+        for (r = 0; r < 3; ++r) {
+            for (c = 0; c < 3; ++c) {
+                blk[b][3 * r + c] = X[6 * (r0 + r) + c0 + c];
+            }
+        }
+        rb_conj3(R, blk[b], rot[b]);
+    }
+    rb_skew(t, S);
+    rb_mul3(rot[0], S, AS);
+    rb_mul3(S, rot[0], SA);
+    rb_mul3(S, rot[1], SB);
+    rb_mul3(rot[2], S, CS);
+    rb_mul3(SA, S, SAS);
+    for (r = 0; r < 3; ++r) {
+        for (c = 0; c < 3; ++c) {
+            const int e = 3 * r + c;
+            P[6 * r + c] += rot[0][e];
+            P[6 * r + 3 + c] += rot[1][e] - AS[e];
+            P[6 * (3 + r) + c] += rot[2][e] + SA[e];
+            P[6 * (3 + r) + 3 + c] += rot[3][e] + SB[e] - CS[e] - SAS[e];
+        }
+    }
+}
+
+int aerogs_aba(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[],
+               const aerogs_real qd[], const aerogs_real tau[], aerogs_real qdd[])
+{
+    aerogs_real R[RB_NV][9], t[RB_NV][3], v[RB_NV][6], c[RB_NV][6], IA[RB_NV][36], pA[RB_NV][6];
+    aerogs_real U[RB_NV][6], D[RB_NV], u[RB_NV], a[RB_NV][6];
+    const int n = m->n;
+    int i, k, r;
+    if (n > RB_NV) {
+        return -1;
+    }
+    for (i = 0; i < n; ++i) {
+        const int p = m->parent[i], ci = m->q_index[i];
+        aerogs_real vp[6] = {0}, mass, h[3], I[9], Iv[6], col[6];
+        rb_joint_transform(m, i, q[ci], R[i], t[i]);
+        if (p >= 0) {
+            for (k = 0; k < 6; ++k) {
+                vp[k] = v[p][k];
+            }
+        }
+        rb_motion_in(R[i], t[i], vp, v[i]);
+        rb_add_joint(m, i, qd[ci], v[i]);
+        rb_cross_joint(m, i, v[i], qd[ci], c[i]);
+        rb_body(m, payload, i, &mass, h, I);
+        for (k = 0; k < 6; ++k) { /* the 6 x 6 rigid-body inertia, column by column */
+            aerogs_real e[6] = {0};
+            e[k] = AG_LIT(1.0);
+            rb_inertia_mul(mass, h, I, e, col);
+            for (r = 0; r < 6; ++r) {
+                IA[i][6 * r + k] = col[r];
+            }
+        }
+        rb_inertia_mul(mass, h, I, v[i], Iv);
+        for (k = 0; k < 6; ++k) {
+            pA[i][k] = AG_LIT(0.0);
+        }
+        rb_cross_force_add(v[i], Iv, pA[i]);
+    }
+    for (i = n - 1; i >= 0; --i) {
+        const int p = m->parent[i], off = m->kind[i] == AEROGS_JOINT_REVOLUTE ? 3 : 0;
+        const aerogs_real *ax = m->axis + 3 * i;
+        for (r = 0; r < 6; ++r) {
+            U[i][r] = IA[i][6 * r + off] * ax[0] + IA[i][6 * r + off + 1] * ax[1] + IA[i][6 * r + off + 2] * ax[2];
+        }
+        D[i] = rb_project(m, i, U[i]);
+        u[i] = tau[m->q_index[i]] - rb_project(m, i, pA[i]);
+        if (p >= 0) {
+            aerogs_real Ia[36], pa[6];
+            for (r = 0; r < 6; ++r) {
+                for (k = 0; k < 6; ++k) {
+                    Ia[6 * r + k] = IA[i][6 * r + k] - U[i][r] * U[i][k] / D[i];
+                }
+            }
+            for (r = 0; r < 6; ++r) {
+                aerogs_real s = pA[i][r] + U[i][r] * u[i] / D[i];
+                for (k = 0; k < 6; ++k) {
+                    s += Ia[6 * r + k] * c[i][k];
+                }
+                pa[r] = s;
+            }
+            rb_matrix_out(R[i], t[i], Ia, IA[p]);
+            rb_force_out(R[i], t[i], pa, pA[p]);
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        const int p = m->parent[i];
+        aerogs_real ap[6];
+        if (p < 0) {
+            for (k = 0; k < 3; ++k) {
+                ap[k] = -m->gravity[k];
+                ap[3 + k] = AG_LIT(0.0);
+            }
+        } else {
+            for (k = 0; k < 6; ++k) {
+                ap[k] = a[p][k];
+            }
+        }
+        rb_motion_in(R[i], t[i], ap, a[i]);
+        for (k = 0; k < 6; ++k) {
+            a[i][k] += c[i][k];
+        }
+        {
+            aerogs_real s = u[i];
+            for (k = 0; k < 6; ++k) {
+                s -= U[i][k] * a[i][k];
+            }
+            qdd[m->q_index[i]] = s / D[i];
+            rb_add_joint(m, i, s / D[i], a[i]);
+        }
+    }
+    return 0;
+}
