@@ -425,3 +425,29 @@ def test_packed_labels_decode_to_the_labels(K):
     word = p[bit >> 3] | (p[(bit >> 3) + 1] << 8) | (p[(bit >> 3) + 2] << 16)
     v = (word >> (bit & 7)) & ((1 << b) - 1)
     np.testing.assert_array_equal(np.where(v == (1 << b) - 1, -1, v), labels)
+
+
+# --------------------------------------------------------------------------------------
+# the table-driven rigid-body path (model tables + C RNEA/CRBA/ABA) against the generated one
+
+
+@pytest.mark.parametrize("name", ["scheduled", "computed-torque"])
+def test_table_path_loop_equals_generated_loop(cfg, arts, name):
+    """The same closed loop with plant (ABA), gravity online and computed torque from the
+    paper airframe's model tables instead of the generated dynamics."""
+    from aerogs_cli.compiled.closed_loop import simulate_compiled
+    from aerogs_cli.compiled.model_tables import paper_tables
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.simulation.simulator import batch_inputs
+
+    bc = build_controller(name, cfg, **arts)
+    assert name != "scheduled" or bc.controller.design.gravity_online
+    sim = cfg.simulate.model_copy(update={"engine": "compiled", "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})
+    inp = batch_inputs([cfg.scenario], sim, [3])
+    runs = [simulate_compiled(cfg.model, bc.controller, inp, sim, k=max(bc.k, 1), T=cfg.tune.T, model_tables=mt)[0]
+            for mt in (None, paper_tables(cfg.model))]  # fmt: skip
+    gen, tab = runs
+    assert np.max(np.abs(tab.q - gen.q)) <= 1e-10
+    assert np.max(np.abs(tab.qd - gen.qd)) <= 1e-9
+    assert _rel(tab.u, gen.u) <= 1e-10
+    np.testing.assert_array_equal(tab.neighbors, gen.neighbors)

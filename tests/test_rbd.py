@@ -246,3 +246,51 @@ def test_unsupported_joints_refused():
     inner.addJoint(j, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "loose")
     with pytest.raises(InputError, match="floating joint inside the tree"):
         tables_from_pinocchio(inner, payload_joint=1)
+
+
+_MAIN = r"""
+#include <stdio.h>
+#include "aerogs_rbd.h"
+#include "tables.h"
+int main(void)
+{
+    const aerogs_real q[%(n)d] = {%(q)s}, qd[%(n)d] = {%(qd)s}, tau[%(n)d] = {%(tau)s}, pay[4] = {%(pay)s};
+    aerogs_real M[%(n)d * %(n)d], N[%(n)d], qdd[%(n)d];
+    int i;
+    if (aerogs_crba(&airframe, pay, q, M) || aerogs_bias(&airframe, pay, q, qd, N)
+        || aerogs_aba(&airframe, pay, q, qd, tau, qdd)) {
+        return 1;
+    }
+    for (i = 0; i < %(n)d * %(n)d; ++i) printf("%%.17g\n", (double)M[i]);
+    for (i = 0; i < %(n)d; ++i) printf("%%.17g\n", (double)N[i]);
+    for (i = 0; i < %(n)d; ++i) printf("%%.17g\n", (double)qdd[i]);
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_rendered_tables_compile_pedantic_and_equal_the_library(cmodel, tmp_path, precision):
+    """The const-table export of a URDF airframe, built alone with the strict flags."""
+    import subprocess
+
+    from aerogs_cli.compiled.build import C_DIR, compiler
+    from aerogs_cli.compiled.model_tables import render_c
+
+    tables, *_ = _urdf_models("borinot")
+    (tmp_path / "tables.h").write_text(render_c(tables, "airframe"))
+    q, qd, _, tau, pay = next(_states(np.random.default_rng(11), tables.n, 2))
+    pay = np.array([0.4, 0.1, 0.2, 0.05])
+    fmt = lambda a: ", ".join(repr(float(v)) for v in a)  # noqa: E731
+    (tmp_path / "main.c").write_text(_MAIN % dict(n=tables.n, q=fmt(q), qd=fmt(qd), tau=fmt(tau), pay=fmt(pay)))
+    flags = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"] + (["-DAEROGS_FLOAT"] if precision == "float" else [])
+    exe = tmp_path / "main"
+    subprocess.run([*compiler(), *flags, "-I", str(C_DIR), "-I", str(tmp_path), "-o", str(exe), str(tmp_path / "main.c"),
+                    str(C_DIR / "aerogs_rbd.c"), "-lm"], check=True, capture_output=True)  # fmt: skip
+    out = np.array(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split(), float)
+    c, n = cmodel(tables, precision), tables.n
+    want = np.r_[c.mass_matrix(q, pay).ravel(), c.bias_forces(q, qd, pay), c.forward_dynamics(q, qd, tau, pay)]
+    if precision == "double":
+        np.testing.assert_array_equal(out, want)  # the same code and the same tables, bit for bit
+    else:
+        assert _rel(out[: n * n], want[: n * n]) < 1e-5

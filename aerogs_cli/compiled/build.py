@@ -68,6 +68,7 @@ typedef struct {
     REAL thrust_min, thrust_max, joint_torque_max;
     int saturation;
     REAL alpha;
+    const aerogs_model *model;
 } aerogs_design;
 
 size_t ag_state_size(void);
@@ -83,6 +84,10 @@ void ag_computed_torque(const REAL params[12], REAL kp, REAL kd, const REAL q[6]
                         const REAL payload[4], REAL Q[6]);
 void ag_integrate(const REAL p[16], REAL x[6], REAL v[6], const REAL u[6], const REAL dist[6],
                   REAL h, int steps);
+void ag_integrate_design(const aerogs_design *d, const REAL payload[4], REAL x[6], REAL v[6], const REAL u[6],
+                         const REAL dist[6], REAL h, int steps);
+double ag_bench_rbd(const aerogs_model *m, const REAL p12[12], int what, int n, int reps, int nv, const REAL *q,
+                    const REAL *qd, const REAL *tau, const REAL *payload, double *checksum);
 double ag_bench(const aerogs_design *d, void *st, int what, int n, int reps, const REAL *q, const REAL *qd,
                 const REAL *q_des, const REAL *qd_des, const REAL *qdd_des, const REAL *payload, REAL ct_kp,
                 REAL ct_kd, REAL h, double *checksum);
@@ -100,6 +105,7 @@ typedef struct {
     const REAL *mass;
     const REAL *com;
     const REAL *inertia;
+    const int *flags;
     REAL gravity[3];
     int payload_joint;
     REAL payload_rotation[9];

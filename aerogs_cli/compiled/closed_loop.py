@@ -1,12 +1,14 @@
-"""The compiled closed loop: plant (RK4 on the generated M, N) and law in C, one scenario
-per call, scenarios in parallel threads (every C call releases the GIL).
+"""The compiled closed loop: plant (RK4 on the generated M, N, or on ABA over an airframe's
+model tables) and law in C, one scenario per call, scenarios in parallel threads (every C
+call releases the GIL).
 
 Step for step the loop of :func:`aerogs_cli.simulation.simulate_batch`: the same
 references, payloads, seeded noise and delay (:class:`BatchInputs`, computed once in
 Python), the law at the control rate with zero-order hold, RK4 at the plant rate, the
 same divergence test.  It differs from the Python/Pinocchio loop only by rounding
-(forward dynamics by a Cholesky solve instead of the articulated-body algorithm, gravity
-from the generated expressions instead of Pinocchio).
+(generated path: forward dynamics by a Cholesky solve instead of the articulated-body
+algorithm, gravity from the generated expressions instead of Pinocchio; table path:
+ABA and RNEA in C over the model tables).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from ..config import ModelConfig, SimulateConfig
 from ..errors import DivergenceError
 from ..simulation.simulator import BatchInputs, SimulationResult, divergence
 from .law import CDesign
+from .model_tables import ModelTables
 from .tables import law_tables
 
 __all__ = ["simulate_compiled", "c_design_for", "supports"]
@@ -29,16 +32,23 @@ __all__ = ["simulate_compiled", "c_design_for", "supports"]
 _DESIGNS: "weakref.WeakKeyDictionary[object, dict]" = weakref.WeakKeyDictionary()
 
 
-def c_design_for(controller, model: ModelConfig, *, saturation: bool, T: float, dt: float) -> CDesign:
-    """The double-precision C design of a Python law, built once per law and settings."""
+def c_design_for(controller, model: ModelConfig, *, saturation: bool, T: float, dt: float,
+                 model_tables: ModelTables | None = None) -> CDesign:  # fmt: skip
+    """The double-precision C design of a Python law, built once per law and settings.
+
+    ``model_tables``: the airframe's tables, so that gravity online, computed torque and
+    the plant run the C rigid-body algorithms over them; None: the paper airframe's
+    generated dynamics.
+    """
     law = getattr(controller, "python_law", controller)
     per = _DESIGNS.setdefault(law, {})
-    key = (model, bool(saturation), float(T), float(dt))
+    key = (model, bool(saturation), float(T), float(dt), None if model_tables is None else id(model_tables))
     if key not in per:
         schedule, labels = getattr(getattr(law, "lookup", None), "training_", (None, None))
-        per[key] = CDesign(law_tables(law, model, saturation=saturation, T=T, dt=dt, samples_schedule=schedule,
-                                      labels=labels))  # fmt: skip
-    return per[key]
+        tables = law_tables(law, model, saturation=saturation, T=T, dt=dt, samples_schedule=schedule, labels=labels,
+                            model_tables=model_tables)  # fmt: skip
+        per[key] = (CDesign(tables), model_tables)  # the tables kept alive: their id is in the key
+    return per[key][0]
 
 
 def supports(controller) -> bool:
@@ -67,6 +77,7 @@ def simulate_compiled(
     k: int,
     T: float,
     progress: Callable[[str, int, int], None] | None = None,
+    model_tables: ModelTables | None = None,
 ) -> list[SimulationResult | DivergenceError]:
     """Run the scenarios of ``inp`` in C; returns, per scenario, its log or its divergence.
 
@@ -79,13 +90,16 @@ def simulate_compiled(
         Columns of the cluster log.
     T : float
         Velocity filter time constant, s.
+    model_tables : ModelTables, optional
+        Plant (ABA), gravity online and computed torque from the C rigid-body algorithms
+        over these tables; default: the paper airframe's generated dynamics.
 
     Raises
     ------
     CompilerError
         The runtime library cannot be built.
     """
-    design = c_design_for(controller, model, saturation=cfg.saturation, T=T, dt=inp.dt_c)
+    design = c_design_for(controller, model, saturation=cfg.saturation, T=T, dt=inp.dt_c, model_tables=model_tables)
     rt = design.runtime
     ffi, lib = rt.ffi, rt.lib
     tab = design.tables

@@ -81,6 +81,12 @@ class CDesign:
         s.thrust_min, s.thrust_max, s.joint_torque_max = t.thrust_min, t.thrust_max, t.joint_torque_max
         s.saturation = int(t.saturation)
         s.alpha = t.alpha
+        self.model = None
+        if t.model is not None:
+            from .rbd import CModel
+
+            self.model = CModel(t.model, runtime=rt)  # kept alive with the design
+            s.model = self.model.struct
         self.struct = s
 
     def new_states(self, n: int):

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["ModelTables", "REVOLUTE", "PRISMATIC", "EULER_ROOT", "paper_tables", "tables_from_pinocchio"]
+__all__ = ["ModelTables", "REVOLUTE", "PRISMATIC", "EULER_ROOT", "paper_tables", "tables_from_pinocchio", "render_c"]
 
 REVOLUTE, PRISMATIC = 0, 1
 #: The held root as joints: (kind, axis, coordinate) of z, psi, theta, phi.
@@ -144,14 +144,24 @@ class ModelTables:
         Returns
         -------
         dict
-            ``parent``, ``kind``, ``q_index`` (int32); ``axis`` (n*3), ``rotation`` (n*9,
-            row-major), ``translation`` (n*3), ``mass`` (n), ``com`` (n*3), ``inertia``
-            (n*6: xx, yy, zz, xy, xz, yz), ``gravity`` (3), ``payload_rotation`` (9),
-            ``payload_translation`` (3) in ``dtype``.
+            ``parent``, ``kind``, ``q_index``, ``flags`` (int32; 1: the placement's rotation
+            is exactly the identity, then also ``4 | k << 3`` if the axis is exactly
+            ``+-e_k``: the C code skips or shortens those products); ``axis`` (n*3), ``rotation`` (n*9, row-major),
+            ``translation`` (n*3), ``mass`` (n), ``com`` (n*3), ``inertia`` (n*6: xx, yy, zz,
+            xy, xz, yz, about the joint origin, i.e. ``I_c + m (|c|^2 1 - c c^T)``, so that
+            the C code does not shift it at every call), ``gravity`` (3),
+            ``payload_rotation`` (9), ``payload_translation`` (3) in ``dtype``.
         """
-        I = np.asarray(self.inertia, float)
+        c, m = np.asarray(self.com, float), np.asarray(self.mass, float)
+        shift = m[:, None, None] * (np.einsum("ni,ni->n", c, c)[:, None, None] * np.eye(3) - c[:, :, None] * c[:, None, :])
+        I = np.asarray(self.inertia, float) + shift
         sym = np.stack([I[:, 0, 0], I[:, 1, 1], I[:, 2, 2], I[:, 0, 1], I[:, 0, 2], I[:, 1, 2]], axis=1)
         out = {name: np.ascontiguousarray(getattr(self, name), dtype=np.int32) for name in ("parent", "kind", "q_index")}
+        identity = np.all(np.asarray(self.rotation) == np.eye(3), axis=(1, 2))
+        ax = np.asarray(self.axis, float)
+        aligned = (np.count_nonzero(ax, axis=1) == 1) & (np.abs(ax).max(axis=1) == 1.0) & identity
+        flags = identity.astype(np.int32) | np.where(aligned, 4 | (np.argmax(np.abs(ax), axis=1) << 3), 0)
+        out["flags"] = np.ascontiguousarray(flags, dtype=np.int32)
         reals = {
             "axis": self.axis, "rotation": self.rotation, "translation": self.translation, "mass": self.mass,
             "com": self.com, "inertia": sym, "gravity": self.gravity, "payload_rotation": self.payload_rotation,
@@ -314,3 +324,41 @@ def tables_from_pinocchio(pin_model, *, payload_joint, payload_placement=None, q
         payload_translation=placement.translation.copy(),
         names=tuple(r["name"] for r in rows),
     )
+
+
+def _c_list(values, fmt) -> str:
+    return "{" + ", ".join(fmt(v) for v in values) + "}"
+
+
+def render_c(tables: ModelTables, name: str = "aerogs_airframe") -> str:
+    """The tables as C99 const arrays and a ``const aerogs_model name`` over them.
+
+    The text needs ``aerogs_rbd.h`` included first; reals are written with 17 significant
+    digits (exact in double, rounded once to float in a float build).
+
+    Parameters
+    ----------
+    tables : ModelTables
+    name : str
+        A C identifier: the model's name and the prefix of its arrays.
+
+    Returns
+    -------
+    str
+    """
+    if not name.isidentifier():
+        raise InputError(f"{name!r} is not a C identifier")
+    f = tables.flat()
+    real = lambda v: repr(float(v)) if float(v) != 0.0 else "0.0"  # noqa: E731  (repr: shortest exact)
+    lines = [f"/* model tables of a {tables.n}-joint tree (aerogs_cli/compiled/model_tables.py): "
+             + ", ".join(tables.names) + " */"]  # fmt: skip
+    for key in ("parent", "kind", "q_index", "flags"):
+        lines.append(f"static const int {name}_{key}[{tables.n}] = {_c_list(f[key], lambda v: str(int(v)))};")
+    for key in ("axis", "rotation", "translation", "mass", "com", "inertia"):
+        lines.append(f"static const aerogs_real {name}_{key}[{len(f[key])}] = {_c_list(f[key], real)};")
+    fields = [str(tables.n)] + [f"{name}_{k}" for k in ("parent", "kind", "q_index", "axis", "rotation", "translation",
+                                                         "mass", "com", "inertia", "flags")]  # fmt: skip
+    fields += [_c_list(f["gravity"], real), str(int(tables.payload_joint)), _c_list(f["payload_rotation"], real),
+               _c_list(f["payload_translation"], real)]  # fmt: skip
+    lines.append(f"static const aerogs_model {name} = {{" + ", ".join(fields) + "};")
+    return "\n".join(lines) + "\n"

@@ -24,6 +24,8 @@ class CModel:
     ----------
     tables : ModelTables
     precision : {"double", "float"}
+    runtime : Runtime, optional
+        The runtime library to use (its precision wins); default: the one of ``precision``.
 
     Attributes
     ----------
@@ -38,16 +40,17 @@ class CModel:
         The runtime library cannot be built.
     """
 
-    def __init__(self, tables: ModelTables, precision: str = "double"):
+    def __init__(self, tables: ModelTables, precision: str = "double", *, runtime=None):
         self.tables = tables
-        self.runtime = rt = load_runtime(precision)
+        self.runtime = rt = runtime or load_runtime(precision)
+        precision = rt.precision
         self.n = tables.n
         self._dtype = np.float64 if precision == "double" else np.float32
         self._arrays = tables.flat(self._dtype)
         ffi = rt.ffi
         s = ffi.new("aerogs_model *")
         s.n = tables.n
-        for name in ("parent", "kind", "q_index"):
+        for name in ("parent", "kind", "q_index", "flags"):
             setattr(s, name, ffi.cast("const int *", ffi.from_buffer(self._arrays[name])))  # self keeps them
         for name in ("axis", "rotation", "translation", "mass", "com", "inertia"):
             setattr(s, name, ffi.cast(f"const {rt.real} *", ffi.from_buffer(self._arrays[name])))

@@ -15,6 +15,7 @@ import numpy as np
 from ..config import Config, ModelConfig
 from ..model.allocation import allocation_matrix, allocation_matrix_inverse
 from .lookup import LookupTables, lookup_tables
+from .model_tables import ModelTables
 
 __all__ = ["LawTables", "law_tables", "model_params", "filter_alpha", "design_controller", "read_design_artifacts"]
 
@@ -44,6 +45,10 @@ class LawTables:
         Velocity filter gain per control step, ``1 - exp(-dt / T)``.
     ct_gains : tuple of float
         ``(kp, kd)`` of computed torque (1/s^2, 1/s); unused otherwise.
+    model : ModelTables or None
+        The airframe's model tables: gravity online, computed torque and the compiled
+        loop's plant then come from the C rigid-body algorithms over them; None: the paper
+        airframe's generated dynamics (from ``params``).
     """
 
     kind: str
@@ -62,6 +67,7 @@ class LawTables:
     saturation: bool
     alpha: float
     ct_gains: tuple[float, float] = (0.0, 0.0)
+    model: ModelTables | None = None
 
     @property
     def symmetric(self) -> bool:
@@ -99,7 +105,7 @@ def filter_alpha(T: float, dt: float) -> float:
 
 
 def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt: float,
-               samples_schedule=None, labels=None) -> LawTables:  # fmt: skip
+               samples_schedule=None, labels=None, model_tables: ModelTables | None = None) -> LawTables:  # fmt: skip
     """Tables of a Python law.
 
     Parameters
@@ -111,13 +117,15 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
         Derivative filter time constant and control period, s.
     samples_schedule, labels : ndarray, optional
         Training schedule (n, 12) and labels (n,), for a samples lookup.
+    model_tables : ModelTables, optional
+        The airframe's tables (see :attr:`LawTables.model`); default: generated dynamics.
     """
     from ..control.controllers import ComputedTorque, ScheduledController
 
     common = dict(params=model_params(model), alloc=allocation_matrix(model), alloc_inv=allocation_matrix_inverse(model),
                   thrust_min=float(model.thrust_min), thrust_max=float(model.thrust_max),
                   joint_torque_max=float(model.joint_torque_max), saturation=bool(saturation),
-                  alpha=filter_alpha(T, dt))  # fmt: skip
+                  alpha=filter_alpha(T, dt), model=model_tables)  # fmt: skip
     if isinstance(controller, ComputedTorque):
         z3, z2 = np.zeros((0, 6, 6)), np.zeros((0, 6))
         return LawTables(kind="computed-torque", M_hat=z3, N_hat=z2, Kp=z3, Kd=z3, gravity_online=False, lookup=None,

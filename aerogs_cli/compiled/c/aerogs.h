@@ -89,6 +89,12 @@ typedef struct {
     aerogs_real thrust_min, thrust_max, joint_torque_max; /* N, N, N m */
     int saturation;                 /* clip thrusts and joint torques */
     aerogs_real alpha;              /* velocity filter: qf += alpha (qd - qf) */
+#ifdef AEROGS_WITH_RBD
+    /* the airframe's model tables (aerogs_rbd.h): with them, gravity online (and the
+     * compiled loop's plant) come from RNEA / ABA over the tables; NULL: the paper
+     * airframe's generated dynamics (params) */
+    const struct aerogs_model *model;
+#endif
 } aerogs_design;
 
 /* Node of the best-first enumeration of the sample product grid. */

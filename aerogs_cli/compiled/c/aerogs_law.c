@@ -17,6 +17,9 @@
 #endif
 
 #include "dynamics.inc"
+#ifdef AEROGS_WITH_RBD
+#include "aerogs_rbd.c"
+#endif
 
 void aerogs_reset(aerogs_state *state)
 {
@@ -505,7 +508,14 @@ static void ag_blend(const aerogs_design *d, const aerogs_real q[6], const aerog
         for (i = 0; i < 4; ++i) {
             p[12 + i] = payload[i];
         }
-        ag_gravity(q, p, G);
+#ifdef AEROGS_WITH_RBD
+        if (d->model) { /* exact gravity by RNEA over the airframe's tables */
+            aerogs_gravity(d->model, payload, q, G);
+        } else
+#endif
+        {
+            ag_gravity(q, p, G);
+        }
         for (i = 0; i < 6; ++i) {
             out->Q[i] += G[i];
         }

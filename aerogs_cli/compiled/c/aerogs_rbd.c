@@ -89,27 +89,75 @@ static void rb_skew(const aerogs_real t[3], aerogs_real S[9])
     S[8] = AG_LIT(0.0);
 }
 
-/* the transform of joint i at coordinate x: placement times joint motion */
-static void rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerogs_real R[9], aerogs_real t[3])
+#define RB_R_IDENTITY 1 /* shape bits of a joint transform: R is exactly 1 */
+#define RB_T_ZERO 2     /* t is exactly 0 */
+#define RB_AXIS 4       /* with (shape >> 3) = k: R is a rotation about e_k */
+
+/* B = R A R^T for R a rotation about e_k (R[k][k] = 1, zeros elsewhere in row and column k) */
+static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
+{
+    const int i = (k + 1) % 3, j = (k + 2) % 3;
+    const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
+    aerogs_real T[9];
+    int c;
+    for (c = 0; c < 3; ++c) {
+        T[3 * k + c] = A[3 * k + c];
+        T[3 * i + c] = ii * A[3 * i + c] + ij * A[3 * j + c];
+        T[3 * j + c] = ji * A[3 * i + c] + jj * A[3 * j + c];
+    }
+    for (c = 0; c < 3; ++c) {
+        B[3 * c + k] = T[3 * c + k];
+        B[3 * c + i] = T[3 * c + i] * ii + T[3 * c + j] * ij;
+        B[3 * c + j] = T[3 * c + i] * ji + T[3 * c + j] * jj;
+    }
+}
+
+/* B = R A R^T for a joint transform of the given shape */
+static void rb_conj(int shape, const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
+{
+    int k;
+    if (shape & RB_R_IDENTITY) {
+        for (k = 0; k < 9; ++k) {
+            B[k] = A[k];
+        }
+    } else if (shape & RB_AXIS) {
+        rb_conj_axis(shape >> 3, R, A, B);
+    } else {
+        rb_conj3(R, A, B);
+    }
+}
+
+/* the transform of joint i at coordinate x: placement times joint motion; returns its
+ * shape bits (RB_R_IDENTITY, RB_T_ZERO) so that the algorithms skip what is trivial */
+static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerogs_real R[9], aerogs_real t[3])
 {
     const aerogs_real *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i, *a = m->axis + 3 * i;
+    const int identity = m->flags[i] & AEROGS_PLACEMENT_IDENTITY;
     int k;
     if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
         /* Rodrigues: Rj = I + s [a]x + (1 - c) [a]x^2 */
         const aerogs_real s = AG_SIN(x), c = AG_COS(x), v = AG_LIT(1.0) - c;
         aerogs_real Rj[9];
-        Rj[0] = c + v * a[0] * a[0];
-        Rj[1] = v * a[0] * a[1] - s * a[2];
-        Rj[2] = v * a[0] * a[2] + s * a[1];
-        Rj[3] = v * a[0] * a[1] + s * a[2];
-        Rj[4] = c + v * a[1] * a[1];
-        Rj[5] = v * a[1] * a[2] - s * a[0];
-        Rj[6] = v * a[0] * a[2] - s * a[1];
-        Rj[7] = v * a[1] * a[2] + s * a[0];
-        Rj[8] = c + v * a[2] * a[2];
-        rb_mul3(Rm, Rj, R);
+        aerogs_real *out = identity ? R : Rj;
+        out[0] = c + v * a[0] * a[0];
+        out[1] = v * a[0] * a[1] - s * a[2];
+        out[2] = v * a[0] * a[2] + s * a[1];
+        out[3] = v * a[0] * a[1] + s * a[2];
+        out[4] = c + v * a[1] * a[1];
+        out[5] = v * a[1] * a[2] - s * a[0];
+        out[6] = v * a[0] * a[2] - s * a[1];
+        out[7] = v * a[1] * a[2] + s * a[0];
+        out[8] = c + v * a[2] * a[2];
+        if (!identity) {
+            rb_mul3(Rm, Rj, R);
+        }
         for (k = 0; k < 3; ++k) {
             t[k] = tm[k];
+        }
+        {
+            int shape = (t[0] == AG_LIT(0.0) && t[1] == AG_LIT(0.0) && t[2] == AG_LIT(0.0)) ? RB_T_ZERO : 0;
+            /* the tables' flags carry RB_AXIS | k << 3 for an identity placement about +-e_k */
+            return shape | (m->flags[i] & ~AEROGS_PLACEMENT_IDENTITY);
         }
     } else {
         aerogs_real d[3], Rd[3];
@@ -119,10 +167,17 @@ static void rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aero
         for (k = 0; k < 3; ++k) {
             d[k] = a[k] * x;
         }
-        rb_rot(Rm, d, Rd);
-        for (k = 0; k < 3; ++k) {
-            t[k] = tm[k] + Rd[k];
+        if (identity) {
+            for (k = 0; k < 3; ++k) {
+                t[k] = tm[k] + d[k];
+            }
+        } else {
+            rb_rot(Rm, d, Rd);
+            for (k = 0; k < 3; ++k) {
+                t[k] = tm[k] + Rd[k];
+            }
         }
+        return identity ? RB_R_IDENTITY : 0;
     }
 }
 
@@ -138,7 +193,8 @@ static void rb_parallel_axis(aerogs_real mp, const aerogs_real p[3], aerogs_real
     }
 }
 
-/* body i's inertia about its joint origin, the payload included on its body */
+/* body i's inertia about its joint origin (the tables hold it so), the payload included
+ * on its body */
 static void rb_body(const aerogs_model *m, const aerogs_real payload[4], int i, aerogs_real *mass,
                     aerogs_real h[3], aerogs_real I[9])
 {
@@ -150,7 +206,6 @@ static void rb_body(const aerogs_model *m, const aerogs_real payload[4], int i, 
     I[1] = I[3] = s[3];
     I[2] = I[6] = s[4];
     I[5] = I[7] = s[5];
-    rb_parallel_axis(mi, c, I);
     *mass = mi;
     for (k = 0; k < 3; ++k) {
         h[k] = mi * c[k];
@@ -285,13 +340,15 @@ int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerog
             }
         } else {
             for (k = 0; k < 6; ++k) {
-                vp[k] = v[p][k];
+                vp[k] = qd ? v[p][k] : AG_LIT(0.0);
                 ap[k] = a[p][k];
             }
         }
-        rb_motion_in(R[i], t[i], vp, v[i]);
+        if (qd) {
+            rb_motion_in(R[i], t[i], vp, v[i]);
+            rb_add_joint(m, i, rate, v[i]);
+        }
         rb_motion_in(R[i], t[i], ap, a[i]);
-        rb_add_joint(m, i, rate, v[i]);
         if (qdd) {
             rb_add_joint(m, i, qdd[c], a[i]);
         }
@@ -331,13 +388,14 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
 
 /* the inertia (mass, h, I) of a child frame, seen in the parent frame (R, t), added to
  * (pm, ph, pI): h' = R h + m t, I' = R I R^T + 2 (h'.t) 1 - t h'^T - h' t^T + m (|t|^2 1 - t t^T) */
-static void rb_inertia_out(const aerogs_real R[9], const aerogs_real t[3], aerogs_real mass, const aerogs_real h[3],
-                           const aerogs_real I[9], aerogs_real *pm, aerogs_real ph[3], aerogs_real pI[9])
+static void rb_inertia_out(const aerogs_real R[9], const aerogs_real t[3], int shape, aerogs_real mass,
+                           const aerogs_real h[3], const aerogs_real I[9], aerogs_real *pm, aerogs_real ph[3],
+                           aerogs_real pI[9])
 {
     aerogs_real hr[3], Ir[9], ht;
     int r, c;
     rb_rot(R, h, hr);
-    rb_conj3(R, I, Ir);
+    rb_conj(shape, R, I, Ir);
     ht = rb_dot(hr, t);
     for (r = 0; r < 3; ++r) {
         for (c = 0; c < 3; ++c) {
@@ -354,13 +412,14 @@ static void rb_inertia_out(const aerogs_real R[9], const aerogs_real t[3], aerog
 int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real M[])
 {
     aerogs_real R[RB_NV][9], t[RB_NV][3], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
+    int shape[RB_NV];
     const int n = m->n;
     int i, k;
     if (n > RB_NV) {
         return -1;
     }
     for (i = 0; i < n; ++i) {
-        rb_joint_transform(m, i, q[m->q_index[i]], R[i], t[i]);
+        shape[i] = rb_joint_transform(m, i, q[m->q_index[i]], R[i], t[i]);
         rb_body(m, payload, i, &cm[i], ch[i], cI[i]);
     }
     for (i = n - 1; i >= 0; --i) {
@@ -381,41 +440,48 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
         }
         if (m->parent[i] >= 0) {
             const int p = m->parent[i];
-            rb_inertia_out(R[i], t[i], cm[i], ch[i], cI[i], &cm[p], ch[p], cI[p]);
+            rb_inertia_out(R[i], t[i], shape[i], cm[i], ch[i], cI[i], &cm[p], ch[p], cI[p]);
         }
     }
     return 0;
 }
 
-/* a 6 x 6 matrix (blocks A B / C D, linear first) of the child frame in the parent frame
- * (R, t), added to P: with S = [t]x and A' = R A R^T etc.,
- * [A', B' - A' S; C' + S A', D' + S B' - C' S - S A' S] */
-static void rb_matrix_out(const aerogs_real R[9], const aerogs_real t[3], const aerogs_real X[36], aerogs_real P[36])
+/* a symmetric 6 x 6 matrix (blocks A B / B^T D, linear first) of the child frame in the
+ * parent frame (R, t), added to P: with S = [t]x and A' = R A R^T etc.,
+ * [A', B' - A' S; (B' - A' S)^T, D' + S B' + (S B')^T - S A' S] */
+static void rb_matrix_out(const aerogs_real R[9], const aerogs_real t[3], int shape, const aerogs_real X[36],
+                          aerogs_real P[36])
 {
-    aerogs_real blk[4][9], rot[4][9], S[9], AS[9], SA[9], SB[9], CS[9], SAS[9];
-    int b, r, c;
-    for (b = 0; b < 4; ++b) {
-        const int r0 = (b / 2) * 3, c0 = (b % 2) * 3;
-        for (r = 0; r < 3; ++r) {
-            for (c = 0; c < 3; ++c) {
-                blk[b][3 * r + c] = X[6 * (r0 + r) + c0 + c];
-            }
+    aerogs_real A[9], B[9], D[9], Ar[9], Br[9], Dr[9], S[9], AS[9] = {0}, SB[9] = {0}, SAS[9] = {0}, T[9];
+    int r, c;
+    for (r = 0; r < 3; ++r) {
+        for (c = 0; c < 3; ++c) {
+            A[3 * r + c] = X[6 * r + c];
+            B[3 * r + c] = X[6 * r + 3 + c];
+            D[3 * r + c] = X[6 * (3 + r) + 3 + c];
         }
-        rb_conj3(R, blk[b], rot[b]);
     }
-    rb_skew(t, S);
-    rb_mul3(rot[0], S, AS);
-    rb_mul3(S, rot[0], SA);
-    rb_mul3(S, rot[1], SB);
-    rb_mul3(rot[2], S, CS);
-    rb_mul3(SA, S, SAS);
+    rb_conj(shape, R, A, Ar);
+    rb_conj(shape, R, B, Br);
+    rb_conj(shape, R, D, Dr);
+    if (!(shape & RB_T_ZERO)) {
+        rb_skew(t, S);
+        rb_mul3(Ar, S, AS);
+        rb_mul3(S, Br, SB);
+        rb_mul3(S, AS, SAS);
+    }
+    for (r = 0; r < 3; ++r) {
+        for (c = 0; c < 3; ++c) {
+            T[3 * r + c] = Br[3 * r + c] - AS[3 * r + c];
+        }
+    }
     for (r = 0; r < 3; ++r) {
         for (c = 0; c < 3; ++c) {
             const int e = 3 * r + c;
-            P[6 * r + c] += rot[0][e];
-            P[6 * r + 3 + c] += rot[1][e] - AS[e];
-            P[6 * (3 + r) + c] += rot[2][e] + SA[e];
-            P[6 * (3 + r) + 3 + c] += rot[3][e] + SB[e] - CS[e] - SAS[e];
+            P[6 * r + c] += Ar[e];
+            P[6 * r + 3 + c] += T[e];
+            P[6 * (3 + r) + c] += T[3 * c + r];
+            P[6 * (3 + r) + 3 + c] += Dr[e] + SB[e] + SB[3 * c + r] - SAS[e];
         }
     }
 }
@@ -425,6 +491,7 @@ int aerogs_aba(const aerogs_model *m, const aerogs_real payload[4], const aerogs
 {
     aerogs_real R[RB_NV][9], t[RB_NV][3], v[RB_NV][6], c[RB_NV][6], IA[RB_NV][36], pA[RB_NV][6];
     aerogs_real U[RB_NV][6], D[RB_NV], u[RB_NV], a[RB_NV][6];
+    int shape[RB_NV];
     const int n = m->n;
     int i, k, r;
     if (n > RB_NV) {
@@ -432,8 +499,8 @@ int aerogs_aba(const aerogs_model *m, const aerogs_real payload[4], const aerogs
     }
     for (i = 0; i < n; ++i) {
         const int p = m->parent[i], ci = m->q_index[i];
-        aerogs_real vp[6] = {0}, mass, h[3], I[9], Iv[6], col[6];
-        rb_joint_transform(m, i, q[ci], R[i], t[i]);
+        aerogs_real vp[6] = {0}, mass, h[3], I[9], Iv[6];
+        shape[i] = rb_joint_transform(m, i, q[ci], R[i], t[i]);
         if (p >= 0) {
             for (k = 0; k < 6; ++k) {
                 vp[k] = v[p][k];
@@ -443,12 +510,17 @@ int aerogs_aba(const aerogs_model *m, const aerogs_real payload[4], const aerogs
         rb_add_joint(m, i, qd[ci], v[i]);
         rb_cross_joint(m, i, v[i], qd[ci], c[i]);
         rb_body(m, payload, i, &mass, h, I);
-        for (k = 0; k < 6; ++k) { /* the 6 x 6 rigid-body inertia, column by column */
-            aerogs_real e[6] = {0};
-            e[k] = AG_LIT(1.0);
-            rb_inertia_mul(mass, h, I, e, col);
-            for (r = 0; r < 6; ++r) {
-                IA[i][6 * r + k] = col[r];
+        /* the 6 x 6 rigid-body inertia [m 1, -[h]x; [h]x, I_O] */
+        {
+            aerogs_real H[9];
+            rb_skew(h, H);
+            for (r = 0; r < 3; ++r) {
+                for (k = 0; k < 3; ++k) {
+                    IA[i][6 * r + k] = r == k ? mass : AG_LIT(0.0);
+                    IA[i][6 * r + 3 + k] = -H[3 * r + k];
+                    IA[i][6 * (3 + r) + k] = H[3 * r + k];
+                    IA[i][6 * (3 + r) + 3 + k] = I[3 * r + k];
+                }
             }
         }
         rb_inertia_mul(mass, h, I, v[i], Iv);
@@ -466,20 +538,23 @@ int aerogs_aba(const aerogs_model *m, const aerogs_real payload[4], const aerogs
         D[i] = rb_project(m, i, U[i]);
         u[i] = tau[m->q_index[i]] - rb_project(m, i, pA[i]);
         if (p >= 0) {
-            aerogs_real Ia[36], pa[6];
+            aerogs_real Ia[36], pa[6], Ud[6];
+            for (r = 0; r < 6; ++r) {
+                Ud[r] = U[i][r] / D[i];
+            }
             for (r = 0; r < 6; ++r) {
                 for (k = 0; k < 6; ++k) {
-                    Ia[6 * r + k] = IA[i][6 * r + k] - U[i][r] * U[i][k] / D[i];
+                    Ia[6 * r + k] = IA[i][6 * r + k] - U[i][r] * Ud[k];
                 }
             }
             for (r = 0; r < 6; ++r) {
-                aerogs_real s = pA[i][r] + U[i][r] * u[i] / D[i];
+                aerogs_real s = pA[i][r] + Ud[r] * u[i];
                 for (k = 0; k < 6; ++k) {
                     s += Ia[6 * r + k] * c[i][k];
                 }
                 pa[r] = s;
             }
-            rb_matrix_out(R[i], t[i], Ia, IA[p]);
+            rb_matrix_out(R[i], t[i], shape[i], Ia, IA[p]);
             rb_force_out(R[i], t[i], pa, pA[p]);
         }
     }

@@ -27,8 +27,9 @@
 
 #define AEROGS_JOINT_REVOLUTE 0
 #define AEROGS_JOINT_PRISMATIC 1
+#define AEROGS_PLACEMENT_IDENTITY 1
 
-typedef struct {
+typedef struct aerogs_model {
     int n;                             /* joints = degrees of freedom */
     const int *parent;                 /* [n], -1: the world */
     const int *kind;                   /* [n], AEROGS_JOINT_* */
@@ -38,7 +39,9 @@ typedef struct {
     const aerogs_real *translation;    /* [n][3] its origin in the parent's frame, m */
     const aerogs_real *mass;           /* [n] kg */
     const aerogs_real *com;            /* [n][3] centre of mass, joint frame, m */
-    const aerogs_real *inertia;        /* [n][6] about the CoM: xx, yy, zz, xy, xz, yz, kg m^2 */
+    const aerogs_real *inertia;        /* [n][6] about the joint origin: xx, yy, zz, xy, xz, yz, kg m^2 */
+    const int *flags;                  /* [n], 1: rotation[i] is exactly the identity; then
+                                          4 | k << 3 if also axis[i] = +-e_k exactly */
     aerogs_real gravity[3];            /* world frame, m/s^2 */
     int payload_joint;                 /* body carrying the payload */
     aerogs_real payload_rotation[9];   /* payload frame (centre, cuboid axes) in that body's */

@@ -1,13 +1,14 @@
 /* aerogs runtime library: the flight law (aerogs_law.c, unchanged) plus what the Python
  * package needs around it -- batched steps, computed torque, and the closed loop
- * (plant RK4 on the generated M and N, law at the control rate).  Not flight code:
+ * (plant RK4 on the generated M and N, or ABA over the design's model tables; law at the
+ * control rate).  Not flight code:
  * it uses clock_gettime for the per-step compute time. */
 #define _POSIX_C_SOURCE 199309L
 #define AEROGS_WITH_MASS_BIAS
+#define AEROGS_WITH_RBD
 #include <time.h>
 
 #include "aerogs_law.c"
-#include "aerogs_rbd.c"
 
 size_t ag_state_size(void) { return sizeof(aerogs_state); }
 size_t ag_real_size(void) { return sizeof(aerogs_real); }
@@ -84,6 +85,33 @@ void ag_computed_torque(const aerogs_real params[12], aerogs_real kp, aerogs_rea
     }
 }
 
+/* exact computed torque on the design's dynamics: the model tables (CRBA + RNEA) if it has
+ * them, else the generated paper dynamics */
+static void ag_computed_torque_design(const aerogs_design *d, aerogs_real kp, aerogs_real kd, const aerogs_real q[6],
+                                      const aerogs_real qd[6], const aerogs_real q_des[6],
+                                      const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
+                                      const aerogs_real payload[4], aerogs_real Q[6])
+{
+    aerogs_real M[36], N[6], y[6];
+    int i, j;
+    if (!d->model) {
+        ag_computed_torque(d->params, kp, kd, q, qd, q_des, qd_des, qdd_des, payload, Q);
+        return;
+    }
+    aerogs_crba(d->model, payload, q, M);
+    aerogs_bias(d->model, payload, q, qd, N);
+    for (i = 0; i < 6; ++i) {
+        y[i] = qdd_des[i] + kd * (qd_des[i] - qd[i]) + kp * (q_des[i] - q[i]);
+    }
+    for (i = 0; i < 6; ++i) {
+        aerogs_real s = AG_LIT(0.0);
+        for (j = 0; j < 6; ++j) {
+            s += M[6 * i + j] * y[j];
+        }
+        Q[i] = s + N[i];
+    }
+}
+
 /* Q = B(q) u */
 static void ag_generalized_force(const aerogs_real q[6], const aerogs_real u[6], aerogs_real Q[6])
 {
@@ -137,8 +165,10 @@ static int ag_forward_dynamics(const aerogs_real p[16], const aerogs_real q[6],
     return 1;
 }
 
-static void ag_acc(const aerogs_real p[16], const aerogs_real x[6], const aerogs_real v[6],
-                   const aerogs_real u[6], const aerogs_real dist[6], aerogs_real a[6])
+/* the plant's accelerations: ABA over the model tables if `model` is given (p[12..15]
+ * the payload), else the generated M, N and a Cholesky solve */
+static void ag_acc(const aerogs_model *model, const aerogs_real p[16], const aerogs_real x[6],
+                   const aerogs_real v[6], const aerogs_real u[6], const aerogs_real dist[6], aerogs_real a[6])
 {
     aerogs_real Q[6];
     int i;
@@ -146,7 +176,9 @@ static void ag_acc(const aerogs_real p[16], const aerogs_real x[6], const aerogs
     for (i = 0; i < 6; ++i) {
         Q[i] += dist[i];
     }
-    if (!ag_forward_dynamics(p, x, v, Q, a)) {
+    if (model) {
+        aerogs_aba(model, p + 12, x, v, Q, a);
+    } else if (!ag_forward_dynamics(p, x, v, Q, a)) {
         for (i = 0; i < 6; ++i) {
             a[i] = AG_LIT(0.0) / AG_LIT(0.0);
         }
@@ -154,33 +186,55 @@ static void ag_acc(const aerogs_real p[16], const aerogs_real x[6], const aerogs
 }
 
 /* fixed-step RK4 over `steps` steps of h with u held (the Pinocchio plant's scheme) */
-void ag_integrate(const aerogs_real p[16], aerogs_real x[6], aerogs_real v[6], const aerogs_real u[6],
-                  const aerogs_real dist[6], aerogs_real h, int steps)
+static void ag_rk4(const aerogs_model *model, const aerogs_real p[16], aerogs_real x[6], aerogs_real v[6],
+                   const aerogs_real u[6], const aerogs_real dist[6], aerogs_real h, int steps)
 {
     aerogs_real k1v[6], k2q[6], k2v[6], k3q[6], k3v[6], k4q[6], k4v[6], xt[6];
     int s, i;
     for (s = 0; s < steps; ++s) {
-        ag_acc(p, x, v, u, dist, k1v);
+        ag_acc(model, p, x, v, u, dist, k1v);
         for (i = 0; i < 6; ++i) {
             k2q[i] = v[i] + AG_LIT(0.5) * h * k1v[i];
             xt[i] = x[i] + AG_LIT(0.5) * h * v[i];
         }
-        ag_acc(p, xt, k2q, u, dist, k2v);
+        ag_acc(model, p, xt, k2q, u, dist, k2v);
         for (i = 0; i < 6; ++i) {
             k3q[i] = v[i] + AG_LIT(0.5) * h * k2v[i];
             xt[i] = x[i] + AG_LIT(0.5) * h * k2q[i];
         }
-        ag_acc(p, xt, k3q, u, dist, k3v);
+        ag_acc(model, p, xt, k3q, u, dist, k3v);
         for (i = 0; i < 6; ++i) {
             k4q[i] = v[i] + h * k3v[i];
             xt[i] = x[i] + h * k3q[i];
         }
-        ag_acc(p, xt, k4q, u, dist, k4v);
+        ag_acc(model, p, xt, k4q, u, dist, k4v);
         for (i = 0; i < 6; ++i) {
             x[i] = x[i] + (h / AG_LIT(6.0)) * (v[i] + AG_LIT(2.0) * k2q[i] + AG_LIT(2.0) * k3q[i] + k4q[i]);
             v[i] = v[i] + (h / AG_LIT(6.0)) * (k1v[i] + AG_LIT(2.0) * k2v[i] + AG_LIT(2.0) * k3v[i] + k4v[i]);
         }
     }
+}
+
+/* the generated paper plant (kept for callers of the original interface) */
+void ag_integrate(const aerogs_real p[16], aerogs_real x[6], aerogs_real v[6], const aerogs_real u[6],
+                  const aerogs_real dist[6], aerogs_real h, int steps)
+{
+    ag_rk4(0, p, x, v, u, dist, h, steps);
+}
+
+/* the plant of one design: its model tables, or the generated dynamics */
+void ag_integrate_design(const aerogs_design *d, const aerogs_real payload[4], aerogs_real x[6], aerogs_real v[6],
+                         const aerogs_real u[6], const aerogs_real dist[6], aerogs_real h, int steps)
+{
+    aerogs_real p[16];
+    int i;
+    for (i = 0; i < 12; ++i) {
+        p[i] = d->params[i];
+    }
+    for (i = 0; i < 4; ++i) {
+        p[12 + i] = payload[i];
+    }
+    ag_rk4(d->model, p, x, v, u, dist, h, steps);
 }
 
 static double ag_now(void)
@@ -242,25 +296,94 @@ double ag_bench(const aerogs_design *d, aerogs_state *st, int what, int n, int r
                 for (i = 0; i < 6; ++i) {
                     st->qd_filtered[i] += d->alpha * (qd[r6 + i] - st->qd_filtered[i]);
                 }
-                ag_computed_torque(d->params, ct_kp, ct_kd, q + r6, st->qd_filtered, q_des + r6, qd_des + r6,
-                                   qdd_des + r6, pay, out.Q);
+                ag_computed_torque_design(d, ct_kp, ct_kd, q + r6, st->qd_filtered, q_des + r6, qd_des + r6,
+                                          qdd_des + r6, pay, out.Q);
                 aerogs_actuate(d, q + r6, &out);
                 sum += out.thrust[0];
             } else {
-                aerogs_real p[16], x[6], v[6];
-                for (i = 0; i < 12; ++i) {
-                    p[i] = d->params[i];
-                }
-                for (i = 0; i < 4; ++i) {
-                    p[12 + i] = pay[i];
-                }
+                aerogs_real x[6], v[6];
                 for (i = 0; i < 6; ++i) {
                     x[i] = q[r6 + i];
                     v[i] = qd[r6 + i];
                 }
-                ag_integrate(p, x, v, q_des + r6, qd_des + r6, h, 1);
+                ag_integrate_design(d, pay, x, v, q_des + r6, qd_des + r6, h, 1);
                 sum += x[0];
             }
+        }
+    }
+    *checksum = sum;
+    return (ag_now() - t0) / ((double)reps * (double)n);
+}
+
+/* Benchmark of the rigid-body algorithms: mean seconds per call over `reps` passes of n
+ * states (rows of `nv` values; payload rows of 4).  what: 0 N by RNEA, 1 G by RNEA, 2 M by
+ * CRBA, 3 qdd by ABA, 4 qdd by CRBA + RNEA + Cholesky (all over the tables m); 10-13 the
+ * same quantities from the generated paper dynamics (params p[12]; 13: M, N, Cholesky). */
+double ag_bench_rbd(const aerogs_model *m, const aerogs_real p12[12], int what, int n, int reps, int nv,
+                    const aerogs_real *q, const aerogs_real *qd, const aerogs_real *tau, const aerogs_real *payload,
+                    double *checksum)
+{
+    aerogs_real out[AEROGS_NV_MAX * AEROGS_NV_MAX], p[16];
+    double t0, sum = 0.0;
+    int r, b, i;
+    for (i = 0; i < 12; ++i) {
+        p[i] = p12[i];
+    }
+    t0 = ag_now();
+    for (r = 0; r < reps; ++r) {
+        for (b = 0; b < n; ++b) {
+            const aerogs_real *x = q + (long)nv * b, *v = qd + (long)nv * b, *f = tau + (long)nv * b;
+            const aerogs_real *pay = payload + 4L * b;
+            switch (what) {
+            case 0: aerogs_bias(m, pay, x, v, out); break;
+            case 1: aerogs_gravity(m, pay, x, out); break;
+            case 2: aerogs_crba(m, pay, x, out); break;
+            case 3: aerogs_aba(m, pay, x, v, f, out); break;
+            case 4: {
+                aerogs_real M[AEROGS_NV_MAX * AEROGS_NV_MAX], N[AEROGS_NV_MAX], L[AEROGS_NV_MAX * AEROGS_NV_MAX];
+                int j, k, c;
+                aerogs_crba(m, pay, x, M);
+                aerogs_bias(m, pay, x, v, N);
+                for (j = 0; j < nv; ++j) {
+                    for (k = 0; k <= j; ++k) {
+                        aerogs_real s = M[nv * j + k];
+                        for (c = 0; c < k; ++c) {
+                            s -= L[nv * j + c] * L[nv * k + c];
+                        }
+                        L[nv * j + k] = j == k ? AG_SQRT(s) : s / L[nv * k + k];
+                    }
+                }
+                for (j = 0; j < nv; ++j) {
+                    aerogs_real s = f[j] - N[j];
+                    for (c = 0; c < j; ++c) {
+                        s -= L[nv * j + c] * out[c];
+                    }
+                    out[j] = s / L[nv * j + j];
+                }
+                for (j = nv - 1; j >= 0; --j) {
+                    aerogs_real s = out[j];
+                    for (c = j + 1; c < nv; ++c) {
+                        s -= L[nv * c + j] * out[c];
+                    }
+                    out[j] = s / L[nv * j + j];
+                }
+                break;
+            }
+            default:
+                for (i = 0; i < 4; ++i) {
+                    p[12 + i] = pay[i];
+                }
+                if (what == 10) {
+                    ag_bias_forces(x, v, p, out);
+                } else if (what == 11) {
+                    ag_gravity(x, p, out);
+                } else if (what == 12) {
+                    ag_mass_matrix(x, p, out);
+                } else {
+                    ag_forward_dynamics(p, x, v, f, out);
+                }
+            }
+            sum += out[0];
         }
     }
     *checksum = sum;
@@ -291,7 +414,7 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
                 long long *log_nb, double *log_w, unsigned char *log_sat, double *log_ct,
                 double *x_end, int *failed)
 {
-    double x[6], v[6], p[16];
+    double x[6], v[6];
     int i, j;
     const double alpha = d->alpha;
     aerogs_reset(st);
@@ -299,9 +422,6 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
     for (j = 0; j < 6; ++j) {
         x[j] = q0[j];
         v[j] = qd0[j];
-    }
-    for (j = 0; j < 12; ++j) {
-        p[j] = d->params[j];
     }
     for (i = 0; i < c->n_steps; ++i) {
         aerogs_output out;
@@ -333,8 +453,8 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
                     st->qd_filtered[j] += alpha * (mqd[j] - st->qd_filtered[j]);
                 }
             }
-            ag_computed_torque(d->params, c->ct_kp, c->ct_kd, mq, st->qd_filtered, q_des + r6, qd_des + r6,
-                               qdd_des + r6, pay_decl + 4L * i, out.Q);
+            ag_computed_torque_design(d, c->ct_kp, c->ct_kd, mq, st->qd_filtered, q_des + r6, qd_des + r6,
+                                      qdd_des + r6, pay_decl + 4L * i, out.Q);
             aerogs_actuate(d, mq, &out);
         }
         log_ct[i] = ag_now() - t0;
@@ -352,10 +472,7 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
                 log_w[(long)c->k_log * i + j] = out.weight[j];
             }
         }
-        for (j = 0; j < 4; ++j) {
-            p[12 + j] = pay_true[4L * i + j];
-        }
-        ag_integrate(p, x, v, out.u, dist + r6, c->h, c->substeps);
+        ag_integrate_design(d, pay_true + 4L * i, x, v, out.u, dist + r6, c->h, c->substeps);
         for (j = 0; j < 6; ++j) {
             const double e = fabs(x[j] - q_des[r6 + 6 + j]);
             if (!(x[j] - x[j] == 0.0) || !(v[j] - v[j] == 0.0)) {
