@@ -451,3 +451,35 @@ def test_table_path_loop_equals_generated_loop(cfg, arts, name):
     assert np.max(np.abs(tab.qd - gen.qd)) <= 1e-9
     assert _rel(tab.u, gen.u) <= 1e-10
     np.testing.assert_array_equal(tab.neighbors, gen.neighbors)
+
+
+def test_c_actuation_with_six_rotors_equals_minimum_norm_allocation(cfg, arts):
+    """r = 6 coplanar rotors: thrusts = clip(A^+ [T, tau_B]), applied wrench A thrusts."""
+    import dataclasses
+
+    from aerogs_cli.compiled import CDesign, CFlightController
+    from aerogs_cli.control import Actuation, FlightController
+    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.model import inputs_from_force
+
+    bc = build_controller("scheduled", cfg, **arts)
+    ang = np.pi / 6 + np.pi / 3 * np.arange(6)
+    pos = 0.4 * np.column_stack([np.cos(ang), np.sin(ang)])
+    spin = np.where(np.arange(6) % 2 == 0, 1.0, -1.0)
+    A = np.vstack([np.ones(6), pos[:, 1], -pos[:, 0], -spin * 0.016])
+    P = np.linalg.pinv(A)
+    tab = dataclasses.replace(_tables(cfg, bc, arts), alloc=A, alloc_inv=P, thrust_max=12.0)
+    fc = CFlightController(CDesign(tab))
+    py = FlightController(bc.controller, Actuation(cfg.model, saturation=True), cfg.tune.T, 1 / cfg.simulate.control_rate)
+    states = _trajectory_states(cfg, n=200, seed=4)
+    saturated = 0
+    for i in range(200):
+        row = [a[i] for a in states]
+        c, p = fc.step(*row), py.step(*row)
+        u = inputs_from_force(row[0][None], p.Q[None])[0]
+        raw = P @ u[:4]
+        want = np.clip(raw, tab.thrust_min, tab.thrust_max)
+        saturated += bool(np.any(raw != want))
+        np.testing.assert_allclose(c.rotor_thrusts, want, rtol=0, atol=1e-12 * np.max(np.abs(want)))
+        np.testing.assert_allclose(c.u[:4], A @ want, rtol=0, atol=1e-11 * np.max(np.abs(A @ want)))
+    assert 0 < saturated < 200  # both branches seen

@@ -63,11 +63,12 @@ typedef struct {
     const unsigned char *labels;
     int label_bits;
     REAL params[16];
-    REAL alloc[16];
-    REAL alloc_inv[16];
+    REAL alloc[32];
+    REAL alloc_inv[32];
     REAL thrust_min, thrust_max, joint_torque_max;
     int saturation;
     REAL alpha;
+    int n_rotors;
     const aerogs_model *model;
 } aerogs_design;
 

@@ -121,7 +121,7 @@ def simulate_compiled(
         }  # fmt: skip
         a = {name: np.ascontiguousarray(v, dtype=float) for name, v in arrays.items()}
         logs = {name: np.zeros((n, 6)) for name in ("q", "qd", "u", "Q")}
-        thrust, nb, w = np.zeros((n, 4)), np.zeros((n, k), np.int64), np.zeros((n, k))
+        thrust, nb, w = np.zeros((n, tab.n_rotors)), np.zeros((n, k), np.int64), np.zeros((n, k))
         sat, ct, x_end = np.zeros(n, np.uint8), np.zeros(n), np.zeros(12)
         failed = ffi.new("int *")
         state = design.new_states(1)

@@ -75,9 +75,14 @@ class CDesign:
             s.label_bits = lk.label_bits
         for i, v in enumerate(t.params):
             s.params[i] = float(v)
-        for i in range(16):
-            s.alloc[i] = float(t.alloc.ravel()[i])
-            s.alloc_inv[i] = float(t.alloc_inv.ravel()[i])
+        if t.n_rotors > 8:
+            from ..errors import InputError
+
+            raise InputError(f"the compiled law flies at most 8 rotors, this airframe has {t.n_rotors}")
+        for i, (a, b) in enumerate(zip(np.ravel(t.alloc), np.ravel(t.alloc_inv))):
+            s.alloc[i] = float(a)
+            s.alloc_inv[i] = float(b)
+        s.n_rotors = t.n_rotors
         s.thrust_min, s.thrust_max, s.joint_torque_max = t.thrust_min, t.thrust_max, t.joint_torque_max
         s.saturation = int(t.saturation)
         s.alpha = t.alpha
@@ -112,7 +117,7 @@ class _Stepper:
         dt = d.dtype
         q, qd, q_des, qd_des, qdd_des, payload = _rows(dt, q, qd, q_des, qd_des, qdd_des, payload)
         n, k = len(q), d.tables.k
-        thrust, u, Q = np.zeros((n, 4), dt), np.zeros((n, 6), dt), np.zeros((n, 6), dt)
+        thrust, u, Q = np.zeros((n, d.tables.n_rotors), dt), np.zeros((n, 6), dt), np.zeros((n, 6), dt)
         cl, w, sat = np.zeros((n, k), np.int64), np.zeros((n, k), dt), np.zeros(n, np.uint8)
         p = d.ptr
         d.runtime.lib.ag_step_rows(d.struct, states, n, p(q), p(qd), p(q_des), p(qd_des), p(qdd_des), p(payload),

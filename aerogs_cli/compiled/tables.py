@@ -37,7 +37,8 @@ class LawTables:
     lookup : LookupTables or None
     params : ndarray, shape (12,)
         ``[m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g]`` (kg, kg m^2, m, m/s^2).
-    alloc, alloc_inv : ndarray, shape (4, 4)
+    alloc, alloc_inv : ndarray, shape (4, r) and (r, 4)
+        Rotor thrusts to ``[T_sum, tau_B]`` and its minimum-norm inverse.
     thrust_min, thrust_max, joint_torque_max : float
         N, N, N m.
     saturation : bool
@@ -83,6 +84,11 @@ class LawTables:
             iu = np.triu_indices(6)
             return m[:, iu[0], iu[1]]
         return m.reshape(len(m), 36)
+
+    @property
+    def n_rotors(self) -> int:
+        """Rotors r (``alloc`` is 4 x r)."""
+        return int(np.shape(self.alloc)[1])
 
     @property
     def k(self) -> int:

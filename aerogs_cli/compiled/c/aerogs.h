@@ -36,6 +36,9 @@ typedef double aerogs_real;
 #ifndef AEROGS_HEAP_MAX
 #define AEROGS_HEAP_MAX 4096 /* best-first frontier of the sample lookup */
 #endif
+#ifndef AEROGS_ROTORS_MAX
+#define AEROGS_ROTORS_MAX 4 /* rotors of the airframe */
+#endif
 #define AEROGS_KEY_MAX 16 /* lookup key dimensions */
 
 #define AEROGS_LOOKUP_CENTROIDS 0
@@ -84,11 +87,12 @@ typedef struct {
     /* model and actuation */
     aerogs_real params[16];         /* [m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g,
                                        m_p, a, b, c]; the payload entries are per step */
-    aerogs_real alloc[16];          /* [T_sum, tau_B] = alloc [T1..T4], row-major 4 x 4 */
-    aerogs_real alloc_inv[16];      /* its inverse */
+    aerogs_real alloc[4 * AEROGS_ROTORS_MAX];     /* [T_sum, tau_B] = alloc [T1..Tr], row-major 4 x r */
+    aerogs_real alloc_inv[4 * AEROGS_ROTORS_MAX]; /* its (minimum-norm) inverse, row-major r x 4 */
     aerogs_real thrust_min, thrust_max, joint_torque_max; /* N, N, N m */
     int saturation;                 /* clip thrusts and joint torques */
     aerogs_real alpha;              /* velocity filter: qf += alpha (qd - qf) */
+    int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online (and the
      * compiled loop's plant) come from RNEA / ABA over the tables; NULL: the paper
@@ -129,7 +133,7 @@ typedef struct {
 
 /* One step's output. */
 typedef struct {
-    aerogs_real thrust[4];          /* rotor thrusts T1..T4, N (saturated) */
+    aerogs_real thrust[AEROGS_ROTORS_MAX]; /* rotor thrusts T1..Tr, N (saturated) */
     aerogs_real joint_torque[2];    /* tau_j1, tau_j2, N m (saturated) */
     aerogs_real u[6];               /* [T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2] applied */
     aerogs_real Q[6];               /* generalised force the law asked for */

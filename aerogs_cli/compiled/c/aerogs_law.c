@@ -546,7 +546,8 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
     const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
     const aerogs_real *Q = out->Q;
     const aerogs_real a = (Q[3] + st * Q[1]) / ct;
-    aerogs_real u[6], raw[4];
+    const int r = d->n_rotors > 0 ? d->n_rotors : 4;
+    aerogs_real u[6], raw[AEROGS_ROTORS_MAX];
     int i, j, sat = 0;
     u[0] = Q[0] / (cp * ct);
     u[1] = Q[1];
@@ -554,14 +555,14 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
     u[3] = -sp * Q[2] + cp * a;
     u[4] = Q[4];
     u[5] = Q[5];
-    for (i = 0; i < 4; ++i) {
+    for (i = 0; i < r; ++i) {
         raw[i] = AG_LIT(0.0);
         for (j = 0; j < 4; ++j) {
             raw[i] += d->alloc_inv[4 * i + j] * u[j];
         }
     }
     if (!d->saturation) {
-        for (i = 0; i < 4; ++i) {
+        for (i = 0; i < r; ++i) {
             out->thrust[i] = raw[i];
         }
         for (i = 0; i < 6; ++i) {
@@ -572,7 +573,7 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
         out->saturated = 0;
         return;
     }
-    for (i = 0; i < 4; ++i) {
+    for (i = 0; i < r; ++i) {
         aerogs_real t = raw[i];
         if (t < d->thrust_min || t > d->thrust_max) {
             sat = 1;
@@ -582,8 +583,8 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
     }
     for (i = 0; i < 4; ++i) {
         aerogs_real s = AG_LIT(0.0);
-        for (j = 0; j < 4; ++j) {
-            s += d->alloc[4 * i + j] * out->thrust[j];
+        for (j = 0; j < r; ++j) {
+            s += d->alloc[r * i + j] * out->thrust[j];
         }
         out->u[i] = s;
     }

@@ -6,9 +6,12 @@
 #define _POSIX_C_SOURCE 199309L
 #define AEROGS_WITH_MASS_BIAS
 #define AEROGS_WITH_RBD
+#define AEROGS_ROTORS_MAX 8
 #include <time.h>
 
 #include "aerogs_law.c"
+
+#define AG_ROTORS(d) ((d)->n_rotors > 0 ? (d)->n_rotors : 4)
 
 size_t ag_state_size(void) { return sizeof(aerogs_state); }
 size_t ag_real_size(void) { return sizeof(aerogs_real); }
@@ -39,8 +42,8 @@ void ag_step_rows(const aerogs_design *d, aerogs_state *states, int n, const aer
         } else {
             aerogs_step_design(d, &states[b], q + r6, qd + r6, q_des + r6, qd_des + r6,
                                qdd_des + r6, payload + 4L * b, &out);
-            for (i = 0; i < 4; ++i) {
-                thrust[4L * b + i] = out.thrust[i];
+            for (i = 0; i < AG_ROTORS(d); ++i) {
+                thrust[(long)AG_ROTORS(d) * b + i] = out.thrust[i];
             }
             for (i = 0; i < 6; ++i) {
                 u[r6 + i] = out.u[i];
@@ -259,7 +262,7 @@ double ag_bench(const aerogs_design *d, aerogs_state *st, int what, int n, int r
     aerogs_output out;
     aerogs_real sched[12];
     aerogs_reset(st);
-    for (i = 0; i < 4; ++i) {
+    for (i = 0; i < AEROGS_ROTORS_MAX; ++i) {
         out.thrust[i] = AG_LIT(0.0);
     }
     if (what == 2) { /* clusters of the first state, fixed */
@@ -461,8 +464,8 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
         for (j = 0; j < 6; ++j) {
             log_u[r6 + j] = out.u[j];
         }
-        for (j = 0; j < 4; ++j) {
-            log_thrust[4L * i + j] = out.thrust[j];
+        for (j = 0; j < AG_ROTORS(d); ++j) {
+            log_thrust[(long)AG_ROTORS(d) * i + j] = out.thrust[j];
         }
         log_sat[i] = (unsigned char)out.saturated;
         ag_generalized_force(x, out.u, log_Q + r6);
