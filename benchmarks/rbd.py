@@ -36,16 +36,16 @@ sys.path.insert(0, str(ROOT))
 
 import pinocchio as pin  # noqa: E402
 
-from aerogs_cli.compiled import load_runtime, read_design_artifacts  # noqa: E402
-from aerogs_cli.compiled.closed_loop import c_design_for, simulate_compiled  # noqa: E402
-from aerogs_cli.compiled.model_tables import paper_tables, tables_from_pinocchio  # noqa: E402
-from aerogs_cli.compiled.rbd import CModel  # noqa: E402
-from aerogs_cli.compiled.tables import model_params  # noqa: E402
-from aerogs_cli.config import load_config  # noqa: E402
-from aerogs_cli.control.factory import build_controller  # noqa: E402
-from aerogs_cli.model import PinocchioPlant  # noqa: E402
+from aerogs_cli.flight import load_runtime, read_design_artifacts  # noqa: E402
+from aerogs_cli.flight.closed_loop import c_design_for, simulate_compiled  # noqa: E402
+from aerogs_cli.flight.model_tables import paper_tables, tables_from_pinocchio  # noqa: E402
+from aerogs_cli.flight.rbd import CModel  # noqa: E402
+from aerogs_cli.flight.tables import model_params  # noqa: E402
+from aerogs_cli.core.config import load_config  # noqa: E402
+from aerogs_cli.laws.factory import build_controller  # noqa: E402
+from aerogs_cli.airframe import PinocchioPlant  # noqa: E402
 from aerogs_cli.simulation.simulator import batch_inputs  # noqa: E402
-from aerogs_cli.validation import mc_scenarios  # noqa: E402
+from aerogs_cli.validation.checks import mc_scenarios  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results"
 DATA = ROOT / "tests" / "data"
@@ -268,8 +268,8 @@ def instruction_counts(tables, params) -> dict[str, int] | None:
     import subprocess
     import tempfile
 
-    from aerogs_cli.compiled.build import C_DIR, CFLAGS, compiler
-    from aerogs_cli.compiled.model_tables import render_c
+    from aerogs_cli.flight.build import C_DIR, CFLAGS, compiler
+    from aerogs_cli.flight.model_tables import render_c
 
     if shutil.which("valgrind") is None:
         return None

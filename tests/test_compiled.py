@@ -435,9 +435,9 @@ def test_packed_labels_decode_to_the_labels(K):
 def test_table_path_loop_equals_generated_loop(cfg, arts, name):
     """The same closed loop with plant (ABA), gravity online and computed torque from the
     paper airframe's model tables instead of the generated dynamics."""
-    from aerogs_cli.compiled.closed_loop import simulate_compiled
-    from aerogs_cli.compiled.model_tables import paper_tables
-    from aerogs_cli.control.factory import build_controller
+    from aerogs_cli.flight.closed_loop import simulate_compiled
+    from aerogs_cli.flight.model_tables import paper_tables
+    from aerogs_cli.laws.factory import build_controller
     from aerogs_cli.simulation.simulator import batch_inputs
 
     bc = build_controller(name, cfg, **arts)
@@ -457,10 +457,10 @@ def test_c_actuation_with_six_rotors_equals_minimum_norm_allocation(cfg, arts):
     """r = 6 coplanar rotors: thrusts = clip(A^+ [T, tau_B]), applied wrench A thrusts."""
     import dataclasses
 
-    from aerogs_cli.compiled import CDesign, CFlightController
-    from aerogs_cli.control import Actuation, FlightController
-    from aerogs_cli.control.factory import build_controller
-    from aerogs_cli.model import inputs_from_force
+    from aerogs_cli.flight import CDesign, CFlightController
+    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.airframe import inputs_from_force
 
     bc = build_controller("scheduled", cfg, **arts)
     ang = np.pi / 6 + np.pi / 3 * np.arange(6)

@@ -14,11 +14,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from aerogs_cli.compiled.model_tables import ModelTables, paper_tables, tables_from_pinocchio
-from aerogs_cli.config import ModelConfig
-from aerogs_cli.errors import CompilerError, InputError
-from aerogs_cli.model import dynamics as dyn
-from aerogs_cli.model.pinocchio_plant import PinocchioPlant
+from aerogs_cli.flight.model_tables import ModelTables, paper_tables, tables_from_pinocchio
+from aerogs_cli.core.config import ModelConfig
+from aerogs_cli.core.errors import CompilerError, InputError
+from aerogs_cli.airframe import dynamics as dyn
+from aerogs_cli.airframe.pinocchio_plant import PinocchioPlant
 
 DATA = Path(__file__).parent / "data"
 URDFS = {
@@ -30,7 +30,7 @@ EULER = [0, 3, 2, 1]  # pinocchio's held-root order [z, psi, theta, phi] <-> the
 
 @pytest.fixture(scope="module")
 def cmodel():
-    from aerogs_cli.compiled.rbd import CModel
+    from aerogs_cli.flight.rbd import CModel
 
     try:
         CModel(paper_tables(ModelConfig()))
@@ -274,8 +274,8 @@ def test_rendered_tables_compile_pedantic_and_equal_the_library(cmodel, tmp_path
     """The const-table export of a URDF airframe, built alone with the strict flags."""
     import subprocess
 
-    from aerogs_cli.compiled.build import C_DIR, compiler
-    from aerogs_cli.compiled.model_tables import render_c
+    from aerogs_cli.flight.build import C_DIR, compiler
+    from aerogs_cli.flight.model_tables import render_c
 
     tables, *_ = _urdf_models("borinot")
     (tmp_path / "tables.h").write_text(render_c(tables, "airframe"))

@@ -78,6 +78,7 @@ def simulate_compiled(
     T: float,
     progress: Callable[[str, int, int], None] | None = None,
     model_tables: ModelTables | None = None,
+    design: CDesign | None = None,
 ) -> list[SimulationResult | DivergenceError]:
     """Run the scenarios of ``inp`` in C; returns, per scenario, its log or its divergence.
 
@@ -93,13 +94,19 @@ def simulate_compiled(
     model_tables : ModelTables, optional
         Plant (ABA), gravity online and computed torque from the C rigid-body algorithms
         over these tables; default: the paper airframe's generated dynamics.
+    design : CDesign, optional
+        A prepared C design (law, actuation and model tables) to fly instead of the one
+        built from ``controller`` and ``model`` (an airframe with its own rotors and
+        limits); ``controller`` then only names the law kind.
 
     Raises
     ------
     CompilerError
         The runtime library cannot be built.
     """
-    design = c_design_for(controller, model, saturation=cfg.saturation, T=T, dt=inp.dt_c, model_tables=model_tables)
+    if design is None:
+        design = c_design_for(controller, model, saturation=cfg.saturation, T=T, dt=inp.dt_c,
+                              model_tables=model_tables)  # fmt: skip
     rt = design.runtime
     ffi, lib = rt.ffi, rt.lib
     tab = design.tables

@@ -76,7 +76,7 @@ class CDesign:
         for i, v in enumerate(t.params):
             s.params[i] = float(v)
         if t.n_rotors > 8:
-            from ..errors import InputError
+            from ..core.errors import InputError
 
             raise InputError(f"the compiled law flies at most 8 rotors, this airframe has {t.n_rotors}")
         for i, (a, b) in enumerate(zip(np.ravel(t.alloc), np.ravel(t.alloc_inv))):

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..core.errors import InputError
 
 __all__ = ["ModelTables", "REVOLUTE", "PRISMATIC", "EULER_ROOT", "paper_tables", "tables_from_pinocchio", "render_c"]
 
@@ -350,7 +350,7 @@ def render_c(tables: ModelTables, name: str = "aerogs_airframe") -> str:
         raise InputError(f"{name!r} is not a C identifier")
     f = tables.flat()
     real = lambda v: repr(float(v)) if float(v) != 0.0 else "0.0"  # noqa: E731  (repr: shortest exact)
-    lines = [f"/* model tables of a {tables.n}-joint tree (aerogs_cli/compiled/model_tables.py): "
+    lines = [f"/* model tables of a {tables.n}-joint tree (aerogs_cli/flight/model_tables.py): "
              + ", ".join(tables.names) + " */"]  # fmt: skip
     for key in ("parent", "kind", "q_index", "flags"):
         lines.append(f"static const int {name}_{key}[{tables.n}] = {_c_list(f[key], lambda v: str(int(v)))};")

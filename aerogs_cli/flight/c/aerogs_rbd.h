@@ -2,7 +2,7 @@
  *
  * A model is a tree of n one-degree-of-freedom joints (revolute or prismatic about a unit
  * axis of the joint's frame), parents before children, given as const tables
- * (aerogs_model, exported by aerogs_cli/compiled/model_tables.py).  The algorithms are
+ * (aerogs_model, exported by aerogs_cli/flight/model_tables.py).  The algorithms are
  * Featherstone's, with spatial vectors in each joint's frame, linear part first:
  *   aerogs_rnea      inverse dynamics tau = M qdd + C qd + G  (qd or qdd may be NULL: zero)
  *   aerogs_bias      N = C qd + G

@@ -1,0 +1,161 @@
+"""The compiled closed loop on a URDF airframe (Borinot: 2-DOF arm, six rotors) against a
+Pinocchio-integrated loop with the same controller.
+
+The compiled loop runs the C law (exact computed torque over the model tables: CRBA and
+RNEA), the C actuation (six rotors, minimum-norm allocation, saturation) and the C plant
+(RK4 on ABA over the tables). The reference loop is written here in Python, step for step
+the loop of ``simulation.simulate_batch`` (noise, delay, velocity filter, zero-order hold),
+with Pinocchio's own model of the URDF (composite root ``[PZ, RZ, RY, RX]``) for the law's
+M and N and the plant's ``aba``: independent of the tables and of the C code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from aerogs_cli.core.config import PayloadEvent, ScenarioConfig, SineRef, load_config
+from aerogs_cli.core.errors import CompilerError
+
+from .conftest import QUICK
+
+URDF = Path(__file__).parent / "data" / "borinot_flying_arm_2.urdf"
+GRASP = "flying_arm_2__ee"
+PERM = np.array([0, 3, 2, 1, 4, 5])  # project <-> pinocchio order of the held root (an involution)
+WN = 12.0
+# Borinot's six rotors (radius 0.185 m), spins and torque ratio of its published Gazebo model
+_ANG = np.deg2rad([-90.0, 90.0, 30.0, 210.0, -30.0, 150.0])
+POS = 0.185 * np.column_stack([np.cos(_ANG), np.sin(_ANG)])
+SPIN = np.array([-1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
+K_TORQUE, THRUST_MAX, JOINT_MAX = 0.016894178436859097, 19.23, 2.5
+
+
+def _allocation():
+    A = np.vstack([np.ones(6), POS[:, 1], -POS[:, 0], -SPIN * K_TORQUE])
+    return A, np.linalg.pinv(A)
+
+
+def _pinocchio():
+    root = pin.JointModelComposite(pin.JointModelPZ())
+    for j in (pin.JointModelRZ(), pin.JointModelRY(), pin.JointModelRX()):
+        root.addJoint(j)
+    m = pin.buildModelFromUrdf(str(URDF), root)
+    f = m.frames[m.getFrameId(GRASP)]
+    return m, int(f.parentJoint), f.placement
+
+
+class _Reference:
+    """Pinocchio model of the airframe with a settable cuboid payload (project order in and out)."""
+
+    def __init__(self):
+        self.m, self.joint, self.place = _pinocchio()
+        self.d = self.m.createData()
+        self.base = self.m.inertias[self.joint].copy()
+        self.payload = None
+
+    def set_payload(self, p):
+        if self.payload is not None and np.array_equal(p, self.payload):
+            return
+        mp, a, b, c = p
+        R = self.place.rotation
+        D = (mp / 12.0) * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+        self.m.inertias[self.joint] = self.base + pin.Inertia(mp, self.place.translation.copy(), R @ D @ R.T)
+        self.payload = np.array(p, float)
+
+    def mass_bias(self, q, qd):
+        qp, vp = q[PERM], qd[PERM]
+        M = pin.crba(self.m, self.d, qp)
+        M = np.triu(M) + np.triu(M, 1).T
+        return M[np.ix_(PERM, PERM)], pin.nonLinearEffects(self.m, self.d, qp, vp)[PERM]
+
+    def aba(self, q, qd, tau):
+        return pin.aba(self.m, self.d, q[PERM], qd[PERM], tau[PERM])[PERM]
+
+
+def _B(q, u):
+    from aerogs_cli.airframe import generalized_force
+
+    return generalized_force(q[None], u[None])[0]
+
+
+def _reference_loop(inp, sim, alpha, kp, kd):
+    """simulate_batch's loop, one scenario, computed torque, Pinocchio law and plant."""
+    from aerogs_cli.airframe import inputs_from_force
+
+    A, P = _allocation()
+    law, plant = _Reference(), _Reference()
+    x, v = inp.x_q[0].copy(), inp.x_qd[0].copy()
+    n, h = inp.n, inp.h
+    log_q, log_u = np.zeros((n, 6)), np.zeros((n, 6))
+    hist, qf = [], None
+    for i in range(n):
+        log_q[i] = x
+        hist.append((x + inp.noise_q[0, i], v + inp.noise_qd[0, i]))
+        mq, mqd = hist[max(0, i - sim.delay_steps)]
+        qf = mqd.copy() if qf is None else qf + alpha * (mqd - qf)
+        law.set_payload(inp.pay_decl[0, i])
+        M, N = law.mass_bias(mq, qf)
+        Q = M @ (inp.qdd_des[0, i] + kd * (inp.qd_des[0, i] - qf) + kp * (inp.q_des[0, i] - mq)) + N
+        u = inputs_from_force(mq[None], Q[None])[0]
+        thrust = np.clip(P @ u[:4], 0.0, THRUST_MAX)
+        u = np.r_[A @ thrust, np.clip(u[4:], -JOINT_MAX, JOINT_MAX)]
+        log_u[i] = u
+        plant.set_payload(inp.pay_true[0, i])
+
+        def acc(xq, xv):
+            return plant.aba(xq, xv, _B(xq, u) + inp.dist[i])
+
+        for _ in range(inp.sub):
+            k1v = acc(x, v)
+            k2q = v + 0.5 * h * k1v
+            k2v = acc(x + 0.5 * h * v, k2q)
+            k3q = v + 0.5 * h * k2v
+            k3v = acc(x + 0.5 * h * k2q, k3q)
+            k4q = v + h * k3v
+            k4v = acc(x + h * k3q, k4q)
+            x = x + (h / 6.0) * (v + 2.0 * k2q + 2.0 * k3q + k4q)
+            v = v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    return log_q, log_u
+
+
+def test_compiled_loop_on_urdf_airframe_equals_pinocchio_loop():
+    from aerogs_cli.flight import CDesign
+    from aerogs_cli.flight.closed_loop import simulate_compiled
+    from aerogs_cli.flight.model_tables import tables_from_pinocchio
+    from aerogs_cli.flight.tables import filter_alpha, law_tables
+    from aerogs_cli.laws.base import ComputedTorque
+    from aerogs_cli.simulation.simulator import batch_inputs
+
+    cfg = load_config(QUICK)
+    ff = pin.buildModelFromUrdf(str(URDF), pin.JointModelFreeFlyer())
+    f = ff.frames[ff.getFrameId(GRASP)]
+    tables = tables_from_pinocchio(ff, payload_joint=int(f.parentJoint), payload_placement=f.placement)
+    law = ComputedTorque(cfg.model, WN)
+    dt = 1.0 / cfg.simulate.control_rate
+    A, P = _allocation()
+    lt = law_tables(law, cfg.model, saturation=True, T=cfg.tune.T, dt=dt, model_tables=tables)
+    lt = dataclasses.replace(lt, alloc=A, alloc_inv=P, thrust_min=0.0, thrust_max=THRUST_MAX, joint_torque_max=JOINT_MAX)
+    try:
+        design = CDesign(lt)
+    except CompilerError as exc:
+        pytest.skip(f"no C runtime: {exc}")
+    sc = ScenarioConfig(duration=3.0, eps1=SineRef(amplitude=0.45, frequency=1.0),
+                        eps2=SineRef(amplitude=0.45, frequency=1.0),
+                        payload=(PayloadEvent(t=0.0, mass=0.05, dims=(0.03, 0.03, 0.03)),
+                                 PayloadEvent(t=1.0, mass=0.2, dims=(0.08, 0.08, 0.08)),
+                                 PayloadEvent(t=2.0, mass=0.0, dims=(0.0, 0.0, 0.0))))  # fmt: skip
+    sim = cfg.simulate.model_copy(update={"engine": "compiled", "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})
+    inp = batch_inputs([sc], sim, [5])
+    res = simulate_compiled(cfg.model, law, inp, sim, k=1, T=cfg.tune.T, design=design)[0]
+    assert hasattr(res, "q"), res
+    ref_q, ref_u = _reference_loop(inp, sim, filter_alpha(cfg.tune.T, dt), law.kp, law.kd)
+    err = np.max(np.abs(res.q - ref_q))
+    assert err <= 1e-10, err
+    assert np.max(np.abs(res.u - ref_u)) / np.max(np.abs(ref_u)) <= 1e-10
+    assert res.rotor_thrust.shape == (inp.n, 6)
+    # the flight is a real one: the arm follows its sine, the payload switches move the vehicle
+    assert np.max(np.abs(res.q[:, 4])) > 0.4 and np.max(np.abs(res.q[:, 0] - 1.0)) > 1e-4
