@@ -159,3 +159,61 @@ def test_compiled_loop_on_urdf_airframe_equals_pinocchio_loop():
     assert res.rotor_thrust.shape == (inp.n, 6)
     # the flight is a real one: the arm follows its sine, the payload switches move the vehicle
     assert np.max(np.abs(res.q[:, 4])) > 0.4 and np.max(np.abs(res.q[:, 0] - 1.0)) > 1e-4
+
+
+@pytest.fixture(scope="module")
+def quick_law(tmp_path_factory):
+    """The quick design's scheduled law (gravity online) as tables."""
+    from aerogs_cli.flight import law_tables, read_design_artifacts
+    from aerogs_cli.laws.factory import build_controller
+
+    from .helpers import invoke
+
+    folder = tmp_path_factory.mktemp("design-quick-rbd")
+    invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "tune", "--keep-going")
+    cfg = load_config(QUICK)
+    arts = read_design_artifacts(folder)
+    bc = build_controller("scheduled", cfg, **arts)
+    return cfg, bc, law_tables(bc.controller, cfg.model, saturation=True, T=cfg.tune.T,
+                               dt=1 / cfg.simulate.control_rate, samples_schedule=arts["samples"]["schedule"],
+                               labels=arts["clusters"]["labels"])  # fmt: skip
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime(quick_law, tmp_path, precision):
+    """A scheduled law with gravity online from the Borinot tables (RNEA) and six rotors:
+    the exported folder compiles with -std=c99 -pedantic -Werror and example.c's thrusts and
+    joint torques equal the runtime library's step (double: 1e-12, float: 1e-4 relative)."""
+    import subprocess
+
+    from aerogs_cli.flight import CDesign, CFlightController
+    from aerogs_cli.flight.build import compiler
+    from aerogs_cli.flight.export import EXAMPLE_INPUT, export_tables
+    from aerogs_cli.flight.model_tables import tables_from_pinocchio
+
+    cfg, bc, lt = quick_law
+    assert lt.gravity_online
+    ff = pin.buildModelFromUrdf(str(URDF), pin.JointModelFreeFlyer())
+    f = ff.frames[ff.getFrameId(GRASP)]
+    tables = tables_from_pinocchio(ff, payload_joint=int(f.parentJoint), payload_placement=f.placement)
+    A, P = _allocation()
+    lt = dataclasses.replace(lt, alloc=A, alloc_inv=P, thrust_max=THRUST_MAX, joint_torque_max=JOINT_MAX, model=tables)
+    out = export_tables(lt, tmp_path / "export")
+    assert out.capacities["AEROGS_ROTORS_MAX"] == 6 and out.capacities["AEROGS_NV_MAX"] == 6
+    try:
+        fc = CFlightController(CDesign(lt))
+        cc = compiler()
+    except CompilerError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+    s = fc.step(*(np.asarray(EXAMPLE_INPUT[k]) for k in ("q", "qd", "q_des", "qd_des", "qdd_des", "payload")))
+    ref = np.r_[s.rotor_thrusts, s.joint_torques]
+    # (the Borinot tables' gravity differs from the paper's by far more than the tolerance)
+    flags = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"] + (["-DAEROGS_FLOAT"] if precision == "float" else [])
+    exe = tmp_path / "example"
+    d = out.folder
+    subprocess.run([*cc, *flags, "-o", str(exe), str(d / "example.c"), str(d / "aerogs.c"), "-lm"], check=True,
+                   capture_output=True, text=True)  # fmt: skip
+    first = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.splitlines()[0].split()
+    got = np.array([float(v) for v in first[3:9] + first[10:12]])
+    tol = 1e-12 if precision == "double" else 1e-4
+    assert np.max(np.abs(got - ref)) / np.max(np.abs(ref)) < tol

@@ -28,6 +28,7 @@ import numpy as np
 
 from .. import __version__
 from .build import C_DIR
+from .model_tables import render_c
 from .tables import LawTables
 
 __all__ = ["EXPORT_SCHEMA", "TableSize", "ExportResult", "export_tables", "table_sizes", "DEFAULT_HEAP"]
@@ -120,13 +121,19 @@ def table_sizes(t: LawTables) -> list[TableSize]:
 def _capacities(t: LawTables, heap: int) -> dict:
     lk = t.lookup
     samples = lk.mode != "centroids"
-    return {
+    caps = {
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
         "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 1,
         "AEROGS_VALUES_MAX": max(1, int(lk.group_size.sum())) if samples else 1,
         "AEROGS_HEAP_MAX": heap if samples else 1,
     }
+    if t.n_rotors != 4:
+        caps["AEROGS_ROTORS_MAX"] = t.n_rotors
+    if t.model is not None:  # gravity by RNEA over the airframe's model tables
+        caps["AEROGS_WITH_RBD"] = 1
+        caps["AEROGS_NV_MAX"] = t.model.n
+    return caps
 
 
 def _state_bytes(caps: dict) -> dict:
@@ -192,10 +199,16 @@ def _source(t: LawTables) -> str:
     # the flight law needs the gravity term only (M and N are behind AEROGS_WITH_MASS_BIAS)
     dyn = re.sub(r"#ifdef AEROGS_WITH_MASS_BIAS.*?#endif /\* AEROGS_WITH_MASS_BIAS \*/\n", "", dyn, flags=re.S)
     law = law.replace('#include "dynamics.inc"\n', dyn)
+    if t.model is not None:  # the rigid-body algorithms, inlined where the law includes them
+        rbd_h = (C_DIR / "aerogs_rbd.h").read_text().replace('#include "aerogs.h"\n', "")
+        rbd_c = (C_DIR / "aerogs_rbd.c").read_text().replace('#include "aerogs_rbd.h"\n', rbd_h)
+        law = law.replace('#include "aerogs_rbd.c"\n', rbd_c)
     lk = t.lookup
     parts = [law, "\n/* ---- the design's tables ---- */\n"]
     for name, a, kind in _named_tables(t):
         parts.append(_c_array(name, a, kind))
+    if t.model is not None:
+        parts.append(render_c(t.model, "ag_airframe"))
 
     def reals(x):
         return "{" + ", ".join(repr(float(v)) for v in np.ravel(x)) + "}"
@@ -220,6 +233,10 @@ def _source(t: LawTables) -> str:
         "thrust_min": repr(t.thrust_min), "thrust_max": repr(t.thrust_max),
         "joint_torque_max": repr(t.joint_torque_max), "saturation": int(t.saturation), "alpha": repr(t.alpha),
     })  # fmt: skip
+    if t.n_rotors != 4:
+        fields["n_rotors"] = t.n_rotors
+    if t.model is not None:
+        fields["model"] = "&ag_airframe"
     init = ",\n    ".join(f".{k} = {v}" for k, v in fields.items())
     parts.append(f"\nconst aerogs_design aerogs_default_design = {{\n    {init}\n}};\n")
     parts.append("""
@@ -279,8 +296,8 @@ int main(void)
 """
 
 
-def _example() -> str:
-    text = _EXAMPLE
+def _example(n_rotors: int = 4) -> str:
+    text = _EXAMPLE.replace("for (i = 0; i < 4; ++i)", f"for (i = 0; i < {n_rotors}; ++i)")
     for key, vals in EXAMPLE_INPUT.items():
         text = text.replace("{" + key.upper() + "}", "{" + ", ".join(repr(float(v)) for v in vals) + "}")
     return text
@@ -323,6 +340,8 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
         "capacities": caps,
         "table_bytes": {s.name: {"double": s.bytes_double, "float": s.bytes_float} for s in sizes},
     }  # fmt: skip
+    if t.model is not None:  # the C layout of aerogs_model (inertia about each joint origin)
+        doc["model_tables"] = {k: lst(v) for k, v in t.model.flat().items()} | {"names": list(t.model.names)}
     if lk.mode == "centroids":
         doc["centroids"] = lst(lk.centroids)
     else:
@@ -362,7 +381,7 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     files = {
         "aerogs.h": _header(t, caps, meta),
         "aerogs.c": _source(t),
-        "example.c": _example(),
+        "example.c": _example(t.n_rotors),
         "aerogs_tables.json": _json(t, caps, meta, sizes),
     }
     paths = []
