@@ -118,7 +118,7 @@ def per_call(cfg) -> dict:
     paper = CModel(paper_tables(cfg.model))
     st = states(6)
     params = model_params(cfg.model)
-    counts = {"paper": instruction_counts(paper.tables, params)}
+    counts = {"paper": instruction_counts(paper.tables, params, generated=True)}
     rows["paper: C tables"] = {k: c_cost(paper, w, st, params) for k, w in WHAT.items()}
     rows["paper: C generated"] = {k: c_cost(paper, w, st, params) for k, w in GENERATED.items()}
     plant = PinocchioPlant(cfg.model)
@@ -261,7 +261,7 @@ int main(int argc, char **argv) /* argv: what, calls */
 """
 
 
-def instruction_counts(tables, params) -> dict[str, int] | None:
+def instruction_counts(tables, params, generated: bool = False) -> dict[str, int] | None:
     """Instructions per call (valgrind's callgrind, the difference of 2,000 and 1,000 calls,
     the state set-up of the driver included in both): independent of the machine's load."""
     import shutil
@@ -294,9 +294,56 @@ def instruction_counts(tables, params) -> dict[str, int] | None:
         base = per_call(98)
         whats = {k: w for k, w in WHAT.items() if w != 4}
         out = {"tables": {k: round(per_call(w) - base) for k, w in whats.items()}}
-        if tables.n == 6:
+        if generated:
             out["generated"] = {k: round(per_call(w) - base) for k, w in GENERATED.items()}
         return out
+
+
+# Borinot's six rotors (radius 0.185 m; spins and torque ratio of its published Gazebo model,
+# hidro-iri/hidro_robots), thrust and joint torque limits as in its URDF and that model
+_ANG = np.deg2rad([-90.0, 90.0, 30.0, 210.0, -30.0, 150.0])
+BORINOT_ROTORS = dict(position=0.185 * np.column_stack([np.cos(_ANG), np.sin(_ANG)]),
+                      spin=np.array([-1.0, 1.0, -1.0, 1.0, 1.0, -1.0]), k=0.016894178436859097, thrust_max=19.23,
+                      joint_torque_max=2.5)  # fmt: skip
+
+
+def urdf_monte_carlo(cfg, n_mc: int) -> dict:
+    """Computed torque (exact model, the config's wn) in the compiled loop, 100 x 30 s: the
+    paper airframe (generated dynamics) and Borinot (model tables, six rotors), on the same
+    scenarios drawn over Borinot's envelope (joints +-0.5 rad, payload <= 0.2 kg, 3-8 cm)."""
+    import dataclasses
+
+    from aerogs_cli.flight import CDesign
+    from aerogs_cli.flight.tables import law_tables
+    from aerogs_cli.laws.base import ComputedTorque
+
+    env = cfg.envelope.model_copy(update=dict(joint_low=-0.5, joint_high=0.5, mass_max=0.2, dims_low=(0.03, 0.03, 0.03),
+                                              dims_high=(0.08, 0.08, 0.08)))  # fmt: skip
+    c2 = cfg.model_copy(update={"envelope": env})
+    v = cfg.validation
+    scen = mc_scenarios(c2, n_mc, v.mc_duration, v.mc_seed)
+    sim = cfg.simulate.model_copy(update=dict(engine="compiled", noise_q=v.mc_noise_q, noise_qd=v.mc_noise_qd))
+    inp = batch_inputs(scen, sim, [v.mc_seed + i for i in range(n_mc)])
+    law = ComputedTorque(cfg.model, cfg.simulate.computed_torque_wn)
+    T, dt = cfg.tune.T, 1.0 / cfg.simulate.control_rate
+    r = BORINOT_ROTORS
+    A = np.vstack([np.ones(6), r["position"][:, 1], -r["position"][:, 0], -r["spin"] * r["k"]])
+    borinot = dataclasses.replace(law_tables(law, cfg.model, saturation=True, T=T, dt=dt,
+                                             model_tables=urdf_tables(DATA / "borinot_flying_arm_2.urdf", "flying_arm_2__ee")),
+                                  alloc=A, alloc_inv=np.linalg.pinv(A), thrust_min=0.0, thrust_max=r["thrust_max"],
+                                  joint_torque_max=r["joint_torque_max"])  # fmt: skip
+    designs = {"paper (generated)": CDesign(law_tables(law, cfg.model, saturation=True, T=T, dt=dt)),
+               "borinot (tables, 6 rotors)": CDesign(borinot)}  # fmt: skip
+    out = {}
+    for label, d in designs.items():
+        t0 = time.perf_counter()
+        res = simulate_compiled(cfg.model, law, inp, sim, k=1, T=T, design=d)
+        ok = [x for x in res if hasattr(x, "q")]
+        rmse = [float(np.sqrt(np.mean((x.q[:, 4:] - x.q_des[:, 4:]) ** 2))) for x in ok]
+        out[label] = {"wall_s": time.perf_counter() - t0, "diverged": len(res) - len(ok),
+                      "joint_rmse_median": float(np.median(rmse)) if rmse else None,
+                      "saturated_fraction": float(np.mean([x.saturated.mean() for x in ok])) if ok else None}  # fmt: skip
+    return {"n": n_mc, "duration_s": scen[0].duration, "wn": cfg.simulate.computed_torque_wn, "runs": out}
 
 
 def markdown(res: dict) -> str:
@@ -353,6 +400,20 @@ def markdown(res: dict) -> str:
             f"{d['scenario_same_clusters']}. Monte Carlo: diverged {d['mc']['generated']['diverged']} / "
             f"{d['mc']['tables']['diverged']}, max |dq| at the end of a run {d['mc_max_final_dq']:.1e}.",
         ]  # fmt: skip
+    u = res.get("urdf_mc")
+    if u:
+        lines += ["", f"## A URDF airframe in the compiled loop: Monte Carlo {u['n']} x {u['duration_s']:g} s", "",
+                  f"Exact computed torque (wn = {u['wn']:g} rad/s) in the compiled loop, the same scenarios drawn over "
+                  "Borinot's envelope (joints +-0.5 rad, payload up to 0.2 kg, 3-8 cm), noise as validate's. The paper "
+                  "airframe runs its generated dynamics (law and plant), Borinot its model tables (CRBA + RNEA in the law, "
+                  "ABA in the plant) with its six rotors.", "",
+                  "| airframe | wall (s) | ratio | diverged | joint RMSE median (rad) | steps saturated |",
+                  "|---|---|---|---|---|---|"]  # fmt: skip
+        base = next(iter(u["runs"].values()))["wall_s"]
+        for label, r in u["runs"].items():
+            rm = "" if r["joint_rmse_median"] is None else f"{r['joint_rmse_median']:.2e}"
+            sf = "" if r["saturated_fraction"] is None else f"{100 * r['saturated_fraction']:.1f} %"
+            lines.append(f"| {label} | {r['wall_s']:.2f} | {r['wall_s'] / base:.2f} | {r['diverged']} | {rm} | {sf} |")
     return "\n".join(lines) + "\n"
 
 
@@ -373,6 +434,7 @@ def main():
     if Path(args.design, "gains.h5").exists():
         res["design_dir"] = args.design
         res["design"] = design_runs(cfg, Path(args.design), args.mc)
+    res["urdf_mc"] = urdf_monte_carlo(cfg, args.mc)
     res["load_after"] = os.getloadavg()[0]
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"{args.name}.json").write_text(json.dumps(res, indent=2))

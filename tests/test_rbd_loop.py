@@ -72,6 +72,9 @@ class _Reference:
         M = np.triu(M) + np.triu(M, 1).T
         return M[np.ix_(PERM, PERM)], pin.nonLinearEffects(self.m, self.d, qp, vp)[PERM]
 
+    def gravity(self, q):
+        return pin.computeGeneralizedGravity(self.m, self.d, q[PERM])[PERM]
+
     def aba(self, q, qd, tau):
         return pin.aba(self.m, self.d, q[PERM], qd[PERM], tau[PERM])[PERM]
 
@@ -217,3 +220,102 @@ def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime
     got = np.array([float(v) for v in first[3:9] + first[10:12]])
     tol = 1e-12 if precision == "double" else 1e-4
     assert np.max(np.abs(got - ref)) / np.max(np.abs(ref)) < tol
+
+
+def test_c_law_with_urdf_gravity_equals_python_law(quick_law):
+    """The scheduled law with gravity online on the Borinot airframe: the C law (RNEA over the
+    tables) against the Python law, whose blend is the quick design's and whose gravity is
+    Pinocchio's on the URDF (the Python law's paper gravity swapped for it), 1e-12 relative."""
+    from aerogs_cli.airframe.pinocchio_plant import PinocchioPlant
+    from aerogs_cli.flight import CDesign, CompiledLaw
+    from aerogs_cli.flight.model_tables import tables_from_pinocchio
+
+    from .test_compiled import _boundary_tie, _trajectory_states
+
+    cfg, bc, lt = quick_law
+    ff = pin.buildModelFromUrdf(str(URDF), pin.JointModelFreeFlyer())
+    f = ff.frames[ff.getFrameId(GRASP)]
+    tables = tables_from_pinocchio(ff, payload_joint=int(f.parentJoint), payload_placement=f.placement)
+    x = _trajectory_states(cfg, n=400, seed=2)
+    keep = ~_boundary_tie(bc.controller.lookup, x)
+    x = [a[keep] for a in x]
+    q, pay = x[0], x[5]
+    got = CompiledLaw(CDesign(dataclasses.replace(lt, model=tables))).batch(*x)
+    ref = bc.controller.batch(*x)
+    paper, urdf = PinocchioPlant(cfg.model), _Reference()
+    swap = np.zeros_like(ref.Q)
+    for i in range(len(q)):
+        paper.set_payload(pay[i])
+        urdf.set_payload(pay[i])
+        swap[i] = urdf.gravity(q[i]) - paper.gravity(q[i])
+    assert np.max(np.abs(swap)) > 1.0  # the two airframes' gravity differ: the swap is seen
+    np.testing.assert_array_equal(got.clusters, ref.clusters)
+    Q = ref.Q + swap
+    assert np.max(np.abs(got.Q - Q)) / np.max(np.abs(Q)) <= 1e-12
+
+
+class _UrdfAirframeStandIn:
+    """The parts of the URDF airframe interface (issue 20's UrdfAirframe: ``kind``, ``n``,
+    ``arm_joints``, ``config.grasp_frame`` / ``grasp_offset``, ``free_flyer()``,
+    ``set_payload()``, ``rotors``, ``joint_torque_max``) that the C runtime reads, over the
+    Borinot URDF; until that class is in this branch."""
+
+    kind = "urdf"
+
+    def __init__(self, arm_joints=None, torque=(JOINT_MAX, JOINT_MAX), thrust_max=THRUST_MAX):
+        from types import SimpleNamespace
+
+        self.model = pin.buildModelFromUrdf(str(URDF), pin.JointModelFreeFlyer())
+        self.data = self.model.createData()
+        names = [self.model.names[j] for j in range(2, self.model.njoints)]
+        self.arm_joints = tuple(arm_joints or names)
+        self.n = 4 + len(self.arm_joints)
+        self.config = SimpleNamespace(grasp_frame=GRASP, grasp_offset=(0.0, 0.0, 0.02))
+        f = self.model.frames[self.model.getFrameId(GRASP)]
+        self._joint, self._base = int(f.parentJoint), self.model.inertias[int(f.parentJoint)].copy()
+        self._place = f.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.02]))
+        A, P = _allocation()
+        self.rotors = SimpleNamespace(count=6, allocation_matrix=lambda: A, allocation_pinv=lambda: P,
+                                      thrust_min=np.zeros(6), thrust_max=np.r_[np.full(5, THRUST_MAX), thrust_max])  # fmt: skip
+        self.joint_torque_max = np.asarray(torque, float)
+
+    def set_payload(self, p):
+        mp, a, b, c = p
+        D = (mp / 12.0) * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+        R = self._place.rotation
+        self.model.inertias[self._joint] = self._base + pin.Inertia(mp, self._place.translation.copy(), R @ D @ R.T)
+
+    def free_flyer(self):
+        return self.model, self.data
+
+
+def test_airframe_hook_gives_tables_rotors_and_refuses_what_the_c_law_cannot_fly():
+    from aerogs_cli.core.errors import InputError
+    from aerogs_cli.flight.model_tables import tables_from_pinocchio
+    from aerogs_cli.flight.tables import law_tables
+    from aerogs_cli.laws.base import ComputedTorque
+
+    cfg = load_config(QUICK)
+    af = _UrdfAirframeStandIn()
+    af.set_payload(np.array([0.3, 0.1, 0.1, 0.1]))  # the tables hold the empty vehicle whatever was set
+    lt = law_tables(ComputedTorque(cfg.model, WN), af, saturation=True, T=0.01, dt=0.002)
+    ff = pin.buildModelFromUrdf(str(URDF), pin.JointModelFreeFlyer())
+    f = ff.frames[ff.getFrameId(GRASP)]
+    want = tables_from_pinocchio(ff, payload_joint=int(f.parentJoint),
+                                 payload_placement=f.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.02])))  # fmt: skip
+    for name in ("parent", "kind", "axis", "q_index", "rotation", "translation", "mass", "com", "payload_translation"):
+        np.testing.assert_allclose(getattr(lt.model, name), getattr(want, name), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(lt.model.inertia, want.inertia, rtol=0, atol=1e-15)
+    assert lt.n_rotors == 6 and lt.thrust_max == THRUST_MAX and lt.joint_torque_max == JOINT_MAX
+    # arm joints listed in the other order: the coordinates follow the names
+    names = af.arm_joints
+    swapped = law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[::-1]), saturation=True,
+                         T=0.01, dt=0.002)  # fmt: skip
+    assert list(swapped.model.q_index) == [0, 3, 2, 1, 5, 4]
+    with pytest.raises(InputError, match="one thrust_max for all"):
+        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(thrust_max=10.0), saturation=True, T=0.01, dt=0.002)
+    with pytest.raises(InputError, match="one joint torque limit for all"):
+        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 1.0)), saturation=True, T=0.01, dt=0.002)
+    with pytest.raises(InputError, match="2 arm joints, this one has 1"):
+        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[:1]), saturation=True, T=0.01,
+                   dt=0.002)  # fmt: skip

@@ -117,7 +117,10 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
     Parameters
     ----------
     controller : ScheduledController or ComputedTorque
-    model : ModelConfig
+    model : ModelConfig or Airframe
+        The paper airframe's constants (generated dynamics), or an airframe: a URDF
+        airframe brings its model tables, rotors and limits
+        (:mod:`.airframe_tables`).
     saturation : bool
     T, dt : float
         Derivative filter time constant and control period, s.
@@ -128,10 +131,20 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
     """
     from ..laws.base import ComputedTorque, ScheduledController
 
-    common = dict(params=model_params(model), alloc=allocation_matrix(model), alloc_inv=allocation_matrix_inverse(model),
-                  thrust_min=float(model.thrust_min), thrust_max=float(model.thrust_max),
-                  joint_torque_max=float(model.joint_torque_max), saturation=bool(saturation),
-                  alpha=filter_alpha(T, dt), model=model_tables)  # fmt: skip
+    kind = getattr(model, "kind", None)
+    if kind is not None and kind != "paper":  # an airframe with its own model tables and rotors
+        from .airframe_tables import airframe_actuation, airframe_model_tables
+
+        actuation = airframe_actuation(model)  # refuses what the C law cannot fly first
+        tables = model_tables if model_tables is not None else airframe_model_tables(model)
+        common = dict(params=np.zeros(12), saturation=bool(saturation), alpha=filter_alpha(T, dt), model=tables,
+                      **actuation)  # fmt: skip
+    else:
+        model = getattr(model, "model", model)  # the paper airframe's [model] constants
+        common = dict(params=model_params(model), alloc=allocation_matrix(model),
+                      alloc_inv=allocation_matrix_inverse(model), thrust_min=float(model.thrust_min),
+                      thrust_max=float(model.thrust_max), joint_torque_max=float(model.joint_torque_max),
+                      saturation=bool(saturation), alpha=filter_alpha(T, dt), model=model_tables)  # fmt: skip
     if isinstance(controller, ComputedTorque):
         z3, z2 = np.zeros((0, 6, 6)), np.zeros((0, 6))
         return LawTables(kind="computed-torque", M_hat=z3, N_hat=z2, Kp=z3, Kd=z3, gravity_online=False, lookup=None,
