@@ -2,7 +2,7 @@
 
 All in one run on this machine:
 
-1. per-call cost of N (RNEA), G (RNEA without velocity), M (CRBA) and forward dynamics
+1. per-call cost of N (RNEA), G (gradient of the potential energy), M (CRBA) and forward dynamics
    (ABA; also CRBA + RNEA + Cholesky) in C over model tables, timed inside C; the same
    quantities from the generated paper dynamics (``dynamics.inc``, timed inside C); and
    Pinocchio's ``nonLinearEffects``, ``computeGeneralizedGravity``, ``crba``, ``aba``
@@ -49,8 +49,8 @@ from aerogs_cli.validation.checks import mc_scenarios  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results"
 DATA = ROOT / "tests" / "data"
-WHAT = {"N (RNEA)": 0, "G (RNEA)": 1, "M (CRBA)": 2, "qdd (ABA)": 3, "qdd (CRBA + Cholesky)": 4}
-GENERATED = {"N (RNEA)": 10, "G (RNEA)": 11, "M (CRBA)": 12, "qdd (ABA)": 13}
+WHAT = {"N (RNEA)": 0, "G": 1, "M (CRBA)": 2, "qdd (ABA)": 3, "qdd (CRBA + Cholesky)": 4}
+GENERATED = {"N (RNEA)": 10, "G": 11, "M (CRBA)": 12, "qdd (ABA)": 13}
 
 
 def states(n_dof: int, n: int = 500, seed: int = 0):
@@ -84,7 +84,7 @@ def pin_cost(model, perm_q, st, reps=3) -> dict[str, float]:
     qp, vp, tp = q[:, perm_q], qd[:, perm_q], tau[:, perm_q]
     calls = {
         "N (RNEA)": lambda i: pin.nonLinearEffects(model, data, qp[i], vp[i]),
-        "G (RNEA)": lambda i: pin.computeGeneralizedGravity(model, data, qp[i]),
+        "G": lambda i: pin.computeGeneralizedGravity(model, data, qp[i]),
         "M (CRBA)": lambda i: pin.crba(model, data, qp[i]),
         "qdd (ABA)": lambda i: pin.aba(model, data, qp[i], vp[i], tp[i]),
     }
@@ -354,8 +354,9 @@ def markdown(res: dict) -> str:
              "the ratios within this one run).", "",
              "## Per call, one state (microseconds)", "",
              "C: gcc -O2, double, timed inside C over 500 random states with payloads (best of three passes). "
+             "G over the tables: the gradient of the potential energy (O(n), no velocities). "
              "Pinocchio: one Python call per state (the call overhead included).", ""]  # fmt: skip
-    cols = ["N (RNEA)", "G (RNEA)", "M (CRBA)", "qdd (ABA)", "qdd (CRBA + Cholesky)"]
+    cols = ["N (RNEA)", "G", "M (CRBA)", "qdd (ABA)", "qdd (CRBA + Cholesky)"]
     lines += ["| | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
     for name, row in res["per_call_us"].items():
         label = name.replace("qdd (ABA)", "qdd")
@@ -372,14 +373,14 @@ def markdown(res: dict) -> str:
     if counts:
         lines += ["", "## Instructions per call (valgrind callgrind; independent of the load)", "",
                   "The same C, built with the library's flags, one state per call; the driver's own work subtracted.",
-                  "", "| | N (RNEA) | G (RNEA) | M (CRBA) | qdd |", "|---|---|---|---|---|"]  # fmt: skip
+                  "", "| | N (RNEA) | G | M (CRBA) | qdd |", "|---|---|---|---|---|"]  # fmt: skip
         for name, c in counts.items():
             t = c["tables"]
-            lines.append(f"| {name}: C tables | {t['N (RNEA)']:,} | {t['G (RNEA)']:,} | {t['M (CRBA)']:,} | "
+            lines.append(f"| {name}: C tables | {t['N (RNEA)']:,} | {t['G']:,} | {t['M (CRBA)']:,} | "
                          f"{t['qdd (ABA)']:,} (ABA) |")  # fmt: skip
             if "generated" in c:
                 g = c["generated"]
-                lines.append(f"| {name}: C generated | {g['N (RNEA)']:,} | {g['G (RNEA)']:,} | {g['M (CRBA)']:,} | "
+                lines.append(f"| {name}: C generated | {g['N (RNEA)']:,} | {g['G']:,} | {g['M (CRBA)']:,} | "
                              f"{g['qdd (ABA)']:,} (M, N, Cholesky) |")  # fmt: skip
     d = res.get("design")
     if d:

@@ -191,6 +191,8 @@ def test_random_tree_every_joint_kind(cmodel):
         assert _rel(c.mass_matrix(q, pay), M) <= 1e-12
         assert _rel(c.bias_forces(q, qd, pay), pin.nonLinearEffects(m, data, qp, qd)) <= 1e-12
         assert _rel(c.gravity(q, pay), pin.computeGeneralizedGravity(m, data, qp)) <= 1e-12
+        z = np.zeros(tables.n)  # the potential-energy gradient against RNEA at rest
+        assert _rel(c.gravity(q, pay), c.rnea(q, z, z, pay)) <= 1e-12
         assert _rel(c.rnea(q, qd, qdd, pay), pin.rnea(m, data, qp, qd, qdd)) <= 1e-12
         assert _rel(c.forward_dynamics(q, qd, tau, pay), pin.aba(m, data, qp, qd, tau)) <= 1e-12
 

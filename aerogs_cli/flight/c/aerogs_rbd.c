@@ -112,6 +112,27 @@ static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], 
     }
 }
 
+/* C = A R for a joint transform R of the given shape (about e_k: two columns change) */
+static void rb_mul_shape(const aerogs_real A[9], int shape, const aerogs_real R[9], aerogs_real C[9])
+{
+    int r;
+    if (shape & RB_R_IDENTITY) {
+        for (r = 0; r < 9; ++r) {
+            C[r] = A[r];
+        }
+    } else if (shape & RB_AXIS) {
+        const int k = shape >> 3, i = (k + 1) % 3, j = (k + 2) % 3;
+        const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
+        for (r = 0; r < 3; ++r) {
+            C[3 * r + k] = A[3 * r + k];
+            C[3 * r + i] = A[3 * r + i] * ii + A[3 * r + j] * ji;
+            C[3 * r + j] = A[3 * r + i] * ij + A[3 * r + j] * jj;
+        }
+    } else {
+        rb_mul3(A, R, C);
+    }
+}
+
 /* B = R A R^T for a joint transform of the given shape */
 static void rb_conj(int shape, const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
 {
@@ -381,9 +402,86 @@ int aerogs_bias(const aerogs_model *m, const aerogs_real payload[4], const aerog
     return aerogs_rnea(m, payload, q, qd, 0, N);
 }
 
+/* G by the gradient of the potential energy, O(n): a forward pass places every joint frame
+ * in the world (rotation Rw, origin pw), a backward pass sums each subtree's mass m_s and
+ * first moment h_s (world frame); then G_i = -a_i . ((h_s - m_s pw_i) x g) for a revolute
+ * joint of world axis a_i and G_i = -m_s (a_i . g) for a prismatic one.  The same G as
+ * aerogs_rnea(q, 0, 0) (to rounding) at a fraction of its cost. */
 int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
 {
-    return aerogs_rnea(m, payload, q, 0, 0, G);
+    aerogs_real Rw[RB_NV][9], pw[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
+    const aerogs_real *g = m->gravity;
+    const int n = m->n;
+    int i, k;
+    if (n > RB_NV) {
+        return -1;
+    }
+    for (i = 0; i < n; ++i) {
+        const int p = m->parent[i];
+        aerogs_real R[9], t[3];
+        const int shape = rb_joint_transform(m, i, q[m->q_index[i]], R, t);
+        if (p < 0) {
+            for (k = 0; k < 9; ++k) {
+                Rw[i][k] = R[k];
+            }
+            for (k = 0; k < 3; ++k) {
+                pw[i][k] = t[k];
+            }
+        } else {
+            aerogs_real Rt[3];
+            rb_mul_shape(Rw[p], shape, R, Rw[i]);
+            if (shape & RB_T_ZERO) {
+                for (k = 0; k < 3; ++k) {
+                    pw[i][k] = pw[p][k];
+                }
+            } else {
+                rb_rot(Rw[p], t, Rt);
+                for (k = 0; k < 3; ++k) {
+                    pw[i][k] = pw[p][k] + Rt[k];
+                }
+            }
+        }
+        { /* the body's mass and first moment, world frame (payload included) */
+            const aerogs_real mi = m->mass[i], *c = m->com + 3 * i;
+            aerogs_real h[3], hw[3];
+            ms[i] = mi;
+            for (k = 0; k < 3; ++k) {
+                h[k] = mi * c[k];
+            }
+            if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
+                ms[i] += payload[0];
+                for (k = 0; k < 3; ++k) {
+                    h[k] += payload[0] * m->payload_translation[k];
+                }
+            }
+            rb_rot(Rw[i], h, hw);
+            for (k = 0; k < 3; ++k) {
+                hs[i][k] = hw[k] + ms[i] * pw[i][k];
+            }
+        }
+    }
+    for (i = n - 1; i >= 0; --i) {
+        const int p = m->parent[i];
+        aerogs_real aw[3];
+        rb_rot(Rw[i], m->axis + 3 * i, aw);
+        if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+            aerogs_real r[3], rg[3];
+            for (k = 0; k < 3; ++k) {
+                r[k] = hs[i][k] - ms[i] * pw[i][k];
+            }
+            rb_cross(r, g, rg);
+            G[m->q_index[i]] = -rb_dot(aw, rg);
+        } else {
+            G[m->q_index[i]] = -ms[i] * rb_dot(aw, g);
+        }
+        if (p >= 0) {
+            ms[p] += ms[i];
+            for (k = 0; k < 3; ++k) {
+                hs[p][k] += hs[i][k];
+            }
+        }
+    }
+    return 0;
 }
 
 /* the inertia (mass, h, I) of a child frame, seen in the parent frame (R, t), added to

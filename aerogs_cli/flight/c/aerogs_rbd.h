@@ -6,7 +6,7 @@
  * Featherstone's, with spatial vectors in each joint's frame, linear part first:
  *   aerogs_rnea      inverse dynamics tau = M qdd + C qd + G  (qd or qdd may be NULL: zero)
  *   aerogs_bias      N = C qd + G
- *   aerogs_gravity   G
+ *   aerogs_gravity   G (by the gradient of the potential energy: cheaper than RNEA)
  *   aerogs_crba      the mass matrix M (full, symmetric, row-major n x n)
  *   aerogs_aba       forward dynamics qdd = M^-1 (tau - N), articulated-body algorithm
  * Every vector is in the project's coordinate order: joint i's coordinate is
