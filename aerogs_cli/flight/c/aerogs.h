@@ -94,9 +94,9 @@ typedef struct {
     aerogs_real alpha;              /* velocity filter: qf += alpha (qd - qf) */
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
 #ifdef AEROGS_WITH_RBD
-    /* the airframe's model tables (aerogs_rbd.h): with them, gravity online (and the
-     * compiled loop's plant) come from RNEA / ABA over the tables; NULL: the paper
-     * airframe's generated dynamics (params) */
+    /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
+     * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the
+     * paper airframe's generated dynamics (params) */
     const struct aerogs_model *model;
 #endif
 } aerogs_design;

@@ -509,7 +509,7 @@ static void ag_blend(const aerogs_design *d, const aerogs_real q[6], const aerog
             p[12 + i] = payload[i];
         }
 #ifdef AEROGS_WITH_RBD
-        if (d->model) { /* exact gravity by RNEA over the airframe's tables */
+        if (d->model) { /* exact gravity over the airframe's tables (aerogs_rbd.c) */
             aerogs_gravity(d->model, payload, q, G);
         } else
 #endif
