@@ -42,7 +42,7 @@ from aerogs_cli.flight.model_tables import paper_tables, tables_from_pinocchio  
 from aerogs_cli.flight.rbd import CModel  # noqa: E402
 from aerogs_cli.flight.tables import model_params  # noqa: E402
 from aerogs_cli.core.config import load_config  # noqa: E402
-from aerogs_cli.laws.factory import build_controller  # noqa: E402
+from aerogs_cli.design.folder import design_of  # noqa: E402
 from aerogs_cli.airframe import PinocchioPlant  # noqa: E402
 from aerogs_cli.simulation.simulator import batch_inputs  # noqa: E402
 from aerogs_cli.validation.checks import mc_scenarios  # noqa: E402
@@ -136,7 +136,7 @@ def per_call(cfg) -> dict:
 
 def design_runs(cfg, design_dir: Path, n_mc: int) -> dict:
     arts = read_design_artifacts(design_dir)
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     tables = paper_tables(cfg.model)
     dt = 1.0 / cfg.simulate.control_rate
     out = {"gravity_online": bool(bc.controller.design.gravity_online)}

@@ -437,10 +437,10 @@ def test_table_path_loop_equals_generated_loop(cfg, arts, name):
     paper airframe's model tables instead of the generated dynamics."""
     from aerogs_cli.flight.closed_loop import simulate_compiled
     from aerogs_cli.flight.model_tables import paper_tables
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.simulation.simulator import batch_inputs
 
-    bc = build_controller(name, cfg, **arts)
+    bc = design_of(**arts).controller(name, cfg)
     assert name != "scheduled" or bc.controller.design.gravity_online
     sim = cfg.simulate.model_copy(update={"engine": "compiled", "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})
     inp = batch_inputs([cfg.scenario], sim, [3])
@@ -459,10 +459,10 @@ def test_c_actuation_with_six_rotors_equals_minimum_norm_allocation(cfg, arts):
 
     from aerogs_cli.flight import CDesign, CFlightController
     from aerogs_cli.laws.base import Actuation, FlightController
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
     from aerogs_cli.airframe import inputs_from_force
 
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     ang = np.pi / 6 + np.pi / 3 * np.arange(6)
     pos = 0.4 * np.column_stack([np.cos(ang), np.sin(ang)])
     spin = np.where(np.arange(6) % 2 == 0, 1.0, -1.0)

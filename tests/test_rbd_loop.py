@@ -168,7 +168,7 @@ def test_compiled_loop_on_urdf_airframe_equals_pinocchio_loop():
 def quick_law(tmp_path_factory):
     """The quick design's scheduled law (gravity online) as tables."""
     from aerogs_cli.flight import law_tables, read_design_artifacts
-    from aerogs_cli.laws.factory import build_controller
+    from aerogs_cli.design.folder import design_of
 
     from .helpers import invoke
 
@@ -176,7 +176,7 @@ def quick_law(tmp_path_factory):
     invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "tune", "--keep-going")
     cfg = load_config(QUICK)
     arts = read_design_artifacts(folder)
-    bc = build_controller("scheduled", cfg, **arts)
+    bc = design_of(**arts).controller("scheduled", cfg)
     return cfg, bc, law_tables(bc.controller, cfg.model, saturation=True, T=cfg.tune.T,
                                dt=1 / cfg.simulate.control_rate, samples_schedule=arts["samples"]["schedule"],
                                labels=arts["clusters"]["labels"])  # fmt: skip
