@@ -3,6 +3,7 @@ figures written atomically, with provenance (the config it read, its inputs' has
 
 from __future__ import annotations
 
+import os
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -36,12 +37,14 @@ class StageResult:
     config_reads: frozenset[str] = frozenset()
 
 
-def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: float, declared: Config) -> dict:
+def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: float, declared: Config,
+                config_path: str = "") -> dict:  # fmt: skip
     # the sections' hashes are those of the declared config (the file), so that a
     # command-line option (--compare, --controller) does not make the result stale;
     # config_json is the config the stage actually ran with
     return {
         "config_json": config_to_json(cfg),
+        "config_path": config_path,
         "config_sha256": section_hash(cfg, tuple(Config.model_fields)),
         "stage_config_sha256": section_hash(declared, spec.sections, spec.ignore),
         "sections": stage_section_hashes(declared, spec),
@@ -72,6 +75,8 @@ def run_stage(
     inputs_dir: str | Path | None = None,
     on_warning: Callable[[str], None] | None = None,
     executor: Executor | None = None,
+    config_path: str | Path | None = None,
+    folder_option: str = "--artifacts",
 ) -> StageResult:
     """Run one stage and write its artifact (and figures).
 
@@ -96,6 +101,11 @@ def run_stage(
         Runs the stage's parallel maps (default: one opened from the config's
         ``[execution]`` section and the environment, closed after the stage); it never
         changes the artifact.
+    config_path : path-like, optional
+        The file ``cfg`` was read from, recorded (absolute, not hashed) so that a hint
+        about this design can name it; the stage's reports name it too.
+    folder_option : str
+        The command-line option that named ``artifacts_dir`` (``--out`` for a mission), for messages.
 
     Raises
     ------
@@ -118,7 +128,7 @@ def run_stage(
     declared = declared if declared is not None else cfg
     check_resources(cfg, (stage,))
     src = Path(inputs_dir) if inputs_dir is not None else None
-    held = artifacts_lock(folder) if lock else _null()
+    held = artifacts_lock(folder, folder_option) if lock else _null()
     if executor is None:
         settings = resolve_settings(cfg.execution)
         opened = LazyExecutor(lambda: open_executor(settings), settings.backend)
@@ -126,7 +136,8 @@ def run_stage(
         reads: set[str] = set()
         view = config_view(cfg, stage, spec.sections, spec.ignore, reads)
         ctx = Context(cfg=view, artifacts_dir=folder, config_hint=config_hint, progress=progress, executor=ex,
-                      inputs_dir=src, on_warning=on_warning, stage=stage, inputs=spec.inputs_for(cfg),
+                      config_path=str(config_path) if config_path is not None else "",
+                      config_sha256=section_hash(cfg, tuple(Config.model_fields)), inputs_dir=src, on_warning=on_warning, stage=stage, inputs=spec.inputs_for(cfg),
                       peeks=spec.peeks, reads=reads)  # fmt: skip
         _note_lock(folder, stage)
         rec = _read_record(folder, stage) or {}
@@ -145,7 +156,8 @@ def run_stage(
         out.warnings = ctx.warnings + [w for w in out.warnings if w not in ctx.warnings]
         elapsed = time.perf_counter() - t0
         path = folder / spec.filename
-        prov = _provenance(cfg, spec, ctx, out.seed, elapsed, declared)
+        prov = _provenance(cfg, spec, ctx, out.seed, elapsed, declared,
+                           os.path.abspath(config_path) if config_path is not None else "")  # fmt: skip
         try:
             content = write_artifact(path, stage, out.datasets, out.attrs, prov, volatile_attrs=out.volatile_attrs)
             if out.after_write is not None:
@@ -165,6 +177,9 @@ def run_stage(
 def _refuse_stale_inputs(stage: str, declared: Config, folder: Path, config_hint: str) -> None:
     """Raise :class:`StaleInputError` when an input of ``stage`` is stale (not when missing:
     reading it then says so)."""
+    from ..artifacts.store import PLACEHOLDER_CONFIG
+
+    config_hint = config_hint or f" -c {PLACEHOLDER_CONFIG} --artifacts {folder}"
     wanted = set(registry()[stage].inputs_for(declared))
     for row in status(declared, folder):
         if row.stage in wanted and row.state == "stale":
