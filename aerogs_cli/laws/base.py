@@ -33,7 +33,7 @@ from ..design.sampling import schedule_vector
 from ..design.scheduler import ScheduleLookup
 
 if TYPE_CHECKING:
-    from ..airframe.pinocchio_plant import PinocchioPlant
+    from ..airframe import Airframe
 
 __all__ = [
     "Command",
@@ -48,19 +48,19 @@ __all__ = [
 
 
 class _OnlineModel:
-    """Exact model terms for a declared payload: one Pinocchio model per distinct payload."""
+    """Exact model terms for a declared payload: one Pinocchio plant of the airframe per distinct payload."""
 
-    def __init__(self, model: ModelConfig):
-        self.model = model
-        self._engines: dict[tuple, "PinocchioPlant"] = {}
+    def __init__(self, model: "Airframe | ModelConfig"):
+        from ..airframe import as_airframe
 
-    def engine(self, payload: np.ndarray) -> "PinocchioPlant":
+        self.airframe = as_airframe(model)
+        self._engines: dict[tuple, object] = {}
+
+    def engine(self, payload: np.ndarray):
         key = tuple(float(x) for x in payload)
         eng = self._engines.get(key)
         if eng is None:
-            from ..airframe.pinocchio_plant import PinocchioPlant
-
-            eng = PinocchioPlant(self.model)
+            eng = self.airframe.plant()
             eng.set_payload(payload)
             self._engines[key] = eng
         return eng
