@@ -319,3 +319,46 @@ def test_airframe_hook_gives_tables_rotors_and_refuses_what_the_c_law_cannot_fly
     with pytest.raises(InputError, match="2 arm joints, this one has 1"):
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[:1]), saturation=True, T=0.01,
                    dt=0.002)  # fmt: skip
+
+
+def test_compiled_engine_flies_the_borinot_airframe_like_the_python_engine():
+    """configs/borinot.toml (issue 20's URDF airframe, six rotors): `simulate` with the
+    compiled engine (tables: CRBA + RNEA in the law, ABA in the plant) against the Python
+    engine (Pinocchio's composite-root plant, the airframe's free-flyer dynamics in the law),
+    exact computed torque on the config's 3 s scenario with noise and delay."""
+    from aerogs_cli.airframe import airframe
+    from aerogs_cli.flight.airframe_tables import airframe_model_tables
+    from aerogs_cli.laws.registry import build
+    from aerogs_cli.simulation import simulate
+
+    from .conftest import ROOT
+
+    cfg = load_config(ROOT / "configs" / "borinot.toml")
+    af = airframe(cfg)
+    assert af.kind == "urdf" and af.rotors.count == 6
+    # the tables of the real airframe against its own (free-flyer) dynamics
+    c_tables = airframe_model_tables(af)
+    from aerogs_cli.flight.rbd import CModel
+
+    try:
+        cm = CModel(c_tables)
+    except CompilerError as exc:
+        pytest.skip(f"no C runtime: {exc}")
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        q, qd = rng.uniform(-1, 1, 6), rng.normal(size=6)
+        pay = np.r_[rng.uniform(0, 0.2), rng.uniform(0.03, 0.08, 3)]
+        M = af.mass_matrix(q, pay)[0]
+        assert np.max(np.abs(cm.mass_matrix(q, pay) - M)) / np.max(np.abs(M)) <= 1e-12
+        N = af.bias_forces(q, qd, pay)[0]
+        assert np.max(np.abs(cm.bias_forces(q, qd, pay) - N)) / np.max(np.abs(N)) <= 1e-12
+    bc = build("computed-torque", None, cfg)
+    runs = {}
+    for engine in ("python", "compiled"):
+        sim = cfg.simulate.model_copy(update={"engine": engine, "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})
+        runs[engine] = simulate(af, bc.controller, cfg.scenario, sim, k=1, T=cfg.tune.T)
+    a, b = runs["compiled"], runs["python"]
+    assert a.rotor_thrust.shape[1] == 6
+    assert np.max(np.abs(a.q - b.q)) <= 1e-10
+    assert np.max(np.abs(a.u - b.u)) / np.max(np.abs(b.u)) <= 1e-10
+    np.testing.assert_array_equal(a.saturated, b.saturated)
