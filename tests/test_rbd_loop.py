@@ -362,3 +362,53 @@ def test_compiled_engine_flies_the_borinot_airframe_like_the_python_engine():
     assert np.max(np.abs(a.q - b.q)) <= 1e-10
     assert np.max(np.abs(a.u - b.u)) / np.max(np.abs(b.u)) <= 1e-10
     np.testing.assert_array_equal(a.saturated, b.saturated)
+
+
+@pytest.fixture(scope="module")
+def borinot_design(tmp_path_factory):
+    """configs/borinot.toml's design up to tune (its sizes are the quick config's)."""
+    from .conftest import ROOT
+    from .helpers import invoke
+
+    folder = tmp_path_factory.mktemp("design-borinot")
+    res = invoke("run", "-c", ROOT / "configs" / "borinot.toml", "--artifacts", folder, "--until", "tune", "--keep-going")
+    assert (folder / "gains.h5").exists(), res.output
+    return folder
+
+
+def test_urdf_design_c_law_and_compiled_loop_equal_python(borinot_design):
+    """The Borinot design's scheduled law (gravity online): C (tables, six rotors) against
+    Python on states near its scenario, Q to 1e-12 relative; the compiled loop against the
+    Python loop (Pinocchio plant) on its scenario, q to 1e-10."""
+    from aerogs_cli.airframe import airframe
+    from aerogs_cli.design.folder import design_of
+    from aerogs_cli.flight import CompiledLaw, read_design_artifacts
+    from aerogs_cli.flight.closed_loop import c_design_for
+    from aerogs_cli.simulation import reference, simulate
+    from aerogs_cli.simulation.scenario import payload_at
+
+    from .conftest import ROOT
+
+    cfg = load_config(ROOT / "configs" / "borinot.toml")
+    af = airframe(cfg)
+    bc = design_of(**read_design_artifacts(borinot_design)).controller("scheduled", cfg)
+    assert bc.controller.design.gravity_online
+    try:
+        d = c_design_for(bc.controller, af, saturation=True, T=bc.T, dt=1.0 / cfg.simulate.control_rate)
+    except CompilerError as exc:
+        pytest.skip(f"no C runtime: {exc}")
+    assert d.tables.model is not None and d.tables.n_rotors == 6
+    rng = np.random.default_rng(0)
+    t = np.sort(rng.uniform(0, cfg.scenario.duration, 500))
+    q_des, qd_des, qdd_des = reference(cfg.scenario, t)
+    x = (q_des + rng.normal(size=q_des.shape) * 0.02, qd_des + rng.normal(size=q_des.shape) * 0.2, q_des, qd_des,
+         qdd_des, payload_at(cfg.scenario, t))  # fmt: skip
+    got, ref = CompiledLaw(d).batch(*x), bc.controller.batch(*x)
+    same = (np.sort(got.clusters, axis=1) == np.sort(ref.clusters, axis=1)).all(axis=1)
+    assert same.mean() > 0.99  # a row may differ only at an exact tie
+    assert np.max(np.abs(got.Q[same] - ref.Q[same])) / np.max(np.abs(ref.Q[same])) <= 1e-12
+    runs = {e: simulate(af, bc.controller, cfg.scenario, cfg.simulate.model_copy(update={"engine": e}), k=max(bc.k, 1),
+                        T=bc.T) for e in ("python", "compiled")}  # fmt: skip
+    a, b = runs["compiled"], runs["python"]
+    assert np.max(np.abs(a.q - b.q)) <= 1e-10
+    np.testing.assert_array_equal(np.sort(a.neighbors, axis=1), np.sort(b.neighbors, axis=1))
