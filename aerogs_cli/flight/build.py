@@ -25,7 +25,8 @@ __all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "aerogs_rbd.h", "aerogs_rbd.c", "runtime.c")
+SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
+           "runtime.c")
 _DESIGN_CDEF = """
 typedef struct {
     int n_clusters;
@@ -60,6 +61,10 @@ typedef struct {
     REAL thrust_min, thrust_max, joint_torque_max;
     int saturation;
     REAL alpha;
+    int n_joint_factors;
+    const REAL *slice_radius2;
+    const REAL *key_box_low;
+    const REAL *key_box_high;
     int n_rotors;
     const aerogs_model *model;
 } aerogs_design;
