@@ -36,6 +36,9 @@ typedef double aerogs_real;
 #ifndef AEROGS_HEAP_MAX
 #define AEROGS_HEAP_MAX 4096 /* best-first frontier of the sample lookup */
 #endif
+#ifndef AEROGS_ROTORS_MAX
+#define AEROGS_ROTORS_MAX 4 /* rotors of the airframe */
+#endif
 #define AEROGS_KEY_MAX 16 /* lookup key dimensions */
 
 #define AEROGS_LOOKUP_CENTROIDS 0
@@ -85,8 +88,8 @@ typedef struct {
     /* model and actuation */
     aerogs_real params[16];         /* [m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g,
                                        m_p, a, b, c]; the payload entries are per step */
-    aerogs_real alloc[16];          /* [T_sum, tau_B] = alloc [T1..T4], row-major 4 x 4 */
-    aerogs_real alloc_inv[16];      /* its inverse */
+    aerogs_real alloc[4 * AEROGS_ROTORS_MAX];     /* [T_sum, tau_B] = alloc [T1..Tr], row-major 4 x r */
+    aerogs_real alloc_inv[4 * AEROGS_ROTORS_MAX]; /* its (minimum-norm) inverse, row-major r x 4 */
     aerogs_real thrust_min, thrust_max, joint_torque_max; /* N, N, N m */
     int saturation;                 /* clip thrusts and joint torques */
     aerogs_real alpha;              /* velocity filter: qf += alpha (qd - qf) */
@@ -96,6 +99,13 @@ typedef struct {
                                        nearer than this to any key inside the box */
     const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
     const aerogs_real *key_box_high;
+    int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
+#ifdef AEROGS_WITH_RBD
+    /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
+     * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the
+     * paper airframe's generated dynamics (params) */
+    const struct aerogs_model *model;
+#endif
 } aerogs_design;
 
 /* Node of the best-first enumeration of the sample product grid. */
@@ -130,7 +140,7 @@ typedef struct {
 
 /* One step's output. */
 typedef struct {
-    aerogs_real thrust[4];          /* rotor thrusts T1..T4, N (saturated) */
+    aerogs_real thrust[AEROGS_ROTORS_MAX]; /* rotor thrusts T1..Tr, N (saturated) */
     aerogs_real joint_torque[2];    /* tau_j1, tau_j2, N m (saturated) */
     aerogs_real u[6];               /* [T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2] applied */
     aerogs_real Q[6];               /* generalised force the law asked for */
