@@ -646,6 +646,10 @@ class SimulateConfig(_Section):
     strict_envelope : bool
         Refuse a scenario whose reference leaves the envelope the design covers (the
         ``--strict-envelope`` flag sets it); otherwise ``simulate`` warns.
+    envelope_margin : float
+        Tolerance of the envelope check on the *flown* states, a fraction of each schedule
+        coordinate's range (default 0: the declared box itself; the reference is always
+        checked against the declared box).
     """
 
     controller: ControllerName = "scheduled"
@@ -672,6 +676,7 @@ class SimulateConfig(_Section):
     )
     comparison: Flag = False
     strict_envelope: Flag = False
+    envelope_margin: Annotated[NonNeg, Field(le=1.0)] = 0.0
 
     @model_validator(mode="after")
     def _check(self):

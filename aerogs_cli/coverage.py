@@ -33,7 +33,7 @@ from .model import bias_forces, gravity, mass_matrix
 from .robust import peak_mu
 from .sampling import EnvelopeStates, envelope_states
 
-__all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
+__all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
 
 
 def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -43,6 +43,9 @@ def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online
     N = bias_forces(model, states.q, states.qd, states.payload)
     if gravity_online:
         N = N - gravity(model, states.q, states.payload)
+        # at rest the velocity terms vanish exactly (not to the rounding of N - G): a
+        # zero-rate envelope has no additive residual at all, as its training bound says
+        N[~np.any(states.qd != 0, axis=1)] = 0.0
     return M, N
 
 
@@ -92,7 +95,22 @@ def calibration_scores(i: int, *, model: ModelConfig, envelope, batch: int, seed
     k = np.zeros(len(st), dtype=np.int64) if lookup is None else lookup.nearest(st.schedule)
     dm, da = state_uncertainty(model, st, k, M_hat, N_hat_b, nominal_scale, formulation=formulation,
                                gravity_online=gravity_online)  # fmt: skip
-    return k, dm / gamma_m[k], da / gamma_a[k]
+    return k, bound_ratio(dm, gamma_m[k]), bound_ratio(da, gamma_a[k])
+
+
+def bound_ratio(value: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """``value / bound``, with a zero bound read as a bound: ``0 / 0 = 0`` (the value equals
+    its bound, inside), ``x / 0 = inf`` for ``x > 0`` (outside).
+
+    A zero bound is what a zero-width envelope gives (no velocities: no velocity residual,
+    ``||Delta_a|| = gamma_a = 0``); a plain division made those states ``nan``, never inside.
+    """
+    value = np.asarray(value, float)
+    bound = np.asarray(bound, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = value / bound
+    zero = bound == 0
+    return np.where(zero, np.where(value > 0, np.inf, 0.0), r)
 
 
 def _blended_loop(design: ControllerDesign, clusters, weights, M, N_b):

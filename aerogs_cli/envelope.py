@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import EnvelopeConfig, ScenarioConfig, WaypointsRef
+from .errors import InputError
 
 __all__ = ["NAMES", "UNITS", "Envelope", "design_envelope", "schedule_of", "time_outside", "describe", "waypoint_overshoots"]
 
@@ -63,39 +64,73 @@ def schedule_of(q: np.ndarray, qd: np.ndarray, payload: np.ndarray) -> np.ndarra
     return np.concatenate([q[:, 4:6], qd, payload], axis=1)
 
 
+def _outside(env: Envelope, schedule: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per step and coordinate: below the box, above the box (both ``(n, 12)`` bool).
+
+    The comparison is against the declared bounds themselves (a state equal to a bound is
+    inside, also on a zero-width range such as a zero rate limit), widened by ``margin``
+    times each coordinate's range.  The payload's size only counts when it holds
+    something (``m_p > 0``).
+    """
+    if not (0.0 <= margin <= 1.0):
+        raise InputError(f"the envelope margin is a fraction of each range in [0, 1] (got {margin})")
+    tol = margin * (env.high - env.low)
+    below = schedule < env.low - tol
+    above = schedule > env.high + tol
+    holding = (schedule[:, 8] > 0)[:, None]
+    below[:, 9:12] &= holding
+    above[:, 9:12] &= holding
+    return below, above
+
+
 def time_outside(env: Envelope, schedule: np.ndarray, dt: float, margin: float = 0.0) -> np.ndarray:
-    """Seconds each coordinate spends outside the envelope.
+    """Seconds each coordinate spends outside the envelope (either side).
 
     Parameters
     ----------
     schedule : ndarray, shape (n, 12)
         One row per step of length ``dt`` (s).
     margin : float
-        Tolerance as a fraction of each coordinate's range (a flown state overshoots its
-        reference by its tracking error).  The payload's size only counts when it holds
-        something (``m_p > 0``).
+        Tolerance as a fraction of each coordinate's range (default 0: the declared box;
+        ``simulate.envelope_margin`` sets it for the flown states).
 
     Returns
     -------
     ndarray, shape (12,)
     """
-    width = np.maximum(env.high - env.low, 1e-12)
-    tol = 1e-9 + margin * width
-    out = (schedule < env.low - tol) | (schedule > env.high + tol)
-    out[:, 9:12] &= (schedule[:, 8] > 0)[:, None]
-    return out.sum(axis=0) * dt
+    below, above = _outside(env, schedule, margin)
+    return (below | above).sum(axis=0) * dt
 
 
-def describe(env: Envelope, schedule: np.ndarray, seconds: np.ndarray) -> str:
-    """``"m_p above 1 kg (reaches 3) for 20.0 s; ..."`` for the coordinates outside."""
+def _pair(bound: float, value: float) -> tuple[str, str]:
+    """The bound and the value with the fewest digits (>= 4) that tell them apart."""
+    for digits in range(4, 18):
+        a, b = f"{bound:.{digits}g}", f"{value:.{digits}g}"
+        if a != b:
+            return a, b
+    return repr(float(bound)), repr(float(value))
+
+
+def describe(env: Envelope, schedule: np.ndarray, dt: float, margin: float = 0.0) -> str:
+    """``"eps2 above 1.571 rad for 0.8 s (reaches 1.662); eps2 below -1.571 rad ..."``.
+
+    Every coordinate outside the box, each side on its own with its time and its extreme
+    (the largest value above the high bound, the smallest below the low one), bounds and
+    extremes printed with enough digits to tell them apart.  With a margin the text says so.
+    """
+    below, above = _outside(env, schedule, margin)
     parts = []
-    for j in np.flatnonzero(seconds > 0):
-        col = schedule[:, j]
-        if col.max() > env.high[j]:
-            parts.append(f"{NAMES[j]} above {env.high[j]:.4g} {UNITS[j]} (reaches {col.max():.4g}) for {seconds[j]:.3g} s")
-        else:
-            parts.append(f"{NAMES[j]} below {env.low[j]:.4g} {UNITS[j]} (reaches {col.min():.4g}) for {seconds[j]:.3g} s")
-    return "; ".join(parts)
+    for j in range(len(NAMES)):
+        for mask, word, bound, pick in ((above[:, j], "above", env.high[j], np.max),
+                                        (below[:, j], "below", env.low[j], np.min)):  # fmt: skip
+            if not mask.any():
+                continue
+            b, v = _pair(float(bound) + 0.0, float(pick(schedule[mask, j])) + 0.0)  # + 0.0: no "-0"
+            parts.append(f"{NAMES[j]} {word} {b} {UNITS[j]} for {mask.sum() * dt:.3g} s (reaches {v})")
+    text = "; ".join(parts)
+    if text and margin > 0:
+        text += f" (beyond a margin of {margin:g} of each range)"
+    return text
 
 
 def waypoint_overshoots(scenario: ScenarioConfig) -> list[str]:

@@ -30,7 +30,7 @@ SHORT = """
 duration = 1.0
 payload = [{{ t = 0.0, mass = {mass}, dims = [0.1, 0.02, 0.02] }}]
 eps1 = {{ type = "sine", amplitude = {amp}, frequency = {freq} }}
-eps2 = {{ type = "sine", amplitude = 0.5, frequency = 1.0 }}
+eps2 = {{ type = "sine", amplitude = 0.45, frequency = 1.0 }}
 """
 
 
@@ -109,9 +109,9 @@ def test_a_missing_design_leaves_no_empty_folder(tmp_path):
 # the session design's declared [envelope] (tests/certified.toml): joints +-0.5 rad,
 # joint rates 1.571 rad/s (the default), payloads up to 0.25 kg
 OUTSIDE = [
-    (dict(mass=3.0), "m_p", "m_p above 0.25 kg (reaches 3)"),
-    (dict(amp=2.5), "eps1", "eps1 above 0.5 rad (reaches 2.1"),
-    (dict(amp=0.5, freq=12.0), "eps1_dot", "eps1_dot above 1.571 rad/s (reaches 6"),
+    (dict(mass=3.0), "m_p", "m_p above 0.25 kg for 1 s (reaches 3)"),
+    (dict(amp=2.5), "eps1", "eps1 above 0.5 rad for 0.798 s (reaches 2.1"),
+    (dict(amp=0.5, freq=12.0), "eps1_dot", "eps1_dot above 1.571 rad/s for "),
 ]
 
 
@@ -140,10 +140,10 @@ def test_strict_envelope_refuses_before_flying(pipeline, tmp_path, kw, coord, te
 
 
 def test_inside_the_envelope_nothing_is_said_and_zero_is_stored(pipeline, tmp_path):
-    # a mission inside the design's envelope (payload 0.25 kg, joints within +-0.5 rad);
-    # the session pipeline's own scenario (quick's joint sines of 1.571 rad) leaves it
+    # a mission inside the design's envelope (payload 0.25 kg, joints within +-0.5 rad,
+    # with room for the tracking error: the flown states are checked on the declared box)
     out = tmp_path / "out"
-    res = invoke("simulate", "--design", pipeline, "-c", mission(tmp_path, mass=0.25, amp=0.5), "--out", out)
+    res = invoke("simulate", "--design", pipeline, "-c", mission(tmp_path, mass=0.25, amp=0.45), "--out", out)
     assert res.exit_code == 0, res.output
     assert "envelope" not in res.stderr, res.stderr
     with h5py.File(out / "simulation.h5") as f:

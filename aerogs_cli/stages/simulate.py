@@ -133,7 +133,7 @@ def build(ctx: Context) -> StageOutput:
     for text in waypoint_overshoots(cfg.scenario):
         ctx.warn(text)
     if out_ref.any():
-        text = f"the scenario leaves the envelope the design covers ({env.source}): {describe(env, sched_ref, out_ref)}"
+        text = f"the scenario leaves the envelope the design covers ({env.source}): {describe(env, sched_ref, dt)}"
         if sim.strict_envelope:
             raise InputError(text + " (--strict-envelope)")
         ctx.warn(text + "; the design's bounds and certificate do not cover it")
@@ -151,11 +151,12 @@ def build(ctx: Context) -> StageOutput:
                                 "scheduled": CONTROLLERS[name].switching}  # fmt: skip
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
-    # the flown states (tracking errors allowed: 2 % of each range)
+    # the flown states, against the declared box widened by the configured margin (default 0)
+    margin = sim.envelope_margin
     sched_flown = schedule_of(res.q, res.qd, res.payload)
-    out_flown = time_outside(env, sched_flown, dt, margin=0.02)
+    out_flown = time_outside(env, sched_flown, dt, margin=margin)
     if out_flown.any() and not out_ref.any():
-        ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, out_flown)}")
+        ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, dt, margin)}")
     active = res.neighbors[:, 0]
     datasets = {
         "t": Dataset(res.t, "s", "control instants"),
@@ -179,7 +180,7 @@ def build(ctx: Context) -> StageOutput:
         "envelope/low": Dataset(env.low, ", ".join(UNITS), "covered envelope, lower bound per schedule coordinate"),
         "envelope/high": Dataset(env.high, ", ".join(UNITS), "covered envelope, upper bound per schedule coordinate"),
         "envelope/time_outside_reference": Dataset(out_ref, "s", "time the reference spends outside, per schedule coordinate"),
-        "envelope/time_outside": Dataset(out_flown, "s", "time the flown states spend outside (2 % of each range allowed)"),
+        "envelope/time_outside": Dataset(out_flown, "s", f"time the flown states spend outside (a margin of {margin:g} of each range allowed)"),
     }
     rows = comparison_rows(compared, extras)
     for name, mm in compared.items():
