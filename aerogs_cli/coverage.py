@@ -6,15 +6,19 @@ calibration) are put on clusters by the scheduler's own lookup, and for each one
 
 * its actual ``||Delta_m||`` and ``||Delta_a||`` against its top-1 cluster's nominal
   model, and whether both lie inside that cluster's bounds (``inside``);
-* ``mu_actual``: the peak mu of the top-1 cluster's loop with the state's *actual*
-  error sizes (closed form, refined peak, :func:`aerogs_cli.robust.peak_mu`);
+* ``mu_actual``: an upper bound of the peak mu over all frequencies of the top-1
+  cluster's loop with the state's *actual* error sizes (closed form with interval bounds
+  between grid points, :func:`aerogs_cli.robust.certified.certified_peak_mu`, within 2 %);
 * ``mu_blend``: the same for the law that actually flies, the blend of the k nearest
   clusters (its nominal ``M_b = sum w_i M_hat_i``, gains ``sum w_i Kp'_i``, ...), whose
   gains are no longer diagonal in any coordinates.  For the two full blocks the D-scaled
   bound ``min_d sqrt(1 + 1/d^2) sigma_max([gm A; d ga B])`` is exact; it is evaluated as
   an upper bound (any d bounds mu), first with ``gm sigma(A) + ga sigma(B)`` and, where
   that is not below 1, minimised over a grid of d, on a log grid of frequencies plus
-  points around the blended loop's resonances.
+  points around the blended loop's resonances, and between those points by a
+  perturbation bound (:func:`aerogs_cli.robust.certified.interval_bound_full`), bisected
+  until it is below 1 or within 5 % of the evaluated values: an upper bound over all
+  frequencies.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from .control.scheduler import ScheduleLookup
 from .execution import LocalExecutor
 from .formulations import formulation as _formulation
 from .model import bias_forces, gravity, mass_matrix
-from .robust import peak_mu
+from .robust.certified import certified_peak_mu
 from .sampling import EnvelopeStates, envelope_states
 
 __all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
@@ -128,8 +132,8 @@ def _blended_loop(design: ControllerDesign, clusters, weights, M, N_b):
 
 
 def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_res=5, chunk=1000, executor=None,
-                     n_jobs: int | None = None, progress=None):  # fmt: skip
-    """Upper bound on mu of loops with full gain matrices, peak over a frequency grid.
+                     n_jobs: int | None = None, progress=None, rtol: float = 0.05, max_rounds: int = 16):  # fmt: skip
+    """Upper bound on ``sup_w mu`` over *all* frequencies of loops with full gain matrices.
 
     Parameters
     ----------
@@ -145,51 +149,137 @@ def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_r
         Runs the chunks (default: one after the other in this process).
     progress : callable, optional
         ``progress(task, done, total)`` over the chunks (task ``validate: blended mu``).
+    rtol, max_rounds : float, int
+        An interval is bisected (at most ``max_rounds`` times) while its bound is ``>= 1``
+        (not yet proven) or above ``1 + rtol`` times the largest value attained.
 
     Returns
     -------
     ndarray, shape (n,)
-        ``max_w min_d sqrt(1 + 1/d^2) sigma_max([gm A; d ga B])`` over the grid, with
-        ``A = (K - w^2 I)^-1 K``, ``B = (K - w^2 I)^-1``, ``K = Kp + j w Kd / (1 + j w T)``.
-        Frequencies: a log grid on ``[w_min, w_max]`` plus ``n_res`` points around each
-        ``sqrt(eig(Kp))``.
+        At the evaluated frequencies the D-scaled bound
+        ``min_d sqrt(1 + 1/d^2) sigma_max([gm A; d ga B])`` (``>=`` mu), with
+        ``A = (K - w^2 I)^-1 K``, ``B = (K - w^2 I)^-1``, ``K = Kp + j w Kd / (1 + j w T)``,
+        and between them the perturbation bound of
+        :func:`aerogs_cli.robust.certified.interval_bound_full` (module docstring there):
+        the largest interval bound over ``[0, inf)``.  Starting frequencies: a log grid on
+        ``[w_min, w_max]`` plus ``n_res`` points around each ``sqrt(eig(Kp))``.
     """
     n = len(Kp)
     items = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
-    shared = dict(Kp=Kp, Kd=Kd, T=T, gm=gm, ga=ga, w_min=w_min, w_max=w_max, n_grid=n_grid, n_res=n_res)
+    shared = dict(Kp=Kp, Kd=Kd, T=T, gm=gm, ga=ga, w_min=w_min, w_max=w_max, n_grid=n_grid, n_res=n_res,
+                  rtol=rtol, max_rounds=max_rounds)  # fmt: skip
     parts = (executor or LocalExecutor()).map(_blended_chunk, items, shared=shared, n_jobs=n_jobs,
                                               task="validate: blended mu", progress=progress)  # fmt: skip
     return np.concatenate(parts) if parts else np.empty(0)
 
 
-def _blended_chunk(rows, *, Kp, Kd, T, gm, ga, w_min, w_max, n_grid, n_res) -> np.ndarray:
+_T_GRID = np.geomspace(1e-4, 1e4, 33)
+
+
+def _blended_points(kp, kd, T, w, g_m, g_a):
+    """At frequencies ``w`` (m,) of loops ``kp``, ``kd`` (m, 6, 6): the point bound, ``||B||``
+    and the two interval pieces (separate norms; the best D-scale and its sigma)."""
+    jw = 1j * w
+    K = kp + (jw / (1.0 + jw * T))[:, None, None] * kd
+    Bm = np.linalg.inv(K - (w**2)[:, None, None] * np.eye(kp.shape[-1]))
+    Am = np.eye(kp.shape[-1]) + (w**2)[:, None, None] * Bm
+    sa = np.linalg.norm(Am, ord=2, axis=(1, 2))
+    sb = np.linalg.norm(Bm, ord=2, axis=(1, 2))
+    mu = g_m * sa + g_a * sb  # the d = sqrt(gm sa / ga sb) bound
+    t_best = np.full(len(w), np.nan)
+    sig_best = np.full(len(w), np.nan)
+    hard = np.flatnonzero(mu >= 1.0)
+    if len(hard):
+        P = g_m[hard, None, None] ** 2 * np.einsum("nji,njk->nik", Am[hard].conj(), Am[hard])
+        Q = g_a[hard, None, None] ** 2 * np.einsum("nji,njk->nik", Bm[hard].conj(), Bm[hard])
+        best = np.full(len(hard), np.inf)
+        tb = np.full(len(hard), np.nan)
+        sg = np.full(len(hard), np.nan)
+        for t in _T_GRID:
+            lam_max = np.maximum(np.linalg.eigvalsh(P + t * Q)[:, -1], 0.0)
+            val = np.sqrt((1.0 + 1.0 / t) * lam_max)
+            better = val < best
+            best = np.where(better, val, best)
+            tb = np.where(better, t, tb)
+            sg = np.where(better, np.sqrt(lam_max), sg)
+        mu[hard] = np.minimum(mu[hard], best)
+        t_best[hard], sig_best[hard] = tb, sg
+    return mu, sa, sb, t_best, sig_best
+
+
+def _interval(kdn, w0, w1, at, g_m, g_a):
+    """Bound over ``[w0, w1]`` from the point data ``at`` of one end (``w0`` or ``w1``)."""
+    from .robust.certified import interval_bound_full
+
+    wa = at["w"]
+    e = kdn * (w1 - w0) + (w1 * w1 - w0 * w0)
+    b0 = at["sb"]
+    q = b0 * e
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        bw = np.where(q < 1.0, b0 / (1.0 - q), np.inf)
+        dB = np.where(q < 1.0, b0 * q / (1.0 - q), np.inf)
+        dA = (w1 * w1 - w0 * w0) * bw + wa * wa * dB
+        sep = g_m * (at["sa"] + dA) + g_a * (at["sb"] + dB)
+    t = at["t"]
+    d = np.sqrt(np.where(np.isnan(t), 1.0, t))
+    joint = interval_bound_full(kdn, w0, w1, np.where(np.isnan(t), np.inf, at["sig"]), b0, g_m, g_a, d, w_ref=wa)
+    return np.where(q < 1.0, np.minimum(sep, joint), np.inf)
+
+
+def _blended_chunk(rows, *, Kp, Kd, T, gm, ga, w_min, w_max, n_grid, n_res, rtol=0.05, max_rounds=16) -> np.ndarray:
     """:func:`blended_mu_upper` of the rows ``rows[0]:rows[1]`` (one work item)."""
     sl = slice(*rows)
-    base = np.geomspace(w_min, w_max, n_grid)
-    t_grid = np.geomspace(1e-4, 1e4, 33)
     kp, kd = Kp[sl], Kd[sl]
+    b = len(kp)
+    g_m, g_a = np.asarray(gm, float)[sl], np.asarray(ga, float)[sl]
+    base = np.geomspace(w_min, w_max, n_grid)
     lam = np.linalg.eigvals(kp).real.clip(min=1e-12)
-    res = (np.sqrt(lam)[:, :, None] * np.linspace(0.7, 1.3, max(1, n_res))[None, None]).reshape(len(kp), -1)
-    w = np.concatenate([np.broadcast_to(base, (len(kp), n_grid)), res], axis=1)  # (b, nw)
-    jw = 1j * w
-    K = kp[:, None] + (jw / (1.0 + jw * T))[:, :, None, None] * kd[:, None]  # (b, nw, 6, 6)
-    Bm = np.linalg.inv(K - (w**2)[:, :, None, None] * np.eye(6))
-    Am = np.eye(6) + (w**2)[:, :, None, None] * Bm
-    sa = np.linalg.norm(Am, ord=2, axis=(2, 3))
-    sb = np.linalg.norm(Bm, ord=2, axis=(2, 3))
-    g_m, g_a = gm[sl][:, None], ga[sl][:, None]
-    mu = g_m * sa + g_a * sb  # (b, nw), the d = sqrt(gm sa / ga sb) bound
-    hard = np.argwhere(mu >= 1.0)
-    if len(hard):
-        bi, wi = hard[:, 0], hard[:, 1]
-        P = g_m[bi, 0, None, None] ** 2 * np.einsum("nji,njk->nik", Am[bi, wi].conj(), Am[bi, wi])
-        Q = g_a[bi, 0, None, None] ** 2 * np.einsum("nji,njk->nik", Bm[bi, wi].conj(), Bm[bi, wi])
-        best = np.full(len(bi), np.inf)
-        for t in t_grid:
-            lam_max = np.linalg.eigvalsh(P + t * Q)[:, -1]
-            best = np.minimum(best, np.sqrt((1.0 + 1.0 / t) * np.maximum(lam_max, 0.0)))
-        mu[bi, wi] = np.minimum(mu[bi, wi], best)
-    return mu.max(axis=1)
+    res = (np.sqrt(lam)[:, :, None] * np.linspace(0.7, 1.3, max(1, n_res))[None, None]).reshape(b, -1)
+    w = np.sort(np.concatenate([np.broadcast_to(base, (b, n_grid)), res], axis=1), axis=1)  # (b, nw)
+    nw = w.shape[1]
+    r = np.repeat(np.arange(b), nw)
+    wf = w.reshape(-1)
+    mu, sa, sb, tb, sg = _blended_points(kp[r], kd[r], T, wf, g_m[r], g_a[r])
+    attained = mu.reshape(b, nw).max(axis=1)
+    kdn_all = np.linalg.norm(kd, ord=2, axis=(1, 2))
+    # intervals between consecutive points of a row, each with the data of both ends
+    pt = dict(w=wf, mu=mu, sa=sa, sb=sb, t=tb, sig=sg)
+    left = {k: v.reshape(b, nw)[:, :-1].reshape(-1) for k, v in pt.items()}
+    right = {k: v.reshape(b, nw)[:, 1:].reshape(-1) for k, v in pt.items()}
+    ri = np.repeat(np.arange(b), nw - 1)
+    upper = attained.copy()
+    # [0, w_first]: |A| <= 1 + w^2 |B|, |B(w)| from the perturbation of B(w_first) (w0 = 0)
+    first = {k: v.reshape(b, nw)[:, 0] for k, v in pt.items()}
+    u0 = _interval(kdn_all, np.zeros(b), first["w"], first, g_m, g_a)
+    # [w_last, inf): |B| <= 1 / (w^2 - ||K||) once w^2 > sup ||K||, |A| = |B K|
+    kmax = np.linalg.norm(kp, ord=2, axis=(1, 2)) + kdn_all * (1.0 / T if T > 0 else np.inf)
+    wl = w[:, -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tail_b = np.where(wl * wl > kmax, 1.0 / (wl * wl - kmax), np.inf)
+    tail = g_m * kmax * tail_b + g_a * tail_b
+    upper = np.maximum(upper, np.maximum(u0, tail))
+    for round_ in range(max_rounds + 1):
+        kdn = kdn_all[ri]
+        u = np.minimum(_interval(kdn, left["w"], right["w"], left, g_m[ri], g_a[ri]),
+                       _interval(kdn, left["w"], right["w"], right, g_m[ri], g_a[ri]))  # fmt: skip
+        # open: not yet proven below 1 (unless the row attains 1 already), or loose
+        open_ = ((u >= 1.0) & (attained[ri] < 1.0)) | (u > attained[ri] * (1.0 + rtol))
+        if round_ == max_rounds:
+            open_[:] = False
+        np.maximum.at(upper, ri[~open_], u[~open_])
+        if not open_.any():
+            break
+        L = {k: v[open_] for k, v in left.items()}
+        R = {k: v[open_] for k, v in right.items()}
+        ri = ri[open_]
+        mid = np.sqrt(L["w"] * R["w"])
+        m_mu, m_sa, m_sb, m_t, m_sg = _blended_points(kp[ri], kd[ri], T, mid, g_m[ri], g_a[ri])
+        np.maximum.at(attained, ri, m_mu)
+        M = dict(w=mid, mu=m_mu, sa=m_sa, sb=m_sb, t=m_t, sig=m_sg)
+        left = {k: np.r_[L[k], M[k]] for k in L}
+        right = {k: np.r_[M[k], R[k]] for k in R}
+        ri = np.r_[ri, ri]
+    return np.maximum(upper, attained)
 
 
 @dataclass(frozen=True)
@@ -269,7 +359,7 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     inside = (dm <= gamma_m[top]) & (da <= gamma_a[top])
     if progress is not None:
         progress("validate: envelope coverage", 1, 3)
-    pk = peak_mu(Kp[top], Kd[top], T, dm, da / e_tol, **grid)
+    pk = certified_peak_mu(Kp[top], Kd[top], T, dm, da / e_tol, rtol=0.02, **grid)
     if progress is not None:
         progress("validate: envelope coverage", 2, 3)
     Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, nb.weights, M, N)
@@ -279,4 +369,4 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     if progress is not None:
         progress("validate: envelope coverage", 3, 3)
     return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=nb.weights, delta_m=dm, delta_a=da,
-                            inside=inside, mu_actual=pk.mu_peak, delta_m_blend=dmb, delta_a_blend=dab, mu_blend=mub)  # fmt: skip
+                            inside=inside, mu_actual=pk.upper, delta_m_blend=dmb, delta_a_blend=dab, mu_blend=mub)  # fmt: skip

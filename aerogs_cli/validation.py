@@ -25,7 +25,7 @@ import numpy as np
 from .config import Config, PayloadEvent, ScenarioConfig, SineRef, ValidateConfig
 from .errors import DivergenceError, InputError
 from .execution import Executor, LocalExecutor
-from .robust import peak_mu
+from .robust.certified import certified_peak_mu
 from .robust.closed_form import mu_two_block
 from .robust.loops import interconnection, pd_blocks
 from .robust.ssv import mu_bounds
@@ -36,13 +36,16 @@ __all__ = ["DenseBeta", "dense_beta", "mc_scenarios", "MonteCarlo", "monte_carlo
 
 @dataclass(frozen=True)
 class DenseBeta:
-    """Attributes (K,): beta_dense, mu_closed (dense closed-form peak), w_peak (rad/s),
+    """Attributes (K,): beta_dense (1 / the largest upper bound), mu_closed (dense
+    closed-form peak attained at a frequency), mu_certified (proven upper bound of the
+    closed form over all frequencies, within 1e-4 of mu_closed), w_peak (rad/s),
     ssv_upper, ssv_lower (general routine at the critical frequencies, max over them),
     w_crit (rad/s, where ssv_lower peaks), det_residual (|det(I - M Delta)| of the
     certificate at w_crit)."""
 
     beta_dense: np.ndarray
     mu_closed: np.ndarray
+    mu_certified: np.ndarray
     w_peak: np.ndarray
     ssv_upper: np.ndarray
     ssv_lower: np.ndarray
@@ -58,8 +61,8 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
     """Dense closed-form peak and the general routine for the clusters ``idx`` (one work item)."""
     Kp, Kd, gm, ga_scaled = Kp[idx], Kd[idx], gm[idx], ga_scaled[idx]
     K = len(idx)
-    pk = peak_mu(Kp, Kd, T, gm, ga_scaled, w_min=w_min, w_max=w_max, n_grid=n_grid * dense_factor,
-                 n_res=max(1, n_res) * dense_factor, n_peaks=max(n_peaks, n_critical))  # fmt: skip
+    cp = certified_peak_mu(Kp, Kd, T, gm, ga_scaled, w_min=w_min, w_max=w_max, n_grid=n_grid * dense_factor,
+                           n_res=max(1, n_res) * dense_factor, n_peaks=max(n_peaks, n_critical), rtol=1e-4)  # fmt: skip
     # local maxima of the dense closed-form curve: the critical frequencies to recheck
     w = np.geomspace(w_min, w_max, n_grid * dense_factor)
     a, b = pd_blocks(Kp, Kd, T, w)  # (K, nw, 6)
@@ -72,7 +75,7 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
         c = curve[k]
         loc = np.flatnonzero((c[1:-1] >= c[:-2]) & (c[1:-1] >= c[2:])) + 1
         top = loc[np.argsort(c[loc])[::-1][:n_critical]] if len(loc) else np.array([int(np.argmax(c))])
-        freqs = np.unique(np.r_[w[top], pk.w_peak[k]])
+        freqs = np.unique(np.r_[w[top], cp.w_lower[k]])
         ak, bk = pd_blocks(Kp[k], Kd[k], T, freqs)
         Gk = interconnection(ak, bk, gm[k], ga_scaled[k])  # (nf, 12, 12)
         best_u, best_l, best_w, best_r = -1.0, -1.0, np.nan, np.nan
@@ -83,7 +86,7 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
                 best_l, best_w = r.lower, wk
                 best_r = abs(np.linalg.det(np.eye(12) - Gk[j] @ r.delta))
         up[k], lo[k], wc[k], res[k] = best_u, best_l, best_w, best_r
-    return pk.mu_peak, pk.w_peak, up, lo, wc, res
+    return cp.lower, cp.upper, cp.w_lower, up, lo, wc, res
 
 
 def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max, dense_factor, n_critical,
@@ -106,13 +109,13 @@ def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max
                   ga_scaled=np.asarray(ga_scaled, float), n_grid=n_grid, n_res=n_res, n_peaks=n_peaks,
                   w_min=w_min, w_max=w_max, dense_factor=dense_factor, n_critical=n_critical)  # fmt: skip
     executor = executor if executor is not None else LocalExecutor()
-    out = np.full((6, K), np.nan)
+    out = np.full((7, K), np.nan)
     for j, cols in executor.imap(_dense_chunk, chunks, shared=shared, n_jobs=n_jobs,
                                      task="validate: dense beta", progress=progress):
         out[:, chunks[j]] = cols
-    mu_closed, w_peak, up, lo, wc, res = out
-    mu = np.maximum(mu_closed, up)
-    return DenseBeta(1.0 / mu, mu_closed, w_peak, up, lo, wc, res)
+    mu_closed, mu_cert, w_peak, up, lo, wc, res = out
+    mu = np.maximum(mu_cert, up)
+    return DenseBeta(1.0 / mu, mu_closed, mu_cert, w_peak, up, lo, wc, res)
 
 
 def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[ScenarioConfig]:

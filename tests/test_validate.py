@@ -189,7 +189,8 @@ def _passing_inputs():
                              min_envelope_coverage=0.99, min_mu_coverage=0.99, mc_duration=10.0)  # fmt: skip
     K, n, N = 3, 200, 4
     beta_t = np.array([1.5, 1.2, 2.0])
-    dense = DenseBeta(beta_dense=beta_t * 1.005, mu_closed=1 / beta_t, w_peak=np.ones(K), ssv_upper=np.full(K, 0.8),
+    dense = DenseBeta(beta_dense=beta_t * 1.005, mu_closed=1 / beta_t, mu_certified=1 / beta_t, w_peak=np.ones(K),
+                      ssv_upper=np.full(K, 0.8),
                       ssv_lower=np.full(K, 0.79), w_crit=np.ones(K), det_residual=np.zeros(K))  # fmt: skip
     z = np.zeros(n)
     cov = EnvelopeCoverage(None, np.zeros((n, 1), int), np.ones((n, 1)), z, z, np.ones(n, bool), np.full(n, 0.5), z, z,

@@ -15,7 +15,7 @@ from ..pipeline import Context, StageOutput, StageSpec, register
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
     from ..plots import beta_figure
-    from ..tuning import GLOBAL_SEED_OFFSET, effort_weight, make_problem, nominal_inertia, tune
+    from ..tuning import GLOBAL_SEED_OFFSET, certified_mu, effort_weight, make_problem, nominal_inertia, tune
     from ..tuning.checkpoint import Checkpoints
     t = ctx.cfg.tune
     c, b = ctx.input("cluster"), ctx.input("bound")
@@ -30,20 +30,25 @@ def build(ctx: Context) -> StageOutput:
     ckpt_root = ctx.artifacts_dir / ".checkpoints"
     res = tune(t, problem, checkpoint_root=ckpt_root, key=key, progress=ctx.report, executor=ctx.executor)
     f = res.final
-    beta = np.where(f.mu > 0, 1.0 / f.mu, np.inf)
+    # the reported mu is a proven bound over every frequency (the search's is a grid value)
+    cert = certified_mu(problem, res.Kp, res.Kd)
+    mu = cert.upper
+    beta = np.where(mu > 0, 1.0 / mu, np.inf)
     # one global model (K = 1, bounds.h5 global/*) for the comparison controller: same GA, own seed
     M_glob = nominal_inertia(b["global/M_hat"], b["global/nominal_scale"])
     t1 = t.model_copy(update={"seed": t.seed + GLOBAL_SEED_OFFSET, "n_jobs": 1})
     p1 = make_problem(t1, b["global/gamma_m"], b["global/gamma_a"], effort_weight(M_glob, formulation))
     res1 = tune(t1, p1)
-    mu1 = res1.final.mu
+    cert1 = certified_mu(p1, res1.Kp, res1.Kd)
+    mu1 = cert1.upper
     beta1 = np.where(mu1 > 0, 1.0 / mu1, np.inf)
     uncertifiable = np.flatnonzero(gm >= 1.0)
     failing = np.flatnonzero(beta < t.beta_min)
     datasets = {
         "Kp": Dataset(res.Kp, "1/s^2", f"proportional gains, diagonal in the {formulation} coordinates"),
         "Kd": Dataset(res.Kd, "1/s", f"derivative gains, diagonal in the {formulation} coordinates"),
-        "mu": Dataset(f.mu, "1", "sup over frequency of the structured singular value (dense grid)"),
+        "mu": Dataset(mu, "1", "proven upper bound of sup over all frequencies of the structured singular value"),
+        "mu_attained": Dataset(cert.lower, "1", "largest mu attained at a frequency (mu_attained <= sup <= mu)"),
         "beta": Dataset(beta, "1", "robustness margin 1/mu"),
         "beta_stability": Dataset(f.beta_stability, "1", "stability-only margin 1/(gamma_m sup max|a_i|)"),
         "rmse": Dataset(f.rmse, "x units (unit step)", f"unit-step RMSE of the nominal loop over {t.horizon} s"),
@@ -54,7 +59,7 @@ def build(ctx: Context) -> StageOutput:
         "history": Dataset(res.history, "1", "best J per generation and cluster"),
         "global/Kp": Dataset(res1.Kp, "1/s^2", f"one global model (K = 1): proportional gains ({formulation} coordinates)"),
         "global/Kd": Dataset(res1.Kd, "1/s", f"one global model (K = 1): derivative gains ({formulation} coordinates)"),
-        "global/mu": Dataset(mu1, "1", "one global model: sup over frequency of the structured singular value (dense grid)"),
+        "global/mu": Dataset(mu1, "1", "one global model: proven upper bound of sup over all frequencies of mu"),
         "global/beta": Dataset(beta1, "1", "one global model: robustness margin 1/mu"),
     }
     for name, (values, units, text) in get_formulation(formulation).gain_datasets(M_hat, t.e_tol).items():

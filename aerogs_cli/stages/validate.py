@@ -47,9 +47,10 @@ def build(ctx: Context) -> StageOutput:
     jmax, bmax, satmax = rep.mc_max_joint_error, rep.mc_max_body_error, rep.mc_max_saturated_fraction
 
     datasets = {
-        "beta_dense": Dataset(db.beta_dense, "1", "beta on the 10x grid, max of closed form and general routine"),
+        "beta_dense": Dataset(db.beta_dense, "1", "1 / max(proven closed-form bound over all frequencies, general routine's upper bound)"),
         "beta_tune": Dataset(beta_t, "1", "beta recorded by tune"),
-        "mu_closed_dense": Dataset(db.mu_closed, "1", "closed-form mu peak on the dense grid"),
+        "mu_closed_dense": Dataset(db.mu_closed, "1", "closed-form mu peak attained on the dense grid (a lower value)"),
+        "mu_certified_dense": Dataset(db.mu_certified, "1", "proven upper bound of the closed-form mu over all frequencies"),
         "w_peak": Dataset(db.w_peak, "rad/s", "frequency of the dense closed-form peak"),
         "ssv_upper": Dataset(db.ssv_upper, "1", "general routine: D-scaled upper bound at the critical frequencies"),
         "ssv_lower": Dataset(db.ssv_lower, "1", "general routine: power-iteration lower bound"),
@@ -64,10 +65,10 @@ def build(ctx: Context) -> StageOutput:
         "envelope/delta_m": Dataset(cov.delta_m, "1", "actual ||Delta_m|| against the top-1 cluster"),
         "envelope/delta_a": Dataset(cov.delta_a, au, "actual ||Delta_a|| against the top-1 cluster"),
         "envelope/inside": Dataset(cov.inside, "1", "both inside the top-1 cluster's bounds"),
-        "envelope/mu_actual": Dataset(cov.mu_actual, "1", "peak mu of the top-1 loop at the actual error sizes"),
+        "envelope/mu_actual": Dataset(cov.mu_actual, "1", "upper bound (all frequencies) of the top-1 loop's mu at the actual error sizes"),
         "envelope/delta_m_blend": Dataset(cov.delta_m_blend, "1", "actual ||Delta_m|| of the blended nominal"),
         "envelope/delta_a_blend": Dataset(cov.delta_a_blend, au, "actual ||Delta_a|| of the blended nominal"),
-        "envelope/mu_blend": Dataset(cov.mu_blend, "1", "upper bound on the peak mu of the blended loop at its actual error sizes"),
+        "envelope/mu_blend": Dataset(cov.mu_blend, "1", "upper bound (all frequencies) of the blended loop's mu at its actual error sizes"),
         "mc/rmse": Dataset(mc.rmse, "m, rad", "per-run RMSE per coordinate (NaN if diverged)"),
         "mc/max_error": Dataset(mc.max_error, "m, rad", "per-run max |error|"),
         "mc/diverged": Dataset(mc.diverged, "1", "run diverged"),

@@ -34,6 +34,7 @@ __all__ = [
     "tune",
     "final_evaluation",
     "final_choice",
+    "certified_mu",
     "step_metrics",
     "closed_loop_poles",
     "FINAL_GRID",
@@ -187,6 +188,15 @@ def tune(
     final = Evaluation(**{f: np.concatenate([done[i][f"final_{f}"] for i in range(len(chunks))]) for f in _FIELDS})
     Kp, Kd = TuningProblem.gains(X)
     return TuneResult(Kp=Kp, Kd=Kd, final=final, history=history, resumed_chunks=resumed)
+
+
+def certified_mu(problem: TuningProblem, Kp: np.ndarray, Kd: np.ndarray):
+    """Proven upper bound of each cluster's ``sup_w mu`` (all frequencies, not a grid) on
+    :data:`FINAL_GRID`, :func:`aerogs_cli.robust.certified.certified_peak_mu`."""
+    from ..robust.certified import certified_peak_mu
+
+    g = {**problem.grid, **FINAL_GRID}
+    return certified_peak_mu(Kp, Kd, problem.T, problem.gamma_m, problem.gamma_a / problem.e_tol, **g)
 
 
 def _dense(problem: TuningProblem) -> TuningProblem:
