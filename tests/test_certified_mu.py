@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from aerogs_cli.coverage import blended_mu_upper
+from aerogs_cli.validation.coverage import blended_mu_upper
 from aerogs_cli.robust import mu_two_block, pd_blocks, peak_mu
 from aerogs_cli.robust.certified import axis_interval_bounds, certified_peak_mu
 

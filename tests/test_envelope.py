@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pytest
 
-from aerogs_cli.config import EnvelopeConfig, SimulateConfig
-from aerogs_cli.coverage import bound_ratio
-from aerogs_cli.envelope import NAMES, describe, design_envelope, time_outside
-from aerogs_cli.errors import InputError
+from aerogs_cli.core.config import EnvelopeConfig, SimulateConfig
+from aerogs_cli.validation.coverage import bound_ratio
+from aerogs_cli.validation.envelope import NAMES, describe, design_envelope, time_outside
+from aerogs_cli.core.errors import InputError
 
 DT = 0.01
 

@@ -19,9 +19,9 @@ from typer.testing import CliRunner
 from aerogs_cli.artifacts import read_artifact
 from aerogs_cli.artifacts.schema import FILENAMES, REQUIRED_ATTRS, REQUIRED_DATASETS, SCHEMA_VERSION
 from aerogs_cli.cli import app
-from aerogs_cli.clustering import group_mean, sample_features, schedule_normalise
-from aerogs_cli.config import load_config
-from aerogs_cli.errors import ConfigError
+from aerogs_cli.design.clustering import group_mean, sample_features, schedule_normalise
+from aerogs_cli.core.config import load_config
+from aerogs_cli.core.errors import ConfigError
 
 from .conftest import QUICK
 
@@ -33,7 +33,7 @@ ENV = {"COLUMNS": "400", "TERM": "xterm"}
 def _sizes():
     """Samples and clusters of the quick config, counted from the config (343 and 12:
     box sampling, one configuration at rest per grid point)."""
-    from aerogs_cli.sampling import payload_grid, velocity_vectors
+    from aerogs_cli.design.sampling import payload_grid, velocity_vectors
 
     cfg = load_config(QUICK)
     sc = cfg.sample
@@ -214,19 +214,22 @@ def test_uncertainty_figure_is_drawn_from_the_bounds_artifact(quick_run, arts, t
     alone (and to another one when a cluster's bound changes)."""
     import matplotlib.image as mpimg
 
-    from aerogs_cli.plots import uncertainty_figure
-    from aerogs_cli.formulations import formulation
+    from aerogs_cli.plots.figures import uncertainty_figure
+    from aerogs_cli.design.formulations import formulation
 
     folder, _ = quick_run
     b = arts["bound"]
     form = str(b.attrs["formulation"])
     stored = mpimg.imread(folder / "uncertainty.png")
     assert stored.shape == (672, 960, 4)  # 8 x 5.6 in at 120 dpi
-    uncertainty_figure(tmp_path / "again.png", b["gamma_m"], b["gamma_a"], form, formulation(form).a_units, load_config(QUICK).bound.percentile)
+    recorded = dict(alpha=float(b.attrs["alpha"]), delta=float(b.attrs["delta"]), gamma_m_train=b["gamma_m_train"],
+                    gamma_a_train=b["gamma_a_train"])  # fmt: skip
+    pct = float(b.attrs["percentile"])
+    uncertainty_figure(tmp_path / "again.png", b["gamma_m"], b["gamma_a"], form, formulation(form).a_units, pct, **recorded)
     np.testing.assert_array_equal(mpimg.imread(tmp_path / "again.png"), stored)
     gm = b["gamma_m"].copy()
     gm[0] *= 3.0
-    uncertainty_figure(tmp_path / "other.png", gm, b["gamma_a"], form, formulation(form).a_units, load_config(QUICK).bound.percentile)
+    uncertainty_figure(tmp_path / "other.png", gm, b["gamma_a"], form, formulation(form).a_units, pct, **recorded)
     assert not np.array_equal(mpimg.imread(tmp_path / "other.png"), stored)
 
 

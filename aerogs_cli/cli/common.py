@@ -16,8 +16,8 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from ..config import Config, load_config
-from ..errors import AerogsError, InputError, InternalError, os_error_message
+from ..core.config import Config, load_config
+from ..core.errors import AerogsError, InputError, InternalError, os_error_message, shorten
 from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
@@ -49,15 +49,20 @@ SchedulerOpt = Annotated[
 ]  # fmt: skip
 
 
+#: Longest run of non-blank characters an error line prints whole: any path fits, a pasted
+#: 100,000-character value does not (config values are cut to 60 where they are named).
+ERROR_RUN_CHARS = 400
+
+
 def _error_line(text: str) -> None:
-    err_console.print(f"[bold red]error:[/] {escape(text)}", highlight=False, soft_wrap=True)
+    err_console.print(f"[bold red]error:[/] {escape(shorten(text, ERROR_RUN_CHARS))}", highlight=False, soft_wrap=True)
 
 
 def handle_errors(fn: Callable) -> Callable:
     """Map errors to exit codes with a one-line message on stderr, never a traceback.
 
     Library errors carry their exit code (1 a failed design check, 2 bad input, 3 a bug
-    the library noticed: :class:`~aerogs_cli.errors.InternalError`); an operating-system
+    the library noticed: :class:`~aerogs_cli.core.errors.InternalError`); an operating-system
     error the library did not anticipate is bad input too (2), named by its path;
     anything else is a bug (exit 3; ``AEROGS_DEBUG=1`` shows the traceback).
     """
@@ -83,7 +88,7 @@ def handle_errors(fn: Callable) -> Callable:
             _error_line(os_error_message(exc))
             raise typer.Exit(2) from None
         except MemoryError:
-            _error_line("out of memory: reduce the sizes in the config (see the resource limits in the README)")
+            _error_line("out of memory: reduce the sizes in the config (see the resource limits in docs/pipeline.md)")
             raise typer.Exit(2) from None
         except Exception as exc:  # a bug: still one line, but say so
             if os.environ.get("AEROGS_DEBUG"):
@@ -96,10 +101,11 @@ def handle_errors(fn: Callable) -> Callable:
 
 
 def load(config: Path, artifacts: Optional[Path]) -> tuple[Config, Path, str]:
-    """The config, the artifacts folder (absolute) and the ``-c ... --artifacts ...`` hint."""
+    """The config, the artifacts folder (absolute) and the ``-c ... --artifacts ...`` hint
+    (both always named, so that a hint is a complete command)."""
     cfg = load_config(config)
     folder = artifacts if artifacts is not None else default_artifacts_dir(config)
-    hint = f" -c {config}" + (f" --artifacts {artifacts}" if artifacts is not None else "")
+    hint = f" -c {config} --artifacts {folder}"
     return cfg, Path(os.path.abspath(folder)), hint
 
 
@@ -107,7 +113,8 @@ def apply_overrides(cfg: Config, overrides: dict) -> Config:
     """A config with some values replaced, validated like a file (ConfigError on bad values)."""
     from pydantic import ValidationError
 
-    from ..config import ConfigError, validation_message
+    from ..core.config import validation_message
+    from ..core.errors import ConfigError
 
     data = cfg.model_dump()
     for section, values in overrides.items():
@@ -214,13 +221,47 @@ def progress_bars() -> Iterator[Callable[[str, int, int], None]]:
             _live_console = None
 
 
+def _longest_word(cell: str) -> int:
+    """Width of the longest run without a space in a cell of rich markup."""
+    from rich.text import Text
+
+    return max((len(w) for w in Text.from_markup(cell).plain.split()), default=0)
+
+
+def print_rows(title: str, rows: list[tuple[str, ...]], headers: tuple[str, ...] | None = None,
+               styles: tuple[str | None, ...] = ()) -> None:  # fmt: skip
+    """A table of rich-markup cells whose numbers and paths are never split.
+
+    Each column is at least as wide as its longest word, so that cells wrap between words
+    only.  When the terminal is too narrow for that, each row is printed as its first
+    cell followed by the others on indented lines (wrapped between words, by the header
+    when there is one); a line with a word wider than the terminal (a long path) is
+    written whole, for the terminal to wrap.
+    """
+    ncol = len(rows[0]) if rows else len(headers or ())
+    widths = [max([_longest_word(r[j]) for r in rows] + ([_longest_word(headers[j])] if headers else [0]))
+              for j in range(ncol)]  # fmt: skip
+    style = list(styles) + [None] * (ncol - len(styles))
+    if sum(widths) + 3 * ncol + 1 <= console.width:
+        table = Table(title=title, show_header=headers is not None, title_justify="left")
+        for j in range(ncol):
+            table.add_column(headers[j] if headers else "", style=style[j], min_width=widths[j], overflow="fold")
+        for r in rows:
+            table.add_row(*r)
+        console.print(table)
+        return
+    console.print(f"[italic]{escape(title)}[/]", highlight=False)
+    for r in rows:
+        console.print(f"[bold]{r[0]}[/]", highlight=False)
+        for j in range(1, ncol):
+            if r[j]:
+                line = f"  {escape(f'{headers[j]}: ' if headers else '')}{r[j]}"
+                # a word wider than the terminal is left to the terminal to wrap, whole
+                console.print(line, highlight=False, soft_wrap=_longest_word(line) > console.width - 2)
+
+
 def print_summary(title: str, rows: list[tuple[str, str]], footer: str = "") -> None:
-    table = Table(title=title, show_header=False, title_justify="left")
-    table.add_column(style="bold", overflow="fold")
-    table.add_column(overflow="fold")
-    for k, v in rows:
-        table.add_row(escape(k), escape(v))
-    console.print(table)
+    print_rows(title, [(escape(k), escape(v)) for k, v in rows], styles=("bold",))
     if footer:
         console.print(escape(footer), highlight=False, soft_wrap=True)
 

@@ -50,8 +50,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from .closed_form import _mu2_pairs_T, peak_mu
+from ..core.errors import InputError
+from .closed_form import _mu2_pairs_T
+from .peak import peak_mu
 from .frequency import log_grid, merge_grids, resonance_points
 from .loops import DEFAULT_T, block_gains_sq_aligned, broadcast_gains, nominal_stable
 

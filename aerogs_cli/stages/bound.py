@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..artifacts import Dataset
-from ..formulations import REGISTRY, bias_model, formulation
+from ..design.formulations import REGISTRY, bias_model, formulation
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
@@ -15,11 +15,11 @@ def _stats(x: np.ndarray) -> str:
 
 def build(ctx: Context) -> StageOutput:
     # heavy imports here, so that `aerogs --help` and `status` start fast
-    from ..bounds import VelocityBox, local_bounds
-    from ..calibration import calibrate
-    from ..control.scheduler import ScheduleLookup
-    from ..coverage import calibration_scores
-    from ..plots import uncertainty_figure
+    from ..design.bounds import VelocityBox, local_bounds
+    from ..design.calibration import calibrate
+    from ..design.scheduler import ScheduleLookup
+    from ..validation.coverage import calibration_scores
+    from ..plots.figures import uncertainty_figure
 
     cfg, b = ctx.cfg, ctx.cfg.bound
     s, c = ctx.input("sample"), ctx.input("cluster")
@@ -46,8 +46,8 @@ def build(ctx: Context) -> StageOutput:
     # top-1 cluster: the blend's eps and the sample vote's n_candidates play no part)
     sc = cfg.scheduler
     low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
-    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1,
-                            samples_schedule=s["schedule"], labels=labels)  # fmt: skip
+    lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
+                            samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
     common = dict(model=cfg.model, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
@@ -117,7 +117,8 @@ def build(ctx: Context) -> StageOutput:
         *((f"{o} formulation (training): gamma_m min / median / max", _stats(lb.gamma_m[o])) for o in REGISTRY if o != b.formulation),
         ("one global model (K = 1): calibrated gamma_m / gamma_a", f"{gm1[0]:.3g} / {ga1[0]:.3g}"),
     ]  # fmt: skip
-    figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile)}
+    figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile, alpha=b.alpha,
+                                                               delta=b.delta, gamma_m_train=gm_t, gamma_a_train=ga_t)}  # fmt: skip
     return StageOutput(datasets=datasets, attrs=attrs, seed=b.calibration_seed, summary=summary, figures=figures)
 
 
@@ -140,14 +141,16 @@ SPEC = register(
             "scheduler.weights",
             "scheduler.lookup",
         ),
-        ignore=("bound.n_jobs",),  # how many batches are scored at once: never the result
+        # how many batches are scored at once, and the blend's eps and the sample vote's
+        # candidates of a top-1 assignment: never the result
+        ignore=("bound.n_jobs", "scheduler.eps", "scheduler.n_candidates"),
         inputs=("sample", "cluster"),
         build=build,
-        # every registered formulation's (aerogs_cli.formulations) is stored; these two are the schema's
+        # every registered formulation's (aerogs_cli.design.formulations) is stored; these two are the schema's
         required_datasets=("nominal_scale", "gamma_m", "gamma_a", "gamma_m_paper", "gamma_a_paper",
                            "gamma_m_normalized", "gamma_a_normalized"),
         required_attrs=("percentile", "formulation", "bias", "nominal"),
         outputs=("uncertainty.png",),
-        description="per-cluster training bounds (every formulation) calibrated on held-out envelope states",
+        description="per-cluster uncertainty bounds and held-out coverage",
     )
 )
