@@ -694,7 +694,8 @@ def test_global_gains_are_tuned_in_tune_and_only_read_by_the_controller(tune_art
         g["global/Kp"][0], [215.34283339, 458.59160518, 282.5942581, 516.43307809, 843.43047767, 410.95647635],
         rtol=1e-8,
     )  # fmt: skip
-    assert g["global/beta"][0] == pytest.approx(1.05881201, rel=1e-8)
+    # the proven bound over all frequencies (issue 18); the grid value was 1.05881201
+    assert g["global/beta"][0] == pytest.approx(1.05776801, rel=1e-8)
     np.testing.assert_allclose(g["global/beta"], 1.0 / g["global/mu"], rtol=1e-12)
 
     def no_tuning(*a, **k):

@@ -38,7 +38,13 @@ def build(ctx: Context) -> StageOutput:
                             executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
-    mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor)
+    from ..validation.coverage import FlownBounds
+
+    go = design.gravity_online
+    flown = FlownBounds(cfg.model, c["M_hat"], c["N_hat_velocity"] if go else c["N_hat"],
+                        b["nominal_scale"], gm, ga, str(b.attrs["formulation"]), go)  # fmt: skip
+    mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor, flown=flown)
+    fs = _flown_summary(mc, 1.0 / cfg.simulate.control_rate)
 
     beta_t = g["beta"]
     rep = verdict(v, beta_t, db, cov, mc, n_under_calibrated=int(b.attrs.get("n_under_calibrated", 0)))
@@ -77,6 +83,11 @@ def build(ctx: Context) -> StageOutput:
         "mc/amplitude": Dataset(mc.amplitude, "rad", "joint sine amplitudes"),
         "mc/frequency": Dataset(mc.frequency, "rad/s", "joint sine frequencies"),
         "mc/phase": Dataset(mc.phase, "rad", "joint sine phases"),
+        "flown/steps": Dataset(mc.flown_steps, "1", "control steps of each Monte Carlo flight (NaN: diverged)"),
+        "flown/outside_steps": Dataset(mc.flown_outside, "1", "steps whose true model error is outside either calibrated bound of the cluster the law used (top-1)"),
+        "flown/inside_fraction": Dataset(1.0 - mc.flown_outside / mc.flown_steps, "1", "fraction of each flight's time inside both bounds of the cluster used"),
+        "flown/longest_excursion_steps": Dataset(mc.flown_longest, "1", "longest run of consecutive steps outside, per flight"),
+        "flown/longest_excursion": Dataset(mc.flown_longest / cfg.simulate.control_rate, "s", "longest excursion outside, per flight"),
     }
     pct = lambda x, p: float(np.nanpercentile(x, p)) if np.isfinite(x).any() else float("nan")  # noqa: E731
     attrs = {
@@ -94,6 +105,10 @@ def build(ctx: Context) -> StageOutput:
         "mc_max_joint_error": jmax,
         "mc_max_body_error": bmax,
         "mc_max_saturated_fraction": satmax,
+        "flown_inside_fraction": fs["inside"],
+        "flown_outside_ucb": fs["ucb"],
+        "flown_flights_with_excursion": fs["flights"],
+        "flown_longest_excursion_s": fs["longest_s"],
     }
     summary = [
         ("dense beta min (general routine agrees)", f"{rep.beta_dense_min:.4g} (max rel. diff to tune {100 * rep.beta_max_rel_diff:.3f} %)"),
@@ -104,6 +119,7 @@ def build(ctx: Context) -> StageOutput:
         ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
         ("MC max joint error / body error", f"{jmax:.4g} rad / " + _body_error(mc)),
         ("MC max saturated fraction", f"{100 * satmax:.2f} %"),
+        ("flown states inside both bounds of the cluster used (MC time)", fs["text"]),
         ("result", "PASSED" if passed else "FAILED: " + "; ".join(reasons)),
     ]  # fmt: skip
     identity = [
@@ -128,6 +144,26 @@ def _body_error(mc) -> str:
         return "none finished"
     err = mc.max_error[ok]
     return f"z {np.nanmax(err[:, 0]):.4g} m, attitude {np.nanmax(err[:, 1:4]):.4g} rad"
+
+
+def _flown_summary(mc, dt: float) -> dict:
+    """Flown-state coverage over the finished Monte Carlo flights, with a flight-level
+    confidence bound: the flights are independent draws of the Monte Carlo distribution,
+    so by Hoeffding's inequality the expected time fraction outside is at most the mean
+    observed fraction plus ``sqrt(ln(1/0.05) / (2 N))`` with confidence 0.95."""
+    ok = np.isfinite(mc.flown_steps)
+    n = int(ok.sum())
+    if n == 0:
+        nan = float("nan")
+        return dict(inside=nan, ucb=nan, flights=0, longest_s=nan, text="no finished flight")
+    frac_out = mc.flown_outside[ok] / mc.flown_steps[ok]
+    inside = 1.0 - float(mc.flown_outside[ok].sum() / mc.flown_steps[ok].sum())
+    ucb = float(frac_out.mean() + np.sqrt(np.log(1.0 / 0.05) / (2.0 * n)))
+    flights = int((mc.flown_outside[ok] > 0).sum())
+    longest = int(np.max(mc.flown_longest[ok]))
+    text = (f"{100 * inside:.3f} %; {flights} of {n} flights leave; longest {longest * dt:.3g} s ({longest} steps); "
+            f"expected time outside <= {100 * ucb:.2g} % (0.95, Hoeffding over {n} flights)")  # fmt: skip
+    return dict(inside=inside, ucb=ucb, flights=flights, longest_s=longest * dt, text=text)
 
 
 def _cell(text) -> str:
@@ -192,7 +228,8 @@ SPEC = register(
         ignore=("validation.n_jobs", "scheduler.n_candidates"),
         inputs=("sample", "cluster", "bound", "tune"),
         build=build,
-        required_datasets=("beta_dense",),
+        required_datasets=("beta_dense", "flown/steps", "flown/outside_steps", "flown/inside_fraction",
+                           "flown/longest_excursion_steps", "flown/longest_excursion"),
         required_attrs=("passed",),
         outputs=("validation.png", "validation.md"),
         description="dense-grid beta (general mu routine), envelope coverage, closed-loop Monte Carlo (exit 1 on fail)",

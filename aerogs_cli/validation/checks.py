@@ -153,7 +153,10 @@ def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[Scenar
 @dataclass(frozen=True)
 class MonteCarlo:
     """Attributes (N runs): rmse, max_error (N, 6); diverged (N,) bool; diverged_at (N,) s;
-    saturated_time (N,) s; payload (N, 2, 4); amplitude, frequency, phase (N, 2)."""
+    saturated_time (N,) s; payload (N, 2, 4); amplitude, frequency, phase (N, 2); with
+    flown bounds: flown_steps, flown_outside, flown_longest (N,) control steps of the run, of
+    them outside both bounds of the cluster the law used, longest consecutive stretch
+    outside (NaN for a diverged run; None without flown bounds)."""
 
     rmse: np.ndarray
     max_error: np.ndarray
@@ -164,28 +167,37 @@ class MonteCarlo:
     amplitude: np.ndarray
     frequency: np.ndarray
     phase: np.ndarray
+    flown_steps: np.ndarray | None = None
+    flown_outside: np.ndarray | None = None
+    flown_longest: np.ndarray | None = None
 
 
 #: Scenarios simulated together in one batch (vectorised controller and RK4 arithmetic).
 MC_BATCH = 25
 
 
-def _run_chunk(batch, *, model, controller, sim_cfg, k, T):
+def _run_chunk(batch, *, model, controller, sim_cfg, k, T, flown=None):
     """Simulate one batch ``(scenarios, noise seeds)`` (a work item of :func:`monte_carlo`)."""
+    from .coverage import flown_inside, longest_run
+
     scenarios, seeds = batch
     outs = simulate_batch(model, controller, scenarios, sim_cfg, noise_seeds=seeds, k=k, T=T)
     res = []
     for o in outs:
         if isinstance(o, DivergenceError):
-            res.append((None, o.time))
+            res.append((None, o.time, None))
         else:
             m = run_metrics(o)
-            res.append(((m.rmse, m.max_error, m.saturated_time), np.nan))
+            cov = None
+            if flown is not None:
+                outside = ~flown_inside(flown, o.q, o.qd, o.payload, o.neighbors[:, 0])
+                cov = (len(outside), int(outside.sum()), longest_run(outside))
+            res.append(((m.rmse, m.max_error, m.saturated_time), np.nan, cov))
     return res
 
 
 def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int = 1, progress=None,
-                executor: Executor | None = None, batch: int | None = None) -> MonteCarlo:  # fmt: skip
+                executor: Executor | None = None, batch: int | None = None, flown=None) -> MonteCarlo:  # fmt: skip
     """Run the scenarios in closed loop with the built controller (``BuiltController``).
 
     The filter constant is the design's (``built.T``, from ``gains.h5``); ``cfg`` gives
@@ -193,7 +205,9 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
 
     Scenarios run in batches of ``batch`` (default :data:`MC_BATCH`; lock-step,
     vectorised), the batches are the work items of ``executor`` (by default ``n_jobs``
-    local processes); scenario i uses noise seed ``mc_seed + i`` whatever its batch.
+    local processes); scenario i uses noise seed ``mc_seed + i`` whatever its batch.  With
+    ``flown`` (:class:`~aerogs_cli.validation.coverage.FlownBounds`) every step of every
+    finished run is checked against both calibrated bounds of the cluster the law used.
     """
     if built.T is None:
         raise InputError(f"controller {built.name!r} was built without a design: its filter constant T is unknown")
@@ -203,17 +217,21 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
     size = MC_BATCH if batch is None else batch
     chunks = [list(range(i, min(i + size, n))) for i in range(0, n, size)]
     items = [([scenarios[i] for i in c], [v.mc_seed + i for i in c]) for c in chunks]
-    shared = dict(model=cfg.model, controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T)
+    shared = dict(model=cfg.model, controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T,
+                  flown=flown)  # fmt: skip
     executor = executor if executor is not None else LocalExecutor()
     rmse = np.full((n, 6), np.nan)
     mx = np.full((n, 6), np.nan)
     sat = np.full(n, np.nan)
     div_at = np.full(n, np.nan)
+    fl = np.full((3, n), np.nan)
     done = 0
     for j, results in executor.imap(_run_chunk, items, shared=shared, n_jobs=n_jobs, task="validate: Monte Carlo"):
-        for i, (res, t_div) in zip(chunks[j], results):
+        for i, (res, t_div, cov) in zip(chunks[j], results):
             if res is not None:
                 rmse[i], mx[i], sat[i] = res
+            if cov is not None:
+                fl[:, i] = cov
             div_at[i] = t_div
         done += len(chunks[j])
         if progress is not None:
@@ -222,7 +240,8 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
     amp = np.array([[sc.eps1.amplitude, sc.eps2.amplitude] for sc in scenarios]).reshape(n, 2)
     freq = np.array([[sc.eps1.frequency, sc.eps2.frequency] for sc in scenarios]).reshape(n, 2)
     ph = np.array([[sc.eps1.phase, sc.eps2.phase] for sc in scenarios]).reshape(n, 2)
-    return MonteCarlo(rmse, mx, np.isfinite(div_at), div_at, sat, pay, amp, freq, ph)
+    cols = (fl[0], fl[1], fl[2]) if flown is not None else (None, None, None)
+    return MonteCarlo(rmse, mx, np.isfinite(div_at), div_at, sat, pay, amp, freq, ph, *cols)
 
 
 @dataclass(frozen=True)

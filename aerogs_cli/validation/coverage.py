@@ -37,7 +37,8 @@ from ..airframe import bias_forces, gravity, mass_matrix
 from ..robust.certified import certified_peak_mu
 from ..design.sampling import EnvelopeStates, envelope_states
 
-__all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper"]
+__all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper",
+           "FlownBounds", "flown_inside", "longest_run"]
 
 
 def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -209,7 +210,7 @@ def _blended_points(kp, kd, T, w, g_m, g_a):
 
 def _interval(kdn, w0, w1, at, g_m, g_a):
     """Bound over ``[w0, w1]`` from the point data ``at`` of one end (``w0`` or ``w1``)."""
-    from .robust.certified import interval_bound_full
+    from ..robust.certified import interval_bound_full
 
     wa = at["w"]
     e = kdn * (w1 - w0) + (w1 * w1 - w0 * w0)
@@ -370,3 +371,38 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
         progress("validate: envelope coverage", 3, 3)
     return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=nb.weights, delta_m=dm, delta_a=da,
                             inside=inside, mu_actual=pk.upper, delta_m_blend=dmb, delta_a_blend=dab, mu_blend=mub)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FlownBounds:
+    """What the certificate of the cluster the law used at a step covers: its nominal model
+    and calibrated bounds (arrays of shape (K, ...), the bound stage's own)."""
+
+    model: ModelConfig
+    M_hat: np.ndarray
+    N_hat_b: np.ndarray
+    nominal_scale: np.ndarray
+    gamma_m: np.ndarray
+    gamma_a: np.ndarray
+    formulation: str
+    gravity_online: bool
+
+
+def flown_inside(bounds: FlownBounds, q: np.ndarray, qd: np.ndarray, payload: np.ndarray, clusters: np.ndarray) -> np.ndarray:
+    """Per flown step: is the true model error inside *both* calibrated bounds of the cluster
+    the law used (``clusters``, the top-1 of each step)?  ``q``, ``qd`` (n, 6), ``payload``
+    (n, 4): the true state and payload."""
+    schedule = np.concatenate([q[:, 4:6], qd, payload], axis=1)
+    st = EnvelopeStates(schedule=schedule, q=q, qd=qd, payload=payload)
+    k = np.asarray(clusters, dtype=np.int64)
+    dm, da = state_uncertainty(bounds.model, st, k, bounds.M_hat, bounds.N_hat_b, bounds.nominal_scale,
+                               formulation=bounds.formulation, gravity_online=bounds.gravity_online)  # fmt: skip
+    return (dm <= bounds.gamma_m[k]) & (da <= bounds.gamma_a[k])
+
+
+def longest_run(mask: np.ndarray) -> int:
+    """Length of the longest run of consecutive ``True`` in a 1-D mask (0 if none)."""
+    m = np.r_[False, np.asarray(mask, bool), False].astype(np.int8)
+    d = np.diff(m)
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return int((ends - starts).max()) if len(starts) else 0
