@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..airframe import airframe
 from ..artifacts import Artifact
 from ..artifacts.store import PLACEHOLDER_CONFIG
 from ..core.config import Config, EnvelopeConfig, ModelConfig, SchedulerConfig
@@ -86,6 +87,8 @@ class Design:
     config : Config
         The config recorded by ``tune`` (what the design was made with).
     model : ModelConfig
+    airframe : Airframe
+        The vehicle (``[airframe]``; the paper's is ``[model]``).
     envelope : EnvelopeConfig
         The flight envelope the design covers.
     law : ControllerDesign
@@ -114,6 +117,7 @@ class Design:
         s, c, b, g = (artifacts[x] for x in DESIGN_STAGES)
         self.config = _flight_config(artifacts) if check is not None else _recorded_config(g)
         self.model = self.config.model
+        self.airframe = airframe(self.config)
         self.envelope = self.config.envelope
         self.formulation = str(g.attrs["formulation"])
         bias = bias_model(str(b.attrs["bias"]))
@@ -215,7 +219,7 @@ class Design:
         if not (np.isfinite(rate) and rate > 0):
             raise InputError(f"control_rate must be a positive number of Hz, got {control_rate}")
         sat = sim.saturation if saturation is None else bool(saturation)
-        return FlightController(self.controller(name).controller, Actuation(self.model, sat), self.T, 1.0 / rate)
+        return FlightController(self.controller(name).controller, Actuation(self.airframe, sat), self.T, 1.0 / rate)
 
 
 def _flight_config(arts: dict[str, Artifact]) -> Config:

@@ -80,7 +80,7 @@ class ExportResult:
         return sum(t.bytes_float for t in self.tables)
 
 
-def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
+def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     """(C name, array, kind) of every table; kind is real, int or byte."""
     lk = t.lookup
     sizes = lk.group_size
@@ -92,6 +92,9 @@ def _named_tables(t: LawTables) -> list[tuple[str, np.ndarray, str]]:
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
+    if bt is not None:
+        out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
+                ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
     if lk.mode == "centroids":
         out.append(("centroids", lk.centroids, "real"))
     else:
@@ -109,10 +112,11 @@ _BYTES = {"real": (8, 4), "int": (4, 4), "byte": (1, 1)}
 _CTYPE = {"real": "aerogs_real", "int": "int", "byte": "unsigned char"}
 
 
-def table_sizes(t: LawTables) -> list[TableSize]:
-    """Size of every table of the exported design, in both builds."""
+def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
+    """Size of every table of the exported design, in both builds (``bt``: the bounded
+    lookup's tables, if exported)."""
     out = []
-    for name, a, kind in _named_tables(t):
+    for name, a, kind in _named_tables(t, bt):
         bd, bf = _BYTES[kind]
         out.append(TableSize(name, tuple(np.shape(a)), _CTYPE[kind], int(np.size(a)) * bd, int(np.size(a)) * bf))
     return out
@@ -203,15 +207,16 @@ def _uncertified_guard(reason: str) -> str:
             f"#endif")  # fmt: skip
 
 
-def _source(t: LawTables) -> str:
+def _source(t: LawTables, bt=None) -> str:
     law = (C_DIR / "aerogs_law.c").read_text()
     dyn = (C_DIR / "dynamics.inc").read_text()
     # the flight law needs the gravity term only (M and N are behind AEROGS_WITH_MASS_BIAS)
     dyn = re.sub(r"#ifdef AEROGS_WITH_MASS_BIAS.*?#endif /\* AEROGS_WITH_MASS_BIAS \*/\n", "", dyn, flags=re.S)
     law = law.replace('#include "dynamics.inc"\n', dyn)
+    law = law.replace('#include "lookup_bounded.inc"\n', (C_DIR / "lookup_bounded.inc").read_text())
     lk = t.lookup
     parts = [law, "\n/* ---- the design's tables ---- */\n"]
-    for name, a, kind in _named_tables(t):
+    for name, a, kind in _named_tables(t, bt):
         parts.append(_c_array(name, a, kind))
 
     def reals(x):
@@ -224,7 +229,8 @@ def _source(t: LawTables) -> str:
         "eps": repr(lk.eps),
         "n_key": len(lk.key_source), "key_source": "ag_key_source", "key_low": "ag_key_low",
         "key_span": "ag_key_span", "key_weight": "ag_key_weight",
-        "lookup": "AEROGS_LOOKUP_SAMPLES" if samples else "AEROGS_LOOKUP_CENTROIDS",
+        "lookup": ("AEROGS_LOOKUP_BOUNDED" if bt is not None else "AEROGS_LOOKUP_SAMPLES") if samples
+        else "AEROGS_LOOKUP_CENTROIDS",
         "centroids": "0" if samples else "ag_centroids",
         "n_groups": len(lk.group_values) if samples else 0,
     }  # fmt: skip
@@ -237,6 +243,9 @@ def _source(t: LawTables) -> str:
         "thrust_min": repr(t.thrust_min), "thrust_max": repr(t.thrust_max),
         "joint_torque_max": repr(t.joint_torque_max), "saturation": int(t.saturation), "alpha": repr(t.alpha),
     })  # fmt: skip
+    fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
+    for name in ("slice_radius2", "key_box_low", "key_box_high"):
+        fields[name] = f"ag_{name}" if bt is not None else "0"
     init = ",\n    ".join(f".{k} = {v}" for k, v in fields.items())
     parts.append(f"\nconst aerogs_design aerogs_default_design = {{\n    {init}\n}};\n")
     parts.append("""
@@ -303,7 +312,7 @@ def _example() -> str:
     return text
 
 
-def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
+def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None) -> str:
     lk = t.lookup
 
     def lst(a):
@@ -348,10 +357,18 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize]) -> str:
             "key_column": lst(lk.key_column), "strides": lst(lk.group_stride), "labels": lst(lk.labels),
             "label_bits": lk.label_bits, "labels_packed_note": "the C tables pack each label in label_bits bits (little-endian; all ones: none)",
         }  # fmt: skip
+    if bt is not None:
+        doc["bounded_lookup"] = {
+            "n_joint_factors": bt.n_joint_factors, "slice_factor": bt.slice_factor,
+            "slice_radius2": lst(bt.radius2), "key_box_low": lst(bt.key_box_low), "key_box_high": lst(bt.key_box_high),
+            "note": "docs/flight-code-target.md: the k-th distinct cluster of slice s is nearer than sqrt(slice_radius2[s]) "
+                    "to every key inside the box",
+        }  # fmt: skip
     return json.dumps(doc, separators=(",", ":")) + "\n"
 
 
-def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap: int = DEFAULT_HEAP) -> ExportResult:
+def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap: int = DEFAULT_HEAP,
+                  lookup: str = "bounded") -> ExportResult:
     """Write the flight-code folder of a scheduled law, atomically.
 
     Parameters
@@ -367,6 +384,10 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         the code builds only with ``-DAEROGS_ACK_UNCERTIFIED``.
     heap : int
         Frontier capacity of a samples lookup.
+    lookup : {"bounded", "best-first"}
+        How the exported code searches the samples: the bounded scan
+        (``lookup_bounded.inc``, where the design's grid allows it) or the best-first
+        enumeration; same neighbours.
 
     Returns
     -------
@@ -376,14 +397,23 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
 
     if t.kind != "scheduled":
         raise ValueError("only a scheduled law is exported")
+    if lookup not in ("bounded", "best-first"):
+        raise ValueError(f"unknown export lookup {lookup!r}")
+    bt = None
+    if lookup == "bounded" and t.lookup.mode != "centroids" and t.lookup.bounded_supported:
+        from .bounded import bounded_tables
+
+        bt = bounded_tables(t.lookup)
     meta = dict(meta or {})
+    if t.lookup.mode != "centroids":
+        meta["samples_search"] = "bounded" if bt is not None else "best-first"
     caps = _capacities(t, heap)
-    sizes = table_sizes(t)
+    sizes = table_sizes(t, bt)
     files = {
         "aerogs.h": lambda: _header(t, caps, meta),
-        "aerogs.c": lambda: _source(t),
+        "aerogs.c": lambda: _source(t, bt),
         "example.c": lambda: _example(),
-        "aerogs_tables.json": lambda: _json(t, caps, meta, sizes),
+        "aerogs_tables.json": lambda: _json(t, caps, meta, sizes, bt),
     }
     paths = write_folder(folder, files)
     return ExportResult(Path(folder), paths, sizes, _state_bytes(caps), caps)
@@ -425,7 +455,8 @@ def _is_export_json(path: Path) -> bool:
         return False
 
 
-def export_design(design, out: Path | None = None, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP) -> ExportResult:
+def export_design(design, out: Path | None = None, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP,
+                  lookup: str = "bounded") -> ExportResult:
     """Export a finished design (:class:`aerogs_cli.design.Design`) to the folder ``out``.
 
     Everything comes from the design folder: the law's constants, the model constants
@@ -443,6 +474,8 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     controller : {"scheduled", "hard-switch", "global"}
     heap : int
         Frontier capacity of a samples lookup.
+    lookup : {"bounded", "best-first"}
+        See :func:`export_tables`.
 
     Raises
     ------
@@ -459,7 +492,9 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     cfg = design.config
     bc = design.controller(controller)
     samples, clusters = design.artifacts["sample"], design.artifacts["cluster"]
-    t = law_tables(bc.controller, cfg.model, saturation=cfg.simulate.saturation, T=bc.T,
+    from ..airframe import airframe
+
+    t = law_tables(bc.controller, airframe(cfg), saturation=cfg.simulate.saturation, T=bc.T,
                    dt=1.0 / cfg.simulate.control_rate, samples_schedule=np.asarray(samples["schedule"], float),
                    labels=np.asarray(clusters["labels"]))  # fmt: skip
     import hashlib
@@ -479,4 +514,4 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     }
     if reason:
         meta["uncertified_reason"] = reason
-    return export_tables(t, out, meta=meta, heap=heap)
+    return export_tables(t, out, meta=meta, heap=heap, lookup=lookup)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from .airframe import AirframeConfig
 from .execution import ExecutionConfig
 from .flight import ScenarioConfig, SimulateConfig, ValidateConfig
 from .offline import BoundConfig, ClusterConfig, ElbowConfig, SampleConfig, SchedulerConfig, TuneConfig
@@ -24,6 +25,7 @@ class Config(Section):
     model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=True)
 
     model: ModelConfig = ModelConfig()
+    airframe: AirframeConfig = AirframeConfig()
     envelope: EnvelopeConfig = EnvelopeConfig()
     sample: SampleConfig = SampleConfig()
     elbow: ElbowConfig = ElbowConfig()
@@ -49,6 +51,9 @@ class Config(Section):
         k = self.elbow.k_min if self.cluster.k == "elbow" else self.cluster.k
         if self.scheduler.k_neighbors > k:
             raise ValueError(f"scheduler.k_neighbors: {self.scheduler.k_neighbors} is more than the {k} clusters")
+        if self.airframe.kind != "paper" and self.simulate.engine == "compiled":
+            raise ValueError(f"simulate.engine: \"compiled\" flies the paper airframe only, not airframe.kind = "
+                             f"\"{self.airframe.kind}\": set simulate.engine = \"python\"")  # fmt: skip
         period = 1.0 / self.simulate.control_rate
         for name, d in (("scenario.duration", self.scenario.duration), ("validate.mc_duration", self.validation.mc_duration)):
             if d < 2 * period:
