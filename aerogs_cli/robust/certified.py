@@ -41,7 +41,7 @@ Full gain matrices (a blended law)
 
 ``sqrt(1 + 1/d^2) (sigma([gm A; d ga B])(w0) + sqrt(gm^2 dA^2 + d^2 ga^2 dB^2))`` bound
 mu on the interval (any ``d`` bounds the two-full-block mu).
-:func:`interval_bound_full` evaluates that bound; :mod:`aerogs_cli.coverage` bisects with it.
+:func:`interval_bound_full` evaluates that bound; :mod:`aerogs_cli.validation.coverage` bisects with it.
 """
 
 from __future__ import annotations
