@@ -117,13 +117,13 @@ def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
 
 @pytest.fixture(scope="module")
 def design(tmp_path_factory):
-    """A quick design up to tune (the law needs nothing after it); a failed beta check
-    still writes gains.h5, and the law's equality does not depend on it."""
+    """The quick design, validated (a law is read only from a validated design, and quick
+    certifies and validates)."""
     from .helpers import invoke
 
     folder = tmp_path_factory.mktemp("design-quick")
-    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "tune", "--keep-going")
-    assert (folder / "gains.h5").exists(), res.output
+    res = invoke("run", "-c", QUICK, "--artifacts", folder, "--until", "validate")
+    assert res.exit_code == 0, res.output
     return folder
 
 
@@ -427,3 +427,61 @@ def test_packed_labels_decode_to_the_labels(K):
     word = p[bit >> 3] | (p[(bit >> 3) + 1] << 8) | (p[(bit >> 3) + 2] << 16)
     v = (word >> (bit & 7)) & ((1 << b) - 1)
     np.testing.assert_array_equal(np.where(v == (1 << b) - 1, -1, v), labels)
+
+
+# --------------------------------------------------------------------------------------
+# the table-driven rigid-body path (model tables + C RNEA/CRBA/ABA) against the generated one
+
+
+@pytest.mark.parametrize("name", ["scheduled", "computed-torque"])
+def test_table_path_loop_equals_generated_loop(cfg, arts, name):
+    """The same closed loop with plant (ABA), gravity online and computed torque from the
+    paper airframe's model tables instead of the generated dynamics."""
+    from aerogs_cli.flight.closed_loop import simulate_compiled
+    from aerogs_cli.flight.model_tables import paper_tables
+    from aerogs_cli.design.folder import design_of
+    from aerogs_cli.simulation.simulator import batch_inputs
+
+    bc = design_of(**arts).controller(name, cfg)
+    assert name != "scheduled" or bc.controller.design.gravity_online
+    sim = cfg.simulate.model_copy(update={"engine": "compiled", "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})
+    inp = batch_inputs([cfg.scenario], sim, [3])
+    runs = [simulate_compiled(cfg.model, bc.controller, inp, sim, k=max(bc.k, 1), T=cfg.tune.T, model_tables=mt)[0]
+            for mt in (None, paper_tables(cfg.model))]  # fmt: skip
+    gen, tab = runs
+    assert np.max(np.abs(tab.q - gen.q)) <= 1e-10
+    assert np.max(np.abs(tab.qd - gen.qd)) <= 1e-9
+    assert _rel(tab.u, gen.u) <= 1e-10
+    np.testing.assert_array_equal(tab.neighbors, gen.neighbors)
+
+
+def test_c_actuation_with_six_rotors_equals_minimum_norm_allocation(cfg, arts):
+    """r = 6 coplanar rotors: thrusts = clip(A^+ [T, tau_B]), applied wrench A thrusts."""
+    import dataclasses
+
+    from aerogs_cli.flight import CDesign, CFlightController
+    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.design.folder import design_of
+    from aerogs_cli.airframe import inputs_from_force
+
+    bc = design_of(**arts).controller("scheduled", cfg)
+    ang = np.pi / 6 + np.pi / 3 * np.arange(6)
+    pos = 0.4 * np.column_stack([np.cos(ang), np.sin(ang)])
+    spin = np.where(np.arange(6) % 2 == 0, 1.0, -1.0)
+    A = np.vstack([np.ones(6), pos[:, 1], -pos[:, 0], -spin * 0.016])
+    P = np.linalg.pinv(A)
+    tab = dataclasses.replace(_tables(cfg, bc, arts), alloc=A, alloc_inv=P, thrust_max=12.0)
+    fc = CFlightController(CDesign(tab))
+    py = FlightController(bc.controller, Actuation(cfg.model, saturation=True), cfg.tune.T, 1 / cfg.simulate.control_rate)
+    states = _trajectory_states(cfg, n=200, seed=4)
+    saturated = 0
+    for i in range(200):
+        row = [a[i] for a in states]
+        c, p = fc.step(*row), py.step(*row)
+        u = inputs_from_force(row[0][None], p.Q[None])[0]
+        raw = P @ u[:4]
+        want = np.clip(raw, tab.thrust_min, tab.thrust_max)
+        saturated += bool(np.any(raw != want))
+        np.testing.assert_allclose(c.rotor_thrusts, want, rtol=0, atol=1e-12 * np.max(np.abs(want)))
+        np.testing.assert_allclose(c.u[:4], A @ want, rtol=0, atol=1e-11 * np.max(np.abs(A @ want)))
+    assert 0 < saturated < 200  # both branches seen

@@ -18,6 +18,7 @@ from .tables import LawTables
 __all__ = ["CDesign", "CompiledLaw", "CFlightController"]
 
 _LOOKUP_CODE = {"centroids": 0, "samples": 1, "dynamics": 1}
+_BOUNDED = 2
 
 
 class CDesign:
@@ -28,9 +29,18 @@ class CDesign:
     tables : LawTables
     runtime : Runtime, optional
         Default: the double-precision runtime.
+    bounded : bool
+        Search the samples with the bounded lookup (``lookup_bounded.inc``, what the
+        export flies) instead of the best-first one (the simulator's engine); same
+        neighbours and distances.
+
+    Raises
+    ------
+    ValueError
+        ``bounded`` for a lookup the bounded search does not cover.
     """
 
-    def __init__(self, tables: LawTables, runtime: Runtime | None = None):
+    def __init__(self, tables: LawTables, runtime: Runtime | None = None, *, bounded: bool = False):
         self.tables = tables
         self.runtime = runtime or load_runtime("double")
         rt = self.runtime
@@ -62,6 +72,17 @@ class CDesign:
             s.key_source = arr(lk.key_source, "int")
             s.key_low, s.key_span, s.key_weight = (arr(x, "real") for x in (lk.key_low, lk.key_span, lk.key_weight))
             s.lookup = _LOOKUP_CODE[lk.mode]
+            if bounded:
+                if not lk.bounded_supported:
+                    raise ValueError(f"the bounded lookup does not cover this {lk.mode!r} lookup")
+                from .bounded import bounded_tables
+
+                bt = bounded_tables(lk)
+                s.lookup = _BOUNDED
+                s.n_joint_factors = bt.n_joint_factors
+                s.slice_radius2 = arr(bt.radius2, "real")
+                s.key_box_low, s.key_box_high = arr(bt.key_box_low, "real"), arr(bt.key_box_high, "real")
+                self.bounded_tables = bt
             s.centroids = arr(lk.centroids, "real")
             sizes = lk.group_size
             dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
@@ -75,12 +96,23 @@ class CDesign:
             s.label_bits = lk.label_bits
         for i, v in enumerate(t.params):
             s.params[i] = float(v)
-        for i in range(16):
-            s.alloc[i] = float(t.alloc.ravel()[i])
-            s.alloc_inv[i] = float(t.alloc_inv.ravel()[i])
+        if t.n_rotors > 8:
+            from ..core.errors import InputError
+
+            raise InputError(f"the compiled law flies at most 8 rotors, this airframe has {t.n_rotors}")
+        for i, (a, b) in enumerate(zip(np.ravel(t.alloc), np.ravel(t.alloc_inv))):
+            s.alloc[i] = float(a)
+            s.alloc_inv[i] = float(b)
+        s.n_rotors = t.n_rotors
         s.thrust_min, s.thrust_max, s.joint_torque_max = t.thrust_min, t.thrust_max, t.joint_torque_max
         s.saturation = int(t.saturation)
         s.alpha = t.alpha
+        self.model = None
+        if t.model is not None:
+            from .rbd import CModel
+
+            self.model = CModel(t.model, runtime=rt)  # kept alive with the design
+            s.model = self.model.struct
         self.struct = s
 
     def new_states(self, n: int):
@@ -106,7 +138,7 @@ class _Stepper:
         dt = d.dtype
         q, qd, q_des, qd_des, qdd_des, payload = _rows(dt, q, qd, q_des, qd_des, qdd_des, payload)
         n, k = len(q), d.tables.k
-        thrust, u, Q = np.zeros((n, 4), dt), np.zeros((n, 6), dt), np.zeros((n, 6), dt)
+        thrust, u, Q = np.zeros((n, d.tables.n_rotors), dt), np.zeros((n, 6), dt), np.zeros((n, 6), dt)
         cl, w, sat = np.zeros((n, k), np.int64), np.zeros((n, k), dt), np.zeros(n, np.uint8)
         p = d.ptr
         d.runtime.lib.ag_step_rows(d.struct, states, n, p(q), p(qd), p(q_des), p(qd_des), p(qdd_des), p(payload),

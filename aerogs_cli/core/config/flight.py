@@ -158,6 +158,10 @@ class SimulateConfig(Section):
     strict_envelope : bool
         Refuse a scenario whose reference leaves the envelope the design covers (the
         ``--strict-envelope`` flag sets it); otherwise ``simulate`` warns.
+    envelope_margin : float
+        Tolerance of the envelope check on the *flown* states, a fraction of each schedule
+        coordinate's range (default 0: the declared box itself; the reference is always
+        checked against the declared box).
     """
 
     controller: ControllerName = "scheduled"
@@ -184,6 +188,7 @@ class SimulateConfig(Section):
     )
     comparison: Flag = False
     strict_envelope: Flag = False
+    envelope_margin: Annotated[NonNeg, Field(le=1.0)] = 0.0
 
     @model_validator(mode="after")
     def _check(self):
