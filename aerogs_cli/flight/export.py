@@ -28,6 +28,7 @@ import numpy as np
 
 from .._version import __version__
 from .build import C_DIR
+from .example import EXAMPLE_INPUT, example_source  # noqa: F401  (EXAMPLE_INPUT: the tests step with it)
 from .tables import LawTables
 
 __all__ = ["EXPORT_SCHEMA", "EXPORT_FILES", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design",
@@ -259,59 +260,6 @@ void aerogs_step(aerogs_state *state, const aerogs_real q[6], const aerogs_real 
     return "".join(parts)
 
 
-#: State, reference and payload the example steps with (also used by the tests).
-EXAMPLE_INPUT = {
-    "q": [1.0, 0.01, -0.02, 0.0, 0.3, -0.4],
-    "qd": [0.0, 0.0, 0.0, 0.0, 0.5, -0.2],
-    "q_des": [1.0, 0.0, 0.0, 0.0, 0.35, -0.35],
-    "qd_des": [0.0, 0.0, 0.0, 0.0, 0.4, -0.3],
-    "qdd_des": [0.0, 0.0, 0.0, 0.0, -0.2, 0.1],
-    "payload": [0.5, 0.4, 0.05, 0.05],
-}
-
-_EXAMPLE = """/* Example: three control steps at one state; prints rotor thrusts and joint torques.
- * Build: cc -std=c99 -O2 example.c aerogs.c -lm   (add -DAEROGS_FLOAT for float) */
-#include <stdio.h>
-
-#include "aerogs.h"
-
-static aerogs_state state; /* one per vehicle; static storage starts zeroed */
-
-int main(void)
-{
-    const aerogs_real q[6] = {Q};
-    const aerogs_real qd[6] = {QD};
-    const aerogs_real q_des[6] = {Q_DES};
-    const aerogs_real qd_des[6] = {QD_DES};
-    const aerogs_real qdd_des[6] = {QDD_DES};
-    const aerogs_real payload[4] = {PAYLOAD}; /* declared m_p [kg], a, b, c [m] */
-    aerogs_output out;
-    int step, i;
-    aerogs_reset(&state);
-    for (step = 0; step < 3; ++step) {
-        aerogs_step(&state, q, qd, q_des, qd_des, qdd_des, payload, &out);
-        printf("step %d thrust", step);
-        for (i = 0; i < 4; ++i) {
-            printf(" %.17g", (double)out.thrust[i]);
-        }
-        printf(" joint_torque %.17g %.17g clusters", (double)out.joint_torque[0], (double)out.joint_torque[1]);
-        for (i = 0; i < aerogs_default_design.k; ++i) {
-            printf(" %d:%.4f", out.cluster[i], (double)out.weight[i]);
-        }
-        printf(" saturated %d\\n", out.saturated);
-    }
-    return 0;
-}
-"""
-
-
-def _example() -> str:
-    text = _EXAMPLE
-    for key, vals in EXAMPLE_INPUT.items():
-        text = text.replace("{" + key.upper() + "}", "{" + ", ".join(repr(float(v)) for v in vals) + "}")
-    return text
-
-
 def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None) -> str:
     lk = t.lookup
 
@@ -412,7 +360,7 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     files = {
         "aerogs.h": lambda: _header(t, caps, meta),
         "aerogs.c": lambda: _source(t, bt),
-        "example.c": lambda: _example(),
+        "example.c": lambda: example_source(),
         "aerogs_tables.json": lambda: _json(t, caps, meta, sizes, bt),
     }
     paths = write_folder(folder, files)
