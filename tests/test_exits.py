@@ -294,7 +294,7 @@ def test_a_failure_mid_export_leaves_the_previous_export_intact(pipeline, tmp_pa
     def broken(*a, **k):
         raise OSError(28, "No space left on device", str(out / "example.c"))
 
-    monkeypatch.setattr(ex, "_example", broken)
+    monkeypatch.setattr(ex, "example_source", broken)
     with pytest.raises(OSError):
         ex.export_design(load_design(pipeline), out)
     assert snapshot(out, with_stat=True) == before
