@@ -25,7 +25,8 @@ __all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "runtime.c")
+SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
+           "runtime.c")
 _DESIGN_CDEF = """
 typedef struct {
     int n_clusters;
@@ -55,8 +56,8 @@ typedef struct {
     const unsigned char *labels;
     int label_bits;
     REAL params[16];
-    REAL alloc[16];
-    REAL alloc_inv[16];
+    REAL alloc[32];
+    REAL alloc_inv[32];
     REAL thrust_min, thrust_max, joint_torque_max;
     int saturation;
     REAL alpha;
@@ -64,6 +65,8 @@ typedef struct {
     const REAL *slice_radius2;
     const REAL *key_box_low;
     const REAL *key_box_high;
+    int n_rotors;
+    const aerogs_model *model;
 } aerogs_design;
 
 size_t ag_state_size(void);
@@ -79,9 +82,41 @@ void ag_computed_torque(const REAL params[12], REAL kp, REAL kd, const REAL q[6]
                         const REAL payload[4], REAL Q[6]);
 void ag_integrate(const REAL p[16], REAL x[6], REAL v[6], const REAL u[6], const REAL dist[6],
                   REAL h, int steps);
+void ag_integrate_design(const aerogs_design *d, const REAL payload[4], REAL x[6], REAL v[6], const REAL u[6],
+                         const REAL dist[6], REAL h, int steps);
+double ag_bench_rbd(const aerogs_model *m, const REAL p12[12], int what, int n, int reps, int nv, const REAL *q,
+                    const REAL *qd, const REAL *tau, const REAL *payload, double *checksum);
 double ag_bench(const aerogs_design *d, void *st, int what, int n, int reps, const REAL *q, const REAL *qd,
                 const REAL *q_des, const REAL *qd_des, const REAL *qdd_des, const REAL *payload, REAL ct_kp,
                 REAL ct_kd, REAL h, double *checksum);
+"""
+
+_RBD_CDEF = """
+typedef struct {
+    int n;
+    const int *parent;
+    const int *kind;
+    const int *q_index;
+    const REAL *axis;
+    const REAL *rotation;
+    const REAL *translation;
+    const REAL *mass;
+    const REAL *com;
+    const REAL *inertia;
+    const int *flags;
+    REAL gravity[3];
+    int payload_joint;
+    REAL payload_rotation[9];
+    REAL payload_translation[3];
+} aerogs_model;
+
+int aerogs_rnea(const aerogs_model *m, const REAL payload[4], const REAL q[], const REAL qd[], const REAL qdd[],
+                REAL tau[]);
+int aerogs_bias(const aerogs_model *m, const REAL payload[4], const REAL q[], const REAL qd[], REAL N[]);
+int aerogs_gravity(const aerogs_model *m, const REAL payload[4], const REAL q[], REAL G[]);
+int aerogs_crba(const aerogs_model *m, const REAL payload[4], const REAL q[], REAL M[]);
+int aerogs_aba(const aerogs_model *m, const REAL payload[4], const REAL q[], const REAL qd[], const REAL tau[],
+               REAL qdd[]);
 """
 
 _SIM_CDEF = """
@@ -175,7 +210,7 @@ def load_runtime(precision: str = "double", *, heap_max: int | None = None) -> R
             compile_shared([C_DIR / "runtime.c"], path, flags)
         ffi = cffi.FFI()
         real = "double" if precision == "double" else "float"
-        ffi.cdef(_DESIGN_CDEF.replace("REAL", real) + (_SIM_CDEF if precision == "double" else ""))
+        ffi.cdef((_RBD_CDEF + _DESIGN_CDEF).replace("REAL", real) + (_SIM_CDEF if precision == "double" else ""))
         lib = ffi.dlopen(str(path))
         if lib.ag_real_size() != ffi.sizeof(real):
             raise CompilerError(f"{path} was built for another precision; delete it and retry")

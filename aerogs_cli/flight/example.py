@@ -52,9 +52,10 @@ int main(void)
 """
 
 
-def example_source() -> str:
-    """The text of ``example.c`` (three control steps at :data:`EXAMPLE_INPUT`)."""
-    text = _EXAMPLE
+def example_source(n_rotors: int = 4) -> str:
+    """The text of ``example.c`` (three control steps at :data:`EXAMPLE_INPUT`, printing
+    ``n_rotors`` thrusts)."""
+    text = _EXAMPLE.replace("for (i = 0; i < 4; ++i)", f"for (i = 0; i < {n_rotors}; ++i)")
     for key, vals in EXAMPLE_INPUT.items():
         text = text.replace("{" + key.upper() + "}", "{" + ", ".join(repr(float(v)) for v in vals) + "}")
     return text

@@ -29,6 +29,7 @@ import numpy as np
 from .._version import __version__
 from .build import C_DIR
 from .example import EXAMPLE_INPUT, example_source  # noqa: F401  (EXAMPLE_INPUT: the tests step with it)
+from .model_tables import render_c
 from .tables import LawTables
 
 __all__ = ["EXPORT_SCHEMA", "EXPORT_FILES", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design",
@@ -126,13 +127,19 @@ def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
 def _capacities(t: LawTables, heap: int) -> dict:
     lk = t.lookup
     samples = lk.mode != "centroids"
-    return {
+    caps = {
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
         "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 1,
         "AEROGS_VALUES_MAX": max(1, int(lk.group_size.sum())) if samples else 1,
         "AEROGS_HEAP_MAX": heap if samples else 1,
     }
+    if t.n_rotors != 4:
+        caps["AEROGS_ROTORS_MAX"] = t.n_rotors
+    if t.model is not None:  # gravity by RNEA over the airframe's model tables
+        caps["AEROGS_WITH_RBD"] = 1
+        caps["AEROGS_NV_MAX"] = t.model.n
+    return caps
 
 
 def _state_bytes(caps: dict) -> dict:
@@ -215,10 +222,16 @@ def _source(t: LawTables, bt=None) -> str:
     dyn = re.sub(r"#ifdef AEROGS_WITH_MASS_BIAS.*?#endif /\* AEROGS_WITH_MASS_BIAS \*/\n", "", dyn, flags=re.S)
     law = law.replace('#include "dynamics.inc"\n', dyn)
     law = law.replace('#include "lookup_bounded.inc"\n', (C_DIR / "lookup_bounded.inc").read_text())
+    if t.model is not None:  # the rigid-body algorithms, inlined where the law includes them
+        rbd_h = (C_DIR / "aerogs_rbd.h").read_text().replace('#include "aerogs.h"\n', "")
+        rbd_c = (C_DIR / "aerogs_rbd.c").read_text().replace('#include "aerogs_rbd.h"\n', rbd_h)
+        law = law.replace('#include "aerogs_rbd.c"\n', rbd_c)
     lk = t.lookup
     parts = [law, "\n/* ---- the design's tables ---- */\n"]
     for name, a, kind in _named_tables(t, bt):
         parts.append(_c_array(name, a, kind))
+    if t.model is not None:
+        parts.append(render_c(t.model, "ag_airframe"))
 
     def reals(x):
         return "{" + ", ".join(repr(float(v)) for v in np.ravel(x)) + "}"
@@ -247,6 +260,10 @@ def _source(t: LawTables, bt=None) -> str:
     fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
     for name in ("slice_radius2", "key_box_low", "key_box_high"):
         fields[name] = f"ag_{name}" if bt is not None else "0"
+    if t.n_rotors != 4:
+        fields["n_rotors"] = t.n_rotors
+    if t.model is not None:
+        fields["model"] = "&ag_airframe"
     init = ",\n    ".join(f".{k} = {v}" for k, v in fields.items())
     parts.append(f"\nconst aerogs_design aerogs_default_design = {{\n    {init}\n}};\n")
     parts.append("""
@@ -297,6 +314,8 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
         "capacities": caps,
         "table_bytes": {s.name: {"double": s.bytes_double, "float": s.bytes_float} for s in sizes},
     }  # fmt: skip
+    if t.model is not None:  # the C layout of aerogs_model (inertia about each joint origin)
+        doc["model_tables"] = {k: lst(v) for k, v in t.model.flat().items()} | {"names": list(t.model.names)}
     if lk.mode == "centroids":
         doc["centroids"] = lst(lk.centroids)
     else:
@@ -360,7 +379,7 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     files = {
         "aerogs.h": lambda: _header(t, caps, meta),
         "aerogs.c": lambda: _source(t, bt),
-        "example.c": lambda: example_source(),
+        "example.c": lambda: example_source(t.n_rotors),
         "aerogs_tables.json": lambda: _json(t, caps, meta, sizes, bt),
     }
     paths = write_folder(folder, files)

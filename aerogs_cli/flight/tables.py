@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from ..core.config import Config, ModelConfig
-from ..core.errors import InputError
 from ..airframe.allocation import allocation_matrix, allocation_matrix_inverse
 from .lookup import LookupTables, lookup_tables
+from .model_tables import ModelTables
 
 __all__ = ["LawTables", "law_tables", "model_params", "filter_alpha", "design_controller", "read_design_artifacts"]
 
@@ -37,7 +37,8 @@ class LawTables:
     lookup : LookupTables or None
     params : ndarray, shape (12,)
         ``[m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g]`` (kg, kg m^2, m, m/s^2).
-    alloc, alloc_inv : ndarray, shape (4, 4)
+    alloc, alloc_inv : ndarray, shape (4, r) and (r, 4)
+        Rotor thrusts to ``[T_sum, tau_B]`` and its minimum-norm inverse.
     thrust_min, thrust_max, joint_torque_max : float
         N, N, N m.
     saturation : bool
@@ -45,6 +46,10 @@ class LawTables:
         Velocity filter gain per control step, ``1 - exp(-dt / T)``.
     ct_gains : tuple of float
         ``(kp, kd)`` of computed torque (1/s^2, 1/s); unused otherwise.
+    model : ModelTables or None
+        The airframe's model tables: gravity online, computed torque and the compiled
+        loop's plant then come from the C rigid-body algorithms over them; None: the paper
+        airframe's generated dynamics (from ``params``).
     """
 
     kind: str
@@ -63,6 +68,7 @@ class LawTables:
     saturation: bool
     alpha: float
     ct_gains: tuple[float, float] = (0.0, 0.0)
+    model: ModelTables | None = None
 
     @property
     def symmetric(self) -> bool:
@@ -78,6 +84,11 @@ class LawTables:
             iu = np.triu_indices(6)
             return m[:, iu[0], iu[1]]
         return m.reshape(len(m), 36)
+
+    @property
+    def n_rotors(self) -> int:
+        """Rotors r (``alloc`` is 4 x r)."""
+        return int(np.shape(self.alloc)[1])
 
     @property
     def k(self) -> int:
@@ -99,43 +110,41 @@ def filter_alpha(T: float, dt: float) -> float:
     return float(1.0 - np.exp(-dt / T))
 
 
-def paper_model(model) -> ModelConfig:
-    """The ``[model]`` constants the C runtime flies, from a ModelConfig or the paper airframe.
-
-    Raises
-    ------
-    InputError
-        For any other airframe: the compiled rigid-body code is the paper chain's.
-    """
-    if isinstance(model, ModelConfig):
-        return model
-    if getattr(model, "kind", None) == "paper":
-        return model.model
-    raise InputError(f"the compiled engine flies the paper airframe only, not this {getattr(model, 'kind', type(model).__name__)} "
-                     "airframe: set simulate.engine = \"python\"")  # fmt: skip
-
-
 def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt: float,
-               samples_schedule=None, labels=None) -> LawTables:  # fmt: skip
+               samples_schedule=None, labels=None, model_tables: ModelTables | None = None) -> LawTables:  # fmt: skip
     """Tables of a Python law.
 
     Parameters
     ----------
     controller : ScheduledController or ComputedTorque
-    model : ModelConfig
+    model : ModelConfig or Airframe
+        The paper airframe's constants (generated dynamics), or an airframe: a URDF
+        airframe brings its model tables, rotors and limits
+        (:mod:`.airframe_tables`).
     saturation : bool
     T, dt : float
         Derivative filter time constant and control period, s.
     samples_schedule, labels : ndarray, optional
         Training schedule (n, 12) and labels (n,), for a samples lookup.
+    model_tables : ModelTables, optional
+        The airframe's tables (see :attr:`LawTables.model`); default: generated dynamics.
     """
     from ..laws.base import ComputedTorque, ScheduledController
 
-    model = paper_model(model)
-    common = dict(params=model_params(model), alloc=allocation_matrix(model), alloc_inv=allocation_matrix_inverse(model),
-                  thrust_min=float(model.thrust_min), thrust_max=float(model.thrust_max),
-                  joint_torque_max=float(model.joint_torque_max), saturation=bool(saturation),
-                  alpha=filter_alpha(T, dt))  # fmt: skip
+    kind = getattr(model, "kind", None)
+    if kind is not None and kind != "paper":  # an airframe with its own model tables and rotors
+        from .airframe_tables import airframe_actuation, airframe_model_tables
+
+        actuation = airframe_actuation(model)  # refuses what the C law cannot fly first
+        tables = model_tables if model_tables is not None else airframe_model_tables(model)
+        common = dict(params=np.zeros(12), saturation=bool(saturation), alpha=filter_alpha(T, dt), model=tables,
+                      **actuation)  # fmt: skip
+    else:
+        model = getattr(model, "model", model)  # the paper airframe's [model] constants
+        common = dict(params=model_params(model), alloc=allocation_matrix(model),
+                      alloc_inv=allocation_matrix_inverse(model), thrust_min=float(model.thrust_min),
+                      thrust_max=float(model.thrust_max), joint_torque_max=float(model.joint_torque_max),
+                      saturation=bool(saturation), alpha=filter_alpha(T, dt), model=model_tables)  # fmt: skip
     if isinstance(controller, ComputedTorque):
         z3, z2 = np.zeros((0, 6, 6)), np.zeros((0, 6))
         return LawTables(kind="computed-torque", M_hat=z3, N_hat=z2, Kp=z3, Kd=z3, gravity_online=False, lookup=None,

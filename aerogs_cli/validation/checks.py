@@ -25,7 +25,7 @@ import numpy as np
 from ..core.config import Config, PayloadEvent, ScenarioConfig, SineRef, ValidateConfig
 from ..core.errors import DivergenceError, InputError
 from ..execution import Executor, LocalExecutor
-from ..robust import peak_mu
+from ..robust.certified import certified_peak_mu
 from ..robust.closed_form import mu_two_block
 from ..robust.loops import interconnection, pd_blocks
 from ..robust.ssv import mu_bounds
@@ -36,13 +36,16 @@ __all__ = ["Check", "DenseBeta", "dense_beta", "mc_scenarios", "MonteCarlo", "mo
 
 @dataclass(frozen=True)
 class DenseBeta:
-    """Attributes (K,): beta_dense, mu_closed (dense closed-form peak), w_peak (rad/s),
+    """Attributes (K,): beta_dense (1 / the largest upper bound), mu_closed (dense
+    closed-form peak attained at a frequency), mu_certified (proven upper bound of the
+    closed form over all frequencies, within 1e-4 of mu_closed), w_peak (rad/s),
     ssv_upper, ssv_lower (general routine at the critical frequencies, max over them),
     w_crit (rad/s, where ssv_lower peaks), det_residual (|det(I - M Delta)| of the
     certificate at w_crit)."""
 
     beta_dense: np.ndarray
     mu_closed: np.ndarray
+    mu_certified: np.ndarray
     w_peak: np.ndarray
     ssv_upper: np.ndarray
     ssv_lower: np.ndarray
@@ -58,8 +61,8 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
     """Dense closed-form peak and the general routine for the clusters ``idx`` (one work item)."""
     Kp, Kd, gm, ga_scaled = Kp[idx], Kd[idx], gm[idx], ga_scaled[idx]
     K = len(idx)
-    pk = peak_mu(Kp, Kd, T, gm, ga_scaled, w_min=w_min, w_max=w_max, n_grid=n_grid * dense_factor,
-                 n_res=max(1, n_res) * dense_factor, n_peaks=max(n_peaks, n_critical))  # fmt: skip
+    cp = certified_peak_mu(Kp, Kd, T, gm, ga_scaled, w_min=w_min, w_max=w_max, n_grid=n_grid * dense_factor,
+                           n_res=max(1, n_res) * dense_factor, n_peaks=max(n_peaks, n_critical), rtol=1e-4)  # fmt: skip
     # local maxima of the dense closed-form curve: the critical frequencies to recheck
     w = np.geomspace(w_min, w_max, n_grid * dense_factor)
     a, b = pd_blocks(Kp, Kd, T, w)  # (K, nw, 6)
@@ -72,7 +75,7 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
         c = curve[k]
         loc = np.flatnonzero((c[1:-1] >= c[:-2]) & (c[1:-1] >= c[2:])) + 1
         top = loc[np.argsort(c[loc])[::-1][:n_critical]] if len(loc) else np.array([int(np.argmax(c))])
-        freqs = np.unique(np.r_[w[top], pk.w_peak[k]])
+        freqs = np.unique(np.r_[w[top], cp.w_lower[k]])
         ak, bk = pd_blocks(Kp[k], Kd[k], T, freqs)
         Gk = interconnection(ak, bk, gm[k], ga_scaled[k])  # (nf, 12, 12)
         best_u, best_l, best_w, best_r = -1.0, -1.0, np.nan, np.nan
@@ -83,7 +86,7 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
                 best_l, best_w = r.lower, wk
                 best_r = abs(np.linalg.det(np.eye(12) - Gk[j] @ r.delta))
         up[k], lo[k], wc[k], res[k] = best_u, best_l, best_w, best_r
-    return pk.mu_peak, pk.w_peak, up, lo, wc, res
+    return cp.lower, cp.upper, cp.w_lower, up, lo, wc, res
 
 
 def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max, dense_factor, n_critical,
@@ -106,13 +109,13 @@ def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max
                   ga_scaled=np.asarray(ga_scaled, float), n_grid=n_grid, n_res=n_res, n_peaks=n_peaks,
                   w_min=w_min, w_max=w_max, dense_factor=dense_factor, n_critical=n_critical)  # fmt: skip
     executor = executor if executor is not None else LocalExecutor()
-    out = np.full((6, K), np.nan)
+    out = np.full((7, K), np.nan)
     for j, cols in executor.imap(_dense_chunk, chunks, shared=shared, n_jobs=n_jobs,
                                      task="validate: dense beta", progress=progress):
         out[:, chunks[j]] = cols
-    mu_closed, w_peak, up, lo, wc, res = out
-    mu = np.maximum(mu_closed, up)
-    return DenseBeta(1.0 / mu, mu_closed, w_peak, up, lo, wc, res)
+    mu_closed, mu_cert, w_peak, up, lo, wc, res = out
+    mu = np.maximum(mu_cert, up)
+    return DenseBeta(1.0 / mu, mu_closed, mu_cert, w_peak, up, lo, wc, res)
 
 
 def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[ScenarioConfig]:
@@ -150,7 +153,10 @@ def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[Scenar
 @dataclass(frozen=True)
 class MonteCarlo:
     """Attributes (N runs): rmse, max_error (N, 6); diverged (N,) bool; diverged_at (N,) s;
-    saturated_time (N,) s; payload (N, 2, 4); amplitude, frequency, phase (N, 2)."""
+    saturated_time (N,) s; payload (N, 2, 4); amplitude, frequency, phase (N, 2); with
+    flown bounds: flown_steps, flown_outside, flown_longest (N,) control steps of the run, of
+    them outside both bounds of the cluster the law used, longest consecutive stretch
+    outside (NaN for a diverged run; None without flown bounds)."""
 
     rmse: np.ndarray
     max_error: np.ndarray
@@ -161,28 +167,37 @@ class MonteCarlo:
     amplitude: np.ndarray
     frequency: np.ndarray
     phase: np.ndarray
+    flown_steps: np.ndarray | None = None
+    flown_outside: np.ndarray | None = None
+    flown_longest: np.ndarray | None = None
 
 
 #: Scenarios simulated together in one batch (vectorised controller and RK4 arithmetic).
 MC_BATCH = 25
 
 
-def _run_chunk(batch, *, model, controller, sim_cfg, k, T):
+def _run_chunk(batch, *, model, controller, sim_cfg, k, T, flown=None):
     """Simulate one batch ``(scenarios, noise seeds)`` (a work item of :func:`monte_carlo`)."""
+    from .coverage import flown_inside, longest_run
+
     scenarios, seeds = batch
     outs = simulate_batch(model, controller, scenarios, sim_cfg, noise_seeds=seeds, k=k, T=T)
     res = []
     for o in outs:
         if isinstance(o, DivergenceError):
-            res.append((None, o.time))
+            res.append((None, o.time, None))
         else:
             m = run_metrics(o)
-            res.append(((m.rmse, m.max_error, m.saturated_time), np.nan))
+            cov = None
+            if flown is not None:
+                outside = ~flown_inside(flown, o.q, o.qd, o.payload, o.neighbors[:, 0])
+                cov = (len(outside), int(outside.sum()), longest_run(outside))
+            res.append(((m.rmse, m.max_error, m.saturated_time), np.nan, cov))
     return res
 
 
 def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int = 1, progress=None,
-                executor: Executor | None = None, batch: int | None = None) -> MonteCarlo:  # fmt: skip
+                executor: Executor | None = None, batch: int | None = None, flown=None) -> MonteCarlo:  # fmt: skip
     """Run the scenarios in closed loop with the built controller (``BuiltController``).
 
     The filter constant is the design's (``built.T``, from ``gains.h5``); ``cfg`` gives
@@ -190,7 +205,9 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
 
     Scenarios run in batches of ``batch`` (default :data:`MC_BATCH`; lock-step,
     vectorised), the batches are the work items of ``executor`` (by default ``n_jobs``
-    local processes); scenario i uses noise seed ``mc_seed + i`` whatever its batch.
+    local processes); scenario i uses noise seed ``mc_seed + i`` whatever its batch.  With
+    ``flown`` (:class:`~aerogs_cli.validation.coverage.FlownBounds`) every step of every
+    finished run is checked against both calibrated bounds of the cluster the law used.
     """
     if built.T is None:
         raise InputError(f"controller {built.name!r} was built without a design: its filter constant T is unknown")
@@ -202,17 +219,21 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
     items = [([scenarios[i] for i in c], [v.mc_seed + i for i in c]) for c in chunks]
     from ..airframe import airframe
 
-    shared = dict(model=airframe(cfg), controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T)
+    shared = dict(model=airframe(cfg), controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T,
+                  flown=flown)  # fmt: skip
     executor = executor if executor is not None else LocalExecutor()
     rmse = np.full((n, 6), np.nan)
     mx = np.full((n, 6), np.nan)
     sat = np.full(n, np.nan)
     div_at = np.full(n, np.nan)
+    fl = np.full((3, n), np.nan)
     done = 0
     for j, results in executor.imap(_run_chunk, items, shared=shared, n_jobs=n_jobs, task="validate: Monte Carlo"):
-        for i, (res, t_div) in zip(chunks[j], results):
+        for i, (res, t_div, cov) in zip(chunks[j], results):
             if res is not None:
                 rmse[i], mx[i], sat[i] = res
+            if cov is not None:
+                fl[:, i] = cov
             div_at[i] = t_div
         done += len(chunks[j])
         if progress is not None:
@@ -221,7 +242,8 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
     amp = np.array([[sc.eps1.amplitude, sc.eps2.amplitude] for sc in scenarios]).reshape(n, 2)
     freq = np.array([[sc.eps1.frequency, sc.eps2.frequency] for sc in scenarios]).reshape(n, 2)
     ph = np.array([[sc.eps1.phase, sc.eps2.phase] for sc in scenarios]).reshape(n, 2)
-    return MonteCarlo(rmse, mx, np.isfinite(div_at), div_at, sat, pay, amp, freq, ph)
+    cols = (fl[0], fl[1], fl[2]) if flown is not None else (None, None, None)
+    return MonteCarlo(rmse, mx, np.isfinite(div_at), div_at, sat, pay, amp, freq, ph, *cols)
 
 
 @dataclass(frozen=True)

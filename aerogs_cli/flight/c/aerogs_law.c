@@ -17,6 +17,9 @@
 #endif
 
 #include "dynamics.inc"
+#ifdef AEROGS_WITH_RBD
+#include "aerogs_rbd.c"
+#endif
 
 void aerogs_reset(aerogs_state *state)
 {
@@ -509,7 +512,14 @@ static void ag_blend(const aerogs_design *d, const aerogs_real q[6], const aerog
         for (i = 0; i < 4; ++i) {
             p[12 + i] = payload[i];
         }
-        ag_gravity(q, p, G);
+#ifdef AEROGS_WITH_RBD
+        if (d->model) { /* exact gravity over the airframe's tables (aerogs_rbd.c) */
+            aerogs_gravity(d->model, payload, q, G);
+        } else
+#endif
+        {
+            ag_gravity(q, p, G);
+        }
         for (i = 0; i < 6; ++i) {
             out->Q[i] += G[i];
         }
@@ -540,7 +550,8 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
     const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
     const aerogs_real *Q = out->Q;
     const aerogs_real a = (Q[3] + st * Q[1]) / ct;
-    aerogs_real u[6], raw[4];
+    const int r = d->n_rotors > 0 ? d->n_rotors : 4;
+    aerogs_real u[6], raw[AEROGS_ROTORS_MAX];
     int i, j, sat = 0;
     u[0] = Q[0] / (cp * ct);
     u[1] = Q[1];
@@ -548,14 +559,14 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
     u[3] = -sp * Q[2] + cp * a;
     u[4] = Q[4];
     u[5] = Q[5];
-    for (i = 0; i < 4; ++i) {
+    for (i = 0; i < r; ++i) {
         raw[i] = AG_LIT(0.0);
         for (j = 0; j < 4; ++j) {
             raw[i] += d->alloc_inv[4 * i + j] * u[j];
         }
     }
     if (!d->saturation) {
-        for (i = 0; i < 4; ++i) {
+        for (i = 0; i < r; ++i) {
             out->thrust[i] = raw[i];
         }
         for (i = 0; i < 6; ++i) {
@@ -566,7 +577,7 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
         out->saturated = 0;
         return;
     }
-    for (i = 0; i < 4; ++i) {
+    for (i = 0; i < r; ++i) {
         aerogs_real t = raw[i];
         if (t < d->thrust_min || t > d->thrust_max) {
             sat = 1;
@@ -576,8 +587,8 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
     }
     for (i = 0; i < 4; ++i) {
         aerogs_real s = AG_LIT(0.0);
-        for (j = 0; j < 4; ++j) {
-            s += d->alloc[4 * i + j] * out->thrust[j];
+        for (j = 0; j < r; ++j) {
+            s += d->alloc[r * i + j] * out->thrust[j];
         }
         out->u[i] = s;
     }
