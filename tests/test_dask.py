@@ -110,18 +110,18 @@ def test_dask_gives_identical_datasets_and_content_hash(dask_run, pipeline, stag
     assert content_hash(a) == content_hash(b)
 
 
-def test_dask_maps_with_many_chunks_match_local(cluster, pipeline, quick_cfg):
+def test_dask_maps_with_many_chunks_match_local(cluster, pipeline, cert_cfg):
     """Dense beta in chunks of 3 clusters and Monte Carlo one scenario per task."""
     from aerogs_cli.design.folder import design_of
     from aerogs_cli.validation.checks import mc_scenarios, monte_carlo
 
     design = {st: read_artifact(pipeline / FILENAMES[st], st) for st in ("sample", "cluster", "bound", "tune")}
     with distributed.Client(cluster, set_as_default=False) as client, DaskExecutor(client, owns_client=False) as ex:
-        assert_same_fields(dense_of(design, quick_cfg), dense_of(design, quick_cfg, chunk=3, executor=ex))
-        built = design_of(*(design[s] for s in ("sample", "cluster", "bound", "tune"))).controller("scheduled", quick_cfg)
-        sc = mc_scenarios(quick_cfg, 3, 0.5, quick_cfg.validation.mc_seed)
-        here = monte_carlo(quick_cfg, built, sc, batch=1, executor=LocalExecutor(n_jobs=1))
-        there = monte_carlo(quick_cfg, built, sc, batch=1, executor=ex)
+        assert_same_fields(dense_of(design, cert_cfg), dense_of(design, cert_cfg, chunk=3, executor=ex))
+        built = design_of(*(design[s] for s in ("sample", "cluster", "bound", "tune"))).controller("scheduled", cert_cfg)
+        sc = mc_scenarios(cert_cfg, 3, 0.5, cert_cfg.validation.mc_seed)
+        here = monte_carlo(cert_cfg, built, sc, batch=1, executor=LocalExecutor(n_jobs=1))
+        there = monte_carlo(cert_cfg, built, sc, batch=1, executor=ex)
         assert_same_fields(here, there)
         dense, mc = ex.stats
         assert (dense.n_items, mc.n_items) == (4, 3)

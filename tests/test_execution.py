@@ -84,7 +84,7 @@ def test_backends_are_registered_by_name():
 
 
 @pytest.fixture(scope="module")
-def design(pipeline, quick_cfg):
+def design(pipeline, cert_cfg):
     from aerogs_cli.artifacts import FILENAMES, read_artifact
 
     return {st: read_artifact(pipeline / FILENAMES[st], st) for st in ("sample", "cluster", "bound", "tune")}
@@ -106,23 +106,23 @@ def assert_same_fields(a, b):
         assert np.array_equal(x, y, equal_nan=np.asarray(x).dtype.kind == "f"), name
 
 
-def test_dense_beta_does_not_depend_on_chunks_or_workers(design, quick_cfg):
-    whole = dense_of(design, quick_cfg)
-    chunked = dense_of(design, quick_cfg, chunk=5, executor=LocalExecutor(n_jobs=2))
+def test_dense_beta_does_not_depend_on_chunks_or_workers(design, cert_cfg):
+    whole = dense_of(design, cert_cfg)
+    chunked = dense_of(design, cert_cfg, chunk=5, executor=LocalExecutor(n_jobs=2))
     assert len(whole.beta_dense) == 12
     assert_same_fields(whole, chunked)
     assert np.all(np.isfinite(whole.beta_dense))
 
 
-def test_monte_carlo_does_not_depend_on_workers(design, quick_cfg):
+def test_monte_carlo_does_not_depend_on_workers(design, cert_cfg):
     from aerogs_cli.design.folder import design_of
     from aerogs_cli.validation.checks import mc_scenarios, monte_carlo
 
-    built = design_of(*(design[s] for s in ("sample", "cluster", "bound", "tune"))).controller("scheduled", quick_cfg)
-    v = quick_cfg.validation
-    sc = mc_scenarios(quick_cfg, 4, 0.5, v.mc_seed)
-    one = monte_carlo(quick_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=1))
-    two = monte_carlo(quick_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=2))
+    built = design_of(*(design[s] for s in ("sample", "cluster", "bound", "tune"))).controller("scheduled", cert_cfg)
+    v = cert_cfg.validation
+    sc = mc_scenarios(cert_cfg, 4, 0.5, v.mc_seed)
+    one = monte_carlo(cert_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=1))
+    two = monte_carlo(cert_cfg, built, sc, batch=2, executor=LocalExecutor(n_jobs=2))
     assert_same_fields(one, two)
     assert np.all(np.isfinite(one.rmse))
 
