@@ -25,7 +25,9 @@ def _run(ctx: Context, name: str):
     bc = design.controller(name, cfg)
     # a law built without the design's filter constant flies with the design's
     T = bc.T if bc.T is not None else design.T
-    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
+    from ..airframe import airframe
+
+    res = simulate(airframe(cfg), bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
     return bc, res, run_metrics(res)
 
 
@@ -38,8 +40,11 @@ def thrust_deviation_rms(res, model) -> float:
     """
     import numpy as np
 
-    m_total = model.m_uav + model.link1_mass + model.link2_mass + res.payload[:, 0]
-    return float(np.sqrt(np.mean((res.u[:, 0] - m_total * model.g) ** 2)))
+    from ..airframe import as_airframe
+
+    af = as_airframe(model)
+    m_total = af.total_mass() + res.payload[:, 0]
+    return float(np.sqrt(np.mean((res.u[:, 0] - m_total * af.g) ** 2)))
 
 
 def comparison_rows(results: dict[str, RunMetrics | str], extras: dict[str, dict] | None = None) -> list[dict]:
@@ -134,7 +139,7 @@ def build(ctx: Context) -> StageOutput:
     for text in waypoint_overshoots(cfg.scenario):
         ctx.warn(text)
     if out_ref.any():
-        text = f"the scenario leaves the envelope the design covers ({env.source}): {describe(env, sched_ref, out_ref)}"
+        text = f"the scenario leaves the envelope the design covers ({env.source}): {describe(env, sched_ref, dt)}"
         if sim.strict_envelope:
             raise InputError(text + " (--strict-envelope)")
         ctx.warn(text + "; the design's bounds and certificate do not cover it")
@@ -152,11 +157,12 @@ def build(ctx: Context) -> StageOutput:
                                 "scheduled": CONTROLLERS[name].switching}  # fmt: skip
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
-    # the flown states (tracking errors allowed: 2 % of each range)
+    # the flown states, against the declared box widened by the configured margin (default 0)
+    margin = sim.envelope_margin
     sched_flown = schedule_vector(res.q, res.qd, res.payload)
-    out_flown = time_outside(env, sched_flown, dt, margin=0.02)
+    out_flown = time_outside(env, sched_flown, dt, margin=margin)
     if out_flown.any() and not out_ref.any():
-        ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, out_flown)}")
+        ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, dt, margin)}")
     active = res.neighbors[:, 0]
     datasets = {
         "t": Dataset(res.t, "s", "control instants"),
@@ -169,7 +175,7 @@ def build(ctx: Context) -> StageOutput:
         "disturbance": Dataset(res.disturbance, "N, N m", "external generalised force on [t_i, t_i+1)"),
         "payload": Dataset(res.payload, "kg, m, m, m", "true payload [m_p, a, b, c]"),
         "payload_declared": Dataset(res.payload_declared, "kg, m, m, m", "payload declared to the controller"),
-        "rotor_thrust": Dataset(res.rotor_thrust, "N", "rotor thrusts T1..T4"),
+        "rotor_thrust": Dataset(res.rotor_thrust, "N", "rotor thrusts, one column per rotor of the airframe (T1..T4 for the paper)"),
         "active_cluster": Dataset(active, "1", "top-1 cluster"),
         "neighbors": Dataset(res.neighbors, "1", "blended clusters, nearest first"),
         "weights": Dataset(res.weights, "1", "blending weights"),
@@ -180,7 +186,7 @@ def build(ctx: Context) -> StageOutput:
         "envelope/low": Dataset(env.low, ", ".join(UNITS), "covered envelope, lower bound per schedule coordinate"),
         "envelope/high": Dataset(env.high, ", ".join(UNITS), "covered envelope, upper bound per schedule coordinate"),
         "envelope/time_outside_reference": Dataset(out_ref, "s", "time the reference spends outside, per schedule coordinate"),
-        "envelope/time_outside": Dataset(out_flown, "s", "time the flown states spend outside (2 % of each range allowed)"),
+        "envelope/time_outside": Dataset(out_flown, "s", f"time the flown states spend outside (a margin of {margin:g} of each range allowed)"),
     }
     rows = comparison_rows(compared, extras)
     for name, mm in compared.items():
@@ -251,7 +257,7 @@ SPEC = register(
         # the law's constants (bias model, formulation, gains, T) come from the design's
         # artifacts, not from [bound] or [tune]; strict_envelope changes no result (it only
         # refuses): kept out of the hash
-        sections=("simulate", "scenario", "scheduler", "model"),
+        sections=("simulate", "scenario", "scheduler", "model", "airframe"),
         ignore=("scheduler.n_candidates", "simulate.strict_envelope"),
         inputs=("sample", "cluster", "bound", "tune"),
         # when both run, the certificate first: a failed validation stops `aerogs run` before the flight

@@ -5,7 +5,7 @@ pydantic model that rejects unknown keys.  Defaults are the values of the paper 
 (Table 1, Table 2 and section 4.1) plus the project's documented choices.
 
 * :mod:`.types`: the value types (strict numbers, bounded ranges) and the section base;
-* :mod:`.plant`, :mod:`.offline`, :mod:`.flight`, :mod:`.execution`: the section models;
+* :mod:`.plant`, :mod:`.airframe`, :mod:`.offline`, :mod:`.flight`, :mod:`.execution`: the section models;
 * :mod:`.root`: :class:`Config`, the whole file, and its cross-section checks;
 * :mod:`.messages`: validation errors as one line naming the TOML field;
 * :mod:`.loading`: :func:`load_config`;
@@ -14,6 +14,7 @@ pydantic model that rejects unknown keys.  Defaults are the values of the paper 
 
 from .types import Coord, Flag, Jobs, Length, Mass, NonNeg, Pos, Real, Seconds, Section, Seed, Whole
 from .plant import EnvelopeConfig, HALF_PI, ModelConfig
+from .airframe import AirframeConfig, RotorConfig
 from .offline import BoundConfig, ClusterConfig, ElbowConfig, Gain, SampleConfig, SchedulerConfig, TuneConfig, Weight
 from .flight import (
     ControllerName, Duration, Force, HoldRef, PayloadEvent, Reference, ScenarioConfig, SimulateConfig, SineRef,
@@ -27,7 +28,7 @@ from .hashing import config_to_json, section_hash
 
 __all__ = [
     "Real", "Whole", "Flag", "Pos", "NonNeg", "Seed", "Jobs", "Mass", "Length", "Coord", "Seconds", "Section",
-    "ModelConfig", "HALF_PI", "EnvelopeConfig", "SampleConfig", "ElbowConfig", "ClusterConfig", "BoundConfig",
+    "ModelConfig", "AirframeConfig", "RotorConfig", "HALF_PI", "EnvelopeConfig", "SampleConfig", "ElbowConfig", "ClusterConfig", "BoundConfig",
     "Weight", "SchedulerConfig", "Gain", "TuneConfig", "Duration", "HoldRef", "SineRef", "WaypointsRef",
     "Reference", "PayloadEvent", "ScenarioConfig", "Force", "ControllerName", "SimulateConfig",
     "ValidateConfig", "ExecutionConfig", "Config", "sample_count", "MOVED_KEYS", "validation_message",
