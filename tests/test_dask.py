@@ -207,7 +207,10 @@ def test_scheduler_lost_stops_with_one_line_and_a_rerun_resumes(pipeline, slow, 
     try:
         cmd = [sys.executable, "-m", "aerogs_cli", "tune", "-c", str(cfg_path), "--artifacts", str(folder),
                "--scheduler", address]  # fmt: skip
-        run = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, **ENV}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        # no progress lines: on a loaded machine tune outlasts the 15 s interval, and the
+        # assertion below is about the error, which must stay one line
+        env = {**os.environ, **ENV, "AEROGS_PROGRESS_INTERVAL": "3600"}
+        run = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)  # fmt: skip
         deadline = time.monotonic() + 120
         while len(list((folder / ".checkpoints").glob("tune-*/chunk-*.npz"))) < 2:
