@@ -45,6 +45,7 @@ __all__ = [
 Real = Annotated[float, Strict(), AllowInfNan(False)]
 Whole = Annotated[int, Strict()]
 Flag = Annotated[bool, Strict()]
+Text = Annotated[str, Strict()]
 Pos = Annotated[Real, Field(gt=0)]
 NonNeg = Annotated[Real, Field(ge=0)]
 Seed = Annotated[Whole, Field(ge=0, le=2**32 - 1)]
@@ -781,16 +782,18 @@ class ExecutionConfig(_Section):
         send pickles to this client).  Loopback addresses are always allowed.
     """
 
+    # strict like every other section (``"yes"`` is not true, ``"2"`` not 2): a security
+    # setting above all
     backend: Literal["local", "dask"] = "local"
-    n_jobs: Annotated[int, Field(ge=1, le=1024)] | None = None
-    threads_per_worker: Annotated[int, Field(ge=1, le=1024)] | None = None
-    address: Annotated[str, Field(min_length=1, max_length=512)] | None = None
-    dask_workers: Annotated[int, Field(ge=1, le=1024)] = 2
-    connect_timeout: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 20.0
-    tls_ca_file: Annotated[str, Field(min_length=1)] | None = None
-    tls_cert: Annotated[str, Field(min_length=1)] | None = None
-    tls_key: Annotated[str, Field(min_length=1)] | None = None
-    allow_insecure: bool = False
+    n_jobs: Annotated[Whole, Field(ge=1, le=1024)] | None = None
+    threads_per_worker: Annotated[Whole, Field(ge=1, le=1024)] | None = None
+    address: Annotated[Text, Field(min_length=1, max_length=512)] | None = None
+    dask_workers: Annotated[Whole, Field(ge=1, le=1024)] = 2
+    connect_timeout: Annotated[Real, Field(gt=0, le=3600)] = 20.0
+    tls_ca_file: Annotated[Text, Field(min_length=1, max_length=4096)] | None = None
+    tls_cert: Annotated[Text, Field(min_length=1, max_length=4096)] | None = None
+    tls_key: Annotated[Text, Field(min_length=1, max_length=4096)] | None = None
+    allow_insecure: Flag = False
 
 
 # --------------------------------------------------------------------------------------

@@ -142,6 +142,16 @@ FIELDS = [
     ("validate.min_envelope_coverage", NAN, "validate", ["validate.min_envelope_coverage", "finite"]),
     ("validate.min_mu_coverage", 1.5, "validate", ["validate.min_mu_coverage", "less than or equal to 1"]),
     ("validate.max_joint_error", NAN, "validate", ["validate.max_joint_error", "finite"]),
+    # [execution]: as strict as every other section (``"yes"`` loaded as true, ``"2"`` as 2)
+    ("execution.allow_insecure", "yes", "run", ["execution.allow_insecure", "true or false", "'yes'"]),
+    ("execution.allow_insecure", 1, "tune", ["execution.allow_insecure", "true or false"]),
+    ("execution.dask_workers", "2", "run", ["execution.dask_workers", "whole number", "'2'"]),
+    ("execution.n_jobs", 2.0, "tune", ["execution.n_jobs", "whole number"]),
+    ("execution.threads_per_worker", True, "validate", ["execution.threads_per_worker", "whole number", "true"]),
+    ("execution.connect_timeout", "20", "run", ["execution.connect_timeout", "must be a number", "'20'"]),
+    ("execution.connect_timeout", INF, "run", ["execution.connect_timeout", "finite"]),
+    ("execution.address", 8786, "run", ["execution.address", "string", "8786"]),
+    ("execution.tls_cert", ["a.pem"], "run", ["execution.tls_cert", "string"]),
 ]  # fmt: skip
 FIELD_IDS = [f"{k}={v!r}"[:60] for k, v, *_ in FIELDS]
 
@@ -339,3 +349,57 @@ def test_read_only_artifacts_folder_exits_2(pipeline, tmp_path, command):
         for p in root.rglob("*"):
             if p.is_dir():
                 os.chmod(p, 0o755)
+
+
+# --------------------------------------------------------------------------------------
+# execution settings: checked before the first stage runs (nothing is created)
+# --------------------------------------------------------------------------------------
+
+DASK_MISSING = "error: execution.backend = \"dask\" needs the dask extra (distributed is not installed): pip install 'aerogs[dask]'"
+
+# (config changes, extra options, hide distributed, the exact line or its fragments)
+EXECUTION = [
+    # was an internal error (exit 3) after sample, at the first parallel map
+    ({"execution.backend": "dask"}, [], True, DASK_MISSING),
+    ({"execution.backend": "dask", "execution.address": "tls://sched.example:8786"}, [], True, DASK_MISSING),
+    ({}, ["--backend", "dask"], True, DASK_MISSING),
+    ({}, ["--scheduler", "tcp://127.0.0.1:8786"], True, DASK_MISSING),
+    # scheduler addresses and TLS files: refused before sample, not at the first map
+    ({"execution.backend": "dask", "execution.address": "tls://sched.example:8786"}, [], False,
+     ["tls://sched.example:8786 needs mutual TLS", "execution.tls_ca_file and execution.tls_cert"]),
+    ({"execution.backend": "dask", "execution.address": "tls://sched.example:8786",
+      "execution.tls_ca_file": "/nonexistent/ca.pem", "execution.tls_cert": "/nonexistent/me.pem"}, [], False,
+     ["TLS ca file file not found: /nonexistent/ca.pem"]),
+    ({"execution.backend": "dask", "execution.address": "tcp://10.1.2.3:8786"}, [], False,
+     ["refusing plain tcp:// to 10.1.2.3", "execution.allow_insecure"]),
+    ({}, ["--scheduler", "udp://127.0.0.1:8786"], False, ["scheduler address 'udp://127.0.0.1:8786'", "tcp://host:port"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("changes,options,hide,expected", EXECUTION, ids=[f"execution{i}" for i in range(len(EXECUTION))])
+def test_execution_settings_are_refused_before_the_first_stage(tmp_path, monkeypatch, changes, options, hide, expected):
+    if hide:
+        monkeypatch.setitem(sys.modules, "distributed", None)  # as if the dask extra were not installed
+    cfg = variant(tmp_path / "exec.toml", changes)
+    folder = tmp_path / "arts"
+    res = invoke("run", "-c", cfg, "--artifacts", folder, *options)
+    if isinstance(expected, str):
+        line = assert_refused(res)
+        assert line == expected
+    else:
+        assert_refused(res, *expected)
+    assert not folder.exists()  # not even sample ran
+
+
+def test_dask_backend_without_distributed_in_a_fresh_process(tmp_path):
+    """The module hidden in a real interpreter (no test process state): one line, exit 2."""
+    cfg = variant(tmp_path / "dask.toml", {"execution.backend": "dask"})
+    code = ("import sys; sys.modules['distributed'] = None; sys.argv = ['aerogs'] + sys.argv[1:]; "
+            "from aerogs_cli.cli import main; main()")  # fmt: skip
+    folder = tmp_path / "arts"
+    proc = subprocess.run([sys.executable, "-c", code, "run", "-c", str(cfg), "--artifacts", str(folder)],
+                          capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=120)  # fmt: skip
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert proc.stdout == ""
+    assert proc.stderr.strip() == DASK_MISSING
+    assert not folder.exists()

@@ -18,7 +18,7 @@ from rich.table import Table
 
 from ..config import Config, load_config
 from ..errors import AerogsError, InputError, InternalError, os_error_message
-from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
+from ..execution import Executor, LazyExecutor, check_settings, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
 console = Console()
@@ -149,6 +149,7 @@ def executor_for(cfg: Config, backend: Optional[str] = None, scheduler: Optional
     if backend is not None and backend not in ("local", "dask"):
         raise InputError(f"--backend: expected local or dask, got {backend!r}")
     settings = resolve_settings(cfg.execution, backend=backend, scheduler=scheduler)
+    check_settings(settings)  # a missing extra, a refused address or TLS file: before any stage runs
 
     def announce(ex: Executor) -> None:
         if ex.backend != "local":

@@ -18,7 +18,7 @@ from __future__ import annotations
 from .base import (BACKENDS, Executor, LazyExecutor, MapStats, ProgressFn, call_item, host_cores, register_backend,
                    thread_budget)
 from .local import LocalExecutor
-from .settings import open_executor, resolve_settings
+from .settings import check_settings, open_executor, resolve_settings
 
 __all__ = [
     "Executor",
@@ -32,5 +32,6 @@ __all__ = [
     "thread_budget",
     "host_cores",
     "open_executor",
+    "check_settings",
     "resolve_settings",
 ]

@@ -30,8 +30,13 @@ __all__ = [
     "ENV_TLS",
     "resolve_settings",
     "check_address",
+    "check_settings",
     "open_executor",
+    "DASK_EXTRA",
 ]
+
+#: How to install what the dask backend needs.
+DASK_EXTRA = "pip install 'aerogs[dask]'"
 
 ENV_SCHEDULER = "AEROGS_SCHEDULER"
 #: ExecutionConfig field -> environment variable that overrides it
@@ -134,6 +139,33 @@ def check_address(settings: ExecutionConfig) -> tuple[str, dict | None]:
     return address, {"ca_file": given["ca_file"], "cert": given["cert"], "key": given.get("key")}
 
 
+def _require_distributed() -> None:
+    try:
+        import distributed  # noqa: F401
+    except ImportError as exc:
+        missing = getattr(exc, "name", None) or "distributed"
+        raise ExecutionError(
+            f"execution.backend = \"dask\" needs the dask extra ({missing} is not installed): {DASK_EXTRA}"
+        ) from None
+
+
+def check_settings(settings: ExecutionConfig) -> None:
+    """Everything about the execution settings that can be checked without connecting,
+    checked before any work starts: a known backend, its software installed, and for
+    a scheduler address the address and security settings (:func:`check_address`).
+
+    Raises
+    ------
+    ExecutionError
+    """
+    if settings.backend not in BACKENDS:
+        raise ExecutionError(f"unknown execution backend {settings.backend!r} (one of {', '.join(sorted(BACKENDS))})")
+    if settings.backend == "dask":
+        _require_distributed()
+        if settings.address is not None:
+            check_address(settings)
+
+
 def open_executor(settings: ExecutionConfig) -> Executor:
     """The executor of ``settings.backend`` (connected, workers checked); close it after use.
 
@@ -142,18 +174,14 @@ def open_executor(settings: ExecutionConfig) -> Executor:
     ExecutionError
         The backend is not installed, or cannot be reached or used.
     """
-    if settings.backend not in BACKENDS:
-        raise ExecutionError(f"unknown execution backend {settings.backend!r} (one of {', '.join(sorted(BACKENDS))})")
+    check_settings(settings)
     return BACKENDS[settings.backend](settings)
 
 
 def _dask_factory(settings: ExecutionConfig) -> Executor:
-    try:
-        from .dask_backend import DaskExecutor
-    except ImportError as exc:
-        raise ExecutionError(
-            f"the dask backend needs dask.distributed ({exc.name or exc} is not installed): pip install -e '.[dask]'"
-        ) from None
+    _require_distributed()
+    from .dask_backend import DaskExecutor
+
     return DaskExecutor.from_settings(settings)
 
 
