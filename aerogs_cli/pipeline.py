@@ -32,7 +32,7 @@ from .config import Config, config_to_json, section_hash, toml_name
 from .contract import EXECUTION, ConfigView, config_path_error, config_view
 from .errors import (ArtifactError, CheckFailed, LockError, StageContractError, StageGraphError, StaleInputError,
                      StorageError, UndeclaredOutput, UndeclaredRead, os_error_message)
-from .execution import Executor, LazyExecutor, LocalExecutor, open_executor, resolve_settings
+from .execution import Executor, LazyExecutor, LocalExecutor, check_settings, open_executor, resolve_settings
 from .workers import workers_exit_with_parent
 
 __all__ = [
@@ -442,8 +442,7 @@ def artifacts_lock(folder: Path) -> Iterator[None]:
             raise LockError(
                 f"{folder} is in use by another aerogs process (pid {pid}); wait for it or use another --artifacts folder"
             ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        _write_lock(fd, lock_path, str(os.getpid()))
         _HELD[key] = fd
         yield
     finally:
@@ -454,12 +453,21 @@ def artifacts_lock(folder: Path) -> Iterator[None]:
             folder.rmdir()
 
 
+def _write_lock(fd: int, lock_path: Path, text: str) -> None:
+    """Write ``"<pid> [<stage>]"`` into the lock file; a full disk is refused here, naming
+    it, before any work (nothing could be written after the work either)."""
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, text.encode(), 0)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "write", lock_path)) from None
+
+
 def _note_lock(folder: Path, stage: str) -> None:
     """Record in the held lock file which stage runs now."""
     fd = _HELD.get(Path(folder).resolve())
     if fd is not None:
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {stage}".encode(), 0)
+        _write_lock(fd, Path(folder) / LOCK_NAME, f"{os.getpid()} {stage}")
 
 
 def lock_holder(folder: str | Path) -> tuple[int, str] | None:
@@ -514,12 +522,18 @@ def _write_output(folder: Path, name: str, draw: Callable[[Path], None]) -> Path
     final = folder / name
     for old in folder.glob(f".{name}.*.tmp{final.suffix}"):
         old.unlink(missing_ok=True)  # left by a killed run (the folder lock is held)
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{final.suffix}", dir=folder)
-    os.close(fd)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{final.suffix}", dir=folder)
+        os.close(fd)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "write", final)) from None
     try:
         draw(Path(tmp))
         os.chmod(tmp, 0o644)
         os.replace(tmp, final)
+    except OSError as exc:  # a full disk, mostly: named by the file it was writing
+        Path(tmp).unlink(missing_ok=True)
+        raise StorageError(os_error_message(exc, "write", final)) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -640,6 +654,7 @@ def run_stage(
     held = artifacts_lock(folder) if lock else _null()
     if executor is None:
         settings = resolve_settings(cfg.execution)
+        check_settings(settings)
         opened = LazyExecutor(lambda: open_executor(settings), settings.backend)
     with held, (_null(executor) if executor is not None else opened) as ex:
         reads: set[str] = set()

@@ -376,3 +376,126 @@ def test_invalid_value_in_a_quick_variant_is_refused_by_every_command(pipeline, 
         line = one_line(invoke(*args))
         assert "tune.population" in line, (command, line)
     assert snapshot(pipeline) == before
+
+
+# --------------------------------------------------------------------------------------
+# a full disk: one line naming the file, exit 2, nothing partial left
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 4 MB tmpfs mounted under ``tmp_path`` for the test (unmounted after it, even on a
+    failure), so that a real write hits ENOSPC."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("a full disk needs a tmpfs mount: run as root (CI does)")
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        if subprocess.run(["umount", str(mnt)], capture_output=True).returncode != 0:
+            subprocess.run(["umount", "-l", str(mnt)], check=True)
+
+
+def fill(disk: Path, leave: int = 0) -> None:
+    """Fill ``disk`` with one file until a write fails (ENOSPC), then free ``leave`` bytes."""
+    fd = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT, 0o600)
+    try:
+        for block in (1 << 20, 1 << 16, 1 << 12, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * block)
+            except OSError as exc:
+                assert exc.errno == 28, exc  # ENOSPC
+        if leave:
+            os.ftruncate(fd, max(0, os.fstat(fd).st_size - leave))
+    finally:
+        os.close(fd)
+
+
+def full_line(path: Path) -> str:
+    return f"error: cannot write {path}: no space left on the device"
+
+
+def temporaries(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if ".tmp" in p.name)
+
+
+SIMULATE_OUTPUTS = ("simulation.h5", "tracking.png", "clusters.png", "rmse.png")
+
+# (command, outputs removed from the copy first, bytes left free, the file the line names)
+FULL_DISK = [
+    # nothing left: refused at the lock file, before any work
+    ("simulate", (), 0, ".aerogs.lock"),
+    ("tune", ("gains.h5",), 0, ".aerogs.lock"),
+    # room for the lock, not for the artifact (the previous one stays as it was)
+    ("simulate", (), 96_000, "simulation.h5"),
+    ("cluster", (), 8_000, "clusters.h5"),
+    ("simulate", ("simulation.h5",), 96_000, "simulation.h5"),
+    # room for the artifact, not for its figures: the artifact is whole, its figures are
+    # not recorded (status: remake), no temporary file
+    ("simulate", SIMULATE_OUTPUTS, 480_000, "tracking.png"),
+    # export: nothing of the folder is left
+    ("export", (), 0, "export/aerogs.h"),
+    ("export", (), 30_000, "export/aerogs.c"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("command,removed,leave,named", FULL_DISK,
+                         ids=[f"{c}-{n.replace('/', '-')}-{r and 'removed' or 'kept'}" for c, r, _, n in FULL_DISK])  # fmt: skip
+def test_full_disk_is_one_line_naming_the_file(pipeline, small_disk, command, removed, leave, named):
+    folder = copy_folder(pipeline, small_disk / "arts")
+    for name in removed:
+        (folder / name).unlink()
+    before = snapshot(folder)
+    fill(small_disk, leave)
+    res = invoke(command, "-c", CERTIFIED, "--artifacts", folder)
+    assert one_line(res) == full_line(folder / named)
+    assert temporaries(folder) == []
+    after = snapshot(folder)
+    changed = {k for k in set(before) | set(after) if before.get(k) != after.get(k)}
+    if named == "tracking.png":  # the artifact was written whole before the figure failed
+        assert changed == {"simulation.h5", ".outputs/simulation.h5.json"}, changed
+        read_artifact(folder / "simulation.h5", "simulate")
+        from aerogs_cli.pipeline import status
+
+        row = {r.stage: r for r in status(load_config(CERTIFIED), folder)}["simulate"]
+        assert row.state == "stale" and "not recorded" in "; ".join(row.reasons)
+    else:
+        assert changed == set(), changed  # every file as it was; no half artifact
+    assert not (folder / "export").exists()
+
+
+def test_full_disk_in_a_fresh_folder_leaves_no_folder(small_disk):
+    folder = small_disk / "fresh"
+    fill(small_disk, 32_000)  # the lock file fits, samples.h5 (136 kB) does not
+    res = invoke("sample", "-c", CERTIFIED, "--artifacts", folder)
+    assert one_line(res) == full_line(folder / "samples.h5")
+    assert not folder.exists()
+
+
+def test_full_disk_export_keeps_the_previous_export(pipeline, small_disk):
+    folder = copy_folder(pipeline, small_disk / "arts")
+    assert invoke("export", "-c", CERTIFIED, "--artifacts", folder).exit_code == 0
+    before = snapshot(folder / "export")
+    fill(small_disk)
+    res = invoke("export", "-c", CERTIFIED, "--artifacts", folder)
+    assert one_line(res) == full_line(folder / "export" / "aerogs.h")
+    assert snapshot(folder / "export") == before  # not a mix of old and new files
+    assert temporaries(folder) == []
+
+
+def test_full_disk_in_a_real_process_exits_2_without_hdf5_tracebacks(small_disk, tmp_path):
+    """Was six HDF5 tracebacks, then a segfault (exit 139) closing the file at exit."""
+    folder = small_disk / "fresh"
+    fill(small_disk, 32_000)
+    proc = subprocess.run([sys.executable, "-m", "aerogs_cli", "sample", "-c", str(CERTIFIED), "--artifacts", str(folder)],
+                          capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=300)  # fmt: skip
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stdout == ""
+    assert proc.stderr.strip() == full_line(folder / "samples.h5")
+    assert not folder.exists()

@@ -1,8 +1,10 @@
 """Reading and writing stage artifacts (HDF5).
 
-Writes are atomic: the file is written under a temporary name in the target folder,
-flushed and fsynced, then moved over the final name with :func:`os.replace`, so a crash
-never leaves a half-written artifact under the final name.
+Writes are atomic: the file is built in memory, written under a temporary name in the
+target folder, fsynced, then moved over the final name with :func:`os.replace`, so a
+crash never leaves a half-written artifact under the final name, and a failed write (a
+full disk) removes its temporary file and raises :class:`~aerogs_cli.errors.StorageError`
+naming the artifact.
 
 Every artifact carries provenance as root attributes: schema version, stage, aerogs
 version, UTC time, the validated config (JSON) and its SHA-256, the hash of the config
@@ -27,10 +29,10 @@ import h5py
 import numpy as np
 
 from .._version import __version__
-from ..errors import ArtifactError
+from ..errors import ArtifactError, StorageError, os_error_message
 from .schema import FILENAMES, REQUIRED_ATTRS, REQUIRED_DATASETS, SCHEMA_VERSION, STAGES
 
-__all__ = ["Dataset", "Artifact", "write_artifact", "read_artifact", "artifact_path", "command_for"]
+__all__ = ["Dataset", "Artifact", "write_artifact", "read_artifact", "artifact_path", "command_for", "write_all"]
 
 #: Root attributes that describe the run rather than the result.
 PROVENANCE_KEYS = (
@@ -203,46 +205,83 @@ def write_artifact(
     content = _content_hash(hashed, stable)
     for stale in path.parent.glob(f".{path.name}.*.tmp"):
         stale.unlink(missing_ok=True)  # left by a killed writer (the folder lock is held)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; artifacts are ordinary files
     try:
-        with h5py.File(tmp, "w") as f:
-            for name, ds in datasets.items():
-                arr = np.asarray(ds.data)
-                kw = {"compression": "gzip", "compression_opts": 1} if arr.size > 4096 else {}
-                d = f.create_dataset(name, data=arr, **kw)
-                d.attrs["units"] = ds.units
-                d.attrs["description"] = ds.description
-                if ds.volatile:
-                    d.attrs["volatile"] = True
-            for key, value in attrs.items():
-                f.attrs[key] = _attr_value(value)
-            f.attrs["schema_version"] = SCHEMA_VERSION
-            f.attrs["stage"] = stage
-            f.attrs["aerogs_version"] = __version__
-            f.attrs["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-            f.attrs["config_json"] = provenance.get("config_json", "{}")
-            f.attrs["config_sha256"] = provenance.get("config_sha256", "")
-            f.attrs["stage_config_sha256"] = provenance.get("stage_config_sha256", "")
-            f.attrs["inputs_json"] = json.dumps(provenance.get("inputs", []), sort_keys=True)
-            f.attrs["seed"] = int(provenance.get("seed", -1))
-            f.attrs["elapsed_s"] = float(provenance.get("elapsed_s", 0.0))
-            f.attrs["sections_json"] = json.dumps(provenance.get("sections", {}), sort_keys=True)
-            f.attrs["config_reads_json"] = json.dumps(sorted(provenance.get("config_reads", [])))
-            f.attrs["volatile_attrs"] = json.dumps(list(volatile_attrs))
-            f.attrs["content_sha256"] = content
-            f.flush()
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "write", path)) from None
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; artifacts are ordinary files
+        # HDF5 builds the file in memory and the bytes are written here: HDF5 never sees a
+        # failed write (on a full disk it would print a traceback per object it could not
+        # flush, and crash at exit closing a file it could not close)
+        image = _hdf5_image(tmp, stage, datasets, attrs, provenance, volatile_attrs, content)
+        write_all(fd, image)
+        os.fsync(fd)
+        os.close(fd)
+        fd = -1
         os.replace(tmp, path)
+    except OSError as exc:
+        _discard(fd, tmp)
+        raise StorageError(os_error_message(exc, "write", path)) from None
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        _discard(fd, tmp)
         raise
     return content
+
+
+def write_all(fd: int, data: bytes) -> None:
+    """Write every byte of ``data`` to the file descriptor ``fd`` (OSError on failure)."""
+    view = memoryview(data)
+    while view:
+        n = os.write(fd, view)
+        view = view[n:]
+
+
+def _discard(fd: int, tmp: str) -> None:
+    """Close and remove a temporary file after a failed write (never raises)."""
+    if fd >= 0:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    try:
+        os.unlink(tmp)
+    except OSError:
+        pass
+
+
+def _hdf5_image(name: str, stage: str, datasets: dict[str, Dataset], attrs: dict[str, Any], provenance: dict[str, Any],
+                volatile_attrs: tuple[str, ...], content: str) -> bytes:  # fmt: skip
+    """The bytes of the artifact's HDF5 file, built in memory (HDF5's core driver)."""
+    with h5py.File(name, "w", driver="core", backing_store=False) as f:
+        for dname, ds in datasets.items():
+            arr = np.asarray(ds.data)
+            kw = {"compression": "gzip", "compression_opts": 1} if arr.size > 4096 else {}
+            d = f.create_dataset(dname, data=arr, **kw)
+            d.attrs["units"] = ds.units
+            d.attrs["description"] = ds.description
+            if ds.volatile:
+                d.attrs["volatile"] = True
+        for key, value in attrs.items():
+            f.attrs[key] = _attr_value(value)
+        f.attrs["schema_version"] = SCHEMA_VERSION
+        f.attrs["stage"] = stage
+        f.attrs["aerogs_version"] = __version__
+        f.attrs["created_utc"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        f.attrs["config_json"] = provenance.get("config_json", "{}")
+        f.attrs["config_sha256"] = provenance.get("config_sha256", "")
+        f.attrs["stage_config_sha256"] = provenance.get("stage_config_sha256", "")
+        f.attrs["inputs_json"] = json.dumps(provenance.get("inputs", []), sort_keys=True)
+        f.attrs["seed"] = int(provenance.get("seed", -1))
+        f.attrs["elapsed_s"] = float(provenance.get("elapsed_s", 0.0))
+        f.attrs["sections_json"] = json.dumps(provenance.get("sections", {}), sort_keys=True)
+        f.attrs["config_reads_json"] = json.dumps(sorted(provenance.get("config_reads", [])))
+        f.attrs["volatile_attrs"] = json.dumps(list(volatile_attrs))
+        f.attrs["content_sha256"] = content
+        f.flush()
+        return f.id.get_file_image()
 
 
 def read_artifact(path: str | Path, stage: str, config_hint: str = "") -> Artifact:

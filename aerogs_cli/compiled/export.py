@@ -356,7 +356,6 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         raise ValueError("only a scheduled law is exported")
     meta = dict(meta or {})
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     caps = _capacities(t, heap)
     sizes = table_sizes(t)
     files = {
@@ -365,14 +364,53 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         "example.c": _example(),
         "aerogs_tables.json": _json(t, caps, meta, sizes),
     }
-    paths = []
-    for name, text in files.items():
-        p = folder / name
-        tmp = p.with_name(p.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(p)
-        paths.append(p)
+    paths = _write_files(folder, files)
     return ExportResult(folder, paths, sizes, _state_bytes(caps), caps)
+
+
+def _write_files(folder: Path, files: dict[str, str]) -> list[Path]:
+    """Write every file to a temporary name first, then rename them all into place: a
+    failed write (a full disk) leaves the previous files as they were, no temporary
+    file, and no folder this call created, and is a StorageError naming the file."""
+    import os
+    import tempfile
+
+    from ..artifacts.store import write_all
+    from ..errors import StorageError, os_error_message
+
+    created = not folder.exists()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "create the export folder", folder)) from None
+    temps: dict[Path, str] = {}
+    current = folder
+    try:
+        for name, text in files.items():
+            current = folder / name
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
+            temps[current] = tmp
+            try:
+                os.fchmod(fd, 0o644)
+                write_all(fd, text.encode())
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        for final, tmp in temps.items():
+            current = final
+            os.replace(tmp, final)
+    except BaseException as exc:
+        for tmp in temps.values():
+            Path(tmp).unlink(missing_ok=True)
+        if created:
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
+        if isinstance(exc, OSError):
+            raise StorageError(os_error_message(exc, "write", current)) from None
+        raise
+    return list(temps)
 
 
 def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP) -> ExportResult:
