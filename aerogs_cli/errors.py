@@ -28,6 +28,7 @@ __all__ = [
     "StaleInputError",
     "StorageError",
     "InternalError",
+    "Terminated",
     "StageContractError",
     "StageGraphError",
     "UndeclaredRead",
@@ -167,6 +168,13 @@ class SchedulerLost(ExecutionError):
         self.address = address
         self.finished = finished
         self.total = total
+
+
+class Terminated(KeyboardInterrupt):
+    """The process was asked to stop (SIGTERM, as ``timeout`` or a service manager send):
+    handled like Ctrl-C (temporary files removed, workers stopped), exit 143."""
+
+    exit_code = 143
 
 
 class InternalError(AerogsError):

@@ -499,3 +499,66 @@ def test_full_disk_in_a_real_process_exits_2_without_hdf5_tracebacks(small_disk,
     assert proc.stdout == ""
     assert proc.stderr.strip() == full_line(folder / "samples.h5")
     assert not folder.exists()
+
+
+# --------------------------------------------------------------------------------------
+# SIGTERM (``timeout``, a service manager): like Ctrl-C, one line, exit 143
+# --------------------------------------------------------------------------------------
+
+# Run `aerogs simulate`, and send this process SIGTERM while simulation.h5 is being written
+# (after three of its datasets).
+_TERM_DURING_WRITE = r"""
+import os, signal, sys
+import h5py
+_create = h5py.Group.create_dataset
+_count = [0]
+def create_dataset(self, *args, **kwargs):
+    d = _create(self, *args, **kwargs)
+    if os.path.basename(self.file.filename).startswith(".simulation.h5."):
+        _count[0] += 1
+        if _count[0] == 3:
+            os.kill(os.getpid(), signal.SIGTERM)
+    return d
+h5py.Group.create_dataset = create_dataset
+sys.argv = ["aerogs"] + sys.argv[1:]
+from aerogs_cli.cli import main
+main()
+"""
+
+
+def test_sigterm_during_the_write_removes_the_temporary_file(copy, tmp_path):
+    """Before: the default action of SIGTERM left the .simulation.h5.*.tmp and said nothing."""
+    before = snapshot(copy)
+    cmd = [sys.executable, "-c", _TERM_DURING_WRITE, "simulate", "-c", str(CERTIFIED), "--artifacts", str(copy)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=600)
+    assert proc.returncode == 143, (proc.returncode, proc.stderr)
+    assert proc.stderr == "terminated\n"
+    assert not list(copy.rglob("*.tmp*")), sorted(p.name for p in copy.iterdir())
+    assert snapshot(copy) == before  # the previous simulation.h5 and figures, untouched
+
+
+def test_sigterm_of_a_tune_stops_it_cleanly(slow, copy, tmp_path):
+    """``timeout``'s signal in the middle of a stage: exit 143, one line, workers and
+    temporary files gone, the checkpoints kept for the next run."""
+    cfg, _ = slow
+    (copy / "gains.h5").unlink()
+    with open(tmp_path / "term.out", "w") as out, open(tmp_path / "term.err", "w") as err:
+        proc = subprocess.Popen(tune_cmd(cfg, copy), stdout=out, stderr=err, env=dict(os.environ, **ENV), cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 600
+        while not chunk_files(copy) and proc.poll() is None:
+            assert time.monotonic() < deadline, "tune made no progress"
+            time.sleep(0.01)
+        if proc.poll() is not None:
+            pytest.skip("tune finished before the first checkpoint was seen")
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code == 143, (tmp_path / "term.err").read_text()
+    assert (tmp_path / "term.err").read_text() == "terminated\n"
+    assert not (copy / "gains.h5").exists()
+    assert not list(copy.rglob("*.tmp*"))
+    assert chunk_files(copy)  # kept: the rerun resumes from them

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import signal
 from typing import Annotated
 
 import typer
 
 from .. import stages as _stages  # noqa: F401  (registers the stages)
 from .._version import __version__
+from ..errors import Terminated
 from . import export_cmd, inspect_cmd, stages, workflow
 
 app = typer.Typer(
@@ -41,7 +43,15 @@ inspect_cmd.register(app)
 export_cmd.register(app)
 
 
+def _terminate(signum, frame) -> None:
+    raise Terminated()
+
+
 def main() -> None:
+    # SIGTERM (``timeout``, a service manager) like Ctrl-C: the stage unwinds, its
+    # temporary files are removed, one line, exit 143 (the default action left a
+    # half-written .tmp and said nothing)
+    signal.signal(signal.SIGTERM, _terminate)
     app()
 
 

@@ -17,7 +17,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ..config import Config, load_config
-from ..errors import AerogsError, InputError, InternalError, os_error_message
+from ..errors import AerogsError, InputError, InternalError, Terminated, os_error_message
 from ..execution import Executor, LazyExecutor, check_settings, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
@@ -74,6 +74,9 @@ def handle_errors(fn: Callable) -> Callable:
         except AerogsError as exc:
             _error_line(str(exc))
             raise typer.Exit(exc.exit_code) from None
+        except Terminated:
+            err_console.print("terminated")
+            raise typer.Exit(Terminated.exit_code) from None
         except KeyboardInterrupt:
             err_console.print("interrupted")
             raise typer.Exit(130) from None
