@@ -562,3 +562,33 @@ def test_sigterm_of_a_tune_stops_it_cleanly(slow, copy, tmp_path):
     assert not (copy / "gains.h5").exists()
     assert not list(copy.rglob("*.tmp*"))
     assert chunk_files(copy)  # kept: the rerun resumes from them
+
+
+# --------------------------------------------------------------------------------------
+# a closed stdout (``aerogs run ... | head -5``): the work goes on, its exit code stands
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("command", [["run", "--until", "cluster"], ["sample"]], ids=["run", "sample"])
+def test_closed_stdout_does_not_lose_the_work(tmp_path, command):
+    """Before: rich exited with 1 (the design-check code) at the first write to the
+    closed pipe, after sample, without a word."""
+    folder = tmp_path / "arts"
+    cmd = [sys.executable, "-m", "aerogs_cli", *command, "-c", str(CERTIFIED), "--artifacts", str(folder)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, **ENV), cwd=tmp_path)
+    try:
+        first = proc.stdout.readline()  # like `head -1`: read a line, then close the pipe
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+        code = proc.wait(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert first.strip(), "nothing was printed"
+    assert code == 0, err
+    assert all(ln.startswith("  ") for ln in err.splitlines()), err  # progress lines only: no error, no traceback
+    stages = ("sample", "elbow", "cluster") if command[0] == "run" else ("sample",)
+    for stage in stages:
+        read_artifact(folder / FILENAMES[stage], stage)
+    assert not list(folder.rglob("*.tmp*"))

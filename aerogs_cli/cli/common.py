@@ -21,8 +21,25 @@ from ..errors import AerogsError, InputError, InternalError, Terminated, os_erro
 from ..execution import Executor, LazyExecutor, check_settings, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
-console = Console()
-err_console = Console(stderr=True)
+class _Console(Console):
+    """A console that drops its output once its pipe is closed (``aerogs run | head -5``)
+    instead of exiting: the work goes on to the end and writes every artifact, and the
+    exit code is the work's (rich's default raises SystemExit(1) mid-run, as if a design
+    check had failed)."""
+
+    def on_broken_pipe(self) -> None:
+        self.quiet = True
+        stream = sys.stderr if self.stderr else sys.stdout
+        try:  # later writes by anyone (print, the final flush at exit) go nowhere, quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError):  # no file descriptor (a test runner's buffer)
+            pass
+
+
+console = _Console()
+err_console = _Console(stderr=True)
 
 DEFAULT_CONFIG = Path("configs/paper.toml")
 
