@@ -151,7 +151,7 @@ def test_ctrl_c_without_pgrep_stops_the_workers_and_exits(pipeline, tmp_path):
 
 
 def test_children_of_reads_the_process_tree(tmp_path):
-    from aerogs_cli.workers import children_of, kill_process_tree
+    from aerogs_cli.execution.workers import children_of, kill_process_tree
 
     parent = subprocess.Popen([sys.executable, "-c", "import subprocess, sys, time; "
                                "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)']); time.sleep(60)"])  # fmt: skip

@@ -3,7 +3,7 @@
 Writes are atomic: the file is built in memory, written under a temporary name in the
 target folder, fsynced, then moved over the final name with :func:`os.replace`, so a
 crash never leaves a half-written artifact under the final name, and a failed write (a
-full disk) removes its temporary file and raises :class:`~aerogs_cli.errors.StorageError`
+full disk) removes its temporary file and raises :class:`~aerogs_cli.core.errors.StorageError`
 naming the artifact.
 
 Every artifact carries provenance as root attributes: schema version, stage, aerogs
@@ -29,7 +29,7 @@ import h5py
 import numpy as np
 
 from .._version import __version__
-from ..errors import ArtifactError, StorageError, os_error_message
+from ..core.errors import ArtifactError, StorageError, os_error_message
 from .schema import FILENAMES, REQUIRED_ATTRS, REQUIRED_DATASETS, SCHEMA_VERSION, STAGES
 
 __all__ = ["Dataset", "Artifact", "write_artifact", "read_artifact", "artifact_path", "command_for", "write_all"]

@@ -9,7 +9,7 @@ import typer
 
 from .. import stages as _stages  # noqa: F401  (registers the stages)
 from .._version import __version__
-from ..errors import Terminated
+from ..core.errors import Terminated
 from . import export_cmd, inspect_cmd, stages, workflow
 
 app = typer.Typer(
