@@ -131,3 +131,76 @@ def test_a_controller_is_one_module_of_the_plugin_package(tmp_path, monkeypatch,
         sys.modules.pop("aerogs_cli.laws.toy_plugin", None)
     with pytest.raises(ValueError):
         SimulateConfig(controller="toy-ct")
+
+
+# --------------------------------------------------------------------------------------
+# what a law declares: the engines it runs on, whether it has C tables
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def plugin_laws():
+    """Two plugin laws for one test: ``py-ct`` (computed torque declared for the Python
+    engine only, as a plugin is by default) and ``blend-c`` (the scheduled law declared
+    with the compiled engine and C tables)."""
+
+    @register_controller("py-ct", "computed torque, declared Python only", needs_design=False, switching=False)
+    def _py(design, cfg):
+        return BuiltController("py-ct", ComputedTorque(cfg.model, cfg.simulate.computed_torque_wn), 0, "py", None)
+
+    @register_controller("blend-c", "the scheduled law again", engines=("compiled", "python"), c_tables=True)
+    def _blend(design, cfg):
+        from aerogs_cli.laws.factory import scheduled_law
+
+        return scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors, name="blend-c")
+
+    yield
+    del CONTROLLERS["py-ct"], CONTROLLERS["blend-c"]
+
+
+def test_simulation_records_the_engine_that_ran(plugin_laws, copy, tmp_path):
+    """Before: a plugin law ran on the Python engine (1,156 us/step against 4.65) while
+    simulation.h5 said nothing but the config's engine = "compiled"."""
+    from aerogs_cli.artifacts import read_artifact
+
+    from .conftest import CERTIFIED
+    from .helpers import invoke
+
+    res = invoke("simulate", "-c", CERTIFIED, "--artifacts", copy, "--controller", "py-ct", "--allow-stale")
+    assert res.exit_code == 0, res.output
+    assert "warning: controller 'py-ct' runs on the python engine (it declares no compiled one)" in res.stderr
+    art = read_artifact(copy / "simulation.h5", "simulate")
+    assert art.attrs["engine"] == "python"
+    assert "us/step (mean, python engine)" in res.stdout
+    res = invoke("simulate", "-c", CERTIFIED, "--artifacts", copy, "--allow-stale")
+    assert res.exit_code == 0, res.output
+    assert "warning" not in res.stderr
+    assert read_artifact(copy / "simulation.h5", "simulate").attrs["engine"] == "compiled"
+
+
+def test_export_takes_every_law_with_c_tables(plugin_laws, copy, tmp_path):
+    from aerogs_cli.laws.registry import exportable
+
+    from .conftest import CERTIFIED
+    from .helpers import invoke, one_line
+
+    assert exportable() == ("scheduled", "hard-switch", "global", "blend-c")
+    res = invoke("export", "-c", CERTIFIED, "--artifacts", copy, "--controller", "blend-c", "--out", tmp_path / "c")
+    assert res.exit_code == 0, res.output
+    same = invoke("export", "-c", CERTIFIED, "--artifacts", copy, "--out", tmp_path / "s")
+    assert same.exit_code == 0, same.output
+    assert (tmp_path / "c" / "aerogs.c").read_bytes() == (tmp_path / "s" / "aerogs.c").read_bytes()
+    for name in ("py-ct", "computed-torque"):
+        line = one_line(invoke("export", "-c", CERTIFIED, "--artifacts", copy, "--controller", name, "--out", tmp_path / name))
+        assert line == (f"error: --controller: {name!r} cannot be exported (it has no C tables; "
+                        "one of scheduled, hard-switch, global, blend-c)")  # fmt: skip
+        assert not (tmp_path / name).exists()
+
+
+def test_a_law_declares_python_among_known_engines():
+    for engines in (("compiled",), ("python", "gpu")):
+        with pytest.raises(ValueError, match="engines must include 'python'"):
+            register_controller("bad-engines", "x", engines=engines)
+    assert "bad-engines" not in CONTROLLERS
+    assert {n: e.engines for n, e in CONTROLLERS.items() if n in ("scheduled", "computed-torque")} == {
+        "scheduled": ("compiled", "python"), "computed-torque": ("compiled", "python")}

@@ -592,3 +592,160 @@ def test_closed_stdout_does_not_lose_the_work(tmp_path, command):
     for stage in stages:
         read_artifact(folder / FILENAMES[stage], stage)
     assert not list(folder.rglob("*.tmp*"))
+
+
+# --------------------------------------------------------------------------------------
+# no C compiler, a broken compiler, a cache that cannot be written
+# --------------------------------------------------------------------------------------
+
+COMPILERS = ("cc", "gcc", "clang", "c99", "c89", "tcc")
+
+
+def is_compiler(name: str) -> bool:
+    return name in COMPILERS or name.startswith(("gcc-", "clang-")) or name.endswith(("-gcc", "-cc")) or "-gcc-" in name
+
+
+@pytest.fixture
+def no_compiler(tmp_path, monkeypatch):
+    """PATH without any C compiler (every other program of PATH linked into one folder)."""
+    bin_dir = tmp_path / "bin-no-cc"
+    bin_dir.mkdir()
+    for d in os.environ.get("PATH", "").split(os.pathsep):
+        if os.path.isdir(d):
+            for name in os.listdir(d):
+                if not is_compiler(name) and not (bin_dir / name).exists():
+                    (bin_dir / name).symlink_to(Path(d) / name)
+    monkeypatch.setenv("PATH", str(bin_dir))
+    monkeypatch.delenv("CC", raising=False)
+    return bin_dir
+
+
+@pytest.fixture
+def empty_cache(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("AEROGS_CACHE", str(cache))
+    return cache
+
+
+def no_cc_line(cache: Path) -> str:
+    return ("error: no C compiler: 'cc' not found (install gcc or clang, set CC, or use the Python engine: "
+            f"[simulate] engine = \"python\"; the cache {cache} (AEROGS_CACHE) holds no build of these sources)")  # fmt: skip
+
+
+@pytest.mark.parametrize("command", [["run"], ["run", "--force"], ["validate"], ["simulate"], ["simulate", "--compare"]])
+def test_no_compiler_is_refused_before_any_work(copy, no_compiler, empty_cache, command):
+    """Before: the default engine failed only at validate, after every earlier stage
+    (about 3.6 min on the paper config)."""
+    cfg = CERTIFIED
+    if command == ["run"]:  # every stage to do, in a fresh folder: nothing is made
+        folder = copy.parent / "fresh"
+    else:
+        folder = copy
+    before = snapshot(copy)
+    res = invoke(*command, "-c", cfg, "--artifacts", folder)
+    assert one_line(res) == no_cc_line(empty_cache)
+    assert snapshot(copy) == before
+    assert not (copy.parent / "fresh").exists()
+
+
+def test_no_compiler_with_every_stage_fresh_is_fine(copy, no_compiler, empty_cache):
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", copy)
+    assert res.exit_code == 0, res.output
+    assert "every stage is fresh" in res.stdout
+
+
+def test_no_compiler_and_the_python_engine_flies(copy, no_compiler, empty_cache, tmp_path):
+    cfg = variant(tmp_path / "python-engine.toml", {"simulate.engine": "python"})
+    res = invoke("simulate", "-c", cfg, "--artifacts", copy)
+    assert res.exit_code == 0, res.output
+    assert read_artifact(copy / "simulation.h5", "simulate").attrs["engine"] == "python"
+
+
+def test_a_cached_library_is_used_without_a_compiler(copy, tmp_path, monkeypatch):
+    """Before: the compiler was looked up first, and a library already in the cache refused."""
+    monkeypatch.setenv("AEROGS_CACHE", str(tmp_path / "cache"))
+    from aerogs_cli.flight.build import load_runtime
+
+    built = load_runtime("double").path  # built with the compiler
+    bin_dir = tmp_path / "bin-no-cc"
+    bin_dir.mkdir()
+    for d in os.environ["PATH"].split(os.pathsep):
+        if os.path.isdir(d):
+            for name in os.listdir(d):
+                if not is_compiler(name) and not (bin_dir / name).exists():
+                    (bin_dir / name).symlink_to(Path(d) / name)
+    monkeypatch.setenv("PATH", str(bin_dir))
+    monkeypatch.setattr("aerogs_cli.flight.build._LOADED", {})  # as in a new process
+    assert load_runtime("double").path == built
+    res = invoke("simulate", "-c", CERTIFIED, "--artifacts", copy)
+    assert res.exit_code == 0, res.output
+    assert read_artifact(copy / "simulation.h5", "simulate").attrs["engine"] == "compiled"
+
+
+def test_a_failing_compiler_shows_why(copy, empty_cache, monkeypatch):
+    """Before: CC=/bin/false ended in an empty ``: ``."""
+    import re
+
+    monkeypatch.setenv("CC", "/bin/false")
+    before = snapshot(copy)
+    line = one_line(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy))
+    pattern = (rf"error: C compiler '/bin/false' failed building libaerogs-double-[0-9a-f]{{20}}-[0-9a-f]{{20}}\.so "
+               rf"in the cache {re.escape(str(empty_cache))} \(AEROGS_CACHE\): it exited with status 1 without a message")  # fmt: skip
+    assert re.fullmatch(pattern, line), line
+    assert snapshot(copy) == before
+    assert list(empty_cache.iterdir()) == []  # no temporary file left in the cache
+
+
+def test_a_compiler_error_is_its_own_first_error_line(tmp_path, monkeypatch):
+    from aerogs_cli.core.errors import CompilerError
+    from aerogs_cli.flight.build import compile_shared
+
+    src = tmp_path / "broken.c"
+    src.write_text("int f(void) { return undeclared_name; }\n")
+    with pytest.raises(CompilerError) as info:
+        compile_shared([src], tmp_path / "cache" / "libbroken.so")
+    text = str(info.value)
+    assert text.startswith(f"C compiler 'cc' failed building libbroken.so in the cache {tmp_path / 'cache'} (AEROGS_CACHE): ")
+    assert "undeclared_name" in text and "error" in text
+    assert list((tmp_path / "cache").iterdir()) == []
+
+
+def test_a_full_cache_disk_names_the_cache(copy, small_disk, monkeypatch):
+    """Before: only the linker's last words, ``ld returned 1``."""
+    cache = small_disk / "cache"
+    monkeypatch.setenv("AEROGS_CACHE", str(cache))
+    fill(small_disk)
+    before = snapshot(copy)
+    line = one_line(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy))
+    assert line == (f"error: cannot write the compiled-library cache {cache}: no space left on the device "
+                    "(set AEROGS_CACHE to another folder)")  # fmt: skip
+    assert snapshot(copy) == before
+    assert list(cache.iterdir()) == []
+
+
+def test_a_cache_that_is_not_a_folder_names_it(copy, tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv("AEROGS_CACHE", str(blocker / "cache"))
+    line = one_line(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy))
+    assert line == (f"error: cannot write the compiled-library cache {blocker / 'cache'}: a part of the path is a file, "
+                    "not a folder (set AEROGS_CACHE to another folder)")  # fmt: skip
+
+
+def test_a_damaged_cached_library_names_it(copy, tmp_path, monkeypatch):
+    monkeypatch.setenv("AEROGS_CACHE", str(tmp_path / "cache"))
+    from aerogs_cli.flight.build import load_runtime
+
+    path = load_runtime("double").path
+    head = path.read_bytes()[:1000]
+    path.unlink()  # a new file: the loaded one stays mapped in this process
+    path.write_bytes(head)
+    before = snapshot(copy)
+    proc = subprocess.run([sys.executable, "-m", "aerogs_cli", "simulate", "-c", str(CERTIFIED), "--artifacts", str(copy)],
+                          capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=300)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip()
+    assert "\n" not in line and proc.stdout == ""
+    assert line.startswith(f"error: cannot load the cached library {path} (")
+    assert line.endswith("): delete it, or set AEROGS_CACHE to another folder")
+    assert snapshot(copy) == before

@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from ..laws.registry import exportable
 from .common import ArtifactsOpt, ConfigOpt, DEFAULT_CONFIG, handle_errors, load, print_summary
 
 
@@ -21,7 +22,7 @@ def register(app: typer.Typer) -> None:
         config: ConfigOpt = DEFAULT_CONFIG,
         artifacts: ArtifactsOpt = None,
         out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder [default: <artifacts>/export/].")] = None,
-        controller: Annotated[str, typer.Option("--controller", help="scheduled | hard-switch | global.")] = "scheduled",
+        controller: Annotated[str, typer.Option("--controller", help=" | ".join(exportable()) + " (a law with C tables).")] = "scheduled",
     ) -> None:
         """Export the online law as C99 (aerogs.h, aerogs.c, example.c) and JSON tables; print every table's size."""
         from ..flight.export import export_design

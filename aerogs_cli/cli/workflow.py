@@ -12,7 +12,7 @@ from rich.table import Table
 
 from ..core.errors import CheckFailed, InputError
 from ..core.limits import check_resources
-from ..pipeline import artifacts_lock, lock_holder, stage_order, status
+from ..pipeline import artifacts_lock, check_engine, lock_holder, stage_order, status
 from .common import (
     ArtifactsOpt,
     BackendOpt,
@@ -91,6 +91,9 @@ def register(app: typer.Typer) -> None:
                 raise InputError(f"--until: unknown stage {until!r} (one of {', '.join(order)})")
             order = order[: order.index(until) + 1]
         check_resources(cfg, order)  # before anything is read or written
+        # the compiled engine too (not minutes of stages later at validate)
+        todo = order if force else [r.stage for r in status(cfg, folder) if r.stage in order and r.state != "fresh"]
+        check_engine(cfg, todo)
         failed: list[str] = []
         ran = 0
         t0 = time.perf_counter()

@@ -123,7 +123,7 @@ def simulate_compiled(
         return SimulationResult(
             t=inp.t, q=logs["q"], qd=logs["qd"], q_des=inp.q_des[b, :n], qd_des=inp.qd_des[b, :n], u=logs["u"],
             Q=logs["Q"], disturbance=inp.dist, payload=inp.pay_true[b], payload_declared=inp.pay_decl[b],
-            rotor_thrust=thrust, neighbors=nb, weights=w, saturated=sat.astype(bool), compute_time=ct,
+            rotor_thrust=thrust, neighbors=nb, weights=w, saturated=sat.astype(bool), compute_time=ct, engine="compiled",
         )  # fmt: skip
 
     def tick():

@@ -422,7 +422,8 @@ def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
     artifacts : Path
         Holds samples.h5, clusters.h5, bounds.h5 and gains.h5.
     out : Path
-    controller : {"scheduled", "hard-switch", "global"}
+    controller : str
+        A registered controller with C tables (:func:`aerogs_cli.laws.registry.exportable`).
     heap : int
         Frontier capacity of a samples lookup.
 
@@ -437,8 +438,11 @@ def export_design(cfg, artifacts: Path, out: Path, *, controller: str = "schedul
     from ..core.errors import InputError
     from .tables import design_controller, law_tables, read_design_artifacts
 
-    if controller not in ("scheduled", "hard-switch", "global"):
-        raise InputError(f"--controller: {controller!r} cannot be exported (scheduled, hard-switch or global)")
+    from ..laws.registry import exportable
+
+    if controller not in exportable():
+        raise InputError(f"--controller: {controller!r} cannot be exported (it has no C tables; "
+                         f"one of {', '.join(exportable())})")  # fmt: skip
     arts = read_design_artifacts(artifacts)
     bc, schedule, labels = design_controller(controller, cfg, arts)
     t = law_tables(bc.controller, cfg.model, saturation=cfg.simulate.saturation, T=bc.T,

@@ -33,8 +33,8 @@ if TYPE_CHECKING:
     from .factory import BuiltController
     from ..design.folder import Design
 
-__all__ = ["CONTROLLERS", "ControllerEntry", "register_controller", "controller_names", "check_controller_name", "build",
-           "discover_controllers"]
+__all__ = ["CONTROLLERS", "ControllerEntry", "ENGINES", "register_controller", "controller_names", "check_controller_name",
+           "build", "discover_controllers", "engine_for", "exportable"]
 
 Builder = Callable[["Design | None", "Config"], "BuiltController"]
 
@@ -56,6 +56,14 @@ class ControllerEntry:
     switching : bool
         Cluster switches apply to it (they do not to one global model or to computed
         torque, whose comparison rows show "-").
+    engines : tuple of str
+        The engines of ``[simulate] engine`` it runs on: ``"python"`` always, and
+        ``"compiled"`` when the C closed loop implements the law.  A law without the
+        compiled engine flies on the Python one, and ``simulation.h5`` records the engine
+        that ran (``engine``).
+    c_tables : bool
+        The law has C tables (:func:`aerogs_cli.flight.tables.law_tables`):
+        ``aerogs export`` accepts it.
     """
 
     name: str
@@ -63,6 +71,8 @@ class ControllerEntry:
     help: str
     needs_design: bool = True
     switching: bool = True
+    engines: tuple[str, ...] = ("python",)
+    c_tables: bool = False
 
     def __call__(self, design: "Design | None", cfg: "Config") -> "BuiltController":
         return self.build(design, cfg)
@@ -72,22 +82,44 @@ class ControllerEntry:
 CONTROLLERS: dict[str, ControllerEntry] = {}
 
 
-def register_controller(name: str, help: str, *, needs_design: bool = True, switching: bool = True):
+#: The engines of ``[simulate] engine``.
+ENGINES = ("compiled", "python")
+
+
+def register_controller(name: str, help: str, *, needs_design: bool = True, switching: bool = True,
+                        engines: tuple[str, ...] = ("python",), c_tables: bool = False):  # fmt: skip
     """Decorator: register ``build(design, cfg) -> BuiltController`` under ``name``.
+
+    ``engines`` and ``c_tables`` declare what the law supports (see
+    :class:`ControllerEntry`); a plugin declares the Python engine only unless the C code
+    implements it.
 
     Raises
     ------
     ValueError
-        ``name`` is already registered.
+        ``name`` is already registered, or an unknown engine.
     """
+    unknown = [e for e in engines if e not in ENGINES]
+    if unknown or "python" not in engines:
+        raise ValueError(f"controller {name!r}: engines must include 'python' and be among {ENGINES} (got {engines})")
 
     def deco(build: Builder) -> Builder:
         if name in CONTROLLERS:
             raise ValueError(f"controller {name!r} is already registered")
-        CONTROLLERS[name] = ControllerEntry(name, build, help, needs_design, switching)
+        CONTROLLERS[name] = ControllerEntry(name, build, help, needs_design, switching, tuple(engines), c_tables)
         return build
 
     return deco
+
+
+def engine_for(name: str, requested: str) -> str:
+    """The engine controller ``name`` flies on when ``requested`` is asked for."""
+    return requested if requested in CONTROLLERS[name].engines else "python"
+
+
+def exportable() -> tuple[str, ...]:
+    """The controllers ``aerogs export`` accepts (those with C tables)."""
+    return tuple(n for n, e in CONTROLLERS.items() if e.c_tables)
 
 
 def controller_names() -> tuple[str, ...]:
@@ -127,35 +159,37 @@ def build(name: str, design: "Design | None", cfg: "Config") -> "BuiltController
 # -- the built-ins ---------------------------------------------------------------------
 
 
-@register_controller("scheduled", "the k nearest clusters blended (paper)")
+@register_controller("scheduled", "the k nearest clusters blended (paper)", engines=("compiled", "python"), c_tables=True)
 def _scheduled(design, cfg):
     from .factory import scheduled_law
 
     return scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors)
 
 
-@register_controller("hard-switch", "the nearest cluster only")
+@register_controller("hard-switch", "the nearest cluster only", engines=("compiled", "python"), c_tables=True)
 def _hard_switch(design, cfg):
     from .factory import scheduled_law
 
     return scheduled_law(design, cfg, k=1, name="hard-switch")
 
 
-@register_controller("global", "one model (K = 1) for the whole envelope, tuned like a cluster", switching=False)
+@register_controller("global", "one model (K = 1) for the whole envelope, tuned like a cluster", switching=False,
+                     engines=("compiled", "python"), c_tables=True)
 def _global(design, cfg):
     from .factory import global_law
 
     return global_law(design, cfg)
 
 
-@register_controller("computed-torque", "exact M and N online, uniform gains", needs_design=False, switching=False)
+@register_controller("computed-torque", "exact M and N online, uniform gains", needs_design=False, switching=False,
+                     engines=("compiled", "python"))
 def _computed_torque(design, cfg):
     from .factory import computed_torque
 
     return computed_torque(cfg, None if design is None else design.T)
 
 
-@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)")
+@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)", engines=("compiled", "python"))
 def _scheduled_c(design, cfg):
     from ..flight.sil import SoftwareInTheLoop
     from .factory import BuiltController, scheduled_law

@@ -51,6 +51,8 @@ __all__ = [
     "artifacts_lock",
     "lock_holder",
     "outputs_record",
+    "engine_stages",
+    "check_engine",
 ]
 
 ProgressFn = Callable[[str, int, int], None]
@@ -592,6 +594,31 @@ def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: 
     }
 
 
+def engine_stages(stages) -> tuple[str, ...]:
+    """The stages of ``stages`` that fly on ``[simulate] engine`` (they declare it)."""
+    reg = registry()
+    return tuple(s for s in stages if any(sec in ("simulate", "simulate.engine") for sec in reg[s].sections))
+
+
+def check_engine(cfg: Config, stages) -> None:
+    """Before any work: the compiled engine can be had when one of ``stages`` flies on it
+    (a C compiler, or its library already in the cache).
+
+    The compiled engine is never swapped for the Python one behind the user's back (their
+    results agree to rounding, not bit for bit, and validation.h5 records the engine):
+    without it the stage is refused, naming the remedy.
+
+    Raises
+    ------
+    CompilerError
+    """
+    if cfg.simulate.engine != "compiled" or not engine_stages(stages):
+        return
+    from ..flight.build import load_runtime
+
+    load_runtime("double")
+
+
 def run_stage(
     stage: str,
     cfg: Config,
@@ -650,6 +677,7 @@ def run_stage(
     folder = Path(artifacts_dir)
     declared = declared if declared is not None else cfg
     check_resources(cfg, (stage,))
+    check_engine(cfg, (stage,))
     src = Path(inputs_dir) if inputs_dir is not None else None
     held = artifacts_lock(folder) if lock else _null()
     if executor is None:

@@ -9,7 +9,6 @@ cached under :func:`aerogs_cli.flight.build.cache_dir` by the SHA-256 of its sou
 
 from __future__ import annotations
 
-import hashlib
 import os
 import threading
 
@@ -48,21 +47,15 @@ def mu_kernel(kernel: str | None = None):
 
 
 def _load():
-    from ..flight.build import C_DIR, CFLAGS, cache_dir, compile_shared, compiler
     from ..core.errors import CompilerError
+    from ..flight.build import C_DIR, cached_library, open_library
 
     try:
         import cffi
 
-        cc = compiler()
-        src = C_DIR / "mu_kernel.c"
-        h = hashlib.sha256(src.read_bytes())
-        h.update(repr((CFLAGS, cc)).encode())
-        path = cache_dir() / f"libaerogs-mu-{h.hexdigest()[:20]}.so"
-        if not path.exists():
-            compile_shared([src], path)
+        path = cached_library("libaerogs-mu", [C_DIR / "mu_kernel.c"])
         ffi = cffi.FFI()
         ffi.cdef(_CDEF)
-        return ffi, ffi.dlopen(str(path))
+        return ffi, open_library(ffi, path)
     except (CompilerError, OSError, ImportError):
         return None

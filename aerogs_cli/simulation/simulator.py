@@ -51,6 +51,7 @@ class SimulationResult:
     neighbors : (n, k) int; weights : (n, k)
     saturated : (n,) bool
     compute_time : (n,) s  controller + actuation wall time per step (per scenario in a batch)
+    engine : {"compiled", "python"}  the engine that ran (the compiled loop runs the laws it implements)
     """
 
     t: np.ndarray
@@ -68,6 +69,7 @@ class SimulationResult:
     weights: np.ndarray
     saturated: np.ndarray
     compute_time: np.ndarray
+    engine: str = "python"
 
 
 def simulate(
@@ -79,6 +81,7 @@ def simulate(
     k: int,
     T: float,
     progress: Callable[[str, int, int], None] | None = None,
+    engine: str | None = None,
 ) -> SimulationResult:
     """Run one scenario in closed loop.
 
@@ -91,13 +94,16 @@ def simulate(
         Number of clusters the controller reports per step (for the log's shape).
     T : float
         Time constant of the velocity filter, s (the tuned derivative filter).
+    engine : {"compiled", "python"}, optional
+        Overrides ``cfg.engine`` (a law that declares the Python engine only).
 
     Raises
     ------
     DivergenceError
         A non-finite state, or a tracking error above ``cfg.divergence_error``.
     """
-    out = simulate_batch(model, controller, [scenario], cfg, noise_seeds=[cfg.noise_seed], k=k, T=T, progress=progress)[0]
+    out = simulate_batch(model, controller, [scenario], cfg, noise_seeds=[cfg.noise_seed], k=k, T=T, progress=progress,
+                         engine=engine)[0]  # fmt: skip
     if isinstance(out, DivergenceError):
         raise out
     return out
@@ -196,12 +202,14 @@ def simulate_batch(
     k: int,
     T: float,
     progress: Callable[[str, int, int], None] | None = None,
+    engine: str | None = None,
 ) -> list[SimulationResult | DivergenceError]:
     """Run B scenarios in lock step; returns, per scenario, its log or its divergence.
 
-    ``cfg.engine == "compiled"`` runs plant and law in C instead (same results to
-    rounding, scenarios in parallel threads; :mod:`aerogs_cli.flight.closed_loop`)
-    for the project's laws; any other controller runs in this Python loop.
+    ``cfg.engine == "compiled"`` (or ``engine``, which overrides it) runs plant and law
+    in C instead (same results to rounding, scenarios in parallel threads;
+    :mod:`aerogs_cli.flight.closed_loop`) for the project's laws; any other controller
+    runs in this Python loop.  Each result records the engine that ran it.
 
     Raises
     ------
@@ -211,7 +219,7 @@ def simulate_batch(
     if not isinstance(controller, ControlLaw):
         raise TypeError(f"{type(controller).__name__} is not a ControlLaw (no batch(q, qd, q_des, qd_des, qdd_des, payload))")
     inp = batch_inputs(scenarios, cfg, noise_seeds)
-    if getattr(cfg, "engine", "python") == "compiled":
+    if (engine or getattr(cfg, "engine", "python")) == "compiled":
         from ..flight.closed_loop import simulate_compiled, supports
 
         if supports(controller):

@@ -7,7 +7,7 @@ import io
 from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
-from ..laws.registry import CONTROLLERS
+from ..laws.registry import CONTROLLERS, engine_for
 from ..validation.envelope import NAMES, UNITS
 from ..pipeline import Context, StageOutput, StageSpec, register
 
@@ -25,7 +25,12 @@ def _run(ctx: Context, name: str):
     bc = design.controller(name, cfg)
     # a law built without the design's filter constant flies with the design's
     T = bc.T if bc.T is not None else design.T
-    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report)
+    # the engine the law declares it runs on (a plugin without C code: the Python one)
+    engine = engine_for(name, cfg.simulate.engine)
+    if engine != cfg.simulate.engine:
+        ctx.warn(f"controller {name!r} runs on the {engine} engine (it declares no {cfg.simulate.engine} one)")
+    res = simulate(cfg.model, bc.controller, cfg.scenario, cfg.simulate, k=max(bc.k, 1), T=T, progress=ctx.report,
+                   engine=engine)  # fmt: skip
     return bc, res, run_metrics(res)
 
 
@@ -190,6 +195,7 @@ def build(ctx: Context) -> StageOutput:
     attrs = {
         "controller": primary,
         "controller_note": bc.note,
+        "engine": res.engine,  # the engine that ran (the config's simulate.engine is what was asked)
         "switches": m.switches,
         "unique_clusters": m.unique_clusters,
         "compared": list(compared),
@@ -215,7 +221,7 @@ def build(ctx: Context) -> StageOutput:
         ("saturated time", f"{m.saturated_time:.3f} s"),
         ("outside the design envelope (reference / flown)",
          "never" if not (out_ref.any() or out_flown.any()) else f"{out_ref.max():.3g} s / {out_flown.max():.3g} s"),
-        ("controller compute time", f"{m.compute_us:.3g} us/step (mean)"),
+        ("controller compute time", f"{m.compute_us:.3g} us/step (mean, {res.engine} engine)"),
     ]
     for name, mm in compared.items():
         if name != primary:
