@@ -392,10 +392,12 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, design, tmp_pa
 
 
 def test_export_without_compiler_and_simulate_without_compiler(design, tmp_path, monkeypatch):
-    """The export itself needs no compiler; the compiled engine fails with one line, exit 2."""
+    """The export itself needs no compiler; the compiled engine, with nothing in the cache
+    (a cached build is used without a compiler: tests/test_faults.py), fails with one line, exit 2."""
     from .helpers import copy_folder, invoke, one_line
 
     monkeypatch.setenv("CC", str(tmp_path / "no-cc"))
+    monkeypatch.setenv("AEROGS_CACHE", str(tmp_path / "empty-cache"))
     res = invoke("export", "-c", QUICK, "--artifacts", design, "--out", tmp_path / "e")
     assert res.exit_code == 0, res.output
     folder = copy_folder(design, tmp_path / "arts")

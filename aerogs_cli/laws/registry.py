@@ -159,14 +159,14 @@ def build(name: str, design: "Design | None", cfg: "Config") -> "BuiltController
 # -- the built-ins ---------------------------------------------------------------------
 
 
-@register_controller("scheduled", "the k nearest clusters blended (paper)", engines=("compiled", "python"), c_tables=True)
+@register_controller("scheduled", "the k nearest clusters blended (paper)", engines=ENGINES, c_tables=True)
 def _scheduled(design, cfg):
     from .factory import scheduled_law
 
     return scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors)
 
 
-@register_controller("hard-switch", "the nearest cluster only", engines=("compiled", "python"), c_tables=True)
+@register_controller("hard-switch", "the nearest cluster only", engines=ENGINES, c_tables=True)
 def _hard_switch(design, cfg):
     from .factory import scheduled_law
 
@@ -174,7 +174,7 @@ def _hard_switch(design, cfg):
 
 
 @register_controller("global", "one model (K = 1) for the whole envelope, tuned like a cluster", switching=False,
-                     engines=("compiled", "python"), c_tables=True)
+                     engines=ENGINES, c_tables=True)
 def _global(design, cfg):
     from .factory import global_law
 
@@ -182,14 +182,14 @@ def _global(design, cfg):
 
 
 @register_controller("computed-torque", "exact M and N online, uniform gains", needs_design=False, switching=False,
-                     engines=("compiled", "python"))
+                     engines=ENGINES)
 def _computed_torque(design, cfg):
     from .factory import computed_torque
 
     return computed_torque(cfg, None if design is None else design.T)
 
 
-@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)", engines=("compiled", "python"))
+@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)", engines=ENGINES)
 def _scheduled_c(design, cfg):
     from ..flight.sil import SoftwareInTheLoop
     from .factory import BuiltController, scheduled_law
