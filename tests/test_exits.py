@@ -295,7 +295,9 @@ def test_a_failure_mid_export_leaves_the_previous_export_intact(pipeline, tmp_pa
         raise OSError(28, "No space left on device", str(out / "example.c"))
 
     monkeypatch.setattr(ex, "example_source", broken)
-    with pytest.raises(OSError):
+    from aerogs_cli.core.errors import StorageError
+
+    with pytest.raises(StorageError, match="example.c: no space left"):  # typed, naming the file
         ex.export_design(load_design(pipeline), out)
     assert snapshot(out, with_stat=True) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["e"]

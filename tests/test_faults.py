@@ -376,3 +376,376 @@ def test_invalid_value_in_a_quick_variant_is_refused_by_every_command(pipeline, 
         line = one_line(invoke(*args))
         assert "tune.population" in line, (command, line)
     assert snapshot(pipeline) == before
+
+
+# --------------------------------------------------------------------------------------
+# a full disk: one line naming the file, exit 2, nothing partial left
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 4 MB tmpfs mounted under ``tmp_path`` for the test (unmounted after it, even on a
+    failure), so that a real write hits ENOSPC."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("a full disk needs a tmpfs mount: run as root (CI does)")
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(mnt)], capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+    try:
+        yield mnt
+    finally:
+        if subprocess.run(["umount", str(mnt)], capture_output=True).returncode != 0:
+            subprocess.run(["umount", "-l", str(mnt)], check=True)
+
+
+def fill(disk: Path, leave: int = 0) -> None:
+    """Fill ``disk`` with one file until a write fails (ENOSPC), then free ``leave`` bytes."""
+    fd = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT, 0o600)
+    try:
+        for block in (1 << 20, 1 << 16, 1 << 12, 1):
+            try:
+                while True:
+                    os.write(fd, b"\0" * block)
+            except OSError as exc:
+                assert exc.errno == 28, exc  # ENOSPC
+        if leave:
+            os.ftruncate(fd, max(0, os.fstat(fd).st_size - leave))
+    finally:
+        os.close(fd)
+
+
+def full_line(path: Path) -> str:
+    return f"error: cannot write {path}: no space left on the device"
+
+
+def temporaries(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if ".tmp" in p.name)
+
+
+SIMULATE_OUTPUTS = ("simulation.h5", "tracking.png", "clusters.png", "rmse.png")
+
+# (command, outputs removed from the copy first, bytes left free, the file the line names)
+FULL_DISK = [
+    # nothing left: refused at the lock file, before any work
+    ("simulate", (), 0, ".aerogs.lock"),
+    ("tune", ("gains.h5",), 0, ".aerogs.lock"),
+    # room for the lock, not for the artifact (the previous one stays as it was)
+    ("simulate", (), 96_000, "simulation.h5"),
+    ("cluster", (), 8_000, "clusters.h5"),
+    ("simulate", ("simulation.h5",), 96_000, "simulation.h5"),
+    # room for the artifact, not for its figures: the artifact is whole, its figures are
+    # not recorded (status: remake), no temporary file
+    ("simulate", SIMULATE_OUTPUTS, 480_000, "tracking.png"),
+    # export: nothing of the folder is left
+    ("export", (), 0, "export/aerogs.h"),
+    ("export", (), 30_000, "export/aerogs.c"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("command,removed,leave,named", FULL_DISK,
+                         ids=[f"{c}-{n.replace('/', '-')}-{r and 'removed' or 'kept'}" for c, r, _, n in FULL_DISK])  # fmt: skip
+def test_full_disk_is_one_line_naming_the_file(pipeline, small_disk, command, removed, leave, named):
+    folder = copy_folder(pipeline, small_disk / "arts")
+    for name in removed:
+        (folder / name).unlink()
+    before = snapshot(folder)
+    fill(small_disk, leave)
+    res = invoke(command, "-c", CERTIFIED, "--artifacts", folder)
+    assert one_line(res) == full_line(folder / named)
+    assert temporaries(folder) == []
+    after = snapshot(folder)
+    changed = {k for k in set(before) | set(after) if before.get(k) != after.get(k)}
+    if named == "tracking.png":  # the artifact was written whole before the figure failed
+        assert changed == {"simulation.h5", ".outputs/simulation.h5.json"}, changed
+        read_artifact(folder / "simulation.h5", "simulate")
+        from aerogs_cli.pipeline import status
+
+        row = {r.stage: r for r in status(load_config(CERTIFIED), folder)}["simulate"]
+        assert row.state == "stale" and "no record" in "; ".join(row.reasons)
+    else:
+        assert changed == set(), changed  # every file as it was; no half artifact
+    assert not (folder / "export").exists()
+
+
+def test_full_disk_in_a_fresh_folder_leaves_no_folder(small_disk):
+    folder = small_disk / "fresh"
+    fill(small_disk, 32_000)  # the lock file fits, samples.h5 (136 kB) does not
+    res = invoke("sample", "-c", CERTIFIED, "--artifacts", folder)
+    assert one_line(res) == full_line(folder / "samples.h5")
+    assert not folder.exists()
+
+
+def test_full_disk_export_keeps_the_previous_export(pipeline, small_disk):
+    folder = copy_folder(pipeline, small_disk / "arts")
+    assert invoke("export", "-c", CERTIFIED, "--artifacts", folder).exit_code == 0
+    before = snapshot(folder / "export")
+    fill(small_disk)
+    res = invoke("export", "-c", CERTIFIED, "--artifacts", folder)
+    assert one_line(res) == full_line(folder / "export" / "aerogs.h")
+    assert snapshot(folder / "export") == before  # not a mix of old and new files
+    assert temporaries(folder) == []
+
+
+def test_full_disk_in_a_real_process_exits_2_without_hdf5_tracebacks(small_disk, tmp_path):
+    """Was six HDF5 tracebacks, then a segfault (exit 139) closing the file at exit."""
+    folder = small_disk / "fresh"
+    fill(small_disk, 32_000)
+    proc = subprocess.run([sys.executable, "-m", "aerogs_cli", "sample", "-c", str(CERTIFIED), "--artifacts", str(folder)],
+                          capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=300)  # fmt: skip
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stdout == ""
+    assert proc.stderr.strip() == full_line(folder / "samples.h5")
+    assert not folder.exists()
+
+
+# --------------------------------------------------------------------------------------
+# SIGTERM (``timeout``, a service manager): like Ctrl-C, one line, exit 143
+# --------------------------------------------------------------------------------------
+
+# Run `aerogs simulate`, and send this process SIGTERM while simulation.h5 is being written
+# (after three of its datasets).
+_TERM_DURING_WRITE = r"""
+import os, signal, sys
+import h5py
+_create = h5py.Group.create_dataset
+_count = [0]
+def create_dataset(self, *args, **kwargs):
+    d = _create(self, *args, **kwargs)
+    if os.path.basename(self.file.filename).startswith(".simulation.h5."):
+        _count[0] += 1
+        if _count[0] == 3:
+            os.kill(os.getpid(), signal.SIGTERM)
+    return d
+h5py.Group.create_dataset = create_dataset
+sys.argv = ["aerogs"] + sys.argv[1:]
+from aerogs_cli.cli import main
+main()
+"""
+
+
+def test_sigterm_during_the_write_removes_the_temporary_file(copy, tmp_path):
+    """Before: the default action of SIGTERM left the .simulation.h5.*.tmp and said nothing."""
+    before = snapshot(copy)
+    cmd = [sys.executable, "-c", _TERM_DURING_WRITE, "simulate", "-c", str(CERTIFIED), "--artifacts", str(copy)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=600)
+    assert proc.returncode == 143, (proc.returncode, proc.stderr)
+    assert proc.stderr == "terminated\n"
+    assert not list(copy.rglob("*.tmp*")), sorted(p.name for p in copy.iterdir())
+    assert snapshot(copy) == before  # the previous simulation.h5 and figures, untouched
+
+
+def test_sigterm_of_a_tune_stops_it_cleanly(slow, copy, tmp_path):
+    """``timeout``'s signal in the middle of a stage: exit 143, one line, workers and
+    temporary files gone, the checkpoints kept for the next run."""
+    cfg, _ = slow
+    (copy / "gains.h5").unlink()
+    with open(tmp_path / "term.out", "w") as out, open(tmp_path / "term.err", "w") as err:
+        proc = subprocess.Popen(tune_cmd(cfg, copy), stdout=out, stderr=err, env=dict(os.environ, **ENV), cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + 600
+        while not chunk_files(copy) and proc.poll() is None:
+            assert time.monotonic() < deadline, "tune made no progress"
+            time.sleep(0.01)
+        if proc.poll() is not None:
+            pytest.skip("tune finished before the first checkpoint was seen")
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code == 143, (tmp_path / "term.err").read_text()
+    assert (tmp_path / "term.err").read_text() == "terminated\n"
+    assert not (copy / "gains.h5").exists()
+    assert not list(copy.rglob("*.tmp*"))
+    assert chunk_files(copy)  # kept: the rerun resumes from them
+
+
+# --------------------------------------------------------------------------------------
+# a closed stdout (``aerogs run ... | head -5``): the work goes on, its exit code stands
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("command", [["run", "--until", "cluster"], ["sample"]], ids=["run", "sample"])
+def test_closed_stdout_does_not_lose_the_work(tmp_path, command):
+    """Before: rich exited with 1 (the design-check code) at the first write to the
+    closed pipe, after sample, without a word."""
+    folder = tmp_path / "arts"
+    cmd = [sys.executable, "-m", "aerogs_cli", *command, "-c", str(CERTIFIED), "--artifacts", str(folder)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, **ENV), cwd=tmp_path)
+    try:
+        first = proc.stdout.readline()  # like `head -1`: read a line, then close the pipe
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+        code = proc.wait(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert first.strip(), "nothing was printed"
+    assert code == 0, err
+    assert all(ln.startswith("  ") for ln in err.splitlines()), err  # progress lines only: no error, no traceback
+    stages = ("sample", "elbow", "cluster") if command[0] == "run" else ("sample",)
+    for stage in stages:
+        read_artifact(folder / FILENAMES[stage], stage)
+    assert not list(folder.rglob("*.tmp*"))
+
+
+# --------------------------------------------------------------------------------------
+# no C compiler, a broken compiler, a cache that cannot be written
+# --------------------------------------------------------------------------------------
+
+COMPILERS = ("cc", "gcc", "clang", "c99", "c89", "tcc")
+
+
+def is_compiler(name: str) -> bool:
+    return name in COMPILERS or name.startswith(("gcc-", "clang-")) or name.endswith(("-gcc", "-cc")) or "-gcc-" in name
+
+
+@pytest.fixture
+def no_compiler(tmp_path, monkeypatch):
+    """PATH without any C compiler (every other program of PATH linked into one folder)."""
+    bin_dir = tmp_path / "bin-no-cc"
+    bin_dir.mkdir()
+    for d in os.environ.get("PATH", "").split(os.pathsep):
+        if os.path.isdir(d):
+            for name in os.listdir(d):
+                if not is_compiler(name) and not (bin_dir / name).exists():
+                    (bin_dir / name).symlink_to(Path(d) / name)
+    monkeypatch.setenv("PATH", str(bin_dir))
+    monkeypatch.delenv("CC", raising=False)
+    return bin_dir
+
+
+@pytest.fixture
+def empty_cache(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("AEROGS_CACHE", str(cache))
+    return cache
+
+
+def no_cc_line(cache: Path) -> str:
+    return ("error: no C compiler: 'cc' not found (install gcc or clang, set CC, or use the Python engine: "
+            f"[simulate] engine = \"python\"; the cache {cache} (AEROGS_CACHE) holds no build of these sources)")  # fmt: skip
+
+
+@pytest.mark.parametrize("command", [["run"], ["run", "--force"], ["validate"], ["simulate"], ["simulate", "--compare"]])
+def test_no_compiler_is_refused_before_any_work(copy, no_compiler, empty_cache, command):
+    """Before: the default engine failed only at validate, after every earlier stage
+    (about 3.6 min on the paper config)."""
+    cfg = CERTIFIED
+    if command == ["run"]:  # every stage to do, in a fresh folder: nothing is made
+        folder = copy.parent / "fresh"
+    else:
+        folder = copy
+    before = snapshot(copy)
+    res = invoke(*command, "-c", cfg, "--artifacts", folder)
+    assert one_line(res) == no_cc_line(empty_cache)
+    assert snapshot(copy) == before
+    assert not (copy.parent / "fresh").exists()
+
+
+def test_no_compiler_with_every_stage_fresh_is_fine(copy, no_compiler, empty_cache):
+    res = invoke("run", "-c", CERTIFIED, "--artifacts", copy)
+    assert res.exit_code == 0, res.output
+    assert "every stage is fresh" in res.stdout
+
+
+def test_no_compiler_and_the_python_engine_flies(copy, no_compiler, empty_cache, tmp_path):
+    cfg = variant(tmp_path / "python-engine.toml", {"simulate.engine": "python"})
+    res = invoke("simulate", "-c", cfg, "--artifacts", copy)
+    assert res.exit_code == 0, res.output
+    assert read_artifact(copy / "simulation.h5", "simulate").attrs["engine"] == "python"
+
+
+def test_a_cached_library_is_used_without_a_compiler(copy, tmp_path, monkeypatch):
+    """Before: the compiler was looked up first, and a library already in the cache refused."""
+    monkeypatch.setenv("AEROGS_CACHE", str(tmp_path / "cache"))
+    from aerogs_cli.flight.build import load_runtime
+
+    built = load_runtime("double").path  # built with the compiler
+    bin_dir = tmp_path / "bin-no-cc"
+    bin_dir.mkdir()
+    for d in os.environ["PATH"].split(os.pathsep):
+        if os.path.isdir(d):
+            for name in os.listdir(d):
+                if not is_compiler(name) and not (bin_dir / name).exists():
+                    (bin_dir / name).symlink_to(Path(d) / name)
+    monkeypatch.setenv("PATH", str(bin_dir))
+    monkeypatch.setattr("aerogs_cli.flight.build._LOADED", {})  # as in a new process
+    assert load_runtime("double").path == built
+    res = invoke("simulate", "-c", CERTIFIED, "--artifacts", copy)
+    assert res.exit_code == 0, res.output
+    assert read_artifact(copy / "simulation.h5", "simulate").attrs["engine"] == "compiled"
+
+
+def test_a_failing_compiler_shows_why(copy, empty_cache, monkeypatch):
+    """Before: CC=/bin/false ended in an empty ``: ``."""
+    import re
+
+    monkeypatch.setenv("CC", "/bin/false")
+    before = snapshot(copy)
+    line = one_line(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy))
+    pattern = (rf"error: C compiler '/bin/false' failed building libaerogs-double-[0-9a-f]{{20}}-[0-9a-f]{{20}}\.so "
+               rf"in the cache {re.escape(str(empty_cache))} \(AEROGS_CACHE\): it exited with status 1 without a message")  # fmt: skip
+    assert re.fullmatch(pattern, line), line
+    assert snapshot(copy) == before
+    assert list(empty_cache.iterdir()) == []  # no temporary file left in the cache
+
+
+def test_a_compiler_error_is_its_own_first_error_line(tmp_path, monkeypatch):
+    from aerogs_cli.core.errors import CompilerError
+    from aerogs_cli.flight.build import compile_shared
+
+    src = tmp_path / "broken.c"
+    src.write_text("int f(void) { return undeclared_name; }\n")
+    with pytest.raises(CompilerError) as info:
+        compile_shared([src], tmp_path / "cache" / "libbroken.so")
+    text = str(info.value)
+    assert text.startswith(f"C compiler 'cc' failed building libbroken.so in the cache {tmp_path / 'cache'} (AEROGS_CACHE): ")
+    assert "undeclared_name" in text and "error" in text
+    assert list((tmp_path / "cache").iterdir()) == []
+
+
+def test_a_full_cache_disk_names_the_cache(copy, small_disk, monkeypatch):
+    """Before: only the linker's last words, ``ld returned 1``."""
+    cache = small_disk / "cache"
+    monkeypatch.setenv("AEROGS_CACHE", str(cache))
+    fill(small_disk)
+    before = snapshot(copy)
+    line = one_line(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy))
+    assert line == (f"error: cannot write the compiled-library cache {cache}: no space left on the device "
+                    "(set AEROGS_CACHE to another folder)")  # fmt: skip
+    assert snapshot(copy) == before
+    assert list(cache.iterdir()) == []
+
+
+def test_a_cache_that_is_not_a_folder_names_it(copy, tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv("AEROGS_CACHE", str(blocker / "cache"))
+    line = one_line(invoke("simulate", "-c", CERTIFIED, "--artifacts", copy))
+    assert line == (f"error: cannot write the compiled-library cache {blocker / 'cache'}: a part of the path is a file, "
+                    "not a folder (set AEROGS_CACHE to another folder)")  # fmt: skip
+
+
+def test_a_damaged_cached_library_names_it(copy, tmp_path, monkeypatch):
+    monkeypatch.setenv("AEROGS_CACHE", str(tmp_path / "cache"))
+    from aerogs_cli.flight.build import load_runtime
+
+    path = load_runtime("double").path
+    head = path.read_bytes()[:1000]
+    path.unlink()  # a new file: the loaded one stays mapped in this process
+    path.write_bytes(head)
+    before = snapshot(copy)
+    proc = subprocess.run([sys.executable, "-m", "aerogs_cli", "simulate", "-c", str(CERTIFIED), "--artifacts", str(copy)],
+                          capture_output=True, text=True, env=dict(os.environ, **ENV), cwd=tmp_path, timeout=300)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip()
+    assert "\n" not in line and proc.stdout == ""
+    assert line.startswith(f"error: cannot load the cached library {path} (")
+    assert line.endswith("): delete it, or set AEROGS_CACHE to another folder")
+    assert snapshot(copy) == before

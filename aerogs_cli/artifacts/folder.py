@@ -14,6 +14,8 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
+from ..core.errors import StorageError, os_error_message
+
 __all__ = ["write_folder"]
 
 
@@ -30,23 +32,30 @@ def write_folder(folder: str | Path, files: dict[str, Callable[[], str]]) -> lis
 
     Raises
     ------
-    OSError
-        The folder cannot be made, written or renamed (nothing is left behind).
+    StorageError
+        The folder cannot be made, written or renamed (a full disk, a read-only
+        folder): the message names the file; nothing is left behind.
     """
     folder = Path(os.path.abspath(folder))
     parent = folder.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=parent))
+    current = folder
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=parent))
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "create the folder", folder)) from None
     aside = None
     try:
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700; an export is an ordinary folder
         for name, make in files.items():
+            current = folder / name
             with open(tmp / name, "w", encoding="utf-8") as fh:
                 fh.write(make())
                 fh.flush()
                 os.fsync(fh.fileno())
+        current = folder
         if folder.exists():
             aside = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".old", dir=parent))
             os.rmdir(aside)
@@ -58,6 +67,9 @@ def write_folder(folder: str | Path, files: dict[str, Callable[[], str]]) -> lis
                 os.rename(aside, folder)
                 aside = None
             raise
+    except OSError as exc:  # a full disk, mostly: named by the file it was writing
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise StorageError(os_error_message(exc, "write", current)) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import signal
 from typing import Annotated
 
 import typer
 
 from .. import stages as _stages  # noqa: F401  (registers the stages)
 from .._version import __version__
+from ..core.errors import Terminated
 from . import airframe_cmd, export_cmd, inspect_cmd, stages, workflow
 
 app = typer.Typer(
@@ -42,7 +44,15 @@ export_cmd.register(app)
 airframe_cmd.register(app)
 
 
+def _terminate(signum, frame) -> None:
+    raise Terminated()
+
+
 def main() -> None:
+    # SIGTERM (``timeout``, a service manager) like Ctrl-C: the stage unwinds, its
+    # temporary files are removed, one line, exit 143 (the default action left a
+    # half-written .tmp and said nothing)
+    signal.signal(signal.SIGTERM, _terminate)
     app()
 
 

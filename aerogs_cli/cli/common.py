@@ -17,12 +17,29 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ..core.config import Config, load_config
-from ..core.errors import AerogsError, InputError, InternalError, os_error_message, shorten
-from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
+from ..core.errors import AerogsError, InputError, InternalError, Terminated, os_error_message, shorten
+from ..execution import Executor, LazyExecutor, check_settings, open_executor, resolve_settings
 from ..pipeline import default_artifacts_dir
 
-console = Console()
-err_console = Console(stderr=True)
+class _Console(Console):
+    """A console that drops its output once its pipe is closed (``aerogs run | head -5``)
+    instead of exiting: the work goes on to the end and writes every artifact, and the
+    exit code is the work's (rich's default raises SystemExit(1) mid-run, as if a design
+    check had failed)."""
+
+    def on_broken_pipe(self) -> None:
+        self.quiet = True
+        stream = sys.stderr if self.stderr else sys.stdout
+        try:  # later writes by anyone (print, the final flush at exit) go nowhere, quietly
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError):  # no file descriptor (a test runner's buffer)
+            pass
+
+
+console = _Console()
+err_console = _Console(stderr=True)
 
 DEFAULT_CONFIG = Path("configs/paper.toml")
 
@@ -79,6 +96,9 @@ def handle_errors(fn: Callable) -> Callable:
         except AerogsError as exc:
             _error_line(str(exc))
             raise typer.Exit(exc.exit_code) from None
+        except Terminated:
+            err_console.print("terminated")
+            raise typer.Exit(Terminated.exit_code) from None
         except KeyboardInterrupt:
             err_console.print("interrupted")
             raise typer.Exit(130) from None
@@ -156,6 +176,7 @@ def executor_for(cfg: Config, backend: Optional[str] = None, scheduler: Optional
     if backend is not None and backend not in ("local", "dask"):
         raise InputError(f"--backend: expected local or dask, got {backend!r}")
     settings = resolve_settings(cfg.execution, backend=backend, scheduler=scheduler)
+    check_settings(settings)  # a missing extra, a refused address or TLS file: before any stage runs
 
     def announce(ex: Executor) -> None:
         if ex.backend != "local":

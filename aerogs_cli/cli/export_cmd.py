@@ -13,6 +13,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..core.errors import InputError
+from ..laws.registry import exportable
 from .common import DEFAULT_CONFIG, ArtifactsOpt, handle_errors, print_summary, warn
 
 AllowUncertifiedOpt = Annotated[
@@ -40,7 +41,7 @@ def register(app: typer.Typer) -> None:
         ] = None,  # fmt: skip
         artifacts: ArtifactsOpt = None,
         out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder, replaced as a whole [default: <design>/export/].")] = None,
-        controller: Annotated[str, typer.Option("--controller", help="scheduled | hard-switch | global.")] = "scheduled",
+        controller: Annotated[str, typer.Option("--controller", help=" | ".join(exportable()) + " (a law with C tables).")] = "scheduled",
         allow_uncertified: AllowUncertifiedOpt = False,
         target: Annotated[Optional[str], typer.Option("--target", help="Also cross-compile for this flight computer (cortex-m7) and check it in an emulator against x86.")] = None,
         every: Annotated[int, typer.Option("--every", min=1, help="With --target: step every N-th state of simulation.h5.")] = 10,

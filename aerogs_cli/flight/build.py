@@ -13,15 +13,16 @@ pointers (:mod:`.tables`), so one build serves every design.
 
 from __future__ import annotations
 
-import hashlib
+import os
 import threading
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..core.errors import CompilerError
-from ..core.toolchain import CFLAGS, cache_dir, compile_shared, compiler
+from ..core.toolchain import cache_dir, cached_library, compile_shared, compiler, open_library  # noqa: F401  (re-exported)
 
-__all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler", "compile_shared"]
+__all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler", "compile_shared", "cached_library",
+           "open_library"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
@@ -172,15 +173,6 @@ class Runtime:
         return "double" if self.precision == "double" else "float"
 
 
-def _digest(flags: tuple[str, ...], cc: list[str]) -> str:
-    h = hashlib.sha256()
-    for name in SOURCES:
-        h.update(name.encode())
-        h.update((C_DIR / name).read_bytes())
-    h.update(repr((CFLAGS, flags, cc)).encode())
-    return h.hexdigest()[:20]
-
-
 def load_runtime(precision: str = "double", *, heap_max: int | None = None) -> Runtime:
     """The runtime library for ``precision`` ("double" or "float"), built on first use.
 
@@ -196,24 +188,21 @@ def load_runtime(precision: str = "double", *, heap_max: int | None = None) -> R
         raise ValueError(f"unknown precision {precision!r}")
     import cffi
 
-    cc = compiler()
     flags = ("-DAEROGS_FLOAT",) if precision == "float" else ()
     if heap_max is not None:
         flags += (f"-DAEROGS_HEAP_MAX={int(heap_max)}",)
-    digest = _digest(flags, cc)
-    key = (precision, digest)
+    key = (precision, flags, os.environ.get("CC") or "cc", str(cache_dir()))
     with _LOCK:
         if key in _LOADED:
             return _LOADED[key]
-        path = cache_dir() / f"libaerogs-{precision}-{digest}.so"
-        if not path.exists():
-            compile_shared([C_DIR / "runtime.c"], path, flags)
+        path = cached_library(f"libaerogs-{precision}", [C_DIR / n for n in SOURCES], flags, build=[C_DIR / "runtime.c"])
         ffi = cffi.FFI()
         real = "double" if precision == "double" else "float"
         ffi.cdef((_RBD_CDEF + _DESIGN_CDEF).replace("REAL", real) + (_SIM_CDEF if precision == "double" else ""))
-        lib = ffi.dlopen(str(path))
+        lib = open_library(ffi, path)
         if lib.ag_real_size() != ffi.sizeof(real):
             raise CompilerError(f"{path} was built for another precision; delete it and retry")
         rt = Runtime(ffi, lib, precision, path, int(lib.ag_state_size()))
         _LOADED[key] = rt
         return rt
+

@@ -438,7 +438,8 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
         From :func:`aerogs_cli.design.load_design`.
     out : Path, optional
         Default ``<design>/export``; replaced as a whole (see :func:`check_export_destination`).
-    controller : {"scheduled", "hard-switch", "global"}
+    controller : str
+        A registered controller with C tables (:func:`aerogs_cli.laws.registry.exportable`).
     heap : int
         Frontier capacity of a samples lookup.
     lookup : {"bounded", "best-first"}
@@ -453,8 +454,11 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     from ..core.errors import InputError
     from .tables import law_tables
 
-    if controller not in ("scheduled", "hard-switch", "global"):
-        raise InputError(f"--controller: {controller!r} cannot be exported (scheduled, hard-switch or global)")
+    from ..laws.registry import exportable
+
+    if controller not in exportable():
+        raise InputError(f"--controller: {controller!r} cannot be exported (it has no C tables; "
+                         f"one of {', '.join(exportable())})")  # fmt: skip
     out = check_export_destination(Path(out) if out is not None else design.folder / "export", design.folder)
     cfg = design.config
     bc = design.controller(controller)

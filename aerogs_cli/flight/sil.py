@@ -11,7 +11,7 @@ tables, while the plant stays whatever the engine is (Pinocchio with ``engine =
 from __future__ import annotations
 
 from ..laws.factory import scheduled_law
-from ..laws.registry import BuiltController, register_controller
+from ..laws.registry import ENGINE_NAMES, BuiltController, register_controller
 from .closed_loop import c_design_for
 from .law import CFlightController, CompiledLaw
 
@@ -42,7 +42,8 @@ class SoftwareInTheLoop:
         return CompiledLaw(design).batch(q, qd, q_des, qd_des, qdd_des, payload)
 
 
-@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)")
+@register_controller("scheduled-c", "the scheduled design's exported C step (software in the loop)",
+                     engines=ENGINE_NAMES)
 def _scheduled_c(design, cfg):
     bc = scheduled_law(design, cfg, k=cfg.scheduler.k_neighbors, name="scheduled-c")
     return BuiltController("scheduled-c", SoftwareInTheLoop(bc.controller), bc.k, bc.note + ", exported C step", bc.T)

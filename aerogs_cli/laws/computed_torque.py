@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from .factory import computed_torque
-from .registry import register_controller
+from .registry import ENGINE_NAMES, register_controller
 
 
-@register_controller("computed-torque", "exact M and N online, uniform gains", needs_design=False, switching=False)
+@register_controller("computed-torque", "exact M and N online, uniform gains", needs_design=False, switching=False,
+                     engines=ENGINE_NAMES)
 def _computed_torque(design, cfg):
     return computed_torque(cfg, None if design is None else design.T)

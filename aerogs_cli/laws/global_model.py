@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from .factory import global_law
-from .registry import register_controller
+from .registry import ENGINE_NAMES, register_controller
 
 
-@register_controller("global", "one model (K = 1) for the whole envelope, tuned like a cluster", switching=False)
+@register_controller("global", "one model (K = 1) for the whole envelope, tuned like a cluster", switching=False,
+                     engines=ENGINE_NAMES, c_tables=True)
 def _global(design, cfg):
     return global_law(design, cfg)

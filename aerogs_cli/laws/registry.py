@@ -33,7 +33,8 @@ if TYPE_CHECKING:
     from ..core.config import Config
     from ..design.folder import Design
 
-__all__ = ["CONTROLLERS", "BuiltController", "ControllerEntry", "register_controller", "controller_names", "build"]
+__all__ = ["CONTROLLERS", "BuiltController", "ControllerEntry", "ENGINE_NAMES", "register_controller", "controller_names",
+           "build", "engine_for", "exportable"]
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,14 @@ class ControllerEntry:
     switching : bool
         Cluster switches apply to it (they do not to one global model or to computed
         torque, whose comparison rows show "-").
+    engines : tuple of str
+        The engines of ``[simulate] engine`` it runs on: ``"python"`` always, and
+        ``"compiled"`` when the C closed loop implements the law.  A law without the
+        compiled engine flies on the Python one, and ``simulation.h5`` records the engine
+        that ran (``engine``).
+    c_tables : bool
+        The law has C tables (:func:`aerogs_cli.flight.tables.law_tables`):
+        ``aerogs export`` accepts it.
     """
 
     name: str
@@ -88,25 +97,50 @@ class ControllerEntry:
     help: str
     needs_design: bool = True
     switching: bool = True
+    engines: tuple[str, ...] = ("python",)
+    c_tables: bool = False
 
     def __call__(self, design: "Design | None", cfg: "Config") -> "BuiltController":
         return self.build(design, cfg)
 
 
-def register_controller(name: str, help: str, *, needs_design: bool = True, switching: bool = True):
+#: The values of ``[simulate] engine`` a law may declare (``python`` is the simulator's
+#: own loop; the others are in :data:`aerogs_cli.simulation.simulator.ENGINES`).
+ENGINE_NAMES = ("compiled", "python")
+
+
+def register_controller(name: str, help: str, *, needs_design: bool = True, switching: bool = True,
+                        engines: tuple[str, ...] = ("python",), c_tables: bool = False):  # fmt: skip
     """Decorator: register ``build(design, cfg) -> BuiltController`` under ``name``.
+
+    ``engines`` and ``c_tables`` declare what the law supports (see
+    :class:`ControllerEntry`); a plugin declares the Python engine only unless the C code
+    implements it.
 
     Raises
     ------
     ValueError
-        ``name`` is already registered.
+        ``name`` is already registered, or an unknown engine.
     """
+    unknown = [e for e in engines if e not in ENGINE_NAMES]
+    if unknown or "python" not in engines:
+        raise ValueError(f"controller {name!r}: engines must include 'python' and be among {ENGINE_NAMES} (got {engines})")
 
     def deco(build: Builder) -> Builder:
-        CONTROLLERS.register(name, ControllerEntry(name, build, help, needs_design, switching))
+        CONTROLLERS.register(name, ControllerEntry(name, build, help, needs_design, switching, tuple(engines), c_tables))
         return build
 
     return deco
+
+
+def engine_for(name: str, requested: str) -> str:
+    """The engine controller ``name`` flies on when ``requested`` is asked for."""
+    return requested if requested in CONTROLLERS[name].engines else "python"
+
+
+def exportable() -> tuple[str, ...]:
+    """The controllers ``aerogs export`` accepts (those with C tables)."""
+    return tuple(n for n, e in CONTROLLERS.items() if e.c_tables)
 
 
 def controller_names() -> tuple[str, ...]:

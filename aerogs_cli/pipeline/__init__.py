@@ -14,7 +14,7 @@
 
 from .lock import artifacts_lock, default_artifacts_dir, lock_holder
 from .outputs import _write_output, outputs_record  # noqa: F401  (_write_output: the tests draw through it)
-from .run import StageResult, run_stage
+from .run import StageResult, check_engine, engine_stages, run_stage
 from .spec import REGISTRY, Context, StageOutput, StageSpec, register, registry, stage_order
 from .status import StageStatus, status
 
@@ -34,4 +34,6 @@ __all__ = [
     "artifacts_lock",
     "lock_holder",
     "outputs_record",
+    "engine_stages",
+    "check_engine",
 ]

@@ -81,8 +81,7 @@ def artifacts_lock(folder: Path, option: str = "--artifacts") -> Iterator[None]:
             raise LockError(
                 f"{folder} is in use by another aerogs process (pid {pid}); wait for it or give another folder with {option}"
             ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        _write_lock(fd, lock_path, str(os.getpid()))
         _HELD[key] = fd
         yield
     finally:
@@ -93,12 +92,21 @@ def artifacts_lock(folder: Path, option: str = "--artifacts") -> Iterator[None]:
             folder.rmdir()
 
 
+def _write_lock(fd: int, lock_path: Path, text: str) -> None:
+    """Write ``"<pid> [<stage>]"`` into the lock file; a full disk is refused here, naming
+    it, before any work (nothing could be written after the work either)."""
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, text.encode(), 0)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "write", lock_path)) from None
+
+
 def _note_lock(folder: Path, stage: str) -> None:
     """Record in the held lock file which stage runs now."""
     fd = _HELD.get(Path(folder).resolve())
     if fd is not None:
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()} {stage}".encode(), 0)
+        _write_lock(fd, Path(folder) / LOCK_NAME, f"{os.getpid()} {stage}")
 
 
 def lock_holder(folder: str | Path) -> tuple[int, str] | None:

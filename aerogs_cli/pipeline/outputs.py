@@ -9,6 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable
 
+from ..core.errors import StorageError, os_error_message
 from .spec import StageOutput, StageSpec, registry
 
 __all__ = ["OUTPUTS_DIR", "outputs_record"]
@@ -41,12 +42,18 @@ def _write_output(folder: Path, name: str, draw: Callable[[Path], None]) -> Path
     final = folder / name
     for old in folder.glob(f".{name}.*.tmp{final.suffix}"):
         old.unlink(missing_ok=True)  # left by a killed run (the folder lock is held)
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{final.suffix}", dir=folder)
-    os.close(fd)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{final.suffix}", dir=folder)
+        os.close(fd)
+    except OSError as exc:
+        raise StorageError(os_error_message(exc, "write", final)) from None
     try:
         draw(Path(tmp))
         os.chmod(tmp, 0o644)
         os.replace(tmp, final)
+    except OSError as exc:  # a full disk, mostly: named by the file it was writing
+        Path(tmp).unlink(missing_ok=True)
+        raise StorageError(os_error_message(exc, "write", final)) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -13,7 +13,7 @@ from typing import Any, Callable, Iterator
 from ..artifacts import write_artifact
 from ..core.config import Config, config_to_json, section_hash
 from ..core.errors import ArtifactError, CheckFailed, StaleInputError, StorageError, UndeclaredOutput, os_error_message
-from ..execution import Executor, LazyExecutor, open_executor, resolve_settings
+from ..execution import Executor, LazyExecutor, check_settings, open_executor, resolve_settings
 from ..execution.workers import workers_exit_with_parent
 from .contract import config_view
 from .lock import _check_replaceable, _note_lock, artifacts_lock
@@ -21,7 +21,7 @@ from .outputs import _read_record, _write_outputs
 from .spec import Context, ProgressFn, StageOutput, StageSpec, registry, stage_section_hashes
 from .status import status
 
-__all__ = ["StageResult", "run_stage"]
+__all__ = ["StageResult", "run_stage", "engine_stages", "check_engine"]
 
 
 @dataclass
@@ -60,6 +60,31 @@ def _provenance(cfg: Config, spec: StageSpec, ctx: Context, seed: int, elapsed: 
         "seed": seed,
         "elapsed_s": elapsed,
     }
+
+
+def engine_stages(stages) -> tuple[str, ...]:
+    """The stages of ``stages`` that fly on ``[simulate] engine`` (they declare it)."""
+    reg = registry()
+    return tuple(s for s in stages if any(sec in ("simulate", "simulate.engine") for sec in reg[s].sections))
+
+
+def check_engine(cfg: Config, stages) -> None:
+    """Before any work: the compiled engine can be had when one of ``stages`` flies on it
+    (a C compiler, or its library already in the cache).
+
+    The compiled engine is never swapped for the Python one behind the user's back (their
+    results agree to rounding, not bit for bit, and validation.h5 records the engine):
+    without it the stage is refused, naming the remedy.
+
+    Raises
+    ------
+    CompilerError
+    """
+    if cfg.simulate.engine != "compiled" or not engine_stages(stages):
+        return
+    from ..flight.build import load_runtime
+
+    load_runtime("double")
 
 
 def run_stage(
@@ -127,10 +152,12 @@ def run_stage(
     folder = Path(artifacts_dir)
     declared = declared if declared is not None else cfg
     check_resources(cfg, (stage,))
+    check_engine(cfg, (stage,))
     src = Path(inputs_dir) if inputs_dir is not None else None
     held = artifacts_lock(folder, folder_option) if lock else _null()
     if executor is None:
         settings = resolve_settings(cfg.execution)
+        check_settings(settings)
         opened = LazyExecutor(lambda: open_executor(settings), settings.backend)
     with held, (_null(executor) if executor is not None else opened) as ex:
         reads: set[str] = set()

@@ -54,6 +54,7 @@ class SimulationResult:
     neighbors : (n, k) int; weights : (n, k)
     saturated : (n,) bool
     compute_time : (n,) s  controller + actuation wall time per step (per scenario in a batch)
+    engine : {"compiled", "python"}  the engine that ran (the compiled loop runs the laws it implements)
     """
 
     t: np.ndarray
@@ -71,6 +72,7 @@ class SimulationResult:
     weights: np.ndarray
     saturated: np.ndarray
     compute_time: np.ndarray
+    engine: str = "python"
 
 
 def simulate(
@@ -82,6 +84,7 @@ def simulate(
     k: int,
     T: float,
     progress: Callable[[str, int, int], None] | None = None,
+    engine: str | None = None,
 ) -> SimulationResult:
     """Run one scenario in closed loop.
 
@@ -94,13 +97,16 @@ def simulate(
         Number of clusters the controller reports per step (for the log's shape).
     T : float
         Time constant of the velocity filter, s (the tuned derivative filter).
+    engine : {"compiled", "python"}, optional
+        Overrides ``cfg.engine`` (a law that declares the Python engine only).
 
     Raises
     ------
     DivergenceError
         A non-finite state, or a tracking error above ``cfg.divergence_error``.
     """
-    out = simulate_batch(model, controller, [scenario], cfg, noise_seeds=[cfg.noise_seed], k=k, T=T, progress=progress)[0]
+    out = simulate_batch(model, controller, [scenario], cfg, noise_seeds=[cfg.noise_seed], k=k, T=T, progress=progress,
+                         engine=engine)[0]  # fmt: skip
     if isinstance(out, DivergenceError):
         raise out
     return out
@@ -221,13 +227,15 @@ def simulate_batch(
     k: int,
     T: float,
     progress: Callable[[str, int, int], None] | None = None,
+    engine: str | None = None,
 ) -> list[SimulationResult | DivergenceError]:
     """Run B scenarios in lock step; returns, per scenario, its log or its divergence.
 
-    ``cfg.engine == "compiled"`` runs plant and law in C instead (same results to
-    rounding, scenarios in parallel threads; :mod:`aerogs_cli.flight.closed_loop`
-    registers it in :data:`ENGINES`) for the project's laws; any other controller runs
-    in this Python loop.
+    ``cfg.engine == "compiled"`` (or ``engine``, which overrides it) runs plant and law
+    in C instead (same results to rounding, scenarios in parallel threads;
+    :mod:`aerogs_cli.flight.closed_loop` registers it in :data:`ENGINES`) for the
+    project's laws; any other controller runs in this Python loop.  Each result records
+    the engine that ran it.
 
     Raises
     ------
@@ -237,9 +245,9 @@ def simulate_batch(
     if not isinstance(controller, ControlLaw):
         raise TypeError(f"{type(controller).__name__} is not a ControlLaw (no batch(q, qd, q_des, qd_des, qdd_des, payload))")
     inp = batch_inputs(scenarios, cfg, noise_seeds)
-    engine = ENGINES.get(getattr(cfg, "engine", "python"))
-    if engine is not None and engine.supports(controller):
-        return engine.run(model, controller, inp, cfg, k=k, T=T, progress=progress)
+    impl = ENGINES.get(engine or getattr(cfg, "engine", "python"))
+    if impl is not None and impl.supports(controller):
+        return impl.run(model, controller, inp, cfg, k=k, T=T, progress=progress)
     af = as_airframe(model)
     B = len(scenarios)
     n, dt_c, sub, h, t = inp.n, inp.dt_c, inp.sub, inp.h, inp.t

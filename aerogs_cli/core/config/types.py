@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict
 
-__all__ = ["Real", "Whole", "Flag", "Pos", "NonNeg", "Seed", "Jobs", "Mass", "Length", "Coord", "Seconds", "Section"]
+__all__ = ["Real", "Whole", "Flag", "Text", "Pos", "NonNeg", "Seed", "Jobs", "Mass", "Length", "Coord", "Seconds", "Section"]
 
 
 # Every number of a config is checked at load: a float must be a finite number (TOML's
@@ -15,6 +15,7 @@ __all__ = ["Real", "Whole", "Flag", "Pos", "NonNeg", "Seed", "Jobs", "Mass", "Le
 Real = Annotated[float, Strict(), AllowInfNan(False)]
 Whole = Annotated[int, Strict()]
 Flag = Annotated[bool, Strict()]
+Text = Annotated[str, Strict()]
 Pos = Annotated[Real, Field(gt=0)]
 NonNeg = Annotated[Real, Field(ge=0)]
 Seed = Annotated[Whole, Field(ge=0, le=2**32 - 1)]
