@@ -34,7 +34,7 @@ import numpy as np
 from ..core.errors import InputError
 from .rotors import RotorTable
 
-__all__ = ["Airframe", "Hover", "euler_rate_matrix", "batch", "payload_batch"]
+__all__ = ["Airframe", "Hover", "euler_rate_matrix", "batch", "payload_batch", "rk4"]
 
 
 def batch(x, width: int, name: str) -> np.ndarray:
@@ -48,6 +48,24 @@ def batch(x, width: int, name: str) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != width:
         raise InputError(f"{name} must have shape ({width},) or (k, {width}), got {np.shape(x)}")
     return a
+
+
+def rk4(acc, x: np.ndarray, v: np.ndarray, h: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``steps`` classical Runge-Kutta steps of ``x' = v, v' = acc(x, v)`` with step ``h`` (s).
+
+    ``acc(x, v)`` returns the acceleration, shape of ``v``; returns the final ``(x, v)``.
+    """
+    for _ in range(steps):
+        k1v = acc(x, v)
+        k2q = v + 0.5 * h * k1v
+        k2v = acc(x + 0.5 * h * v, k2q)
+        k3q = v + 0.5 * h * k2v
+        k3v = acc(x + 0.5 * h * k2q, k3q)
+        k4q = v + h * k3v
+        k4v = acc(x + h * k3q, k4q)
+        x = x + (h / 6.0) * (v + 2.0 * k2q + 2.0 * k3q + k4q)
+        v = v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+    return x, v
 
 
 def payload_batch(payload) -> np.ndarray:

@@ -31,6 +31,7 @@ import numpy as np
 from ..core.config import ModelConfig
 from ..core.errors import InputError
 from . import _generated as _gen
+from .base import batch as _batch
 
 __all__ = [
     "mass_matrix",
@@ -45,19 +46,6 @@ __all__ = [
 ]
 
 NQ = 6
-
-
-def _batch(x, width: int, name: str) -> np.ndarray:
-    """``x`` as a float array of shape (k, width)."""
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a numeric array") from exc
-    if a.ndim == 1:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != width:
-        raise InputError(f"{name} must have shape ({width},) or (n, {width}), got {np.shape(x)}")
-    return a
 
 
 def _common_n(*arrays: np.ndarray) -> int:

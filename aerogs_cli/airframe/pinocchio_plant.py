@@ -22,6 +22,7 @@ import pinocchio as pin
 
 from ..core.config import ModelConfig
 from ..core.errors import InputError
+from .base import rk4
 
 __all__ = ["PinocchioPlant"]
 
@@ -230,14 +231,5 @@ class PinocchioPlant:
             tau = (generalized_force(xp[_PERM], u) + dist)[_PERM]
             return pin.aba(m, d, xp, vp, tau).copy()
 
-        for _ in range(steps):
-            k1v = acc(x, v)
-            k2q = v + 0.5 * h * k1v
-            k2v = acc(x + 0.5 * h * v, k2q)
-            k3q = v + 0.5 * h * k2v
-            k3v = acc(x + 0.5 * h * k2q, k3q)
-            k4q = v + h * k3v
-            k4v = acc(x + h * k3q, k4q)
-            x = x + (h / 6.0) * (v + 2.0 * k2q + 2.0 * k3q + k4q)
-            v = v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        x, v = rk4(acc, x, v, h, steps)
         return x[_PERM], v[_PERM]

@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from ..core.config import AirframeConfig, config_to_json
 from ..core.errors import InputError
-from .base import Airframe, batch, payload_batch
+from .base import Airframe, batch, payload_batch, rk4
 from .freeflyer import batch_maps, to_pinocchio
 from .rotors import RotorTable
 from .urdf_tree import UrdfTree, check_arm_inertia, read_urdf
@@ -399,14 +399,5 @@ class UrdfPlant:
         def acc(xq, vq):
             return self.forward_dynamics(xq, vq, af.generalized_force(xq, u) + dist)
 
-        for _ in range(steps):
-            k1v = acc(x, v)
-            k2q = v + 0.5 * h * k1v
-            k2v = acc(x + 0.5 * h * v, k2q)
-            k3q = v + 0.5 * h * k2v
-            k3v = acc(x + 0.5 * h * k2q, k3q)
-            k4q = v + h * k3v
-            k4v = acc(x + h * k3q, k4q)
-            x = x + (h / 6.0) * (v + 2.0 * k2q + 2.0 * k3q + k4q)
-            v = v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        x, v = rk4(acc, x, v, h, steps)
         return x, v
