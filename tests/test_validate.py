@@ -130,9 +130,12 @@ def test_actual_errors_recomputed_from_the_model(arts, cert_cfg):
     # diagonal loop agrees with the closed form (see the next test for the tolerance)
     top = v["envelope/clusters"][:n, 0]
     diag = blended_mu_upper(np.stack([np.diag(x) for x in g["Kp"][top]]), np.stack([np.diag(x) for x in g["Kd"][top]]),
-                            T, v["envelope/delta_m"][:n], v["envelope/delta_a"][:n] / e_tol, **_grid(t))  # fmt: skip
+                            T, v["envelope/delta_m"][:n], v["envelope/delta_a"][:n] / e_tol, **_grid(t),
+                            rtol=0.005)  # fmt: skip
+    # both are proven upper bounds of the same sup-mu: mu_actual within 2 % of it (validate's
+    # setting), the full-matrix bound within 3 % (finite d grid) and 0.5 % (its rtol here)
     ratio = diag / v["envelope/mu_actual"][:n]
-    assert np.all(ratio >= 1 - 1e-3) and np.all(ratio <= 1.03), ratio
+    assert np.all(ratio >= 1 / 1.02 - 1e-3) and np.all(ratio <= 1.03 * 1.005), ratio
 
 
 @pytest.mark.parametrize("scale", [0.5, 1.0, 1.3])
@@ -149,12 +152,14 @@ def test_blended_mu_upper_equals_the_closed_form_on_one_diagonal_loop(arts, cert
     pk = peak_mu(Kp, Kd, T, gm, ga, w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance,
                  n_peaks=t.n_peaks).mu_peak  # fmt: skip
     Kp_m, Kd_m = np.stack([np.diag(x) for x in Kp]), np.stack([np.diag(x) for x in Kd])
-    up = blended_mu_upper(Kp_m, Kd_m, T, gm, ga, **_grid(t))
-    assert np.all(up >= pk * (1 - 1e-3)) and np.all(up <= pk * 1.03), up / pk
-    if scale == 1.0:  # at the bounds the certificate uses: mu = 1 / beta
-        np.testing.assert_allclose(pk, 1.0 / g["beta"], rtol=1e-6)
+    up = blended_mu_upper(Kp_m, Kd_m, T, gm, ga, **_grid(t), rtol=0.005)
+    assert np.all(up >= pk * (1 - 1e-3)) and np.all(up <= pk * 1.03 * 1.005), up / pk
+    if scale == 1.0:  # at the bounds the certificate uses: 1 / beta is tune's proven bound,
+        # at least the attained peak and within tune's 1e-3 of it
+        np.testing.assert_allclose(pk, g["mu_attained"], rtol=1e-6)
+        assert np.all(1.0 / g["beta"] >= pk * (1 - 1e-12)) and np.all(1.0 / g["beta"] <= pk * 1.001)
     Q, _ = np.linalg.qr(np.random.default_rng(7).normal(size=(6, 6)))
-    rot = blended_mu_upper(Q @ Kp_m @ Q.T, Q @ Kd_m @ Q.T, T, gm, ga, **_grid(t))
+    rot = blended_mu_upper(Q @ Kp_m @ Q.T, Q @ Kd_m @ Q.T, T, gm, ga, **_grid(t), rtol=0.005)
     np.testing.assert_allclose(rot, up, rtol=1e-7)
 
 
@@ -174,7 +179,8 @@ def test_global_design_is_tuned_on_the_calibrated_global_bounds(arts, cert_cfg):
     np.testing.assert_allclose(Kp, np.diag(np.diag(Kp)), atol=1e-8 * np.abs(Kp).max())
     pk = peak_mu(np.diag(Kp)[None], np.diag(Kd)[None], t.T, b["global/gamma_m"], b["global/gamma_a"] / t.e_tol,
                  w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks).mu_peak  # fmt: skip
-    assert beta == pytest.approx(1.0 / pk[0], rel=1e-6)
+    # beta is 1 / the proven bound over every frequency: at most 1 / the attained peak, within 1e-3
+    assert 1.0 / (pk[0] * 1.001) <= beta <= 1.0 / pk[0] * (1 + 1e-12)
     assert np.all(b["global/gamma_m"] >= b["global/gamma_m_normalized"])
 
 
