@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from aerogs_cli.airframe.base import rk4
 from aerogs_cli.core.config import PayloadEvent, ScenarioConfig, SineRef, load_config
 from aerogs_cli.core.errors import CompilerError
 
@@ -112,16 +113,7 @@ def _reference_loop(inp, sim, alpha, kp, kd):
         def acc(xq, xv):
             return plant.aba(xq, xv, _B(xq, u) + inp.dist[i])
 
-        for _ in range(inp.sub):
-            k1v = acc(x, v)
-            k2q = v + 0.5 * h * k1v
-            k2v = acc(x + 0.5 * h * v, k2q)
-            k3q = v + 0.5 * h * k2v
-            k3v = acc(x + 0.5 * h * k2q, k3q)
-            k4q = v + h * k3v
-            k4v = acc(x + h * k3q, k4q)
-            x = x + (h / 6.0) * (v + 2.0 * k2q + 2.0 * k3q + k4q)
-            v = v + (h / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        x, v = rk4(acc, x, v, h, inp.sub)
     return log_q, log_u
 
 
