@@ -1,6 +1,6 @@
 """Stages on the Airframe interface: the paper vehicle as a URDF gives the same samples
-and flies the same as the generated paper airframe; airframes the stages cannot do yet
-are refused in one line."""
+and flies the same as the generated paper airframe; an airframe with one arm joint is
+sampled on its own grid; an envelope outside the joint limits is refused in one line."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def test_the_paper_urdf_flies_like_the_paper_airframe():
     assert np.ptp(runs[0].q[:, 4]) > 1e-3  # the arm moved
 
 
-def test_sample_refuses_an_airframe_with_other_than_two_joints(tmp_path):
+def test_sample_of_a_one_joint_airframe_is_a_grid_over_that_joint(tmp_path):
     from aerogs_cli.airframe.urdf import UrdfAirframe
     from aerogs_cli.core.config import AirframeConfig, RotorConfig
 
@@ -48,8 +48,10 @@ def test_sample_refuses_an_airframe_with_other_than_two_joints(tmp_path):
                 for i, (x, y, s) in enumerate([(0.2, 0.2, "ccw"), (-0.2, 0.2, "cw"), (-0.2, -0.2, "ccw"), (0.2, -0.2, "cw")]))  # fmt: skip
     af = UrdfAirframe(AirframeConfig(kind="urdf", urdf=str(tmp_path / "one.urdf"), grasp_frame="tool", rotors=rot))
     assert af.n == 5
-    with pytest.raises(InputError, match="n = 5 degrees of freedom"):
-        sample(af, EnvelopeConfig(joint_low=-0.5, joint_high=0.5), SampleConfig(joint_grid=2, masses=(0.0,)))
+    s = sample(af, EnvelopeConfig(joint_low=-0.5, joint_high=0.5), SampleConfig(joint_grid=3, masses=(0.0, 0.1)))
+    assert s.schedule.shape == (3 * (1 + 12), 10) and s.M.shape == (39, 5, 5)  # 3 joint points x 13 payloads
+    np.testing.assert_array_equal(np.unique(s.q[:, 4]), [-0.5, 0.0, 0.5])
+    assert s.layout.names == (af.names[4], "z_dot", "phi_dot", "theta_dot", "psi_dot", af.names[4] + "_dot", "m_p", "a", "b", "c")
 
 
 def test_envelope_outside_the_joint_limits_is_refused():

@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from .config import Config, sample_count
+from .config import Config, arm_joint_count, sample_count
 from .errors import InputError
 
 __all__ = ["ResourceLimitError", "Estimate", "estimate", "memory_budget", "check_resources", "MAX_STEPS", "MAX_SAMPLE_K"]
@@ -54,7 +54,7 @@ def _k(cfg: Config) -> int:
 
 def estimate(cfg: Config, stage: str) -> Estimate:
     """Coarse resource needs of ``stage`` under ``cfg``."""
-    n = sample_count(cfg.sample)
+    n = sample_count(cfg.sample, arm_joint_count(cfg) or 2)
     K = _k(cfg)
     per_sample = 8 * 110 * 3  # schedule, q, qd, M, N, G, B, payload and temporaries, float64
     sim, sc = cfg.simulate, cfg.scenario

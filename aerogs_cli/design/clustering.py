@@ -40,12 +40,10 @@ __all__ = [
     "sample_features",
 ]
 
-_IU = np.triu_indices(6)
-
-
 def vech(A: np.ndarray) -> np.ndarray:
-    """Upper-triangle entries of a batch of symmetric 6x6 matrices, (n, 6, 6) -> (n, 21)."""
-    return A[:, _IU[0], _IU[1]]
+    """Upper-triangle entries of a batch of symmetric n x n matrices, (k, n, n) -> (k, n (n + 1) / 2)."""
+    iu = np.triu_indices(A.shape[-1])
+    return A[:, iu[0], iu[1]]
 
 
 def logm_spd(M: np.ndarray) -> np.ndarray:
@@ -59,15 +57,15 @@ def raw_features(M: np.ndarray, N: np.ndarray, kind: str) -> tuple[np.ndarray, n
 
     Parameters
     ----------
-    M : ndarray, shape (n, 6, 6)
-    N : ndarray, shape (n, 6)
+    M : ndarray, shape (k, n, n)
+    N : ndarray, shape (k, n)
         Bias forces (or their velocity part ``N - G``), N and N m.
     kind : {"paper", "inertia"}
 
     Returns
     -------
-    X : ndarray, shape (n, 27)
-    block : ndarray of int, shape (27,)
+    X : ndarray, shape (k, n (n + 1) / 2 + n)  (27 for n = 6)
+    block : ndarray of int, same width
         0 for the inertia columns, 1 for the bias-force columns.
     """
     if kind == "paper":
@@ -76,7 +74,8 @@ def raw_features(M: np.ndarray, N: np.ndarray, kind: str) -> tuple[np.ndarray, n
         X = np.hstack([vech(logm_spd(M)), N])
     else:
         raise InputError(f"unknown feature map {kind!r}")
-    block = np.r_[np.zeros(21, int), np.ones(6, int)]
+    n = M.shape[-1]
+    block = np.r_[np.zeros(n * (n + 1) // 2, int), np.ones(n, int)]
     return X, block
 
 
@@ -86,7 +85,7 @@ class FeatureScaler:
 
     Attributes
     ----------
-    keep : ndarray of bool, shape (27,)
+    keep : ndarray of bool, shape (n (n + 1) / 2 + n,)
         Columns kept (non-constant and non-zero weight).
     mean, scale : ndarray, shape (f,)
         ``features = (X[:, keep] - mean) / scale``; ``scale`` includes the block weight.

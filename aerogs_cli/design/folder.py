@@ -34,6 +34,7 @@ from ..core.registry import CONTROLLERS
 from .check import DESIGN_STAGES, DesignCheck, check_design
 from .online import FlightController
 from .constants import ControllerDesign
+from .schedule import bind_envelope
 from .scheduler import Neighbours, ScheduleLookup
 from .formulations import bias_model
 from .tuning import nominal_inertia
@@ -89,8 +90,9 @@ class Design:
     model : ModelConfig
     airframe : Airframe
         The vehicle (``[airframe]``; the paper's is ``[model]``).
-    envelope : EnvelopeConfig
-        The flight envelope the design covers.
+    envelope : Envelope
+        The flight envelope the design covers: the recorded ``[envelope]`` bound to the
+        airframe's joints (:mod:`aerogs_cli.design.schedule`).
     law : ControllerDesign
         Per-cluster constants of the scheduled law.
     formulation : str
@@ -100,7 +102,7 @@ class Design:
     e_tol : float
         Tracking error bound of the robust-performance block.
     gamma_m, gamma_a, beta : ndarray, shape (K,)
-    Kp, Kd : ndarray, shape (K, 6)
+    Kp, Kd : ndarray, shape (K, n)
     artifacts : dict of str to Artifact
         The design's artifacts by stage.
     """
@@ -118,7 +120,7 @@ class Design:
         self.config = _flight_config(artifacts) if check is not None else _recorded_config(g)
         self.model = self.config.model
         self.airframe = airframe(self.config)
-        self.envelope = self.config.envelope
+        self.envelope = bind_envelope(self.config.envelope, self.airframe)
         self.formulation = str(g.attrs["formulation"])
         bias = bias_model(str(b.attrs["bias"]))
         self.gravity_online = bias.gravity_online
@@ -172,12 +174,14 @@ class Design:
 
         Parameters
         ----------
-        schedule : array_like, shape (n, 12) or (12,)
-            ``[eps1, eps2, q_dot (6), m_p, a, b, c]`` in SI units.
+        schedule : array_like, shape (k, 2 n) or (2 n,)
+            ``[joints, q_dot (n), m_p, a, b, c]`` in SI units (``[eps1, eps2, q_dot (6), m_p,
+            a, b, c]`` for the paper).
         """
         sched = np.atleast_2d(np.asarray(schedule, dtype=float))
-        if sched.shape[-1] != 12 or not np.all(np.isfinite(sched)):
-            raise InputError(f"schedule vectors must be finite with 12 entries, got shape {np.shape(schedule)}")
+        width = len(np.asarray(self.artifacts["sample"].attrs["schedule_low"]))
+        if sched.shape[-1] != width or not np.all(np.isfinite(sched)):
+            raise InputError(f"schedule vectors must be finite with {width} entries, got shape {np.shape(schedule)}")
         return self.lookup(k).query(sched)
 
     def cluster(self, index: int) -> ClusterModel:

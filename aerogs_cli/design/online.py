@@ -139,7 +139,7 @@ class FlightController:
         qm = q[sel]
         cmd = self.law.batch(qm, qf, q_des[sel], qd_des[sel], qdd_des[sel], payload[sel])
         a = self.actuation.batch(qm, cmd.Q)
-        return Step(a.thrusts, a.u[:, 4:6], a.u, cmd.Q, cmd.clusters, cmd.weights, a.saturated)
+        return Step(a.thrusts, a.u[:, 4:], a.u, cmd.Q, cmd.clusters, cmd.weights, a.saturated)
 
     def step(self, q, qd, q_des, qd_des, qdd_des, payload) -> Step:
         """One step of one vehicle: q, qd (measured), q_des, qd_des, qdd_des (6,), payload (4,)."""

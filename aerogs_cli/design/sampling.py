@@ -1,16 +1,21 @@
 """Sampling the configuration space (``sample`` stage, paper section 4.1) and the envelope.
 
-A sample is a schedule vector
+A sample is a schedule vector (:mod:`aerogs_cli.design.schedule`)
 
-    s = [eps1, eps2, z_dot, phi_dot, theta_dot, psi_dot, eps1_dot, eps2_dot, m_p, a, b, c]
+    s = [joints (m), q_dot (n), m_p, a, b, c]     (the paper: eps1, eps2, 6 rates, payload)
 
 and the dynamics at that state: the inertia matrix M, the bias forces N = C q_dot + G,
 the gravity vector G and the input matrix B, evaluated at hover attitude
 (phi = theta = psi = 0; z does not enter the dynamics).
 
-The grid is the product of a regular joint-angle grid over the envelope's joint range
-and the payloads (every non-zero mass with every dimension set, plus the empty gripper
-once).  Velocities:
+The joint points, for ``m`` arm joints over the envelope's per-joint ranges:
+
+* ``m <= 2``: the product of a regular grid of ``joint_grid`` points per joint;
+* ``m >= 3``: a seeded space-filling design of ``joint_points`` points (scrambled Sobol,
+  :func:`joint_design`) instead of the ``joint_grid^m`` grid, which grows exponentially.
+
+Each joint point is combined with the payloads (every non-zero mass with every dimension
+set, plus the empty gripper once).  Velocities:
 
 ``box`` (default)
     one sample per configuration, at rest; the velocity part of N is a quadratic form in
@@ -34,7 +39,7 @@ import numpy as np
 
 from ..core.config import EnvelopeConfig, ModelConfig, SampleConfig
 from ..airframe import as_airframe
-from ..core.errors import InputError
+from .schedule import Envelope, PAPER_JOINTS, ScheduleLayout, as_envelope, bind_envelope, schedule_vector
 from .velocity_box import box_centre, velocity_coefficients
 
 __all__ = [
@@ -44,52 +49,52 @@ __all__ = [
     "SampleSet",
     "payload_grid",
     "velocity_vectors",
+    "joint_points",
+    "joint_design",
     "sample",
     "EnvelopeStates",
     "envelope_states",
     "envelope_ranges",
 ]
 
-
-def schedule_vector(q: np.ndarray, qd: np.ndarray, payload: np.ndarray) -> np.ndarray:
-    """The schedule vector ``[eps1, eps2, q_dot (6), m_p, a, b, c]``: (6,), (6,), (4,) -> (12,),
-    or batched (..., 12); the one definition every lookup, sampler and envelope check uses."""
-    return np.concatenate([q[..., 4:6], qd, payload], axis=-1)
-
-SCHEDULE_NAMES = (
-    "eps1", "eps2", "z_dot", "phi_dot", "theta_dot", "psi_dot",
-    "eps1_dot", "eps2_dot", "m_p", "a", "b", "c",
-)  # fmt: skip
-SCHEDULE_UNITS = ("rad", "rad", "m/s", "rad/s", "rad/s", "rad/s", "rad/s", "rad/s", "kg", "m", "m", "m")
+#: The paper airframe's schedule names and units (any airframe: :class:`ScheduleLayout`).
+SCHEDULE_NAMES = ScheduleLayout(PAPER_JOINTS).names
+SCHEDULE_UNITS = ScheduleLayout(PAPER_JOINTS).units
 
 ProgressFn = Callable[[str, int, int], None]
 
 
 @dataclass(frozen=True)
 class SampleSet:
-    """The valid samples and their dynamics.
+    """The valid samples and their dynamics (``k`` samples, ``n = 4 + m`` coordinates).
 
     Attributes
     ----------
-    schedule : ndarray, shape (n, 12)
+    schedule : ndarray, shape (k, 2 n)
         Schedule vectors (see module docstring), SI units.
-    q, qd : ndarray, shape (n, 6)
-        Generalised coordinates and velocities, ``[z, phi, theta, psi, eps1, eps2]``.
-    payload : ndarray, shape (n, 4)
+    q, qd : ndarray, shape (k, n)
+        Generalised coordinates and velocities, ``[z, phi, theta, psi, joints]``.
+    payload : ndarray, shape (k, 4)
         ``[m_p, a, b, c]``, kg and m.
-    M : ndarray, shape (n, 6, 6)
+    M : ndarray, shape (k, n, n)
         Inertia matrix (kg, kg m, kg m^2 blocks).
-    N, G : ndarray, shape (n, 6)
+    N, G : ndarray, shape (k, n)
         Bias forces at the sample's velocity and gravity vector (N and N m).
-    N_center : ndarray, shape (n, 6)
+    N_center : ndarray, shape (k, n)
         Bias forces at the centre of the velocity box's range (``box``); equal to ``N``
         for ``vectors``.
-    B : ndarray, shape (n, 6, 6)
+    B : ndarray, shape (k, n, n)
         Input matrix, ``Q = B u``.
     n_invalid : int
         Grid points dropped because M or N was not finite or M not positive definite.
-    velocities : ndarray, shape (n_velocities, 6)
+    velocities : ndarray, shape (n_velocities, n)
         The velocity vectors used (the first is zero; only zero for ``box``).
+    layout : ScheduleLayout
+        Names and units of the schedule variables.
+    envelope : Envelope
+        The envelope sampled, bound to the airframe's joints.
+    joint_points : ndarray, shape (g, m)
+        The joint points (grid or space-filling design).
     """
 
     schedule: np.ndarray
@@ -103,6 +108,9 @@ class SampleSet:
     N_center: np.ndarray
     n_invalid: int
     velocities: np.ndarray
+    layout: ScheduleLayout
+    envelope: Envelope
+    joint_points: np.ndarray
 
     @property
     def schedule_low(self) -> np.ndarray:
@@ -124,66 +132,96 @@ def payload_grid(cfg: SampleConfig) -> np.ndarray:
     return np.asarray(rows, dtype=float)
 
 
-def velocity_vectors(cfg: SampleConfig, envelope: EnvelopeConfig) -> np.ndarray:
-    """The velocity vectors, shape (v, 6): zero, then seeded uniform draws in the envelope's box.
+def velocity_vectors(cfg: SampleConfig, envelope: EnvelopeConfig | Envelope) -> np.ndarray:
+    """The velocity vectors, shape (v, n): zero, then seeded uniform draws in the envelope's box.
 
     ``box`` sampling has the zero vector only.
     """
+    env = as_envelope(envelope)
+    n = env.n
     if cfg.velocity == "box":
-        return np.zeros((1, 6))
+        return np.zeros((1, n))
     rng = np.random.default_rng(cfg.seed)
-    limits = np.asarray(envelope.rates, dtype=float)
-    vel = np.zeros((cfg.n_velocities, 6))
-    vel[1:] = rng.uniform(-1.0, 1.0, size=(cfg.n_velocities - 1, 6)) * limits
+    vel = np.zeros((cfg.n_velocities, n))
+    vel[1:] = rng.uniform(-1.0, 1.0, size=(cfg.n_velocities - 1, n)) * env.rates
     return vel
+
+
+def joint_design(m: int, count: int, seed: int) -> np.ndarray:
+    """A seeded space-filling design of ``count`` points in the unit cube ``[0, 1]^m``, (count, m).
+
+    Scrambled Sobol points (Owen scrambling, :class:`scipy.stats.qmc.Sobol`) seeded by
+    ``seed``: the same points on every run and machine.  For a power-of-two ``count`` the
+    first ``2^k`` points are balanced: each half of every axis holds half of them, and
+    the projection on any two axes fills each cell of a ``2^a x 2^b`` grid with
+    ``a + b <= k - t`` equally (t the net's quality, small in the first dimensions).
+    """
+    import warnings
+
+    from scipy.stats import qmc  # here: scipy.stats takes a while to import
+
+    engine = qmc.Sobol(d=int(m), scramble=True, rng=np.random.default_rng(int(seed)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "not a power of 2": balance is then approximate
+        return engine.random(int(count))
+
+
+def joint_points(envelope: EnvelopeConfig | Envelope, cfg: SampleConfig) -> np.ndarray:
+    """The joint points of the sample, (g, m): a product grid for ``m <= 2`` (first joint
+    major), the space-filling design scaled to the per-joint ranges for ``m >= 3``."""
+    env = as_envelope(envelope)
+    lo, hi = env.joint_low, env.joint_high
+    if env.m == 0:
+        return np.zeros((1, 0))
+    if env.m <= 2:
+        axes = [np.linspace(lo[i], hi[i], cfg.joint_grid) for i in range(env.m)]
+        grids = np.meshgrid(*axes, indexing="ij")
+        return np.column_stack([g.ravel() for g in grids])
+    return lo + joint_design(env.m, cfg.joint_points, cfg.seed) * (hi - lo)
 
 
 def _is_valid(M: np.ndarray, N: np.ndarray) -> np.ndarray:
     finite = np.isfinite(M).all(axis=(1, 2)) & np.isfinite(N).all(axis=1)
     ok = finite.copy()
     if finite.any():
-        Mf = np.where(finite[:, None, None], M, np.eye(6))
+        Mf = np.where(finite[:, None, None], M, np.eye(M.shape[-1]))
         sym = 0.5 * (Mf + np.swapaxes(Mf, 1, 2))
         ok &= np.linalg.eigvalsh(sym)[:, 0] > 0.0
     return ok
 
 
 def sample(
-    model: ModelConfig, envelope: EnvelopeConfig, cfg: SampleConfig, progress: ProgressFn | None = None
+    model: ModelConfig, envelope: EnvelopeConfig | Envelope, cfg: SampleConfig, progress: ProgressFn | None = None
 ) -> SampleSet:
-    """Evaluate the dynamics over the configuration-space grid.
+    """Evaluate the dynamics over the configuration-space sample.
 
     Parameters
     ----------
     model : Airframe, Config or ModelConfig
         The vehicle (a ModelConfig is the paper airframe).
-    envelope : EnvelopeConfig
-        Joint range and velocity box.
+    envelope : EnvelopeConfig or Envelope
+        Joint ranges and velocity box (bound to the airframe's joints here).
     cfg : SampleConfig
-        The grid.
+        The grid (or space-filling design) and payloads.
     progress : callable, optional
         ``progress(task, done, total)``, called after each payload's batch.
 
     Returns
     -------
     SampleSet
-        Order: payload-major, then velocity vector, then joint grid (eps1-major).
+        Order: payload-major, then velocity vector, then joint point (first joint major
+        on a grid).
     """
     af = as_airframe(model)
-    if af.n != 6:
-        raise InputError(f"sample: the airframe has n = {af.n} degrees of freedom; the sampling grid is for 2 arm joints (n = 6) only")
-    if envelope.joint_low < af.joint_low.max() or envelope.joint_high > af.joint_high.min():
-        raise InputError(f"envelope joint range [{envelope.joint_low:g}, {envelope.joint_high:g}] rad leaves the airframe's joint "
-                         f"limits [{af.joint_low.max():g}, {af.joint_high.min():g}] rad")  # fmt: skip
-    angles = np.linspace(envelope.joint_low, envelope.joint_high, cfg.joint_grid)
-    e1, e2 = np.meshgrid(angles, angles, indexing="ij")
-    joints = np.column_stack([e1.ravel(), e2.ravel()])  # (g, 2)
+    env = bind_envelope(envelope, af)
+    n = af.n
+    joints = joint_points(env, cfg)  # (g, m)
     payloads = payload_grid(cfg)
-    vel = velocity_vectors(cfg, envelope)
+    vel = velocity_vectors(cfg, env)
     n_j, n_v = len(joints), len(vel)
 
     # one batch per payload: all velocities x all joint points, vectorised
-    q_one = np.zeros((n_v * n_j, 6))
+    q_one = np.zeros((n_v * n_j, n))
     q_one[:, 4:] = np.tile(joints, (n_v, 1))
     qd_one = np.repeat(vel, n_j, axis=0)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("q", "qd", "payload", "M", "N", "G", "B", "N_center")}
@@ -192,14 +230,13 @@ def sample(
         parts["q"].append(q_one)
         parts["qd"].append(qd_one)
         parts["payload"].append(P)
-        parts["M"].append(af.mass_matrix(q_one, P))
-        N = af.bias_forces(q_one, qd_one, P)
-        G = af.gravity(q_one, P)
+        M, N, G = af.dynamics(q_one, qd_one, P)
+        parts["M"].append(M)
         parts["N"].append(N)
         parts["G"].append(G)
         parts["B"].append(af.input_matrix(q_one))
         if cfg.velocity == "box":
-            parts["N_center"].append(G + box_centre(velocity_coefficients(af, q_one, P), envelope.rates))
+            parts["N_center"].append(G + box_centre(velocity_coefficients(af, q_one, P), env.rates))
         else:
             parts["N_center"].append(N)
         if progress is not None:
@@ -207,25 +244,24 @@ def sample(
     full = {k: np.concatenate(v) for k, v in parts.items()}
     ok = _is_valid(full["M"], full["N"])
     full = {k: v[ok] for k, v in full.items()}
-    schedule = np.column_stack([full["q"][:, 4:6], full["qd"], full["payload"]])
+    schedule = schedule_vector(full["q"], full["qd"], full["payload"])
     return SampleSet(
         schedule=schedule,
         n_invalid=int((~ok).sum()),
         velocities=vel,
+        layout=env.layout,
+        envelope=env,
+        joint_points=joints,
         **full,
     )
 
 
-def envelope_ranges(envelope: EnvelopeConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The envelope as ranges of the 12 schedule variables, (12,) and (12,).
+def envelope_ranges(envelope: EnvelopeConfig | Envelope) -> tuple[np.ndarray, np.ndarray]:
+    """The envelope as ranges of the ``2 n`` schedule variables, (2 n,) and (2 n,).
 
     Payload dimensions run from 0 (the empty gripper) to ``dims_high``.
     """
-    e = envelope
-    r = np.asarray(e.rates, float)
-    low = np.r_[e.joint_low, e.joint_low, -r, 0.0, 0.0, 0.0, 0.0]
-    high = np.r_[e.joint_high, e.joint_high, r, e.mass_max, np.asarray(e.dims_high, float)]
-    return low, high
+    return as_envelope(envelope).ranges()
 
 
 @dataclass(frozen=True)
@@ -234,10 +270,10 @@ class EnvelopeStates:
 
     Attributes
     ----------
-    schedule : ndarray, shape (n, 12)
-    q, qd : ndarray, shape (n, 6)
+    schedule : ndarray, shape (k, 2 n)
+    q, qd : ndarray, shape (k, n)
         Attitude within the envelope's roll/pitch range, yaw uniform, ``z = 0``.
-    payload : ndarray, shape (n, 4)
+    payload : ndarray, shape (k, 4)
     """
 
     schedule: np.ndarray
@@ -249,7 +285,7 @@ class EnvelopeStates:
         return len(self.q)
 
 
-def envelope_states(envelope: EnvelopeConfig, n: int, seed: int | tuple[int, ...]) -> EnvelopeStates:
+def envelope_states(envelope: EnvelopeConfig | Envelope, n: int, seed: int | tuple[int, ...]) -> EnvelopeStates:
     """``n`` states drawn from the envelope's distribution (see :class:`EnvelopeConfig`).
 
     Every variable is uniform over its range, both signs for the rates; the gripper is
@@ -259,12 +295,12 @@ def envelope_states(envelope: EnvelopeConfig, n: int, seed: int | tuple[int, ...
     seed ``(stage_seed, item)`` keys a batch to its work item.
     """
     rng = np.random.default_rng(list(seed) if isinstance(seed, tuple) else seed)
-    e = envelope
-    q = np.zeros((n, 6))
+    e = as_envelope(envelope)
+    q = np.zeros((n, e.n))
     q[:, 1:3] = rng.uniform(-e.attitude, e.attitude, size=(n, 2))
     q[:, 3] = rng.uniform(-np.pi, np.pi, size=n)
-    q[:, 4:6] = rng.uniform(e.joint_low, e.joint_high, size=(n, 2))
-    qd = rng.uniform(-1.0, 1.0, size=(n, 6)) * np.asarray(e.rates, float)
+    q[:, 4:] = rng.uniform(e.joint_low, e.joint_high, size=(n, e.m))
+    qd = rng.uniform(-1.0, 1.0, size=(n, e.n)) * e.rates
     mass = e.mass_max * (1.0 - rng.uniform(size=n))  # (0, mass_max]
     lo, hi = np.asarray(e.dims_low, float), np.asarray(e.dims_high, float)
     dims = lo + rng.uniform(size=(n, 3)) * (hi - lo)

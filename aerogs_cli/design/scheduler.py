@@ -32,28 +32,56 @@ import numpy as np
 from .clustering import schedule_normalise
 from ..core.errors import InputError
 
-__all__ = ["ScheduleLookup", "Neighbours", "LOOKUPS", "dynamics_key"]
+__all__ = ["ScheduleLookup", "Neighbours", "LOOKUPS", "dynamics_key", "schedule_weights"]
 
 #: Lookup names (the config's allowed values).
 LOOKUPS = ("dynamics", "samples", "centroids")
 
-_VELOCITY_SLOTS = np.arange(2, 8)
+def schedule_weights(weights, width: int) -> np.ndarray:
+    """The per-variable weights of a schedule of ``width = 2 n`` variables, (2 n,).
+
+    ``scheduler.weights`` gives one weight per variable; equal weights (the default, 12
+    ones) stand for equal weights at any width.
+
+    Raises
+    ------
+    InputError
+        Unequal weights of another length than the schedule's.
+    """
+    w = np.asarray(weights, float).reshape(-1)
+    if len(w) == width:
+        return w
+    if len(w) and np.all(w == w[0]):
+        return np.full(width, w[0])
+    raise InputError(f"scheduler.weights: {len(w)} weights for a schedule vector of {width} variables (n = {width // 2}): "
+                     "give one per variable [joints, velocities, m_p, a, b, c], or equal weights")  # fmt: skip
+
+
+def _slots(width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity slots and the other ("static": joints and payload) slots of a schedule of
+    ``width = 2 n`` variables: ``[joints (n - 4), q_dot (n), m_p, a, b, c]``."""
+    m = width // 2 - 4
+    vel = np.arange(m, m + m + 4)
+    return vel, np.r_[np.arange(m), np.arange(width - 4, width)]
 
 
 def dynamics_key(schedule: np.ndarray) -> np.ndarray:
-    """Raw schedule vectors (n, 12) -> the ``dynamics`` key (n, 12).
+    """Raw schedule vectors (k, 2 n) -> the ``dynamics`` key (k, 2 n).
 
-    ``[eps1, eps2, 0 x 6, sqrt(m_p), sqrt(I_xx), sqrt(I_yy), sqrt(I_zz)]``, with the
-    payload's central inertias about link 2's axes (kg m^2) and velocities zeroed.
+    ``[joints, 0 x n, sqrt(m_p), sqrt(I_xx), sqrt(I_yy), sqrt(I_zz)]``, with the
+    payload's central inertias about the grasp frame's axes (kg m^2) and velocities zeroed
+    (for the paper, ``[eps1, eps2, 0 x 6, ...]``).
     """
     s = np.atleast_2d(np.asarray(schedule, float))
-    m, a, b, c = s[:, 8], s[:, 9], s[:, 10], s[:, 11]
+    w = s.shape[1]
+    j = w // 2 - 4
+    m, a, b, c = s[:, w - 4], s[:, w - 3], s[:, w - 2], s[:, w - 1]
     key = np.zeros_like(s)
-    key[:, 0:2] = s[:, 0:2]
-    key[:, 8] = np.sqrt(np.maximum(m, 0.0))
-    key[:, 9] = np.sqrt(np.maximum(m * (b * b + c * c) / 12.0, 0.0))
-    key[:, 10] = np.sqrt(np.maximum(m * (a * a + c * c) / 12.0, 0.0))
-    key[:, 11] = np.sqrt(np.maximum(m * (a * a + b * b) / 12.0, 0.0))
+    key[:, 0:j] = s[:, 0:j]
+    key[:, w - 4] = np.sqrt(np.maximum(m, 0.0))
+    key[:, w - 3] = np.sqrt(np.maximum(m * (b * b + c * c) / 12.0, 0.0))
+    key[:, w - 2] = np.sqrt(np.maximum(m * (a * a + c * c) / 12.0, 0.0))
+    key[:, w - 1] = np.sqrt(np.maximum(m * (a * a + b * b) / 12.0, 0.0))
     return key
 
 
@@ -81,15 +109,15 @@ class ScheduleLookup:
 
     Parameters
     ----------
-    schedule_low, schedule_high : ndarray, shape (12,)
+    schedule_low, schedule_high : ndarray, shape (2 n,)
         Sampled ranges (``samples.h5`` attributes).
-    schedule_centroids : ndarray, shape (K, 12)
+    schedule_centroids : ndarray, shape (K, 2 n)
         Normalised schedule centroids (``clusters.h5``).
-    weights : sequence of 12 floats
+    weights : sequence of 2 n floats (:func:`schedule_weights`)
     lookup : {"dynamics", "samples", "centroids"}
     k : int
     eps : float
-    samples_schedule : ndarray, shape (n, 12), optional
+    samples_schedule : ndarray, shape (k, 2 n), optional
         Training schedule vectors (raw units), needed by ``lookup="samples"``.
     labels : ndarray of int, shape (n,), optional
         Training labels, needed by ``lookup="samples"``.
@@ -110,7 +138,7 @@ class ScheduleLookup:
         labels=None,
         n_candidates: int,
     ):
-        self.w = np.asarray(weights, float)
+        self.w = schedule_weights(weights, np.shape(schedule_centroids)[-1])
         self.lookup = lookup
         self.eps = float(eps)
         self.n_clusters = len(schedule_centroids)
@@ -140,7 +168,7 @@ class ScheduleLookup:
             self.n_candidates = int(min(max(n_candidates, self.k), len(self._points)))
 
     def _built(self) -> tuple:
-        """``(tree, groups)``: one k-d tree, or the per-velocity groups of 6-D trees."""
+        """``(tree, groups)``: one k-d tree, or the per-velocity groups of (m + 4)-D trees."""
         if self._index is None:
             from scipy.spatial import cKDTree
 
@@ -158,18 +186,18 @@ class ScheduleLookup:
 
     @property
     def centroid_points(self) -> np.ndarray:
-        """The weighted normalised centroids searched by the ``centroids`` lookup, (K, 12)."""
+        """The weighted normalised centroids searched by the ``centroids`` lookup, (K, 2 n)."""
         return self._points
 
     def normalise(self, schedule: np.ndarray) -> np.ndarray:
-        """Raw schedule vectors (n, 12) -> weighted normalised coordinates (n, 12)."""
+        """Raw schedule vectors (k, 2 n) -> weighted normalised coordinates (k, 2 n)."""
         s = np.atleast_2d(np.asarray(schedule, float))
         if self.lookup == "dynamics":
             s = dynamics_key(s)
         return schedule_normalise(s, self.low, self.high) * self.w
 
     def nearest(self, schedule: np.ndarray) -> np.ndarray:
-        """Top-1 cluster of each raw schedule vector, (n, 12) -> (n,)."""
+        """Top-1 cluster of each raw schedule vector, (k, 2 n) -> (k,)."""
         z = self.normalise(schedule)
         if self._labels is None:
             _, idx = self._tree.query(z, k=1)
@@ -202,8 +230,9 @@ class ScheduleLookup:
         if self._groups is None:
             d, idx = self._tree.query(z, k=m)
             return np.asarray(d).reshape(n, m), np.asarray(idx, dtype=np.int64).reshape(n, m)
-        vel = np.stack([g[0] for g in self._groups])  # (G, 6)
-        dv2 = ((z[:, None, _VEL] - vel[None]) ** 2).sum(axis=2)  # (n, G)
+        vel_slots, static_slots = _slots(z.shape[1])
+        vel = np.stack([g[0] for g in self._groups])  # (G, n)
+        dv2 = ((z[:, None, vel_slots] - vel[None]) ** 2).sum(axis=2)  # (rows, G)
         order = np.argsort(dv2.min(axis=0), kind="stable")
         ds, ids = [], []
         bound = None
@@ -214,7 +243,7 @@ class ScheduleLookup:
                 continue
             _, tree, members = self._groups[g]
             mm = min(m, len(members))
-            d, i = tree.query(z[:, _STATIC], k=mm)
+            d, i = tree.query(z[:, static_slots], k=mm)
             d = np.sqrt(np.asarray(d).reshape(n, mm) ** 2 + dv2[:, g : g + 1])
             ds.append(d)
             ids.append(members[np.asarray(i).reshape(n, mm)])
@@ -227,7 +256,7 @@ class ScheduleLookup:
         return d[rows, top], idx[rows, top]
 
     def query(self, schedule: np.ndarray) -> Neighbours:
-        """The ``k`` clusters to blend and their weights, for raw schedule vectors (n, 12)."""
+        """The ``k`` clusters to blend and their weights, for raw schedule vectors (k, 2 n)."""
         z = self.normalise(schedule)
         n = len(z)
         if self._labels is None:
@@ -241,8 +270,6 @@ class ScheduleLookup:
         return Neighbours(clusters=clusters, distances=d, weights=w)
 
 
-_VEL = np.arange(2, 8)
-_STATIC = np.array([0, 1, 8, 9, 10, 11])
 MAX_VELOCITY_GROUPS = 64
 
 
@@ -251,20 +278,21 @@ def _velocity_groups(z: np.ndarray):
 
     The weighted squared distance is a velocity term, constant within a group, plus a
     term over the six other variables, so exact nearest samples come from one small
-    6-D tree per group (fast) instead of a 12-D tree whose queries visit most nodes
+    (m + 4)-D tree per group (fast) instead of a 2n-D tree whose queries visit most nodes
     when a state's velocity is far from every training velocity.  Returns None when
     the velocities are too varied for this to pay.
     """
     from scipy.spatial import cKDTree
 
-    vel, inverse = np.unique(z[:, _VEL], axis=0, return_inverse=True)
+    vel_slots, static_slots = _slots(z.shape[1])
+    vel, inverse = np.unique(z[:, vel_slots], axis=0, return_inverse=True)
     if len(vel) > MAX_VELOCITY_GROUPS:
         return None
     inverse = inverse.reshape(-1)
     groups = []
     for g, v in enumerate(vel):
         members = np.flatnonzero(inverse == g)
-        groups.append((v, cKDTree(z[members][:, _STATIC]), members))
+        groups.append((v, cKDTree(z[members][:, static_slots]), members))
     return groups
 
 

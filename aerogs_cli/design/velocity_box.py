@@ -4,7 +4,7 @@
 of the bias forces, ``N_v = N - G = C(q, q_dot) q_dot``, is a quadratic form in
 ``q_dot`` at a fixed configuration:
 
-    N_v(q_dot) = sum_ij q_dot_i q_dot_j c_ij,      c_ij = c_ji in R^6.
+    N_v(q_dot) = sum_ij q_dot_i q_dot_j c_ij,      c_ij = c_ji in R^n.
 
 So one configuration stands for every velocity of the envelope's box
 ``|q_dot_i| <= r_i``, and the additive model error of a cluster with nominal bias
@@ -34,48 +34,47 @@ from ..airframe import as_airframe
 
 __all__ = ["velocity_coefficients", "box_centre", "box_bound", "quadratic_velocity_bias"]
 
-_IU = np.triu_indices(6, 1)
-
 
 def velocity_coefficients(model: ModelConfig, q: np.ndarray, payload: np.ndarray) -> np.ndarray:
     """Coefficients of ``N_v`` as a quadratic form in ``q_dot``.
 
     Parameters
     ----------
-    q : ndarray, shape (n, 6)
-    payload : ndarray, shape (n, 4)
+    q : ndarray, shape (k, n)
+    payload : ndarray, shape (k, 4)
 
     Returns
     -------
-    ndarray, shape (n, 6, 6, 6)
-        ``c[n, i, j]`` (N or N m per (unit rate)^2), symmetric in ``i, j``, such that
-        ``N_v = sum_ij q_dot_i q_dot_j c[n, i, j]``.
+    ndarray, shape (k, n, n, n)
+        ``c[k, i, j]`` (N or N m per (unit rate)^2), symmetric in ``i, j``, such that
+        ``N_v = sum_ij q_dot_i q_dot_j c[k, i, j]``.
     """
     af = as_airframe(model)
     q = np.asarray(q, float)
     payload = np.asarray(payload, float)
-    n = len(q)
+    n, d = len(q), af.n
     G = af.gravity(q, payload)
-    E = np.eye(6)
-    diag = np.stack([af.bias_forces(q, np.broadcast_to(E[i], (n, 6)), payload) - G for i in range(6)], axis=1)
-    c = np.zeros((n, 6, 6, 6))
-    for i in range(6):
+    E = np.eye(d)
+    diag = np.stack([af.bias_forces(q, np.broadcast_to(E[i], (n, d)), payload) - G for i in range(d)], axis=1)
+    c = np.zeros((n, d, d, d))
+    for i in range(d):
         c[:, i, i] = diag[:, i]
-        for j in range(i + 1, 6):
-            both = af.bias_forces(q, np.broadcast_to(E[i] + E[j], (n, 6)), payload) - G
+        for j in range(i + 1, d):
+            both = af.bias_forces(q, np.broadcast_to(E[i] + E[j], (n, d)), payload) - G
             c[:, i, j] = c[:, j, i] = 0.5 * (both - diag[:, i] - diag[:, j])
     return c
 
 
 def quadratic_velocity_bias(c: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    """``N_v`` from the coefficients: c (n, 6, 6, 6), qd (n, 6) -> (n, 6)."""
+    """``N_v`` from the coefficients: c (k, n, n, n), qd (k, n) -> (k, n)."""
     return np.einsum("ni,nj,nijk->nk", qd, qd, c)
 
 
 def box_centre(c: np.ndarray, rates) -> np.ndarray:
-    """Centre of the range of ``N_v`` over the box: ``sum_i (r_i^2 / 2) c_ii``, (n, 6)."""
+    """Centre of the range of ``N_v`` over the box: ``sum_i (r_i^2 / 2) c_ii``, (k, n)."""
     r = np.asarray(rates, float)
-    return np.einsum("i,nik->nk", r**2 / 2.0, c[:, np.arange(6), np.arange(6)])
+    d = np.arange(c.shape[1])
+    return np.einsum("i,nik->nk", r**2 / 2.0, c[:, d, d])
 
 
 def box_bound(A: np.ndarray, residual: np.ndarray, c: np.ndarray, rates) -> np.ndarray:
@@ -83,21 +82,23 @@ def box_bound(A: np.ndarray, residual: np.ndarray, c: np.ndarray, rates) -> np.n
 
     Parameters
     ----------
-    A : ndarray, shape (n, 6, 6)
+    A : ndarray, shape (k, n, n)
         Error map (``M^-1``, or ``R M^-1`` for the normalised formulation).
-    residual : ndarray, shape (n, 6)
+    residual : ndarray, shape (k, n)
         The constant part of the error at the box centre, ``n_hat - n_b - n_mid``.
-    c : ndarray, shape (n, 6, 6, 6)
+    c : ndarray, shape (k, n, n, n)
         :func:`velocity_coefficients`.
-    rates : sequence of 6 floats
+    rates : sequence of n floats
         Half-widths of the velocity box.
 
     Returns
     -------
-    ndarray, shape (n,)
+    ndarray, shape (k,)
     """
     r = np.asarray(rates, float)
-    Ac = np.linalg.norm(np.einsum("nab,nijb->nija", A, c), axis=-1)  # (n, 6, 6)
-    diag = (r**2 / 2.0 * Ac[:, np.arange(6), np.arange(6)]).sum(axis=1)
-    cross = (2.0 * np.outer(r, r)[_IU] * Ac[:, _IU[0], _IU[1]]).sum(axis=1)
+    d = np.arange(c.shape[1])
+    iu = np.triu_indices(c.shape[1], 1)
+    Ac = np.linalg.norm(np.einsum("nab,nijb->nija", A, c), axis=-1)  # (k, n, n)
+    diag = (r**2 / 2.0 * Ac[:, d, d]).sum(axis=1)
+    cross = (2.0 * np.outer(r, r)[iu] * Ac[:, iu[0], iu[1]]).sum(axis=1)
     return np.linalg.norm(np.einsum("nab,nb->na", A, residual), axis=1) + diag + cross

@@ -59,7 +59,7 @@ def global_law(design, cfg: Config) -> BuiltController:
     high = np.asarray(s.attrs["schedule_high"], float)
     g_design, beta = global_design(design.config, design.artifacts["bound"], design.artifacts["tune"])
     sc = cfg.scheduler
-    lookup = ScheduleLookup(low, high, np.full((1, 12), 0.5), sc.weights, lookup="centroids", k=1, eps=sc.eps,
+    lookup = ScheduleLookup(low, high, np.full((1, len(low)), 0.5), sc.weights, lookup="centroids", k=1, eps=sc.eps,
                             n_candidates=sc.n_candidates)
     return BuiltController("global", ScheduledController(design.airframe, g_design, lookup), 1,
                            f"one model (K = 1), beta = {beta:.3g}", design.T)  # fmt: skip

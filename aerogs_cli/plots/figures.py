@@ -7,6 +7,7 @@ never ``2x10^0``).
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import matplotlib
@@ -159,6 +160,30 @@ def beta_figure(path: Path, beta, beta_min: float, certifiable) -> None:
 
 _COORD_LABELS = ("z [m]", r"$\phi$ [rad]", r"$\theta$ [rad]", r"$\psi$ [rad]", r"$\varepsilon_1$ [rad]", r"$\varepsilon_2$ [rad]")
 _COORD_NAMES = ("z", "phi", "theta", "psi", "eps1", "eps2")
+_SYMBOLS = dict(zip(_COORD_NAMES, _COORD_LABELS))
+
+
+def short_names(names) -> tuple[str, ...]:
+    """Coordinate names for axis labels: the arm joints (past ``z, phi, theta, psi``) without
+    the prefix they all share (``flying_arm_5__j_base_link_link_1`` -> ``base_link_link_1``),
+    cut at a separator; the base's names as they are."""
+    names = tuple(str(x) for x in names)
+    joints = names[4:]
+    if len(joints) > 1:
+        prefix = os.path.commonprefix(joints)
+        cut = max(prefix.rfind(c) for c in "_-./:") + 1 if prefix else 0
+        if cut and all(len(j) > cut for j in joints):
+            joints = tuple(j[cut:] for j in joints)
+    return names[:4] + joints
+
+
+def coordinate_labels(names=None, units=None) -> tuple[str, ...]:
+    """Axis labels ``name [unit]`` of the coordinates (the paper's symbols for its six)."""
+    if names is None or tuple(names) == _COORD_NAMES:
+        return _COORD_LABELS
+    units = units if units is not None else ("m",) + ("rad",) * (len(names) - 1)
+    return tuple(_SYMBOLS.get(n, f"{s} [{u}]") if i < 4 else f"{s} [{u}]"
+                 for i, (n, s, u) in enumerate(zip(names, short_names(names), units)))  # fmt: skip
 
 
 def _mark_switches(ax, switch_times, payloads=None, label: bool = False) -> None:
@@ -184,26 +209,31 @@ def _at_least(ax, span: float) -> None:
         ax.set_ylim(mid - span / 2, mid + span / 2)
 
 
-def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str, payloads=None):
+def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str, payloads=None, names=None, units=None):
     """Paper Fig. 8: actual and desired trajectories (left) and tracking errors (right).
 
     Errors of 0.01 rad are invisible next to a +-1.57 rad trajectory, so each coordinate
-    has its own error panel.  ``payloads`` (one ``[m, a, b, c]`` per entry of
-    ``switch_times``) labels each payload switch with the new mass.
+    has its own error panel: one row per coordinate (``names``, default the paper's six;
+    long joint names lose their shared prefix).  ``payloads`` (one ``[m, a, b, c]`` per
+    entry of ``switch_times``) labels each payload switch with the new mass.
     """
     t = np.asarray(t)
     st = np.asarray(switch_times, float)
     inner = st > 0
     labels = [p for p, keep in zip(payloads, inner) if keep] if payloads is not None else None
-    fig, axes = plt.subplots(6, 2, figsize=(11, 11), sharex=True)
-    for j in range(6):
+    n = np.shape(q)[1]
+    names = _COORD_NAMES if names is None and n == 6 else tuple(names) if names is not None else tuple(f"q{i}" for i in range(n))
+    ylabels = coordinate_labels(names, units)
+    height = 11.0 if n == 6 else 1.75 * n + 0.5
+    fig, axes = plt.subplots(n, 2, figsize=(11, height), sharex=True, squeeze=False)
+    for j in range(n):
         av, ae = axes[j]
         av.plot(t, q_des[:, j], color="k", lw=1.2, ls="--", label="desired")
         av.plot(t, q[:, j], color="C0", lw=1.0, label="actual")
         ae.plot(t, q_des[:, j] - q[:, j], color="C3", lw=0.9, label="error (desired - actual)")
-        av.set_ylabel(_COORD_LABELS[j])
+        av.set_ylabel(ylabels[j], fontsize=None if n == 6 else 8)
         av.ticklabel_format(axis="y", useOffset=False)  # z about 1 m: "1.0002", not "+1" and "0.0002"
-        ae.set_ylabel("error " + _COORD_LABELS[j].split(" ")[-1])
+        ae.set_ylabel("error " + ylabels[j].split(" ")[-1])
         for ax in (av, ae):
             _mark_switches(ax, st[inner], labels, label=(j == 0))
             ax.grid(alpha=0.3)
@@ -216,9 +246,13 @@ def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str, payl
     handles = axes[0, 0].get_legend_handles_labels()[0] + axes[0, 1].get_legend_handles_labels()[0]
     fig.legend(handles, [h.get_label() for h in handles] + [], loc="lower center", ncol=3, fontsize=8, frameon=False)
     fig.suptitle(f"Trajectory tracking ({controller} controller); dotted: payload switches")
-    # fixed margins for this fixed 11 x 11 in grid: tight_layout would render the twelve
-    # panels once more only to measure them (half the figure's cost)
-    fig.subplots_adjust(left=0.085, right=0.985, bottom=0.07, top=0.93, wspace=0.22, hspace=0.3)
+    # fixed margins for this fixed grid (11 x 11 in for six rows): tight_layout would render
+    # the panels once more only to measure them (half the figure's cost)
+    if n == 6:
+        fig.subplots_adjust(left=0.085, right=0.985, bottom=0.07, top=0.93, wspace=0.22, hspace=0.3)
+    else:
+        inch = 1.0 / height  # keep the title, legend and x labels their size in inches
+        fig.subplots_adjust(left=0.1, right=0.985, bottom=0.77 * inch, top=1.0 - 0.77 * inch, wspace=0.24, hspace=0.35)
     return _save(fig, path, tight=False)
 
 
@@ -277,25 +311,34 @@ def rmse_floor(rmse, largest: float | None = None) -> float:
     return float(10.0 ** np.floor(np.log10(shown.min()) - 1e-9)) if len(shown) else 1.0
 
 
-def _unit_split_axes(fig_size, ncoords_left: int = 1):
-    """A figure with two axes: ``z`` (m) on a narrow left one, the five angles (rad) right."""
-    fig, (az, aq) = plt.subplots(1, 2, figsize=fig_size, gridspec_kw={"width_ratios": [ncoords_left + 0.6, 5]})
+def _unit_split_axes(fig_size, ncoords_left: int = 1, ncoords_right: int = 5):
+    """A figure with two axes: ``z`` (m) on a narrow left one, the angles (rad) right."""
+    fig, (az, aq) = plt.subplots(1, 2, figsize=fig_size, gridspec_kw={"width_ratios": [ncoords_left + 0.6, ncoords_right]})
     return fig, az, aq
 
 
-def rmse_figure(path: Path, names, rmse):
+def _tick_names(n: int, coords) -> tuple[str, ...]:
+    if coords is None:
+        return _COORD_NAMES if n == 6 else ("z", "phi", "theta", "psi") + tuple(f"j{i + 1}" for i in range(n - 4))
+    return short_names(coords)
+
+
+def rmse_figure(path: Path, names, rmse, coords=None):
     """Paper Fig. 10: RMSE by state for every controller run, side by side (log scale).
 
-    ``z`` (m) and the angles (rad) are on separate axes.  Each axis starts at the power of
+    ``z`` (m) and the angles (rad) are on separate axes (one bar group per coordinate,
+    ``coords`` naming them; the paper's six by default).  Each axis starts at the power of
     ten below its smallest error that is not negligible (:data:`NEGLIGIBLE` times the
     figure's largest); an exact zero is labelled "0" and a negligible value "~0" with
     its value, instead of a bar.  The grid is drawn behind the bars.
     """
     rmse = np.atleast_2d(np.asarray(rmse, float))
+    n = rmse.shape[1]
+    ticks = _tick_names(n, coords)
     width = 0.8 / max(1, len(names))
-    fig, az, aq = _unit_split_axes((10, 4.4))
+    fig, az, aq = _unit_split_axes((10 if n == 6 else 10 + 0.9 * (n - 6), 4.4), ncoords_right=n - 1)
     largest = float(rmse.max()) if rmse.size else 0.0
-    for ax, cols, unit in ((az, [0], "m"), (aq, [1, 2, 3, 4, 5], "rad")):
+    for ax, cols, unit in ((az, [0], "m"), (aq, list(range(1, n)), "rad")):
         ax.set_axisbelow(True)
         data = rmse[:, cols]
         floor = rmse_floor(data, largest)
@@ -310,7 +353,7 @@ def rmse_figure(path: Path, names, rmse):
                 if not drawn:
                     text = "0" if vv <= 0 else f"~0\n({vv:.0e})"
                     ax.text(xx, floor * 1.15, text, ha="center", va="bottom", fontsize=7)
-        ax.set_xticks(x, [_COORD_NAMES[c] for c in cols])
+        ax.set_xticks(x, [ticks[c] for c in cols], rotation=0 if n == 6 else 30, ha="center" if n == 6 else "right")
         ax.set_yscale("log")
         ax.set_ylim(bottom=floor, top=max(float(data.max()), floor) * 3)
         ax.set_ylabel(f"RMSE [{unit}] (log scale)")
@@ -322,15 +365,18 @@ def rmse_figure(path: Path, names, rmse):
     return _save(fig, path)
 
 
-def validation_figure(path: Path, beta_tune, beta_dense, mc_rmse, mc_max) -> None:
+def validation_figure(path: Path, beta_tune, beta_dense, mc_rmse, mc_max, coords=None) -> None:
     """Dense-grid beta against tune's beta, and the Monte Carlo error distribution.
 
-    ``beta_tune``, ``beta_dense`` (K,); ``mc_rmse``, ``mc_max`` (N, 6) per run (NaN rows:
-    diverged), z in m and the angles in rad, on separate axes.  The beta axes are linear
+    ``beta_tune``, ``beta_dense`` (K,); ``mc_rmse``, ``mc_max`` (N, n) per run (NaN rows:
+    diverged), z in m and the angles in rad, on separate axes, one box per coordinate
+    (``coords`` naming them; the paper's six by default).  The beta axes are linear
     unless beta spans more than a decade.
     """
-    fig = plt.figure(figsize=(12, 4.8))
-    gs = fig.add_gridspec(1, 3, width_ratios=[5, 1.6, 5])
+    n = np.shape(mc_rmse)[1]
+    ticks = _tick_names(n, coords)
+    fig = plt.figure(figsize=(12 if n == 6 else 12 + 0.8 * (n - 6), 4.8))
+    gs = fig.add_gridspec(1, 3, width_ratios=[5, 1.6, 5 if n == 6 else n - 1])
     a1, az, aq = fig.add_subplot(gs[0]), fig.add_subplot(gs[1]), fig.add_subplot(gs[2])
     beta_tune, beta_dense = np.asarray(beta_tune, float), np.asarray(beta_dense, float)
     lo = min(np.min(beta_tune), np.min(beta_dense), 1.0)
@@ -352,9 +398,11 @@ def validation_figure(path: Path, beta_tune, beta_dense, mc_rmse, mc_max) -> Non
     a1.grid(alpha=0.3, which="both")
     mc_rmse, mc_max = np.asarray(mc_rmse, float), np.asarray(mc_max, float)
     ok = np.isfinite(mc_rmse).all(axis=1)
-    for ax, cols, unit in ((az, [0], "m"), (aq, [1, 2, 3, 4, 5], "rad")):
+    for ax, cols, unit in ((az, [0], "m"), (aq, list(range(1, n)), "rad")):
         if ok.any():
-            ax.boxplot([mc_rmse[ok, j] for j in cols], tick_labels=[_COORD_NAMES[j] for j in cols])
+            ax.boxplot([mc_rmse[ok, j] for j in cols], tick_labels=[ticks[j] for j in cols])
+            if n != 6:
+                ax.tick_params(axis="x", labelrotation=30)
             ax.plot(np.arange(1, len(cols) + 1), np.nanmax(mc_max[ok][:, cols], axis=0), "v", color="C3",
                     label="largest |error| over the runs")  # fmt: skip
             ax.set_yscale("log")

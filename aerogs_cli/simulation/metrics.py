@@ -18,7 +18,7 @@ def count_switches(active: np.ndarray) -> int:
 
 @dataclass(frozen=True)
 class RunMetrics:
-    """Attributes: rmse, max_error (6,) in m / rad; effort mean ||u||^2 (N^2 mixed);
+    """Attributes: rmse, max_error (n,) in m / rad; effort mean ||u||^2 (N^2 mixed);
     total_variation mean |du|/dt summed over inputs (N/s mixed); saturated_time s;
     compute_us mean and p99 controller time per step, us; switches, unique_clusters;
     peak_thrust N; peak_joint_torque N m."""
@@ -53,5 +53,5 @@ def run_metrics(r: SimulationResult) -> RunMetrics:
         switches=count_switches(active) if has_clusters else 0,
         unique_clusters=int(len(np.unique(active))) if has_clusters else 0,
         peak_thrust=float(r.rotor_thrust.max()),
-        peak_joint_torque=float(np.abs(r.u[:, 4:6]).max()),
+        peak_joint_torque=float(np.abs(r.u[:, 4:]).max()) if r.u.shape[1] > 4 else 0.0,
     )

@@ -10,10 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.config import HoldRef, ScenarioConfig, SineRef, WaypointsRef
+from ..core.errors import InputError
+from ..design.schedule import BODY, PAPER_JOINTS
 
-__all__ = ["COORDS", "reference", "payload_at", "payload_switch_times"]
+__all__ = ["COORDS", "reference", "references", "payload_at", "payload_switch_times"]
 
-COORDS = ("z", "phi", "theta", "psi", "eps1", "eps2")
+#: The paper airframe's coordinates.
+COORDS = BODY + PAPER_JOINTS
 
 
 def _one(ref, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -39,10 +42,35 @@ def _one(ref, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     raise TypeError(f"unknown reference {ref!r}")
 
 
-def reference(scenario: ScenarioConfig, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``q_des, qd_des, qdd_des`` at times ``t`` (n,), each of shape (n, 6)."""
+def references(scenario: ScenarioConfig, joints: tuple[str, ...] = PAPER_JOINTS) -> list:
+    """The reference of each coordinate ``z, phi, theta, psi, joints``: an arm joint's
+    ``[scenario.joints]`` entry, else ``eps1``/``eps2`` for the first two arm joints, else
+    hold at 0.
+
+    Raises
+    ------
+    InputError
+        ``[scenario.joints]`` names a joint the airframe does not have.
+    """
+    unknown = [j for j in scenario.joints if j not in joints]
+    if unknown:
+        raise InputError(f"scenario.joints.{unknown[0]}: not an arm joint of the airframe (its arm joints: {', '.join(joints)})")
+    out = [getattr(scenario, c) for c in BODY]
+    for i, name in enumerate(joints):
+        if name in scenario.joints:
+            out.append(scenario.joints[name])
+        elif i < len(PAPER_JOINTS):
+            out.append(getattr(scenario, PAPER_JOINTS[i]))
+        else:
+            out.append(HoldRef())
+    return out
+
+
+def reference(scenario: ScenarioConfig, t, joints: tuple[str, ...] = PAPER_JOINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``q_des, qd_des, qdd_des`` at times ``t`` (k,), each of shape (k, n) for the arm
+    joints ``joints`` (:func:`references`)."""
     t = np.atleast_1d(np.asarray(t, float))
-    parts = [_one(getattr(scenario, c), t) for c in COORDS]
+    parts = [_one(r, t) for r in references(scenario, joints)]
     return tuple(np.stack([p[i] for p in parts], axis=1) for i in range(3))  # type: ignore[return-value]
 
 

@@ -32,9 +32,10 @@ from ..core.errors import DivergenceError, InputError
 from ..core.registry import Registry
 from ..design.online import ControlLaw, FlightController
 from ..airframe import as_airframe
+from ..design.schedule import PAPER_JOINTS
 from .scenario import payload_at, reference
 
-__all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "divergence", "simulate", "simulate_batch", "ENGINES",
+__all__ = ["SimulationResult", "BatchInputs", "batch_inputs", "disturbance_vector", "divergence", "simulate", "simulate_batch", "ENGINES",
            "Engine"]
 
 
@@ -45,12 +46,12 @@ class SimulationResult:
     Attributes
     ----------
     t : (n,) s
-    q, qd, q_des, qd_des : (n, 6)
-    u : (n, 6)  inputs as applied, N and N m
-    Q : (n, 6)  generalised force B(q) u at t_i, N and N m
-    disturbance : (n, 6)  external generalised force on [t_i, t_i+1)
+    q, qd, q_des, qd_des : (n, dof)  (dof = 4 + arm joints; 6 for the paper)
+    u : (n, dof)  inputs as applied, N and N m
+    Q : (n, dof)  generalised force B(q) u at t_i, N and N m
+    disturbance : (n, dof)  external generalised force on [t_i, t_i+1)
     payload, payload_declared : (n, 4)
-    rotor_thrust : (n, 4) N
+    rotor_thrust : (n, rotors) N
     neighbors : (n, k) int; weights : (n, k)
     saturated : (n,) bool
     compute_time : (n,) s  controller + actuation wall time per step (per scenario in a batch)
@@ -123,12 +124,12 @@ class BatchInputs:
     dt_c, h : float
         Control period and RK4 step, s.
     t : (n,) s
-    q_des, qd_des, qdd_des : (B, n + 1, 6)
+    q_des, qd_des, qdd_des : (B, n + 1, dof)
         References (one extra row for the last divergence check).
     pay_true, pay_decl : (B, n, 4)
-    dist : (n, 6)
-    noise_q, noise_qd : (B, n, 6)
-    x_q, x_qd : (B, 6)
+    dist : (n, dof)
+    noise_q, noise_qd : (B, n, dof)
+    x_q, x_qd : (B, dof)
         Initial state.
     """
 
@@ -149,8 +150,26 @@ class BatchInputs:
     x_qd: np.ndarray
 
 
-def batch_inputs(scenarios: list[ScenarioConfig], cfg: SimulateConfig, noise_seeds: list[int]) -> BatchInputs:
-    """References, payloads, disturbance, seeded noise and initial states of a batch."""
+def disturbance_vector(cfg: SimulateConfig, n: int) -> np.ndarray:
+    """``simulate.disturbance`` for ``n`` coordinates, (n,): all zeros stand for none at any n.
+
+    Raises
+    ------
+    InputError
+        A non-zero disturbance with other than ``n`` values.
+    """
+    d = np.asarray(cfg.disturbance, float)
+    if len(d) == n:
+        return d
+    if not np.any(d):
+        return np.zeros(n)
+    raise InputError(f"simulate.disturbance: {len(d)} values for an airframe with n = {n} coordinates")
+
+
+def batch_inputs(scenarios: list[ScenarioConfig], cfg: SimulateConfig, noise_seeds: list[int],
+                 joints: tuple[str, ...] = PAPER_JOINTS) -> BatchInputs:  # fmt: skip
+    """References, payloads, disturbance, seeded noise and initial states of a batch, for
+    an airframe with the arm joints ``joints`` (the paper's by default)."""
     B = len(scenarios)
     durations = {round(s.duration * cfg.control_rate) for s in scenarios}
     if len(durations) != 1:
@@ -161,23 +180,24 @@ def batch_inputs(scenarios: list[ScenarioConfig], cfg: SimulateConfig, noise_see
     h = dt_c / sub
     t = np.arange(n) * dt_c
 
-    refs = [reference(s, np.r_[t, n * dt_c]) for s in scenarios]
-    q_des = np.stack([r[0] for r in refs])  # (B, n + 1, 6): one extra row for the last check
+    refs = [reference(s, np.r_[t, n * dt_c], joints) for s in scenarios]
+    q_des = np.stack([r[0] for r in refs])  # (B, n + 1, dof): one extra row for the last check
     qd_des = np.stack([r[1] for r in refs])
     qdd_des = np.stack([r[2] for r in refs])
     pay_true = np.stack([payload_at(s, t) for s in scenarios])  # (B, n, 4)
     pay_decl = np.stack([payload_at(s, t, lag=cfg.declared_lag, mass_scale=cfg.declared_mass_scale) for s in scenarios])
-    dist = np.zeros((n, 6))
+    dof = q_des.shape[-1]
+    dist = np.zeros((n, dof))
     if cfg.disturbance_end > cfg.disturbance_start:
-        dist[(t >= cfg.disturbance_start) & (t < cfg.disturbance_end)] = cfg.disturbance
-    noise_q = np.empty((B, n, 6))
-    noise_qd = np.empty((B, n, 6))
+        dist[(t >= cfg.disturbance_start) & (t < cfg.disturbance_end)] = disturbance_vector(cfg, dof)
+    noise_q = np.empty((B, n, dof))
+    noise_qd = np.empty((B, n, dof))
     for b, seed in enumerate(noise_seeds):
         rng = np.random.default_rng(seed)
-        noise_q[b] = rng.standard_normal((n, 6)) * cfg.noise_q
-        noise_qd[b] = rng.standard_normal((n, 6)) * cfg.noise_qd
+        noise_q[b] = rng.standard_normal((n, dof)) * cfg.noise_q
+        noise_qd[b] = rng.standard_normal((n, dof)) * cfg.noise_qd
     x_q = q_des[:, 0].copy()
-    x_qd = np.stack([qd_des[b, 0] if s.initial == "reference" else np.zeros(6) for b, s in enumerate(scenarios)])
+    x_qd = np.stack([qd_des[b, 0] if s.initial == "reference" else np.zeros(dof) for b, s in enumerate(scenarios)])
     return BatchInputs(n, sub, dt_c, h, t, q_des, qd_des, qdd_des, pay_true, pay_decl, dist, noise_q, noise_qd, x_q, x_qd)
 
 
@@ -189,7 +209,7 @@ def divergence(i: int, dt_c: float, q: np.ndarray, qd: np.ndarray, err: np.ndarr
     t_next = (i + 1) * dt_c
     return DivergenceError(
         f"simulation diverged at t = {t_next:.3f} s (error {e[worst]:.3g} in coordinate {worst}; "
-        f"last finite state q = {np.array2string(last[:6], precision=3)})",
+        f"last finite state q = {np.array2string(last[: len(q)], precision=3)})",
         time=t_next,
         state=last,
     )
@@ -244,11 +264,11 @@ def simulate_batch(
     """
     if not isinstance(controller, ControlLaw):
         raise TypeError(f"{type(controller).__name__} is not a ControlLaw (no batch(q, qd, q_des, qd_des, qdd_des, payload))")
-    inp = batch_inputs(scenarios, cfg, noise_seeds)
+    af = as_airframe(model)
+    inp = batch_inputs(scenarios, cfg, noise_seeds, tuple(af.names[4:]))
     impl = ENGINES.get(engine or getattr(cfg, "engine", "python"))
     if impl is not None and impl.supports(controller):
         return impl.run(model, controller, inp, cfg, k=k, T=T, progress=progress)
-    af = as_airframe(model)
     B = len(scenarios)
     n, dt_c, sub, h, t = inp.n, inp.dt_c, inp.sub, inp.h, inp.t
     q_des, qd_des, qdd_des = inp.q_des, inp.qd_des, inp.qdd_des
@@ -263,7 +283,7 @@ def simulate_batch(
     pay_changed[:, 1:] = (pay_true[:, 1:] != pay_true[:, :-1]).any(axis=2)
     x_q, x_qd = inp.x_q.copy(), inp.x_qd.copy()
 
-    log_q, log_qd, log_u, log_Q = (np.zeros((B, n, 6)) for _ in range(4))
+    log_q, log_qd, log_u, log_Q = (np.zeros((B, n, af.n)) for _ in range(4))
     log_thrust = np.zeros((B, n, af.rotors.count))
     log_nb = np.zeros((B, n, k), dtype=np.int64)
     log_w = np.zeros((B, n, k))

@@ -31,9 +31,11 @@ def build(ctx: Context) -> StageOutput:
     K = len(c["counts"])
     box_mode = str(s.attrs["velocity"]) == "box"
     from ..airframe import airframe
+    from ..design.schedule import bind_envelope
 
     af = airframe(cfg)
-    box = VelocityBox(af, s["q"], s["payload"], cfg.envelope.rates) if box_mode else None
+    env = bind_envelope(cfg.envelope, af)
+    box = VelocityBox(af, s["q"], s["payload"], tuple(env.rates)) if box_mode else None
     ctx.report("bound", 0, 3)
     lb = local_bounds(s["M"], N_b, labels, c["M_hat"], N_hat_b, percentile=b.percentile, nominal=b.nominal, box=box)
     ctx.report("bound", 1, 3)
@@ -52,7 +54,7 @@ def build(ctx: Context) -> StageOutput:
     lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
                             samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
-    common = dict(model=af, envelope=cfg.envelope, batch=b.calibration_batch, seed=b.calibration_seed,
+    common = dict(model=af, envelope=env, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
     run = dict(executor=ctx.executor, n_jobs=b.n_jobs, **levels)
     clusters = dict(common, lookup=lookup, M_hat=c["M_hat"], N_hat_b=N_hat_b, nominal_scale=lb.nominal_scale,

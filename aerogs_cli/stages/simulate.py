@@ -8,7 +8,6 @@ from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
 from ..laws.registry import CONTROLLERS, engine_for
-from ..validation.envelope import NAMES, UNITS
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 if TYPE_CHECKING:
@@ -52,15 +51,18 @@ def thrust_deviation_rms(res, model) -> float:
     return float(np.sqrt(np.mean((res.u[:, 0] - m_total * af.g) ** 2)))
 
 
-def comparison_rows(results: dict[str, RunMetrics | str], extras: dict[str, dict] | None = None) -> list[dict]:
+def comparison_rows(results: dict[str, RunMetrics | str], extras: dict[str, dict] | None = None,
+                    coords: tuple[str, ...] | None = None) -> list[dict]:  # fmt: skip
     """One row per controller: metrics, or the divergence message.
 
     ``extras[name]`` adds values per controller: ``thrust_dev_rms`` (N) and
     ``scheduled`` (whether cluster switches apply; they do not to one global model or
-    to computed torque, whose rows show "-").
+    to computed torque, whose rows show "-").  ``coords``: the coordinate names (the
+    paper's ``z, phi, theta, psi, eps1, eps2`` by default).
     """
     from ..simulation import COORDS
 
+    COORDS = COORDS if coords is None else tuple(coords)  # noqa: N806
     rows = []
     for name, m in results.items():
         row = {"controller": name}
@@ -93,8 +95,8 @@ def comparison_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def comparison_markdown(rows: list[dict]) -> str:
-    head = ["controller", "eps1 RMSE [rad]", "eps2 RMSE [rad]", "z RMSE [m]", "max attitude err [rad]",
+def comparison_markdown(rows: list[dict], joints: tuple[str, ...] = ("eps1", "eps2")) -> str:
+    head = ["controller", *(f"{j} RMSE [rad]" for j in joints), "z RMSE [m]", "max attitude err [rad]",
             "thrust deviation from hover, RMS [N]", "total variation of u [N/s, N m/s]", "saturated [s]",
             "compute [us/step]", "top-1 switches", "unique clusters"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -103,7 +105,7 @@ def comparison_markdown(rows: list[dict]) -> str:
             lines.append(f"| {r['controller']} | {r['status']} |" + " |" * (len(head) - 2))
             continue
         att = max(r["max_phi"], r["max_theta"], r["max_psi"])
-        cells = [r["controller"], f"{r['rmse_eps1']:.4g}", f"{r['rmse_eps2']:.4g}", f"{r['rmse_z']:.3g}", f"{att:.3g}",
+        cells = [r["controller"], *(f"{r['rmse_' + j]:.4g}" for j in joints), f"{r['rmse_z']:.3g}", f"{att:.3g}",
                  f"{r['thrust_dev_rms']:.3g}", f"{r['total_variation']:.4g}", f"{r['saturated_s']:.3g}",
                  f"{r['compute_us']:.3g}", str(r["switches"]), str(r["unique_clusters"])]  # fmt: skip
         lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
@@ -132,16 +134,21 @@ def build(ctx: Context) -> StageOutput:
     from ..core.errors import InputError
     from ..simulation.scenario import payload_at, reference
 
+    from ..airframe import airframe
+    from ..design.schedule import bind_envelope
+
     cfg, sim = ctx.cfg, ctx.cfg.simulate
+    af = airframe(cfg)
+    joints, coords = tuple(af.names[4:]), tuple(af.names)
     # the envelope the design covers (declared in the config that made samples.h5), checked
     # on the reference before flying
-    env = design_envelope(_declared_envelope(ctx.input("sample")))
+    env = design_envelope(bind_envelope(_declared_envelope(ctx.input("sample")), af))
     dt = 1.0 / sim.control_rate
     t_ref = np.arange(int(round(cfg.scenario.duration * sim.control_rate))) * dt
-    q_r, qd_r, _ = reference(cfg.scenario, t_ref)
+    q_r, qd_r, _ = reference(cfg.scenario, t_ref, joints)
     sched_ref = schedule_vector(q_r, qd_r, payload_at(cfg.scenario, t_ref))
     out_ref = time_outside(env, sched_ref, dt)
-    for text in waypoint_overshoots(cfg.scenario):
+    for text in waypoint_overshoots(cfg.scenario, None if af.kind == "paper" else joints):
         ctx.warn(text)
     if out_ref.any():
         text = f"the scenario leaves the envelope the design covers ({env.source}): {describe(env, sched_ref, dt)}"
@@ -151,14 +158,14 @@ def build(ctx: Context) -> StageOutput:
     primary = sim.controller
     bc, res, m = _run(ctx, primary)
     compared: dict[str, RunMetrics | str] = {primary: m}
-    extras = {primary: {"thrust_dev_rms": thrust_deviation_rms(res, cfg.model), "scheduled": CONTROLLERS[primary].switching}}
+    extras = {primary: {"thrust_dev_rms": thrust_deviation_rms(res, af), "scheduled": CONTROLLERS[primary].switching}}
     if sim.comparison:
         for name in sim.compare:
             if name == primary:
                 continue
             try:
                 bc_i, res_i, compared[name] = _run(ctx, name)
-                extras[name] = {"thrust_dev_rms": thrust_deviation_rms(res_i, cfg.model),
+                extras[name] = {"thrust_dev_rms": thrust_deviation_rms(res_i, af),
                                 "scheduled": CONTROLLERS[name].switching}  # fmt: skip
             except DivergenceError as exc:
                 compared[name] = f"diverged at t = {exc.time:.2f} s"
@@ -175,7 +182,7 @@ def build(ctx: Context) -> StageOutput:
         "qd": Dataset(res.qd, "m/s, rad/s", "true velocities at t"),
         "q_des": Dataset(res.q_des, "m, rad", "reference"),
         "qd_des": Dataset(res.qd_des, "m/s, rad/s", "reference velocity"),
-        "u": Dataset(res.u, "N, N m", "inputs [T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2] as applied, held until the next row"),
+        "u": Dataset(res.u, "N, N m", f"inputs [T_sum, tau_x, tau_y, tau_z, {', '.join('tau_' + j for j in joints)}] as applied, held until the next row"),
         "Q": Dataset(res.Q, "N, N m", "generalised force B(q) u at t"),
         "disturbance": Dataset(res.disturbance, "N, N m", "external generalised force on [t_i, t_i+1)"),
         "payload": Dataset(res.payload, "kg, m, m, m", "true payload [m_p, a, b, c]"),
@@ -188,12 +195,12 @@ def build(ctx: Context) -> StageOutput:
         "compute_time": Dataset(res.compute_time, "s", "controller + actuation wall time per step", volatile=True),
         "rmse": Dataset(m.rmse, "m, rad", "RMSE per coordinate"),
         "max_error": Dataset(m.max_error, "m, rad", "max |error| per coordinate"),
-        "envelope/low": Dataset(env.low, ", ".join(UNITS), "covered envelope, lower bound per schedule coordinate"),
-        "envelope/high": Dataset(env.high, ", ".join(UNITS), "covered envelope, upper bound per schedule coordinate"),
+        "envelope/low": Dataset(env.low, ", ".join(env.units), "covered envelope, lower bound per schedule coordinate"),
+        "envelope/high": Dataset(env.high, ", ".join(env.units), "covered envelope, upper bound per schedule coordinate"),
         "envelope/time_outside_reference": Dataset(out_ref, "s", "time the reference spends outside, per schedule coordinate"),
         "envelope/time_outside": Dataset(out_flown, "s", f"time the flown states spend outside (a margin of {margin:g} of each range allowed)"),
     }
-    rows = comparison_rows(compared, extras)
+    rows = comparison_rows(compared, extras, coords)
     for name, mm in compared.items():
         if not isinstance(mm, str):
             datasets[f"compare/{name}/rmse"] = Dataset(mm.rmse, "m, rad", f"RMSE per coordinate ({name})")
@@ -215,14 +222,14 @@ def build(ctx: Context) -> StageOutput:
         "comparison_csv": comparison_csv(rows),
         "thrust_deviation_rms": extras[primary]["thrust_dev_rms"],
         "envelope_source": env.source,
-        "envelope_names": list(NAMES),
+        "envelope_names": list(env.names),
         "envelope_time_outside_reference": float(out_ref.max()),
         "envelope_time_outside": float(out_flown.max()),
     }
     summary = [
         ("controller", f"{primary}: {bc.note}"),
         ("RMSE z [m] / phi, theta, psi [rad]", f"{m.rmse[0]:.3g} / " + ", ".join(f"{v:.3g}" for v in m.rmse[1:4])),
-        ("RMSE eps1 / eps2 [rad]", f"{m.rmse[4]:.4g} / {m.rmse[5]:.4g}"),
+        (f"RMSE {' / '.join(joints)} [rad]", " / ".join(f"{v:.4g}" for v in m.rmse[4:])),
         ("top-1 switches / unique clusters", f"{m.switches} / {m.unique_clusters}" if has_clusters else "n/a"),
         ("peak rotor thrust / joint torque", f"{m.peak_thrust:.1f} N / {m.peak_joint_torque:.2f} N m"),
         ("saturated time", f"{m.saturated_time:.3f} s"),
@@ -233,23 +240,26 @@ def build(ctx: Context) -> StageOutput:
     for name, mm in compared.items():
         if name != primary:
             summary.append((f"compare: {name}", mm if isinstance(mm, str) else
-                            f"RMSE eps1/eps2 {mm.rmse[4]:.4g}/{mm.rmse[5]:.4g} rad, {mm.compute_us:.3g} us/step"))  # fmt: skip
+                            f"RMSE {'/'.join(joints)} {'/'.join(f'{v:.4g}' for v in mm.rmse[4:])} rad, "
+                            f"{mm.compute_us:.3g} us/step"))  # fmt: skip
     switch_times = payload_switch_times(cfg.scenario)
     payloads = [[e.mass, *e.dims] for e in cfg.scenario.payload]
     ok = {n: mm for n, mm in compared.items() if not isinstance(mm, str)}
     figures = {
-        "tracking.png": lambda p: tracking_figure(p, res.t, res.q, res.q_des, switch_times, primary, payloads=payloads),
-        "rmse.png": lambda p: rmse_figure(p, list(ok), [mm.rmse for mm in ok.values()]),
+        "tracking.png": lambda p: tracking_figure(p, res.t, res.q, res.q_des, switch_times, primary, payloads=payloads,
+                                                  names=coords, units=tuple(af.units)),
+        "rmse.png": lambda p: rmse_figure(p, list(ok), [mm.rmse for mm in ok.values()], coords=coords),
     }
     if has_clusters:
         s_art = ctx.input("sample")
-        lo, hi = (np.asarray(s_art.attrs[k], float)[8] for k in ("schedule_low", "schedule_high"))
-        cluster_mass = lo + ctx.input("cluster")["schedule_centroids"][:, 8] * (hi - lo)  # members' mean payload, kg
+        slot = len(np.asarray(s_art.attrs["schedule_low"])) - 4  # m_p
+        lo, hi = (np.asarray(s_art.attrs[k], float)[slot] for k in ("schedule_low", "schedule_high"))
+        cluster_mass = lo + ctx.input("cluster")["schedule_centroids"][:, slot] * (hi - lo)  # members' mean payload, kg
         figures["clusters.png"] = lambda p: clusters_figure(p, res.t, active, switch_times, m.switches, m.unique_clusters,
                                                             weights=res.weights, cluster_mass=cluster_mass,
                                                             payloads=res.payload)  # fmt: skip
     if len(compared) > 1:
-        md = comparison_markdown(rows)
+        md = comparison_markdown(rows, joints)
         figures["comparison.md"] = lambda p: p.write_text(md)
         figures["comparison.csv"] = lambda p: p.write_text(attrs["comparison_csv"])
     return StageOutput(datasets=datasets, attrs=attrs, seed=sim.noise_seed, summary=summary, figures=figures,

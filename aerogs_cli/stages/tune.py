@@ -23,7 +23,10 @@ def build(ctx: Context) -> StageOutput:
     gm, ga = b["gamma_m"], b["gamma_a"]
     K = len(gm)
     M_hat = nominal_inertia(c["M_hat"], b["nominal_scale"])
-    problem = make_problem(t, gm, ga, effort_weight(M_hat, formulation))
+    from ..airframe import airframe
+
+    coords = tuple(airframe(ctx.cfg).names)  # where [tune.gains]' per-coordinate bounds go
+    problem = make_problem(t, gm, ga, effort_weight(M_hat, formulation), coordinates=coords)
     key = hashlib.sha256(
         (config_to_json(t) + b.content_sha256 + c.content_sha256).encode()
     ).hexdigest()
@@ -37,7 +40,7 @@ def build(ctx: Context) -> StageOutput:
     # one global model (K = 1, bounds.h5 global/*) for the comparison controller: same GA, own seed
     M_glob = nominal_inertia(b["global/M_hat"], b["global/nominal_scale"])
     t1 = t.model_copy(update={"seed": t.seed + GLOBAL_SEED_OFFSET, "n_jobs": 1})
-    p1 = make_problem(t1, b["global/gamma_m"], b["global/gamma_a"], effort_weight(M_glob, formulation))
+    p1 = make_problem(t1, b["global/gamma_m"], b["global/gamma_a"], effort_weight(M_glob, formulation), coordinates=coords)
     res1 = tune(t1, p1)
     cert1 = certified_mu(p1, res1.Kp, res1.Kd)
     mu1 = cert1.upper
@@ -107,7 +110,8 @@ SPEC = register(
     StageSpec(
         name="tune",
         filename="gains.h5",
-        sections=("tune",),
+        # the airframe: only its coordinate names, for [tune.gains]
+        sections=("tune", "model", "airframe"),
         ignore=("tune.n_jobs", "tune.chunk"),
         inputs=("cluster", "bound"),
         build=build,

@@ -15,6 +15,7 @@ def build(ctx: Context) -> StageOutput:
     from ..plots.figures import validation_figure
     from ..design.sampling import envelope_states
     from ..validation.checks import dense_beta, mc_scenarios, monte_carlo, verdict
+    from ..airframe import airframe
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
     design = design_of(s, c, b, g)  # the design, read once: every constant below is its
@@ -30,9 +31,10 @@ def build(ctx: Context) -> StageOutput:
     sc = cfg.scheduler
     built = design.controller("scheduled", cfg)
     law = built.controller
-    states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
+    from ..design.schedule import bind_envelope
+
+    states = envelope_states(bind_envelope(cfg.envelope, airframe(cfg)), v.envelope_samples, v.envelope_seed)
     grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
-    from ..airframe import airframe
 
     cov = envelope_coverage(airframe(cfg), states, law.lookup, law.design, c["M_hat"],
                             c["N_hat_velocity"] if design.gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
@@ -43,7 +45,7 @@ def build(ctx: Context) -> StageOutput:
     from ..validation.coverage import FlownBounds
 
     go = design.gravity_online
-    flown = FlownBounds(cfg.model, c["M_hat"], c["N_hat_velocity"] if go else c["N_hat"],
+    flown = FlownBounds(airframe(cfg), c["M_hat"], c["N_hat_velocity"] if go else c["N_hat"],
                         b["nominal_scale"], gm, ga, str(b.attrs["formulation"]), go)  # fmt: skip
     mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor, flown=flown)
     fs = _flown_summary(mc, 1.0 / cfg.simulate.control_rate)
@@ -118,7 +120,7 @@ def build(ctx: Context) -> StageOutput:
         (f"envelope coverage ({v.envelope_samples:,} test states, {sc.lookup} lookup)",
          f"inside both bounds {100 * cov.coverage_inside:.2f} %; mu < 1 at actual sizes: top-1 {100 * cov.coverage_mu:.2f} %, blended {100 * cov.coverage_mu_blend:.2f} %"),
         ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {rep.mc_diverged}"),
-        ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
+        ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:], 50):.4g} / {pct(mc.rmse[:, 4:], 95):.4g}"),
         ("MC max joint error / body error", f"{jmax:.4g} rad / " + _body_error(mc)),
         ("MC max saturated fraction", f"{100 * satmax:.2f} %"),
         ("flown states inside both bounds of the cluster used (MC time)", fs["text"]),
@@ -132,7 +134,8 @@ def build(ctx: Context) -> StageOutput:
     ]
     report = _report(identity, rep.checks, summary, mc, cov)
     figures = {
-        "validation.png": lambda p: validation_figure(p, beta_t, db.beta_dense, mc.rmse, mc.max_error),
+        "validation.png": lambda p: validation_figure(p, beta_t, db.beta_dense, mc.rmse, mc.max_error,
+                                                            coords=tuple(airframe(cfg).names)),
         "validation.md": lambda p: p.write_text(report),
     }
     return StageOutput(datasets=datasets, attrs=attrs, seed=v.mc_seed, summary=summary,

@@ -3,7 +3,7 @@
 1. **Dense beta.**  The closed-form mu of every cluster on a frequency grid
    ``dense_factor`` times denser than tune's (log points and resonance points), then
    the general structured-singular-value routine (D-scale upper bound, power-iteration
-   lower bound with its destabilising Delta) on the full 12 x 12 interconnection at the
+   lower bound with its destabilising Delta) on the full 2n x 2n interconnection (12 x 12 for the paper) at the
    cluster's ``n_critical`` highest local maxima.  ``beta_dense`` is one over the larger
    of the two peaks; the two computations must agree.
 2. **Envelope coverage** with the scheduler's own lookup, on fresh test states over the
@@ -65,7 +65,7 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
                            n_res=max(1, n_res) * dense_factor, n_peaks=max(n_peaks, n_critical), rtol=1e-4)  # fmt: skip
     # local maxima of the dense closed-form curve: the critical frequencies to recheck
     w = np.geomspace(w_min, w_max, n_grid * dense_factor)
-    a, b = pd_blocks(Kp, Kd, T, w)  # (K, nw, 6)
+    a, b = pd_blocks(Kp, Kd, T, w)  # (K, nw, n)
     curve = mu_two_block(gm[:, None], ga_scaled[:, None], a, b)  # (K, nw)
     up = np.empty(K)
     lo = np.empty(K)
@@ -77,14 +77,15 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
         top = loc[np.argsort(c[loc])[::-1][:n_critical]] if len(loc) else np.array([int(np.argmax(c))])
         freqs = np.unique(np.r_[w[top], cp.w_lower[k]])
         ak, bk = pd_blocks(Kp[k], Kd[k], T, freqs)
-        Gk = interconnection(ak, bk, gm[k], ga_scaled[k])  # (nf, 12, 12)
+        Gk = interconnection(ak, bk, gm[k], ga_scaled[k])  # (nf, 2 n, 2 n)
+        nd = Gk.shape[-1] // 2
         best_u, best_l, best_w, best_r = -1.0, -1.0, np.nan, np.nan
         for j, wk in enumerate(freqs):
-            r = mu_bounds(Gk[j], (6, 6))
+            r = mu_bounds(Gk[j], (nd, nd))
             best_u = max(best_u, r.upper)
             if r.lower > best_l:
                 best_l, best_w = r.lower, wk
-                best_r = abs(np.linalg.det(np.eye(12) - Gk[j] @ r.delta))
+                best_r = abs(np.linalg.det(np.eye(2 * nd) - Gk[j] @ r.delta))
         up[k], lo[k], wc[k], res[k] = best_u, best_l, best_w, best_r
     return cp.lower, cp.upper, cp.w_lower, up, lo, wc, res
 
@@ -125,13 +126,22 @@ def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[Scenar
     config's ``[scenario]``, so that validation does not depend on the mission flown.
     Run i draws from its own generator ``seed + i``: payload mass uniform on
     ``[0, mass_max]`` and dimensions uniform on the envelope's ranges, before and after
-    a switch at half time; per joint a sine whose amplitude lies in
-    ``[mc_amplitude_min, joint range]`` and whose peak rate stays inside the envelope's
-    joint rate.
+    a switch at half time; per arm joint (in the airframe's order) a sine about 0 whose
+    amplitude lies in ``[mc_amplitude_min, largest inside the joint's range]`` (about the
+    range's middle when 0 is outside it) and whose peak rate stays inside the joint's rate
+    bound.  The paper's joints are ``eps1``, ``eps2``; other airframes' go in
+    ``[scenario.joints]`` by name.
     """
-    e, base = cfg.envelope, ScenarioConfig()
+    from ..airframe import airframe
+    from ..design.schedule import PAPER_JOINTS, bind_envelope
+
+    af = airframe(cfg)
+    e, base = bind_envelope(cfg.envelope, af), ScenarioConfig()
     lo, hi = np.asarray(e.dims_low, float), np.asarray(e.dims_high, float)
-    jlim = min(abs(e.joint_low), abs(e.joint_high))
+    joints = tuple(af.names[4:])
+    by_name = joints != PAPER_JOINTS
+    centre = [0.0 if jl <= 0.0 <= jh else 0.5 * (jl + jh) for jl, jh in zip(e.joint_low, e.joint_high)]
+    half = [min(-jl, jh) if c == 0.0 else 0.5 * (jh - jl) for c, jl, jh in zip(centre, e.joint_low, e.joint_high)]
     out = []
     for i in range(n):
         rng = np.random.default_rng(seed + i)
@@ -141,19 +151,21 @@ def mc_scenarios(cfg: Config, n: int, duration: float, seed: int) -> list[Scenar
             d = lo + rng.uniform(size=3) * (hi - lo)
             loads.append(PayloadEvent(t=j * duration / 2, mass=m, dims=tuple(float(x) for x in d)))
         refs = {}
-        for name in ("eps1", "eps2"):
+        for j, name in enumerate(joints):
+            jlim = float(half[j])
             amp = float(rng.uniform(min(cfg.validation.mc_amplitude_min, jlim), jlim))
-            w_max = e.joint_rate / amp if amp > 0 else 1.0
+            w_max = float(e.joint_rate[j]) / amp if amp > 0 else 1.0
             refs[name] = SineRef(amplitude=amp, frequency=float(rng.uniform(0.2 * w_max, w_max)),
-                                 phase=float(rng.uniform(0, 2 * np.pi)))  # fmt: skip
-        out.append(base.model_copy(update=dict(duration=duration, payload=tuple(loads), **refs)))
+                                 phase=float(rng.uniform(0, 2 * np.pi)), offset=float(centre[j]))  # fmt: skip
+        update = dict(joints=refs) if by_name else refs
+        out.append(base.model_copy(update=dict(duration=duration, payload=tuple(loads), **update)))
     return out
 
 
 @dataclass(frozen=True)
 class MonteCarlo:
-    """Attributes (N runs): rmse, max_error (N, 6); diverged (N,) bool; diverged_at (N,) s;
-    saturated_time (N,) s; payload (N, 2, 4); amplitude, frequency, phase (N, 2); with
+    """Attributes (N runs): rmse, max_error (N, n); diverged (N,) bool; diverged_at (N,) s;
+    saturated_time (N,) s; payload (N, 2, 4); amplitude, frequency, phase (N, m) per arm joint; with
     flown bounds: flown_steps, flown_outside, flown_longest (N,) control steps of the run, of
     them outside both bounds of the cluster the law used, longest consecutive stretch
     outside (NaN for a diverged run; None without flown bounds)."""
@@ -222,8 +234,9 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
     shared = dict(model=airframe(cfg), controller=built.controller, sim_cfg=sim_cfg, k=max(built.k, 1), T=built.T,
                   flown=flown)  # fmt: skip
     executor = executor if executor is not None else LocalExecutor()
-    rmse = np.full((n, 6), np.nan)
-    mx = np.full((n, 6), np.nan)
+    af = shared["model"]
+    rmse = np.full((n, af.n), np.nan)
+    mx = np.full((n, af.n), np.nan)
     sat = np.full(n, np.nan)
     div_at = np.full(n, np.nan)
     fl = np.full((3, n), np.nan)
@@ -239,9 +252,12 @@ def monte_carlo(cfg: Config, built, scenarios: list[ScenarioConfig], n_jobs: int
         if progress is not None:
             progress("validate: Monte Carlo", done, n)
     pay = np.array([[[e.mass, *e.dims] for e in sc.payload] for sc in scenarios]).reshape(n, 2, 4)
-    amp = np.array([[sc.eps1.amplitude, sc.eps2.amplitude] for sc in scenarios]).reshape(n, 2)
-    freq = np.array([[sc.eps1.frequency, sc.eps2.frequency] for sc in scenarios]).reshape(n, 2)
-    ph = np.array([[sc.eps1.phase, sc.eps2.phase] for sc in scenarios]).reshape(n, 2)
+    from ..simulation.scenario import references
+
+    m = af.n - 4
+    sines = [references(sc, tuple(af.names[4:]))[4:] for sc in scenarios]
+    amp, freq, ph = (np.array([[getattr(r, f, np.nan) for r in rs] for rs in sines], float).reshape(n, m)
+                     for f in ("amplitude", "frequency", "phase"))  # fmt: skip
     cols = (fl[0], fl[1], fl[2]) if flown is not None else (None, None, None)
     return MonteCarlo(rmse, mx, np.isfinite(div_at), div_at, sat, pay, amp, freq, ph, *cols)
 
@@ -376,7 +392,7 @@ def verdict(rules: ValidateConfig, beta_tune, dense: DenseBeta, coverage, mc: Mo
           f"<= {v.max_diverged}", "validation.max_diverged", f"{n_diverged} Monte Carlo runs diverged (allowed {v.max_diverged})")
     if finished.any():
         err = np.asarray(mc.max_error)[finished]
-        jmax = float(np.nanmax(err[:, 4:6]))
+        jmax = float(np.nanmax(err[:, 4:])) if err.shape[1] > 4 else 0.0
         bmax = float(np.nanmax(err[:, 0:4]))
         zmax, amax = float(np.nanmax(err[:, 0])), float(np.nanmax(err[:, 1:4]))
         satmax = float(np.nanmax(mc.saturated_time[finished])) / v.mc_duration

@@ -377,7 +377,7 @@ class FlownBounds:
     """What the certificate of the cluster the law used at a step covers: its nominal model
     and calibrated bounds (arrays of shape (K, ...), the bound stage's own)."""
 
-    model: ModelConfig
+    model: object  # an Airframe (or a ModelConfig: the paper's)
     M_hat: np.ndarray
     N_hat_b: np.ndarray
     nominal_scale: np.ndarray
@@ -389,9 +389,9 @@ class FlownBounds:
 
 def flown_inside(bounds: FlownBounds, q: np.ndarray, qd: np.ndarray, payload: np.ndarray, clusters: np.ndarray) -> np.ndarray:
     """Per flown step: is the true model error inside *both* calibrated bounds of the cluster
-    the law used (``clusters``, the top-1 of each step)?  ``q``, ``qd`` (n, 6), ``payload``
+    the law used (``clusters``, the top-1 of each step)?  ``q``, ``qd`` (k, n), ``payload``
     (n, 4): the true state and payload."""
-    schedule = np.concatenate([q[:, 4:6], qd, payload], axis=1)
+    schedule = np.concatenate([q[:, 4:], qd, payload], axis=1)
     st = EnvelopeStates(schedule=schedule, q=q, qd=qd, payload=payload)
     k = np.asarray(clusters, dtype=np.int64)
     dm, da = state_uncertainty(bounds.model, st, k, bounds.M_hat, bounds.N_hat_b, bounds.nominal_scale,

@@ -5,7 +5,8 @@ their certificate say nothing about a 3 kg payload when the heaviest sampled one
 1 kg, nor about a joint at 2.5 rad or turning at 6 rad/s.  :func:`design_envelope` gives
 the covered box of the schedule vector
 ``[eps1, eps2, z_dot, phi_dot, theta_dot, psi_dot, eps1_dot, eps2_dot, m_p, a, b, c]``
-(the only place that says where it comes from: the design's declared ``[envelope]``);
+(any airframe: ``[joints, q_dot, m_p, a, b, c]``; the only place that says where it comes
+from: the design's declared ``[envelope]``);
 :func:`time_outside` measures
 each coordinate's time outside that box along a trajectory.
 """
@@ -18,11 +19,14 @@ import numpy as np
 
 from ..core.config import EnvelopeConfig, ScenarioConfig, WaypointsRef
 from ..core.errors import InputError
+from ..design.sampling import SCHEDULE_NAMES, SCHEDULE_UNITS
+from ..design.schedule import Envelope as BoundEnvelope, as_envelope
 
 __all__ = ["NAMES", "UNITS", "Envelope", "design_envelope", "time_outside", "describe", "waypoint_overshoots"]
 
-NAMES = ("eps1", "eps2", "z_dot", "phi_dot", "theta_dot", "psi_dot", "eps1_dot", "eps2_dot", "m_p", "a", "b", "c")
-UNITS = ("rad", "rad", "m/s", "rad/s", "rad/s", "rad/s", "rad/s", "rad/s", "kg", "m", "m", "m")
+#: The paper airframe's schedule names and units (any airframe: the box's own ``names``).
+NAMES = SCHEDULE_NAMES
+UNITS = SCHEDULE_UNITS
 
 
 @dataclass(frozen=True)
@@ -31,36 +35,40 @@ class Envelope:
 
     Attributes
     ----------
-    low, high : ndarray, shape (12,)
-        Bounds per coordinate (SI units, :data:`UNITS`).
+    low, high : ndarray, shape (2 n,)
+        Bounds per coordinate (SI units, :attr:`units`).
     source : str
         Where the box comes from (for the report).
+    names, units : tuple of str, length 2 n
+        The schedule variables (the paper's :data:`NAMES` by default).
     """
 
     low: np.ndarray
     high: np.ndarray
     source: str
+    names: tuple = NAMES
+    units: tuple = UNITS
 
 
-def design_envelope(envelope: EnvelopeConfig) -> Envelope:
-    """The box a design covers: its declared flight envelope (joint range, rates, payloads).
+def design_envelope(envelope: EnvelopeConfig | BoundEnvelope) -> Envelope:
+    """The box a design covers: its declared flight envelope (joint ranges, rates, payloads).
 
     Parameters
     ----------
-    envelope : EnvelopeConfig
+    envelope : EnvelopeConfig or the envelope bound to the airframe (:func:`aerogs_cli.design.schedule.bind_envelope`)
         The design's ``[envelope]`` (from its artifacts' recorded config).  The payload's
         dimensions are checked against ``[dims_low, dims_high]`` when it holds something.
     """
-    from ..design.sampling import envelope_ranges
-
-    low, high = envelope_ranges(envelope)
+    env = as_envelope(envelope)
+    low, high = env.ranges()
     low = low.copy()
-    low[9:12] = envelope.dims_low
-    return Envelope(low=low, high=high, source="the design's declared [envelope]")
+    low[-3:] = env.dims_low
+    return Envelope(low=low, high=high, source="the design's declared [envelope]", names=env.layout.names,
+                    units=env.layout.units)  # fmt: skip
 
 
 def _outside(env: Envelope, schedule: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per step and coordinate: below the box, above the box (both ``(n, 12)`` bool).
+    """Per step and coordinate: below the box, above the box (both ``(k, 2 n)`` bool).
 
     The comparison is against the declared bounds themselves (a state equal to a bound is
     inside, also on a zero-width range such as a zero rate limit), widened by ``margin``
@@ -72,9 +80,12 @@ def _outside(env: Envelope, schedule: np.ndarray, margin: float) -> tuple[np.nda
     tol = margin * (env.high - env.low)
     below = schedule < env.low - tol
     above = schedule > env.high + tol
-    holding = (schedule[:, 8] > 0)[:, None]
-    below[:, 9:12] &= holding
-    above[:, 9:12] &= holding
+    w = schedule.shape[1]
+    if w != len(env.low):
+        raise InputError(f"schedule vectors of {w} variables against an envelope of {len(env.low)}")
+    holding = (schedule[:, w - 4] > 0)[:, None]
+    below[:, w - 3 :] &= holding
+    above[:, w - 3 :] &= holding
     return below, above
 
 
@@ -83,7 +94,7 @@ def time_outside(env: Envelope, schedule: np.ndarray, dt: float, margin: float =
 
     Parameters
     ----------
-    schedule : ndarray, shape (n, 12)
+    schedule : ndarray, shape (k, 2 n)
         One row per step of length ``dt`` (s).
     margin : float
         Tolerance as a fraction of each coordinate's range (default 0: the declared box;
@@ -91,7 +102,7 @@ def time_outside(env: Envelope, schedule: np.ndarray, dt: float, margin: float =
 
     Returns
     -------
-    ndarray, shape (12,)
+    ndarray, shape (2 n,)
     """
     below, above = _outside(env, schedule, margin)
     return (below | above).sum(axis=0) * dt
@@ -115,30 +126,33 @@ def describe(env: Envelope, schedule: np.ndarray, dt: float, margin: float = 0.0
     """
     below, above = _outside(env, schedule, margin)
     parts = []
-    for j in range(len(NAMES)):
+    for j in range(len(env.names)):
         for mask, word, bound, pick in ((above[:, j], "above", env.high[j], np.max),
                                         (below[:, j], "below", env.low[j], np.min)):  # fmt: skip
             if not mask.any():
                 continue
             b, v = _pair(float(bound) + 0.0, float(pick(schedule[mask, j])) + 0.0)  # + 0.0: no "-0"
-            parts.append(f"{NAMES[j]} {word} {b} {UNITS[j]} for {mask.sum() * dt:.3g} s (reaches {v})")
+            parts.append(f"{env.names[j]} {word} {b} {env.units[j]} for {mask.sum() * dt:.3g} s (reaches {v})")
     text = "; ".join(parts)
     if text and margin > 0:
         text += f" (beyond a margin of {margin:g} of each range)"
     return text
 
 
-def waypoint_overshoots(scenario: ScenarioConfig) -> list[str]:
+def waypoint_overshoots(scenario: ScenarioConfig, joints: tuple[str, ...] | None = None) -> list[str]:
     """Warnings for cubic waypoint references that leave the range of their waypoints.
 
     A clamped cubic spline through ``z = 1, 1.5, 1.5`` reaches 1.588 m between the two
     equal waypoints; ``shape = "monotone"`` never leaves the waypoints' range.
     """
-    from ..simulation.scenario import COORDS, _one
+    from ..simulation.scenario import COORDS, _one, references
 
+    coords = COORDS if joints is None else COORDS[:4] + tuple(joints)
+    refs = references(scenario) if joints is None else references(scenario, tuple(joints))
     out = []
-    for name in COORDS:
-        ref = getattr(scenario, name)
+    for i, (name, ref) in enumerate(zip(coords, refs)):
+        if joints is not None and i >= 4 and name not in scenario.joints and i - 4 < 2:
+            name = ("eps1", "eps2")[i - 4]  # the key the reference came from
         if not isinstance(ref, WaypointsRef) or ref.shape != "cubic":
             continue
         v = np.asarray(ref.values, float)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, Field, model_validator
+from pydantic import AfterValidator, Field, Strict, model_validator
 
 from ..registry import CONTROLLERS
 from .plant import HALF_PI
@@ -80,6 +80,12 @@ class ScenarioConfig(Section):
         s.
     z, phi, theta, psi, eps1, eps2 : reference
         One reference per coordinate (m or rad): ``hold``, ``sine`` or ``waypoints``.
+        ``eps1`` and ``eps2`` are the paper's joints: for a URDF airframe, its first and
+        second arm joint.
+    joints : table of arm joint name to reference
+        References of a URDF airframe's arm joints by name (as ``aerogs airframe`` lists
+        them); a joint named here ignores ``eps1``/``eps2``, an arm joint past the second
+        that is not named holds 0.
     payload : list of PayloadEvent
         Payload schedule; the first event must be at t = 0.
     initial : {"reference", "rest"}
@@ -93,6 +99,7 @@ class ScenarioConfig(Section):
     psi: Reference = HoldRef()
     eps1: Reference = SineRef(amplitude=HALF_PI, frequency=1.0)
     eps2: Reference = SineRef(amplitude=HALF_PI, frequency=1.0)
+    joints: dict[Annotated[str, Strict(), Field(min_length=1, max_length=200)], Reference] = {}
     payload: tuple[PayloadEvent, ...] = (
         PayloadEvent(t=0.0, mass=0.1, dims=(0.1, 0.02, 0.02)),
         PayloadEvent(t=10.0, mass=0.5, dims=(0.4, 0.05, 0.05)),
@@ -143,8 +150,10 @@ class SimulateConfig(Section):
         The declared payload switches this long after the true one, s.
     declared_mass_scale : float
         Declared payload mass = scale * true mass.
-    disturbance : tuple of 6 floats
-        Constant external generalised force added on [disturbance_start, disturbance_end), N and N m.
+    disturbance : tuple of n floats
+        Constant external generalised force added on [disturbance_start, disturbance_end),
+        N and N m, one per coordinate ``[z, phi, theta, psi, joints]`` (6 for the paper;
+        all zeros stand for none at any n).
     disturbance_start, disturbance_end : float
         s.
     computed_torque_wn : float
@@ -175,7 +184,7 @@ class SimulateConfig(Section):
     delay_steps: Annotated[Whole, Field(ge=0, le=10**6)] = 0
     declared_lag: Seconds = 0.0
     declared_mass_scale: Annotated[NonNeg, Field(le=1e3)] = 1.0
-    disturbance: tuple[Force, Force, Force, Force, Force, Force] = (0.0,) * 6
+    disturbance: tuple[Force, ...] = (0.0,) * 6
     disturbance_start: Seconds = 0.0
     disturbance_end: Seconds = 0.0
     computed_torque_wn: Annotated[Pos, Field(le=1e5)] = 20.0
@@ -197,6 +206,8 @@ class SimulateConfig(Section):
             raise ValueError("plant_rate must be a whole multiple of control_rate")
         if self.disturbance_end < self.disturbance_start:
             raise ValueError("disturbance_end must not be before disturbance_start")
+        if len(self.disturbance) < 5:
+            raise ValueError(f"disturbance: {len(self.disturbance)} values; one per coordinate (n >= 5, 6 for the paper)")
         return self
 
 

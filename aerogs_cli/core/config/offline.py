@@ -5,27 +5,35 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, Strict, field_validator, model_validator
+
+from ..errors import InputError
 
 from ..registry import BIAS_MODELS, FORMULATIONS
 from .types import Jobs, Length, NonNeg, Pos, Real, Seed, Whole, Section
 
 __all__ = [
     "SampleConfig", "ElbowConfig", "ClusterConfig", "BoundConfig", "Weight", "SchedulerConfig", "Gain",
-    "TuneConfig"
+    "GainBounds", "TuneConfig"
 ]
 
 
 class SampleConfig(Section):
     """The training grid of the ``sample`` stage (paper section 4.1, refined).
 
-    The joint grid spans the envelope's joint range.  Payloads are the empty gripper once,
-    then every non-zero mass with every dimension set.
+    The joint points span the envelope's joint ranges: a regular grid for one or two arm
+    joints, a seeded space-filling design for three or more.  Payloads are the empty
+    gripper once, then every non-zero mass with every dimension set.
 
     Attributes
     ----------
     joint_grid : int
-        Points per joint angle on the regular grid over the envelope's joint range.
+        Points per joint angle on the regular grid over the envelope's joint range
+        (airframes with at most two arm joints).
+    joint_points : int
+        Joint configurations of the space-filling design (scrambled Sobol points, seeded
+        by ``seed``) for airframes with three or more arm joints, where a grid would have
+        ``joint_grid^m`` points; a power of two keeps the design balanced.
     masses : list of float
         Payload masses, kg.  ``0`` is the empty gripper, sampled once (its dimensions do
         not matter and are stored as zero).  The default is denser at light payloads,
@@ -42,10 +50,11 @@ class SampleConfig(Section):
     n_velocities : int
         Velocity vectors per configuration (``vectors`` only).
     seed : int
-        Seed of the velocity draw (``vectors`` only).
+        Seed of the velocity draw (``vectors`` only) and of the space-filling design.
     """
 
     joint_grid: Annotated[Whole, Field(ge=2, le=1000)] = 21
+    joint_points: Annotated[Whole, Field(ge=2, le=10**6)] = 512
     masses: tuple[Annotated[NonNeg, Field(le=1e3)], ...] = (
         0.0, 0.01, 0.025, 0.05, 0.075, 0.1, 0.14, 0.19, 0.25, 0.32, 0.4, 0.5, 0.62, 0.75, 0.87, 1.0,
     )  # fmt: skip
@@ -222,9 +231,11 @@ class SchedulerConfig(Section):
         ``dynamics``: the same vote in a key of what moves the dynamics: the joint angles,
         and the square roots of the payload mass and central inertias (velocities are
         left out: the bounds cover the velocity box).
-    weights : tuple of 12 floats
+    weights : tuple of 2 n floats
         Per-variable weights of the normalised schedule vector
-        ``[eps1, eps2, z_dot, phi_dot, theta_dot, psi_dot, eps1_dot, eps2_dot, m_p, a, b, c]``.
+        ``[eps1, eps2, z_dot, phi_dot, theta_dot, psi_dot, eps1_dot, eps2_dot, m_p, a, b, c]``
+        (any airframe: ``[joints, q_dot, m_p, a, b, c]``, 2 n values); equal weights (the
+        default) stand for equal weights at any n.
     eps : float
         Added to each distance before inverting it (eq. 19).
     n_candidates : int
@@ -235,20 +246,7 @@ class SchedulerConfig(Section):
 
     k_neighbors: Annotated[Whole, Field(ge=1, le=1000)] = 4
     lookup: Literal["dynamics", "samples", "centroids"] = "dynamics"
-    weights: tuple[Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight] = (
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-        1.0,
-    )
+    weights: tuple[Weight, ...] = (1.0,) * 12
     eps: Annotated[Pos, Field(le=1e3)] = 1e-6
     n_candidates: Annotated[Whole, Field(ge=1, le=10**5)] = 24
 
@@ -256,10 +254,28 @@ class SchedulerConfig(Section):
     def _check(self):
         if not any(w > 0 for w in self.weights):
             raise ValueError("at least one schedule weight must be positive")
+        if len(self.weights) < 10 or len(self.weights) % 2:
+            raise ValueError(f"weights: {len(self.weights)} values; a schedule vector has 2 n (12 for the paper's n = 6)")
         return self
 
 
 Gain = Annotated[Pos, Field(le=1e9)]
+
+
+class GainBounds(Section):
+    """One coordinate's gain ranges (``[tune.gains]``); a key left out takes the section's
+    ``kp_bounds`` or ``kd_bounds``."""
+
+    kp: tuple[Gain, Gain] | None = None
+    kd: tuple[Gain, Gain] | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        for name in ("kp", "kd"):
+            b = getattr(self, name)
+            if b is not None and not b[0] < b[1]:
+                raise ValueError(f"{name}: low must be below high")
+        return self
 
 
 class TuneConfig(Section):
@@ -272,7 +288,12 @@ class TuneConfig(Section):
         ``nsga2``: NSGA-II (pymoo) over (rmse, effort) with mu as a constraint; the final
         point is the Pareto point of smallest J.
     kp_bounds, kd_bounds : (float, float)
-        Gain ranges, searched in log space (1/s^2, 1/s).
+        Gain ranges of every coordinate, searched in log space (1/s^2, 1/s).
+    gains : table of coordinate name to :class:`GainBounds`
+        Per-coordinate gain ranges (``z``, ``phi``, ``theta``, ``psi`` and the arm joints
+        by name, as ``aerogs airframe`` lists them; ``eps1``, ``eps2`` for the paper), e.g.
+        ``[tune.gains] psi = { kp = [1.0, 500.0] }``; a coordinate not listed takes
+        ``kp_bounds`` and ``kd_bounds``.
     T : float
         Derivative filter time constant, s.
     e_tol : float
@@ -313,6 +334,7 @@ class TuneConfig(Section):
     method: Literal["ga", "nsga2"] = "ga"
     kp_bounds: tuple[Gain, Gain] = (10.0, 3000.0)
     kd_bounds: tuple[Gain, Gain] = (1.0, 200.0)
+    gains: dict[Annotated[str, Strict(), Field(min_length=1, max_length=200)], GainBounds] = {}
     T: Annotated[Pos, Field(le=10.0)] = 0.01
     e_tol: Annotated[Pos, Field(le=1e6)] = 0.1
     beta_min: Annotated[Pos, Field(le=1e3)] = 1.0
@@ -348,3 +370,19 @@ class TuneConfig(Section):
         if self.elite >= self.population:
             raise ValueError("elite must be smaller than population")
         return self
+
+    def axis_bounds(self, coordinates: tuple[str, ...]) -> tuple[tuple, tuple]:
+        """``(kp, kd)``: one ``(low, high)`` pair per coordinate of ``coordinates``.
+
+        Raises
+        ------
+        InputError
+            ``gains`` names a coordinate the airframe does not have.
+        """
+        unknown = [c for c in self.gains if c not in coordinates]
+        if unknown:
+            raise InputError(f"tune.gains.{unknown[0]}: not a coordinate of the airframe (its coordinates: {', '.join(coordinates)})")
+        rows = [self.gains.get(c, GainBounds()) for c in coordinates]
+        kp = tuple(self.kp_bounds if r.kp is None else r.kp for r in rows)
+        kd = tuple(self.kd_bounds if r.kd is None else r.kd for r in rows)
+        return kp, kd

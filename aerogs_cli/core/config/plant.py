@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 from typing import Annotated
 
-from pydantic import Field, model_validator
+from pydantic import Field, Strict, model_validator
 
 from .types import Length, Mass, NonNeg, Pos, Real, Section
 
-__all__ = ["ModelConfig", "HALF_PI", "EnvelopeConfig"]
+__all__ = ["ModelConfig", "HALF_PI", "JointRange", "EnvelopeConfig"]
 
 
 class ModelConfig(Section):
@@ -62,6 +62,26 @@ class ModelConfig(Section):
 
 HALF_PI = math.pi / 2
 
+Angle = Annotated[Real, Field(ge=-math.pi, le=math.pi)]
+Rate = Annotated[NonNeg, Field(le=100.0)]
+
+
+class JointRange(Section):
+    """One arm joint's envelope (``[envelope.joints]``); a key left out takes the
+    section's ``joint_low``, ``joint_high`` or ``joint_rate``.
+
+    Attributes
+    ----------
+    low, high : float
+        Joint range, rad (m for a prismatic joint).
+    rate : float
+        Bound on the joint's |rate|, rad/s (m/s).
+    """
+
+    low: Angle | None = None
+    high: Angle | None = None
+    rate: Rate | None = None
+
 
 class EnvelopeConfig(Section):
     """The flight envelope the design must cover: one declaration read by every stage.
@@ -78,9 +98,14 @@ class EnvelopeConfig(Section):
     Attributes
     ----------
     joint_low, joint_high : float
-        Range of both joint angles, rad.
+        Range of every arm joint angle, rad (the paper's eps1 and eps2).
     joint_rate : float
-        Bound on ``|eps1_dot|``, ``|eps2_dot|``, rad/s (both signs).
+        Bound on every arm joint's |rate| (``|eps1_dot|``, ``|eps2_dot|``), rad/s.
+    joints : table of joint name to :class:`JointRange`
+        Per-joint ranges and rate bounds of a URDF airframe's arm joints (names as in
+        ``aerogs airframe``); a joint not listed takes ``joint_low``, ``joint_high`` and
+        ``joint_rate``.  A name that is not an arm joint of the airframe is refused when
+        the envelope is bound to it (:mod:`aerogs_cli.design.schedule`).
     body_rate : float
         Bound on ``|phi_dot|``, ``|theta_dot|``, ``|psi_dot|``, rad/s.  Default 0.5 rad/s:
         the vehicle holds its horizontal position, so attitude moves only to reject the
@@ -98,9 +123,9 @@ class EnvelopeConfig(Section):
         Payload dimension ranges along link 2's axes, m.
     """
 
-    joint_low: Annotated[Real, Field(ge=-math.pi, le=math.pi)] = -HALF_PI
-    joint_high: Annotated[Real, Field(ge=-math.pi, le=math.pi)] = HALF_PI
-    joint_rate: Annotated[NonNeg, Field(le=100.0)] = HALF_PI
+    joint_low: Angle = -HALF_PI
+    joint_high: Angle = HALF_PI
+    joint_rate: Rate = HALF_PI
     body_rate: Annotated[NonNeg, Field(le=100.0)] = 0.5
     z_rate: Annotated[NonNeg, Field(le=100.0)] = 0.5
     attitude: Annotated[Real, Field(ge=0, le=0.5)] = 0.1
@@ -108,6 +133,7 @@ class EnvelopeConfig(Section):
     empty_fraction: Annotated[Real, Field(ge=0, lt=1)] = 0.0625
     dims_low: tuple[Length, Length, Length] = (0.1, 0.02, 0.02)
     dims_high: tuple[Length, Length, Length] = (0.6, 0.08, 0.08)
+    joints: dict[Annotated[str, Strict(), Field(min_length=1, max_length=200)], JointRange] = {}
 
     @model_validator(mode="after")
     def _check(self):
@@ -115,7 +141,17 @@ class EnvelopeConfig(Section):
             raise ValueError("joint_low must be below joint_high")
         if any(h < lo for lo, h in zip(self.dims_low, self.dims_high)):
             raise ValueError("dims_high must not be below dims_low")
+        for name in self.joints:
+            lo, hi, _ = self.joint_range(name)
+            if not lo < hi:
+                raise ValueError(f"joints.{name}: low ({lo:g}) must be below high ({hi:g})")
         return self
+
+    def joint_range(self, name: str) -> tuple[float, float, float]:
+        """``(low, high, rate)`` of the arm joint ``name``: its ``joints`` entry, else the section's."""
+        r = self.joints.get(name, JointRange())
+        return (self.joint_low if r.low is None else r.low, self.joint_high if r.high is None else r.high,
+                self.joint_rate if r.rate is None else r.rate)  # fmt: skip
 
     @property
     def rates(self) -> tuple[float, ...]:

@@ -11,7 +11,7 @@ from .offline import BoundConfig, ClusterConfig, ElbowConfig, SampleConfig, Sche
 from .plant import EnvelopeConfig, ModelConfig
 from .types import Section
 
-__all__ = ["Config", "sample_count"]
+__all__ = ["Config", "sample_count", "arm_joint_count"]
 
 
 # --------------------------------------------------------------------------------------
@@ -42,11 +42,13 @@ class Config(Section):
     @model_validator(mode="after")
     def _consistent(self):
         # checks across sections (each message starts with the field it names)
-        n = sample_count(self.sample)
-        if self.elbow.k_max > n:
+        m = arm_joint_count(self)
+        n = sample_count(self.sample, m) if m is not None else None
+        how = "joint_grid^2" if m == 2 else f"joint_grid^{m}" if m is not None and m < 3 else "joint_points"
+        if n is not None and self.elbow.k_max > n:
             raise ValueError(f"elbow.k_max: {self.elbow.k_max} is more than the {n} samples of [sample]"
-                             " (joint_grid^2 x payloads, x n_velocities for vector sampling)")  # fmt: skip
-        if self.cluster.k != "elbow" and self.cluster.k > n:
+                             f" ({how} x payloads, x n_velocities for vector sampling)")  # fmt: skip
+        if n is not None and self.cluster.k != "elbow" and self.cluster.k > n:
             raise ValueError(f"cluster.k: {self.cluster.k} is more than the {n} samples of [sample]")
         k = self.elbow.k_min if self.cluster.k == "elbow" else self.cluster.k
         if self.scheduler.k_neighbors > k:
@@ -61,7 +63,17 @@ class Config(Section):
         return self
 
 
-def sample_count(s: SampleConfig) -> int:
-    """Samples of the ``sample`` grid (before invalid ones are dropped)."""
+def arm_joint_count(cfg: Config) -> int | None:
+    """Arm joints of the config's airframe when the config alone says (2 for the paper's, the
+    length of ``airframe.joints`` when given), else None (the URDF decides)."""
+    if cfg.airframe.kind == "paper":
+        return 2
+    return None if cfg.airframe.joints is None else len(cfg.airframe.joints)
+
+
+def sample_count(s: SampleConfig, m: int = 2) -> int:
+    """Samples of the ``sample`` grid for ``m`` arm joints (before invalid ones are dropped):
+    ``joint_grid^m`` joint points for ``m <= 2``, ``joint_points`` for more."""
     payloads = sum(1 if m == 0.0 else len(s.dimensions) for m in s.masses)
-    return s.joint_grid**2 * payloads * (s.n_velocities if s.velocity == "vectors" else 1)
+    joints = s.joint_grid**m if m <= 2 else s.joint_points
+    return joints * payloads * (s.n_velocities if s.velocity == "vectors" else 1)

@@ -17,7 +17,7 @@ __all__ = ["Normalized", "NORMALIZED"]
 
 
 def sqrtm_spd(A: np.ndarray) -> np.ndarray:
-    """Symmetric square root of a batch of SPD matrices, (..., 6, 6)."""
+    """Symmetric square root of a batch of SPD matrices, (..., n, n)."""
     lam, V = np.linalg.eigh(A)
     return np.einsum("...ij,...j,...kj->...ik", V, np.sqrt(lam), V)
 
@@ -45,7 +45,7 @@ class Normalized(Formulation):
     def blended_loop(self, M_b, Kp_q, Kd_q, Minv):
         L = sqrtm_spd(M_b)
         Linv = np.linalg.inv(L)
-        return Linv @ Kp_q @ Linv, Linv @ Kd_q @ Linv, L @ Minv @ L - np.eye(6), L @ Minv
+        return Linv @ Kp_q @ Linv, Linv @ Kd_q @ Linv, L @ Minv @ L - np.eye(Minv.shape[-1]), L @ Minv
 
     def effort_weight(self, M_hat):
         return M_hat

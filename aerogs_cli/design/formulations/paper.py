@@ -21,7 +21,7 @@ class Paper(Formulation):
     """The paper's formulation (see the module docstring)."""
 
     def delta_m_norm(self, pieces: MemberPieces, scale: np.ndarray) -> np.ndarray:
-        P = scale[:, None, None] * pieces.Minv_M_hat - np.eye(6)
+        P = scale[:, None, None] * pieces.Minv_M_hat - np.eye(pieces.Minv_M_hat.shape[-1])
         return np.linalg.norm(P, ord=2, axis=(1, 2))
 
     def additive_map(self, Minv, R):
@@ -38,7 +38,7 @@ class Paper(Formulation):
 
     def blended_loop(self, M_b, Kp_q, Kd_q, Minv):
         Mbinv = np.linalg.inv(M_b)
-        return Mbinv @ Kp_q, Mbinv @ Kd_q, Minv @ M_b - np.eye(6), Minv
+        return Mbinv @ Kp_q, Mbinv @ Kd_q, Minv @ M_b - np.eye(Minv.shape[-1]), Minv
 
     def effort_weight(self, M_hat):
         return M_hat @ M_hat

@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 
 from ...core.config import TuneConfig
+from ...core.errors import InputError
 from ...execution import Executor, LocalExecutor
 from .checkpoint import Checkpoints
 from .ga import BatchGA, GAResult, MaxGenerations, with_stability
@@ -54,7 +55,7 @@ class TuneResult:
 
     Attributes
     ----------
-    Kp, Kd : ndarray, shape (K, 6)
+    Kp, Kd : ndarray, shape (K, n)
     final : Evaluation
         Objectives re-evaluated on :data:`FINAL_GRID`, arrays of shape (K,).
     history : ndarray, shape (n_gen + 1, K)
@@ -70,14 +71,26 @@ class TuneResult:
     resumed_chunks: int
 
 
-def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, grid: dict | None = None) -> TuningProblem:
-    """The tuning problem of ``cfg`` for clusters with the given bounds and effort weights."""
+def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, grid: dict | None = None,
+                 coordinates: tuple[str, ...] | None = None) -> TuningProblem:  # fmt: skip
+    """The tuning problem of ``cfg`` for clusters with the given bounds and effort weights.
+
+    ``coordinates`` (the airframe's ``n`` coordinate names) places ``[tune.gains]``'s
+    per-coordinate bounds (:meth:`TuneConfig.axis_bounds`); without them every
+    coordinate takes ``kp_bounds`` and ``kd_bounds``.
+    """
     g = dict(n_grid=cfg.n_grid, n_res=cfg.n_resonance, n_peaks=cfg.n_peaks, w_min=cfg.w_min, w_max=cfg.w_max)
     if grid:
         g.update(grid)
+    if coordinates is None:
+        if cfg.gains:
+            raise InputError("tune.gains: per-coordinate gain bounds need the airframe's coordinate names")
+        kp, kd = cfg.kp_bounds, cfg.kd_bounds
+    else:
+        kp, kd = cfg.axis_bounds(tuple(coordinates))
     return TuningProblem(
         gamma_m, gamma_a, W,
-        kp_bounds=cfg.kp_bounds, kd_bounds=cfg.kd_bounds, T=cfg.T, e_tol=cfg.e_tol,
+        kp_bounds=kp, kd_bounds=kd, T=cfg.T, e_tol=cfg.e_tol,
         beta_min=cfg.beta_min, horizon=cfg.horizon, a1=cfg.a1, a2=cfg.a2, a3=cfg.a3,
         reference_wn=cfg.reference_wn, grid=g, margin=cfg.search_margin,
     )  # fmt: skip
@@ -205,7 +218,7 @@ def _dense(problem: TuningProblem) -> TuningProblem:
 
 
 def final_evaluation(problem: TuningProblem, X: np.ndarray) -> Evaluation:
-    """Objectives of one candidate per cluster (K, 12) on the dense :data:`FINAL_GRID`."""
+    """Objectives of one candidate per cluster (K, 2 n) on the dense :data:`FINAL_GRID`."""
     return _dense(problem).evaluate(X[:, None]).take(np.zeros(len(X), dtype=int))
 
 
@@ -214,11 +227,11 @@ def final_choice(problem: TuningProblem, population: np.ndarray) -> tuple[np.nda
 
     Parameters
     ----------
-    population : ndarray, shape (K, p, 12)
+    population : ndarray, shape (K, p, 2 n)
 
     Returns
     -------
-    X : ndarray, shape (K, 12)
+    X : ndarray, shape (K, 2 n)
     final : Evaluation with arrays of shape (K,)
     """
     dense = _dense(problem)

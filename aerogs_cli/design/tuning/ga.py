@@ -32,9 +32,9 @@ SEED_WN = (5.0, 10.0, 20.0, 40.0)
 SEED_ZETA = (1.0, 2.0)
 
 
-def seed_candidates() -> np.ndarray:
-    """The structured initial candidates, shape (8, 12): ``[ln Kp x 6, ln Kd x 6]``."""
-    return np.array([np.r_[[np.log(w * w)] * 6, [np.log(2 * z * w)] * 6] for z in SEED_ZETA for w in SEED_WN])
+def seed_candidates(n: int = 6) -> np.ndarray:
+    """The structured initial candidates, shape (8, 2 n): ``[ln Kp x n, ln Kd x n]``."""
+    return np.array([np.r_[[np.log(w * w)] * n, [np.log(2 * z * w)] * n] for z in SEED_ZETA for w in SEED_WN])
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ class GAResult:
 
     Attributes
     ----------
-    X : ndarray, shape (k, 12)
+    X : ndarray, shape (k, 2 n)
         Best genes ``[ln Kp, ln Kd]``.
     best : Evaluation
         Its objectives, arrays of shape (k,).
@@ -61,7 +61,7 @@ class GAResult:
         Best J after each generation (row 0: initial population).
     n_evaluations : int
         Candidate evaluations per cluster.
-    population : ndarray, shape (k, p, 12)
+    population : ndarray, shape (k, p, 2 n)
         The final population (best first).
     """
 
@@ -93,13 +93,13 @@ class BatchGA:
         k, p, n = problem.n_clusters, self.population, problem.n_var
         U = np.stack([r.uniform(size=(p, n)) for r in rngs]) if k else np.zeros((0, p, n))
         X = problem.xl + U * (problem.xu - problem.xl)
-        seeds = seed_candidates()
+        seeds = seed_candidates(problem.n_axes)
         m = min(len(seeds), p)
         X[:, :m] = np.clip(seeds[:m], problem.xl, problem.xu)
         return X
 
     def offspring(self, problem: TuningProblem, X: np.ndarray, J: np.ndarray, rngs) -> np.ndarray:
-        """Children (k, p - elite, 12) from parents X (k, p, 12) with fitness J (k, p)."""
+        """Children (k, p - elite, 2 n) from parents X (k, p, 2 n) with fitness J (k, p)."""
         k, p, n = X.shape
         c = p - self.elite
         half = (c + 1) // 2

@@ -24,7 +24,7 @@ class ClusterMOProblem(Problem):
     """One cluster's tuning as a pymoo problem (vectorised evaluation)."""
 
     def __init__(self, problem: TuningProblem):
-        super().__init__(n_var=12, n_obj=2, n_ieq_constr=1, xl=problem.xl, xu=problem.xu)
+        super().__init__(n_var=problem.n_var, n_obj=2, n_ieq_constr=1, xl=problem.xl, xu=problem.xu)
         self.tp = problem
 
     def _evaluate(self, x, out, *args, **kwargs):
@@ -40,7 +40,7 @@ def nsga2_tune(problem: TuningProblem, seeds: np.ndarray, population: int, gener
         sub = problem.subset(np.array([k]))
         seedpop = seed_candidates()[:population]
         rng = np.random.default_rng(int(seeds[k]))
-        init = problem.xl + rng.uniform(size=(population, 12)) * (problem.xu - problem.xl)
+        init = problem.xl + rng.uniform(size=(population, problem.n_var)) * (problem.xu - problem.xl)
         init[: len(seedpop)] = np.clip(seedpop, problem.xl, problem.xu)
         algo = NSGA2(pop_size=population, sampling=init)
         res = minimize(ClusterMOProblem(sub), algo, ("n_gen", generations), seed=int(seeds[k]), verbose=False)

@@ -1,6 +1,7 @@
 """What is optimised: the per-cluster PD tuning problem, evaluated in batches.
 
-A candidate is 12 genes, ``x = [ln Kp_1..6, ln Kd_1..6]``.  For cluster k,
+A candidate is 2 n genes, ``x = [ln Kp_1..n, ln Kd_1..n]`` (12 for the paper's n = 6),
+each within its coordinate's gain bounds.  For cluster k,
 
     J = a1 * rmse / rmse_ref_k + a2 * effort / effort_ref_k + a3 * max(0, mu - 1/beta_min)
 
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ...core.errors import InputError
 from ..formulations import formulation as _formulation
 from ...robust import peak_mu
 from .step import step_metrics
@@ -26,14 +28,24 @@ __all__ = ["Evaluation", "TuningProblem", "nominal_inertia", "effort_weight"]
 
 
 def nominal_inertia(M_hat: np.ndarray, nominal_scale: np.ndarray) -> np.ndarray:
-    """The nominal inertia that tuning and the controller use: member mean times scale, (K, 6, 6)."""
+    """The nominal inertia that tuning and the controller use: member mean times scale, (K, n, n)."""
     return np.asarray(M_hat, float) * np.asarray(nominal_scale, float)[:, None, None]
 
 
 def effort_weight(M_hat: np.ndarray, formulation: str) -> np.ndarray:
-    """``W`` (K, 6, 6) with ``tau^T tau = v^T W v``, the formulation's (e.g. ``M_hat`` for
+    """``W`` (K, n, n) with ``tau^T tau = v^T W v``, the formulation's (e.g. ``M_hat`` for
     ``normalized``, tau = R v; ``M_hat^2`` for ``paper``, tau = M_hat v)."""
     return _formulation(formulation).effort_weight(M_hat)
+
+
+def _axis_bounds(b, n: int, name: str) -> np.ndarray:
+    """Gain bounds ``(low, high)`` or one pair per coordinate -> (n, 2)."""
+    a = np.asarray(b, float)
+    if a.shape == (2,):
+        a = np.tile(a, (n, 1))
+    if a.shape != (n, 2) or not np.all(a[:, 0] < a[:, 1]) or not np.all(a > 0):
+        raise InputError(f"{name}: a positive (low, high) pair or one per coordinate ({n}), got shape {np.shape(b)}")
+    return a
 
 
 @dataclass(frozen=True)
@@ -74,9 +86,9 @@ class TuningProblem:
     ----------
     gamma_m, gamma_a : ndarray, shape (k,)
         Cluster bounds in the driving formulation (1; the formulation's ``a_units``).
-    W : ndarray, shape (k, 6, 6)
+    W : ndarray, shape (k, n, n)
         Effort weights.
-    kp_bounds, kd_bounds : (float, float)
+    kp_bounds, kd_bounds : (low, high), or one (low, high) per coordinate, shape (n, 2)
         Gain ranges, 1/s^2 and 1/s.
     T, e_tol, beta_min, horizon : float
         Derivative filter time constant (s), error tolerance, required margin, step horizon (s).
@@ -92,17 +104,15 @@ class TuningProblem:
 
     Attributes
     ----------
-    xl, xu : ndarray, shape (12,)
+    xl, xu : ndarray, shape (2 n,)
         Gene bounds (log gains).
     """
-
-    n_var = 12
 
     gamma_m: np.ndarray
     gamma_a: np.ndarray
     W: np.ndarray
-    kp_bounds: tuple[float, float]
-    kd_bounds: tuple[float, float]
+    kp_bounds: tuple
+    kd_bounds: tuple
     T: float
     e_tol: float
     beta_min: float
@@ -126,15 +136,17 @@ class TuningProblem:
             put(name, np.asarray(getattr(self, name), float))
         for name in ("T", "e_tol", "beta_min", "horizon", "a1", "a2", "a3", "reference_wn", "margin"):
             put(name, float(getattr(self, name)))
-        put("kp_bounds", tuple(float(v) for v in self.kp_bounds))
-        put("kd_bounds", tuple(float(v) for v in self.kd_bounds))
+        n = self.n_axes
+        kp, kd = (_axis_bounds(getattr(self, name), n, name) for name in ("kp_bounds", "kd_bounds"))
+        put("kp_bounds", tuple(map(tuple, kp)))
+        put("kd_bounds", tuple(map(tuple, kd)))
         put("grid", dict(self.grid))
-        put("xl", np.log(np.r_[[self.kp_bounds[0]] * 6, [self.kd_bounds[0]] * 6]))
-        put("xu", np.log(np.r_[[self.kp_bounds[1]] * 6, [self.kd_bounds[1]] * 6]))
+        put("xl", np.log(np.r_[kp[:, 0], kd[:, 0]]))
+        put("xu", np.log(np.r_[kp[:, 1], kd[:, 1]]))
         if self.rmse_ref is None or self.effort_ref is None:
             wn = self.reference_wn
-            ref_kp = np.full((len(self.gamma_m), 6), wn**2)
-            ref_kd = np.full((len(self.gamma_m), 6), 2.0 * wn)
+            ref_kp = np.full((len(self.gamma_m), n), wn**2)
+            ref_kd = np.full((len(self.gamma_m), n), 2.0 * wn)
             rmse_ref, effort_ref = step_metrics(ref_kp, ref_kd, self.T, self.horizon, self.W)
             put("rmse_ref", rmse_ref)
             put("effort_ref", effort_ref)
@@ -142,6 +154,16 @@ class TuningProblem:
     @property
     def n_clusters(self) -> int:
         return len(self.gamma_m)
+
+    @property
+    def n_axes(self) -> int:
+        """Coordinates ``n`` (the size of the effort weights)."""
+        return int(self.W.shape[-1])
+
+    @property
+    def n_var(self) -> int:
+        """Genes per candidate, ``2 n``."""
+        return 2 * self.n_axes
 
     def subset(self, idx: np.ndarray) -> "TuningProblem":
         """The problem restricted to the clusters ``idx`` (k',) (same options, same references)."""
@@ -153,12 +175,13 @@ class TuningProblem:
 
     @staticmethod
     def gains(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Genes (..., 12) -> (Kp (..., 6), Kd (..., 6))."""
+        """Genes (..., 2 n) -> (Kp (..., n), Kd (..., n))."""
         G = np.exp(X)
-        return G[..., :6], G[..., 6:]
+        n = G.shape[-1] // 2
+        return G[..., :n], G[..., n:]
 
     def evaluate(self, X: np.ndarray, stability: bool = True) -> Evaluation:
-        """Evaluate candidates ``X`` of shape (k, p, 12) (one row of candidates per cluster).
+        """Evaluate candidates ``X`` of shape (k, p, 2 n) (one row of candidates per cluster).
 
         ``stability=False`` leaves ``beta_stability`` nan (J does not use it) and skips its
         peak search; every other objective is the same.

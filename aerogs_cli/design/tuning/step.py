@@ -26,8 +26,11 @@ import numpy as np
 
 __all__ = ["closed_loop_poles", "step_metrics"]
 
-_PI, _PJ = np.triu_indices(6)
-_DIAG = np.flatnonzero(_PI == _PJ)
+
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Axis pairs ``i <= j`` of ``n`` axes and which of them are ``i == j``."""
+    pi, pj = np.triu_indices(n)
+    return pi, pj, np.flatnonzero(pi == pj)
 
 
 def closed_loop_poles(Kp: np.ndarray, Kd: np.ndarray, T: float) -> np.ndarray:
@@ -79,13 +82,13 @@ def step_metrics(
 
     Parameters
     ----------
-    Kp, Kd : ndarray, shape (..., 6)
+    Kp, Kd : ndarray, shape (..., n)
         Diagonal PD gains (1/s^2 and 1/s), positive.
     T : float
         Derivative filter time constant, s.
     horizon : float
         H, s.
-    W : ndarray, shape (..., 6, 6), optional
+    W : ndarray, shape (..., n, n), optional
         Effort weight (``tau^T tau = v^T W v``); identity when omitted.
 
     Returns
@@ -97,19 +100,20 @@ def step_metrics(
     """
     Kp = np.asarray(Kp, float)
     Kd = np.asarray(Kd, float)
-    p, Kd = _separated_poles(Kp, Kd, T)  # (..., 6, 3)
+    p, Kd = _separated_poles(Kp, Kd, T)  # (..., n, 3)
+    _PI, _PJ, _DIAG = _pairs(p.shape[-2])  # noqa: N806
     dD = 3.0 * T * p**2 + 2.0 * p + (Kp * T + Kd)[..., None]
     r_e = (T * p**2 + p + Kd[..., None]) / dD
     r_v = Kp[..., None] * (T * p**2 + p) / dD
     H = float(horizon)
-    # integrals of products of modes for the 21 axis pairs i <= j (the 6 with i == j
-    # serve the RMSE too): phi[..., pair, a, b] = int_0^H exp((p_ia + p_jb) t) dt
-    lam = p[..., _PI, :, None] + p[..., _PJ, None, :]  # (..., 21, 3, 3)
+    # integrals of products of modes for the n (n + 1) / 2 axis pairs i <= j (21 for n = 6;
+    # the n with i == j serve the RMSE too): phi[..., pair, a, b] = int_0^H exp((p_ia + p_jb) t) dt
+    lam = p[..., _PI, :, None] + p[..., _PJ, None, :]  # (..., pairs, 3, 3)
     phi = np.expm1(lam * H) / lam
     diag = phi[..., _DIAG, :, :]
-    ise = np.einsum("...ia,...ib,...iab->...i", r_e, r_e, diag).real  # (..., 6)
+    ise = np.einsum("...ia,...ib,...iab->...i", r_e, r_e, diag).real  # (..., n)
     rmse = np.sqrt(np.maximum(ise, 0.0).mean(axis=-1) / H)
-    S = np.einsum("...pa,...pb,...pab->...p", r_v[..., _PI, :], r_v[..., _PJ, :], phi).real  # (..., 21)
+    S = np.einsum("...pa,...pb,...pab->...p", r_v[..., _PI, :], r_v[..., _PJ, :], phi).real  # (..., pairs)
     if W is None:
         effort = S[..., _DIAG].sum(axis=-1) / H
     else:
