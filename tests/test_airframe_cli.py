@@ -135,11 +135,10 @@ def test_urdf_path_is_relative_to_the_config(tmp_path):
     assert res.exit_code == 0, res.output
 
 
-def test_five_dof_arm_is_described_and_run_refuses_in_one_line(tmp_path):
+def test_five_dof_arm_is_described():
+    # its design runs through every stage (docs/airframes.md); tests/test_arm_n.py runs a
+    # smaller arm of the same URDF stage by stage
     cfg = ROOT / "configs" / "borinot-arm5.toml"
     res = CliRunner().invoke(app, ["airframe", "-c", str(cfg)], env=ENV)
     assert res.exit_code == 0, res.output
     assert "n = 9 degrees of freedom" in res.output and "flying_arm_5__j_link_4_link_5" in res.output
-    res = CliRunner().invoke(app, ["run", "-c", str(cfg), "--artifacts", str(tmp_path / "a")], env=ENV)
-    assert res.exit_code == 2, res.output
-    assert "n = 9 degrees of freedom" in res.output and "Traceback" not in res.output

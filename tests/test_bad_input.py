@@ -75,6 +75,17 @@ FIELDS = [
     # [sample]
     ("sample.joint_grid", 7.5, "sample", ["sample.joint_grid", "whole number", "7.5"]),
     ("sample.joint_grid", "7", "sample", ["sample.joint_grid", "whole number", "'7'"]),
+    ("sample.joint_points", 1, "sample", ["sample.joint_points", "greater than or equal to 2"]),
+    # per-joint envelope, gains and references (any number of arm joints; the paper's are eps1, eps2)
+    ("envelope.joints", {"eps1": {"low": 0.3, "high": -0.3}}, "sample", ["envelope", "joints.eps1", "low (0.3) must be below high (-0.3)"]),
+    ("envelope.joints", {"eps1": {"low": 0.85}}, "sample", ["joints.eps1", "low (0.85) must be below high (0.8)"]),
+    ("envelope.joints", {"eps2": {"rate": -1.0}}, "sample", ["envelope.joints.eps2.rate", "greater than or equal to 0"]),
+    ("envelope.joints", {"eps1": {"high": INF}}, "sample", ["envelope.joints.eps1.high", "finite"]),
+    ("envelope.joints", {"eps1": {"low": -4.0}}, "sample", ["envelope.joints.eps1.low", "greater than or equal to -3.14"]),
+    ("envelope.joints", {"eps1": {"width": 0.3}}, "sample", ["envelope.joints.eps1.width", "unknown key"]),
+    ("tune.gains", {"psi": {"kp": [3.0, 2.0]}}, "tune", ["tune.gains.psi", "kp: low must be below high"]),
+    ("tune.gains", {"psi": {"kd": [0.0, 2.0]}}, "tune", ["tune.gains.psi.kd[0]", "greater than 0"]),
+    ("scheduler.weights", [1.0] * 11, "bound", ["scheduler", "weights: 11 values"]),
     ("sample.velocity", "grid", "sample", ["sample.velocity", "'box'", "'vectors'"]),
     ("sample.masses", [0.0, INF], "sample", ["sample.masses[1]", "finite"]),
     ("sample.dimensions", [[0.1, NAN, 0.02]], "sample", ["sample.dimensions[0][1]", "finite"]),
@@ -196,6 +207,28 @@ def test_bad_value_exits_2_with_one_line_and_touches_nothing(copy, tmp_path, key
     before = snapshot(copy, with_stat=True)
     line = assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), *fragments)
     assert str(cfg) in line
+    assert snapshot(copy, with_stat=True) == before
+
+
+# values valid on their own that do not fit the airframe (its joints, its n): refused when
+# the stage binds the config to the airframe, with the same one line, before any write
+# --------------------------------------------------------------------------------------
+
+AIRFRAME_FIELDS = [
+    ("envelope.joints", {"elbow": {"low": -0.1}}, "sample", ["envelope.joints.elbow", "not an arm joint", "eps1, eps2"]),
+    ("envelope.joints", {"elbow": {"low": -0.1}}, "validate", ["envelope.joints.elbow", "not an arm joint"]),
+    ("tune.gains", {"yaw": {"kp": [1.0, 2.0]}}, "tune", ["tune.gains.yaw", "not a coordinate", "z, phi, theta, psi, eps1, eps2"]),
+    ("scenario.joints", {"elbow": {"type": "hold"}}, "simulate", ["scenario.joints.elbow", "not an arm joint", "eps1, eps2"]),
+    ("scheduler.weights", [1.0, 2.0] + [1.0] * 12, "bound", ["scheduler.weights", "14 weights", "12 variables"]),
+    ("simulate.disturbance", [1.0] * 7, "simulate", ["simulate.disturbance", "7 values", "n = 6"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("key,value,command,fragments", AIRFRAME_FIELDS, ids=[f"{k}={v!r}"[:60] for k, v, *_ in AIRFRAME_FIELDS])
+def test_value_that_does_not_fit_the_airframe_exits_2_and_touches_nothing(copy, tmp_path, key, value, command, fragments):
+    cfg = bad_config(tmp_path / "bad.toml", key, value)
+    before = snapshot(copy, with_stat=True)
+    assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), *fragments)
     assert snapshot(copy, with_stat=True) == before
 
 

@@ -252,7 +252,7 @@ def tracking_figure(path: Path, t, q, q_des, switch_times, controller: str, payl
         fig.subplots_adjust(left=0.085, right=0.985, bottom=0.07, top=0.93, wspace=0.22, hspace=0.3)
     else:
         inch = 1.0 / height  # keep the title, legend and x labels their size in inches
-        fig.subplots_adjust(left=0.1, right=0.985, bottom=0.77 * inch, top=1.0 - 0.77 * inch, wspace=0.24, hspace=0.35)
+        fig.subplots_adjust(left=0.1, right=0.985, bottom=0.77 * inch, top=1.0 - 1.05 * inch, wspace=0.24, hspace=0.35)
     return _save(fig, path, tight=False)
 
 
@@ -409,7 +409,8 @@ def validation_figure(path: Path, beta_tune, beta_dense, mc_rmse, mc_max, coords
         ax.set_ylabel(f"per-run RMSE [{unit}] (log)")
         ax.grid(alpha=0.3, which="both", axis="y")
     if ok.any():
-        _legend_below(aq, drop=22)
+        # below the tick labels, which are turned by 30 degrees when there are more than six
+        _legend_below(aq, drop=22 if n == 6 else 22 + 0.5 * 5.5 * max(len(ticks[j]) for j in range(1, n)))
     az.set_title("Monte Carlo: z")
     aq.set_title(f"Monte Carlo: angles ({int(ok.sum())} of {len(mc_rmse)} runs finished)")
     return _save(fig, path)
