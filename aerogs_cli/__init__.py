@@ -14,7 +14,7 @@ from ._version import __version__
 
 # every plugin registers itself when its module is imported
 from . import laws, stages  # noqa: E402,F401  (stages, controllers)
-from .design import formulations  # noqa: E402,F401  (formulations, bias models)
+from .design import formulations, lookups  # noqa: E402,F401  (formulations, bias models, lookups)
 from .flight import sil  # noqa: E402,F401  (the scheduled-c controller)
 
 __all__ = ["__version__"]

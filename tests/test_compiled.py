@@ -199,10 +199,10 @@ def _boundary_tie(lookup, x):
 
     q, qd, *_, pay = x
     z = lookup.normalise(schedule_vector(q, qd, pay))
-    if lookup.lookup == "centroids":
+    if not lookup.kind.needs_samples:
         pts, lab = np.asarray(lookup.centroid_points), np.arange(lookup.n_clusters)
     else:
-        pts, lab = lookup.normalise(lookup.training_[0]), np.asarray(lookup.training_[1])
+        pts, lab = lookup.normalise(lookup.training[0]), np.asarray(lookup.training[1])
     d = np.sqrt(((z[:, None, :] - pts[None]) ** 2).sum(axis=2))
     per = np.full((len(z), lookup.n_clusters), np.inf)
     for c in range(lookup.n_clusters):
@@ -417,7 +417,7 @@ def test_packed_labels_decode_to_the_labels(K):
     labels = rng.integers(-1, K, size=1001).astype(np.int16)
     labels[:3] = [-1, K - 1, 0]
     z = np.zeros(1)
-    lk = LookupTables(mode="dynamics", k=1, eps=1e-6, n_clusters=K, key_source=z, key_low=z, key_span=z,
+    lk = LookupTables(mode="dynamics", searches="samples", k=1, eps=1e-6, n_clusters=K, key_source=z, key_low=z, key_span=z,
                       key_weight=z, centroids=z, group_values=[], key_group=z, key_column=z, labels=labels,
                       n_samples=len(labels))  # fmt: skip
     b = lk.label_bits

@@ -124,5 +124,5 @@ CONTROLLERS: Registry = Registry("controller")
 FORMULATIONS: Registry = Registry("formulation")
 #: Bias models by name (:mod:`aerogs_cli.design.formulations`).
 BIAS_MODELS: Registry = Registry("bias model")
-#: Scheduler lookups by name (:mod:`aerogs_cli.design.scheduler`).
-LOOKUPS: Registry = Registry("lookup")
+#: Scheduler lookups by name (:mod:`aerogs_cli.design.lookups`).
+LOOKUPS: Registry = Registry("scheduler lookup")

@@ -1,24 +1,11 @@
 """Which clusters, and with which weights, at the current state (paper eqs. 19-20).
 
-The scheduler works on the normalised schedule vector (each variable scaled to [0, 1]
-by its sampled range, then multiplied by its configured weight).  Two lookups:
-
-``centroids`` (paper)
-    the ``k`` nearest schedule centroids.
-``samples``
-    the nearest training samples vote: the first ``k`` distinct clusters among the
-    nearest samples, each at the distance of its nearest sample.  Cluster membership was
-    decided by the dynamics, so a state's nearest training samples know its cluster
-    better than a centroid in schedule space does.
-``dynamics``
-    the same vote in a key of what moves the dynamics rather than the raw schedule
-    vector: the joint angles and the square roots of the payload mass and of its central
-    inertias ``m (b^2 + c^2) / 12``, ``m (a^2 + c^2) / 12``, ``m (a^2 + b^2) / 12`` (the
-    root spreads light payloads, where the mass-normalised dynamics change fastest).
-    Velocities are left out: with box sampling the bounds cover every velocity of the
-    envelope.  Each key variable is scaled to [0, 1] by its training range, then
-    weighted by the configured weight of its schedule slot (``m_p, a, b, c`` for the
-    mass and the three inertias).
+The scheduler works on the normalised key of a lookup (each key column scaled to [0, 1]
+by its range, then multiplied by the configured weight of its schedule slot).  The
+lookups are plugins, one module each in :mod:`aerogs_cli.design.lookups` (``centroids``,
+the paper's; ``samples`` and ``dynamics``, the nearest training samples' vote): a
+lookup names its key and whether it searches the clusters' schedule centroids or the
+training samples.
 
 Weights ``w_i = 1 / (D_i + eps)``, normalised to sum to 1.
 """
@@ -30,31 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clustering import schedule_normalise
+from .lookups import REGISTRY as LOOKUPS
+from .lookups import lookup_kind
+from .lookups.dynamics import dynamics_key
 from ..core.errors import InputError
 
 __all__ = ["ScheduleLookup", "Neighbours", "LOOKUPS", "dynamics_key"]
-
-#: Lookup names (the config's allowed values).
-LOOKUPS = ("dynamics", "samples", "centroids")
-
-_VELOCITY_SLOTS = np.arange(2, 8)
-
-
-def dynamics_key(schedule: np.ndarray) -> np.ndarray:
-    """Raw schedule vectors (n, 12) -> the ``dynamics`` key (n, 12).
-
-    ``[eps1, eps2, 0 x 6, sqrt(m_p), sqrt(I_xx), sqrt(I_yy), sqrt(I_zz)]``, with the
-    payload's central inertias about link 2's axes (kg m^2) and velocities zeroed.
-    """
-    s = np.atleast_2d(np.asarray(schedule, float))
-    m, a, b, c = s[:, 8], s[:, 9], s[:, 10], s[:, 11]
-    key = np.zeros_like(s)
-    key[:, 0:2] = s[:, 0:2]
-    key[:, 8] = np.sqrt(np.maximum(m, 0.0))
-    key[:, 9] = np.sqrt(np.maximum(m * (b * b + c * c) / 12.0, 0.0))
-    key[:, 10] = np.sqrt(np.maximum(m * (a * a + c * c) / 12.0, 0.0))
-    key[:, 11] = np.sqrt(np.maximum(m * (a * a + b * b) / 12.0, 0.0))
-    return key
 
 
 @dataclass(frozen=True)
@@ -86,14 +54,23 @@ class ScheduleLookup:
     schedule_centroids : ndarray, shape (K, 12)
         Normalised schedule centroids (``clusters.h5``).
     weights : sequence of 12 floats
-    lookup : {"dynamics", "samples", "centroids"}
+    lookup : str
+        A registered lookup (:data:`LOOKUPS`: ``dynamics``, ``samples``, ``centroids``, ...).
     k : int
     eps : float
     samples_schedule : ndarray, shape (n, 12), optional
-        Training schedule vectors (raw units), needed by ``lookup="samples"``.
+        Training schedule vectors (raw units), needed by a samples lookup; kept as
+        :attr:`training` with the labels (the C tables are built from them).
     labels : ndarray of int, shape (n,), optional
-        Training labels, needed by ``lookup="samples"``.
+        Training labels, needed by a samples lookup.
     n_candidates : int
+
+    Attributes
+    ----------
+    kind : LookupKind
+        The registered lookup.
+    training : tuple (samples_schedule, labels)
+        The training data given (``(None, None)`` if none).
     """
 
     def __init__(
@@ -111,30 +88,28 @@ class ScheduleLookup:
         n_candidates: int,
     ):
         self.w = np.asarray(weights, float)
-        self.lookup = lookup
+        self.kind = lookup_kind(lookup)
+        self.lookup = self.kind.name
         self.eps = float(eps)
         self.n_clusters = len(schedule_centroids)
-        if lookup not in LOOKUPS:
-            raise InputError(f"unknown scheduler lookup {lookup!r} (one of {', '.join(LOOKUPS)})")
         if not 1 <= int(k) <= self.n_clusters:
             raise InputError(f"the scheduler cannot blend k = {k} of {self.n_clusters} clusters (1 <= k <= K)")
         self.k = int(k)
-        if lookup == "dynamics":
-            if samples_schedule is None:
-                raise InputError("the 'dynamics' lookup needs the training schedule and labels")
-            key = dynamics_key(samples_schedule)
+        self.training = (samples_schedule, labels)
+        if self.kind.needs_samples and (samples_schedule is None or labels is None):
+            raise InputError(f"the {lookup!r} lookup needs the training schedule and labels")
+        if self.kind.own_range:
+            key = self.kind.key(samples_schedule)
             self.low, self.high = key.min(axis=0), key.max(axis=0)
         else:
             self.low = np.asarray(schedule_low, float)
             self.high = np.asarray(schedule_high, float)
         # the search trees are built at the first query (a compiled law never needs them)
         self._index: tuple | None = None
-        if lookup == "centroids":
+        if not self.kind.needs_samples:
             self._points = np.asarray(schedule_centroids) * self.w
             self._labels = None
         else:
-            if samples_schedule is None or labels is None:
-                raise InputError(f"the {lookup!r} lookup needs the training schedule and labels")
             self._points = self.normalise(np.asarray(samples_schedule, float))
             self._labels = np.asarray(labels, dtype=np.int64)
             self.n_candidates = int(min(max(n_candidates, self.k), len(self._points)))
@@ -158,15 +133,12 @@ class ScheduleLookup:
 
     @property
     def centroid_points(self) -> np.ndarray:
-        """The weighted normalised centroids searched by the ``centroids`` lookup, (K, 12)."""
+        """The weighted normalised centroids searched by a centroids lookup, (K, 12)."""
         return self._points
 
     def normalise(self, schedule: np.ndarray) -> np.ndarray:
         """Raw schedule vectors (n, 12) -> weighted normalised coordinates (n, 12)."""
-        s = np.atleast_2d(np.asarray(schedule, float))
-        if self.lookup == "dynamics":
-            s = dynamics_key(s)
-        return schedule_normalise(s, self.low, self.high) * self.w
+        return schedule_normalise(self.kind.key(schedule), self.low, self.high) * self.w
 
     def nearest(self, schedule: np.ndarray) -> np.ndarray:
         """Top-1 cluster of each raw schedule vector, (n, 12) -> (n,)."""

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..core.config import ModelConfig, SimulateConfig
 from ..core.errors import DivergenceError
+from ..laws.base import ComputedTorque, ScheduledController
 from ..simulation.simulator import ENGINES, BatchInputs, Engine, SimulationResult, divergence
 from .law import CDesign
 from .model_tables import ModelTables
@@ -44,7 +45,8 @@ def c_design_for(controller, model: ModelConfig, *, saturation: bool, T: float, 
     per = _DESIGNS.setdefault(law, {})
     key = (model, bool(saturation), float(T), float(dt), None if model_tables is None else id(model_tables))
     if key not in per:
-        schedule, labels = getattr(getattr(law, "lookup", None), "training_", (None, None))
+        lookup = law.lookup if isinstance(law, ScheduledController) else None
+        schedule, labels = (None, None) if lookup is None else lookup.training
         tables = law_tables(law, model, saturation=saturation, T=T, dt=dt, samples_schedule=schedule, labels=labels,
                             model_tables=model_tables)  # fmt: skip
         per[key] = (CDesign(tables), model_tables)  # the tables kept alive: their id is in the key
@@ -53,8 +55,6 @@ def c_design_for(controller, model: ModelConfig, *, saturation: bool, T: float, 
 
 def supports(controller) -> bool:
     """Whether the compiled loop can run this law (the project's scheduled and computed-torque laws)."""
-    from ..laws.base import ComputedTorque, ScheduledController
-
     return isinstance(getattr(controller, "python_law", controller), (ScheduledController, ComputedTorque))
 
 

@@ -97,7 +97,7 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     if bt is not None:
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
-    if lk.mode == "centroids":
+    if lk.over_centroids:
         out.append(("centroids", lk.centroids, "real"))
     else:
         out += [
@@ -126,7 +126,7 @@ def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
 
 def _capacities(t: LawTables, heap: int) -> dict:
     lk = t.lookup
-    samples = lk.mode != "centroids"
+    samples = not lk.over_centroids
     caps = {
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
@@ -236,7 +236,7 @@ def _source(t: LawTables, bt=None) -> str:
     def reals(x):
         return "{" + ", ".join(repr(float(v)) for v in np.ravel(x)) + "}"
 
-    samples = lk.mode != "centroids"
+    samples = not lk.over_centroids
     fields = {
         "n_clusters": t.n_clusters, "k": t.k, "gravity_online": int(t.gravity_online),
         "M_hat": "ag_M_hat", "N_hat": "ag_N_hat", "Kp": "ag_Kp", "Kd": "ag_Kd", "packed": int(t.symmetric),
@@ -316,7 +316,7 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
     }  # fmt: skip
     if t.model is not None:  # the C layout of aerogs_model (inertia about each joint origin)
         doc["model_tables"] = {k: lst(v) for k, v in t.model.flat().items()} | {"names": list(t.model.names)}
-    if lk.mode == "centroids":
+    if lk.over_centroids:
         doc["centroids"] = lst(lk.centroids)
     else:
         doc["samples_grid"] = {
@@ -367,12 +367,12 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     if lookup not in ("bounded", "best-first"):
         raise ValueError(f"unknown export lookup {lookup!r}")
     bt = None
-    if lookup == "bounded" and t.lookup.mode != "centroids" and t.lookup.bounded_supported:
+    if lookup == "bounded" and not t.lookup.over_centroids and t.lookup.bounded_supported:
         from .bounded import bounded_tables
 
         bt = bounded_tables(t.lookup)
     meta = dict(meta or {})
-    if t.lookup.mode != "centroids":
+    if not t.lookup.over_centroids:
         meta["samples_search"] = "bounded" if bt is not None else "best-first"
     caps = _capacities(t, heap)
     sizes = table_sizes(t, bt)

@@ -17,7 +17,7 @@ from .tables import LawTables
 
 __all__ = ["CDesign", "CompiledLaw", "CFlightController"]
 
-_LOOKUP_CODE = {"centroids": 0, "samples": 1, "dynamics": 1}
+_LOOKUP_CODE = {"centroids": 0, "samples": 1}  # what the C code searches (LookupTables.searches)
 _BOUNDED = 2
 
 
@@ -71,7 +71,7 @@ class CDesign:
             s.n_key = len(lk.key_source)
             s.key_source = arr(lk.key_source, "int")
             s.key_low, s.key_span, s.key_weight = (arr(x, "real") for x in (lk.key_low, lk.key_span, lk.key_weight))
-            s.lookup = _LOOKUP_CODE[lk.mode]
+            s.lookup = _LOOKUP_CODE[lk.searches]
             if bounded:
                 if not lk.bounded_supported:
                     raise ValueError(f"the bounded lookup does not cover this {lk.mode!r} lookup")
@@ -87,7 +87,7 @@ class CDesign:
             sizes = lk.group_size
             dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
             offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
-            s.n_groups = len(sizes) if lk.mode != "centroids" else 0
+            s.n_groups = 0 if lk.over_centroids else len(sizes)
             s.group_size, s.group_dims = arr(sizes, "int"), arr(dims, "int")
             s.group_offset, s.group_stride = arr(offsets, "int"), arr(lk.group_stride, "int")
             s.key_group, s.key_column = arr(lk.key_group, "int"), arr(lk.key_column, "int")

@@ -36,8 +36,6 @@ __all__ = ["LookupTables", "lookup_tables", "FACTOR_OF_SOURCE", "N_SOURCES"]
 N_SOURCES = 19
 #: Product-grid factor of each key source: eps1, eps2, velocities, payload.
 FACTOR_OF_SOURCE = (0, 1, 2, 2, 2, 2, 2, 2) + (3,) * 11
-#: Key source of each schedule slot in the ``dynamics`` lookup (None: always zero there).
-DYNAMICS_SOURCE = (0, 1, None, None, None, None, None, None, 15, 16, 17, 18)
 #: Most clusters a C table indexes (labels are 16-bit at most, the all-ones value meaning none).
 MAX_CLUSTERS = 32767
 
@@ -51,8 +49,10 @@ class LookupTables:
 
     Attributes
     ----------
-    mode : {"centroids", "samples", "dynamics"}
-        The Python lookup's name; the last two are the C samples lookup.
+    mode : str
+        The Python lookup's name (a registered lookup, :mod:`aerogs_cli.design.lookups`).
+    searches : {"centroids", "samples"}
+        What the C code searches: the weighted centroids, or the samples' vote.
     k : int
         Clusters blended.
     eps : float
@@ -72,6 +72,7 @@ class LookupTables:
     """
 
     mode: str
+    searches: str
     k: int
     eps: float
     n_clusters: int
@@ -85,6 +86,11 @@ class LookupTables:
     key_column: np.ndarray
     labels: np.ndarray
     n_samples: int
+
+    @property
+    def over_centroids(self) -> bool:
+        """The C code searches the weighted centroids (not the samples)."""
+        return self.searches == "centroids"
 
     @property
     def group_size(self) -> np.ndarray:
@@ -109,7 +115,7 @@ class LookupTables:
     def joint_factors(self) -> int:
         """Leading factors that are one key column each (sorted values): the joint angles
         the bounded lookup walks outward (0 for a centroids lookup)."""
-        if self.mode == "centroids":
+        if self.over_centroids:
             return 0
         n = 0
         for g, v in enumerate(self.group_values):
@@ -138,15 +144,12 @@ def _key_transform(lookup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     """(slot, source, low, span, weight) of the key dimensions that can be non-zero.
 
     As :meth:`ScheduleLookup.normalise`: slot j of the weighted key is
-    ``(f_j(s) - low_j) / span_j * w_j`` with ``f_j`` the schedule variable j, or for the
-    ``dynamics`` lookup :data:`DYNAMICS_SOURCE` (velocity slots are zero there).
+    ``(f_j(s) - low_j) / span_j * w_j`` with ``f_j`` the C key source the lookup names
+    for slot j (:attr:`~aerogs_cli.design.lookups.LookupKind.c_sources`; None: zero there).
     """
     low, high, w = (np.asarray(x, float) for x in (lookup.low, lookup.high, lookup.w))
     span = np.where(high - low > 0, high - low, 1.0)
-    if lookup.lookup == "dynamics":
-        sources = DYNAMICS_SOURCE
-    else:
-        sources = tuple(range(12))
+    sources = lookup.kind.c_sources
     keep = np.array([j for j in range(12) if w[j] > 0 and sources[j] is not None], dtype=np.int64)
     source = np.array([sources[j] for j in keep], dtype=np.int32)
     return keep, source, low[keep], span[keep], w[keep]
@@ -177,16 +180,14 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
     if K > 32767:
         raise InputError(f"{K} clusters: the C tables index at most 32767")
     empty = [np.zeros((0, 1))]
-    common = dict(k=int(lookup.k), eps=float(lookup.eps), n_clusters=K, key_source=source, key_low=low,
+    common = dict(searches=lookup.kind.searches, k=int(lookup.k), eps=float(lookup.eps), n_clusters=K, key_source=source, key_low=low,
                   key_span=span, key_weight=weight)  # fmt: skip
-    if lookup.lookup == "centroids":
+    if not lookup.kind.needs_samples:
         # the tree holds the weighted centroids exactly as the Python lookup compares them
         cent = np.asarray(lookup.centroid_points, float)[:, slots]
-        return LookupTables(mode="centroids", centroids=cent, group_values=empty,
+        return LookupTables(mode=lookup.lookup, centroids=cent, group_values=empty,
                             key_group=np.zeros(d, np.int32), key_column=np.zeros(d, np.int32),
                             labels=np.full(1, -1, np.int16), n_samples=0, **common)  # fmt: skip
-    if lookup.lookup not in ("samples", "dynamics"):
-        raise InputError(f"unknown scheduler lookup {lookup.lookup!r}")
     if samples_schedule is None or labels is None:
         raise InputError("the samples lookup needs the training schedule and labels")
     z = lookup.normalise(np.asarray(samples_schedule, float))[:, slots]

@@ -45,9 +45,7 @@ def computed_torque(cfg: Config, T: float | None = None) -> BuiltController:
 def scheduled_law(design, cfg: Config, *, k: int, name: str = "scheduled") -> BuiltController:
     """The design's scheduled law blending the ``k`` nearest clusters (``cfg.scheduler``'s lookup)."""
     sc = cfg.scheduler
-    lookup = design.lookup(k, scheduler=sc)
-    # the C lookup's tables are built from them
-    lookup.training_ = (design.artifacts["sample"]["schedule"], design.artifacts["cluster"]["labels"])
+    lookup = design.lookup(k, scheduler=sc)  # with the training data (its C tables are built from them)
     note = f"{k} nearest clusters ({sc.lookup} lookup)" if k > 1 else f"nearest cluster only ({sc.lookup} lookup)"
     return BuiltController(name, ScheduledController(design.airframe, design.law, lookup), k, note, design.T)
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import AfterValidator, Field, field_validator, model_validator
 
-from ..registry import BIAS_MODELS, FORMULATIONS
+from ..registry import BIAS_MODELS, FORMULATIONS, LOOKUPS
 from .types import Jobs, Length, NonNeg, Pos, Real, Seed, Whole, Section
 
 __all__ = [
@@ -206,6 +206,9 @@ class BoundConfig(Section):
 
 
 Weight = Annotated[NonNeg, Field(le=1e6)]
+#: A registered scheduler lookup's name (:data:`aerogs_cli.core.registry.LOOKUPS`, filled by
+#: :mod:`aerogs_cli.design.lookups`)
+LookupName = Annotated[str, AfterValidator(LOOKUPS.check)]
 
 
 class SchedulerConfig(Section):
@@ -215,8 +218,9 @@ class SchedulerConfig(Section):
     ----------
     k_neighbors : int
         Clusters blended at each step.
-    lookup : {"dynamics", "samples", "centroids"}
-        ``centroids``: the nearest schedule centroids (paper).  ``samples``: the nearest
+    lookup : str
+        A registered lookup (:data:`aerogs_cli.core.registry.LOOKUPS`, one module each in
+        :mod:`aerogs_cli.design.lookups`).  ``centroids``: the nearest schedule centroids (paper).  ``samples``: the nearest
         training samples vote for their clusters (the first ``k_neighbors`` distinct
         clusters among the nearest samples; each at the distance of its nearest sample).
         ``dynamics``: the same vote in a key of what moves the dynamics: the joint angles,
@@ -234,7 +238,7 @@ class SchedulerConfig(Section):
     """
 
     k_neighbors: Annotated[Whole, Field(ge=1, le=1000)] = 4
-    lookup: Literal["dynamics", "samples", "centroids"] = "dynamics"
+    lookup: LookupName = "dynamics"
     weights: tuple[Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight, Weight] = (
         1.0,
         1.0,
