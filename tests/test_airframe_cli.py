@@ -63,6 +63,18 @@ def test_good_airframe_report(tmp_path):
     assert len(re.findall(r"4\.169", res.output)) == 4
 
 
+def test_base_mass_on_a_fixed_child_link(tmp_path):
+    """A massless root link whose mass sits on a link fixed to it (RotorS's base_link --
+    fixed -- base_link_inertia) is the base body: same report as the mass on the root."""
+    moved = ('<link name="body"/><joint name="bi" type="fixed"><origin xyz="0 0 0"/><parent link="body"/>'
+             '<child link="inertia"/></joint>' + BODY.format(mass=1.5).replace('name="body"', 'name="inertia"'))
+    direct = run(tmp_path, config(), urdf())
+    res = run(tmp_path, config(), urdf(body=moved))
+    assert res.exit_code == 0, res.output
+    assert "total mass 1.7 kg" in res.output and len(re.findall(r"4\.169", res.output)) == 4
+    assert res.output.splitlines()[0] == direct.output.splitlines()[0]
+
+
 def test_borinot_report():
     res = CliRunner().invoke(app, ["airframe", "-c", str(ROOT / "configs" / "borinot.toml")], env=ENV)
     assert res.exit_code == 0, res.output
@@ -76,7 +88,10 @@ CASES = {
     "missing inertia": (config(), urdf(arm=ARM.replace('<inertial><origin xyz="0 0 -0.1"/><mass value="0.2"/>\n'
                                                        '    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.0001"/></inertial>', "")),
                         "link 'arm' (moved by joint 'j1') has no <inertial>"),
-    "zero mass": (config(), urdf(body=BODY.format(mass=0.0)), "base link 'body' has zero mass"),
+    "zero mass": (config(), urdf(body=BODY.format(mass=0.0)), "base link 'body' and the links fixed to it have zero mass"),
+    "massless base body": (config(), urdf(body='<link name="body"/><link name="frame"/><joint name="bf" type="fixed">'
+                                              '<parent link="body"/><child link="frame"/></joint>'),
+                           "base link 'body' and the links fixed to it have no <inertial>"),
     "negative mass": (config(), urdf(arm=ARM.replace('mass value="0.2"', 'mass value="-0.2"')), "negative mass"),
     "closed chain": (config(), urdf(extra='<joint name="loop" type="fixed"><parent link="body"/><child link="tool"/></joint>'),
                      "closed chain: link 'tool'"),

@@ -4,7 +4,8 @@ Every check raises :class:`~aerogs_cli.errors.InputError` with one line naming t
 file and the offending link or joint: the file does not exist or is not URDF XML; a
 link has two parents (a closed chain) or the links do not form one tree; a floating
 (or planar) joint inside the tree; a moving link with no ``<inertial>``; a negative
-mass, or a zero mass on the base or on a link moved by an arm joint.
+mass, or a zero mass on the base (its root link and the links fixed to it) or on a link
+moved by an arm joint.
 
 The URDF's own floating joint from a massless root link (``world`` -- floating --
 ``base``) is accepted and dropped: aerogs adds the root joint itself.  Visual and
@@ -126,9 +127,16 @@ def read_urdf(path) -> UrdfTree:
     for link, m in masses.items():
         if m is not None and m < 0:
             raise _fail(path, f"link {link!r} has a negative mass ({m:g} kg)")
-    if masses[root] is None or masses[root] <= 0:
-        what = "no <inertial> (mass and inertia)" if masses[root] is None else "zero mass"
-        raise _fail(path, f"base link {root!r} has {what}")
+    # the base body: the root link and every link fixed to it (a massless root link with
+    # its mass on a fixed child, base_link -- fixed -- base_link_inertia, is common)
+    body, stack = [], [root]
+    while stack:
+        link = stack.pop()
+        body.append(link)
+        stack.extend(c for (t, p, c) in joints.values() if p == link and t == "fixed")
+    if sum(masses[link] or 0.0 for link in body) <= 0:
+        what = "no <inertial> (mass and inertia)" if all(masses[x] is None for x in body) else "zero mass"
+        raise _fail(path, f"base link {root!r} and the links fixed to it have {what}: give the base its <inertial>")
     return UrdfTree(path=path, xml=ET.tostring(root_el, encoding="unicode"), root=root, joints=joints, masses=masses)
 
 
