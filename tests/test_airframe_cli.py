@@ -81,6 +81,16 @@ def test_borinot_report():
     assert "total mass 2.9105 kg" in res.output and "rotor5" in res.output and "rank 4 of 4" in res.output
 
 
+def test_firefly_report():
+    """configs/firefly.toml (RotorS's AscTec Firefly): six rotors from the URDF's rotor links,
+    their continuous joints locked, so n = 4; 1.53 kg hovers at 1.53 * 9.81 / 6 N a rotor."""
+    res = CliRunner().invoke(app, ["airframe", "-c", str(ROOT / "configs" / "firefly.toml")], env=ENV)
+    assert res.exit_code == 0, res.output
+    assert "n = 4 degrees of freedom" in res.output and "total mass 1.53 kg" in res.output
+    assert len(re.findall(r"2\.502 ", res.output)) == 6 and "rank 4 of 4" in res.output and "hover feasible" in res.output
+    assert "-0.1862" in res.output and "0.037" in res.output  # rotor positions from the tree
+
+
 CASES = {
     "missing file": (config(urdf_name="nowhere.urdf"), None, "URDF not found"),
     "not XML": (config(), "<robot><link name='a'>", "not valid XML"),

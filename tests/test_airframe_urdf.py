@@ -12,7 +12,7 @@ from aerogs_cli.airframe import PaperAirframe
 from aerogs_cli.airframe.freeflyer import from_pinocchio, to_pinocchio, velocity_map, velocity_map_dot
 from aerogs_cli.airframe.paper import paper_rotors
 from aerogs_cli.airframe.urdf import UrdfAirframe
-from aerogs_cli.core.config import AirframeConfig, ModelConfig, RotorConfig
+from aerogs_cli.core.config import AirframeConfig, ModelConfig, RotorConfig, load_config
 
 from .conftest import ROOT
 
@@ -49,6 +49,13 @@ def borinot_arm5() -> UrdfAirframe:
     return UrdfAirframe(cfg)
 
 
+def firefly() -> UrdfAirframe:
+    """configs/firefly.toml: RotorS's AscTec Firefly, a massless root link with the body
+    fixed to it and six rotor links on continuous joints (locked), n = 4."""
+    cfg = load_config(ROOT / "configs" / "firefly.toml")
+    return UrdfAirframe(cfg.airframe)
+
+
 def random_states(rng, n, k=40, nj=None):
     nj = n - 4 if nj is None else nj
     q = np.column_stack([rng.uniform(-1, 1, k), rng.uniform(-0.6, 0.6, (k, 2)), rng.uniform(-np.pi, np.pi, k),
@@ -77,7 +84,7 @@ def test_paper_as_urdf_equals_generated_model():
     assert urdf.total_mass() == pytest.approx(gen.total_mass(), rel=1e-15)
 
 
-@pytest.mark.parametrize("make", [borinot, paper_urdf, borinot_arm5], ids=["borinot", "paper", "arm5"])
+@pytest.mark.parametrize("make", [borinot, paper_urdf, borinot_arm5, firefly], ids=["borinot", "paper", "arm5", "firefly"])
 def test_dynamics_against_aba_on_the_free_floating_model(make):
     """M q_ddot + N = Q with q_ddot from Pinocchio's aba (x, y free), mapped to the Euler coordinates."""
     af = make()

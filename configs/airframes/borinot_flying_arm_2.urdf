@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="utf-8"?>
 <!-- borinot_flying_arm_2.urdf from example-robot-data 6.0.0 (robots/borinot_description/urdf/),
      upstream https://github.com/PepMS/hidro_robots; visual, collision and material elements
-     removed, every inertial and joint element unchanged. License: see LICENSE in this folder. -->
+     removed, every inertial and joint element unchanged. License: see NOTICE in this folder. -->
 <robot name="borinot_flynig_arm_2">
   <link name="borinot__base_link">
     <inertial>
