@@ -91,6 +91,15 @@ def test_firefly_report():
     assert "-0.1862" in res.output and "0.037" in res.output  # rotor positions from the tree
 
 
+def test_report_in_a_log_keeps_every_number():
+    """Not a terminal (a log, a pipe) at 80 columns: the rotor table is not squeezed into
+    "0.18..." cells; round-off in the centre of mass prints as 0."""
+    res = CliRunner().invoke(app, ["airframe", "-c", str(ROOT / "configs" / "firefly.toml")], env={"COLUMNS": "80"})
+    assert res.exit_code == 0, res.output
+    assert "…" not in res.output and "front_right" in res.output and res.output.count("58.3 %") == 6
+    assert "centre of mass [0, 0, 0.0007255] m" in res.output
+
+
 CASES = {
     "missing file": (config(urdf_name="nowhere.urdf"), None, "URDF not found"),
     "not XML": (config(), "<robot><link name='a'>", "not valid XML"),
