@@ -56,20 +56,41 @@ MOVED_KEYS = {
 }
 
 
+def _model_at(loc):
+    """The pydantic model a location's last key belongs to (a section, or a table nested in
+    one such as ``airframe.rotors[0]``), or None."""
+    import typing
+
+    model = Config
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        name = "validation" if model is Config and part == "validate" else part
+        field = getattr(model, "model_fields", {}).get(name)
+        if field is None:
+            return None
+        ann = field.annotation
+        while not hasattr(ann, "model_fields"):  # tuple[RotorConfig, ...], Optional[...]
+            args = [a for a in typing.get_args(ann) if a is not Ellipsis and a is not type(None)]
+            if not args:
+                return None
+            ann = args[0]
+        model = ann
+    return model
+
+
 def _suggest(loc) -> str:
-    """`` (did you mean x?)`` for a misspelt key of a section, or where a moved key went."""
+    """`` (did you mean x?)`` for a misspelt key of a section or of a table in one, or
+    where a moved key went."""
     import difflib
 
-    if len(loc) != 2 or not isinstance(loc[1], str):
+    if len(loc) < 2 or not isinstance(loc[-1], str):
         return ""
-    moved = MOVED_KEYS.get((str(loc[0]), loc[1]))
+    moved = MOVED_KEYS.get((str(loc[0]), loc[1])) if len(loc) == 2 else None
     if moved:
         return f" ({moved})"
-    section = "validation" if loc[0] == "validate" else loc[0]
-    field = Config.model_fields.get(section)
-    model = getattr(field, "annotation", None)
-    names = list(getattr(model, "model_fields", {}))
-    close = difflib.get_close_matches(loc[1], names, n=1)
+    names = list(getattr(_model_at(loc), "model_fields", {}))
+    close = difflib.get_close_matches(loc[-1], names, n=1)
     return f" (did you mean {close[0]}?)" if close else ""
 
 
@@ -107,6 +128,8 @@ def validation_message(err: ValidationError) -> str:
     """The first error of a validation as one line in TOML terms (``tune.population: ...``);
     an over-long value or key is cut (:func:`~aerogs_cli.core.errors.shorten`)."""
     errors = err.errors()
+    # a misspelt key first: it explains the "Field required" of the key it was meant to be
+    errors = sorted(errors, key=lambda e: e["type"] != "extra_forbidden")
     extra = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
     return shorten(_message(errors[0])) + extra
 
