@@ -101,7 +101,7 @@ def test_report_in_a_log_keeps_every_number():
 
 
 CASES = {
-    "missing file": (config(urdf_name="nowhere.urdf"), None, "URDF not found"),
+    "missing file": (config(urdf_name="nowhere.urdf"), None, "nowhere.urdf (airframe.urdf is relative to the config file's folder)"),
     "not XML": (config(), "<robot><link name='a'>", "not valid XML"),
     "not a URDF": (config(), "<?xml version='1.0'?><sdf/>", "not a URDF"),
     "missing inertia": (config(), urdf(arm=ARM.replace('<inertial><origin xyz="0 0 -0.1"/><mass value="0.2"/>\n'
@@ -159,6 +159,17 @@ def test_rotors_from_urdf_frames_lock_rotor_joints(tmp_path):
     assert res.exit_code == 0, res.output
     assert "n = 5 degrees of freedom" in res.output  # the four continuous rotor joints are not DOFs
     assert res.output.count("0.03 ") >= 4 or res.output.count("0.03") >= 4
+
+
+def test_misnamed_rotor_frame_is_named(tmp_path):
+    """A rotor frame that is not in the URDF is the error, not the rotor joints it leaves unlocked."""
+    text = (ROOT / "configs" / "firefly.toml").read_text().replace("firefly/rotor_3", "firefly/rotor_9")
+    (tmp_path / "airframes").mkdir()
+    shutil.copy(AIRFRAMES / "firefly.urdf", tmp_path / "airframes")
+    (tmp_path / "c.toml").write_text(text)
+    res = CliRunner().invoke(app, ["airframe", "-c", str(tmp_path / "c.toml")], env=ENV)
+    assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1, res.output
+    assert "rotor 'back_right': frame 'firefly/rotor_9' does not exist" in res.output
 
 
 def test_urdf_path_is_relative_to_the_config(tmp_path):

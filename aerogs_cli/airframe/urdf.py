@@ -133,6 +133,9 @@ class UrdfAirframe(Airframe):
         for name in list(cfg.locked) + list(cfg.joints or ()) + list(cfg.joint_limits):
             if name not in tree.joints:
                 raise _fail(tree, f"no joint named {name!r} (joints: {', '.join(tree.joints)})")
+        for r in cfg.rotors:  # before the rotor-joint trap below, which a misnamed frame would trip
+            if r.frame is not None and r.frame not in tree.masses and r.frame not in tree.joints:
+                raise _fail(tree, f"rotor {r.name!r}: frame {r.frame!r} does not exist (not a link or joint of the URDF)")
         rotor_links = {r.frame for r in cfg.rotors if r.frame is not None}
         rotor_joints = {j for j, (_, _, c) in tree.joints.items() if c in rotor_links and tree.joints[j][0] != "fixed"}
         locked = set(cfg.locked) | rotor_joints

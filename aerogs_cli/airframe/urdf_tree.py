@@ -64,7 +64,7 @@ def read_urdf(path) -> UrdfTree:
     """Parse and check a URDF file (module docstring); returns its :class:`UrdfTree`."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"airframe URDF not found: {path}")
+        raise InputError(f"airframe URDF not found: {path} (airframe.urdf is relative to the config file's folder)")
     try:
         root_el = ET.parse(path).getroot()
     except ET.ParseError as exc:
