@@ -318,3 +318,13 @@ def test_smooth_elbow_is_robust_to_kmeans_noise():
         smooth.add(smooth_chord_elbow(k, noisy))
     assert smooth == {truth}
     assert len(raw) > 1  # the raw rule is noise-sensitive here: the test would not prove anything otherwise
+
+
+def test_empty_clusters_name_the_key_and_the_distinct_points():
+    """More clusters than distinct feature points (an arm whose angles do not change the
+    features): the error counts them and names the key that set K."""
+    X = np.repeat(np.arange(6.0).reshape(3, 2), 20, axis=0)  # 60 samples, 3 distinct points
+    with pytest.raises(InputError, match=r"60 samples, 3 distinct feature points\): lower elbow.k_max"):
+        fit_kmeans(X, 5, seed=0, key="elbow.k_max")
+    with pytest.raises(InputError, match=r"lower cluster.k or change the seed"):
+        fit_kmeans(X, 5, seed=0)

@@ -126,8 +126,10 @@ def fit_kmeans(
     max_iter: int = 300,
     method: str = "full",
     batch_size: int = 4096,
+    key: str = "cluster.k",
 ) -> KMeansResult:
-    """Seeded K-Means; ``sse`` is the within-cluster sum of squares.
+    """Seeded K-Means; ``sse`` is the within-cluster sum of squares; ``key`` is the config
+    key that set ``k``, named in the error.
 
     Raises
     ------
@@ -150,8 +152,10 @@ def fit_kmeans(
     labels = km.fit_predict(X).astype(np.int64)
     counts = np.bincount(labels, minlength=k)
     if (counts == 0).any():
+        distinct = len(np.unique(np.round(X, 12), axis=0))
         raise InputError(
-            f"K-Means left {(counts == 0).sum()} of {k} clusters empty: lower cluster.k or change the seed"
+            f"K-Means left {(counts == 0).sum()} of {k} clusters empty ({n} samples, {distinct} distinct "
+            f"feature points): lower {key} or change the seed"
         )
     centroids = group_mean(X, labels, k)
     sse = float(((X - centroids[labels]) ** 2).sum())

@@ -52,7 +52,7 @@ class ElbowSweep:
 
 def _one_k(k, *, X, M, Minv, seed, method, n_init, batch_size, bound_kw):
     """SSE and gamma_m spread at one K (a work item of :func:`elbow_sweep`)."""
-    km = fit_kmeans(X, k, seed=seed, n_init=n_init, method=method, batch_size=batch_size)
+    km = fit_kmeans(X, k, seed=seed, n_init=n_init, method=method, batch_size=batch_size, key="elbow.k_max")
     M_hat = group_mean(M, km.labels, k)
     gm = gamma_m_only(M, Minv, km.labels, M_hat, **bound_kw)
     return km.sse, float(gm.max()), float(np.median(gm))
