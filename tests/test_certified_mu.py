@@ -14,9 +14,12 @@ from scipy.optimize import minimize_scalar
 
 from aerogs_cli.validation.coverage import blended_mu_upper
 from aerogs_cli.robust import mu_two_block, pd_blocks, peak_mu
+from aerogs_cli.core.config import TuneConfig
 from aerogs_cli.robust.certified import axis_interval_bounds, certified_peak_mu
+from aerogs_cli.robust.frequency import FrequencyGrid
 
 T = 0.01
+GRID = FrequencyGrid.of(TuneConfig())  # the default search grid
 
 
 def _random_pd(rng, n, light=False):
@@ -133,18 +136,18 @@ def test_blended_upper_bound_is_never_below_an_exact_evaluation():
     Kd = np.einsum("nij,nj,nkj->nik", Q, np.exp(rng.uniform(np.log(2), np.log(60), (n, 6))), Q)
     Kp = Kp + 0.02 * np.abs(Kp).mean() * rng.normal(size=Kp.shape)  # blends are not symmetric
     gm, ga = rng.uniform(0.05, 0.4, n), rng.uniform(0.001, 0.3, n)
-    up = blended_mu_upper(Kp, Kd, T, gm, ga)
+    up = blended_mu_upper(Kp, Kd, T, gm, ga, GRID)
     for i in range(n):
         exact = _exact_blended(Kp[i], Kd[i], gm[i], ga[i])
         assert exact <= up[i] <= exact * 1.06, (i, up[i], exact)
     # without bisection the coarse grid proves nothing between its points
-    assert np.all(np.isinf(blended_mu_upper(Kp, Kd, T, gm, ga, max_rounds=0)) | (up <= blended_mu_upper(Kp, Kd, T, gm, ga, max_rounds=0)))
+    assert np.all(np.isinf(blended_mu_upper(Kp, Kd, T, gm, ga, GRID, max_rounds=0)) | (up <= blended_mu_upper(Kp, Kd, T, gm, ga, GRID, max_rounds=0)))
 
 
 def test_blended_bound_of_diagonal_gains_covers_the_closed_form():
     rng = np.random.default_rng(11)
     Kp, Kd = _random_pd(rng, 6)
     gm, ga = rng.uniform(0.05, 0.5, 6), rng.uniform(0.01, 0.5, 6)
-    up = blended_mu_upper(np.stack([np.diag(k) for k in Kp]), np.stack([np.diag(k) for k in Kd]), T, gm, ga)
+    up = blended_mu_upper(np.stack([np.diag(k) for k in Kp]), np.stack([np.diag(k) for k in Kd]), T, gm, ga, GRID)
     exact = np.array([_exact_sup_closed(Kp[i], Kd[i], gm[i], ga[i]) for i in range(6)])
     assert np.all(up >= exact) and np.all(up <= exact * 1.06)

@@ -91,13 +91,13 @@ def design(pipeline, cert_cfg):
 
 
 def dense_of(design, cfg, **kw):
+    from aerogs_cli.robust.frequency import FrequencyGrid
     from aerogs_cli.validation.checks import dense_beta
 
     g, b = design["tune"], design["bound"]
     t, v = cfg.tune, cfg.validation
     return dense_beta(g["Kp"], g["Kd"], float(g.attrs["T"]), b["gamma_m"], b["gamma_a"] / float(g.attrs["e_tol"]),
-                      n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max,
-                      dense_factor=v.dense_factor, n_critical=v.n_critical, **kw)  # fmt: skip
+                      FrequencyGrid.of(t), dense_factor=v.dense_factor, n_critical=v.n_critical, **kw)  # fmt: skip
 
 
 def assert_same_fields(a, b):
@@ -152,6 +152,7 @@ def test_calibration_batches_in_parallel_give_the_sequential_result(tmp_path):
 
 
 def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
+    from aerogs_cli.robust.frequency import FrequencyGrid
     from aerogs_cli.validation.coverage import blended_mu_upper
 
     rng = np.random.default_rng(5)
@@ -160,9 +161,9 @@ def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
     Kp = np.einsum("nij,nkj->nik", R, R) * 100.0  # symmetric positive definite loop gains
     Kd = np.einsum("nij,nkj->nik", R, R) * 15.0
     gm, ga = rng.uniform(0.1, 0.9, n), rng.uniform(0.0, 0.5, n)
-    whole = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3)
+    whole = blended_mu_upper(Kp, Kd, 0.01, gm, ga, FrequencyGrid(1e-2, 1e4, 30, 3, 0))
     calls = []
-    parts = blended_mu_upper(Kp, Kd, 0.01, gm, ga, n_grid=30, n_res=3, chunk=8, executor=LocalExecutor(n_jobs=2),
+    parts = blended_mu_upper(Kp, Kd, 0.01, gm, ga, FrequencyGrid(1e-2, 1e4, 30, 3, 0), chunk=8, executor=LocalExecutor(n_jobs=2),
                              progress=lambda *a: calls.append(a))  # fmt: skip
     assert np.array_equal(whole, parts) and whole.shape == (n,)
     assert calls[0] == ("validate: blended mu", 0, 5) and calls[-1] == ("validate: blended mu", 5, 5)

@@ -405,6 +405,36 @@ def test_peak_mu_grid_maximum_is_exact():
     assert np.allclose(r.a_peak, np.abs(a).max(axis=(1, 2)), rtol=1e-12)
 
 
+def test_frequency_grid_is_the_config_grid_and_its_options_are_peak_mu_s():
+    from aerogs_cli.core.config import TuneConfig
+    from aerogs_cli.robust import FrequencyGrid
+
+    t = TuneConfig(w_min=0.05, w_max=500.0, n_grid=40, n_resonance=2, n_peaks=1)
+    g = FrequencyGrid.of(t)
+    assert (g.w_min, g.w_max, g.n_grid, g.n_res, g.n_peaks) == (0.05, 500.0, 40, 2, 1)
+    w = g.points()
+    assert w.shape == (40,) and w[0] == pytest.approx(0.05) and w[-1] == pytest.approx(500.0)
+    assert np.allclose(np.diff(np.log(w)), np.log(500.0 / 0.05) / 39)  # log spaced
+    d = g.denser(3)
+    assert (d.n_grid, d.n_res, d.w_min, d.w_max) == (120, 6, 0.05, 500.0)
+    assert FrequencyGrid.of(TuneConfig(n_resonance=0)).denser(2).n_res == 2  # one per axis at least
+    # the options are exactly peak_mu's grid keywords: the same peak either way
+    rng = np.random.default_rng(2)
+    Kp, Kd = rng.uniform(5.0, 300.0, (4, 6)), rng.uniform(1.0, 30.0, (4, 6))
+    a = peak_mu(Kp, Kd, 0.01, 0.4, 0.2, **g.options())
+    b = peak_mu(Kp, Kd, 0.01, 0.4, 0.2, w_min=0.05, w_max=500.0, n_grid=40, n_res=2, n_peaks=1)
+    assert np.array_equal(a.mu_peak, b.mu_peak)
+
+
+@pytest.mark.parametrize("bad", [dict(w_min=0.0), dict(w_min=10.0, w_max=1.0), dict(w_max=float("inf")),
+                                 dict(n_grid=1), dict(n_grid=2.5), dict(n_res=-1), dict(n_peaks=0.5)])
+def test_frequency_grid_refuses_bad_ends_and_counts(bad):
+    from aerogs_cli.robust import FrequencyGrid
+
+    with pytest.raises(InputError):
+        FrequencyGrid(**{**dict(w_min=1e-2, w_max=1e4, n_grid=80, n_res=5, n_peaks=3), **bad})
+
+
 def test_peak_mu_throughput_is_vectorised():
     rng = np.random.default_rng(0)
     Kp = rng.uniform(1.0, 100.0, (300, 40, 6))

@@ -310,16 +310,16 @@ def test_problem_is_frozen_and_changed_by_replace(quick_problem):
     from aerogs_cli.design.tuning import FINAL_GRID, final_evaluation
 
     prob = quick_problem
-    grid, margin = dict(prob.grid), prob.margin
+    grid, margin = prob.grid, prob.margin
     with pytest.raises(dataclasses.FrozenInstanceError):
         prob.margin = 0.5
     sub = prob.subset(np.array([2, 0]))
     assert sub is not prob and sub.n_clusters == 2 and prob.n_clusters > 2
     np.testing.assert_array_equal(sub.gamma_m, prob.gamma_m[[2, 0]])
     np.testing.assert_array_equal(sub.rmse_ref, prob.rmse_ref[[2, 0]])
-    assert sub.grid == prob.grid and sub.grid is not prob.grid
-    fine = prob.with_grid(FINAL_GRID, margin=0.0)
-    assert fine.grid["n_grid"] == FINAL_GRID["n_grid"] and fine.margin == 0.0
+    assert sub.grid == prob.grid
+    fine = prob.with_grid(prob.grid.with_(**FINAL_GRID), margin=0.0)
+    assert fine.grid.n_grid == FINAL_GRID["n_grid"] and fine.grid.w_max == prob.grid.w_max and fine.margin == 0.0
     X = np.broadcast_to((prob.xl + prob.xu) / 2, (prob.n_clusters, 12)).copy()
     final_evaluation(prob, X)
     assert prob.grid == grid and prob.margin == margin  # the dense re-evaluation leaves it alone

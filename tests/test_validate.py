@@ -18,6 +18,7 @@ import scipy.linalg
 
 from aerogs_cli.artifacts import read_artifact
 from aerogs_cli.validation.coverage import blended_mu_upper
+from aerogs_cli.robust.frequency import FrequencyGrid
 from aerogs_cli.airframe import bias_forces, gravity, mass_matrix
 from aerogs_cli.robust import peak_mu
 from aerogs_cli.design.sampling import envelope_states
@@ -31,7 +32,7 @@ def arts(pipeline):
 
 
 def _grid(t):
-    return dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=max(1, t.n_resonance))
+    return FrequencyGrid.of(t)
 
 
 def _key(sched):
@@ -124,13 +125,13 @@ def test_actual_errors_recomputed_from_the_model(arts, cert_cfg):
         dab.append(np.linalg.norm(L @ Minv @ (Nb - N[i])))
     np.testing.assert_allclose(v["envelope/delta_m_blend"][:n], dmb, rtol=1e-8)
     np.testing.assert_allclose(v["envelope/delta_a_blend"][:n], dab, rtol=1e-8)
-    mub = blended_mu_upper(np.array(Kpb), np.array(Kdb), T, np.array(dmb), np.array(dab) / e_tol, **_grid(t))
+    mub = blended_mu_upper(np.array(Kpb), np.array(Kdb), T, np.array(dmb), np.array(dab) / e_tol, _grid(t))
     np.testing.assert_allclose(v["envelope/mu_blend"][:n], mub, rtol=1e-6)
     # mu_actual: the top-1 loop at the actual sizes; the full-matrix bound of the same
     # diagonal loop agrees with the closed form (see the next test for the tolerance)
     top = v["envelope/clusters"][:n, 0]
     diag = blended_mu_upper(np.stack([np.diag(x) for x in g["Kp"][top]]), np.stack([np.diag(x) for x in g["Kd"][top]]),
-                            T, v["envelope/delta_m"][:n], v["envelope/delta_a"][:n] / e_tol, **_grid(t),
+                            T, v["envelope/delta_m"][:n], v["envelope/delta_a"][:n] / e_tol, _grid(t),
                             rtol=0.005)  # fmt: skip
     # both are proven upper bounds of the same sup-mu: mu_actual within 2 % of it (validate's
     # setting), the full-matrix bound within 3 % (finite d grid) and 0.5 % (its rtol here)
@@ -152,14 +153,14 @@ def test_blended_mu_upper_equals_the_closed_form_on_one_diagonal_loop(arts, cert
     pk = peak_mu(Kp, Kd, T, gm, ga, w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance,
                  n_peaks=t.n_peaks).mu_peak  # fmt: skip
     Kp_m, Kd_m = np.stack([np.diag(x) for x in Kp]), np.stack([np.diag(x) for x in Kd])
-    up = blended_mu_upper(Kp_m, Kd_m, T, gm, ga, **_grid(t), rtol=0.005)
+    up = blended_mu_upper(Kp_m, Kd_m, T, gm, ga, _grid(t), rtol=0.005)
     assert np.all(up >= pk * (1 - 1e-3)) and np.all(up <= pk * 1.03 * 1.005), up / pk
     if scale == 1.0:  # at the bounds the certificate uses: 1 / beta is tune's proven bound,
         # at least the attained peak and within tune's 1e-3 of it
         np.testing.assert_allclose(pk, g["mu_attained"], rtol=1e-6)
         assert np.all(1.0 / g["beta"] >= pk * (1 - 1e-12)) and np.all(1.0 / g["beta"] <= pk * 1.001)
     Q, _ = np.linalg.qr(np.random.default_rng(7).normal(size=(6, 6)))
-    rot = blended_mu_upper(Q @ Kp_m @ Q.T, Q @ Kd_m @ Q.T, T, gm, ga, **_grid(t), rtol=0.005)
+    rot = blended_mu_upper(Q @ Kp_m @ Q.T, Q @ Kd_m @ Q.T, T, gm, ga, _grid(t), rtol=0.005)
     np.testing.assert_allclose(rot, up, rtol=1e-7)
 
 

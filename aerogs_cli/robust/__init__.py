@@ -24,6 +24,7 @@ Shape convention: gains ``batch + (n_axes,)``; frequencies (rad/s) ``(nw,)`` or
 from .closed_form import mu2_two_block, mu_two_block
 from .peak import PeakMu, peak_mu
 from .frequency import (
+    FrequencyGrid,
     grid_sup,
     log_grid,
     merge_grids,
@@ -58,6 +59,7 @@ __all__ = [
     "PeakMu",
     "peak_mu",
     # frequency
+    "FrequencyGrid",
     "log_grid",
     "resonance_frequencies",
     "resonance_points",

@@ -24,12 +24,14 @@ of :mod:`aerogs_cli.robust.loops`: gains ``batch + (n_axes,)``, grids ``(nw,)`` 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..core.errors import InputError
 
 __all__ = [
+    "FrequencyGrid",
     "log_grid",
     "resonance_frequencies",
     "resonance_points",
@@ -68,6 +70,60 @@ def log_grid(w_min: float = 1e-2, w_max: float = 1e4, n: int = 80) -> np.ndarray
     if int(n) != n or n < 2:
         raise InputError(f"a frequency grid needs an integer n >= 2 points (got {n})")
     return np.geomspace(w_min, w_max, int(n))
+
+
+@dataclass(frozen=True)
+class FrequencyGrid:
+    """Where a supremum over frequency starts looking: the one description of the grid.
+
+    Tune's search, its dense final grid, validate's dense recheck and the envelope
+    coverage all take their frequencies from one of these (made from ``[tune]`` by
+    :meth:`of`), so the ends, the counts and their names are spelled once.
+
+    Attributes
+    ----------
+    w_min, w_max : float
+        Ends of the log grid, rad/s, ``0 < w_min < w_max``.
+    n_grid : int
+        Log grid points, ``>= 2``.
+    n_res : int
+        Points per axis around its resonance (``0``: none).
+    n_peaks : int
+        Local maxima refined (``0``: none).
+    """
+
+    w_min: float
+    w_max: float
+    n_grid: int
+    n_res: int
+    n_peaks: int
+
+    def __post_init__(self):
+        log_grid(self.w_min, self.w_max, self.n_grid)  # the ends and the count are checked there
+        for name in ("n_res", "n_peaks"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 0:
+                raise InputError(f"{name} must be an integer >= 0 (got {getattr(self, name)})")
+
+    @classmethod
+    def of(cls, tune) -> "FrequencyGrid":
+        """The search grid of a ``[tune]`` section (``n_resonance`` is :attr:`n_res`)."""
+        return cls(tune.w_min, tune.w_max, tune.n_grid, tune.n_resonance, tune.n_peaks)
+
+    def points(self) -> np.ndarray:
+        """The log grid, shape ``(n_grid,)``, rad/s (:func:`log_grid`)."""
+        return log_grid(self.w_min, self.w_max, self.n_grid)
+
+    def denser(self, factor: int) -> "FrequencyGrid":
+        """``factor`` times the log points and the resonance points (at least one per axis)."""
+        return replace(self, n_grid=self.n_grid * factor, n_res=max(1, self.n_res) * factor)
+
+    def with_(self, **changes) -> "FrequencyGrid":
+        """The same grid with some fields changed."""
+        return replace(self, **changes)
+
+    def options(self) -> dict:
+        """The grid as the keyword options of :func:`~aerogs_cli.robust.peak_mu`."""
+        return dict(w_min=self.w_min, w_max=self.w_max, n_grid=self.n_grid, n_res=self.n_res, n_peaks=self.n_peaks)
 
 
 def resonance_frequencies(Kp, Kd, T):

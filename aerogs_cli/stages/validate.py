@@ -15,12 +15,13 @@ def build(ctx: Context) -> StageOutput:
     from ..plots.figures import validation_figure
     from ..design.sampling import envelope_states
     from ..validation.checks import dense_beta, mc_scenarios, monte_carlo, verdict
+    from ..robust.frequency import FrequencyGrid
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
     design = design_of(s, c, b, g)  # the design, read once: every constant below is its
     gm, ga, e_tol, T = design.gamma_m, design.gamma_a, design.e_tol, design.T
-    db = dense_beta(design.Kp, design.Kd, T, gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
-                    n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
+    grid = FrequencyGrid.of(t)
+    db = dense_beta(design.Kp, design.Kd, T, gm, ga / e_tol, grid, dense_factor=v.dense_factor,
                     n_critical=v.n_critical, progress=ctx.report, executor=ctx.executor,
                     n_jobs=v.n_jobs)  # fmt: skip
     from ..design.formulations import formulation
@@ -31,7 +32,6 @@ def build(ctx: Context) -> StageOutput:
     built = design.controller("scheduled", cfg)
     law = built.controller
     states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
-    grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
     from ..airframe import airframe
 
     cov = envelope_coverage(airframe(cfg), states, law.lookup, law.design, c["M_hat"],

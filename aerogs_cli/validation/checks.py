@@ -27,6 +27,7 @@ from ..core.errors import DivergenceError, InputError
 from ..execution import Executor, LocalExecutor
 from ..robust.certified import certified_peak_mu
 from ..robust.closed_form import mu_two_block
+from ..robust.frequency import FrequencyGrid
 from ..robust.loops import interconnection, pd_blocks
 from ..robust.ssv import mu_bounds
 from ..simulation import run_metrics, simulate_batch
@@ -57,14 +58,14 @@ class DenseBeta:
 DENSE_CHUNK = 25
 
 
-def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min, w_max, dense_factor, n_critical):
+def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, grid: FrequencyGrid, n_critical):
     """Dense closed-form peak and the general routine for the clusters ``idx`` (one work item)."""
     Kp, Kd, gm, ga_scaled = Kp[idx], Kd[idx], gm[idx], ga_scaled[idx]
     K = len(idx)
-    cp = certified_peak_mu(Kp, Kd, T, gm, ga_scaled, w_min=w_min, w_max=w_max, n_grid=n_grid * dense_factor,
-                           n_res=max(1, n_res) * dense_factor, n_peaks=max(n_peaks, n_critical), rtol=1e-4)  # fmt: skip
+    cp = certified_peak_mu(Kp, Kd, T, gm, ga_scaled, **grid.with_(n_peaks=max(grid.n_peaks, n_critical)).options(),
+                           rtol=1e-4)  # fmt: skip
     # local maxima of the dense closed-form curve: the critical frequencies to recheck
-    w = np.geomspace(w_min, w_max, n_grid * dense_factor)
+    w = grid.points()
     a, b = pd_blocks(Kp, Kd, T, w)  # (K, nw, 6)
     curve = mu_two_block(gm[:, None], ga_scaled[:, None], a, b)  # (K, nw)
     up = np.empty(K)
@@ -89,8 +90,8 @@ def _dense_chunk(idx, *, Kp, Kd, T, gm, ga_scaled, n_grid, n_res, n_peaks, w_min
     return cp.lower, cp.upper, cp.w_lower, up, lo, wc, res
 
 
-def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max, dense_factor, n_critical,
-               progress=None, executor: Executor | None = None, n_jobs: int = 1, chunk: int = DENSE_CHUNK) -> DenseBeta:  # fmt: skip
+def dense_beta(Kp, Kd, T, gm, ga_scaled, grid: FrequencyGrid, *, dense_factor, n_critical, progress=None,
+               executor: Executor | None = None, n_jobs: int = 1, chunk: int = DENSE_CHUNK) -> DenseBeta:  # fmt: skip
     """Recompute every cluster's beta on a denser grid and with the general mu routine.
 
     Parameters
@@ -98,7 +99,8 @@ def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max
     Kp, Kd : ndarray, shape (K, 6)
     gm, ga_scaled : ndarray, shape (K,)
         ``gamma_m`` and ``gamma_a / e_tol``.
-    n_grid, n_res, n_peaks, w_min, w_max : tune's grid options (multiplied by ``dense_factor``).
+    grid : FrequencyGrid
+        Tune's search grid; the recheck runs on :meth:`FrequencyGrid.denser` ``(dense_factor)``.
     executor : Executor, optional
         Runs chunks of ``chunk`` clusters (default: ``n_jobs`` local processes); every
         cluster's numbers are computed alone, so they do not depend on chunks or workers.
@@ -106,8 +108,7 @@ def dense_beta(Kp, Kd, T, gm, ga_scaled, *, n_grid, n_res, n_peaks, w_min, w_max
     K = len(Kp)
     chunks = [np.arange(i, min(i + chunk, K)) for i in range(0, K, chunk)]
     shared = dict(Kp=np.asarray(Kp, float), Kd=np.asarray(Kd, float), T=T, gm=np.asarray(gm, float),
-                  ga_scaled=np.asarray(ga_scaled, float), n_grid=n_grid, n_res=n_res, n_peaks=n_peaks,
-                  w_min=w_min, w_max=w_max, dense_factor=dense_factor, n_critical=n_critical)  # fmt: skip
+                  ga_scaled=np.asarray(ga_scaled, float), grid=grid.denser(dense_factor), n_critical=n_critical)  # fmt: skip
     executor = executor if executor is not None else LocalExecutor()
     out = np.full((7, K), np.nan)
     for j, cols in executor.imap(_dense_chunk, chunks, shared=shared, n_jobs=n_jobs,

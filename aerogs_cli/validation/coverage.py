@@ -35,6 +35,7 @@ from ..execution import LocalExecutor
 from ..design.formulations import formulation as _formulation
 from ..airframe import as_airframe
 from ..robust.certified import certified_peak_mu
+from ..robust.frequency import FrequencyGrid
 from ..design.sampling import EnvelopeStates, envelope_states
 
 __all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper",
@@ -131,7 +132,7 @@ def _blended_loop(design: ControllerDesign, clusters, weights, M, N_b):
     return Kp, Kd, dm, da
 
 
-def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_res=5, chunk=1000, executor=None,
+def blended_mu_upper(Kp, Kd, T, gm, ga, grid: FrequencyGrid, *, chunk=1000, executor=None,
                      n_jobs: int | None = None, progress=None, rtol: float = 0.05, max_rounds: int = 16):  # fmt: skip
     """Upper bound on ``sup_w mu`` over *all* frequencies of loops with full gain matrices.
 
@@ -143,6 +144,9 @@ def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_r
         Derivative filter time constant, s.
     gm, ga : ndarray, shape (n,)
         ``||Delta_m||`` and ``||Delta_a|| / e_tol``.
+    grid : FrequencyGrid
+        The starting frequencies: its log grid plus ``max(1, n_res)`` points around each
+        ``sqrt(eig(Kp))`` (``n_peaks`` is not used).
     chunk : int
         Loops per work item (each row's bound depends on that row only).
     executor : Executor, optional
@@ -161,13 +165,11 @@ def blended_mu_upper(Kp, Kd, T, gm, ga, *, w_min=1e-2, w_max=1e4, n_grid=80, n_r
         ``A = (K - w^2 I)^-1 K``, ``B = (K - w^2 I)^-1``, ``K = Kp + j w Kd / (1 + j w T)``,
         and between them the perturbation bound of
         :func:`aerogs_cli.robust.certified.interval_bound_full` (module docstring there):
-        the largest interval bound over ``[0, inf)``.  Starting frequencies: a log grid on
-        ``[w_min, w_max]`` plus ``n_res`` points around each ``sqrt(eig(Kp))``.
+        the largest interval bound over ``[0, inf)``, starting from ``grid``.
     """
     n = len(Kp)
     items = [(s, min(n, s + chunk)) for s in range(0, n, chunk)]
-    shared = dict(Kp=Kp, Kd=Kd, T=T, gm=gm, ga=ga, w_min=w_min, w_max=w_max, n_grid=n_grid, n_res=n_res,
-                  rtol=rtol, max_rounds=max_rounds)  # fmt: skip
+    shared = dict(Kp=Kp, Kd=Kd, T=T, gm=gm, ga=ga, grid=grid, rtol=rtol, max_rounds=max_rounds)
     parts = (executor or LocalExecutor()).map(_blended_chunk, items, shared=shared, n_jobs=n_jobs,
                                               task="validate: blended mu", progress=progress)  # fmt: skip
     return np.concatenate(parts) if parts else np.empty(0)
@@ -226,16 +228,16 @@ def _interval(kdn, w0, w1, at, g_m, g_a):
     return np.where(q < 1.0, np.minimum(sep, joint), np.inf)
 
 
-def _blended_chunk(rows, *, Kp, Kd, T, gm, ga, w_min, w_max, n_grid, n_res, rtol=0.05, max_rounds=16) -> np.ndarray:
+def _blended_chunk(rows, *, Kp, Kd, T, gm, ga, grid: FrequencyGrid, rtol=0.05, max_rounds=16) -> np.ndarray:
     """:func:`blended_mu_upper` of the rows ``rows[0]:rows[1]`` (one work item)."""
     sl = slice(*rows)
     kp, kd = Kp[sl], Kd[sl]
     b = len(kp)
     g_m, g_a = np.asarray(gm, float)[sl], np.asarray(ga, float)[sl]
-    base = np.geomspace(w_min, w_max, n_grid)
+    base = grid.points()
     lam = np.linalg.eigvals(kp).real.clip(min=1e-12)
-    res = (np.sqrt(lam)[:, :, None] * np.linspace(0.7, 1.3, max(1, n_res))[None, None]).reshape(b, -1)
-    w = np.sort(np.concatenate([np.broadcast_to(base, (b, n_grid)), res], axis=1), axis=1)  # (b, nw)
+    res = (np.sqrt(lam)[:, :, None] * np.linspace(0.7, 1.3, max(1, grid.n_res))[None, None]).reshape(b, -1)
+    w = np.sort(np.concatenate([np.broadcast_to(base, (b, len(base))), res], axis=1), axis=1)  # (b, nw)
     nw = w.shape[1]
     r = np.repeat(np.arange(b), nw)
     wf = w.reshape(-1)
@@ -329,7 +331,7 @@ class EnvelopeCoverage:
 
 def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: ScheduleLookup, design: ControllerDesign,
                       M_hat_mean, N_hat_b, nominal_scale, gamma_m, gamma_a, Kp, Kd, *, T: float, e_tol: float,
-                      grid: dict, progress=None, executor=None, n_jobs: int | None = None) -> EnvelopeCoverage:  # fmt: skip
+                      grid: FrequencyGrid, progress=None, executor=None, n_jobs: int | None = None) -> EnvelopeCoverage:  # fmt: skip
     """Coverage of the test states (module docstring).
 
     Parameters
@@ -343,9 +345,8 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
         The bounds the certificate uses.
     Kp, Kd : ndarray, shape (K, 6)
         Diagonal gains in the formulation's coordinates.
-    grid : dict
-        Frequency options of :func:`aerogs_cli.robust.peak_mu` (``w_min``, ``w_max``,
-        ``n_grid``, ``n_res``, ``n_peaks``).
+    grid : FrequencyGrid
+        Tune's search grid (the certified peak and the blended loops' bound start there).
     executor : Executor, optional
         Runs the blended loops' bound in chunks (the costly part); the result does not
         depend on it.
@@ -359,13 +360,11 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     inside = (dm <= gamma_m[top]) & (da <= gamma_a[top])
     if progress is not None:
         progress("validate: envelope coverage", 1, 3)
-    pk = certified_peak_mu(Kp[top], Kd[top], T, dm, da / e_tol, rtol=0.02, **grid)
+    pk = certified_peak_mu(Kp[top], Kd[top], T, dm, da / e_tol, rtol=0.02, **grid.options())
     if progress is not None:
         progress("validate: envelope coverage", 2, 3)
     Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, nb.weights, M, N)
-    mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, w_min=grid["w_min"], w_max=grid["w_max"],
-                           n_grid=grid["n_grid"], n_res=max(1, grid["n_res"]), executor=executor, n_jobs=n_jobs,
-                           progress=progress)  # fmt: skip
+    mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, grid, executor=executor, n_jobs=n_jobs, progress=progress)
     if progress is not None:
         progress("validate: envelope coverage", 3, 3)
     return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=nb.weights, delta_m=dm, delta_a=da,

@@ -16,6 +16,7 @@ import numpy as np
 
 from ...core.config import TuneConfig
 from ...execution import Executor, LocalExecutor
+from ...robust.frequency import FrequencyGrid
 from .checkpoint import Checkpoints
 from .ga import BatchGA, GAResult, MaxGenerations, with_stability
 from .problem import Evaluation, TuningProblem, effort_weight, nominal_inertia
@@ -41,7 +42,8 @@ __all__ = [
     "GLOBAL_SEED_OFFSET",
 ]
 
-#: Frequency grid of the reported mu/beta (denser than the search grid).
+#: Frequency grid of the reported mu/beta (denser than the search grid): the search grid's
+#: ends with these counts (:meth:`FrequencyGrid.with_`).
 FINAL_GRID = dict(n_grid=400, n_res=9, n_peaks=5)
 
 #: Seed offset of the global model's (K = 1) tuning, apart from every cluster's ``seed + k``.
@@ -70,16 +72,13 @@ class TuneResult:
     resumed_chunks: int
 
 
-def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, grid: dict | None = None) -> TuningProblem:
+def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W) -> TuningProblem:
     """The tuning problem of ``cfg`` for clusters with the given bounds and effort weights."""
-    g = dict(n_grid=cfg.n_grid, n_res=cfg.n_resonance, n_peaks=cfg.n_peaks, w_min=cfg.w_min, w_max=cfg.w_max)
-    if grid:
-        g.update(grid)
     return TuningProblem(
         gamma_m, gamma_a, W,
         kp_bounds=cfg.kp_bounds, kd_bounds=cfg.kd_bounds, T=cfg.T, e_tol=cfg.e_tol,
         beta_min=cfg.beta_min, horizon=cfg.horizon, a1=cfg.a1, a2=cfg.a2, a3=cfg.a3,
-        reference_wn=cfg.reference_wn, grid=g, margin=cfg.search_margin,
+        reference_wn=cfg.reference_wn, grid=FrequencyGrid.of(cfg), margin=cfg.search_margin,
     )  # fmt: skip
 
 
@@ -195,13 +194,13 @@ def certified_mu(problem: TuningProblem, Kp: np.ndarray, Kd: np.ndarray):
     :data:`FINAL_GRID`, :func:`aerogs_cli.robust.certified.certified_peak_mu`."""
     from ...robust.certified import certified_peak_mu
 
-    g = {**problem.grid, **FINAL_GRID}
-    return certified_peak_mu(Kp, Kd, problem.T, problem.gamma_m, problem.gamma_a / problem.e_tol, **g)
+    g = problem.grid.with_(**FINAL_GRID)
+    return certified_peak_mu(Kp, Kd, problem.T, problem.gamma_m, problem.gamma_a / problem.e_tol, **g.options())
 
 
 def _dense(problem: TuningProblem) -> TuningProblem:
     """The problem on :data:`FINAL_GRID` without the search margin (a new object)."""
-    return problem.with_grid(FINAL_GRID, margin=0.0)
+    return problem.with_grid(problem.grid.with_(**FINAL_GRID), margin=0.0)
 
 
 def final_evaluation(problem: TuningProblem, X: np.ndarray) -> Evaluation:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..formulations import formulation as _formulation
-from ...robust import peak_mu
+from ...robust import FrequencyGrid, peak_mu
 from .step import step_metrics
 
 __all__ = ["Evaluation", "TuningProblem", "nominal_inertia", "effort_weight"]
@@ -83,8 +83,8 @@ class TuningProblem:
     a1, a2, a3 : float
     reference_wn : float
         Natural frequency of the reference design, rad/s.
-    grid : dict
-        Options of :func:`peak_mu` (``n_grid``, ``n_res``, ``n_peaks``, ``w_min``, ``w_max``).
+    grid : FrequencyGrid
+        Where :func:`peak_mu` looks for the peak.
     margin : float
         The constraint is ``mu <= (1 - margin) / beta_min`` (0 for the reported values).
     rmse_ref, effort_ref : ndarray, shape (k,), optional
@@ -111,7 +111,7 @@ class TuningProblem:
     a2: float
     a3: float
     reference_wn: float
-    grid: dict
+    grid: FrequencyGrid
     margin: float = 0.0
     rmse_ref: np.ndarray | None = None
     effort_ref: np.ndarray | None = None
@@ -128,7 +128,6 @@ class TuningProblem:
             put(name, float(getattr(self, name)))
         put("kp_bounds", tuple(float(v) for v in self.kp_bounds))
         put("kd_bounds", tuple(float(v) for v in self.kd_bounds))
-        put("grid", dict(self.grid))
         put("xl", np.log(np.r_[[self.kp_bounds[0]] * 6, [self.kd_bounds[0]] * 6]))
         put("xu", np.log(np.r_[[self.kp_bounds[1]] * 6, [self.kd_bounds[1]] * 6]))
         if self.rmse_ref is None or self.effort_ref is None:
@@ -147,9 +146,9 @@ class TuningProblem:
         """The problem restricted to the clusters ``idx`` (k',) (same options, same references)."""
         return replace(self, **{n: getattr(self, n)[idx] for n in ("gamma_m", "gamma_a", "W", "rmse_ref", "effort_ref")})
 
-    def with_grid(self, grid: dict, margin: float) -> "TuningProblem":
-        """The same problem on another frequency grid (options merged into :attr:`grid`) and margin."""
-        return replace(self, grid={**self.grid, **grid}, margin=margin)
+    def with_grid(self, grid: FrequencyGrid, margin: float) -> "TuningProblem":
+        """The same problem on another frequency grid and margin."""
+        return replace(self, grid=grid, margin=margin)
 
     @staticmethod
     def gains(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -166,7 +165,7 @@ class TuningProblem:
         Kp, Kd = self.gains(X)
         rmse, effort_raw = step_metrics(Kp, Kd, self.T, self.horizon, self.W[:, None])
         pk = peak_mu(
-            Kp, Kd, self.T, self.gamma_m[:, None], (self.gamma_a / self.e_tol)[:, None], **self.grid,
+            Kp, Kd, self.T, self.gamma_m[:, None], (self.gamma_a / self.e_tol)[:, None], **self.grid.options(),
             stability=stability,
         )
         effort = effort_raw / self.effort_ref[:, None]
