@@ -13,17 +13,39 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from aerogs_cli.airframe import Airframe, airframe
 from aerogs_cli.core.config import load_config
 from aerogs_cli.design.constants import ControllerDesign
 from aerogs_cli.design.scheduler import ScheduleLookup
+from aerogs_cli.robust.frequency import FrequencyGrid
 from aerogs_cli.validation.coverage import envelope_coverage
 from aerogs_cli.design.sampling import envelope_states
 from aerogs_cli.design.tuning import nominal_inertia
+
+
+@dataclass(frozen=True)
+class V01Design:
+    """What :func:`envelope_coverage` reads of a design (a v0.1 folder is not a
+    :class:`aerogs_cli.design.folder.Design`: its files predate the recorded config)."""
+
+    airframe: Airframe
+    law: ControllerDesign
+    M_hat_mean: np.ndarray
+    N_hat_b: np.ndarray
+    nominal_scale: np.ndarray
+    gamma_m: np.ndarray
+    gamma_a: np.ndarray
+    Kp: np.ndarray
+    Kd: np.ndarray
+    T: float
+    e_tol: float
+    gravity_online: bool = True
 
 
 def _read(path: Path) -> dict:
@@ -46,12 +68,11 @@ def main() -> None:
                             lookup="samples", k=sc.k_neighbors, eps=sc.eps, samples_schedule=s["schedule"],
                             labels=c["labels"], n_candidates=sc.n_candidates)  # fmt: skip
     M_hat = nominal_inertia(c["M_hat"], b["nominal_scale"])
-    design = ControllerDesign.from_gains(M_hat, c["N_hat_velocity"], g["Kp"], g["Kd"], formulation="normalized", gravity_online=True)
+    law = ControllerDesign.from_gains(M_hat, c["N_hat_velocity"], g["Kp"], g["Kd"], formulation="normalized", gravity_online=True)
+    design = V01Design(airframe(cfg), law, c["M_hat"], c["N_hat_velocity"], b["nominal_scale"], b["gamma_m"], b["gamma_a"],
+                       g["Kp"], g["Kd"], float(g["attrs"]["T"]), float(g["attrs"]["e_tol"]))  # fmt: skip
     states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
-    grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
-    cov = envelope_coverage(cfg.model, states, lookup, design, c["M_hat"], c["N_hat_velocity"], b["nominal_scale"],
-                            b["gamma_m"], b["gamma_a"], g["Kp"], g["Kd"], T=float(g["attrs"]["T"]),
-                            e_tol=float(g["attrs"]["e_tol"]), grid=grid)  # fmt: skip
+    cov = envelope_coverage(design, lookup, states, FrequencyGrid.of(t))
     res = {
         "design": str(d),
         "test_states": len(states),

@@ -35,6 +35,10 @@ def test_design_constants_from_the_raw_files(design, pipeline):
         np.testing.assert_allclose(design.law.M_hat, M_hat, rtol=1e-14)
         np.testing.assert_allclose(design.law.Kp_q, Kp, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(design.law.N_hat, c["N_hat_velocity"][()])
+        # the nominal's parts, as the coverage and the flown-state check read them
+        np.testing.assert_array_equal(design.M_hat_mean, c["M_hat"][()])
+        np.testing.assert_array_equal(design.nominal_scale, b["nominal_scale"][()])
+        np.testing.assert_array_equal(design.N_hat_b, c["N_hat_velocity"][()])  # gravity online
         np.testing.assert_array_equal(design.gamma_m, b["gamma_m"][()])
         assert design.T == g.attrs["T"] and design.e_tol == g.attrs["e_tol"]
     k = design.n_clusters - 1

@@ -93,6 +93,12 @@ class Design:
         The flight envelope the design covers.
     law : ControllerDesign
         Per-cluster constants of the scheduled law.
+    M_hat_mean : ndarray, shape (K, 6, 6)
+        Member-mean nominal inertia (``clusters.h5``, before the nominal scale).
+    N_hat_b : ndarray, shape (K, 6)
+        Nominal bias in the bias model (``N_hat_velocity`` when gravity is online).
+    nominal_scale : ndarray, shape (K,)
+        The bound stage's scale of the nominal inertia (``law.M_hat = nominal_scale M_hat_mean``).
     formulation : str
     gravity_online : bool
     T : float
@@ -127,11 +133,12 @@ class Design:
         self.gamma_m, self.gamma_a = b["gamma_m"], b["gamma_a"]
         self.beta = g["beta"]
         self.Kp, self.Kd = g["Kp"], g["Kd"]
-        M_hat = nominal_inertia(c["M_hat"], b["nominal_scale"])
-        N_hat = bias.nominal_bias(c["N_hat"], c["N_hat_velocity"])
+        self.M_hat_mean, self.nominal_scale = c["M_hat"], b["nominal_scale"]
+        self.N_hat_b = bias.nominal_bias(c["N_hat"], c["N_hat_velocity"])
         self.law = ControllerDesign.from_gains(
-            M_hat, N_hat, self.Kp, self.Kd, formulation=self.formulation, gravity_online=self.gravity_online
-        )
+            nominal_inertia(self.M_hat_mean, self.nominal_scale), self.N_hat_b, self.Kp, self.Kd,
+            formulation=self.formulation, gravity_online=self.gravity_online,
+        )  # fmt: skip
         self._counts = c["counts"]
 
     @property

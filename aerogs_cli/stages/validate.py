@@ -26,29 +26,23 @@ def build(ctx: Context) -> StageOutput:
                     n_jobs=v.n_jobs)  # fmt: skip
     from ..design.formulations import formulation
 
-    au = formulation(str(b.attrs["formulation"])).a_units
+    au = formulation(design.formulation).a_units
     # envelope coverage on fresh test states, with the scheduler's own lookup and blend
     sc = cfg.scheduler
     built = design.controller("scheduled", cfg)
-    law = built.controller
     states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
-    from ..airframe import airframe
-
-    cov = envelope_coverage(airframe(cfg), states, law.lookup, law.design, c["M_hat"],
-                            c["N_hat_velocity"] if design.gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
-                            design.Kp, design.Kd, T=T, e_tol=e_tol, grid=grid, progress=ctx.report,
+    cov = envelope_coverage(design, built.controller.lookup, states, grid, progress=ctx.report,
                             executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
     from ..validation.coverage import FlownBounds
 
-    go = design.gravity_online
-    flown = FlownBounds(cfg.model, c["M_hat"], c["N_hat_velocity"] if go else c["N_hat"],
-                        b["nominal_scale"], gm, ga, str(b.attrs["formulation"]), go)  # fmt: skip
+    flown = FlownBounds(cfg.model, design.M_hat_mean, design.N_hat_b, design.nominal_scale, gm, ga,
+                        design.formulation, design.gravity_online)  # fmt: skip
     mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor, flown=flown)
     fs = _flown_summary(mc, 1.0 / cfg.simulate.control_rate)
 
-    beta_t = g["beta"]
+    beta_t = design.beta
     rep = verdict(v, beta_t, db, cov, mc, n_under_calibrated=int(b.attrs.get("n_under_calibrated", 0)))
     passed, reasons = rep.passed, list(rep.reasons)
     jmax, bmax, satmax = rep.mc_max_joint_error, rep.mc_max_body_error, rep.mc_max_saturated_fraction
@@ -128,7 +122,7 @@ def build(ctx: Context) -> StageOutput:
         ("config", f"{ctx.config_path or '(not from a file)'} (sha256 {ctx.config_sha256[:12]})"),
         ("design checked (content sha256, first 12 hex digits)",
          ", ".join(f"{a.path.name} {a.content_sha256[:12]}" for a in (s, c, b, g))),
-        ("clusters", f"{len(beta_t)} ({b.attrs['formulation']} formulation, e_tol {e_tol:g})"),
+        ("clusters", f"{len(beta_t)} ({design.formulation} formulation, e_tol {e_tol:g})"),
     ]
     report = _report(identity, rep.checks, summary, mc, cov)
     figures = {

@@ -24,6 +24,7 @@ calibration) are put on clusters by the scheduler's own lookup, and for each one
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +38,9 @@ from ..airframe import as_airframe
 from ..robust.certified import certified_peak_mu
 from ..robust.frequency import FrequencyGrid
 from ..design.sampling import EnvelopeStates, envelope_states
+
+if TYPE_CHECKING:
+    from ..design.folder import Design
 
 __all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper",
            "FlownBounds", "flown_inside", "longest_run"]
@@ -329,22 +333,21 @@ class EnvelopeCoverage:
         return float((self.mu_blend < 1.0).mean())
 
 
-def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: ScheduleLookup, design: ControllerDesign,
-                      M_hat_mean, N_hat_b, nominal_scale, gamma_m, gamma_a, Kp, Kd, *, T: float, e_tol: float,
-                      grid: FrequencyGrid, progress=None, executor=None, n_jobs: int | None = None) -> EnvelopeCoverage:  # fmt: skip
+def envelope_coverage(design: "Design", lookup: ScheduleLookup, states: EnvelopeStates, grid: FrequencyGrid, *,
+                      progress=None, executor=None, n_jobs: int | None = None) -> EnvelopeCoverage:  # fmt: skip
     """Coverage of the test states (module docstring).
 
     Parameters
     ----------
+    design : Design
+        The design, passed whole: its airframe, its law's constants (``law``: scaled
+        nominal, q-space gains), its nominal (``M_hat_mean``, ``N_hat_b``,
+        ``nominal_scale``), the bounds the certificate uses (``gamma_m``, ``gamma_a``),
+        the gains in the formulation's coordinates (``Kp``, ``Kd``), ``T`` and ``e_tol``.
     lookup : ScheduleLookup
-        The scheduler's lookup with its ``k`` neighbours.
-    design : ControllerDesign
-        The law's constants (scaled nominal, q-space gains).
-    M_hat_mean, N_hat_b, nominal_scale : the bound stage's nominal (member mean, scale).
-    gamma_m, gamma_a : ndarray, shape (K,)
-        The bounds the certificate uses.
-    Kp, Kd : ndarray, shape (K, 6)
-        Diagonal gains in the formulation's coordinates.
+        The scheduler's lookup with its ``k`` neighbours (the flight-time one).
+    states : EnvelopeStates
+        The fresh test states.
     grid : FrequencyGrid
         Tune's search grid (the certified peak and the blended loops' bound start there).
     executor : Executor, optional
@@ -353,17 +356,17 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     """
     nb = lookup.query(states.schedule)
     top = nb.clusters[:, 0]
-    gravity_online = design.gravity_online
-    M, N = state_dynamics(model, states, gravity_online=gravity_online)  # once, for both loops
-    dm, da = state_uncertainty(model, states, top, M_hat_mean, N_hat_b, nominal_scale,
-                               formulation=design.formulation, gravity_online=gravity_online, dynamics=(M, N))  # fmt: skip
-    inside = (dm <= gamma_m[top]) & (da <= gamma_a[top])
+    law, go, T, e_tol = design.law, design.gravity_online, design.T, design.e_tol
+    M, N = state_dynamics(design.airframe, states, gravity_online=go)  # once, for both loops
+    dm, da = state_uncertainty(design.airframe, states, top, design.M_hat_mean, design.N_hat_b, design.nominal_scale,
+                               formulation=law.formulation, gravity_online=go, dynamics=(M, N))  # fmt: skip
+    inside = (dm <= design.gamma_m[top]) & (da <= design.gamma_a[top])
     if progress is not None:
         progress("validate: envelope coverage", 1, 3)
-    pk = certified_peak_mu(Kp[top], Kd[top], T, dm, da / e_tol, rtol=0.02, **grid.options())
+    pk = certified_peak_mu(design.Kp[top], design.Kd[top], T, dm, da / e_tol, rtol=0.02, **grid.options())
     if progress is not None:
         progress("validate: envelope coverage", 2, 3)
-    Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, nb.weights, M, N)
+    Kpb, Kdb, dmb, dab = _blended_loop(law, nb.clusters, nb.weights, M, N)
     mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, grid, executor=executor, n_jobs=n_jobs, progress=progress)
     if progress is not None:
         progress("validate: envelope coverage", 3, 3)
