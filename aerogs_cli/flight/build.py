@@ -26,7 +26,7 @@ __all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
+SOURCES = ("aerogs.h", "aerogs_math.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
            "runtime.c")
 _DESIGN_CDEF = """
 typedef struct {

@@ -215,6 +215,9 @@ def _uncertified_guard(reason: str) -> str:
             f"#endif")  # fmt: skip
 
 
+_MATH_INCLUDE = '#include "aerogs_math.h"\n'
+
+
 def _source(t: LawTables, bt=None) -> str:
     law = (C_DIR / "aerogs_law.c").read_text()
     dyn = (C_DIR / "dynamics.inc").read_text()
@@ -225,7 +228,8 @@ def _source(t: LawTables, bt=None) -> str:
     if t.model is not None:  # the rigid-body algorithms, inlined where the law includes them
         rbd_h = (C_DIR / "aerogs_rbd.h").read_text().replace('#include "aerogs.h"\n', "")
         rbd_c = (C_DIR / "aerogs_rbd.c").read_text().replace('#include "aerogs_rbd.h"\n', rbd_h)
-        law = law.replace('#include "aerogs_rbd.c"\n', rbd_c)
+        law = law.replace('#include "aerogs_rbd.c"\n', rbd_c.replace(_MATH_INCLUDE, ""))
+    law = law.replace(_MATH_INCLUDE, (C_DIR / "aerogs_math.h").read_text())  # the precision macros, once
     lk = t.lookup
     parts = [law, "\n/* ---- the design's tables ---- */\n"]
     for name, a, kind in _named_tables(t, bt):

@@ -1,20 +1,7 @@
 /* aerogs: the online law (filter, lookup, blended law, B^-1, allocation, saturation).
  * C99, <math.h> only, no dynamic allocation.  See aerogs.h. */
-#include <math.h>
-
 #include "aerogs.h"
-
-#ifdef AEROGS_FLOAT
-#define AG_LIT(x) x##f
-#define AG_SIN sinf
-#define AG_COS cosf
-#define AG_SQRT sqrtf
-#else
-#define AG_LIT(x) x
-#define AG_SIN sin
-#define AG_COS cos
-#define AG_SQRT sqrt
-#endif
+#include "aerogs_math.h"
 
 #include "dynamics.inc"
 #ifdef AEROGS_WITH_RBD

@@ -4,23 +4,8 @@
  * X_i = (R, t) maps its frame to its parent's (p_parent = R p + t) and is the placement
  * times the joint motion; motions (v, w) and forces (f, n) have their linear part first.
  * A rigid-body inertia is kept about the frame origin as (m, h = m c, I_O). */
-#include <math.h>
-
 #include "aerogs_rbd.h"
-
-#ifndef AG_LIT
-#ifdef AEROGS_FLOAT
-#define AG_LIT(x) x##f
-#define AG_SIN sinf
-#define AG_COS cosf
-#define AG_SQRT sqrtf
-#else
-#define AG_LIT(x) x
-#define AG_SIN sin
-#define AG_COS cos
-#define AG_SQRT sqrt
-#endif
-#endif
+#include "aerogs_math.h"
 
 #define RB_NV AEROGS_NV_MAX
 
