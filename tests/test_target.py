@@ -3,7 +3,8 @@
 * The bounded lookup (x86 runtime, always run): the same clusters, weights and Q to the
   bit as the best-first lookup on grid values, midpoints, outside the grid and random
   states; the same clusters as the Python ScheduleLookup (away from exact ties); its
-  per-slice radius really bounds the k-th distinct cluster (brute force).
+  slice groups hold their values' labels, and the per-group radius really bounds the
+  k-th distinct cluster (brute force).
 * The target (when ``arm-none-eabi-gcc`` and ``unicorn`` are installed; else skipped,
   saying which is missing): the exported law cross-compiled in float and double, a few
   steps in the emulator equal to x86's (double 1e-12, float 1e-5 relative), sane
@@ -135,8 +136,16 @@ def test_slice_radius_bounds_the_kth_cluster_of_every_slice(law):
     d2 = ((q[:, None, :] - pts[None]) ** 2).sum(axis=2)
     stride = lk.group_stride
     flat_j = sum(np.meshgrid(*[np.arange(len(v)) * stride[g] for g, v in enumerate(vals)], indexing="ij")).reshape(-1)
-    for p in range(len(bt.radius2)):
-        lab = lk.labels[flat_j + p * (stride[sf] if sf >= 0 else 0)]
+    flat_g = sum(np.meshgrid(*[np.arange(len(v)) * bt.joint_stride[g] for g, v in enumerate(vals)],
+                             indexing="ij")).reshape(-1)  # fmt: skip
+    # every value of the slice factor has the labels of its slice group, and groups differ
+    for p in range(len(bt.slice_of_value)):
+        np.testing.assert_array_equal(lk.labels[flat_j + p * (stride[sf] if sf >= 0 else 0)],
+                                      bt.slice_labels[flat_g + bt.slice_of_value[p]])  # fmt: skip
+    grids = np.stack([bt.slice_labels[flat_g + s] for s in range(bt.n_slices)])
+    assert len(np.unique(grids, axis=0)) == bt.n_slices == len(np.unique(bt.slice_of_value))
+    for p in range(bt.n_slices):
+        lab = bt.slice_labels[flat_g + p]
         per = np.stack([d2[:, lab == c].min(axis=1) for c in np.unique(lab[lab >= 0])], axis=1)
         if per.shape[1] < lk.k:
             assert bt.radius2[p] >= 1e29

@@ -5,6 +5,14 @@ key column each) times "slices" (the values of the one other factor with more th
 value: the payloads; factors with one value add a constant).  The squared distance of
 a key to a sample is its joint part plus its slice's term ``ds``.
 
+Slices with the same labels at every joint grid point form one *slice group*: for
+every cluster, the group's nearest sample is the one of its member with the smallest
+term, so a group is searched as one slice whose term is the smallest of its members'
+(exact: the joint part is the same, and a rounded sum is monotone in each term).  On
+the paper design the 181 payload slices form 44 groups (light payloads share their
+labels), which removes most of the slices a search with a light payload visited and
+stores 44 instead of 181 label grids.  Below, "slice" means a slice group.
+
 Per slice ``p``, :func:`bounded_tables` computes a radius ``R_p^2``: for every joint key
 ``q`` in the box of the joint grid, the ``k``-th nearest distinct cluster *within slice
 p* is nearer than ``R_p`` (for each closed grid cell ``C``: per cluster the smallest,
@@ -26,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lookup import LookupTables
+from .lookup import LookupTables, pack_labels
 
 __all__ = ["BoundedTables", "bounded_tables", "VisitBound", "visit_bound", "SLACK"]
 
@@ -45,9 +53,17 @@ class BoundedTables:
     slice_factor : int
         The factor whose values are the slices (-1: one slice).
     radius2 : ndarray, shape (n_slices,)
-        ``R_p^2`` with :data:`SLACK` (inf: the slice has fewer than k clusters).
+        ``R_p^2`` of each slice group with :data:`SLACK` (inf: fewer than k clusters).
     key_box_low, key_box_high : ndarray, shape (n_key,)
         Where the lists hold (dimensions of one-value factors unbounded).
+    slice_of_value : ndarray of int32, shape (values of the slice factor,)
+        The slice group of each value of the slice factor (groups numbered by first value).
+    joint_stride : ndarray of int32, shape (n_joint_factors,)
+        Strides of the joint factors in :attr:`slice_labels` (a group's stride is 1).
+    slice_labels : ndarray of int16, shape (prod joint sizes x n_slices,)
+        The label of joint grid point ``i`` of group ``s`` at ``sum_j i_j joint_stride[j] + s``
+        (-1: no sample); the C tables pack it like the labels (:meth:`packed_slice_labels`).
+    label_bits : int
     """
 
     n_joint_factors: int
@@ -55,6 +71,19 @@ class BoundedTables:
     radius2: np.ndarray
     key_box_low: np.ndarray
     key_box_high: np.ndarray
+    slice_of_value: np.ndarray
+    joint_stride: np.ndarray
+    slice_labels: np.ndarray
+    label_bits: int
+
+    @property
+    def n_slices(self) -> int:
+        return len(self.radius2)
+
+    def packed_slice_labels(self) -> np.ndarray:
+        """:attr:`slice_labels` packed in :attr:`label_bits`-bit fields (see
+        :meth:`~aerogs_cli.flight.lookup.LookupTables.packed_labels`)."""
+        return pack_labels(self.slice_labels, self.label_bits)
 
 
 def _joint_grid(lk: LookupTables, J: int, base: int) -> np.ndarray:
@@ -112,11 +141,24 @@ def bounded_tables(lk: LookupTables) -> BoundedTables:
         if g < J or g == sf:
             col = lk.group_values[g][:, lk.key_column[j]]
             box_lo[j], box_hi[j] = col.min(), col.max()
-    n_slices = len(lk.group_values[sf]) if sf >= 0 else 1
+    n_values = len(lk.group_values[sf]) if sf >= 0 else 1
     stride = int(lk.group_stride[sf]) if sf >= 0 else 0
-    r2 = np.array([_cell_radius2(lk, J, _joint_grid(lk, J, p * stride)) for p in range(n_slices)])
+    grids = np.stack([_joint_grid(lk, J, p * stride).reshape(-1) for p in range(n_values)])  # (values, joint points)
+    _, first, inverse = np.unique(grids, axis=0, return_index=True, return_inverse=True)
+    # groups numbered in the order of their first value
+    rank = np.empty(len(first), np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    of_value = rank[inverse.reshape(-1)].astype(np.int32)
+    n_slices = len(first)
+    rep = np.array([np.flatnonzero(of_value == g)[0] for g in range(n_slices)])
+    shape = tuple(int(x) for x in lk.group_size[:J])
+    r2 = np.array([_cell_radius2(lk, J, grids[p].reshape(shape)) for p in rep])
     r2 = np.minimum(r2 * (1.0 + SLACK) + SLACK * 1e-6, _HUGE)
-    return BoundedTables(J, sf, r2, box_lo, box_hi)
+    labels = grids[rep].T.reshape(-1).astype(np.int16)  # joint point major, group minor
+    jstride = np.ones(J, np.int64) * n_slices
+    for g in range(J - 2, -1, -1):
+        jstride[g] = jstride[g + 1] * shape[g + 1]
+    return BoundedTables(J, sf, r2, box_lo, box_hi, of_value, jstride.astype(np.int32), labels, lk.label_bits)
 
 
 @dataclass(frozen=True)
@@ -160,7 +202,7 @@ def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
     """Counts that bound one lookup with the key inside the box (see :class:`VisitBound`)."""
     J = bt.n_joint_factors
     sizes = [len(v) for v in lk.group_values[:J]]
-    n_slices = len(bt.radius2)
+    n_slices = bt.n_slices
     r = float(np.sqrt(bt.radius2.max()))
     w = [min(s, _window(lk.group_values[g][:, 0], r)) for g, s in enumerate(sizes)]
     lines, tests = 1, 0

@@ -66,6 +66,10 @@ typedef struct {
     const REAL *slice_radius2;
     const REAL *key_box_low;
     const REAL *key_box_high;
+    int n_slices;
+    const int *slice_of_value;
+    const int *slice_stride;
+    const unsigned char *slice_labels;
     int n_rotors;
     const aerogs_model *model;
 } aerogs_design;

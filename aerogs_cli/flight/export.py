@@ -94,9 +94,10 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
-    if bt is not None:
+    if bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
-                ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
+                ("key_box_high", bt.key_box_high, "real"), ("slice_of_value", bt.slice_of_value, "int"),
+                ("slice_stride", bt.joint_stride, "int"), ("slice_labels", bt.packed_slice_labels(), "byte")]  # fmt: skip
     if lk.over_centroids:
         out.append(("centroids", lk.centroids, "real"))
     else:
@@ -105,8 +106,9 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
             ("group_stride", lk.group_stride, "int"), ("key_group", lk.key_group, "int"),
             ("key_column", lk.key_column, "int"),
             ("group_values", np.concatenate([v.ravel() for v in lk.group_values]), "real"),
-            ("labels", lk.packed_labels(), "byte"),
         ]  # fmt: skip
+        if bt is None:
+            out.append(("labels", lk.packed_labels(), "byte"))
     return out
 
 
@@ -124,14 +126,15 @@ def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
     return out
 
 
-def _capacities(t: LawTables, heap: int) -> dict:
+def _capacities(t: LawTables, heap: int, bt=None) -> dict:
     lk = t.lookup
     samples = not lk.over_centroids
+    values = int(lk.group_size.sum()) + (bt.n_slices if bt is not None else 0)  # the groups' terms after the values
     caps = {
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
         "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 1,
-        "AEROGS_VALUES_MAX": max(1, int(lk.group_size.sum())) if samples else 1,
+        "AEROGS_VALUES_MAX": max(1, values) if samples else 1,
         "AEROGS_HEAP_MAX": heap if samples else 1,
     }
     if t.n_rotors != 4:
@@ -254,7 +257,7 @@ def _source(t: LawTables, bt=None) -> str:
     }  # fmt: skip
     for name in ("group_size", "group_dims", "group_offset", "group_stride", "key_group", "key_column",
                  "group_values", "labels"):  # fmt: skip
-        fields[name] = f"ag_{name}" if samples else "0"
+        fields[name] = f"ag_{name}" if samples and (name != "labels" or bt is None) else "0"
     fields["label_bits"] = lk.label_bits
     fields.update({
         "params": reals(np.r_[t.params, np.zeros(4)]), "alloc": reals(t.alloc), "alloc_inv": reals(t.alloc_inv),
@@ -262,7 +265,8 @@ def _source(t: LawTables, bt=None) -> str:
         "joint_torque_max": repr(t.joint_torque_max), "saturation": int(t.saturation), "alpha": repr(t.alpha),
     })  # fmt: skip
     fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
-    for name in ("slice_radius2", "key_box_low", "key_box_high"):
+    fields["n_slices"] = bt.n_slices if bt is not None else 0
+    for name in ("slice_radius2", "key_box_low", "key_box_high", "slice_of_value", "slice_stride", "slice_labels"):
         fields[name] = f"ag_{name}" if bt is not None else "0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
@@ -332,7 +336,9 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
         doc["bounded_lookup"] = {
             "n_joint_factors": bt.n_joint_factors, "slice_factor": bt.slice_factor,
             "slice_radius2": lst(bt.radius2), "key_box_low": lst(bt.key_box_low), "key_box_high": lst(bt.key_box_high),
-            "note": "docs/flight-code-target.md: the k-th distinct cluster of slice s is nearer than sqrt(slice_radius2[s]) "
+            "slice_of_value": lst(bt.slice_of_value), "slice_stride": lst(bt.joint_stride),
+            "slice_labels": lst(bt.slice_labels),
+            "note": "docs/flight-code-target.md: slice_of_value maps each value of the slice factor to its slice group (same labels); the k-th distinct cluster of group s is nearer than sqrt(slice_radius2[s]) "
                     "to every key inside the box",
         }  # fmt: skip
     return json.dumps(doc, separators=(",", ":")) + "\n"
@@ -378,7 +384,7 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     meta = dict(meta or {})
     if not t.lookup.over_centroids:
         meta["samples_search"] = "bounded" if bt is not None else "best-first"
-    caps = _capacities(t, heap)
+    caps = _capacities(t, heap, bt)
     sizes = table_sizes(t, bt)
     files = {
         "aerogs.h": lambda: _header(t, caps, meta),

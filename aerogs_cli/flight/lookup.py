@@ -29,7 +29,7 @@ import numpy as np
 
 from ..core.errors import InputError
 
-__all__ = ["LookupTables", "lookup_tables", "FACTOR_OF_SOURCE", "N_SOURCES"]
+__all__ = ["LookupTables", "lookup_tables", "pack_labels", "FACTOR_OF_SOURCE", "N_SOURCES"]
 
 #: Sources of the key: 12 schedule variables, the payload's central inertia (12-14), the
 #: square roots of the payload mass and of those inertias (15-18).
@@ -105,11 +105,7 @@ class LookupTables:
         """The labels as :attr:`label_bits`-bit fields, little-endian, label i at bit
         ``i * label_bits`` (all ones: no sample), plus two zero bytes so that a reader may
         always load three bytes; uint8, shape (ceil(n * bits / 8) + 2,)."""
-        b = self.label_bits
-        none = (1 << b) - 1
-        v = np.where(self.labels < 0, none, self.labels).astype(np.uint32)
-        bits = ((v[:, None] >> np.arange(b, dtype=np.uint32)) & 1).astype(np.uint8).ravel()
-        return np.concatenate([np.packbits(bits, bitorder="little"), np.zeros(2, np.uint8)])
+        return pack_labels(self.labels, self.label_bits)
 
     @property
     def joint_factors(self) -> int:
@@ -138,6 +134,15 @@ class LookupTables:
         for g in range(len(size) - 2, -1, -1):
             stride[g] = stride[g + 1] * size[g + 1]
         return stride.astype(np.int32)
+
+
+def pack_labels(labels: np.ndarray, bits: int) -> np.ndarray:
+    """Labels as ``bits``-bit fields, little-endian, label i at bit ``i * bits`` (all ones:
+    no sample), plus two zero bytes; uint8."""
+    none = (1 << bits) - 1
+    v = np.where(labels < 0, none, labels).astype(np.uint32)
+    b = ((v[:, None] >> np.arange(bits, dtype=np.uint32)) & 1).astype(np.uint8).ravel()
+    return np.concatenate([np.packbits(b, bitorder="little"), np.zeros(2, np.uint8)])
 
 
 def _key_transform(lookup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

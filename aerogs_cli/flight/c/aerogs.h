@@ -99,6 +99,10 @@ typedef struct {
                                        nearer than this to any key inside the box */
     const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
     const aerogs_real *key_box_high;
+    int n_slices;                   /* slice groups: slices with the same labels everywhere */
+    const int *slice_of_value;      /* [values of the slice factor] the group of each value */
+    const int *slice_stride;        /* [n_joint_factors] joint strides in slice_labels */
+    const unsigned char *slice_labels; /* packed as labels; flat index sum_j i_j slice_stride[j] + group */
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from

@@ -17,14 +17,30 @@
  *   - in a slice, each joint factor is walked outward from the key's place among its
  *     sorted values (t^2 grows outward), and a direction stops at the first value whose
  *     partial sum plus the slice terms reaches the k-th distance.
+ * Slices with the same labels at every joint point are one slice group (bounded.py):
+ * a group's term is the smallest of its values' terms, its labels are stored once
+ * (slice_labels, flat index sum_j i_j slice_stride[j] + group), and "slice" below
+ * means a group.
  * The nearest slice (smallest term) is scanned first, then the slices whose term is
  * below cap (listed when the slice key changes); outside the box every slice, without
  * cap (still exact).  A slice where only the nearest joint grid point can be below the
  * limit visits that point alone.  Nothing is allocated, no frontier, no fallback (the
  * bound: docs/flight-code-target.md).  The working memory reuses the best-first
  * lookup's: value_dist, group_cached, group_key; for the slice factor merge_lo holds
- * its nearest value, merge_hi its offset in value_dist, value_order[0..order_n) the
+ * its nearest group, merge_hi the offset of the groups' terms in value_dist (after
+ * every factor's values), value_order[0..order_n) the
  * listed slices. */
+
+/* the label of flat index `flat` of the slice-group table (-1: no sample there) */
+static short ag_slice_label(const aerogs_design *d, long flat)
+{
+    const long bit = flat * (long)d->label_bits;
+    const unsigned char *p = d->slice_labels + (bit >> 3);
+    const unsigned long word = (unsigned long)p[0] | ((unsigned long)p[1] << 8) | ((unsigned long)p[2] << 16);
+    const unsigned long none = (1UL << d->label_bits) - 1UL;
+    const unsigned long v = (word >> (bit & 7)) & none;
+    return v == none ? (short)-1 : (short)v;
+}
 
 /* (cluster c at squared distance dd): keep the k nearest distinct clusters, each at
  * its nearest sample, sorted; ties keep the one met first */
@@ -75,10 +91,10 @@ static void ag_scan_slice(const aerogs_design *d, aerogs_state *st, const aerogs
                 low += ts[s];
             }
             if (low < cap && (*n < k || low < dist2[k - 1])) {
-                const long o = off[lvl] + (long)i * d->group_stride[lvl];
+                const long o = off[lvl] + (long)i * d->slice_stride[lvl];
                 open = 1;
                 if (lvl == J - 1) {
-                    const short lab = ag_label(d, o);
+                    const short lab = ag_slice_label(d, o);
                     ++st->visited;
                     if (lab >= 0) {
                         ag_vote(k, n, cluster, dist2, lab, low);
@@ -123,7 +139,7 @@ static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerog
 {
     const aerogs_real *v0 = d->group_values + d->group_offset[0], *v1 = d->group_values + d->group_offset[1];
     const int n0 = d->group_size[0], n1 = d->group_size[1], k = d->k;
-    const long s0 = d->group_stride[0], s1 = d->group_stride[1];
+    const long s0 = d->slice_stride[0], s1 = d->slice_stride[1];
     const aerogs_real x0 = xj[0], x1 = xj[1];
     int dir0, dir1, i, j;
     for (dir0 = -1; dir0 <= 1; dir0 += 2) {
@@ -144,7 +160,7 @@ static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerog
                     if (!(low < lim)) {
                         break;
                     }
-                    lab = ag_label(d, row + (long)j * s1);
+                    lab = ag_slice_label(d, row + (long)j * s1);
                     ++st->visited;
                     if (lab >= 0) {
                         ag_vote(k, n, cluster, dist2, lab, low);
@@ -196,6 +212,30 @@ static int ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g
     return best;
 }
 
+/* the term of every slice group: the smallest of its values' terms vd (the group's
+ * samples share their labels, so its nearest value stands for it); returns the index
+ * of the smallest */
+static int ag_slice_groups(const aerogs_design *d, const aerogs_real vd[], int ng, aerogs_real gd[])
+{
+    int i, best = 0;
+    for (i = 0; i < d->n_slices; ++i) {
+        gd[i] = AG_LIT(1e30);
+    }
+    for (i = 0; i < ng; ++i) {
+        const int s = d->slice_of_value[i];
+        if (vd[i] < gd[s]) {
+            gd[s] = vd[i];
+        }
+    }
+    for (i = 1; i < d->n_slices; ++i) {
+        if (gd[i] < gd[best]) {
+            best = i;
+        }
+    }
+    return best;
+}
+
+
 /* joints this far outside the grid's box (weighted key units) still use the short list */
 #define AG_OUT_MARGIN AG_LIT(0.05)
 
@@ -210,8 +250,11 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
     aerogs_real t1[AEROGS_GROUPS_MAX], t2[AEROGS_GROUPS_MAX];
     aerogs_real near = AG_LIT(0.0), near2 = huge, cap;
     int pos[AEROGS_GROUPS_MAX];
-    int g, h, i, j, n = 0, many = -1, off = 0, inside = 1, changed = 0;
+    int g, h, i, j, n = 0, many = -1, off = 0, inside = 1, changed = 0, n_values = 0;
     long near_off = 0;
+    for (g = 0; g < G; ++g) {
+        n_values += d->group_size[g];
+    }
     for (g = 0; g < G; ++g) {
         const int ng = d->group_size[g];
         const aerogs_real *vals = d->group_values + d->group_offset[g];
@@ -248,7 +291,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
                     t2[g] = huge;
                 }
             }
-            near_off += (long)a * d->group_stride[g];
+            near_off += (long)a * d->slice_stride[g];
             near = near + t1[g];
             continue;
         }
@@ -265,10 +308,13 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
             st->group_cached[g] = 1;
             if (!same) {
-                st->merge_lo[g] = ag_slice_terms(d, key, g, st->value_dist + voff);
+                ag_slice_terms(d, key, g, st->value_dist + voff);
+                if (ng > 1) { /* the slice factor: its groups' terms after every factor's values */
+                    st->merge_lo[g] = ag_slice_groups(d, st->value_dist + voff, ng, st->value_dist + n_values);
+                }
                 changed = 1;
             }
-            st->merge_hi[g] = voff;
+            st->merge_hi[g] = ng > 1 ? n_values : voff;
         }
         ts[g - J] = st->value_dist[voff];
     }
@@ -295,8 +341,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
     }
     {
         const aerogs_real *sd = st->value_dist + st->merge_hi[many];
-        const int best = st->merge_lo[many], ns = d->group_size[many];
-        const long stride = d->group_stride[many];
+        const int best = st->merge_lo[many], ns = d->n_slices;
         int pay_inside = 1, full, m;
         for (j = 0; j < d->n_key; ++j) {
             if (d->key_group[j] == many) {
@@ -339,7 +384,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
         }
         ts[many - J] = sd[best];
-        AG_SCAN(d, st, xj, pos, ts, G - J, (long)best * stride, cap, &n, cluster, dist2);
+        AG_SCAN(d, st, xj, pos, ts, G - J, (long)best, cap, &n, cluster, dist2);
         m = full ? ns : st->order_n[many];
         for (i = 0; i < m; ++i) {
             const int s = full ? i : st->value_order[i];
@@ -349,7 +394,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
             ts[many - J] = sd[s];
             if (near2 + sd[s] < lim) {
-                AG_SCAN(d, st, xj, pos, ts, G - J, (long)s * stride, cap, &n, cluster, dist2);
+                AG_SCAN(d, st, xj, pos, ts, G - J, (long)s, cap, &n, cluster, dist2);
             } else { /* only the nearest joint grid point can be nearer than the limit */
                 aerogs_real low = near;
                 int q;
@@ -357,7 +402,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
                     low += ts[q];
                 }
                 if (low < lim) {
-                    const short lab = ag_label(d, (long)s * stride + near_off);
+                    const short lab = ag_slice_label(d, (long)s + near_off);
                     ++st->visited;
                     if (lab >= 0) {
                         ag_vote(k, &n, cluster, dist2, lab, low);
