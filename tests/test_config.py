@@ -128,3 +128,14 @@ def test_missing_config_file_exits_2(tmp_path):
     result = runner.invoke(app, ["config", "-c", str(tmp_path / "nope.toml")])
     assert result.exit_code == 2
     assert "not found" in result.output
+
+
+def test_fewer_clusters_than_neighbours_says_what_to_set(tmp_path):
+    """cluster.k below the default scheduler.k_neighbors (4): the refusal names the value to set."""
+    cfg = tmp_path / "k2.toml"
+    cfg.write_text(QUICK.read_text().replace("[cluster]\nk = 24", "[cluster]\nk = 2"))
+    with pytest.raises(ConfigError, match=r"scheduler.k_neighbors: 4 is more than the 2 clusters .*"
+                                          r"set \[scheduler\] k_neighbors = 2 or fewer"):
+        load_config(cfg)
+    cfg.write_text(QUICK.read_text().replace("[cluster]\nk = 24", "[cluster]\nk = 2\n[scheduler]\nk_neighbors = 2"))
+    assert load_config(cfg).scheduler.k_neighbors == 2

@@ -50,7 +50,9 @@ class Config(Section):
             raise ValueError(f"cluster.k: {self.cluster.k} is more than the {n} samples of [sample]")
         k = self.elbow.k_min if self.cluster.k == "elbow" else self.cluster.k
         if self.scheduler.k_neighbors > k:
-            raise ValueError(f"scheduler.k_neighbors: {self.scheduler.k_neighbors} is more than the {k} clusters")
+            raise ValueError(f"scheduler.k_neighbors: {self.scheduler.k_neighbors} is more than the {k} clusters"
+                             f" (the online law blends the nearest k_neighbors): set [scheduler] k_neighbors = {k}"
+                             " or fewer")  # fmt: skip
         if self.airframe.kind != "paper" and self.simulate.engine == "compiled":
             raise ValueError(f"simulate.engine: \"compiled\" flies the paper airframe only, not airframe.kind = "
                              f"\"{self.airframe.kind}\": set simulate.engine = \"python\"")  # fmt: skip
