@@ -118,6 +118,9 @@ CASES = {
                                                'iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link><joint name="fl" type="floating">'
                                                '<parent link="arm"/><child link="m"/></joint>'),
                               "joint 'fl' is floating inside the tree"),
+    "unexpanded xacro macro": (config(), urdf(arm=ARM.replace('<joint name="j1" type="revolute">', '<gimbal_joint name="j1" type="revolute">')
+                                                .replace('velocity="10"/></joint>', 'velocity="10"/></gimbal_joint>')),
+                               "the top level holds <gimbal_joint>: a xacro macro call left unexpanded?"),
     "grasp frame missing": (config(grasp="hand"), urdf(), "grasp frame 'hand' does not exist"),
     "cannot hover": (config(rotor_text=rotors(thrust_max=3.0)), urdf(), "cannot hover the vehicle"),
     "tilted rotor": (config(rotor_text=rotors(tilt="[0.0, 0.3, 0.95]")), urdf(), "rotor 'r2' is tilted"),

@@ -109,7 +109,11 @@ def read_urdf(path) -> UrdfTree:
         joints[name] = (kind, p, c)
     roots = [link for link in masses if link not in parent_of]
     if len(roots) != 1:
-        raise _fail(path, f"the links do not form one tree (roots: {', '.join(roots) or 'none, a loop'})")
+        known = {"link", "joint", "material", "gazebo", "transmission"}
+        odd = sorted({el.tag for el in root_el if isinstance(el.tag, str) and el.tag not in known})
+        hint = (f"; the top level holds <{'>, <'.join(odd)}>: a xacro macro call left unexpanded?"
+                " (xacro 2 expands only calls written <xacro:name .../>)") if odd else ""
+        raise _fail(path, f"the links do not form one tree (roots: {', '.join(roots) or 'none, a loop'}){hint}")
     root = roots[0]
     # the URDF's own floating root joint from a massless link: drop both, aerogs adds the root
     first = [j for j, (_, p, _) in joints.items() if p == root]
