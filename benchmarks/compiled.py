@@ -39,7 +39,8 @@ from aerogs_cli.flight import CDesign, CFlightController, load_runtime, read_des
 from aerogs_cli.flight.closed_loop import c_design_for  # noqa: E402
 from aerogs_cli.flight.export import export_design  # noqa: E402
 from aerogs_cli.core.config import load_config  # noqa: E402
-from aerogs_cli.laws.base import Actuation, FlightController  # noqa: E402
+from aerogs_cli.airframe.actuation import Actuation  # noqa: E402
+from aerogs_cli.design.online import FlightController  # noqa: E402
 from aerogs_cli.design.folder import design_of  # noqa: E402
 from aerogs_cli.airframe import PinocchioPlant  # noqa: E402
 from aerogs_cli.simulation import simulate  # noqa: E402

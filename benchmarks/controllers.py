@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from aerogs_cli.artifacts import read_artifact  # noqa: E402
 from aerogs_cli.core.config import load_config  # noqa: E402
-from aerogs_cli.laws.registry import CONTROLLERS  # noqa: E402
+from aerogs_cli.core.registry import CONTROLLERS  # noqa: E402
 from aerogs_cli.design.folder import load_design  # noqa: E402
 from aerogs_cli.simulation import reference  # noqa: E402
 

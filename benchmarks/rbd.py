@@ -268,7 +268,8 @@ def instruction_counts(tables, params, generated: bool = False) -> dict[str, int
     import subprocess
     import tempfile
 
-    from aerogs_cli.flight.build import C_DIR, CFLAGS, compiler
+    from aerogs_cli.core.toolchain import CFLAGS, compiler
+    from aerogs_cli.flight.build import C_DIR
     from aerogs_cli.flight.model_tables import render_c
 
     if shutil.which("valgrind") is None:

@@ -22,7 +22,8 @@ import aerogs_cli.stages  # noqa: F401  (registers the stages)
 from aerogs_cli.artifacts import read_artifact
 from scipy.special import betainc
 
-from aerogs_cli.design.bounds import group_percentile, local_bounds, member_uncertainty, sqrtm_spd
+from aerogs_cli.design.bounds import group_percentile, local_bounds, member_uncertainty
+from aerogs_cli.design.formulations import sqrtm_spd
 from aerogs_cli.core.config import Config, load_config
 from aerogs_cli.design.scheduler import ScheduleLookup, dynamics_key
 from aerogs_cli.validation.coverage import state_uncertainty

@@ -102,11 +102,11 @@ def test_c_plant_matches_pinocchio(cfg, runtime):
 
 
 def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
-    from aerogs_cli.flight import build
+    from aerogs_cli.core.toolchain import compiler
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.raises(CompilerError, match="no C compiler") as info:
-        build.compiler()
+        compiler()
     assert "\n" not in str(info.value)
     assert info.value.exit_code == 2
 
@@ -260,7 +260,8 @@ def test_joint_factors_merged_outward_equal_the_scan_on_grid_points_midpoints_an
 def test_c_step_equals_flight_controller(cfg, arts):
     """The exported step (filter, law, actuation) against FlightController over a sequence."""
     from aerogs_cli.flight import CDesign, CFlightController, load_runtime
-    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.airframe.actuation import Actuation
+    from aerogs_cli.design.online import FlightController
     from aerogs_cli.design.folder import design_of
 
     bc = design_of(**arts).controller("scheduled", cfg)
@@ -347,7 +348,7 @@ CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
 def _run_example(folder, precision):
     import subprocess
 
-    from aerogs_cli.flight.build import compiler
+    from aerogs_cli.core.toolchain import compiler
 
     exe = folder / f"example-{precision}"
     flags = ["-DAEROGS_FLOAT"] if precision == "float" else []
@@ -363,8 +364,10 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, pipeline, tmp_
     example.c's thrusts equal Python's (tests/certified.toml has quick's model, rates and T)."""
     import json
 
-    from aerogs_cli.flight.export import EXAMPLE_INPUT, EXPORT_SCHEMA
-    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.flight.example import EXAMPLE_INPUT
+    from aerogs_cli.flight.export import EXPORT_SCHEMA
+    from aerogs_cli.airframe.actuation import Actuation
+    from aerogs_cli.design.online import FlightController
     from aerogs_cli.design.folder import design_of
 
     from .helpers import invoke
@@ -462,7 +465,8 @@ def test_c_actuation_with_six_rotors_equals_minimum_norm_allocation(cfg, arts):
     import dataclasses
 
     from aerogs_cli.flight import CDesign, CFlightController
-    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.airframe.actuation import Actuation
+    from aerogs_cli.design.online import FlightController
     from aerogs_cli.design.folder import design_of
     from aerogs_cli.airframe import inputs_from_force
 

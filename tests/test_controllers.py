@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aerogs_cli.laws.base import Command, ComputedTorque, ControlLaw
-from aerogs_cli.laws.factory import BuiltController
-from aerogs_cli.laws.registry import CONTROLLERS, build, register_controller
+from aerogs_cli.design.online import Command, ControlLaw
+from aerogs_cli.laws.base import ComputedTorque
+from aerogs_cli.core.registry import CONTROLLERS
+from aerogs_cli.laws.registry import BuiltController, build, register_controller
 from aerogs_cli.core.errors import DivergenceError, InputError
 from aerogs_cli.simulation import simulate_batch
 
@@ -95,7 +96,7 @@ from aerogs_cli.laws.registry import register_controller
 @register_controller("toy-ct", "computed torque at half the configured wn", needs_design=False, switching=False)
 def _toy(design, cfg):
     from aerogs_cli.laws.base import ComputedTorque
-    from aerogs_cli.laws.factory import BuiltController
+    from aerogs_cli.laws.registry import BuiltController
 
     wn = cfg.simulate.computed_torque_wn / 2
     return BuiltController("toy-ct", ComputedTorque(cfg.model, wn), 0, f"toy, wn = {wn:g} rad/s", None)

@@ -33,7 +33,7 @@ from aerogs_cli.core.config import ExecutionConfig, load_config
 from aerogs_cli.core.errors import ExecutionError, InputError
 from aerogs_cli.execution import LocalExecutor, open_executor, resolve_settings
 from aerogs_cli.execution.dask_backend import DaskExecutor
-from aerogs_cli.execution.settings import check_address
+from aerogs_cli.execution.security import check_address
 from aerogs_cli.design.tuning import effort_weight, make_problem, nominal_inertia, tune
 
 from .conftest import CERTIFIED, ROOT

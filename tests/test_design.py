@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import pytest
 
-from aerogs_cli.design.bounds import sqrtm_spd
+from aerogs_cli.design.formulations import sqrtm_spd
 from aerogs_cli.design.folder import load_design
 from aerogs_cli.core.errors import ArtifactError, InputError
 from aerogs_cli.design.sampling import envelope_states

@@ -144,6 +144,24 @@ def circles(found: list[Import]) -> list[list[str]]:
     return out
 
 
+def reexports(root: Path = ROOT) -> list[str]:
+    """Names a module (not a package's ``__init__``, whose ``__all__`` is the package's front)
+    lists in ``__all__`` but imports from another module: a second import path for one name."""
+    out = []
+    for name, path in modules(root).items():
+        if path.name == "__init__.py":
+            continue
+        tree = ast.parse(path.read_text(), str(path))
+        imported, listed = set(), []
+        for node in tree.body:
+            if isinstance(node, ast.ImportFrom):
+                imported |= {a.asname or a.name for a in node.names}
+            elif isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "__all__" for t in node.targets):
+                listed = list(ast.literal_eval(node.value))
+        out += [f"{name}.{n}" for n in listed if n in imported]
+    return out
+
+
 # -- the checks ----------------------------------------------------------------------------
 
 
@@ -172,6 +190,13 @@ def test_the_floor_order_is_the_documented_one():
     assert -1 not in positions, f"docs/architecture.md does not name {folders[positions.index(-1)]}/"
     for k in folders:
         assert f"`{k}/` | {FLOORS[k]} |" in text, f"docs/architecture.md gives {k}/ another floor than {FLOORS[k]}"
+
+
+def test_one_import_path_per_name():
+    """A name is imported from the module that defines it (or its package): no module
+    passes on a name it imported itself."""
+    bad = reexports()
+    assert not bad, "names re-exported by a module that does not define them: " + ", ".join(bad)
 
 
 # -- the checker checks what it says --------------------------------------------------------
@@ -216,3 +241,14 @@ def test_checker_sees_a_long_circle_and_not_a_chain(tmp_path):
 def test_checker_refuses_a_folder_without_floor():
     with pytest.raises(KeyError, match="no floor"):
         floor("aerogs_cli.attic.thing")
+
+
+def test_checker_finds_a_re_export_and_leaves_a_package_front_alone(tmp_path):
+    root = _tree(tmp_path, {
+        "__init__.py": "",
+        "robust/__init__.py": "from .grid import log_grid\n__all__ = ['log_grid']\n",
+        "robust/grid.py": "def log_grid():\n    pass\n__all__ = ['log_grid']\n",
+        "laws/__init__.py": "",
+        "laws/base.py": "from ..robust.grid import log_grid\nfrom ..robust import grid as g\n__all__ = ['Law', 'log_grid']\n",
+    })  # fmt: skip
+    assert reexports(root) == ["aerogs_cli.laws.base.log_grid"]

@@ -276,7 +276,8 @@ def test_rendered_tables_compile_pedantic_and_equal_the_library(cmodel, tmp_path
     """The const-table export of a URDF airframe, built alone with the strict flags."""
     import subprocess
 
-    from aerogs_cli.flight.build import C_DIR, compiler
+    from aerogs_cli.core.toolchain import compiler
+    from aerogs_cli.flight.build import C_DIR
     from aerogs_cli.flight.model_tables import render_c
 
     tables, *_ = _urdf_models("borinot")

@@ -182,8 +182,9 @@ def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime
     import subprocess
 
     from aerogs_cli.flight import CDesign, CFlightController
-    from aerogs_cli.flight.build import compiler
-    from aerogs_cli.flight.export import EXAMPLE_INPUT, export_tables
+    from aerogs_cli.core.toolchain import compiler
+    from aerogs_cli.flight.example import EXAMPLE_INPUT
+    from aerogs_cli.flight.export import export_tables
     from aerogs_cli.flight.model_tables import tables_from_pinocchio
 
     cfg, bc, lt = quick_law

@@ -15,8 +15,9 @@ from scipy.integrate import solve_ivp
 from aerogs_cli.airframe import generalized_force
 from aerogs_cli.artifacts import FILENAMES, read_artifact
 from aerogs_cli.core.config import ScenarioConfig
-from aerogs_cli.laws.base import Actuation, ComputedTorque
-from aerogs_cli.laws.base import Command
+from aerogs_cli.airframe.actuation import Actuation
+from aerogs_cli.design.online import Command
+from aerogs_cli.laws.base import ComputedTorque
 from aerogs_cli.design.folder import design_of
 from aerogs_cli.core.errors import DivergenceError
 from aerogs_cli.airframe import (
@@ -410,7 +411,7 @@ def test_plant_integrate_matches_rk4_on_the_generated_model(cert_cfg):
 
 def test_flight_controller_steps_one_vehicle_like_the_simulator(cert_cfg, arts):
     """The user-facing step API gives the same inputs as the simulator logged."""
-    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.design.online import FlightController
 
     cfg = cert_cfg
     bc = design_of(arts["samples"], arts["clusters"], arts["bounds"], arts["gains"]).controller("scheduled", cfg)

@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from aerogs_cli.core.config import load_config
-from aerogs_cli.pipeline import _write_output, outputs_record, status
+from aerogs_cli.pipeline import outputs_record, status
+from aerogs_cli.pipeline.outputs import _write_output
 
 from .conftest import CERTIFIED
 from .helpers import ENV, LOCK, PNG, invoke, slow_tune_config, snapshot, stage_lines, variant

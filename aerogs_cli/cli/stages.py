@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..laws.registry import CONTROLLERS
+from ..core.registry import CONTROLLERS
 from ..core.errors import CheckFailed, InputError
 from ..pipeline import StageResult, StageSpec, registry, run_stage, stage_order
 from .common import (
@@ -160,7 +160,8 @@ def fly_mission(design_dir: Path, mission: Path, out: Optional[Path], artifacts:
     the same name.
     """
     from ..design.check import refuse_design_destination
-    from ..simulation.mission import default_run_folder, load_design, mission_config, refuse_other_mission
+    from ..design.folder import load_design
+    from ..simulation.mission import default_run_folder, mission_config, refuse_other_mission
 
     if artifacts is not None:
         raise InputError("--artifacts and --design exclude each other: a mission writes to --out")

@@ -37,7 +37,6 @@ from .velocity_box import box_bound, velocity_coefficients
 __all__ = [
     "VelocityBox",
     "group_percentile",
-    "sqrtm_spd",
     "MemberUncertainty",
     "member_uncertainty",
     "centered_scale",

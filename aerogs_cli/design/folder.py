@@ -38,7 +38,7 @@ from .scheduler import Neighbours, ScheduleLookup
 from .formulations import bias_model
 from .tuning import nominal_inertia
 
-__all__ = ["ClusterModel", "Design", "load_design", "design_of", "DESIGN_STAGES"]
+__all__ = ["ClusterModel", "Design", "load_design", "design_of"]
 
 @dataclass(frozen=True)
 class ClusterModel:

@@ -27,7 +27,6 @@ __all__ = [
     "ENV_SCHEDULER",
     "ENV_TLS",
     "resolve_settings",
-    "check_address",
     "check_settings",
     "open_executor",
     "DASK_EXTRA",

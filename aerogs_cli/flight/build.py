@@ -19,10 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..core.errors import CompilerError
-from ..core.toolchain import cache_dir, cached_library, compile_shared, compiler, open_library  # noqa: F401  (re-exported)
+from ..core.toolchain import cache_dir, cached_library, open_library
 
-__all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler", "compile_shared", "cached_library",
-           "open_library"]
+__all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).

@@ -28,7 +28,7 @@ import numpy as np
 
 from .._version import __version__
 from .build import C_DIR
-from .example import EXAMPLE_INPUT, example_source  # noqa: F401  (EXAMPLE_INPUT: the tests step with it)
+from .example import example_source
 from .model_tables import render_c
 from .tables import LawTables
 

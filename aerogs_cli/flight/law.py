@@ -3,7 +3,7 @@
 :class:`CDesign` fills the C ``aerogs_design`` struct from :class:`LawTables` (keeping
 the arrays alive); :class:`CompiledLaw` is a drop-in for a Python law (``batch`` ->
 ``Command``); :class:`CFlightController` is a drop-in for
-:class:`~aerogs_cli.laws.base.FlightController` that runs the whole exported step (filter,
+:class:`~aerogs_cli.design.online.FlightController` that runs the whole exported step (filter,
 law, B^-1, allocation, saturation) in C.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..laws.base import Command, Step
+from ..design.online import Command, Step
 from .build import Runtime, load_runtime
 from .tables import LawTables
 

@@ -169,7 +169,8 @@ def read_design_artifacts(folder: Path) -> dict:
     ArtifactError
         A file is missing or damaged, or the files are not one design.
     """
-    from ..design.folder import DESIGN_STAGES, load_design
+    from ..design.check import DESIGN_STAGES
+    from ..design.folder import load_design
 
     arts = load_design(folder, allow_uncertified=True).artifacts
     return {k: arts[s] for k, s in zip(("samples", "clusters", "bounds", "gains"), DESIGN_STAGES)}

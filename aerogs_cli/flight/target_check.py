@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import CheckFailed
-from .build import cache_dir, compile_shared
+from ..core.toolchain import cache_dir, compile_shared
 from .emulator import N_INPUTS, Emulator
 from .target import TargetBuild, harness_source
 

@@ -4,7 +4,7 @@
 this package is imported with it (:func:`discover_controllers`).
 
 Adding a controller is one module here (its law, a class with the
-:class:`~aerogs_cli.laws.base.ControlLaw` methods, and its decorated builder) plus its
+:class:`~aerogs_cli.design.online.ControlLaw` methods, and its decorated builder) plus its
 test.  :mod:`.base` (the laws' shared pieces), :mod:`.factory` (the builders' shared
 pieces) and :mod:`.registry` register nothing.
 """

@@ -26,25 +26,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..core.config import ModelConfig
-from ..airframe.actuation import Actuated, Actuation  # noqa: F401  (re-exported: the laws' public names)
 from ..design.constants import ControllerDesign
-from ..design.online import Command, ControlLaw, FlightController, Step  # noqa: F401  (re-exported)
+from ..design.online import Command
 from ..design.sampling import schedule_vector
 from ..design.scheduler import ScheduleLookup
 
 if TYPE_CHECKING:
     from ..airframe import Airframe
 
-__all__ = [
-    "Command",
-    "ControlLaw",
-    "ScheduledController",
-    "ComputedTorque",
-    "Actuation",
-    "Actuated",
-    "FlightController",
-    "Step",
-]
+__all__ = ["ScheduledController", "ComputedTorque"]
 
 
 class _OnlineModel:

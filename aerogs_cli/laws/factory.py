@@ -20,7 +20,7 @@ from .registry import BuiltController
 from ..design.constants import ControllerDesign
 from ..design.scheduler import ScheduleLookup
 
-__all__ = ["BuiltController", "global_design", "computed_torque", "scheduled_law", "global_law"]
+__all__ = ["global_design", "computed_torque", "scheduled_law", "global_law"]
 
 
 def global_design(cfg: Config, bounds, gains) -> tuple[ControllerDesign, float]:

@@ -4,8 +4,8 @@ A controller is a builder registered under a name.  The builder gets the finishe
 design (:class:`aerogs_cli.design.folder.Design`; None for a law that needs none, such as
 computed torque) and the config of the run (flight-time choices only: ``[scheduler]``,
 ``[simulate]``, ``[model]``) and returns a
-:class:`~aerogs_cli.laws.factory.BuiltController` whose law is a
-:class:`~aerogs_cli.laws.base.ControlLaw`.
+:class:`BuiltController` whose law is a
+:class:`~aerogs_cli.design.online.ControlLaw`.
 
 Adding a controller is one module of :mod:`aerogs_cli.laws` that calls
 :func:`register_controller` (every module there is imported with this one), plus its
@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from ..core.config import Config
     from ..design.folder import Design
 
-__all__ = ["CONTROLLERS", "BuiltController", "ControllerEntry", "ENGINE_NAMES", "register_controller", "controller_names",
+__all__ = ["BuiltController", "ControllerEntry", "ENGINE_NAMES", "register_controller", "controller_names",
            "build", "engine_for", "exportable"]
 
 

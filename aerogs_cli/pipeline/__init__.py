@@ -13,7 +13,7 @@
 """
 
 from .lock import artifacts_lock, default_artifacts_dir, lock_holder
-from .outputs import _write_output, outputs_record  # noqa: F401  (_write_output: the tests draw through it)
+from .outputs import outputs_record
 from .run import StageResult, check_engine, engine_stages, run_stage
 from .spec import REGISTRY, Context, StageOutput, StageSpec, register, registry, stage_order
 from .status import StageStatus, status

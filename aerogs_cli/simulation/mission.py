@@ -23,9 +23,9 @@ from pydantic import ValidationError
 
 from ..core.config import Config, load_config, toml_name, validation_message
 from ..core.errors import ConfigError, InputError
-from ..design.folder import DESIGN_STAGES, Design, load_design
+from ..design.folder import Design
 
-__all__ = ["DESIGN_STAGES", "MISSION_SECTIONS", "Design", "load_design", "mission_config", "default_run_folder",
+__all__ = ["MISSION_SECTIONS", "mission_config", "default_run_folder",
            "refuse_other_mission"]
 
 #: The only tables a mission file contributes.

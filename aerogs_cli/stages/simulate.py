@@ -7,7 +7,8 @@ import io
 from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
-from ..laws.registry import CONTROLLERS, engine_for
+from ..core.registry import CONTROLLERS
+from ..laws.registry import engine_for
 from ..validation.envelope import NAMES, UNITS
 from ..pipeline import Context, StageOutput, StageSpec, register
 
