@@ -24,7 +24,8 @@ import numpy as np
 from aerogs_cli.artifacts import read_artifact
 from aerogs_cli.design.calibration import calibrate
 from aerogs_cli.core.config import load_config
-from aerogs_cli.design.scheduler import LOOKUPS, ScheduleLookup
+from aerogs_cli.core.registry import LOOKUPS
+from aerogs_cli.design.scheduler import ScheduleLookup
 from aerogs_cli.validation.coverage import state_uncertainty
 from aerogs_cli.pipeline import default_artifacts_dir
 from aerogs_cli.design.sampling import envelope_states

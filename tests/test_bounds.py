@@ -25,7 +25,8 @@ from scipy.special import betainc
 from aerogs_cli.design.bounds import group_percentile, local_bounds, member_uncertainty
 from aerogs_cli.design.formulations import sqrtm_spd
 from aerogs_cli.core.config import Config, load_config
-from aerogs_cli.design.scheduler import ScheduleLookup, dynamics_key
+from aerogs_cli.design.lookups.dynamics import dynamics_key
+from aerogs_cli.design.scheduler import ScheduleLookup
 from aerogs_cli.validation.coverage import state_uncertainty
 from aerogs_cli.core.errors import InputError
 from aerogs_cli.airframe import bias_forces, gravity, mass_matrix

@@ -17,12 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clustering import schedule_normalise
-from .lookups import REGISTRY as LOOKUPS
 from .lookups import lookup_kind
-from .lookups.dynamics import dynamics_key
 from ..core.errors import InputError
 
-__all__ = ["ScheduleLookup", "Neighbours", "LOOKUPS", "dynamics_key"]
+__all__ = ["ScheduleLookup", "Neighbours"]
 
 
 @dataclass(frozen=True)
@@ -55,7 +53,7 @@ class ScheduleLookup:
         Normalised schedule centroids (``clusters.h5``).
     weights : sequence of 12 floats
     lookup : str
-        A registered lookup (:data:`LOOKUPS`: ``dynamics``, ``samples``, ``centroids``, ...).
+        A registered lookup (:data:`aerogs_cli.core.registry.LOOKUPS`: ``dynamics``, ``samples``, ``centroids``, ...).
     k : int
     eps : float
     samples_schedule : ndarray, shape (n, 12), optional
