@@ -80,6 +80,20 @@ class BoundedTables:
     def n_slices(self) -> int:
         return len(self.radius2)
 
+    @property
+    def slice_members(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(start, members)``: the values of group s are ``members[start[s]:start[s + 1]]``
+        (ascending), int32."""
+        counts = np.bincount(self.slice_of_value, minlength=self.n_slices)
+        start = np.r_[0, np.cumsum(counts)].astype(np.int32)
+        return start, np.argsort(self.slice_of_value, kind="stable").astype(np.int32)
+
+    def slice_values(self, lk: LookupTables) -> np.ndarray:
+        """The slice factor's values in :attr:`slice_members` order, (values, dims)."""
+        if self.slice_factor < 0:
+            return np.zeros((1, 1))
+        return lk.group_values[self.slice_factor][self.slice_members[1]]
+
     def packed_slice_labels(self) -> np.ndarray:
         """:attr:`slice_labels` packed in :attr:`label_bits`-bit fields (see
         :meth:`~aerogs_cli.flight.lookup.LookupTables.packed_labels`)."""
@@ -210,3 +224,4 @@ def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
         tests += 2 * lines
         lines *= w[g]
     return VisitBound(n_slices, n_slices * int(np.prod(w)), n_slices * tests, n_slices, int(np.prod(sizes)), r)
+

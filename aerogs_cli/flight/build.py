@@ -67,7 +67,9 @@ typedef struct {
     const REAL *key_box_low;
     const REAL *key_box_high;
     int n_slices;
-    const int *slice_of_value;
+    const int *slice_member_start;
+    const int *slice_members;
+    const REAL *slice_values;
     const int *slice_stride;
     const unsigned char *slice_labels;
     int n_rotors;

@@ -100,7 +100,9 @@ typedef struct {
     const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
     const aerogs_real *key_box_high;
     int n_slices;                   /* slice groups: slices with the same labels everywhere */
-    const int *slice_of_value;      /* [values of the slice factor] the group of each value */
+    const int *slice_member_start;  /* [n_slices + 1] group s holds slice_members[start[s] .. start[s + 1]) */
+    const int *slice_members;       /* [values of the slice factor] values, group by group */
+    const aerogs_real *slice_values; /* [values][dims] the slice factor's values in slice_members order */
     const int *slice_stride;        /* [n_joint_factors] joint strides in slice_labels */
     const unsigned char *slice_labels; /* packed as labels; flat index sum_j i_j slice_stride[j] + group */
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */

@@ -172,14 +172,14 @@ static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerog
 }
 
 /* the terms of every value of slice factor g (vd, in the order the best-first lookup
- * sums them: key dimensions in key order); returns the index of the smallest */
-static int ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real vd[])
+ * sums them: key dimensions in key order) */
+static void ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real vd[])
 {
     const int ng = d->group_size[g], dg = d->group_dims[g];
     const aerogs_real *vals = d->group_values + d->group_offset[g];
     aerogs_real kv[AEROGS_KEY_MAX];
     int col[AEROGS_KEY_MAX];
-    int i, j, c, nd = 0, best = 0;
+    int i, j, c, nd = 0;
     for (j = 0; j < d->n_key; ++j) {
         if (d->key_group[j] == g) {
             kv[nd] = key[j];
@@ -204,32 +204,58 @@ static int ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g
             vd[i] = acc;
         }
     }
-    for (i = 1; i < ng; ++i) {
-        if (vd[i] < vd[best]) {
-            best = i;
-        }
-    }
-    return best;
 }
 
-/* the term of every slice group: the smallest of its values' terms vd (the group's
- * samples share their labels, so its nearest value stands for it); returns the index
- * of the smallest */
-static int ag_slice_groups(const aerogs_design *d, const aerogs_real vd[], int ng, aerogs_real gd[])
+/* the term of every slice group (gd): the smallest of its values' terms, each summed
+ * as ag_slice_terms sums it (the group's samples share their labels, so its nearest
+ * value stands for it), the values taken group by group (slice_members, and their
+ * values in that order in slice_values); returns the index of the smallest */
+static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real gd[])
 {
-    int i, best = 0;
-    for (i = 0; i < d->n_slices; ++i) {
-        gd[i] = AG_LIT(1e30);
-    }
-    for (i = 0; i < ng; ++i) {
-        const int s = d->slice_of_value[i];
-        if (vd[i] < gd[s]) {
-            gd[s] = vd[i];
+    const int dg = d->group_dims[g];
+    const aerogs_real *vals = d->group_values + d->group_offset[g];
+    aerogs_real kv[AEROGS_KEY_MAX];
+    int col[AEROGS_KEY_MAX];
+    int i, j, c, s, nd = 0, best = 0;
+    for (j = 0; j < d->n_key; ++j) {
+        if (d->key_group[j] == g) {
+            kv[nd] = key[j];
+            col[nd++] = d->key_column[j];
         }
     }
-    for (i = 1; i < d->n_slices; ++i) {
-        if (gd[i] < gd[best]) {
-            best = i;
+    if (nd == 4 && dg == 4 && col[0] == 0 && col[1] == 1 && col[2] == 2 && col[3] == 3) {
+        /* the payload of the dynamics key, unrolled over the values stored group by group
+         * (slice_values); 0 + t0 * t0 is t0 * t0 to the bit (a square is never -0) */
+        const aerogs_real k0 = kv[0], k1 = kv[1], k2 = kv[2], k3 = kv[3];
+        const aerogs_real *r = d->slice_values;
+        i = 0;
+        for (s = 0; s < d->n_slices; ++s) {
+            const int end = d->slice_member_start[s + 1];
+            aerogs_real low = AG_LIT(1e30);
+            for (; i < end; ++i, r += 4) {
+                const aerogs_real t0 = k0 - r[0], t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
+                const aerogs_real v = ((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3;
+                low = v < low ? v : low;
+            }
+            gd[s] = low;
+            best = low < gd[best] ? s : best;
+        }
+        return best;
+    }
+    for (s = 0; s < d->n_slices; ++s) {
+        aerogs_real low = AG_LIT(1e30);
+        for (i = d->slice_member_start[s]; i < d->slice_member_start[s + 1]; ++i) {
+            const aerogs_real *r = vals + (long)d->slice_members[i] * dg;
+            aerogs_real acc = AG_LIT(0.0);
+            for (c = 0; c < nd; ++c) {
+                const aerogs_real t = kv[c] - r[col[c]];
+                acc += t * t;
+            }
+            low = acc < low ? acc : low;
+        }
+        gd[s] = low;
+        if (low < gd[best]) {
+            best = s;
         }
     }
     return best;
@@ -308,9 +334,10 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
             st->group_cached[g] = 1;
             if (!same) {
-                ag_slice_terms(d, key, g, st->value_dist + voff);
                 if (ng > 1) { /* the slice factor: its groups' terms after every factor's values */
-                    st->merge_lo[g] = ag_slice_groups(d, st->value_dist + voff, ng, st->value_dist + n_values);
+                    st->merge_lo[g] = ag_slice_groups(d, key, g, st->value_dist + n_values);
+                } else {
+                    ag_slice_terms(d, key, g, st->value_dist + voff);
                 }
                 changed = 1;
             }
