@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lookup import LookupTables, pack_labels
+from .lookup import LookupTables
 
 __all__ = ["BoundedTables", "bounded_tables", "VisitBound", "visit_bound", "SLACK"]
 
@@ -62,7 +62,8 @@ class BoundedTables:
         Strides of the joint factors in :attr:`slice_labels` (a group's stride is 1).
     slice_labels : ndarray of int16, shape (prod joint sizes x n_slices,)
         The label of joint grid point ``i`` of group ``s`` at ``sum_j i_j joint_stride[j] + s``
-        (-1: no sample); the C tables pack it like the labels (:meth:`packed_slice_labels`).
+        (-1: no sample); the C tables hold it as 16-bit labels (one load per visit; the
+        grid's labels are bit-packed, 9 bits on the paper design).
     label_bits : int
     """
 
@@ -93,11 +94,6 @@ class BoundedTables:
         if self.slice_factor < 0:
             return np.zeros((1, 1))
         return lk.group_values[self.slice_factor][self.slice_members[1]]
-
-    def packed_slice_labels(self) -> np.ndarray:
-        """:attr:`slice_labels` packed in :attr:`label_bits`-bit fields (see
-        :meth:`~aerogs_cli.flight.lookup.LookupTables.packed_labels`)."""
-        return pack_labels(self.slice_labels, self.label_bits)
 
 
 def _joint_grid(lk: LookupTables, J: int, base: int) -> np.ndarray:

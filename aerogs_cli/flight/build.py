@@ -71,7 +71,7 @@ typedef struct {
     const int *slice_members;
     const REAL *slice_values;
     const int *slice_stride;
-    const unsigned char *slice_labels;
+    const short *slice_labels;
     int n_rotors;
     const aerogs_model *model;
 } aerogs_design;

@@ -98,7 +98,7 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real"), ("slice_member_start", bt.slice_members[0], "int"),
                 ("slice_members", bt.slice_members[1], "int"), ("slice_values", bt.slice_values(lk), "real"),
-                ("slice_stride", bt.joint_stride, "int"), ("slice_labels", bt.packed_slice_labels(), "byte")]  # fmt: skip
+                ("slice_stride", bt.joint_stride, "int"), ("slice_labels", bt.slice_labels, "short")]  # fmt: skip
     if lk.over_centroids:
         out.append(("centroids", lk.centroids, "real"))
     else:
@@ -113,8 +113,8 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     return out
 
 
-_BYTES = {"real": (8, 4), "int": (4, 4), "byte": (1, 1)}
-_CTYPE = {"real": "aerogs_real", "int": "int", "byte": "unsigned char"}
+_BYTES = {"real": (8, 4), "int": (4, 4), "short": (2, 2), "byte": (1, 1)}
+_CTYPE = {"real": "aerogs_real", "int": "int", "short": "short", "byte": "unsigned char"}
 
 
 def table_sizes(t: LawTables, bt=None) -> list[TableSize]:

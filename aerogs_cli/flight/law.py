@@ -50,11 +50,11 @@ class CDesign:
         self._keep = []
 
         def arr(x, kind):
-            a = np.ascontiguousarray(x, dtype={"real": dt, "int": np.int32, "byte": np.uint8}[kind])
+            a = np.ascontiguousarray(x, dtype={"real": dt, "int": np.int32, "short": np.int16, "byte": np.uint8}[kind])
             if a.size == 0:
                 a = np.zeros(1, a.dtype)
             self._keep.append(a)
-            ctype = {"real": rt.real, "int": "int", "byte": "unsigned char"}[kind]
+            ctype = {"real": rt.real, "int": "int", "short": "short", "byte": "unsigned char"}[kind]
             return ffi.cast(f"{ctype} *", ffi.from_buffer(a))
 
         s = ffi.new("aerogs_design *")
@@ -86,7 +86,7 @@ class CDesign:
                 s.slice_member_start, s.slice_members = (arr(x, "int") for x in bt.slice_members)
                 s.slice_stride = arr(bt.joint_stride, "int")
                 s.slice_values = arr(bt.slice_values(lk), "real")
-                s.slice_labels = arr(bt.packed_slice_labels(), "byte")
+                s.slice_labels = arr(bt.slice_labels, "short")
                 self.bounded_tables = bt
             s.centroids = arr(lk.centroids, "real")
             sizes = lk.group_size

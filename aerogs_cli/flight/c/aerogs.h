@@ -104,7 +104,7 @@ typedef struct {
     const int *slice_members;       /* [values of the slice factor] values, group by group */
     const aerogs_real *slice_values; /* [values][dims] the slice factor's values in slice_members order */
     const int *slice_stride;        /* [n_joint_factors] joint strides in slice_labels */
-    const unsigned char *slice_labels; /* packed as labels; flat index sum_j i_j slice_stride[j] + group */
+    const short *slice_labels;      /* label of joint point i of group s at sum_j i_j slice_stride[j] + s (-1: none) */
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from

@@ -32,15 +32,7 @@
  * listed slices. */
 
 /* the label of flat index `flat` of the slice-group table (-1: no sample there) */
-static short ag_slice_label(const aerogs_design *d, long flat)
-{
-    const long bit = flat * (long)d->label_bits;
-    const unsigned char *p = d->slice_labels + (bit >> 3);
-    const unsigned long word = (unsigned long)p[0] | ((unsigned long)p[1] << 8) | ((unsigned long)p[2] << 16);
-    const unsigned long none = (1UL << d->label_bits) - 1UL;
-    const unsigned long v = (word >> (bit & 7)) & none;
-    return v == none ? (short)-1 : (short)v;
-}
+#define ag_slice_label(d, flat) ((d)->slice_labels[flat])
 
 /* (cluster c at squared distance dd): keep the k nearest distinct clusters, each at
  * its nearest sample, sorted; ties keep the one met first */
@@ -132,7 +124,9 @@ static aerogs_real ag_add_terms(aerogs_real x, const aerogs_real ts[], int S)
     return x;
 }
 
-/* ag_scan_slice for two joint factors (the same visits in the same order, tighter code) */
+/* ag_scan_slice for two joint factors (the same visits in the same order, tighter code:
+ * the limit is recomputed after a vote only, the slice terms added without a loop when
+ * there is one; 0 + t * t is t * t to the bit, a square is never -0) */
 static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
                            const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
                            aerogs_real dist2[])
@@ -140,35 +134,39 @@ static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerog
     const aerogs_real *v0 = d->group_values + d->group_offset[0], *v1 = d->group_values + d->group_offset[1];
     const int n0 = d->group_size[0], n1 = d->group_size[1], k = d->k;
     const long s0 = d->slice_stride[0], s1 = d->slice_stride[1];
-    const aerogs_real x0 = xj[0], x1 = xj[1];
+    const aerogs_real x0 = xj[0], x1 = xj[1], ts0 = ts[0];
+    aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+    long visited = 0;
     int dir0, dir1, i, j;
+#define AG_TERMS(x) (S == 1 ? (x) + ts0 : ag_add_terms((x), ts, S))
     for (dir0 = -1; dir0 <= 1; dir0 += 2) {
         for (i = dir0 < 0 ? pos[0] - 1 : pos[0]; i >= 0 && i < n0; i += dir0) {
             const aerogs_real t = x0 - v0[i];
-            const aerogs_real part = AG_LIT(0.0) + (AG_LIT(0.0) + t * t);
+            const aerogs_real part = t * t;
             const long row = base + (long)i * s0;
-            aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
-            if (!(ag_add_terms(part, ts, S) < lim)) {
+            if (!(AG_TERMS(part) < lim)) {
                 break;
             }
             for (dir1 = -1; dir1 <= 1; dir1 += 2) {
                 for (j = dir1 < 0 ? pos[1] - 1 : pos[1]; j >= 0 && j < n1; j += dir1) {
                     const aerogs_real u = x1 - v1[j];
-                    const aerogs_real low = ag_add_terms(part + (AG_LIT(0.0) + u * u), ts, S);
+                    const aerogs_real low = AG_TERMS(part + u * u);
                     short lab;
-                    lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
                     if (!(low < lim)) {
                         break;
                     }
                     lab = ag_slice_label(d, row + (long)j * s1);
-                    ++st->visited;
+                    ++visited;
                     if (lab >= 0) {
                         ag_vote(k, n, cluster, dist2, lab, low);
+                        lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
                     }
                 }
             }
         }
     }
+#undef AG_TERMS
+    st->visited += visited;
 }
 
 /* the terms of every value of slice factor g (vd, in the order the best-first lookup
