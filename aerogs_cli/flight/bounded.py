@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lookup import LookupTables, pack_labels
+from .lookup import LookupTables
 
 __all__ = ["BoundedTables", "bounded_tables", "VisitBound", "visit_bound", "SLACK"]
 
@@ -62,7 +62,8 @@ class BoundedTables:
         Strides of the joint factors in :attr:`slice_labels` (a group's stride is 1).
     slice_labels : ndarray of int16, shape (prod joint sizes x n_slices,)
         The label of joint grid point ``i`` of group ``s`` at ``sum_j i_j joint_stride[j] + s``
-        (-1: no sample); the C tables pack it like the labels (:meth:`packed_slice_labels`).
+        (-1: no sample); the C tables hold it as 16-bit labels (one load per visit; the
+        grid's labels are bit-packed, 9 bits on the paper design).
     label_bits : int
     """
 
@@ -80,10 +81,19 @@ class BoundedTables:
     def n_slices(self) -> int:
         return len(self.radius2)
 
-    def packed_slice_labels(self) -> np.ndarray:
-        """:attr:`slice_labels` packed in :attr:`label_bits`-bit fields (see
-        :meth:`~aerogs_cli.flight.lookup.LookupTables.packed_labels`)."""
-        return pack_labels(self.slice_labels, self.label_bits)
+    @property
+    def slice_members(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(start, members)``: the values of group s are ``members[start[s]:start[s + 1]]``
+        (ascending), int32."""
+        counts = np.bincount(self.slice_of_value, minlength=self.n_slices)
+        start = np.r_[0, np.cumsum(counts)].astype(np.int32)
+        return start, np.argsort(self.slice_of_value, kind="stable").astype(np.int32)
+
+    def slice_values(self, lk: LookupTables) -> np.ndarray:
+        """The slice factor's values in :attr:`slice_members` order, (values, dims)."""
+        if self.slice_factor < 0:
+            return np.zeros((1, 1))
+        return lk.group_values[self.slice_factor][self.slice_members[1]]
 
 
 def _joint_grid(lk: LookupTables, J: int, base: int) -> np.ndarray:
@@ -210,3 +220,4 @@ def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
         tests += 2 * lines
         lines *= w[g]
     return VisitBound(n_slices, n_slices * int(np.prod(w)), n_slices * tests, n_slices, int(np.prod(sizes)), r)
+
