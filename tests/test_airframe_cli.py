@@ -91,6 +91,16 @@ def test_firefly_report():
     assert "-0.1862" in res.output and "0.037" in res.output  # rotor positions from the tree
 
 
+def test_dji_m100_report():
+    """configs/dji_m100.toml: the gimbal's roll and pitch are the arm, its yaw is locked, the
+    four rotor joints are locked by the rotor frames; 2.715 kg in all."""
+    res = CliRunner().invoke(app, ["airframe", "-c", str(ROOT / "configs" / "dji_m100.toml")], env=ENV)
+    assert res.exit_code == 0, res.output
+    assert "n = 6 degrees of freedom" in res.output and "total mass 2.715 kg" in res.output
+    assert "gimbal_roll_joint" in res.output and "gimbal_pitch_joint" in res.output and "gimbal_yaw_joint" not in res.output
+    assert res.output.count("12.98") == 4 and "rank 4 of 4" in res.output and "hover feasible" in res.output
+
+
 def test_report_in_a_log_keeps_every_number():
     """Not a terminal (a log, a pipe) at 80 columns: the rotor table is not squeezed into
     "0.18..." cells; round-off in the centre of mass prints as 0."""

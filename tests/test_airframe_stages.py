@@ -57,3 +57,24 @@ def test_envelope_outside_the_joint_limits_is_refused():
 
     with pytest.raises(InputError, match="leaves the airframe's joint limits"):
         sample(borinot(), EnvelopeConfig(joint_low=-2.0, joint_high=0.5), SampleConfig(joint_grid=2, masses=(0.0,)))
+
+
+def test_dji_m100_tiny_design_runs_sample_to_bound(tmp_path):
+    """configs/dji_m100.toml (a URDF no session had seen, written from docs/airframes.md) at
+    tiny sizes: sample, elbow, cluster and bound run and write their artifacts."""
+    from .conftest import ROOT
+    from .helpers import invoke, variant
+
+    base = ROOT / "configs" / "dji_m100.toml"
+    cfg = variant(tmp_path / "m100.toml", {
+        "airframe.urdf": str(ROOT / "configs" / "airframes" / "dji_m100.urdf"),
+        "sample.joint_grid": 3, "sample.masses": [0.0, 0.2],
+        "sample.dimensions": [[0.06, 0.04, 0.04], [0.12, 0.08, 0.08]],
+        "elbow.k_min": 2, "elbow.k_max": 6, "elbow.k_step": 2, "cluster.k": 2,
+        "bound.calibration_batch": 500, "bound.calibration_max": 1000,
+    }, base=base)  # fmt: skip
+    res = invoke("run", "-c", cfg, "--artifacts", tmp_path / "a", "--until", "bound")
+    assert res.exit_code == 0, res.output
+    for name in ("samples.h5", "elbow.h5", "clusters.h5", "bounds.h5"):
+        assert (tmp_path / "a" / name).is_file(), name
+    assert "valid samples" in res.output and "calibrated gamma_m" in res.output

@@ -56,6 +56,11 @@ def firefly() -> UrdfAirframe:
     return UrdfAirframe(cfg.airframe)
 
 
+def dji_m100() -> UrdfAirframe:
+    """configs/dji_m100.toml: the DJI Matrice 100, its gimbal's roll and pitch as the arm (n = 6)."""
+    return UrdfAirframe(load_config(ROOT / "configs" / "dji_m100.toml").airframe)
+
+
 def random_states(rng, n, k=40, nj=None):
     nj = n - 4 if nj is None else nj
     q = np.column_stack([rng.uniform(-1, 1, k), rng.uniform(-0.6, 0.6, (k, 2)), rng.uniform(-np.pi, np.pi, k),
@@ -84,7 +89,8 @@ def test_paper_as_urdf_equals_generated_model():
     assert urdf.total_mass() == pytest.approx(gen.total_mass(), rel=1e-15)
 
 
-@pytest.mark.parametrize("make", [borinot, paper_urdf, borinot_arm5, firefly], ids=["borinot", "paper", "arm5", "firefly"])
+@pytest.mark.parametrize("make", [borinot, paper_urdf, borinot_arm5, firefly, dji_m100],
+                         ids=["borinot", "paper", "arm5", "firefly", "dji_m100"])
 def test_dynamics_against_aba_on_the_free_floating_model(make):
     """M q_ddot + N = Q with q_ddot from Pinocchio's aba (x, y free), mapped to the Euler coordinates."""
     af = make()
