@@ -26,7 +26,7 @@ __all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
+SOURCES = ("aerogs.h", "aerogs_math.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
            "runtime.c")
 _DESIGN_CDEF = """
 typedef struct {
@@ -66,6 +66,10 @@ typedef struct {
     const REAL *slice_radius2;
     const REAL *key_box_low;
     const REAL *key_box_high;
+    int n_slices;
+    const int *slice_of_value;
+    const int *slice_stride;
+    const unsigned char *slice_labels;
     int n_rotors;
     const aerogs_model *model;
 } aerogs_design;

@@ -94,10 +94,11 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
-    if bt is not None:
+    if bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
-                ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
-    if lk.mode == "centroids":
+                ("key_box_high", bt.key_box_high, "real"), ("slice_of_value", bt.slice_of_value, "int"),
+                ("slice_stride", bt.joint_stride, "int"), ("slice_labels", bt.packed_slice_labels(), "byte")]  # fmt: skip
+    if lk.over_centroids:
         out.append(("centroids", lk.centroids, "real"))
     else:
         out += [
@@ -105,8 +106,9 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
             ("group_stride", lk.group_stride, "int"), ("key_group", lk.key_group, "int"),
             ("key_column", lk.key_column, "int"),
             ("group_values", np.concatenate([v.ravel() for v in lk.group_values]), "real"),
-            ("labels", lk.packed_labels(), "byte"),
         ]  # fmt: skip
+        if bt is None:
+            out.append(("labels", lk.packed_labels(), "byte"))
     return out
 
 
@@ -124,14 +126,15 @@ def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
     return out
 
 
-def _capacities(t: LawTables, heap: int) -> dict:
+def _capacities(t: LawTables, heap: int, bt=None) -> dict:
     lk = t.lookup
-    samples = lk.mode != "centroids"
+    samples = not lk.over_centroids
+    values = int(lk.group_size.sum()) + (bt.n_slices if bt is not None else 0)  # the groups' terms after the values
     caps = {
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
         "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 1,
-        "AEROGS_VALUES_MAX": max(1, int(lk.group_size.sum())) if samples else 1,
+        "AEROGS_VALUES_MAX": max(1, values) if samples else 1,
         "AEROGS_HEAP_MAX": heap if samples else 1,
     }
     if t.n_rotors != 4:
@@ -215,6 +218,9 @@ def _uncertified_guard(reason: str) -> str:
             f"#endif")  # fmt: skip
 
 
+_MATH_INCLUDE = '#include "aerogs_math.h"\n'
+
+
 def _source(t: LawTables, bt=None) -> str:
     law = (C_DIR / "aerogs_law.c").read_text()
     dyn = (C_DIR / "dynamics.inc").read_text()
@@ -225,7 +231,8 @@ def _source(t: LawTables, bt=None) -> str:
     if t.model is not None:  # the rigid-body algorithms, inlined where the law includes them
         rbd_h = (C_DIR / "aerogs_rbd.h").read_text().replace('#include "aerogs.h"\n', "")
         rbd_c = (C_DIR / "aerogs_rbd.c").read_text().replace('#include "aerogs_rbd.h"\n', rbd_h)
-        law = law.replace('#include "aerogs_rbd.c"\n', rbd_c)
+        law = law.replace('#include "aerogs_rbd.c"\n', rbd_c.replace(_MATH_INCLUDE, ""))
+    law = law.replace(_MATH_INCLUDE, (C_DIR / "aerogs_math.h").read_text())  # the precision macros, once
     lk = t.lookup
     parts = [law, "\n/* ---- the design's tables ---- */\n"]
     for name, a, kind in _named_tables(t, bt):
@@ -236,7 +243,7 @@ def _source(t: LawTables, bt=None) -> str:
     def reals(x):
         return "{" + ", ".join(repr(float(v)) for v in np.ravel(x)) + "}"
 
-    samples = lk.mode != "centroids"
+    samples = not lk.over_centroids
     fields = {
         "n_clusters": t.n_clusters, "k": t.k, "gravity_online": int(t.gravity_online),
         "M_hat": "ag_M_hat", "N_hat": "ag_N_hat", "Kp": "ag_Kp", "Kd": "ag_Kd", "packed": int(t.symmetric),
@@ -250,7 +257,7 @@ def _source(t: LawTables, bt=None) -> str:
     }  # fmt: skip
     for name in ("group_size", "group_dims", "group_offset", "group_stride", "key_group", "key_column",
                  "group_values", "labels"):  # fmt: skip
-        fields[name] = f"ag_{name}" if samples else "0"
+        fields[name] = f"ag_{name}" if samples and (name != "labels" or bt is None) else "0"
     fields["label_bits"] = lk.label_bits
     fields.update({
         "params": reals(np.r_[t.params, np.zeros(4)]), "alloc": reals(t.alloc), "alloc_inv": reals(t.alloc_inv),
@@ -258,7 +265,8 @@ def _source(t: LawTables, bt=None) -> str:
         "joint_torque_max": repr(t.joint_torque_max), "saturation": int(t.saturation), "alpha": repr(t.alpha),
     })  # fmt: skip
     fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
-    for name in ("slice_radius2", "key_box_low", "key_box_high"):
+    fields["n_slices"] = bt.n_slices if bt is not None else 0
+    for name in ("slice_radius2", "key_box_low", "key_box_high", "slice_of_value", "slice_stride", "slice_labels"):
         fields[name] = f"ag_{name}" if bt is not None else "0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
@@ -316,7 +324,7 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
     }  # fmt: skip
     if t.model is not None:  # the C layout of aerogs_model (inertia about each joint origin)
         doc["model_tables"] = {k: lst(v) for k, v in t.model.flat().items()} | {"names": list(t.model.names)}
-    if lk.mode == "centroids":
+    if lk.over_centroids:
         doc["centroids"] = lst(lk.centroids)
     else:
         doc["samples_grid"] = {
@@ -328,7 +336,9 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
         doc["bounded_lookup"] = {
             "n_joint_factors": bt.n_joint_factors, "slice_factor": bt.slice_factor,
             "slice_radius2": lst(bt.radius2), "key_box_low": lst(bt.key_box_low), "key_box_high": lst(bt.key_box_high),
-            "note": "docs/flight-code-target.md: the k-th distinct cluster of slice s is nearer than sqrt(slice_radius2[s]) "
+            "slice_of_value": lst(bt.slice_of_value), "slice_stride": lst(bt.joint_stride),
+            "slice_labels": lst(bt.slice_labels),
+            "note": "docs/flight-code-target.md: slice_of_value maps each value of the slice factor to its slice group (same labels); the k-th distinct cluster of group s is nearer than sqrt(slice_radius2[s]) "
                     "to every key inside the box",
         }  # fmt: skip
     return json.dumps(doc, separators=(",", ":")) + "\n"
@@ -367,14 +377,14 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     if lookup not in ("bounded", "best-first"):
         raise ValueError(f"unknown export lookup {lookup!r}")
     bt = None
-    if lookup == "bounded" and t.lookup.mode != "centroids" and t.lookup.bounded_supported:
+    if lookup == "bounded" and not t.lookup.over_centroids and t.lookup.bounded_supported:
         from .bounded import bounded_tables
 
         bt = bounded_tables(t.lookup)
     meta = dict(meta or {})
-    if t.lookup.mode != "centroids":
+    if not t.lookup.over_centroids:
         meta["samples_search"] = "bounded" if bt is not None else "best-first"
-    caps = _capacities(t, heap)
+    caps = _capacities(t, heap, bt)
     sizes = table_sizes(t, bt)
     files = {
         "aerogs.h": lambda: _header(t, caps, meta),
