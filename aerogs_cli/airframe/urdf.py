@@ -135,7 +135,8 @@ class UrdfAirframe(Airframe):
                 raise _fail(tree, f"no joint named {name!r} (joints: {', '.join(tree.joints)})")
         for r in cfg.rotors:  # before the rotor-joint trap below, which a misnamed frame would trip
             if r.frame is not None and r.frame not in tree.masses and r.frame not in tree.joints:
-                raise _fail(tree, f"rotor {r.name!r}: frame {r.frame!r} does not exist (not a link or joint of the URDF)")
+                raise _fail(tree, f"rotor {r.name!r}: frame {r.frame!r} does not exist "
+                                  "(not a link or joint of the URDF)")
         rotor_links = {r.frame for r in cfg.rotors if r.frame is not None}
         rotor_joints = {j for j, (_, _, c) in tree.joints.items() if c in rotor_links and tree.joints[j][0] != "fixed"}
         locked = set(cfg.locked) | rotor_joints

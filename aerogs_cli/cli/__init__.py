@@ -14,7 +14,8 @@ from . import airframe_cmd, export_cmd, inspect_cmd, stages, workflow
 
 app = typer.Typer(
     name="aerogs",
-    help="Design, verify and simulate a robust gain-scheduled controller for a quadrotor with a 2-DOF arm.",
+    help="Design, verify and simulate a robust gain-scheduled controller for a multirotor with an arm "
+    "(the paper's quadrotor, or your URDF: see aerogs airframe).",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -34,7 +35,8 @@ def _main(
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
     ] = False,
 ) -> None:
-    """Design, verify and simulate a robust gain-scheduled controller for a quadrotor with a 2-DOF arm."""
+    """Design, verify and simulate a robust gain-scheduled controller for a multirotor with an arm
+    (the paper's quadrotor, or your URDF: see aerogs airframe)."""
 
 
 stages.register(app)
