@@ -37,10 +37,10 @@ from .helpers import ENV, variant
 def stages():
     """``register`` for stages defined in a test; the registry is as before afterwards."""
     registry()  # the built-in stages first
-    before = dict(REGISTRY)
+    before = set(REGISTRY)
     yield register
-    REGISTRY.clear()
-    REGISTRY.update(before)
+    for name in set(REGISTRY) - before:
+        REGISTRY.unregister(name)
 
 
 def toy_build(ctx):
@@ -276,6 +276,55 @@ def test_a_toy_stage_is_ordered_run_reported_and_named(stages, copy, cert_cfg, t
     out = CliRunner().invoke(app, ["toy", "-c", str(CERTIFIED), "--artifacts", str(copy)], env=ENV)
     assert out.exit_code == 0, out.output
     assert f"wrote {copy / 'toy.h5'}" in out.stdout
+
+
+TOY_STAGE = '''
+"""``toy_module``: a stage dropped into aerogs_cli/stages as one module."""
+import numpy as np
+
+from aerogs_cli.artifacts import Dataset
+from aerogs_cli.pipeline import StageOutput, StageSpec, register
+
+
+def build(ctx):
+    n = len(ctx.input("sample")["q"])
+    return StageOutput(datasets={"n": Dataset(np.asarray(n), "1", "samples")}, attrs={"n": n}, summary=[("n", str(n))])
+
+
+register(StageSpec(name="toy_module", build=build, filename="toy_module.h5", inputs=("sample",),
+                   required_datasets=("n",), required_attrs=("n",), description="a toy stage module"))
+'''
+
+
+def test_a_stage_is_one_module_of_the_package(tmp_path, copy, cert_cfg, monkeypatch):
+    """A module dropped in aerogs_cli/stages is discovered, ordered, given a file name, a
+    schema and the generic command, and runs, with nothing else touched."""
+    import sys
+
+    from typer.testing import CliRunner
+
+    from aerogs_cli import stages as stage_pkg
+    from aerogs_cli.cli import stages as stage_commands
+
+    plug = tmp_path / "plug"
+    plug.mkdir()
+    (plug / "toy_module.py").write_text(TOY_STAGE)
+    monkeypatch.setattr(stage_pkg, "__path__", [*stage_pkg.__path__, str(plug)])
+    try:
+        assert stage_pkg.discover_stages() == ["aerogs_cli.stages.toy_module"]
+        assert stage_pkg.discover_stages() == []  # once
+        assert stage_order().index("sample") < stage_order().index("toy_module")
+        assert FILENAMES["toy_module"] == "toy_module.h5" and REQUIRED_DATASETS["toy_module"] == ("n",)
+        app = typer.Typer()
+        stage_commands.register(app)
+        res = CliRunner().invoke(app, ["toy_module", "-c", str(CERTIFIED), "--artifacts", str(copy)], env=ENV)
+        assert res.exit_code == 0, res.output
+        n = len(read_artifact(copy / "samples.h5", "sample")["q"])
+        assert int(read_artifact(copy / "toy_module.h5", "toy_module")["n"]) == n
+    finally:
+        REGISTRY.unregister("toy_module")
+        sys.modules.pop("aerogs_cli.stages.toy_module", None)
+    assert "toy_module" not in FILENAMES and "toy_module" not in stage_order()
 
 
 def test_toy_registration_is_gone_afterwards():

@@ -74,8 +74,14 @@ def test_stats_record_every_map():
     assert st.compute_s >= 0
 
 
-def test_backends_are_registered_by_name():
-    assert "local" in BACKENDS
+def test_backends_are_registered_by_name_and_a_taken_name_is_refused():
+    from aerogs_cli.execution import register_backend
+
+    assert {"local", "dask"} <= set(BACKENDS)
+    local = BACKENDS["local"]
+    with pytest.raises(ValueError, match="execution backend 'local' is already registered"):
+        register_backend("local", lambda settings: LocalExecutor(n_jobs=1))
+    assert BACKENDS["local"] is local
 
 
 # --------------------------------------------------------------------------------------

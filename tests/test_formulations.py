@@ -17,7 +17,7 @@ from aerogs_cli.design.bounds import gamma_m_only, local_bounds
 from aerogs_cli.core.config import BoundConfig
 from aerogs_cli.design.constants import ControllerDesign
 from aerogs_cli.core.errors import ConfigError
-from aerogs_cli.design.formulations import BIAS_MODELS, REGISTRY, bias_model, formulation, register
+from aerogs_cli.design.formulations import BIAS_MODELS, FORMULATIONS, bias_model, formulation, register
 from aerogs_cli.design.formulations.normalized import Normalized
 from aerogs_cli.design.tuning import effort_weight, make_problem
 
@@ -40,7 +40,7 @@ TOY = Toy(name="toy", coordinates="x = R q", a_units="sqrt(kg) m/s^2", dm_text="
 def toy():
     register(TOY)
     yield TOY
-    REGISTRY.unregister("toy")
+    FORMULATIONS.unregister("toy")
 
 
 def _members(n=60, K=3, seed=0):
@@ -55,7 +55,7 @@ def _members(n=60, K=3, seed=0):
 
 
 def test_builtins_are_registered():
-    assert list(REGISTRY) == ["normalized", "paper"]
+    assert list(FORMULATIONS) == ["normalized", "paper"]
     assert set(BIAS_MODELS) == {"gravity", "constant"}
     assert bias_model("gravity").gravity_online and not bias_model("constant").gravity_online
     with pytest.raises(ConfigError, match="known: normalized, paper"):
@@ -64,7 +64,7 @@ def test_builtins_are_registered():
 
 def test_config_accepts_exactly_the_registry(toy, monkeypatch):
     assert BoundConfig(formulation="toy").formulation == "toy"
-    REGISTRY.unregister("toy")
+    FORMULATIONS.unregister("toy")
     with pytest.raises(ValidationError, match="'normalized', 'paper', got 'toy'"):
         BoundConfig(formulation="toy")
     with pytest.raises(ValidationError, match="'constant', 'gravity', got 'online'"):
@@ -98,14 +98,14 @@ def test_design_and_tuning_use_a_registered_formulation(toy, quick_cfg):
 
 
 def test_register_refuses_a_taken_name(toy):
-    assert REGISTRY["toy"] is TOY and formulation("toy") is TOY
+    assert FORMULATIONS["toy"] is TOY and formulation("toy") is TOY
     assert register(TOY) is TOY  # the same formulation again (a module imported twice) is no change
     other = Toy(name="toy", coordinates="x = q", a_units="m/s^2", dm_text="||other||", da_text="||other||")
     with pytest.raises(ValueError, match="formulation 'toy' is already registered"):
         register(other)
     with pytest.raises(ValueError, match="formulation 'normalized' is already registered"):
         register(Toy(name="normalized", coordinates="", a_units="", dm_text="", da_text=""))
-    assert REGISTRY["toy"] is TOY and type(REGISTRY["normalized"]).__name__ == "Normalized"
+    assert FORMULATIONS["toy"] is TOY and type(FORMULATIONS["normalized"]).__name__ == "Normalized"
 
 
 TOY_BIAS = '''

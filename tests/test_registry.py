@@ -63,3 +63,21 @@ def test_the_front_door_fills_every_registry():
     assert {"scheduled", "hard-switch", "global", "computed-torque", "scheduled-c"} <= set(CONTROLLERS)
     assert {"normalized", "paper"} <= set(FORMULATIONS)
     assert {"gravity", "constant"} <= set(BIAS_MODELS)
+
+
+def test_every_registry_of_the_package_is_the_one_type():
+    """Controllers, formulations, bias models, lookups, stages, simulation engines and
+    execution backends: one Registry type, so one duplicate policy (refuse)."""
+    from aerogs_cli.core.registry import LOOKUPS
+    from aerogs_cli.execution import BACKENDS
+    from aerogs_cli.pipeline import REGISTRY as STAGES
+    from aerogs_cli.simulation.simulator import ENGINES
+
+    for reg in (CONTROLLERS, FORMULATIONS, BIAS_MODELS, LOOKUPS, STAGES, ENGINES, BACKENDS):
+        assert isinstance(reg, Registry), reg
+        name = next(iter(reg), None)
+        if name is not None:
+            with pytest.raises(ValueError, match="already registered"):
+                reg.register(name, object())
+            assert reg[name] is not None
+    assert {"sample", "elbow", "cluster", "bound", "tune", "validate", "simulate"} <= set(STAGES)

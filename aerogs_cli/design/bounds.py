@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.config import ModelConfig
-from .formulations import REGISTRY, MemberPieces, formulation, sqrtm_spd
+from .formulations import FORMULATIONS, MemberPieces, formulation, sqrtm_spd
 from .formulations import formulation as _formulation
 from .velocity_box import box_bound, velocity_coefficients
 
@@ -192,7 +192,7 @@ class _Pieces:
 
     def __init__(self, M, N_b, labels, M_hat, N_hat_b, Minv=None, box: VelocityBox | None = None, names=None):
         self.labels, self.M_hat = labels, M_hat
-        self.forms = {n: REGISTRY[n] for n in (REGISTRY if names is None else names)}
+        self.forms = {n: FORMULATIONS[n] for n in (FORMULATIONS if names is None else names)}
         Minv = np.linalg.inv(M) if Minv is None else Minv
         self.members = _member_pieces(Minv, labels, M_hat)
         self.eig = eig = self.members.eig

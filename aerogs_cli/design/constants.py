@@ -50,7 +50,7 @@ class ControllerDesign:
     def from_gains(cls, M_hat, N_hat, Kp, Kd, *, formulation: str, gravity_online: bool) -> "ControllerDesign":
         """Build from nominal models (K,6,6), (K,6) and diagonal gains (K,6) in x coordinates.
 
-        ``formulation`` is a key of :data:`aerogs_cli.design.formulations.REGISTRY`
+        ``formulation`` is a key of :data:`aerogs_cli.core.registry.FORMULATIONS`
         (:class:`~aerogs_cli.core.errors.ConfigError` otherwise).
         """
         M_hat = np.asarray(M_hat, float)

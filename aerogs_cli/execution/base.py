@@ -10,6 +10,8 @@ from typing import Any, Callable, ClassVar, Iterable, Iterator, Sequence
 
 from threadpoolctl import threadpool_limits
 
+from ..core.registry import Registry
+
 __all__ = [
     "Executor",
     "LazyExecutor",
@@ -193,12 +195,18 @@ class Executor(ABC):
 
 
 #: backend name -> factory ``(settings) -> Executor``; settings are an ``ExecutionConfig``
-BACKENDS: dict[str, Callable[..., Executor]] = {}
+BACKENDS: Registry[Callable[..., Executor]] = Registry("execution backend")
 
 
 def register_backend(name: str, factory: Callable[..., Executor]) -> None:
-    """Make ``[execution] backend = name`` build its executor with ``factory(settings)``."""
-    BACKENDS[name] = factory
+    """Make ``[execution] backend = name`` build its executor with ``factory(settings)``.
+
+    Raises
+    ------
+    ValueError
+        Another factory has that name (a taken name is refused, as in every registry).
+    """
+    BACKENDS.register(name, factory)
 
 
 

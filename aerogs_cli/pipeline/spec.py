@@ -21,6 +21,7 @@ from ..artifacts import Artifact, Dataset, read_artifact
 from ..artifacts.schema import attach as _attach_schema
 from ..core.config import Config, section_hash
 from ..core.errors import CheckFailed, StageContractError, StageGraphError, UndeclaredRead
+from ..core.registry import Registry
 from ..execution import Executor, LocalExecutor
 from .contract import EXECUTION, ConfigView, config_path_error, config_view
 
@@ -235,7 +236,8 @@ class StageSpec:
         return chosen
 
 
-REGISTRY: dict[str, StageSpec] = {}
+#: The stages by name, in declaration order (the one registry type; a taken name is refused).
+REGISTRY: Registry[StageSpec] = Registry("stage")
 
 
 def _check_spec(spec: StageSpec) -> None:
@@ -282,11 +284,10 @@ def register(spec: StageSpec) -> StageSpec:
     # may come with a later module, and are checked at first use (stage_order)
     known = {**REGISTRY, spec.name: spec}
     _topological(known, {n: tuple(u for u in _edges(s) if u in known) for n, s in known.items()})
-    REGISTRY[spec.name] = spec
-    return spec
+    return REGISTRY.register(spec.name, spec)
 
 
-def registry() -> dict[str, StageSpec]:
+def registry() -> Registry[StageSpec]:
     """The declared stages.  Each stage module registers itself when imported; the
     package's front door (:mod:`aerogs_cli`) imports them all, so a library user needs
     no import of the CLI or of the stage modules."""

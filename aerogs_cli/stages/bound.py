@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..artifacts import Dataset
-from ..design.formulations import REGISTRY, bias_model, formulation
+from ..design.formulations import FORMULATIONS, bias_model, formulation
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 
@@ -83,7 +83,7 @@ def build(ctx: Context) -> StageOutput:
         "global/gamma_m": Dataset(gm1, "1", "one global model: calibrated gamma_m"),
         "global/gamma_a": Dataset(ga1, au, "one global model: calibrated gamma_a"),
     }
-    for f in REGISTRY.values():
+    for f in FORMULATIONS.values():
         datasets[f"gamma_m_{f.name}"] = Dataset(lb.gamma_m[f.name], "1", f"training percentile of {f.dm_text}")
         datasets[f"gamma_a_{f.name}"] = Dataset(lb.gamma_a[f.name], f.a_units, f"training percentile of {f.da_text}")
         datasets[f"global/gamma_m_{f.name}"] = Dataset(g1.gamma_m[f.name], "1", "one global model (K = 1), training")
@@ -117,7 +117,7 @@ def build(ctx: Context) -> StageOutput:
         ("guarantee", f"confidence {1 - b.delta:g}: >= {100 * (1 - b.alpha):g} % of each cluster's states inside both bounds"),
         ("under-calibrated clusters", str(n_under)),
         ("clusters with calibrated gamma_m < 1 (certifiable at all)", f"{n_cert} of {K}"),
-        *((f"{o} formulation (training): gamma_m min / median / max", _stats(lb.gamma_m[o])) for o in REGISTRY if o != b.formulation),
+        *((f"{o} formulation (training): gamma_m min / median / max", _stats(lb.gamma_m[o])) for o in FORMULATIONS if o != b.formulation),
         ("one global model (K = 1): calibrated gamma_m / gamma_a", f"{gm1[0]:.3g} / {ga1[0]:.3g}"),
     ]  # fmt: skip
     figures = {"uncertainty.png": lambda p: uncertainty_figure(p, gm, ga, b.formulation, au, b.percentile, alpha=b.alpha,

@@ -1,6 +1,6 @@
 """One home for each formulation of the local uncertainty and each bias model.
 
-:data:`REGISTRY` (:data:`aerogs_cli.core.registry.FORMULATIONS`) maps ``bound.formulation``
+:data:`FORMULATIONS` (:data:`aerogs_cli.core.registry.FORMULATIONS`) maps ``bound.formulation``
 to its :class:`Formulation`, :data:`BIAS_MODELS` maps ``bound.bias`` to its :class:`BiasModel`.  The configuration accepts exactly their
 keys; bounds, coverage, the controller design and tuning dispatch through them.  A new
 formulation is one module of this package that passes its :class:`Formulation` to
@@ -10,15 +10,14 @@ formulation is one module of this package that passes its :class:`Formulation` t
 
 from __future__ import annotations
 
-from ...core.registry import BIAS_MODELS, discover
-from ...core.registry import FORMULATIONS as REGISTRY
+from ...core.registry import BIAS_MODELS, FORMULATIONS, discover
 from .base import BiasModel, Formulation, MemberPieces, bias_model, formulation, register, register_bias
 
 __all__ = [
     "Formulation",
     "MemberPieces",
     "BiasModel",
-    "REGISTRY",
+    "FORMULATIONS",
     "BIAS_MODELS",
     "register",
     "register_bias",
