@@ -17,7 +17,7 @@ from .tables import LawTables
 
 __all__ = ["CDesign", "CompiledLaw", "CFlightController"]
 
-_LOOKUP_CODE = {"centroids": 0, "samples": 1, "dynamics": 1}
+_LOOKUP_CODE = {"centroids": 0, "samples": 1}  # what the C code searches (LookupTables.searches)
 _BOUNDED = 2
 
 
@@ -71,7 +71,7 @@ class CDesign:
             s.n_key = len(lk.key_source)
             s.key_source = arr(lk.key_source, "int")
             s.key_low, s.key_span, s.key_weight = (arr(x, "real") for x in (lk.key_low, lk.key_span, lk.key_weight))
-            s.lookup = _LOOKUP_CODE[lk.mode]
+            s.lookup = _LOOKUP_CODE[lk.searches]
             if bounded:
                 if not lk.bounded_supported:
                     raise ValueError(f"the bounded lookup does not cover this {lk.mode!r} lookup")
@@ -82,12 +82,15 @@ class CDesign:
                 s.n_joint_factors = bt.n_joint_factors
                 s.slice_radius2 = arr(bt.radius2, "real")
                 s.key_box_low, s.key_box_high = arr(bt.key_box_low, "real"), arr(bt.key_box_high, "real")
+                s.n_slices = bt.n_slices
+                s.slice_of_value, s.slice_stride = arr(bt.slice_of_value, "int"), arr(bt.joint_stride, "int")
+                s.slice_labels = arr(bt.packed_slice_labels(), "byte")
                 self.bounded_tables = bt
             s.centroids = arr(lk.centroids, "real")
             sizes = lk.group_size
             dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
             offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
-            s.n_groups = len(sizes) if lk.mode != "centroids" else 0
+            s.n_groups = 0 if lk.over_centroids else len(sizes)
             s.group_size, s.group_dims = arr(sizes, "int"), arr(dims, "int")
             s.group_offset, s.group_stride = arr(offsets, "int"), arr(lk.group_stride, "int")
             s.key_group, s.key_column = arr(lk.key_group, "int"), arr(lk.key_column, "int")
