@@ -102,9 +102,12 @@ def main() -> None:
                 print(label, precision, "random", res["random"][label][precision]["instructions"], flush=True)
     from aerogs_cli.flight import read_design_artifacts
     from aerogs_cli.flight.bounded import bounded_tables, visit_bound
-    from aerogs_cli.flight.tables import design_controller, law_tables
+    from aerogs_cli.design.folder import design_of
+    from aerogs_cli.flight.tables import law_tables
 
-    bc, schedule, labels = design_controller("scheduled", cfg, read_design_artifacts(args.artifacts))  # noqa: F841
+    arts = read_design_artifacts(args.artifacts)
+    bc = design_of(**arts).controller("scheduled", cfg)
+    schedule, labels = np.asarray(arts["samples"]["schedule"], float), np.asarray(arts["clusters"]["labels"])
     t = law_tables(bc.controller, cfg.model, saturation=True, T=bc.T, dt=1 / cfg.simulate.control_rate,
                    samples_schedule=schedule, labels=labels)  # fmt: skip
     vb = visit_bound(t.lookup, bounded_tables(t.lookup))

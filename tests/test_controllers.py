@@ -8,7 +8,8 @@ import pytest
 from aerogs_cli.design.online import Command, ControlLaw
 from aerogs_cli.laws.base import ComputedTorque
 from aerogs_cli.core.registry import CONTROLLERS
-from aerogs_cli.laws.registry import BuiltController, build, register_controller
+from aerogs_cli.design.folder import load_design
+from aerogs_cli.laws.registry import BuiltController, register_controller
 from aerogs_cli.core.errors import DivergenceError, InputError
 from aerogs_cli.simulation import simulate_batch
 
@@ -43,16 +44,17 @@ def _short(cfg, controller="scheduled"):
     return sim, cfg.scenario.model_copy(update={"duration": 0.5})
 
 
-def test_a_registered_toy_controller_is_accepted_and_flies(scaled_ct, cert_cfg):
+def test_a_registered_toy_controller_is_accepted_and_flies(scaled_ct, cert_cfg, pipeline):
     from aerogs_cli.core.config import SimulateConfig
 
     assert SimulateConfig(controller=scaled_ct, compare=("scheduled", scaled_ct)).controller == scaled_ct
-    bc = build(scaled_ct, None, cert_cfg)
+    design = load_design(pipeline)
+    bc = design.controller(scaled_ct, cert_cfg)
     assert isinstance(bc.controller, ControlLaw)
     sim, sc = _short(cert_cfg)
     T = cert_cfg.tune.T
     toy, = simulate_batch(cert_cfg.model, bc.controller, [sc], sim, noise_seeds=[0], k=1, T=T)
-    ref, = simulate_batch(cert_cfg.model, build("computed-torque", None, cert_cfg).controller, [sc], sim,
+    ref, = simulate_batch(cert_cfg.model, design.controller("computed-torque", cert_cfg).controller, [sc], sim,
                           noise_seeds=[0], k=1, T=T)  # fmt: skip
     np.testing.assert_array_equal(toy.q, ref.q)  # scale 1: the same law
     assert np.max(np.abs(toy.q - toy.q_des)) < 0.05
@@ -63,15 +65,16 @@ def test_a_registered_toy_controller_is_accepted_and_flies(scaled_ct, cert_cfg):
     assert isinstance(out, DivergenceError)
 
 
-def test_unknown_or_design_less_controllers_are_refused(cert_cfg):
+def test_unknown_or_design_less_controllers_are_refused(cert_cfg, pipeline):
     from aerogs_cli.core.config import SimulateConfig
 
     with pytest.raises(ValueError, match="unknown controller 'scaled-ct'"):
         SimulateConfig(controller="scaled-ct")
-    with pytest.raises(InputError, match="unknown controller"):
-        build("scaled-ct", None, cert_cfg)
+    with pytest.raises(InputError, match="unknown controller 'scaled-ct'"):
+        load_design(pipeline).controller("scaled-ct", cert_cfg)
     with pytest.raises(InputError, match="made from a design"):
-        build("scheduled", None, cert_cfg)
+        CONTROLLERS["scheduled"](None, cert_cfg)  # the registry's entry is the builder Design.controller calls
+    assert CONTROLLERS["computed-torque"](None, cert_cfg).name == "computed-torque"  # needs none
     with pytest.raises(ValueError, match="already registered"):
         register_controller("scheduled", "again")(lambda design, cfg: None)
 
@@ -120,7 +123,7 @@ def test_a_controller_is_one_module_of_the_plugin_package(tmp_path, monkeypatch,
         assert discover_controllers() == ["aerogs_cli.laws.toy_plugin"]
         assert discover_controllers() == []  # once
         assert SimulateConfig(controller="toy-ct").controller == "toy-ct"
-        bc = build("toy-ct", None, quick_cfg)
+        bc = load_design(pipeline).controller("toy-ct", quick_cfg)
         assert bc.name == "toy-ct" and isinstance(bc.controller, ControlLaw)
         res = invoke("simulate", "--design", pipeline, "-c", "configs/quick.toml", "--controller", "toy-ct",
                      "--out", tmp_path / "toy")

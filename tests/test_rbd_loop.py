@@ -321,7 +321,7 @@ def test_compiled_engine_flies_the_borinot_airframe_like_the_python_engine():
     exact computed torque on the config's 3 s scenario with noise and delay."""
     from aerogs_cli.airframe import airframe
     from aerogs_cli.flight.airframe_tables import airframe_model_tables
-    from aerogs_cli.laws.registry import build
+    from aerogs_cli.core.registry import CONTROLLERS
     from aerogs_cli.simulation import simulate
 
     from .conftest import ROOT
@@ -345,7 +345,7 @@ def test_compiled_engine_flies_the_borinot_airframe_like_the_python_engine():
         assert np.max(np.abs(cm.mass_matrix(q, pay) - M)) / np.max(np.abs(M)) <= 1e-12
         N = af.bias_forces(q, qd, pay)[0]
         assert np.max(np.abs(cm.bias_forces(q, qd, pay) - N)) / np.max(np.abs(N)) <= 1e-12
-    bc = build("computed-torque", None, cfg)
+    bc = CONTROLLERS["computed-torque"](None, cfg)  # needs no design
     runs = {}
     for engine in ("python", "compiled"):
         sim = cfg.simulate.model_copy(update={"engine": engine, "noise_q": 1e-3, "noise_qd": 1e-2, "delay_steps": 1})

@@ -21,7 +21,6 @@ _LAZY = {
     "lookup_tables": ".lookup",
     "LawTables": ".tables",
     "law_tables": ".tables",
-    "design_controller": ".tables",
     "read_design_artifacts": ".tables",
 }
 
@@ -35,7 +34,6 @@ __all__ = [
     "lookup_tables",
     "LawTables",
     "law_tables",
-    "design_controller",
     "read_design_artifacts",
 ]
 

@@ -1,8 +1,8 @@
 """Every constant of the online law as flat tables: per-cluster law, lookup, model, actuation.
 
 :func:`law_tables` turns a Python controller (``ScheduledController`` or
-``ComputedTorque``) into :class:`LawTables`; :func:`design_controller` is the one place
-that builds that controller from a finished design's artifacts.
+``ComputedTorque``, built by :meth:`aerogs_cli.design.folder.Design.controller`) into
+:class:`LawTables`.
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.config import Config, ModelConfig
+from ..core.config import ModelConfig
 from ..airframe.allocation import allocation_matrix, allocation_matrix_inverse
 from .lookup import LookupTables, lookup_tables
 from .model_tables import ModelTables
 
-__all__ = ["LawTables", "law_tables", "model_params", "filter_alpha", "design_controller", "read_design_artifacts"]
+__all__ = ["LawTables", "law_tables", "model_params", "filter_alpha", "read_design_artifacts"]
 
 
 @dataclass(frozen=True)
@@ -175,17 +175,3 @@ def read_design_artifacts(folder: Path) -> dict:
     arts = load_design(folder, allow_uncertified=True).artifacts
     return {k: arts[s] for k, s in zip(("samples", "clusters", "bounds", "gains"), DESIGN_STAGES)}
 
-
-def design_controller(name: str, cfg: Config, arts: dict):
-    """The Python controller ``name`` of a design and the training arrays its lookup uses.
-
-    The design's constants (``T`` too) come from the artifacts through
-    :class:`aerogs_cli.design.folder.Design`.  Returns ``(BuiltController, samples_schedule or None, labels or None)``.
-    """
-    from ..design.folder import design_of
-    from ..laws.registry import build
-
-    bc = build(name, None, cfg) if arts.get("samples") is None else design_of(**arts).controller(name, cfg)
-    if name == "computed-torque" or arts.get("samples") is None or arts.get("clusters") is None:
-        return bc, None, None
-    return bc, np.asarray(arts["samples"]["schedule"], float), np.asarray(arts["clusters"]["labels"])

@@ -3,8 +3,8 @@
 The names and what they build are registered by the modules of :mod:`aerogs_cli.laws`
 (``scheduled``, ``hard-switch``, ``global``, ``computed-torque``) and by
 :mod:`aerogs_cli.flight.sil` (``scheduled-c``); this module holds the builders' shared
-pieces.  A controller is built by :meth:`aerogs_cli.design.folder.Design.controller`
-(or, without a design, :func:`aerogs_cli.laws.registry.build`).
+pieces.  A controller is built by :meth:`aerogs_cli.design.folder.Design.controller`,
+the one builder (over the registry).
 """
 
 from __future__ import annotations

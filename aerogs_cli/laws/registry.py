@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from ..design.folder import Design
 
 __all__ = ["BuiltController", "ControllerEntry", "ENGINE_NAMES", "register_controller", "controller_names",
-           "build", "engine_for", "exportable"]
+           "engine_for", "exportable"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,15 @@ class ControllerEntry:
     c_tables: bool = False
 
     def __call__(self, design: "Design | None", cfg: "Config") -> "BuiltController":
+        """The law built (what :meth:`aerogs_cli.design.folder.Design.controller` calls).
+
+        Raises
+        ------
+        InputError
+            A design-made law without a design.
+        """
+        if self.needs_design and design is None:
+            raise InputError(f"controller {self.name!r} is made from a design: give the design's artifacts")
         return self.build(design, cfg)
 
 
@@ -147,18 +156,3 @@ def controller_names() -> tuple[str, ...]:
     """The registered names, in registration order."""
     return tuple(CONTROLLERS)
 
-
-def build(name: str, design: "Design | None", cfg: "Config") -> "BuiltController":
-    """Build the controller ``name``.
-
-    Raises
-    ------
-    InputError
-        An unknown name, or a design-made controller without a design.
-    """
-    entry = CONTROLLERS.get(name)
-    if entry is None:
-        raise InputError(f"unknown controller {name!r} (one of {CONTROLLERS.known()})")
-    if entry.needs_design and design is None:
-        raise InputError(f"controller {name!r} is made from a design: give the design's artifacts")
-    return entry.build(design, cfg)
