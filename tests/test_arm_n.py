@@ -12,9 +12,11 @@ import pytest
 from aerogs_cli.artifacts import read_artifact
 from aerogs_cli.core.config import EnvelopeConfig, JointRange, SampleConfig, TuneConfig, load_config
 from aerogs_cli.core.errors import InputError
-from aerogs_cli.design.sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, joint_design, joint_points, schedule_vector
+from aerogs_cli.design.sampling import SCHEDULE_NAMES, SCHEDULE_UNITS, joint_design, joint_points
+from aerogs_cli.design.schedule import schedule_vector
 from aerogs_cli.design.schedule import ScheduleLayout, bind_envelope, layout_of
-from aerogs_cli.design.scheduler import dynamics_key, schedule_weights
+from aerogs_cli.design.lookups.dynamics import dynamics_key
+from aerogs_cli.design.scheduler import schedule_weights
 
 from .helpers import invoke
 

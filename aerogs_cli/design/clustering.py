@@ -4,9 +4,9 @@ Two feature maps turn a sample's dynamics into a vector whose Euclidean distance
 K-Means minimises:
 
 ``paper``
-    ``[vech(M) (21), N (6)]`` as in the paper.
+    ``[vech(M) (n (n + 1) / 2: 21 for n = 6), N (n)]`` as in the paper.
 ``inertia``
-    ``[vech(logm M) (21), w_N * N_v (6)]``.  The matrix logarithm (through ``eigh``)
+    ``[vech(logm M), w_N * N_v]``.  The matrix logarithm (through ``eigh``)
     makes distance measure *relative* inertia change: M spans a condition number of
     thousands here (a light link next to a 6 kg body), and raw ``vech(M)`` distances are
     dominated by the large entries while the small ones decide the uncertainty bound.
@@ -125,8 +125,10 @@ def fit_kmeans(
     max_iter: int = 300,
     method: str = "full",
     batch_size: int = 4096,
+    key: str = "cluster.k",
 ) -> KMeansResult:
-    """Seeded K-Means; ``sse`` is the within-cluster sum of squares.
+    """Seeded K-Means; ``sse`` is the within-cluster sum of squares; ``key`` is the config
+    key that set ``k``, named in the error.
 
     Raises
     ------
@@ -149,8 +151,10 @@ def fit_kmeans(
     labels = km.fit_predict(X).astype(np.int64)
     counts = np.bincount(labels, minlength=k)
     if (counts == 0).any():
+        distinct = len(np.unique(np.round(X, 12), axis=0))
         raise InputError(
-            f"K-Means left {(counts == 0).sum()} of {k} clusters empty: lower cluster.k or change the seed"
+            f"K-Means left {(counts == 0).sum()} of {k} clusters empty ({n} samples, {distinct} distinct "
+            f"feature points): lower {key} or change the seed"
         )
     centroids = group_mean(X, labels, k)
     sse = float(((X - centroids[labels]) ** 2).sum())

@@ -43,7 +43,6 @@ from .schedule import Envelope, PAPER_JOINTS, ScheduleLayout, as_envelope, bind_
 from .velocity_box import box_centre, velocity_coefficients
 
 __all__ = [
-    "schedule_vector",
     "SCHEDULE_NAMES",
     "SCHEDULE_UNITS",
     "SampleSet",

@@ -1,24 +1,11 @@
 """Which clusters, and with which weights, at the current state (paper eqs. 19-20).
 
-The scheduler works on the normalised schedule vector (each variable scaled to [0, 1]
-by its sampled range, then multiplied by its configured weight).  Two lookups:
-
-``centroids`` (paper)
-    the ``k`` nearest schedule centroids.
-``samples``
-    the nearest training samples vote: the first ``k`` distinct clusters among the
-    nearest samples, each at the distance of its nearest sample.  Cluster membership was
-    decided by the dynamics, so a state's nearest training samples know its cluster
-    better than a centroid in schedule space does.
-``dynamics``
-    the same vote in a key of what moves the dynamics rather than the raw schedule
-    vector: the joint angles and the square roots of the payload mass and of its central
-    inertias ``m (b^2 + c^2) / 12``, ``m (a^2 + c^2) / 12``, ``m (a^2 + b^2) / 12`` (the
-    root spreads light payloads, where the mass-normalised dynamics change fastest).
-    Velocities are left out: with box sampling the bounds cover every velocity of the
-    envelope.  Each key variable is scaled to [0, 1] by its training range, then
-    weighted by the configured weight of its schedule slot (``m_p, a, b, c`` for the
-    mass and the three inertias).
+The scheduler works on the normalised key of a lookup (each key column scaled to [0, 1]
+by its range, then multiplied by the configured weight of its schedule slot).  The
+lookups are plugins, one module each in :mod:`aerogs_cli.design.lookups` (``centroids``,
+the paper's; ``samples`` and ``dynamics``, the nearest training samples' vote): a
+lookup names its key and whether it searches the clusters' schedule centroids or the
+training samples.
 
 Weights ``w_i = 1 / (D_i + eps)``, normalised to sum to 1.
 """
@@ -30,59 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clustering import schedule_normalise
+from .lookups import lookup_kind
 from ..core.errors import InputError
 
-__all__ = ["ScheduleLookup", "Neighbours", "LOOKUPS", "dynamics_key", "schedule_weights"]
-
-#: Lookup names (the config's allowed values).
-LOOKUPS = ("dynamics", "samples", "centroids")
-
-def schedule_weights(weights, width: int) -> np.ndarray:
-    """The per-variable weights of a schedule of ``width = 2 n`` variables, (2 n,).
-
-    ``scheduler.weights`` gives one weight per variable; equal weights (the default, 12
-    ones) stand for equal weights at any width.
-
-    Raises
-    ------
-    InputError
-        Unequal weights of another length than the schedule's.
-    """
-    w = np.asarray(weights, float).reshape(-1)
-    if len(w) == width:
-        return w
-    if len(w) and np.all(w == w[0]):
-        return np.full(width, w[0])
-    raise InputError(f"scheduler.weights: {len(w)} weights for a schedule vector of {width} variables (n = {width // 2}): "
-                     "give one per variable [joints, velocities, m_p, a, b, c], or equal weights")  # fmt: skip
-
-
-def _slots(width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Velocity slots and the other ("static": joints and payload) slots of a schedule of
-    ``width = 2 n`` variables: ``[joints (n - 4), q_dot (n), m_p, a, b, c]``."""
-    m = width // 2 - 4
-    vel = np.arange(m, m + m + 4)
-    return vel, np.r_[np.arange(m), np.arange(width - 4, width)]
-
-
-def dynamics_key(schedule: np.ndarray) -> np.ndarray:
-    """Raw schedule vectors (k, 2 n) -> the ``dynamics`` key (k, 2 n).
-
-    ``[joints, 0 x n, sqrt(m_p), sqrt(I_xx), sqrt(I_yy), sqrt(I_zz)]``, with the
-    payload's central inertias about the grasp frame's axes (kg m^2) and velocities zeroed
-    (for the paper, ``[eps1, eps2, 0 x 6, ...]``).
-    """
-    s = np.atleast_2d(np.asarray(schedule, float))
-    w = s.shape[1]
-    j = w // 2 - 4
-    m, a, b, c = s[:, w - 4], s[:, w - 3], s[:, w - 2], s[:, w - 1]
-    key = np.zeros_like(s)
-    key[:, 0:j] = s[:, 0:j]
-    key[:, w - 4] = np.sqrt(np.maximum(m, 0.0))
-    key[:, w - 3] = np.sqrt(np.maximum(m * (b * b + c * c) / 12.0, 0.0))
-    key[:, w - 2] = np.sqrt(np.maximum(m * (a * a + c * c) / 12.0, 0.0))
-    key[:, w - 1] = np.sqrt(np.maximum(m * (a * a + b * b) / 12.0, 0.0))
-    return key
+__all__ = ["ScheduleLookup", "Neighbours", "schedule_weights"]
 
 
 @dataclass(frozen=True)
@@ -114,14 +52,23 @@ class ScheduleLookup:
     schedule_centroids : ndarray, shape (K, 2 n)
         Normalised schedule centroids (``clusters.h5``).
     weights : sequence of 2 n floats (:func:`schedule_weights`)
-    lookup : {"dynamics", "samples", "centroids"}
+    lookup : str
+        A registered lookup (:data:`aerogs_cli.core.registry.LOOKUPS`: ``dynamics``, ``samples``, ``centroids``, ...).
     k : int
     eps : float
     samples_schedule : ndarray, shape (k, 2 n), optional
-        Training schedule vectors (raw units), needed by ``lookup="samples"``.
+        Training schedule vectors (raw units), needed by a samples lookup; kept as
+        :attr:`training` with the labels (the C tables are built from them).
     labels : ndarray of int, shape (n,), optional
-        Training labels, needed by ``lookup="samples"``.
+        Training labels, needed by a samples lookup.
     n_candidates : int
+
+    Attributes
+    ----------
+    kind : LookupKind
+        The registered lookup.
+    training : tuple (samples_schedule, labels)
+        The training data given (``(None, None)`` if none).
     """
 
     def __init__(
@@ -139,30 +86,28 @@ class ScheduleLookup:
         n_candidates: int,
     ):
         self.w = schedule_weights(weights, np.shape(schedule_centroids)[-1])
-        self.lookup = lookup
+        self.kind = lookup_kind(lookup)
+        self.lookup = self.kind.name
         self.eps = float(eps)
         self.n_clusters = len(schedule_centroids)
-        if lookup not in LOOKUPS:
-            raise InputError(f"unknown scheduler lookup {lookup!r} (one of {', '.join(LOOKUPS)})")
         if not 1 <= int(k) <= self.n_clusters:
             raise InputError(f"the scheduler cannot blend k = {k} of {self.n_clusters} clusters (1 <= k <= K)")
         self.k = int(k)
-        if lookup == "dynamics":
-            if samples_schedule is None:
-                raise InputError("the 'dynamics' lookup needs the training schedule and labels")
-            key = dynamics_key(samples_schedule)
+        self.training = (samples_schedule, labels)
+        if self.kind.needs_samples and (samples_schedule is None or labels is None):
+            raise InputError(f"the {lookup!r} lookup needs the training schedule and labels")
+        if self.kind.own_range:
+            key = self.kind.key(samples_schedule)
             self.low, self.high = key.min(axis=0), key.max(axis=0)
         else:
             self.low = np.asarray(schedule_low, float)
             self.high = np.asarray(schedule_high, float)
         # the search trees are built at the first query (a compiled law never needs them)
         self._index: tuple | None = None
-        if lookup == "centroids":
+        if not self.kind.needs_samples:
             self._points = np.asarray(schedule_centroids) * self.w
             self._labels = None
         else:
-            if samples_schedule is None or labels is None:
-                raise InputError(f"the {lookup!r} lookup needs the training schedule and labels")
             self._points = self.normalise(np.asarray(samples_schedule, float))
             self._labels = np.asarray(labels, dtype=np.int64)
             self.n_candidates = int(min(max(n_candidates, self.k), len(self._points)))
@@ -186,15 +131,12 @@ class ScheduleLookup:
 
     @property
     def centroid_points(self) -> np.ndarray:
-        """The weighted normalised centroids searched by the ``centroids`` lookup, (K, 2 n)."""
+        """The weighted normalised centroids searched by a centroids lookup, (K, 2 n)."""
         return self._points
 
     def normalise(self, schedule: np.ndarray) -> np.ndarray:
         """Raw schedule vectors (k, 2 n) -> weighted normalised coordinates (k, 2 n)."""
-        s = np.atleast_2d(np.asarray(schedule, float))
-        if self.lookup == "dynamics":
-            s = dynamics_key(s)
-        return schedule_normalise(s, self.low, self.high) * self.w
+        return schedule_normalise(self.kind.key(schedule), self.low, self.high) * self.w
 
     def nearest(self, schedule: np.ndarray) -> np.ndarray:
         """Top-1 cluster of each raw schedule vector, (k, 2 n) -> (k,)."""
@@ -230,8 +172,8 @@ class ScheduleLookup:
         if self._groups is None:
             d, idx = self._tree.query(z, k=m)
             return np.asarray(d).reshape(n, m), np.asarray(idx, dtype=np.int64).reshape(n, m)
+        vel = np.stack([g[0] for g in self._groups])  # (G, 6)
         vel_slots, static_slots = _slots(z.shape[1])
-        vel = np.stack([g[0] for g in self._groups])  # (G, n)
         dv2 = ((z[:, None, vel_slots] - vel[None]) ** 2).sum(axis=2)  # (rows, G)
         order = np.argsort(dv2.min(axis=0), kind="stable")
         ds, ids = [], []
@@ -271,6 +213,34 @@ class ScheduleLookup:
 
 
 MAX_VELOCITY_GROUPS = 64
+
+
+def schedule_weights(weights, width: int) -> np.ndarray:
+    """The per-variable weights of a schedule of ``width = 2 n`` variables, (2 n,).
+
+    ``scheduler.weights`` gives one weight per variable; equal weights (the default, 12
+    ones) stand for equal weights at any width.
+
+    Raises
+    ------
+    InputError
+        Unequal weights of another length than the schedule's.
+    """
+    w = np.asarray(weights, float).reshape(-1)
+    if len(w) == width:
+        return w
+    if len(w) and np.all(w == w[0]):
+        return np.full(width, w[0])
+    raise InputError(f"scheduler.weights: {len(w)} weights for a schedule vector of {width} variables (n = {width // 2}): "
+                     "give one per variable [joints, velocities, m_p, a, b, c], or equal weights")  # fmt: skip
+
+
+def _slots(width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity slots and the other ("static": joints and payload) slots of a schedule of
+    ``width = 2 n`` variables: ``[joints (n - 4), q_dot (n), m_p, a, b, c]``."""
+    m = width // 2 - 4
+    vel = np.arange(m, m + m + 4)
+    return vel, np.r_[np.arange(m), np.arange(width - 4, width)]
 
 
 def _velocity_groups(z: np.ndarray):

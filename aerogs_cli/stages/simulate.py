@@ -7,7 +7,8 @@ import io
 from typing import TYPE_CHECKING
 
 from ..artifacts import Dataset
-from ..laws.registry import CONTROLLERS, engine_for
+from ..core.registry import CONTROLLERS
+from ..laws.registry import engine_for
 from ..pipeline import Context, StageOutput, StageSpec, register
 
 if TYPE_CHECKING:
@@ -129,7 +130,7 @@ def build(ctx: Context) -> StageOutput:
     from ..simulation.scenario import payload_switch_times
     import numpy as np
 
-    from ..design.sampling import schedule_vector
+    from ..design.schedule import schedule_vector
     from ..validation.envelope import describe, design_envelope, time_outside, waypoint_overshoots
     from ..core.errors import InputError
     from ..simulation.scenario import payload_at, reference
