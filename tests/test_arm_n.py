@@ -54,6 +54,14 @@ def test_schedule_layout_has_2n_names_in_the_documented_order(m):
     np.testing.assert_allclose(key[:, -4], np.sqrt(p[:, 0]))
 
 
+def test_a_vehicle_without_an_arm_has_a_schedule_of_eight():
+    lay = ScheduleLayout(())
+    assert lay.names == ("z_dot", "phi_dot", "theta_dot", "psi_dot", "m_p", "a", "b", "c")
+    env = bind_envelope(EnvelopeConfig(), lay)
+    assert joint_points(env, SampleConfig()).shape == (1, 0)
+    assert env.ranges()[0].shape == (8,)
+
+
 def test_the_paper_layout_is_the_paper_schedule():
     assert layout_of(12).names == SCHEDULE_NAMES and layout_of(12).units == SCHEDULE_UNITS
     assert SCHEDULE_NAMES[:2] == ("eps1", "eps2") and len(SCHEDULE_NAMES) == 12

@@ -198,6 +198,8 @@ def bind_envelope(envelope: EnvelopeConfig, af=None) -> Envelope:
 
 def _check_limits(env: Envelope, af) -> None:
     lo, hi = np.asarray(af.joint_low, float), np.asarray(af.joint_high, float)
+    if env.m == 0:
+        return
     if not env.config.joints:
         # one range for every joint (the paper's form): one message for the range
         if env.config.joint_low < lo.max() or env.config.joint_high > hi.min():

@@ -206,8 +206,8 @@ class SimulateConfig(Section):
             raise ValueError("plant_rate must be a whole multiple of control_rate")
         if self.disturbance_end < self.disturbance_start:
             raise ValueError("disturbance_end must not be before disturbance_start")
-        if len(self.disturbance) < 5:
-            raise ValueError(f"disturbance: {len(self.disturbance)} values; one per coordinate (n >= 5, 6 for the paper)")
+        if len(self.disturbance) < 4:
+            raise ValueError(f"disturbance: {len(self.disturbance)} values; one per coordinate (n >= 4, 6 for the paper)")
         return self
 
 

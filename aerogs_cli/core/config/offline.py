@@ -258,7 +258,7 @@ class SchedulerConfig(Section):
     def _check(self):
         if not any(w > 0 for w in self.weights):
             raise ValueError("at least one schedule weight must be positive")
-        if len(self.weights) < 10 or len(self.weights) % 2:
+        if len(self.weights) < 8 or len(self.weights) % 2:
             raise ValueError(f"weights: {len(self.weights)} values; a schedule vector has 2 n (12 for the paper's n = 6)")
         return self
 
