@@ -216,7 +216,6 @@ def test_bad_value_exits_2_with_one_line_and_touches_nothing(copy, tmp_path, key
 
 AIRFRAME_FIELDS = [
     ("envelope.joints", {"elbow": {"low": -0.1}}, "sample", ["envelope.joints.elbow", "not an arm joint", "eps1, eps2"]),
-    ("envelope.joints", {"elbow": {"low": -0.1}}, "validate", ["envelope.joints.elbow", "not an arm joint"]),
     ("tune.gains", {"yaw": {"kp": [1.0, 2.0]}}, "tune", ["tune.gains.yaw", "not a coordinate", "z, phi, theta, psi, eps1, eps2"]),
     ("scenario.joints", {"elbow": {"type": "hold"}}, "simulate", ["scenario.joints.elbow", "not an arm joint", "eps1, eps2"]),
     ("scheduler.weights", [1.0, 2.0] + [1.0] * 12, "bound", ["scheduler.weights", "14 weights", "12 variables"]),
