@@ -52,7 +52,7 @@ def test_blend_bound_never_below_dense_sampling_of_weights(seed):
     gm = np.full(K, 0.25)
     ga = np.full(K, 3.0)  # caps between 0 and 3/4: the bound binds
     sp = pair_spectra(M_hat, Kp_q, Kd_q, N_hat)
-    caps = blend_caps(sp, gm, ga, T, E_TOL, 4)
+    caps = blend_caps(sp, gm, ga, T, E_TOL)
     assert caps.applicable and np.all(caps.ratio_alone < 1.0)
     assert np.all(caps.cap > 0) and np.all(caps.ratio[caps.cap > 0] < 1.0)
     rng = np.random.default_rng(100 + seed)
@@ -84,10 +84,10 @@ def test_caps_shrink_when_the_neighbours_differ_more():
     M_hat, Kp_q, Kd_q, N_hat, _ = _clusters(3)
     K = len(M_hat)
     gm, ga = np.full(K, 0.25), np.full(K, 3.0)
-    near = blend_caps(pair_spectra(M_hat, Kp_q, Kd_q, N_hat), gm, ga, T, E_TOL, 4).cap
+    near = blend_caps(pair_spectra(M_hat, Kp_q, Kd_q, N_hat), gm, ga, T, E_TOL).cap
     far_Kp = Kp_q.copy()
     far_Kp[0] *= 0.2  # one much softer cluster: blending it in lowers every loop's stiffness bound
-    far = blend_caps(pair_spectra(M_hat, far_Kp, Kd_q, N_hat), gm, ga, T, E_TOL, 4).cap
+    far = blend_caps(pair_spectra(M_hat, far_Kp, Kd_q, N_hat), gm, ga, T, E_TOL).cap
     assert np.all(far[1:] <= near[1:]) and np.any(far[1:] < near[1:])
 
 
@@ -142,5 +142,5 @@ def test_non_symmetric_gains_get_no_blend():
     M_hat, Kp_q, Kd_q, N_hat, _ = _clusters(6)
     Kp_paper = M_hat @ np.broadcast_to(np.diag(np.arange(1.0, 7.0) * 50), M_hat.shape)  # paper formulation: M_hat Kp
     assert symmetric_gains(Kp_q, Kd_q) and not symmetric_gains(Kp_paper, Kd_q)
-    c = blend_caps(None, np.full(6, 0.2), np.full(6, 0.01), T, E_TOL, 4)
+    c = blend_caps(None, np.full(6, 0.2), np.full(6, 0.01), T, E_TOL)
     assert not c.applicable and np.all(c.cap == 0)

@@ -88,4 +88,55 @@ def test_validate_stores_and_reports_flown_coverage(pipeline):
         assert f.attrs["flown_outside_ucb"] >= (out / steps).mean()
         assert f.attrs["flown_flights_with_excursion"] == int((out > 0).sum())
     md = (pipeline / "validation.md").read_text()
-    assert "flown states inside both bounds of the cluster used" in md and "Hoeffding" in md
+    assert "flown states inside both bounds of the cluster used" in md and "empirical Bernstein" in md and "Clopper-Pearson" in md
+
+
+def test_simulate_stores_the_paper_scenario_flown_coverage(pipeline, design, cert_cfg):
+    """simulation.h5 flown/inside: recomputed one step at a time from the logged true states."""
+    from aerogs_cli.design.bounds import member_uncertainty
+    from aerogs_cli.airframe import bias_forces, gravity, mass_matrix
+
+    c, b = design["cluster"], design["bound"]
+    gm, ga = b["gamma_m"], b["gamma_a"]
+    form = str(b.attrs["formulation"])
+    with h5py.File(pipeline / "simulation.h5") as f:
+        inside = f["flown/inside"][()]
+        q, qd, p, k = f["q"][()], f["qd"][()], f["payload"][()], f["active_cluster"][()]
+        frac, longest = f.attrs["flown_inside_fraction"], f.attrs["flown_longest_excursion_s"]
+    mine = []
+    for j in range(0, len(q), 7):
+        M = mass_matrix(cert_cfg.model, q[j:j + 1], p[j:j + 1])
+        N = bias_forces(cert_cfg.model, q[j:j + 1], qd[j:j + 1], p[j:j + 1]) - gravity(cert_cfg.model, q[j:j + 1], p[j:j + 1])
+        mem = member_uncertainty(M, N, k[j:j + 1], c["M_hat"], c["N_hat_velocity"], b["nominal_scale"], names=(form,))
+        mine.append(bool(mem.dm[form][0] <= gm[k[j]] and mem.da[form][0] <= ga[k[j]]))
+    assert list(inside[::7]) == mine
+    assert frac == pytest.approx(inside.mean())
+    assert longest == pytest.approx(_plain_longest(~inside) / cert_cfg.simulate.control_rate)
+
+
+class _MC:
+    def __init__(self, steps, outside, longest):
+        self.flown_steps, self.flown_outside, self.flown_longest = (np.asarray(x, float) for x in (steps, outside, longest))
+
+
+def test_flight_level_bounds_hold_at_their_confidence():
+    from aerogs_cli.stages.validate import _flown_summary
+
+    # no flight leaves: Clopper-Pearson gives 1 - delta^(1/N)
+    fs = _flown_summary(_MC(np.full(100, 1000), np.zeros(100), np.zeros(100)), 0.002)
+    assert fs["flights_ucb"] == pytest.approx(1 - 0.05 ** (1 / 100))
+    assert fs["inside"] == 1.0 and fs["flights"] == 0 and 0 < fs["ucb"] < 0.1
+    # coverage over many repeated Monte Carlo draws from a known distribution
+    rng = np.random.default_rng(0)
+    p_leave, n, reps = 0.3, 100, 400
+    miss_t = miss_f = 0
+    true_mean = p_leave * 0.055  # a leaving flight spends U(0.01, 0.1) of its time outside
+    for _ in range(reps):
+        leaves = rng.uniform(size=n) < p_leave
+        frac = np.where(leaves, rng.uniform(0.01, 0.1, n), 0.0)
+        steps = np.full(n, 1000)
+        fs = _flown_summary(_MC(steps, np.round(frac * 1000), np.zeros(n)), 0.002)
+        miss_t += fs["ucb"] < true_mean
+        miss_f += fs["flights_ucb"] < p_leave
+    # at most delta = 5 % misses each (plus three standard errors of 400 repetitions)
+    assert miss_t / reps <= 0.083 and miss_f / reps <= 0.083

@@ -124,7 +124,9 @@ def test_actual_errors_recomputed_from_the_model(arts, cert_cfg):
         dab.append(np.linalg.norm(L @ Minv @ (Nb - N[i])))
     np.testing.assert_allclose(v["envelope/delta_m_blend"][:n], dmb, rtol=1e-8)
     np.testing.assert_allclose(v["envelope/delta_a_blend"][:n], dab, rtol=1e-8)
-    mub = blended_mu_upper(np.array(Kpb), np.array(Kdb), T, np.array(dmb), np.array(dab) / e_tol, **_grid(t))
+    # validate proves mu < 1 only (rtol = inf): the blend is certified over every weight vector by tune
+    mub = blended_mu_upper(np.array(Kpb), np.array(Kdb), T, np.array(dmb), np.array(dab) / e_tol, **_grid(t),
+                           rtol=np.inf)  # fmt: skip
     np.testing.assert_allclose(v["envelope/mu_blend"][:n], mub, rtol=1e-6)
     # mu_actual: the top-1 loop at the actual sizes; the full-matrix bound of the same
     # diagonal loop agrees with the closed form (see the next test for the tolerance)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..robust.blend import cap_weights
 from .formulations import formulation as _formulation
 
 __all__ = ["ControllerDesign"]
@@ -33,6 +34,9 @@ class ControllerDesign:
     gravity_online : bool
         Add the exact ``G(q, declared payload)`` to the law.
     formulation : str
+    blend_cap : ndarray, shape (K,), optional
+        Largest weight the other blended clusters may carry when a cluster is the nearest
+        (``gains.h5`` ``blend_cap``, proven by :mod:`aerogs_cli.robust.blend`); None: no cap.
     """
 
     M_hat: np.ndarray
@@ -41,13 +45,20 @@ class ControllerDesign:
     Kd_q: np.ndarray
     gravity_online: bool
     formulation: str
+    blend_cap: np.ndarray | None = None
 
     @property
     def n_clusters(self) -> int:
         return len(self.M_hat)
 
+    def blend_weights(self, clusters: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """The weights the law blends with: the lookup's (n, k), nearest first, with the
+        others' mass capped at :attr:`blend_cap` of the nearest cluster."""
+        return cap_weights(clusters, weights, self.blend_cap)
+
     @classmethod
-    def from_gains(cls, M_hat, N_hat, Kp, Kd, *, formulation: str, gravity_online: bool) -> "ControllerDesign":
+    def from_gains(cls, M_hat, N_hat, Kp, Kd, *, formulation: str, gravity_online: bool,
+                   blend_cap=None) -> "ControllerDesign":  # fmt: skip
         """Build from nominal models (K,6,6), (K,6) and diagonal gains (K,6) in x coordinates.
 
         ``formulation`` is a key of :data:`aerogs_cli.design.formulations.REGISTRY`
@@ -57,4 +68,5 @@ class ControllerDesign:
         Kp = np.asarray(Kp, float)
         Kd = np.asarray(Kd, float)
         Kp_q, Kd_q = _formulation(formulation).q_gains(M_hat, Kp, Kd)
-        return cls(M_hat, np.asarray(N_hat, float), Kp_q, Kd_q, bool(gravity_online), formulation)
+        cap = None if blend_cap is None else np.asarray(blend_cap, float)
+        return cls(M_hat, np.asarray(N_hat, float), Kp_q, Kd_q, bool(gravity_online), formulation, cap)

@@ -130,7 +130,8 @@ class Design:
         M_hat = nominal_inertia(c["M_hat"], b["nominal_scale"])
         N_hat = bias.nominal_bias(c["N_hat"], c["N_hat_velocity"])
         self.law = ControllerDesign.from_gains(
-            M_hat, N_hat, self.Kp, self.Kd, formulation=self.formulation, gravity_online=self.gravity_online
+            M_hat, N_hat, self.Kp, self.Kd, formulation=self.formulation, gravity_online=self.gravity_online,
+            blend_cap=g["blend_cap"],
         )
         self._counts = c["counts"]
 

@@ -67,6 +67,7 @@ typedef struct {
     const REAL *key_box_low;
     const REAL *key_box_high;
     int n_rotors;
+    const REAL *blend_cap;
     const aerogs_model *model;
 } aerogs_design;
 

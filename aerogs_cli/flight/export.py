@@ -94,6 +94,8 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
+    if t.blend_cap is not None:
+        out.append(("blend_cap", t.blend_cap, "real"))
     if bt is not None:
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
@@ -262,6 +264,8 @@ def _source(t: LawTables, bt=None) -> str:
         fields[name] = f"ag_{name}" if bt is not None else "0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
+    if t.blend_cap is not None:
+        fields["blend_cap"] = "ag_blend_cap"
     if t.model is not None:
         fields["model"] = "&ag_airframe"
     init = ",\n    ".join(f".{k} = {v}" for k, v in fields.items())
@@ -296,7 +300,8 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
                            "15-18 sqrt of m_p and of those inertias",
             "packed": "M_hat, Kp, Kd: if packed, each row holds the 21 upper-triangle entries (i <= j, row by row)",
             "law": "Q = sum_i w_i [M_hat_i qdd_des + Kd_i (qd_des - qd_f) + Kp_i (q_des - q) + N_hat_i] + G(q, payload)",
-            "weights": "w_i = 1 / (D_i + eps), normalised to sum 1",
+            "weights": "w_i = 1 / (D_i + eps), normalised to sum 1; then, if blend_cap is given, the weights after the "
+                       "nearest (cluster c) are scaled down to sum at most blend_cap[c] and w_1 = 1 - their sum",
             "filter": "qd_f += alpha (qd_measured - qd_f), started at the first measurement",
             "arrays": "row-major",
         },  # fmt: skip
@@ -304,6 +309,7 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
         "lookup": lk.mode, "n_samples": lk.n_samples,
         "packed": t.symmetric,
         "M_hat": lst(t.packed("M_hat")), "N_hat": lst(t.N_hat), "Kp": lst(t.packed("Kp")), "Kd": lst(t.packed("Kd")),
+        "blend_cap": None if t.blend_cap is None else lst(t.blend_cap),
         "key": {"source": lst(lk.key_source), "low": lst(lk.key_low), "span": lst(lk.key_span),
                 "weight": lst(lk.key_weight)},
         "model": {"params_names": ["m_uav", "Ix", "Iy", "Iz", "r0x", "r0y", "r0z", "L1", "m1", "L2", "m2", "g"],

@@ -104,6 +104,7 @@ class CDesign:
             s.alloc[i] = float(a)
             s.alloc_inv[i] = float(b)
         s.n_rotors = t.n_rotors
+        s.blend_cap = arr(t.blend_cap, "real") if t.blend_cap is not None else ffi.NULL
         s.thrust_min, s.thrust_max, s.joint_torque_max = t.thrust_min, t.thrust_max, t.joint_torque_max
         s.saturation = int(t.saturation)
         s.alpha = t.alpha

@@ -50,6 +50,8 @@ class LawTables:
         The airframe's model tables: gravity online, computed torque and the compiled
         loop's plant then come from the C rigid-body algorithms over them; None: the paper
         airframe's generated dynamics (from ``params``).
+    blend_cap : ndarray, shape (K,), or None
+        The certified cap on the weight of the clusters after the nearest (None: no cap).
     """
 
     kind: str
@@ -69,6 +71,7 @@ class LawTables:
     alpha: float
     ct_gains: tuple[float, float] = (0.0, 0.0)
     model: ModelTables | None = None
+    blend_cap: np.ndarray | None = None
 
     @property
     def symmetric(self) -> bool:
@@ -155,7 +158,8 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
     lk = lookup_tables(controller.lookup, samples_schedule=samples_schedule, labels=labels)
     return LawTables(kind="scheduled", M_hat=np.asarray(d.M_hat, float), N_hat=np.asarray(d.N_hat, float),
                      Kp=np.asarray(d.Kp_q, float), Kd=np.asarray(d.Kd_q, float), gravity_online=bool(d.gravity_online),
-                     lookup=lk, **common)  # fmt: skip
+                     lookup=lk, blend_cap=None if d.blend_cap is None else np.asarray(d.blend_cap, float),
+                     **common)  # fmt: skip
 
 
 def read_design_artifacts(folder: Path) -> dict:

@@ -7,7 +7,9 @@ generalised force ``Q`` (6,) (:class:`~aerogs_cli.design.online.ControlLaw`);
 
 ``ScheduledController`` (paper eqs. 16, 19-21)
     ``Q = sum_i w_i [M_hat_i qdd_des + Kd'_i e_dot + Kp'_i e + N_hat_i] (+ G(q, payload))``
-    over the ``k`` clusters of the lookup.  With ``k = 1`` it is the hard-switching law;
+    over the ``k`` clusters of the lookup, the weight of the others capped at the nearest
+    cluster's certified ``blend_cap`` (:mod:`aerogs_cli.robust.blend`).  With ``k = 1`` it
+    is the hard-switching law;
     with a one-cluster design, the global model.
 ``ComputedTorque``
     ``Q = M(q) (qdd_des + Kd e_dot + Kp e) + N(q, q_dot)`` with the exact model and the
@@ -112,7 +114,8 @@ class ScheduledController(_OneStep):
         """Blended law for B states: arrays (B, 6) and payload (B, 4) -> Q (B, 6)."""
         d = self.design
         nb = self.lookup.query(schedule_vector(q, qd, payload))
-        idx, w = nb.clusters, nb.weights  # (B, k)
+        idx = nb.clusters  # (B, k)
+        w = d.blend_weights(idx, nb.weights)  # the certified cap on the others' weight
         Mb = np.einsum("bk,bkij->bij", w, d.M_hat[idx])
         Kpb = np.einsum("bk,bkij->bij", w, d.Kp_q[idx])
         Kdb = np.einsum("bk,bkij->bij", w, d.Kd_q[idx])

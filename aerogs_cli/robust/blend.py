@@ -183,7 +183,7 @@ class BlendCaps:
     ----------
     cap : ndarray
         Largest weight the other clusters may carry when the cluster is the nearest
-        (0: it flies alone; ``(k - 1) / k``: any blend of the lookup).
+        (0: it flies alone; 1: any blend, of any number of clusters).
     ratio : ndarray
         Proven bound of the blend's residual gain over ``e_tol`` at ``cap`` (< 1 where
         ``cap > 0``).
@@ -218,8 +218,8 @@ def _ratio(sp: PairSpectra, gm, ga, T, e_tol, lam, **grid):
     return np.where(ok & (k_lo > 0) & (p_lo > 0), G * up / e_tol, np.inf)
 
 
-def blend_caps(spectra: PairSpectra | None, gamma_m, gamma_a, T: float, e_tol: float, k: int, *,
-               rounds: int = 12, **grid) -> BlendCaps:  # fmt: skip
+def blend_caps(spectra: PairSpectra | None, gamma_m, gamma_a, T: float, e_tol: float, *, rounds: int = 12,
+               **grid) -> BlendCaps:  # fmt: skip
     """Per top-1 cluster, the largest mass of the other clusters with a proven ratio < 1.
 
     Parameters
@@ -231,9 +231,6 @@ def blend_caps(spectra: PairSpectra | None, gamma_m, gamma_a, T: float, e_tol: f
         Calibrated bounds.
     T, e_tol : float
         Derivative filter (s) and error tolerance.
-    k : int
-        Clusters blended by the lookup; the top-1 weight is at least ``1 / k``, so a cap of
-        ``(k - 1) / k`` never binds.
     rounds : int
         Bisection steps on the cap (the returned cap is re-proven, never rounded up).
     """
@@ -242,7 +239,7 @@ def blend_caps(spectra: PairSpectra | None, gamma_m, gamma_a, T: float, e_tol: f
     K = len(gm)
     if spectra is None:
         return BlendCaps(np.zeros(K), np.full(K, np.inf), np.full(K, np.inf), False)
-    top = (int(k) - 1) / int(k)
+    top = 1.0  # every blend: the bound does not depend on how many clusters share the rest
     alone = _ratio(spectra, gm, ga, T, e_tol, np.zeros(K), **grid)
     at_top = _ratio(spectra, gm, ga, T, e_tol, np.full(K, top), **grid)
     lo, hi = np.zeros(K), np.full(K, top)

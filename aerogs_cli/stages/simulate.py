@@ -36,6 +36,19 @@ def _run(ctx: Context, name: str):
     return bc, res, run_metrics(res)
 
 
+def _flown(ctx: Context, name: str, bc, res, dt: float):
+    """Flown-state coverage of a law over the design's clusters: per step, is the true model
+    error inside both calibrated bounds of the cluster used (None for other laws)?"""
+    if bc.k == 0 or not CONTROLLERS[name].switching:
+        return None
+    from ..design.folder import design_of
+    from ..validation.coverage import flown_bounds, flown_inside, longest_run
+
+    design = design_of(*(ctx.input(s) for s in ("sample", "cluster", "bound", "tune")))
+    inside = flown_inside(flown_bounds(design), res.q, res.qd, res.payload, res.neighbors[:, 0])
+    return dict(inside=inside, fraction=float(inside.mean()), longest_s=longest_run(~inside) * dt)
+
+
 def thrust_deviation_rms(res, model) -> float:
     """RMS of the collective thrust's deviation from hover of the whole vehicle, N.
 
@@ -169,6 +182,7 @@ def build(ctx: Context) -> StageOutput:
     if out_flown.any() and not out_ref.any():
         ctx.warn(f"the flown states leave the envelope the design covers: {describe(env, sched_flown, dt, margin)}")
     active = res.neighbors[:, 0]
+    flown = _flown(ctx, primary, bc, res, dt)
     datasets = {
         "t": Dataset(res.t, "s", "control instants"),
         "q": Dataset(res.q, "m, rad", "true coordinates at t"),
@@ -193,6 +207,8 @@ def build(ctx: Context) -> StageOutput:
         "envelope/time_outside_reference": Dataset(out_ref, "s", "time the reference spends outside, per schedule coordinate"),
         "envelope/time_outside": Dataset(out_flown, "s", f"time the flown states spend outside (a margin of {margin:g} of each range allowed)"),
     }
+    if flown is not None:
+        datasets["flown/inside"] = Dataset(flown["inside"], "1", "the true model error is inside both calibrated bounds of the cluster the law used (top-1), per step")
     rows = comparison_rows(compared, extras)
     for name, mm in compared.items():
         if not isinstance(mm, str):
@@ -219,6 +235,9 @@ def build(ctx: Context) -> StageOutput:
         "envelope_time_outside_reference": float(out_ref.max()),
         "envelope_time_outside": float(out_flown.max()),
     }
+    if flown is not None:
+        attrs["flown_inside_fraction"] = flown["fraction"]
+        attrs["flown_longest_excursion_s"] = flown["longest_s"]
     summary = [
         ("controller", f"{primary}: {bc.note}"),
         ("RMSE z [m] / phi, theta, psi [rad]", f"{m.rmse[0]:.3g} / " + ", ".join(f"{v:.3g}" for v in m.rmse[1:4])),
@@ -230,6 +249,9 @@ def build(ctx: Context) -> StageOutput:
          "never" if not (out_ref.any() or out_flown.any()) else f"{out_ref.max():.3g} s / {out_flown.max():.3g} s"),
         ("controller compute time", f"{m.compute_us:.3g} us/step (mean, {res.engine} engine)"),
     ]
+    if flown is not None:
+        summary.append(("inside both bounds of the cluster used (flown)", f"{100 * flown['fraction']:.3f} % of the time; "
+                        f"longest excursion {flown['longest_s']:.3g} s"))
     for name, mm in compared.items():
         if name != primary:
             summary.append((f"compare: {name}", mm if isinstance(mm, str) else

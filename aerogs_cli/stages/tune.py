@@ -42,6 +42,7 @@ def build(ctx: Context) -> StageOutput:
     cert1 = certified_mu(p1, res1.Kp, res1.Kd)
     mu1 = cert1.upper
     beta1 = np.where(mu1 > 0, 1.0 / mu1, np.inf)
+    caps = _blend_caps(M_hat, c, b, res.Kp, res.Kd, formulation, t)
     uncertifiable = np.flatnonzero(gm >= 1.0)
     failing = np.flatnonzero(beta < t.beta_min)
     datasets = {
@@ -57,6 +58,9 @@ def build(ctx: Context) -> StageOutput:
         "J": Dataset(f.J, "1", "scalar fitness a1 rmse/rmse_ref + a2 effort + a3 max(0, mu - 1/beta_min)"),
         "M_nominal": Dataset(M_hat, "kg | kg m | kg m^2", "nominal inertia used by the controller (M_hat * nominal_scale)"),
         "history": Dataset(res.history, "1", "best J per generation and cluster"),
+        "blend_cap": Dataset(caps.cap, "1", "largest weight the other blended clusters may carry when this cluster is the nearest (proven, robust.blend)"),
+        "blend_ratio": Dataset(caps.ratio, "1", "proven bound of the blend's residual effect on the error over e_tol at blend_cap (< 1 where the cap is > 0)"),
+        "blend_ratio_alone": Dataset(caps.ratio_alone, "1", "the same bound for the cluster alone"),
         "global/Kp": Dataset(res1.Kp, "1/s^2", f"one global model (K = 1): proportional gains ({formulation} coordinates)"),
         "global/Kd": Dataset(res1.Kd, "1/s", f"one global model (K = 1): derivative gains ({formulation} coordinates)"),
         "global/mu": Dataset(mu1, "1", "one global model: proven upper bound of sup over all frequencies of mu"),
@@ -72,6 +76,8 @@ def build(ctx: Context) -> StageOutput:
         "formulation": formulation,
         "n_certified": int((beta >= t.beta_min).sum()),
         "n_uncertifiable": int(len(uncertifiable)),
+        "blend_certificate": "passivity and box bound over every weight vector" if caps.applicable
+        else "not applicable (q-space gains not symmetric positive definite): every cluster flies alone",
         "resumed_chunks": int(res.resumed_chunks),  # volatile: not part of the content
     }
     q = lambda x: f"{np.min(x):.3g} / {np.median(x):.3g} / {np.max(x):.3g}"  # noqa: E731
@@ -83,6 +89,8 @@ def build(ctx: Context) -> StageOutput:
         ("stability-only margin min / median / max", q(f.beta_stability)),
         ("median step RMSE / effort (vs reference)", f"{np.median(f.rmse):.3g} / {np.median(f.effort):.3g}"),
         ("one global model (K = 1): beta", f"{beta1[0]:.3g}"),
+        ("blend cap (others' weight, proven) min / median / max", q(caps.cap) + f"; {int((caps.cap >= 1).sum())} blend freely, "
+         f"{int((caps.cap == 0).sum())} fly alone"),
         ("Kp range / Kd range", f"{res.Kp.min():.3g}..{res.Kp.max():.3g} / {res.Kd.min():.3g}..{res.Kd.max():.3g}"),
     ]  # fmt: skip
     if res.resumed_chunks:
@@ -98,6 +106,18 @@ def build(ctx: Context) -> StageOutput:
     )  # fmt: skip
 
 
+def _blend_caps(M_hat, c, b, Kp, Kd, formulation: str, t):
+    """The certified cap on the blend's other weights per cluster (:mod:`aerogs_cli.robust.blend`)."""
+    from ..design.constants import ControllerDesign
+    from ..design.formulations import bias_model
+    from ..robust.blend import blend_caps, pair_spectra, symmetric_gains
+
+    N_hat = bias_model(str(b.attrs["bias"])).nominal_bias(c["N_hat"], c["N_hat_velocity"])
+    d = ControllerDesign.from_gains(M_hat, N_hat, Kp, Kd, formulation=formulation, gravity_online=True)
+    sp = pair_spectra(d.M_hat, d.Kp_q, d.Kd_q, d.N_hat) if symmetric_gains(d.Kp_q, d.Kd_q) else None
+    return blend_caps(sp, b["gamma_m"], b["gamma_a"], t.T, t.e_tol)
+
+
 def _list(idx, n: int = 12) -> str:
     s = ", ".join(str(int(i)) for i in idx[:n])
     return s + (f", ... ({len(idx)} in all)" if len(idx) > n else "")
@@ -111,7 +131,7 @@ SPEC = register(
         ignore=("tune.n_jobs", "tune.chunk"),
         inputs=("cluster", "bound"),
         build=build,
-        required_datasets=("Kp", "Kd", "mu", "beta", "beta_stability", "rmse", "effort", "J",
+        required_datasets=("Kp", "Kd", "mu", "beta", "beta_stability", "rmse", "effort", "J", "blend_cap",
                            "global/Kp", "global/Kd", "global/beta", "global/mu"),
         required_attrs=("T", "e_tol", "beta_min", "method", "formulation"),
         outputs=("beta.png",),

@@ -40,11 +40,9 @@ def build(ctx: Context) -> StageOutput:
                             executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
-    from ..validation.coverage import FlownBounds
+    from ..validation.coverage import flown_bounds
 
-    go = design.gravity_online
-    flown = FlownBounds(cfg.model, c["M_hat"], c["N_hat_velocity"] if go else c["N_hat"],
-                        b["nominal_scale"], gm, ga, str(b.attrs["formulation"]), go)  # fmt: skip
+    flown = flown_bounds(design)
     mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor, flown=flown)
     fs = _flown_summary(mc, 1.0 / cfg.simulate.control_rate)
 
@@ -68,14 +66,14 @@ def build(ctx: Context) -> StageOutput:
         "envelope/payload": Dataset(states.payload, "kg, m, m, m", "test states: payload [m_p, a, b, c]"),
         "envelope/schedule": Dataset(states.schedule, "SI", "test states: schedule vectors"),
         "envelope/clusters": Dataset(cov.clusters, "1", f"the scheduler's clusters, nearest first ({sc.lookup} lookup)"),
-        "envelope/weights": Dataset(cov.weights, "1", "the scheduler's blend weights"),
+        "envelope/weights": Dataset(cov.weights, "1", "the weights the law blends with (the lookup's, the others capped at the nearest cluster's blend_cap)"),
         "envelope/delta_m": Dataset(cov.delta_m, "1", "actual ||Delta_m|| against the top-1 cluster"),
         "envelope/delta_a": Dataset(cov.delta_a, au, "actual ||Delta_a|| against the top-1 cluster"),
         "envelope/inside": Dataset(cov.inside, "1", "both inside the top-1 cluster's bounds"),
         "envelope/mu_actual": Dataset(cov.mu_actual, "1", "upper bound (all frequencies) of the top-1 loop's mu at the actual error sizes"),
         "envelope/delta_m_blend": Dataset(cov.delta_m_blend, "1", "actual ||Delta_m|| of the blended nominal"),
         "envelope/delta_a_blend": Dataset(cov.delta_a_blend, au, "actual ||Delta_a|| of the blended nominal"),
-        "envelope/mu_blend": Dataset(cov.mu_blend, "1", "upper bound (all frequencies) of the blended loop's mu at its actual error sizes"),
+        "envelope/mu_blend": Dataset(cov.mu_blend, "1", "upper bound (all frequencies) of the blended loop's mu at its actual error sizes, bisected only until it is below 1 (a cross-check; the tight bound is not sought)"),
         "mc/rmse": Dataset(mc.rmse, "m, rad", "per-run RMSE per coordinate (NaN if diverged)"),
         "mc/max_error": Dataset(mc.max_error, "m, rad", "per-run max |error|"),
         "mc/diverged": Dataset(mc.diverged, "1", "run diverged"),
@@ -107,9 +105,13 @@ def build(ctx: Context) -> StageOutput:
         "mc_max_joint_error": jmax,
         "mc_max_body_error": bmax,
         "mc_max_saturated_fraction": satmax,
+        "blend_cap_min": float(np.min(g["blend_cap"])),
+        "blend_cap_median": float(np.median(g["blend_cap"])),
+        "blend_clusters_alone": int((g["blend_cap"] == 0).sum()),
         "flown_inside_fraction": fs["inside"],
         "flown_outside_ucb": fs["ucb"],
         "flown_flights_with_excursion": fs["flights"],
+        "flown_flights_ucb": fs["flights_ucb"],
         "flown_longest_excursion_s": fs["longest_s"],
     }
     summary = [
@@ -117,6 +119,8 @@ def build(ctx: Context) -> StageOutput:
         ("general mu routine: max (upper - lower)", f"{np.max(db.ssv_upper - db.ssv_lower):.2e}"),
         (f"envelope coverage ({v.envelope_samples:,} test states, {sc.lookup} lookup)",
          f"inside both bounds {100 * cov.coverage_inside:.2f} %; mu < 1 at actual sizes: top-1 {100 * cov.coverage_mu:.2f} %, blended {100 * cov.coverage_mu_blend:.2f} %"),
+        ("the law that flies: blend certified over every weight vector (cap on the others' weight)",
+         _blend_text(g)),
         ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {rep.mc_diverged}"),
         ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
         ("MC max joint error / body error", f"{jmax:.4g} rad / " + _body_error(mc)),
@@ -139,6 +143,17 @@ def build(ctx: Context) -> StageOutput:
                        failures=[] if passed else reasons, figures=figures)  # fmt: skip
 
 
+def _blend_text(g) -> str:
+    """What the tune stage proved of the blend (gains.h5 ``blend_cap``, ``blend_ratio``)."""
+    cap, ratio = g["blend_cap"], g["blend_ratio"]
+    on = cap > 0
+    if not on.any():
+        return f"every cluster flies alone (nearest cluster's mu certificate); {g.attrs.get('blend_certificate', '')}"
+    return (f"cap min / median / max {np.min(cap):.3g} / {np.median(cap):.3g} / {np.max(cap):.3g}; "
+            f"{int((cap >= 1).sum())} of {len(cap)} blend freely, {int((~on).sum())} fly alone; "
+            f"largest proven residual ratio {np.max(ratio[on]):.4g} (< 1)")
+
+
 def _body_error(mc) -> str:
     """The largest body errors of the finished runs, z and attitude apart (m, rad)."""
     ok = ~np.asarray(mc.diverged, bool)
@@ -148,24 +163,39 @@ def _body_error(mc) -> str:
     return f"z {np.nanmax(err[:, 0]):.4g} m, attitude {np.nanmax(err[:, 1:4]):.4g} rad"
 
 
-def _flown_summary(mc, dt: float) -> dict:
-    """Flown-state coverage over the finished Monte Carlo flights, with a flight-level
-    confidence bound: the flights are independent draws of the Monte Carlo distribution,
-    so by Hoeffding's inequality the expected time fraction outside is at most the mean
-    observed fraction plus ``sqrt(ln(1/0.05) / (2 N))`` with confidence 0.95."""
+def _flown_summary(mc, dt: float, delta: float = 0.05) -> dict:
+    """Flown-state coverage over the finished Monte Carlo flights, with flight-level
+    confidence bounds.  The flights are independent draws of the Monte Carlo distribution;
+    with confidence ``1 - delta`` each:
+
+    * the expected time fraction outside is at most ``mean + sqrt(2 V ln(2/delta) / N)
+      + 7 ln(2/delta) / (3 (N - 1))`` (empirical Bernstein, Maurer & Pontil 2009; ``V`` the
+      sample variance of the per-flight fractions, each in [0, 1]);
+    * the probability that a flight leaves at all is at most the Clopper-Pearson upper
+      bound of the flights that did.
+    """
+    from scipy.stats import beta as beta_dist
+
     ok = np.isfinite(mc.flown_steps)
     n = int(ok.sum())
     if n == 0:
         nan = float("nan")
-        return dict(inside=nan, ucb=nan, flights=0, longest_s=nan, text="no finished flight")
+        return dict(inside=nan, ucb=nan, flights=0, flights_ucb=nan, longest_s=nan, text="no finished flight")
     frac_out = mc.flown_outside[ok] / mc.flown_steps[ok]
     inside = 1.0 - float(mc.flown_outside[ok].sum() / mc.flown_steps[ok].sum())
-    ucb = float(frac_out.mean() + np.sqrt(np.log(1.0 / 0.05) / (2.0 * n)))
+    log_term = np.log(2.0 / delta)
+    if n > 1:
+        ucb = float(frac_out.mean() + np.sqrt(2.0 * frac_out.var(ddof=1) * log_term / n) + 7.0 * log_term / (3.0 * (n - 1)))
+    else:
+        ucb = 1.0
+    ucb = min(ucb, 1.0)
     flights = int((mc.flown_outside[ok] > 0).sum())
+    flights_ucb = 1.0 if flights == n else float(beta_dist.ppf(1.0 - delta, flights + 1, n - flights))
     longest = int(np.max(mc.flown_longest[ok]))
     text = (f"{100 * inside:.3f} %; {flights} of {n} flights leave; longest {longest * dt:.3g} s ({longest} steps); "
-            f"expected time outside <= {100 * ucb:.2g} % (0.95, Hoeffding over {n} flights)")  # fmt: skip
-    return dict(inside=inside, ucb=ucb, flights=flights, longest_s=longest * dt, text=text)
+            f"with confidence {1 - delta:g} each: expected time outside <= {100 * ucb:.2g} % (empirical Bernstein), "
+            f"a flight leaves with probability <= {100 * flights_ucb:.2g} % (Clopper-Pearson), over {n} flights")  # fmt: skip
+    return dict(inside=inside, ucb=ucb, flights=flights, flights_ucb=flights_ucb, longest_s=longest * dt, text=text)
 
 
 def _cell(text) -> str:

@@ -10,15 +10,15 @@ calibration) are put on clusters by the scheduler's own lookup, and for each one
   cluster's loop with the state's *actual* error sizes (closed form with interval bounds
   between grid points, :func:`aerogs_cli.robust.certified.certified_peak_mu`, within 2 %);
 * ``mu_blend``: the same for the law that actually flies, the blend of the k nearest
-  clusters (its nominal ``M_b = sum w_i M_hat_i``, gains ``sum w_i Kp'_i``, ...), whose
+  clusters with the certified cap on the others' weight (its nominal ``M_b = sum w_i M_hat_i``, gains ``sum w_i Kp'_i``, ...), whose
   gains are no longer diagonal in any coordinates.  For the two full blocks the D-scaled
   bound ``min_d sqrt(1 + 1/d^2) sigma_max([gm A; d ga B])`` is exact; it is evaluated as
   an upper bound (any d bounds mu), first with ``gm sigma(A) + ga sigma(B)`` and, where
   that is not below 1, minimised over a grid of d, on a log grid of frequencies plus
   points around the blended loop's resonances, and between those points by a
   perturbation bound (:func:`aerogs_cli.robust.certified.interval_bound_full`), bisected
-  until it is below 1 or within 5 % of the evaluated values: an upper bound over all
-  frequencies.
+  until it is below 1 (``blend_rtol``: or within that of the evaluated values): an upper
+  bound over all frequencies.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from ..robust.certified import certified_peak_mu
 from ..design.sampling import EnvelopeStates, envelope_states
 
 __all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper",
-           "FlownBounds", "flown_inside", "longest_run"]
+           "FlownBounds", "flown_bounds", "flown_inside", "longest_run"]
 
 
 def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -329,7 +329,8 @@ class EnvelopeCoverage:
 
 def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: ScheduleLookup, design: ControllerDesign,
                       M_hat_mean, N_hat_b, nominal_scale, gamma_m, gamma_a, Kp, Kd, *, T: float, e_tol: float,
-                      grid: dict, progress=None, executor=None, n_jobs: int | None = None) -> EnvelopeCoverage:  # fmt: skip
+                      grid: dict, progress=None, executor=None, n_jobs: int | None = None,
+                      blend_rtol: float = np.inf) -> EnvelopeCoverage:  # fmt: skip
     """Coverage of the test states (module docstring).
 
     Parameters
@@ -349,8 +350,15 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     executor : Executor, optional
         Runs the blended loops' bound in chunks (the costly part); the result does not
         depend on it.
+    blend_rtol : float
+        Bisection tolerance of the blended bound (:func:`blended_mu_upper`).  The default
+        ``inf`` only proves ``mu < 1`` (the bound is then an upper bound, not a tight one):
+        the blend is certified over every weight vector by ``tune`` (gains.h5
+        ``blend_cap``), so this per-state bound is a cross-check, and a tight one costs
+        about twice as much.
     """
     nb = lookup.query(states.schedule)
+    weights = design.blend_weights(nb.clusters, nb.weights)  # what the law blends (certified cap)
     top = nb.clusters[:, 0]
     gravity_online = design.gravity_online
     M, N = state_dynamics(model, states, gravity_online=gravity_online)  # once, for both loops
@@ -362,13 +370,13 @@ def envelope_coverage(model: ModelConfig, states: EnvelopeStates, lookup: Schedu
     pk = certified_peak_mu(Kp[top], Kd[top], T, dm, da / e_tol, rtol=0.02, **grid)
     if progress is not None:
         progress("validate: envelope coverage", 2, 3)
-    Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, nb.weights, M, N)
+    Kpb, Kdb, dmb, dab = _blended_loop(design, nb.clusters, weights, M, N)
     mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, w_min=grid["w_min"], w_max=grid["w_max"],
                            n_grid=grid["n_grid"], n_res=max(1, grid["n_res"]), executor=executor, n_jobs=n_jobs,
-                           progress=progress)  # fmt: skip
+                           progress=progress, rtol=blend_rtol)  # fmt: skip
     if progress is not None:
         progress("validate: envelope coverage", 3, 3)
-    return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=nb.weights, delta_m=dm, delta_a=da,
+    return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=weights, delta_m=dm, delta_a=da,
                             inside=inside, mu_actual=pk.upper, delta_m_blend=dmb, delta_a_blend=dab, mu_blend=mub)  # fmt: skip
 
 
@@ -385,6 +393,15 @@ class FlownBounds:
     gamma_a: np.ndarray
     formulation: str
     gravity_online: bool
+
+
+def flown_bounds(design) -> FlownBounds:
+    """:class:`FlownBounds` of a design (:class:`aerogs_cli.design.folder.Design`): its
+    clusters' member-mean nominal, nominal scale and calibrated bounds."""
+    c, b = design.artifacts["cluster"], design.artifacts["bound"]
+    go = design.gravity_online
+    return FlownBounds(design.model, c["M_hat"], c["N_hat_velocity"] if go else c["N_hat"], b["nominal_scale"],
+                       design.gamma_m, design.gamma_a, str(b.attrs["formulation"]), go)  # fmt: skip
 
 
 def flown_inside(bounds: FlownBounds, q: np.ndarray, qd: np.ndarray, payload: np.ndarray, clusters: np.ndarray) -> np.ndarray:

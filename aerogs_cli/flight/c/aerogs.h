@@ -100,6 +100,8 @@ typedef struct {
     const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
     const aerogs_real *key_box_high;
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
+    const aerogs_real *blend_cap;   /* [K] or NULL: the largest weight the other clusters may
+                                       carry when cluster c is the nearest (certified) */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
      * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the

@@ -464,6 +464,29 @@ static const unsigned char ag_sym[36] = {
     4, 9, 13, 16, 18, 19,
     5, 10, 14, 17, 19, 20};
 
+/* the certified cap: the clusters after the nearest carry at most blend_cap[nearest] of
+ * the weight (scaled down together; the nearest takes the rest) */
+static void ag_cap(const aerogs_design *d, aerogs_output *out)
+{
+    aerogs_real rest = AG_LIT(0.0), lam, scale, others = AG_LIT(0.0);
+    int i;
+    if (!d->blend_cap || d->k < 2) {
+        return;
+    }
+    for (i = 1; i < d->k; ++i) {
+        rest += out->weight[i];
+    }
+    lam = d->blend_cap[out->cluster[0]];
+    if (rest > lam) {
+        scale = lam / rest;
+        for (i = 1; i < d->k; ++i) {
+            out->weight[i] *= scale;
+            others += out->weight[i];
+        }
+        out->weight[0] = AG_LIT(1.0) - others;
+    }
+}
+
 /* the blended law for the clusters and weights already in out */
 static void ag_blend(const aerogs_design *d, const aerogs_real q[6], const aerogs_real qd[6],
                      const aerogs_real q_des[6], const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
@@ -542,6 +565,7 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
         schedule[8 + i] = payload[i];
     }
     aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
+    ag_cap(d, out);
     ag_blend(d, q, qd, q_des, qd_des, qdd_des, payload, out);
 }
 
