@@ -8,7 +8,9 @@ from typing import Annotated, Literal
 from pydantic import AfterValidator, Field, model_validator
 
 from ..registry import CONTROLLERS
-from .plant import HALF_PI
+
+#: Joint sine amplitude of the default (paper) scenario, rad.
+PAPER_SCENARIO_AMPLITUDE = 1.35
 from .types import Coord, Flag, Jobs, NonNeg, Pos, Real, Seconds, Seed, Whole, Section
 
 __all__ = [
@@ -91,8 +93,10 @@ class ScenarioConfig(Section):
     phi: Reference = HoldRef()
     theta: Reference = HoldRef()
     psi: Reference = HoldRef()
-    eps1: Reference = SineRef(amplitude=HALF_PI, frequency=1.0)
-    eps2: Reference = SineRef(amplitude=HALF_PI, frequency=1.0)
+    # 1.35 rad, not the paper's pi/2: the flown states must stay inside the design envelope
+    # (+-pi/2 rad, +-pi/2 rad/s); at pi/2 the flown joint rates exceed it for 3.6 s (issue 18)
+    eps1: Reference = SineRef(amplitude=PAPER_SCENARIO_AMPLITUDE, frequency=1.0)
+    eps2: Reference = SineRef(amplitude=PAPER_SCENARIO_AMPLITUDE, frequency=1.0)
     payload: tuple[PayloadEvent, ...] = (
         PayloadEvent(t=0.0, mass=0.1, dims=(0.1, 0.02, 0.02)),
         PayloadEvent(t=10.0, mass=0.5, dims=(0.4, 0.05, 0.05)),
