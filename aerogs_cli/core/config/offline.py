@@ -174,9 +174,9 @@ class BoundConfig(Section):
         Calibration: with confidence ``1 - delta`` (over the calibration draw), at least
         ``1 - alpha`` of the envelope states the scheduler assigns to a cluster lie inside
         both of its calibrated bounds (split-conformal, per cluster, one rank per block at
-        ``alpha / 2`` and ``delta / 2``).  0.002 (issue 18): at 0.01 the paper design's
-        flights spent 0.19 % of their time outside their cluster's bounds, in excursions up
-        to 0.41 s; a cluster then needs 3,687 calibration states.
+        ``alpha / 2`` and ``delta / 2``).  At 0.002 the paper design's calibrated
+        ``gamma_m`` reaches 0.874 and 10 of its 350 clusters can no longer be certified
+        (docs/certificate.md, issue 18).
     calibration_seed : int
         Seed of the calibration states (disjoint from training and from validate's test set).
     calibration_batch, calibration_max : int
@@ -191,11 +191,11 @@ class BoundConfig(Section):
     nominal: Literal["centered", "mean"] = "centered"
     percentile: Annotated[Real, Field(gt=0, le=100)] = 99.0
     gamma_m_target: Annotated[Pos, Field(le=1e3)] = 0.8
-    alpha: Annotated[Real, Field(gt=0, lt=0.5)] = 0.002
+    alpha: Annotated[Real, Field(gt=0, lt=0.5)] = 0.01
     delta: Annotated[Real, Field(gt=0, lt=0.5)] = 0.05
     calibration_seed: Seed = 3
     calibration_batch: Annotated[Whole, Field(ge=100, le=5_000_000)] = 200_000
-    calibration_max: Annotated[Whole, Field(ge=100, le=50_000_000)] = 4_000_000
+    calibration_max: Annotated[Whole, Field(ge=100, le=50_000_000)] = 2_000_000
     n_jobs: Jobs = 2
 
     @field_validator("formulation", "bias")
