@@ -20,6 +20,7 @@ import numpy as np
 
 from aerogs_cli.design.folder import load_design
 from aerogs_cli.design.sampling import EnvelopeStates
+from aerogs_cli.robust.frequency import FrequencyGrid
 from aerogs_cli.validation.coverage import _blended_loop, blended_mu_upper, state_dynamics
 
 
@@ -36,12 +37,11 @@ def main() -> None:
         clusters, weights = v["envelope/clusters"][:n], v["envelope/weights"][:n]
     M, N = state_dynamics(d.model, st, gravity_online=d.gravity_online)
     Kpb, Kdb, dmb, dab = _blended_loop(d.law, clusters, weights, M, N)
-    t = d.cfg.tune
+    grid = FrequencyGrid.of(d.cfg.tune)
     out = {"folder": str(args.folder), "states": n}
     for name, rtol in (("rtol_0.05", 0.05), ("below_1", np.inf)):
         t0 = time.process_time()
-        mu = blended_mu_upper(Kpb, Kdb, d.T, dmb, dab / d.e_tol, w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid,
-                              n_res=t.n_resonance, rtol=rtol)  # fmt: skip
+        mu = blended_mu_upper(Kpb, Kdb, d.T, dmb, dab / d.e_tol, grid, rtol=rtol)
         out[name] = {"cpu_s": time.process_time() - t0, "max_bound": float(mu.max()), "below_1": float((mu < 1).mean())}
     out["ratio"] = out["rtol_0.05"]["cpu_s"] / out["below_1"]["cpu_s"]
     Path("benchmarks/results/blended_mu.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -102,11 +102,11 @@ def test_c_plant_matches_pinocchio(cfg, runtime):
 
 
 def test_missing_compiler_is_a_one_line_error(monkeypatch, tmp_path):
-    from aerogs_cli.flight import build
+    from aerogs_cli.core.toolchain import compiler
 
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     with pytest.raises(CompilerError, match="no C compiler") as info:
-        build.compiler()
+        compiler()
     assert "\n" not in str(info.value)
     assert info.value.exit_code == 2
 
@@ -199,10 +199,10 @@ def _boundary_tie(lookup, x):
 
     q, qd, *_, pay = x
     z = lookup.normalise(schedule_vector(q, qd, pay))
-    if lookup.lookup == "centroids":
+    if not lookup.kind.needs_samples:
         pts, lab = np.asarray(lookup.centroid_points), np.arange(lookup.n_clusters)
     else:
-        pts, lab = lookup.normalise(lookup.training_[0]), np.asarray(lookup.training_[1])
+        pts, lab = lookup.normalise(lookup.training[0]), np.asarray(lookup.training[1])
     d = np.sqrt(((z[:, None, :] - pts[None]) ** 2).sum(axis=2))
     per = np.full((len(z), lookup.n_clusters), np.inf)
     for c in range(lookup.n_clusters):
@@ -260,7 +260,8 @@ def test_joint_factors_merged_outward_equal_the_scan_on_grid_points_midpoints_an
 def test_c_step_equals_flight_controller(cfg, arts):
     """The exported step (filter, law, actuation) against FlightController over a sequence."""
     from aerogs_cli.flight import CDesign, CFlightController, load_runtime
-    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.airframe.actuation import Actuation
+    from aerogs_cli.design.online import FlightController
     from aerogs_cli.design.folder import design_of
 
     bc = design_of(**arts).controller("scheduled", cfg)
@@ -347,7 +348,7 @@ CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
 def _run_example(folder, precision):
     import subprocess
 
-    from aerogs_cli.flight.build import compiler
+    from aerogs_cli.core.toolchain import compiler
 
     exe = folder / f"example-{precision}"
     flags = ["-DAEROGS_FLOAT"] if precision == "float" else []
@@ -363,8 +364,10 @@ def test_export_compiles_pedantic_and_example_matches_python(cfg, pipeline, tmp_
     example.c's thrusts equal Python's (tests/certified.toml has quick's model, rates and T)."""
     import json
 
-    from aerogs_cli.flight.export import EXAMPLE_INPUT, EXPORT_SCHEMA
-    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.flight.example import EXAMPLE_INPUT
+    from aerogs_cli.flight.export import EXPORT_SCHEMA
+    from aerogs_cli.airframe.actuation import Actuation
+    from aerogs_cli.design.online import FlightController
     from aerogs_cli.design.folder import design_of
 
     from .helpers import invoke
@@ -417,7 +420,7 @@ def test_packed_labels_decode_to_the_labels(K):
     labels = rng.integers(-1, K, size=1001).astype(np.int16)
     labels[:3] = [-1, K - 1, 0]
     z = np.zeros(1)
-    lk = LookupTables(mode="dynamics", k=1, eps=1e-6, n_clusters=K, key_source=z, key_low=z, key_span=z,
+    lk = LookupTables(mode="dynamics", searches="samples", k=1, eps=1e-6, n_clusters=K, key_source=z, key_low=z, key_span=z,
                       key_weight=z, centroids=z, group_values=[], key_group=z, key_column=z, labels=labels,
                       n_samples=len(labels))  # fmt: skip
     b = lk.label_bits
@@ -462,7 +465,8 @@ def test_c_actuation_with_six_rotors_equals_minimum_norm_allocation(cfg, arts):
     import dataclasses
 
     from aerogs_cli.flight import CDesign, CFlightController
-    from aerogs_cli.laws.base import Actuation, FlightController
+    from aerogs_cli.airframe.actuation import Actuation
+    from aerogs_cli.design.online import FlightController
     from aerogs_cli.design.folder import design_of
     from aerogs_cli.airframe import inputs_from_force
 

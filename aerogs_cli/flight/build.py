@@ -19,14 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..core.errors import CompilerError
-from ..core.toolchain import cache_dir, cached_library, compile_shared, compiler, open_library  # noqa: F401  (re-exported)
+from ..core.toolchain import cache_dir, cached_library, open_library
 
-__all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime", "cache_dir", "compiler", "compile_shared", "cached_library",
-           "open_library"]
+__all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
+SOURCES = ("aerogs.h", "aerogs_math.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
            "runtime.c")
 _DESIGN_CDEF = """
 typedef struct {
@@ -66,6 +65,12 @@ typedef struct {
     const REAL *slice_radius2;
     const REAL *key_box_low;
     const REAL *key_box_high;
+    int n_slices;
+    const int *slice_member_start;
+    const int *slice_members;
+    const REAL *slice_values;
+    const int *slice_stride;
+    const short *slice_labels;
     int n_rotors;
     const REAL *blend_cap;
     const aerogs_model *model;

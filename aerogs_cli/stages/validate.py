@@ -15,28 +15,23 @@ def build(ctx: Context) -> StageOutput:
     from ..plots.figures import validation_figure
     from ..design.sampling import envelope_states
     from ..validation.checks import dense_beta, mc_scenarios, monte_carlo, verdict
+    from ..robust.frequency import FrequencyGrid
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
     design = design_of(s, c, b, g)  # the design, read once: every constant below is its
     gm, ga, e_tol, T = design.gamma_m, design.gamma_a, design.e_tol, design.T
-    db = dense_beta(design.Kp, design.Kd, T, gm, ga / e_tol, n_grid=t.n_grid, n_res=t.n_resonance,
-                    n_peaks=t.n_peaks, w_min=t.w_min, w_max=t.w_max, dense_factor=v.dense_factor,
+    grid = FrequencyGrid.of(t)
+    db = dense_beta(design.Kp, design.Kd, T, gm, ga / e_tol, grid, dense_factor=v.dense_factor,
                     n_critical=v.n_critical, progress=ctx.report, executor=ctx.executor,
                     n_jobs=v.n_jobs)  # fmt: skip
     from ..design.formulations import formulation
 
-    au = formulation(str(b.attrs["formulation"])).a_units
+    au = formulation(design.formulation).a_units
     # envelope coverage on fresh test states, with the scheduler's own lookup and blend
     sc = cfg.scheduler
     built = design.controller("scheduled", cfg)
-    law = built.controller
     states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
-    grid = dict(w_min=t.w_min, w_max=t.w_max, n_grid=t.n_grid, n_res=t.n_resonance, n_peaks=t.n_peaks)
-    from ..airframe import airframe
-
-    cov = envelope_coverage(airframe(cfg), states, law.lookup, law.design, c["M_hat"],
-                            c["N_hat_velocity"] if design.gravity_online else c["N_hat"], b["nominal_scale"], gm, ga,
-                            design.Kp, design.Kd, T=T, e_tol=e_tol, grid=grid, progress=ctx.report,
+    cov = envelope_coverage(design, built.controller.lookup, states, grid, progress=ctx.report,
                             executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
     scenarios = mc_scenarios(cfg, v.mc_scenarios, v.mc_duration, v.mc_seed)
@@ -46,7 +41,7 @@ def build(ctx: Context) -> StageOutput:
     mc = monte_carlo(cfg, built, scenarios, n_jobs=v.n_jobs, progress=ctx.report, executor=ctx.executor, flown=flown)
     fs = _flown_summary(mc, 1.0 / cfg.simulate.control_rate)
 
-    beta_t = g["beta"]
+    beta_t = design.beta
     rep = verdict(v, beta_t, db, cov, mc, n_under_calibrated=int(b.attrs.get("n_under_calibrated", 0)))
     passed, reasons = rep.passed, list(rep.reasons)
     jmax, bmax, satmax = rep.mc_max_joint_error, rep.mc_max_body_error, rep.mc_max_saturated_fraction
@@ -132,7 +127,7 @@ def build(ctx: Context) -> StageOutput:
         ("config", f"{ctx.config_path or '(not from a file)'} (sha256 {ctx.config_sha256[:12]})"),
         ("design checked (content sha256, first 12 hex digits)",
          ", ".join(f"{a.path.name} {a.content_sha256[:12]}" for a in (s, c, b, g))),
-        ("clusters", f"{len(beta_t)} ({b.attrs['formulation']} formulation, e_tol {e_tol:g})"),
+        ("clusters", f"{len(beta_t)} ({design.formulation} formulation, e_tol {e_tol:g})"),
     ]
     report = _report(identity, rep.checks, summary, mc, cov)
     figures = {
