@@ -61,7 +61,7 @@ class ControllerDesign:
                    blend_cap=None) -> "ControllerDesign":  # fmt: skip
         """Build from nominal models (K,6,6), (K,6) and diagonal gains (K,6) in x coordinates.
 
-        ``formulation`` is a key of :data:`aerogs_cli.design.formulations.REGISTRY`
+        ``formulation`` is a key of :data:`aerogs_cli.core.registry.FORMULATIONS`
         (:class:`~aerogs_cli.core.errors.ConfigError` otherwise).
         """
         M_hat = np.asarray(M_hat, float)

@@ -3,7 +3,7 @@
 :class:`CDesign` fills the C ``aerogs_design`` struct from :class:`LawTables` (keeping
 the arrays alive); :class:`CompiledLaw` is a drop-in for a Python law (``batch`` ->
 ``Command``); :class:`CFlightController` is a drop-in for
-:class:`~aerogs_cli.laws.base.FlightController` that runs the whole exported step (filter,
+:class:`~aerogs_cli.design.online.FlightController` that runs the whole exported step (filter,
 law, B^-1, allocation, saturation) in C.
 """
 
@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..laws.base import Command, Step
+from ..design.online import Command, Step
 from .build import Runtime, load_runtime
 from .tables import LawTables
 
 __all__ = ["CDesign", "CompiledLaw", "CFlightController"]
 
-_LOOKUP_CODE = {"centroids": 0, "samples": 1, "dynamics": 1}
+_LOOKUP_CODE = {"centroids": 0, "samples": 1}  # what the C code searches (LookupTables.searches)
 _BOUNDED = 2
 
 
@@ -50,11 +50,11 @@ class CDesign:
         self._keep = []
 
         def arr(x, kind):
-            a = np.ascontiguousarray(x, dtype={"real": dt, "int": np.int32, "byte": np.uint8}[kind])
+            a = np.ascontiguousarray(x, dtype={"real": dt, "int": np.int32, "short": np.int16, "byte": np.uint8}[kind])
             if a.size == 0:
                 a = np.zeros(1, a.dtype)
             self._keep.append(a)
-            ctype = {"real": rt.real, "int": "int", "byte": "unsigned char"}[kind]
+            ctype = {"real": rt.real, "int": "int", "short": "short", "byte": "unsigned char"}[kind]
             return ffi.cast(f"{ctype} *", ffi.from_buffer(a))
 
         s = ffi.new("aerogs_design *")
@@ -71,7 +71,7 @@ class CDesign:
             s.n_key = len(lk.key_source)
             s.key_source = arr(lk.key_source, "int")
             s.key_low, s.key_span, s.key_weight = (arr(x, "real") for x in (lk.key_low, lk.key_span, lk.key_weight))
-            s.lookup = _LOOKUP_CODE[lk.mode]
+            s.lookup = _LOOKUP_CODE[lk.searches]
             if bounded:
                 if not lk.bounded_supported:
                     raise ValueError(f"the bounded lookup does not cover this {lk.mode!r} lookup")
@@ -82,12 +82,17 @@ class CDesign:
                 s.n_joint_factors = bt.n_joint_factors
                 s.slice_radius2 = arr(bt.radius2, "real")
                 s.key_box_low, s.key_box_high = arr(bt.key_box_low, "real"), arr(bt.key_box_high, "real")
+                s.n_slices = bt.n_slices
+                s.slice_member_start, s.slice_members = (arr(x, "int") for x in bt.slice_members)
+                s.slice_stride = arr(bt.joint_stride, "int")
+                s.slice_values = arr(bt.slice_values(lk), "real")
+                s.slice_labels = arr(bt.slice_labels, "short")
                 self.bounded_tables = bt
             s.centroids = arr(lk.centroids, "real")
             sizes = lk.group_size
             dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
             offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
-            s.n_groups = len(sizes) if lk.mode != "centroids" else 0
+            s.n_groups = 0 if lk.over_centroids else len(sizes)
             s.group_size, s.group_dims = arr(sizes, "int"), arr(dims, "int")
             s.group_offset, s.group_stride = arr(offsets, "int"), arr(lk.group_stride, "int")
             s.key_group, s.key_column = arr(lk.key_group, "int"), arr(lk.key_column, "int")

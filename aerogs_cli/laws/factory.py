@@ -3,8 +3,8 @@
 The names and what they build are registered by the modules of :mod:`aerogs_cli.laws`
 (``scheduled``, ``hard-switch``, ``global``, ``computed-torque``) and by
 :mod:`aerogs_cli.flight.sil` (``scheduled-c``); this module holds the builders' shared
-pieces.  A controller is built by :meth:`aerogs_cli.design.folder.Design.controller`
-(or, without a design, :func:`aerogs_cli.laws.registry.build`).
+pieces.  A controller is built by :meth:`aerogs_cli.design.folder.Design.controller`,
+the one builder (over the registry).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from .registry import BuiltController
 from ..design.constants import ControllerDesign
 from ..design.scheduler import ScheduleLookup
 
-__all__ = ["BuiltController", "global_design", "computed_torque", "scheduled_law", "global_law"]
+__all__ = ["global_design", "computed_torque", "scheduled_law", "global_law"]
 
 
 def global_design(cfg: Config, bounds, gains) -> tuple[ControllerDesign, float]:
@@ -45,9 +45,7 @@ def computed_torque(cfg: Config, T: float | None = None) -> BuiltController:
 def scheduled_law(design, cfg: Config, *, k: int, name: str = "scheduled") -> BuiltController:
     """The design's scheduled law blending the ``k`` nearest clusters (``cfg.scheduler``'s lookup)."""
     sc = cfg.scheduler
-    lookup = design.lookup(k, scheduler=sc)
-    # the C lookup's tables are built from them
-    lookup.training_ = (design.artifacts["sample"]["schedule"], design.artifacts["cluster"]["labels"])
+    lookup = design.lookup(k, scheduler=sc)  # with the training data (its C tables are built from them)
     note = f"{k} nearest clusters ({sc.lookup} lookup)" if k > 1 else f"nearest cluster only ({sc.lookup} lookup)"
     return BuiltController(name, ScheduledController(design.airframe, design.law, lookup), k, note, design.T)
 

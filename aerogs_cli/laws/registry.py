@@ -4,8 +4,8 @@ A controller is a builder registered under a name.  The builder gets the finishe
 design (:class:`aerogs_cli.design.folder.Design`; None for a law that needs none, such as
 computed torque) and the config of the run (flight-time choices only: ``[scheduler]``,
 ``[simulate]``, ``[model]``) and returns a
-:class:`~aerogs_cli.laws.factory.BuiltController` whose law is a
-:class:`~aerogs_cli.laws.base.ControlLaw`.
+:class:`BuiltController` whose law is a
+:class:`~aerogs_cli.design.online.ControlLaw`.
 
 Adding a controller is one module of :mod:`aerogs_cli.laws` that calls
 :func:`register_controller` (every module there is imported with this one), plus its
@@ -33,8 +33,8 @@ if TYPE_CHECKING:
     from ..core.config import Config
     from ..design.folder import Design
 
-__all__ = ["CONTROLLERS", "BuiltController", "ControllerEntry", "ENGINE_NAMES", "register_controller", "controller_names",
-           "build", "engine_for", "exportable"]
+__all__ = ["BuiltController", "ControllerEntry", "ENGINE_NAMES", "register_controller", "controller_names",
+           "engine_for", "exportable"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,15 @@ class ControllerEntry:
     c_tables: bool = False
 
     def __call__(self, design: "Design | None", cfg: "Config") -> "BuiltController":
+        """The law built (what :meth:`aerogs_cli.design.folder.Design.controller` calls).
+
+        Raises
+        ------
+        InputError
+            A design-made law without a design.
+        """
+        if self.needs_design and design is None:
+            raise InputError(f"controller {self.name!r} is made from a design: give the design's artifacts")
         return self.build(design, cfg)
 
 
@@ -147,18 +156,3 @@ def controller_names() -> tuple[str, ...]:
     """The registered names, in registration order."""
     return tuple(CONTROLLERS)
 
-
-def build(name: str, design: "Design | None", cfg: "Config") -> "BuiltController":
-    """Build the controller ``name``.
-
-    Raises
-    ------
-    InputError
-        An unknown name, or a design-made controller without a design.
-    """
-    entry = CONTROLLERS.get(name)
-    if entry is None:
-        raise InputError(f"unknown controller {name!r} (one of {CONTROLLERS.known()})")
-    if entry.needs_design and design is None:
-        raise InputError(f"controller {name!r} is made from a design: give the design's artifacts")
-    return entry.build(design, cfg)
