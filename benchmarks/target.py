@@ -12,8 +12,9 @@ off-grid payloads, each from a reset state (float; double on a tenth of them), f
 scheduled law with either lookup.  Computed torque is not exported (no table: its
 model runs in the compiled closed loop only).
 
-Writes ``benchmarks/results/target.{json,md}``.
-Usage: ``python benchmarks/target.py [--artifacts artifacts/paper] [--every 10] [--random 20000]``.
+Writes ``benchmarks/results/target.{json,md}`` (``--name borinot``: ``target-borinot.*``).
+Usage: ``python benchmarks/target.py [--artifacts artifacts/paper] [--config configs/paper.toml] [--every 10]
+[--random 20000] [--name NAME]``.
 """
 
 from __future__ import annotations
@@ -72,14 +73,15 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=10)
     ap.add_argument("--random", type=int, default=20000)
     ap.add_argument("--work", type=Path, default=Path("/tmp/aerogs-target-bench"))
+    ap.add_argument("--name", default="", help="results file suffix (target-NAME.md); default: target.md")
     args = ap.parse_args()
     cfg = load_config(args.config)
     design = load_design(args.artifacts)
     sim = read_artifact(args.artifacts / "simulation.h5", "simulate")
     flight = flight_states(cfg, sim, args.every)
     rnd = random_states(cfg.envelope, args.random, 0)
-    res: dict = {"command": f"python benchmarks/target.py --artifacts {args.artifacts} --every {args.every} "
-                            f"--random {args.random}",
+    res: dict = {"command": f"python benchmarks/target.py --artifacts {args.artifacts} --config {args.config} "
+                            f"--every {args.every} --random {args.random}" + (f" --name {args.name}" if args.name else ""),
                  "flags": " ".join(TARGET_FLAGS), "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                  "load_average_at_start": os.getloadavg()}, "laws": {}, "random": {}}  # fmt: skip
     t_start = time.perf_counter()
@@ -112,8 +114,9 @@ def main() -> None:
     res["wall_s"] = time.perf_counter() - t_start
     res["machine"]["load_average_at_end"] = os.getloadavg()
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "target.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
-    (OUT / "target.md").write_text(markdown(res))
+    stem = f"target-{args.name}" if args.name else "target"
+    (OUT / f"{stem}.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
+    (OUT / f"{stem}.md").write_text(markdown(res))
     print(markdown(res))
 
 
