@@ -314,7 +314,8 @@ def test_local_bounds_rejects_unknown_nominal():
     rng = np.random.default_rng(0)
     M = _spd(rng, 4)
     with pytest.raises(ValueError):
-        local_bounds(M, np.zeros((4, 6)), np.zeros(4, int), M.mean(axis=0)[None], np.zeros((1, 6)), nominal="x")
+        local_bounds(M, np.zeros((4, 6)), np.zeros(4, int), M.mean(axis=0)[None], np.zeros((1, 6)), percentile=99.0,
+                     nominal="x")  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------

@@ -174,7 +174,8 @@ def test_rmse_separates_metres_from_radians_and_shows_round_off_as_near_zero(sim
 
 def test_uncertainty_has_one_panel_per_bound_with_plain_log_labels(pipeline, tmp_path):
     b = read_artifact(pipeline / "bounds.h5", "bound")
-    fig = plots.uncertainty_figure(tmp_path / "u.png", b["gamma_m"], b["gamma_a"], "normalized", "sqrt(kg) m/s^2")
+    fig = plots.uncertainty_figure(tmp_path / "u.png", b["gamma_m"], b["gamma_a"], "normalized", "sqrt(kg) m/s^2",
+                                   float(b.attrs["percentile"]))  # fmt: skip
     am, aa = fig.axes
     assert np.allclose(am.get_lines()[0].get_ydata(), b["gamma_m"])
     assert np.allclose(aa.get_lines()[0].get_ydata(), b["gamma_a"])

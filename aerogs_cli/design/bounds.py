@@ -275,8 +275,8 @@ def local_bounds(
     M_hat: np.ndarray,
     N_hat_b: np.ndarray,
     *,
-    percentile: float = 99.0,
-    nominal: str = "centered",
+    percentile: float,
+    nominal: str,
     box: VelocityBox | None = None,
 ) -> LocalBounds:
     """gamma_m and gamma_a per cluster in every registered formulation (see module docstring).

@@ -71,7 +71,7 @@ def elbow_sweep(
     percentile: float,
     nominal: str,
     gamma_m_target: float,
-    rule: str = "max-chord-smooth",
+    rule: str,
     n_jobs: int = 1,
     progress: Callable[[str, int, int], None] | None = None,
     executor: Executor | None = None,

@@ -97,7 +97,7 @@ def elbow_figure(path: Path, k, sse, chosen_k: int, certifiable_k: int, gamma_m_
     return _save(fig, path)
 
 
-def uncertainty_figure(path: Path, gamma_m, gamma_a, formulation: str, a_units: str, percentile: float = 99.0, *,
+def uncertainty_figure(path: Path, gamma_m, gamma_a, formulation: str, a_units: str, percentile: float, *,
                        alpha: float | None = None, delta: float | None = None, gamma_m_train=None,
                        gamma_a_train=None):  # fmt: skip
     """Paper Fig. 6: both bounds per cluster, each on its own axis (gamma_m is unitless,
