@@ -371,3 +371,20 @@ def test_an_artifact_made_before_a_new_declaration_is_stale(copy, cert_cfg):
     rows = {r.stage: r for r in status(cert_cfg, copy, verify=True)}
     assert rows["validate"].reasons == ("now also reads config value simulate.engine",)
     assert rows["simulate"].state == "fresh"  # validate is no input of simulate
+
+
+def test_every_stage_but_simulate_has_the_generic_command():
+    """One command per stage, all the generic one (with ``--backend`` and ``--scheduler``)
+    except ``simulate``: its own options (controller, comparison, mission on a design) and
+    no parallel map, so nothing for a backend to run."""
+    import inspect
+
+    from aerogs_cli.cli import stages as stage_commands
+
+    app = typer.Typer()
+    stage_commands.register(app)
+    params = {(c.name or c.callback.__name__): list(inspect.signature(c.callback).parameters) for c in app.registered_commands}
+    assert set(params) == set(stage_order())
+    generic = ["config", "artifacts", "allow_stale", "backend", "scheduler"]
+    assert {n for n, p in params.items() if p != generic} == {"simulate"}
+    assert "backend" not in params["simulate"] and {"config", "artifacts", "allow_stale"} <= set(params["simulate"])
