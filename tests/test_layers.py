@@ -199,6 +199,17 @@ def test_one_import_path_per_name():
     assert not bad, "names re-exported by a module that does not define them: " + ", ".join(bad)
 
 
+#: Longest module, lines (one topic each); generated code aside.
+MAX_LINES = 500
+GENERATED = ("_generated.py",)
+
+
+def test_every_module_is_at_most_500_lines():
+    long = {p.relative_to(ROOT).as_posix(): n for p in modules().values() if p.name not in GENERATED
+            and (n := len(p.read_text().splitlines())) > MAX_LINES}  # fmt: skip
+    assert not long, f"modules over {MAX_LINES} lines (split them by topic): {long}"
+
+
 # -- the checker checks what it says --------------------------------------------------------
 
 
