@@ -199,7 +199,10 @@ def main() -> None:
     print(text, end="")
     if args.out:
         cmd = " ".join(["python", "benchmarks/architecture.py", *map(str, args.checkouts), "--out", str(args.out)])
-        args.out.write_text(f"# Architecture counts (issue 19)\n\n`{cmd}`\n\n{__doc__.split(chr(10) * 2, 2)[2]}\n{text}")
+        import datetime
+
+        args.out.write_text(f"# Architecture counts (issue 19)\n\n`{cmd}` ({datetime.date.today()}; columns named by "
+                            f"commit)\n\n{__doc__.split(chr(10) * 2, 2)[2]}\n{text}")
 
 
 if __name__ == "__main__":
