@@ -28,12 +28,13 @@ import numpy as np
 
 from .._version import __version__
 from .build import C_DIR
+from .destination import check_export_destination
 from .example import example_source
 from .model_tables import render_c
 from .tables import LawTables
 
-__all__ = ["EXPORT_SCHEMA", "EXPORT_FILES", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design",
-           "check_export_destination", "table_sizes", "DEFAULT_HEAP"]
+__all__ = ["EXPORT_SCHEMA", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design", "table_sizes",
+           "DEFAULT_HEAP"]
 
 #: Version of the exported interface and JSON layout.
 EXPORT_SCHEMA = 1
@@ -404,42 +405,6 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     return ExportResult(Path(folder), paths, sizes, _state_bytes(caps), caps)
 
 
-#: The files of an export folder (an existing folder is replaced only if it is one).
-EXPORT_FILES = ("aerogs.h", "aerogs.c", "example.c", "aerogs_tables.json")
-
-
-def check_export_destination(out: Path, design_folder: Path) -> Path:
-    """The folder an export may replace: not the design, nothing holding or above a design,
-    and, if it exists, an earlier export (or empty).  Returns it resolved (symlinks followed).
-
-    Raises
-    ------
-    InputError
-        ``out`` would overwrite a design artifact or a folder that is not an export.
-    """
-    from ..core.errors import InputError
-    from ..design.check import refuse_design_destination
-
-    real = refuse_design_destination(out, design_folder, replaces_folder=True)
-    if real.exists():
-        if not real.is_dir():
-            raise InputError(f"--out {out} is a file, not a folder: give the export its own folder")
-        names = {p.name for p in real.iterdir()}
-        is_export = "aerogs_tables.json" in names and _is_export_json(real / "aerogs_tables.json")
-        if names and not is_export:
-            raise InputError(f"--out {out} is not an aerogs export (it holds {', '.join(sorted(names)[:3])}"
-                             f"{', ...' if len(names) > 3 else ''}) and would be replaced as a whole: "
-                             "give the export its own folder")  # fmt: skip
-    return real
-
-
-def _is_export_json(path: Path) -> bool:
-    try:
-        return json.loads(path.read_text(encoding="utf-8")).get("schema") == "aerogs-law-tables"
-    except (OSError, ValueError, AttributeError):
-        return False
-
-
 def export_design(design, out: Path | None = None, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP,
                   lookup: str = "bounded") -> ExportResult:
     """Export a finished design (:class:`aerogs_cli.design.Design`) to the folder ``out``.
@@ -455,7 +420,7 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     design : Design
         From :func:`aerogs_cli.design.load_design`.
     out : Path, optional
-        Default ``<design>/export``; replaced as a whole (see :func:`check_export_destination`).
+        Default ``<design>/export``; replaced as a whole (see :func:`aerogs_cli.flight.destination.check_export_destination`).
     controller : str
         A registered controller with C tables (:func:`aerogs_cli.laws.registry.exportable`).
     heap : int
