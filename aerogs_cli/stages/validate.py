@@ -146,7 +146,7 @@ def _blend_text(g) -> str:
         return f"every cluster flies alone (nearest cluster's mu certificate); {g.attrs.get('blend_certificate', '')}"
     return (f"cap min / median / max {np.min(cap):.3g} / {np.median(cap):.3g} / {np.max(cap):.3g}; "
             f"{int((cap >= 1).sum())} of {len(cap)} blend freely, {int((~on).sum())} fly alone; "
-            f"largest proven residual ratio {np.max(ratio[on]):.4g} (< 1)")
+            f"largest proven residual ratio {np.floor(np.max(ratio[on]) * 1e6) / 1e6:.6f} (< 1, rounded down)")
 
 
 def _body_error(mc) -> str:
