@@ -10,15 +10,15 @@ calibration) are put on clusters by the scheduler's own lookup, and for each one
   cluster's loop with the state's *actual* error sizes (closed form with interval bounds
   between grid points, :func:`aerogs_cli.robust.certified.certified_peak_mu`, within 2 %);
 * ``mu_blend``: the same for the law that actually flies, the blend of the k nearest
-  clusters (its nominal ``M_b = sum w_i M_hat_i``, gains ``sum w_i Kp'_i``, ...), whose
+  clusters with the certified cap on the others' weight (its nominal ``M_b = sum w_i M_hat_i``, gains ``sum w_i Kp'_i``, ...), whose
   gains are no longer diagonal in any coordinates.  For the two full blocks the D-scaled
   bound ``min_d sqrt(1 + 1/d^2) sigma_max([gm A; d ga B])`` is exact; it is evaluated as
   an upper bound (any d bounds mu), first with ``gm sigma(A) + ga sigma(B)`` and, where
   that is not below 1, minimised over a grid of d, on a log grid of frequencies plus
   points around the blended loop's resonances, and between those points by a
   perturbation bound (:func:`aerogs_cli.robust.certified.interval_bound_full`), bisected
-  until it is below 1 or within 5 % of the evaluated values: an upper bound over all
-  frequencies.
+  until it is below 1 (``blend_rtol``: or within that of the evaluated values): an upper
+  bound over all frequencies.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from ..design.folder import Design
 
 __all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper",
-           "FlownBounds", "flown_inside", "longest_run"]
+           "FlownBounds", "flown_bounds", "flown_inside", "longest_run"]
 
 
 def state_dynamics(model: ModelConfig, states: EnvelopeStates, *, gravity_online: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -334,7 +334,8 @@ class EnvelopeCoverage:
 
 
 def envelope_coverage(design: "Design", lookup: ScheduleLookup, states: EnvelopeStates, grid: FrequencyGrid, *,
-                      progress=None, executor=None, n_jobs: int | None = None) -> EnvelopeCoverage:  # fmt: skip
+                      progress=None, executor=None, n_jobs: int | None = None,
+                      blend_rtol: float = np.inf) -> EnvelopeCoverage:  # fmt: skip
     """Coverage of the test states (module docstring).
 
     Parameters
@@ -353,6 +354,12 @@ def envelope_coverage(design: "Design", lookup: ScheduleLookup, states: Envelope
     executor : Executor, optional
         Runs the blended loops' bound in chunks (the costly part); the result does not
         depend on it.
+    blend_rtol : float
+        Bisection tolerance of the blended bound (:func:`blended_mu_upper`).  The default
+        ``inf`` only proves ``mu < 1`` (the bound is then an upper bound, not a tight one):
+        the blend is certified over every weight vector by ``tune`` (gains.h5
+        ``blend_cap``), so this per-state bound is a cross-check, and a tight one costs
+        about twice as much.
     """
     nb = lookup.query(states.schedule)
     top = nb.clusters[:, 0]
@@ -366,11 +373,13 @@ def envelope_coverage(design: "Design", lookup: ScheduleLookup, states: Envelope
     pk = certified_peak_mu(design.Kp[top], design.Kd[top], T, dm, da / e_tol, rtol=0.02, **grid.options())
     if progress is not None:
         progress("validate: envelope coverage", 2, 3)
-    Kpb, Kdb, dmb, dab = _blended_loop(law, nb.clusters, nb.weights, M, N)
-    mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, grid, executor=executor, n_jobs=n_jobs, progress=progress)
+    weights = law.blend_weights(nb.clusters, nb.weights)  # what the law blends (certified cap)
+    Kpb, Kdb, dmb, dab = _blended_loop(law, nb.clusters, weights, M, N)
+    mub = blended_mu_upper(Kpb, Kdb, T, dmb, dab / e_tol, grid, executor=executor, n_jobs=n_jobs, progress=progress,
+                           rtol=blend_rtol)  # fmt: skip
     if progress is not None:
         progress("validate: envelope coverage", 3, 3)
-    return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=nb.weights, delta_m=dm, delta_a=da,
+    return EnvelopeCoverage(states=states, clusters=nb.clusters, weights=weights, delta_m=dm, delta_a=da,
                             inside=inside, mu_actual=pk.upper, delta_m_blend=dmb, delta_a_blend=dab, mu_blend=mub)  # fmt: skip
 
 
@@ -387,6 +396,13 @@ class FlownBounds:
     gamma_a: np.ndarray
     formulation: str
     gravity_online: bool
+
+
+def flown_bounds(design: "Design") -> FlownBounds:
+    """:class:`FlownBounds` of a design: its clusters' member-mean nominal, nominal scale
+    and calibrated bounds."""
+    return FlownBounds(design.model, design.M_hat_mean, design.N_hat_b, design.nominal_scale, design.gamma_m,
+                       design.gamma_a, design.formulation, design.gravity_online)  # fmt: skip
 
 
 def flown_inside(bounds: FlownBounds, q: np.ndarray, qd: np.ndarray, payload: np.ndarray, clusters: np.ndarray) -> np.ndarray:

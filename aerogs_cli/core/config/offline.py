@@ -174,7 +174,9 @@ class BoundConfig(Section):
         Calibration: with confidence ``1 - delta`` (over the calibration draw), at least
         ``1 - alpha`` of the envelope states the scheduler assigns to a cluster lie inside
         both of its calibrated bounds (split-conformal, per cluster, one rank per block at
-        ``alpha / 2`` and ``delta / 2``).
+        ``alpha / 2`` and ``delta / 2``).  At 0.002 the paper design's calibrated
+        ``gamma_m`` reaches 0.874 and 10 of its 350 clusters can no longer be certified
+        (docs/certificate.md, issue 18).
     calibration_seed : int
         Seed of the calibration states (disjoint from training and from validate's test set).
     calibration_batch, calibration_max : int
