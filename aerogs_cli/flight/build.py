@@ -72,6 +72,7 @@ typedef struct {
     const int *slice_stride;
     const short *slice_labels;
     int n_rotors;
+    const REAL *blend_cap;
     const aerogs_model *model;
 } aerogs_design;
 
