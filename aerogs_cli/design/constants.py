@@ -25,11 +25,11 @@ class ControllerDesign:
 
     Attributes
     ----------
-    M_hat : ndarray, shape (K, 6, 6)
+    M_hat : ndarray, shape (K, n, n)
         Nominal inertia (member mean times nominal scale).
-    N_hat : ndarray, shape (K, 6)
+    N_hat : ndarray, shape (K, n)
         Nominal bias: velocity part ``N_hat_velocity`` when gravity is online, else ``N_hat``.
-    Kp_q, Kd_q : ndarray, shape (K, 6, 6)
+    Kp_q, Kd_q : ndarray, shape (K, n, n)
         Gain matrices in q space (N/m, N m/rad ... per unit error).
     gravity_online : bool
         Add the exact ``G(q, declared payload)`` to the law.
@@ -59,7 +59,7 @@ class ControllerDesign:
     @classmethod
     def from_gains(cls, M_hat, N_hat, Kp, Kd, *, formulation: str, gravity_online: bool,
                    blend_cap=None) -> "ControllerDesign":  # fmt: skip
-        """Build from nominal models (K,6,6), (K,6) and diagonal gains (K,6) in x coordinates.
+        """Build from nominal models (K,n,n), (K,n) and diagonal gains (K,n) in x coordinates.
 
         ``formulation`` is a key of :data:`aerogs_cli.core.registry.FORMULATIONS`
         (:class:`~aerogs_cli.core.errors.ConfigError` otherwise).

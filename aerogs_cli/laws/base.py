@@ -1,7 +1,7 @@
 """The laws: the scheduled law and the comparisons.
 
 Every controller maps the measured state, the reference and the declared payload to a
-generalised force ``Q`` (6,) (:class:`~aerogs_cli.design.online.ControlLaw`);
+generalised force ``Q`` (n,) (:class:`~aerogs_cli.design.online.ControlLaw`);
 :class:`~aerogs_cli.airframe.actuation.Actuation` turns ``Q`` into physical inputs
 ``u = B(q)^-1 Q``, rotor thrusts and, optionally, saturated inputs.
 

@@ -28,13 +28,13 @@ class MemberPieces:
 
     Parameters
     ----------
-    Minv : ndarray, shape (n, 6, 6)
+    Minv : ndarray, shape (k, n, n)
         ``M^-1`` of each member.
-    M_hat : ndarray, shape (n, 6, 6)
+    M_hat : ndarray, shape (k, n, n)
         The member's (unscaled) cluster nominal inertia.
-    R : ndarray, shape (n, 6, 6)
+    R : ndarray, shape (k, n, n)
         ``M_hat^(1/2)`` (symmetric square root) of the member's cluster.
-    eig : ndarray, shape (n, 6)
+    eig : ndarray, shape (k, n)
         Ascending eigenvalues of ``R M^-1 R``.
     """
 
@@ -44,7 +44,7 @@ class MemberPieces:
 
     @property
     def Minv_M_hat(self) -> np.ndarray:
-        """``M^-1 M_hat`` (unscaled), shape (n, 6, 6), computed on first use."""
+        """``M^-1 M_hat`` (unscaled), shape (k, n, n), computed on first use."""
         if self._minv_mhat is None:
             self._minv_mhat = self.Minv @ self.M_hat
         return self._minv_mhat
@@ -78,11 +78,11 @@ class Formulation:
         raise NotImplementedError
 
     def additive_map(self, Minv: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """``A`` with ``Delta_a = A (N_hat - N)`` at unit nominal scale, (n,6,6), (n,6,6) -> (n,6,6)."""
+        """``A`` with ``Delta_a = A (N_hat - N)`` at unit nominal scale, (k,n,n), (k,n,n) -> (k,n,n)."""
         raise NotImplementedError
 
     def additive_error(self, Minv_r: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """``A r`` from ``M^-1 r`` (n, 6) at unit nominal scale, shape (n, 6)."""
+        """``A r`` from ``M^-1 r`` (k, n) at unit nominal scale, shape (k, n)."""
         raise NotImplementedError
 
     def additive_scale(self, scale: np.ndarray) -> np.ndarray:
@@ -90,9 +90,9 @@ class Formulation:
         raise NotImplementedError
 
     def q_gains(self, M_hat: np.ndarray, Kp: np.ndarray, Kd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Diagonal gains in ``x`` (K, 6) -> q-space gain matrices ``(Kp', Kd')`` (K, 6, 6).
+        """Diagonal gains in ``x`` (K, n) -> q-space gain matrices ``(Kp', Kd')`` (K, n, n).
 
-        ``M_hat`` (K, 6, 6) is the scaled nominal inertia; ``Kp'`` in N/m, N m/rad per unit error.
+        ``M_hat`` (K, n, n) is the scaled nominal inertia; ``Kp'`` in N/m, N m/rad per unit error.
         """
         raise NotImplementedError
 
@@ -101,26 +101,26 @@ class Formulation:
 
         Parameters
         ----------
-        M_b : ndarray, shape (n, 6, 6)
+        M_b : ndarray, shape (k, n, n)
             Blended nominal inertia.
-        Kp_q, Kd_q : ndarray, shape (n, 6, 6)
+        Kp_q, Kd_q : ndarray, shape (k, n, n)
             Blended q-space gains.
-        Minv : ndarray, shape (n, 6, 6)
+        Minv : ndarray, shape (k, n, n)
             True ``M^-1``.
 
         Returns
         -------
-        Kp, Kd : ndarray, shape (n, 6, 6)
+        Kp, Kd : ndarray, shape (k, n, n)
             Loop gains in ``x`` (1/s^2, 1/s).
-        Dm : ndarray, shape (n, 6, 6)
+        Dm : ndarray, shape (k, n, n)
             ``Delta_m``.
-        A : ndarray, shape (n, 6, 6)
+        A : ndarray, shape (k, n, n)
             Additive error map, ``Delta_a = A (N_b - N)``.
         """
         raise NotImplementedError
 
     def effort_weight(self, M_hat: np.ndarray) -> np.ndarray:
-        """``W`` (K, 6, 6) with ``tau^T tau = v^T W v``, from the scaled nominal inertia (K, 6, 6)."""
+        """``W`` (K, n, n) with ``tau^T tau = v^T W v``, from the scaled nominal inertia (K, n, n)."""
         raise NotImplementedError
 
     def gain_datasets(self, M_hat: np.ndarray, e_tol: float) -> dict[str, tuple[np.ndarray, str, str]]:
@@ -146,11 +146,11 @@ class BiasModel:
     description: str
 
     def member_bias(self, N: np.ndarray, G: np.ndarray) -> np.ndarray:
-        """The members' bias in this model, (n, 6) N | N m: ``N - G`` or ``N``."""
+        """The members' bias in this model, (k, n) N | N m: ``N - G`` or ``N``."""
         return N - G if self.gravity_online else N
 
     def nominal_bias(self, N_hat: np.ndarray, N_hat_velocity: np.ndarray) -> np.ndarray:
-        """The clusters' nominal bias in this model, (K, 6): ``N_hat_velocity`` or ``N_hat``."""
+        """The clusters' nominal bias in this model, (K, n): ``N_hat_velocity`` or ``N_hat``."""
         return N_hat_velocity if self.gravity_online else N_hat
 
 
