@@ -184,10 +184,10 @@ def _toml_value(v) -> str:
     return repr(v)
 
 
-def bad_config(path: Path, key: str, value) -> Path:
-    """The quick config with one value replaced (written by hand: inf and nan are TOML)."""
+def bad_config(path: Path, key: str, value, base: Path = QUICK) -> Path:
+    """The quick config (or ``base``) with one value replaced (written by hand: inf and nan are TOML)."""
     section, name = key.split(".", 1)
-    text = QUICK.read_text()
+    text = base.read_text()
     import tomllib
 
     data = tomllib.loads(text)
@@ -211,7 +211,8 @@ def test_bad_value_exits_2_with_one_line_and_touches_nothing(copy, tmp_path, key
 
 
 # values valid on their own that do not fit the airframe (its joints, its n): refused when
-# the stage binds the config to the airframe, with the same one line, before any write
+# the stage binds the config to the airframe, with the same one line, before any write (on
+# the config of the session's folder, so that the stage's inputs are fresh)
 # --------------------------------------------------------------------------------------
 
 AIRFRAME_FIELDS = [
@@ -225,7 +226,7 @@ AIRFRAME_FIELDS = [
 
 @pytest.mark.parametrize("key,value,command,fragments", AIRFRAME_FIELDS, ids=[f"{k}={v!r}"[:60] for k, v, *_ in AIRFRAME_FIELDS])
 def test_value_that_does_not_fit_the_airframe_exits_2_and_touches_nothing(copy, tmp_path, key, value, command, fragments):
-    cfg = bad_config(tmp_path / "bad.toml", key, value)
+    cfg = bad_config(tmp_path / "bad.toml", key, value, base=CERTIFIED)
     before = snapshot(copy, with_stat=True)
     assert_refused(invoke(command, "-c", cfg, "--artifacts", copy), *fragments)
     assert snapshot(copy, with_stat=True) == before
