@@ -157,6 +157,17 @@ def test_envelope_range_of_a_joint_outside_its_urdf_limits_is_refused():
         bind_envelope(bad, af)
 
 
+def test_disturbance_has_n_values_or_none():
+    from aerogs_cli.core.config import SimulateConfig
+    from aerogs_cli.simulation.simulator import disturbance_vector
+
+    np.testing.assert_array_equal(disturbance_vector(SimulateConfig(), 9), np.zeros(9))  # the default: none, any n
+    d = tuple(float(i) for i in range(7))
+    np.testing.assert_array_equal(disturbance_vector(SimulateConfig(disturbance=d), 7), d)
+    with pytest.raises(InputError, match="simulate.disturbance: 7 values for an airframe with n = 6"):
+        disturbance_vector(SimulateConfig(disturbance=d), 6)
+
+
 def test_tune_gains_per_coordinate():
     t = TuneConfig(gains={"psi": {"kp": (1.0, 50.0)}, "j2": {"kd": (2.0, 9.0)}})
     kp, kd = t.axis_bounds(("z", "phi", "theta", "psi", "j1", "j2", "j3"))

@@ -220,7 +220,6 @@ AIRFRAME_FIELDS = [
     ("tune.gains", {"yaw": {"kp": [1.0, 2.0]}}, "tune", ["tune.gains.yaw", "not a coordinate", "z, phi, theta, psi, eps1, eps2"]),
     ("scenario.joints", {"elbow": {"type": "hold"}}, "simulate", ["scenario.joints.elbow", "not an arm joint", "eps1, eps2"]),
     ("scheduler.weights", [1.0, 2.0] + [1.0] * 12, "bound", ["scheduler.weights", "14 weights", "12 variables"]),
-    ("simulate.disturbance", [1.0] * 7, "simulate", ["simulate.disturbance", "7 values", "n = 6"]),
 ]  # fmt: skip
 
 

@@ -188,9 +188,8 @@ def batch_inputs(scenarios: list[ScenarioConfig], cfg: SimulateConfig, noise_see
     pay_decl = np.stack([payload_at(s, t, lag=cfg.declared_lag, mass_scale=cfg.declared_mass_scale) for s in scenarios])
     dof = q_des.shape[-1]
     dist = np.zeros((n, dof))
-    force = disturbance_vector(cfg, dof)  # checked even when it is never on
-    if cfg.disturbance_end > cfg.disturbance_start:
-        dist[(t >= cfg.disturbance_start) & (t < cfg.disturbance_end)] = force
+    if cfg.disturbance_end > cfg.disturbance_start:  # read only then (the stage contract's conditional read)
+        dist[(t >= cfg.disturbance_start) & (t < cfg.disturbance_end)] = disturbance_vector(cfg, dof)
     noise_q = np.empty((B, n, dof))
     noise_qd = np.empty((B, n, dof))
     for b, seed in enumerate(noise_seeds):
