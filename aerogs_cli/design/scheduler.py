@@ -20,7 +20,7 @@ from .clustering import schedule_normalise
 from .lookups import lookup_kind
 from ..core.errors import InputError
 
-__all__ = ["ScheduleLookup", "Neighbours"]
+__all__ = ["ScheduleLookup", "Neighbours", "schedule_weights"]
 
 
 @dataclass(frozen=True)
@@ -47,16 +47,16 @@ class ScheduleLookup:
 
     Parameters
     ----------
-    schedule_low, schedule_high : ndarray, shape (12,)
+    schedule_low, schedule_high : ndarray, shape (2 n,)
         Sampled ranges (``samples.h5`` attributes).
-    schedule_centroids : ndarray, shape (K, 12)
+    schedule_centroids : ndarray, shape (K, 2 n)
         Normalised schedule centroids (``clusters.h5``).
-    weights : sequence of 12 floats
+    weights : sequence of 2 n floats (:func:`schedule_weights`)
     lookup : str
         A registered lookup (:data:`aerogs_cli.core.registry.LOOKUPS`: ``dynamics``, ``samples``, ``centroids``, ...).
     k : int
     eps : float
-    samples_schedule : ndarray, shape (n, 12), optional
+    samples_schedule : ndarray, shape (k, 2 n), optional
         Training schedule vectors (raw units), needed by a samples lookup; kept as
         :attr:`training` with the labels (the C tables are built from them).
     labels : ndarray of int, shape (n,), optional
@@ -85,7 +85,7 @@ class ScheduleLookup:
         labels=None,
         n_candidates: int,
     ):
-        self.w = np.asarray(weights, float)
+        self.w = schedule_weights(weights, np.shape(schedule_centroids)[-1])
         self.kind = lookup_kind(lookup)
         self.lookup = self.kind.name
         self.eps = float(eps)
@@ -113,7 +113,7 @@ class ScheduleLookup:
             self.n_candidates = int(min(max(n_candidates, self.k), len(self._points)))
 
     def _built(self) -> tuple:
-        """``(tree, groups)``: one k-d tree, or the per-velocity groups of 6-D trees."""
+        """``(tree, groups)``: one k-d tree, or the per-velocity groups of (m + 4)-D trees."""
         if self._index is None:
             from scipy.spatial import cKDTree
 
@@ -131,15 +131,15 @@ class ScheduleLookup:
 
     @property
     def centroid_points(self) -> np.ndarray:
-        """The weighted normalised centroids searched by a centroids lookup, (K, 12)."""
+        """The weighted normalised centroids searched by a centroids lookup, (K, 2 n)."""
         return self._points
 
     def normalise(self, schedule: np.ndarray) -> np.ndarray:
-        """Raw schedule vectors (n, 12) -> weighted normalised coordinates (n, 12)."""
+        """Raw schedule vectors (k, 2 n) -> weighted normalised coordinates (k, 2 n)."""
         return schedule_normalise(self.kind.key(schedule), self.low, self.high) * self.w
 
     def nearest(self, schedule: np.ndarray) -> np.ndarray:
-        """Top-1 cluster of each raw schedule vector, (n, 12) -> (n,)."""
+        """Top-1 cluster of each raw schedule vector, (k, 2 n) -> (k,)."""
         z = self.normalise(schedule)
         if self._labels is None:
             _, idx = self._tree.query(z, k=1)
@@ -173,7 +173,8 @@ class ScheduleLookup:
             d, idx = self._tree.query(z, k=m)
             return np.asarray(d).reshape(n, m), np.asarray(idx, dtype=np.int64).reshape(n, m)
         vel = np.stack([g[0] for g in self._groups])  # (G, 6)
-        dv2 = ((z[:, None, _VEL] - vel[None]) ** 2).sum(axis=2)  # (n, G)
+        vel_slots, static_slots = _slots(z.shape[1])
+        dv2 = ((z[:, None, vel_slots] - vel[None]) ** 2).sum(axis=2)  # (rows, G)
         order = np.argsort(dv2.min(axis=0), kind="stable")
         ds, ids = [], []
         bound = None
@@ -184,7 +185,7 @@ class ScheduleLookup:
                 continue
             _, tree, members = self._groups[g]
             mm = min(m, len(members))
-            d, i = tree.query(z[:, _STATIC], k=mm)
+            d, i = tree.query(z[:, static_slots], k=mm)
             d = np.sqrt(np.asarray(d).reshape(n, mm) ** 2 + dv2[:, g : g + 1])
             ds.append(d)
             ids.append(members[np.asarray(i).reshape(n, mm)])
@@ -197,7 +198,7 @@ class ScheduleLookup:
         return d[rows, top], idx[rows, top]
 
     def query(self, schedule: np.ndarray) -> Neighbours:
-        """The ``k`` clusters to blend and their weights, for raw schedule vectors (n, 12)."""
+        """The ``k`` clusters to blend and their weights, for raw schedule vectors (k, 2 n)."""
         z = self.normalise(schedule)
         n = len(z)
         if self._labels is None:
@@ -211,9 +212,35 @@ class ScheduleLookup:
         return Neighbours(clusters=clusters, distances=d, weights=w)
 
 
-_VEL = np.arange(2, 8)
-_STATIC = np.array([0, 1, 8, 9, 10, 11])
 MAX_VELOCITY_GROUPS = 64
+
+
+def schedule_weights(weights, width: int) -> np.ndarray:
+    """The per-variable weights of a schedule of ``width = 2 n`` variables, (2 n,).
+
+    ``scheduler.weights`` gives one weight per variable; equal weights (the default, 12
+    ones) stand for equal weights at any width.
+
+    Raises
+    ------
+    InputError
+        Unequal weights of another length than the schedule's.
+    """
+    w = np.asarray(weights, float).reshape(-1)
+    if len(w) == width:
+        return w
+    if len(w) and np.all(w == w[0]):
+        return np.full(width, w[0])
+    raise InputError(f"scheduler.weights: {len(w)} weights for a schedule vector of {width} variables (n = {width // 2}): "
+                     "give one per variable [joints, velocities, m_p, a, b, c], or equal weights")  # fmt: skip
+
+
+def _slots(width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity slots and the other ("static": joints and payload) slots of a schedule of
+    ``width = 2 n`` variables: ``[joints (n - 4), q_dot (n), m_p, a, b, c]``."""
+    m = width // 2 - 4
+    vel = np.arange(m, m + m + 4)
+    return vel, np.r_[np.arange(m), np.arange(width - 4, width)]
 
 
 def _velocity_groups(z: np.ndarray):
@@ -221,20 +248,21 @@ def _velocity_groups(z: np.ndarray):
 
     The weighted squared distance is a velocity term, constant within a group, plus a
     term over the six other variables, so exact nearest samples come from one small
-    6-D tree per group (fast) instead of a 12-D tree whose queries visit most nodes
+    (m + 4)-D tree per group (fast) instead of a 2n-D tree whose queries visit most nodes
     when a state's velocity is far from every training velocity.  Returns None when
     the velocities are too varied for this to pay.
     """
     from scipy.spatial import cKDTree
 
-    vel, inverse = np.unique(z[:, _VEL], axis=0, return_inverse=True)
+    vel_slots, static_slots = _slots(z.shape[1])
+    vel, inverse = np.unique(z[:, vel_slots], axis=0, return_inverse=True)
     if len(vel) > MAX_VELOCITY_GROUPS:
         return None
     inverse = inverse.reshape(-1)
     groups = []
     for g, v in enumerate(vel):
         members = np.flatnonzero(inverse == g)
-        groups.append((v, cKDTree(z[members][:, _STATIC]), members))
+        groups.append((v, cKDTree(z[members][:, static_slots]), members))
     return groups
 
 

@@ -16,6 +16,7 @@ def build(ctx: Context) -> StageOutput:
     from ..design.sampling import envelope_states
     from ..validation.checks import dense_beta, mc_scenarios, monte_carlo, verdict
     from ..robust.frequency import FrequencyGrid
+    from ..airframe import airframe
     cfg, v, t = ctx.cfg, ctx.cfg.validation, ctx.cfg.tune
     s, c, b, g = (ctx.input(x) for x in ("sample", "cluster", "bound", "tune"))
     design = design_of(s, c, b, g)  # the design, read once: every constant below is its
@@ -30,7 +31,9 @@ def build(ctx: Context) -> StageOutput:
     # envelope coverage on fresh test states, with the scheduler's own lookup and blend
     sc = cfg.scheduler
     built = design.controller("scheduled", cfg)
-    states = envelope_states(cfg.envelope, v.envelope_samples, v.envelope_seed)
+    from ..design.schedule import bind_envelope
+
+    states = envelope_states(bind_envelope(cfg.envelope, design.airframe), v.envelope_samples, v.envelope_seed)
     cov = envelope_coverage(design, built.controller.lookup, states, grid, progress=ctx.report,
                             executor=ctx.executor, n_jobs=v.n_jobs)  # fmt: skip
     # closed-loop Monte Carlo with the scheduled controller
@@ -117,7 +120,7 @@ def build(ctx: Context) -> StageOutput:
         ("the law that flies: blend certified over every weight vector (cap on the others' weight)",
          _blend_text(g)),
         ("Monte Carlo runs / diverged", f"{v.mc_scenarios} / {rep.mc_diverged}"),
-        ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:6], 50):.4g} / {pct(mc.rmse[:, 4:6], 95):.4g}"),
+        ("MC joint RMSE p50 / p95 [rad]", f"{pct(mc.rmse[:, 4:], 50):.4g} / {pct(mc.rmse[:, 4:], 95):.4g}"),
         ("MC max joint error / body error", f"{jmax:.4g} rad / " + _body_error(mc)),
         ("MC max saturated fraction", f"{100 * satmax:.2f} %"),
         ("flown states inside both bounds of the cluster used (MC time)", fs["text"]),
@@ -131,7 +134,8 @@ def build(ctx: Context) -> StageOutput:
     ]
     report = _report(identity, rep.checks, summary, mc, cov)
     figures = {
-        "validation.png": lambda p: validation_figure(p, beta_t, db.beta_dense, mc.rmse, mc.max_error),
+        "validation.png": lambda p: validation_figure(p, beta_t, db.beta_dense, mc.rmse, mc.max_error,
+                                                            coords=tuple(airframe(cfg).names)),
         "validation.md": lambda p: p.write_text(report),
     }
     return StageOutput(datasets=datasets, attrs=attrs, seed=v.mc_seed, summary=summary,

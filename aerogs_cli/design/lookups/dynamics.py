@@ -18,19 +18,22 @@ __all__ = ["DYNAMICS", "dynamics_key"]
 
 
 def dynamics_key(schedule: np.ndarray) -> np.ndarray:
-    """Raw schedule vectors (n, 12) -> the ``dynamics`` key (n, 12).
+    """Raw schedule vectors (k, 2 n) -> the ``dynamics`` key (k, 2 n).
 
-    ``[eps1, eps2, 0 x 6, sqrt(m_p), sqrt(I_xx), sqrt(I_yy), sqrt(I_zz)]``, with the
-    payload's central inertias about link 2's axes (kg m^2) and velocities zeroed.
+    ``[joints, 0 x n, sqrt(m_p), sqrt(I_xx), sqrt(I_yy), sqrt(I_zz)]`` (for the paper
+    ``[eps1, eps2, 0 x 6, ...]``), with the payload's central inertias about the grasp
+    frame's axes (kg m^2) and velocities zeroed.
     """
     s = np.atleast_2d(np.asarray(schedule, float))
-    m, a, b, c = s[:, 8], s[:, 9], s[:, 10], s[:, 11]
+    w = s.shape[1]
+    j = w // 2 - 4
+    m, a, b, c = s[:, w - 4], s[:, w - 3], s[:, w - 2], s[:, w - 1]
     key = np.zeros_like(s)
-    key[:, 0:2] = s[:, 0:2]
-    key[:, 8] = np.sqrt(np.maximum(m, 0.0))
-    key[:, 9] = np.sqrt(np.maximum(m * (b * b + c * c) / 12.0, 0.0))
-    key[:, 10] = np.sqrt(np.maximum(m * (a * a + c * c) / 12.0, 0.0))
-    key[:, 11] = np.sqrt(np.maximum(m * (a * a + b * b) / 12.0, 0.0))
+    key[:, 0:j] = s[:, 0:j]
+    key[:, w - 4] = np.sqrt(np.maximum(m, 0.0))
+    key[:, w - 3] = np.sqrt(np.maximum(m * (b * b + c * c) / 12.0, 0.0))
+    key[:, w - 2] = np.sqrt(np.maximum(m * (a * a + c * c) / 12.0, 0.0))
+    key[:, w - 1] = np.sqrt(np.maximum(m * (a * a + b * b) / 12.0, 0.0))
     return key
 
 

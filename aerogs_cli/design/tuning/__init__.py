@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 
 from ...core.config import TuneConfig
+from ...core.errors import InputError
 from ...execution import Executor, LocalExecutor
 from ...robust.frequency import FrequencyGrid
 from .checkpoint import Checkpoints
@@ -56,7 +57,7 @@ class TuneResult:
 
     Attributes
     ----------
-    Kp, Kd : ndarray, shape (K, 6)
+    Kp, Kd : ndarray, shape (K, n)
     final : Evaluation
         Objectives re-evaluated on :data:`FINAL_GRID`, arrays of shape (K,).
     history : ndarray, shape (n_gen + 1, K)
@@ -72,11 +73,22 @@ class TuneResult:
     resumed_chunks: int
 
 
-def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W) -> TuningProblem:
-    """The tuning problem of ``cfg`` for clusters with the given bounds and effort weights."""
+def make_problem(cfg: TuneConfig, gamma_m, gamma_a, W, coordinates: tuple[str, ...] | None = None) -> TuningProblem:
+    """The tuning problem of ``cfg`` for clusters with the given bounds and effort weights.
+
+    ``coordinates`` (the airframe's ``n`` coordinate names) places ``[tune.gains]``'s
+    per-coordinate bounds (:meth:`TuneConfig.axis_bounds`); without them every
+    coordinate takes ``kp_bounds`` and ``kd_bounds``.
+    """
+    if coordinates is None:
+        if cfg.gains:
+            raise InputError("tune.gains: per-coordinate gain bounds need the airframe's coordinate names")
+        kp, kd = cfg.kp_bounds, cfg.kd_bounds
+    else:
+        kp, kd = cfg.axis_bounds(tuple(coordinates))
     return TuningProblem(
         gamma_m, gamma_a, W,
-        kp_bounds=cfg.kp_bounds, kd_bounds=cfg.kd_bounds, T=cfg.T, e_tol=cfg.e_tol,
+        kp_bounds=kp, kd_bounds=kd, T=cfg.T, e_tol=cfg.e_tol,
         beta_min=cfg.beta_min, horizon=cfg.horizon, a1=cfg.a1, a2=cfg.a2, a3=cfg.a3,
         reference_wn=cfg.reference_wn, grid=FrequencyGrid.of(cfg), margin=cfg.search_margin,
     )  # fmt: skip
@@ -204,7 +216,7 @@ def _dense(problem: TuningProblem) -> TuningProblem:
 
 
 def final_evaluation(problem: TuningProblem, X: np.ndarray) -> Evaluation:
-    """Objectives of one candidate per cluster (K, 12) on the dense :data:`FINAL_GRID`."""
+    """Objectives of one candidate per cluster (K, 2 n) on the dense :data:`FINAL_GRID`."""
     return _dense(problem).evaluate(X[:, None]).take(np.zeros(len(X), dtype=int))
 
 
@@ -213,11 +225,11 @@ def final_choice(problem: TuningProblem, population: np.ndarray) -> tuple[np.nda
 
     Parameters
     ----------
-    population : ndarray, shape (K, p, 12)
+    population : ndarray, shape (K, p, 2 n)
 
     Returns
     -------
-    X : ndarray, shape (K, 12)
+    X : ndarray, shape (K, 2 n)
     final : Evaluation with arrays of shape (K,)
     """
     dense = _dense(problem)
