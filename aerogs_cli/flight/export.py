@@ -28,12 +28,13 @@ import numpy as np
 
 from .._version import __version__
 from .build import C_DIR
-from .example import EXAMPLE_INPUT, example_source  # noqa: F401  (EXAMPLE_INPUT: the tests step with it)
+from .destination import check_export_destination
+from .example import example_source
 from .model_tables import render_c
 from .tables import LawTables
 
-__all__ = ["EXPORT_SCHEMA", "EXPORT_FILES", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design",
-           "check_export_destination", "table_sizes", "DEFAULT_HEAP"]
+__all__ = ["EXPORT_SCHEMA", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design", "table_sizes",
+           "DEFAULT_HEAP"]
 
 #: Version of the exported interface and JSON layout.
 EXPORT_SCHEMA = 1
@@ -94,6 +95,8 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
+    if t.blend_cap is not None:
+        out.append(("blend_cap", t.blend_cap, "real"))
     if bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real"), ("slice_member_start", bt.slice_members[0], "int"),
@@ -272,6 +275,8 @@ def _source(t: LawTables, bt=None) -> str:
         fields[name] = f"ag_{name}" if bt is not None else "0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
+    if t.blend_cap is not None:
+        fields["blend_cap"] = "ag_blend_cap"
     if t.model is not None:
         fields["model"] = "&ag_airframe"
     init = ",\n    ".join(f".{k} = {v}" for k, v in fields.items())
@@ -306,7 +311,8 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
                            "15-18 sqrt of m_p and of those inertias",
             "packed": "M_hat, Kp, Kd: if packed, each row holds the 21 upper-triangle entries (i <= j, row by row)",
             "law": "Q = sum_i w_i [M_hat_i qdd_des + Kd_i (qd_des - qd_f) + Kp_i (q_des - q) + N_hat_i] + G(q, payload)",
-            "weights": "w_i = 1 / (D_i + eps), normalised to sum 1",
+            "weights": "w_i = 1 / (D_i + eps), normalised to sum 1; then, if blend_cap is given, the weights after the "
+                       "nearest (cluster c) are scaled down to sum at most blend_cap[c] and w_1 = 1 - their sum",
             "filter": "qd_f += alpha (qd_measured - qd_f), started at the first measurement",
             "arrays": "row-major",
         },  # fmt: skip
@@ -314,6 +320,7 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
         "lookup": lk.mode, "n_samples": lk.n_samples,
         "packed": t.symmetric,
         "M_hat": lst(t.packed("M_hat")), "N_hat": lst(t.N_hat), "Kp": lst(t.packed("Kp")), "Kd": lst(t.packed("Kd")),
+        "blend_cap": None if t.blend_cap is None else lst(t.blend_cap),
         "key": {"source": lst(lk.key_source), "low": lst(lk.key_low), "span": lst(lk.key_span),
                 "weight": lst(lk.key_weight)},
         "model": {"params_names": ["m_uav", "Ix", "Iy", "Iz", "r0x", "r0y", "r0z", "L1", "m1", "L2", "m2", "g"],
@@ -398,42 +405,6 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     return ExportResult(Path(folder), paths, sizes, _state_bytes(caps), caps)
 
 
-#: The files of an export folder (an existing folder is replaced only if it is one).
-EXPORT_FILES = ("aerogs.h", "aerogs.c", "example.c", "aerogs_tables.json")
-
-
-def check_export_destination(out: Path, design_folder: Path) -> Path:
-    """The folder an export may replace: not the design, nothing holding or above a design,
-    and, if it exists, an earlier export (or empty).  Returns it resolved (symlinks followed).
-
-    Raises
-    ------
-    InputError
-        ``out`` would overwrite a design artifact or a folder that is not an export.
-    """
-    from ..core.errors import InputError
-    from ..design.check import refuse_design_destination
-
-    real = refuse_design_destination(out, design_folder, replaces_folder=True)
-    if real.exists():
-        if not real.is_dir():
-            raise InputError(f"--out {out} is a file, not a folder: give the export its own folder")
-        names = {p.name for p in real.iterdir()}
-        is_export = "aerogs_tables.json" in names and _is_export_json(real / "aerogs_tables.json")
-        if names and not is_export:
-            raise InputError(f"--out {out} is not an aerogs export (it holds {', '.join(sorted(names)[:3])}"
-                             f"{', ...' if len(names) > 3 else ''}) and would be replaced as a whole: "
-                             "give the export its own folder")  # fmt: skip
-    return real
-
-
-def _is_export_json(path: Path) -> bool:
-    try:
-        return json.loads(path.read_text(encoding="utf-8")).get("schema") == "aerogs-law-tables"
-    except (OSError, ValueError, AttributeError):
-        return False
-
-
 def export_design(design, out: Path | None = None, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP,
                   lookup: str = "bounded") -> ExportResult:
     """Export a finished design (:class:`aerogs_cli.design.Design`) to the folder ``out``.
@@ -449,7 +420,7 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     design : Design
         From :func:`aerogs_cli.design.load_design`.
     out : Path, optional
-        Default ``<design>/export``; replaced as a whole (see :func:`check_export_destination`).
+        Default ``<design>/export``; replaced as a whole (see :func:`aerogs_cli.flight.destination.check_export_destination`).
     controller : str
         A registered controller with C tables (:func:`aerogs_cli.laws.registry.exportable`).
     heap : int

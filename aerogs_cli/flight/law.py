@@ -3,7 +3,7 @@
 :class:`CDesign` fills the C ``aerogs_design`` struct from :class:`LawTables` (keeping
 the arrays alive); :class:`CompiledLaw` is a drop-in for a Python law (``batch`` ->
 ``Command``); :class:`CFlightController` is a drop-in for
-:class:`~aerogs_cli.laws.base.FlightController` that runs the whole exported step (filter,
+:class:`~aerogs_cli.design.online.FlightController` that runs the whole exported step (filter,
 law, B^-1, allocation, saturation) in C.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..laws.base import Command, Step
+from ..design.online import Command, Step
 from .build import Runtime, load_runtime
 from .tables import LawTables
 
@@ -109,6 +109,7 @@ class CDesign:
             s.alloc[i] = float(a)
             s.alloc_inv[i] = float(b)
         s.n_rotors = t.n_rotors
+        s.blend_cap = arr(t.blend_cap, "real") if t.blend_cap is not None else ffi.NULL
         s.thrust_min, s.thrust_max, s.joint_torque_max = t.thrust_min, t.thrust_max, t.joint_torque_max
         s.saturation = int(t.saturation)
         s.alpha = t.alpha

@@ -1,8 +1,8 @@
 """Every constant of the online law as flat tables: per-cluster law, lookup, model, actuation.
 
 :func:`law_tables` turns a Python controller (``ScheduledController`` or
-``ComputedTorque``) into :class:`LawTables`; :func:`design_controller` is the one place
-that builds that controller from a finished design's artifacts.
+``ComputedTorque``, built by :meth:`aerogs_cli.design.folder.Design.controller`) into
+:class:`LawTables`.
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.config import Config, ModelConfig
+from ..core.config import ModelConfig
 from ..airframe.allocation import allocation_matrix, allocation_matrix_inverse
 from .lookup import LookupTables, lookup_tables
 from .model_tables import ModelTables
 
-__all__ = ["LawTables", "law_tables", "model_params", "filter_alpha", "design_controller", "read_design_artifacts"]
+__all__ = ["LawTables", "law_tables", "model_params", "filter_alpha", "read_design_artifacts"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,8 @@ class LawTables:
         The airframe's model tables: gravity online, computed torque and the compiled
         loop's plant then come from the C rigid-body algorithms over them; None: the paper
         airframe's generated dynamics (from ``params``).
+    blend_cap : ndarray, shape (K,), or None
+        The certified cap on the weight of the clusters after the nearest (None: no cap).
     """
 
     kind: str
@@ -69,6 +71,7 @@ class LawTables:
     alpha: float
     ct_gains: tuple[float, float] = (0.0, 0.0)
     model: ModelTables | None = None
+    blend_cap: np.ndarray | None = None
 
     @property
     def symmetric(self) -> bool:
@@ -155,7 +158,8 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
     lk = lookup_tables(controller.lookup, samples_schedule=samples_schedule, labels=labels)
     return LawTables(kind="scheduled", M_hat=np.asarray(d.M_hat, float), N_hat=np.asarray(d.N_hat, float),
                      Kp=np.asarray(d.Kp_q, float), Kd=np.asarray(d.Kd_q, float), gravity_online=bool(d.gravity_online),
-                     lookup=lk, **common)  # fmt: skip
+                     lookup=lk, blend_cap=None if d.blend_cap is None else np.asarray(d.blend_cap, float),
+                     **common)  # fmt: skip
 
 
 def read_design_artifacts(folder: Path) -> dict:
@@ -169,22 +173,9 @@ def read_design_artifacts(folder: Path) -> dict:
     ArtifactError
         A file is missing or damaged, or the files are not one design.
     """
-    from ..design.folder import DESIGN_STAGES, load_design
+    from ..design.check import DESIGN_STAGES
+    from ..design.folder import load_design
 
     arts = load_design(folder, allow_uncertified=True).artifacts
     return {k: arts[s] for k, s in zip(("samples", "clusters", "bounds", "gains"), DESIGN_STAGES)}
 
-
-def design_controller(name: str, cfg: Config, arts: dict):
-    """The Python controller ``name`` of a design and the training arrays its lookup uses.
-
-    The design's constants (``T`` too) come from the artifacts through
-    :class:`aerogs_cli.design.folder.Design`.  Returns ``(BuiltController, samples_schedule or None, labels or None)``.
-    """
-    from ..design.folder import design_of
-    from ..laws.registry import build
-
-    bc = build(name, None, cfg) if arts.get("samples") is None else design_of(**arts).controller(name, cfg)
-    if name == "computed-torque" or arts.get("samples") is None or arts.get("clusters") is None:
-        return bc, None, None
-    return bc, np.asarray(arts["samples"]["schedule"], float), np.asarray(arts["clusters"]["labels"])

@@ -106,6 +106,8 @@ typedef struct {
     const int *slice_stride;        /* [n_joint_factors] joint strides in slice_labels */
     const short *slice_labels;      /* label of joint point i of group s at sum_j i_j slice_stride[j] + s (-1: none) */
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
+    const aerogs_real *blend_cap;   /* [K] or NULL: the largest weight the other clusters may
+                                       carry when cluster c is the nearest (certified) */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
      * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the
