@@ -80,3 +80,17 @@ def test_dji_m100_tiny_design_runs_sample_to_bound(tmp_path):
     for name in ("samples.h5", "elbow.h5", "clusters.h5", "bounds.h5"):
         assert (tmp_path / "a" / name).is_file(), name
     assert "valid samples" in res.output and "calibrated gamma_m" in res.output
+
+
+def test_validation_report_has_a_row_per_coordinate_of_the_airframe():
+    """validation.md's Monte Carlo table follows the airframe's coordinates: four for a
+    vehicle without an arm (the paper's six names made it fail with an IndexError)."""
+    from types import SimpleNamespace
+
+    from aerogs_cli.stages.validate import _report
+
+    mc = SimpleNamespace(diverged=np.array([False, False]), rmse=np.full((2, 4), 0.01), max_error=np.full((2, 4), 0.02))
+    check = SimpleNamespace(rule="r", measured="1", threshold=">= 1", source="s", passed=True)
+    text = _report([("config", "c")], [check], [("result", "PASSED")], mc, None, ("z", "phi", "theta", "psi"))
+    rows = [line for line in text.splitlines() if line.startswith(("| z |", "| phi |", "| theta |", "| psi |", "| eps"))]
+    assert len(rows) == 4 and rows[0].startswith("| z | m |") and "**PASSED**" in text

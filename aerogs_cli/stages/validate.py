@@ -132,10 +132,11 @@ def build(ctx: Context) -> StageOutput:
          ", ".join(f"{a.path.name} {a.content_sha256[:12]}" for a in (s, c, b, g))),
         ("clusters", f"{len(beta_t)} ({design.formulation} formulation, e_tol {e_tol:g})"),
     ]
-    report = _report(identity, rep.checks, summary, mc, cov)
+    coords = tuple(airframe(cfg).names)
+    report = _report(identity, rep.checks, summary, mc, cov, coords)
     figures = {
         "validation.png": lambda p: validation_figure(p, beta_t, db.beta_dense, mc.rmse, mc.max_error,
-                                                            coords=tuple(airframe(cfg).names)),
+                                                            coords=coords),
         "validation.md": lambda p: p.write_text(report),
     }
     return StageOutput(datasets=datasets, attrs=attrs, seed=v.mc_seed, summary=summary,
@@ -202,11 +203,9 @@ def _cell(text) -> str:
     return str(text).replace("|", "\\|")
 
 
-def _report(identity, checks, summary, mc, cov) -> str:
+def _report(identity, checks, summary, mc, cov, coords) -> str:
     """validation.md: which design and config, every rule of the verdict with its threshold,
     the summary, and the Monte Carlo error per coordinate (units in every header)."""
-    from ..simulation import COORDS
-
     passed = all(ch.passed for ch in checks)
     lines = ["# aerogs validation report", "", f"**{'PASSED' if passed else 'FAILED'}**", "",
              "| what | value |", "|---|---|"]  # fmt: skip
@@ -219,7 +218,7 @@ def _report(identity, checks, summary, mc, cov) -> str:
     lines += ["", "## Monte Carlo tracking error per coordinate (finished runs)", "",
               "| coordinate | unit | RMSE p50 | RMSE p95 | largest abs. error |", "|---|---|---|---|---|"]  # fmt: skip
     ok = ~mc.diverged
-    for j, name in enumerate(COORDS):
+    for j, name in enumerate(coords):  # the airframe's coordinates (n of them)
         if ok.any():
             r, m = mc.rmse[ok, j], mc.max_error[ok, j]
             unit = "m" if name == "z" else "rad"
