@@ -328,3 +328,5 @@ def test_empty_clusters_name_the_key_and_the_distinct_points():
         fit_kmeans(X, 5, seed=0, key="elbow.k_max")
     with pytest.raises(InputError, match=r"lower cluster.k or change the seed"):
         fit_kmeans(X, 5, seed=0)
+    with pytest.raises(InputError, match=r"K = 61 exceeds the number of samples \(60\): lower elbow.k_max"):
+        fit_kmeans(X, 61, seed=0, key="elbow.k_max")

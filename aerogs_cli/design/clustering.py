@@ -137,7 +137,7 @@ def fit_kmeans(
     """
     n = len(X)
     if k > n:
-        raise InputError(f"K = {k} exceeds the number of samples ({n})")
+        raise InputError(f"K = {k} exceeds the number of samples ({n}): lower {key}")
     from sklearn.cluster import KMeans, MiniBatchKMeans  # here: scikit-learn takes a second to import
 
     if method == "full":
