@@ -698,7 +698,7 @@ def test_a_failing_compiler_shows_why(copy, empty_cache, monkeypatch):
 
 def test_a_compiler_error_is_its_own_first_error_line(tmp_path, monkeypatch):
     from aerogs_cli.core.errors import CompilerError
-    from aerogs_cli.flight.build import compile_shared
+    from aerogs_cli.core.toolchain import compile_shared
 
     src = tmp_path / "broken.c"
     src.write_text("int f(void) { return undeclared_name; }\n")
