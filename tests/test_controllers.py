@@ -185,17 +185,22 @@ def test_export_takes_every_law_with_c_tables(plugin_laws, copy, tmp_path):
     from .helpers import invoke, one_line
 
     # in registration order (the built-ins as discovered, then the plugin)
-    assert set(exportable()) == {"scheduled", "hard-switch", "global", "blend-c"} and exportable()[-1] == "blend-c"
+    assert set(exportable()) == {"scheduled", "hard-switch", "global", "computed-torque", "blend-c"}
+    assert exportable()[-1] == "blend-c"
     res = invoke("export", "-c", CERTIFIED, "--artifacts", copy, "--controller", "blend-c", "--out", tmp_path / "c")
     assert res.exit_code == 0, res.output
     same = invoke("export", "-c", CERTIFIED, "--artifacts", copy, "--out", tmp_path / "s")
     assert same.exit_code == 0, same.output
     assert (tmp_path / "c" / "aerogs.c").read_bytes() == (tmp_path / "s" / "aerogs.c").read_bytes()
-    for name in ("py-ct", "computed-torque"):
+    for name in ("py-ct",):
         line = one_line(invoke("export", "-c", CERTIFIED, "--artifacts", copy, "--controller", name, "--out", tmp_path / name))
         assert line == (f"error: --controller: {name!r} cannot be exported (it has no C tables; "
                         f"one of {', '.join(exportable())})")  # fmt: skip
         assert not (tmp_path / name).exists()
+    # computed torque has no tables but C code: the model online (here the paper's generated M and N)
+    ct = invoke("export", "-c", CERTIFIED, "--artifacts", copy, "--controller", "computed-torque", "--out", tmp_path / "ct")
+    assert ct.exit_code == 0, ct.output
+    assert "AEROGS_LAW_COMPUTED_TORQUE" in (tmp_path / "ct" / "aerogs.c").read_text()
 
 
 def test_a_law_declares_python_among_known_engines():

@@ -308,9 +308,13 @@ def test_airframe_hook_gives_tables_rotors_and_refuses_what_the_c_law_cannot_fly
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(thrust_max=10.0), saturation=True, T=0.01, dt=0.002)
     with pytest.raises(InputError, match="one joint torque limit for all"):
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 1.0)), saturation=True, T=0.01, dt=0.002)
-    with pytest.raises(InputError, match="2 arm joints, this one has 1"):
+    with pytest.raises(InputError, match="neither arm joints nor locked"):
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[:1]), saturation=True, T=0.01,
                    dt=0.002)  # fmt: skip
+    armless = _UrdfAirframeStandIn()
+    armless.n = 4
+    with pytest.raises(InputError, match="at least one arm joint, this one has 0"):
+        law_tables(ComputedTorque(cfg.model, WN), armless, saturation=True, T=0.01, dt=0.002)
 
 
 def test_compiled_engine_flies_the_borinot_airframe_like_the_python_engine():

@@ -5,9 +5,10 @@ Pinocchio free-flyer model (rotor joints locked) to :func:`tables_from_pinocchio
 grasp frame as the payload frame and its arm joints mapped to ``q[4:]`` by name; its rotor
 table gives the allocation ``A`` (4 x r) and its minimum-norm inverse.
 
-The C law flies ``q = [z, phi, theta, psi, j1, j2]`` (two arm joints) and one thrust range
-and one joint-torque limit for all rotors and joints: an airframe outside that is refused
-with one line naming what differs (its Python engine flies it).
+The C law flies ``q = [z, phi, theta, psi, j_1 .. j_(n-4)]`` (any number of arm joints, a
+compile-time size) and one thrust range and one joint-torque limit for all rotors and
+joints: an airframe outside that is refused with one line naming what differs (its Python
+engine flies it).
 """
 
 from __future__ import annotations
@@ -75,10 +76,10 @@ def airframe_actuation(af) -> dict:
     Raises
     ------
     InputError
-        Not two arm joints, more than 8 rotors, or limits that differ between rotors or joints.
+        No arm joint, more than 8 rotors, or limits that differ between rotors or joints.
     """
-    if af.n != 6:
-        raise InputError(f"the compiled engine flies airframes with 2 arm joints, this one has {af.n - 4} "
+    if af.n < 5:
+        raise InputError(f"the compiled engine flies airframes with at least one arm joint, this one has {af.n - 4} "
                          "(set simulate.engine = \"python\")")  # fmt: skip
     rot = af.rotors
     if rot.count > 8:

@@ -8,7 +8,8 @@ ABI mode (``ffi.dlopen``): no Python headers are needed, and every call releases
 GIL, so scenarios run in parallel threads.
 
 The design tables are not compiled in: they are passed at run time as a struct of
-pointers (:mod:`.tables`), so one build serves every design.
+pointers (:mod:`.tables`), so one build serves every design of one size: the degrees of
+freedom ``n`` are a compile-time constant (``-DAEROGS_N``), one build per precision and n.
 """
 
 from __future__ import annotations
@@ -67,11 +68,14 @@ typedef struct {
     const REAL *key_box_low;
     const REAL *key_box_high;
     int n_rotors;
+    int law;
+    REAL ct_kp, ct_kd;
     const aerogs_model *model;
 } aerogs_design;
 
 size_t ag_state_size(void);
 size_t ag_real_size(void);
+int ag_dof(void);
 void ag_state_diagnostics(const void *st, long out[3]);
 void aerogs_reset(void *state);
 void ag_step_rows(const aerogs_design *d, void *states, int n, const REAL *q, const REAL *qd,
@@ -160,6 +164,8 @@ class Runtime:
         The cached shared library.
     state_size : int
         Bytes of one ``aerogs_state``.
+    n : int
+        Degrees of freedom of the states it steps (``AEROGS_N``).
     """
 
     ffi: object
@@ -167,14 +173,16 @@ class Runtime:
     precision: str
     path: Path
     state_size: int
+    n: int = 6
 
     @property
     def real(self) -> str:
         return "double" if self.precision == "double" else "float"
 
 
-def load_runtime(precision: str = "double", *, heap_max: int | None = None) -> Runtime:
-    """The runtime library for ``precision`` ("double" or "float"), built on first use.
+def load_runtime(precision: str = "double", *, heap_max: int | None = None, n: int = 6) -> Runtime:
+    """The runtime library for ``precision`` ("double" or "float") and ``n`` degrees of
+    freedom (4 base coordinates and n - 4 >= 1 arm joints), built on first use.
 
     ``heap_max`` overrides the frontier capacity of the samples lookup (tests use a tiny
     one to exercise the exhaustive scan).
@@ -186,23 +194,27 @@ def load_runtime(precision: str = "double", *, heap_max: int | None = None) -> R
     """
     if precision not in ("double", "float"):
         raise ValueError(f"unknown precision {precision!r}")
+    if not 5 <= int(n) <= 64:
+        raise ValueError(f"the runtime steps 5 to 64 degrees of freedom, not {n}")
     import cffi
 
     flags = ("-DAEROGS_FLOAT",) if precision == "float" else ()
     if heap_max is not None:
         flags += (f"-DAEROGS_HEAP_MAX={int(heap_max)}",)
+    if int(n) != 6:
+        flags += (f"-DAEROGS_N={int(n)}", f"-DAEROGS_NV_MAX={max(12, int(n))}")
     key = (precision, flags, os.environ.get("CC") or "cc", str(cache_dir()))
     with _LOCK:
         if key in _LOADED:
             return _LOADED[key]
-        path = cached_library(f"libaerogs-{precision}", [C_DIR / n for n in SOURCES], flags, build=[C_DIR / "runtime.c"])
+        path = cached_library(f"libaerogs-{precision}" + ("" if int(n) == 6 else f"-n{int(n)}"), [C_DIR / n for n in SOURCES], flags, build=[C_DIR / "runtime.c"])
         ffi = cffi.FFI()
         real = "double" if precision == "double" else "float"
         ffi.cdef((_RBD_CDEF + _DESIGN_CDEF).replace("REAL", real) + (_SIM_CDEF if precision == "double" else ""))
         lib = open_library(ffi, path)
-        if lib.ag_real_size() != ffi.sizeof(real):
-            raise CompilerError(f"{path} was built for another precision; delete it and retry")
-        rt = Runtime(ffi, lib, precision, path, int(lib.ag_state_size()))
+        if lib.ag_real_size() != ffi.sizeof(real) or lib.ag_dof() != int(n):
+            raise CompilerError(f"{path} was built for another precision or size; delete it and retry")
+        rt = Runtime(ffi, lib, precision, path, int(lib.ag_state_size()), int(n))
         _LOADED[key] = rt
         return rt
 

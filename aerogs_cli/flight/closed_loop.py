@@ -127,9 +127,9 @@ def simulate_compiled(
             "noise_q": inp.noise_q[b], "noise_qd": inp.noise_qd[b],
         }  # fmt: skip
         a = {name: np.ascontiguousarray(v, dtype=float) for name, v in arrays.items()}
-        logs = {name: np.zeros((n, 6)) for name in ("q", "qd", "u", "Q")}
+        logs = {name: np.zeros((n, tab.n)) for name in ("q", "qd", "u", "Q")}
         thrust, nb, w = np.zeros((n, tab.n_rotors)), np.zeros((n, k), np.int64), np.zeros((n, k))
-        sat, ct, x_end = np.zeros(n, np.uint8), np.zeros(n), np.zeros(12)
+        sat, ct, x_end = np.zeros(n, np.uint8), np.zeros(n), np.zeros(2 * tab.n)
         failed = ffi.new("int *")
         state = design.new_states(1)
         p = design.ptr
@@ -139,7 +139,7 @@ def simulate_compiled(
                             p(nb, "long long"), p(w), p(sat, "unsigned char"), p(ct), p(x_end), failed)  # fmt: skip
         if failed[0]:
             i = m - 1
-            err = np.abs(x_end[:6] - inp.q_des[b, i + 1])
+            err = np.abs(x_end[: tab.n] - inp.q_des[b, i + 1])
             return divergence(i, inp.dt_c, logs["q"][i], logs["qd"][i], err)
         return SimulationResult(
             t=inp.t, q=logs["q"], qd=logs["qd"], q_des=inp.q_des[b, :n], qd_des=inp.qd_des[b, :n], u=logs["u"],

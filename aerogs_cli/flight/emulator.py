@@ -33,7 +33,8 @@ from .target import FLASH_BASE, FLASH_SIZE, RAM_BASE, RAM_SIZE, TargetBuild
 
 __all__ = ["Emulator", "StepCount", "emulator_available", "N_INPUTS"]
 
-#: q, qd_measured, q_des, qd_des, qdd_des (6 each) and the declared payload (4).
+#: q, qd_measured, q_des, qd_des, qdd_des (6 each) and the declared payload (4), for the
+#: paper's n = 6 (a build's own count: :attr:`TargetBuild.n_inputs`).
 N_INPUTS = 34
 _TRAMPOLINE = 0x10000000
 _PAINT = 0xA5
@@ -58,13 +59,13 @@ class StepCount:
 
     Attributes
     ----------
-    commands : ndarray, shape (12 + k,)
-        Rotor thrusts (4, N), joint torques (2, N m), Q (6) and the blend weights (k).
+    commands : ndarray, shape (r + 2n - 4 + k,)
+        Rotor thrusts (r, N), joint torques (n - 4, N m), Q (n) and the blend weights (k).
     clusters : ndarray of int, shape (k,)
     instructions : int
         Executed inside ``aerogs_step``.
     lookup : int
-        Of those, inside ``aerogs_lookup``.
+        Of those, inside ``aerogs_lookup`` (0 for a law without one: computed torque).
     stack : int
         Bytes of stack used below the stack pointer at ``aerogs_step``'s entry.
     visited : int
@@ -123,12 +124,13 @@ class Emulator:
         self.uc = uc
         sym = build.symbols
         for name in ("ag_target_reset", "ag_target_step", "ag_target_in", "ag_target_cmd", "ag_target_cluster",
-                     "ag_target_diag", *_REGIONS):  # fmt: skip
+                     "ag_target_diag", "aerogs_step"):  # fmt: skip
             if name not in sym:
                 raise InternalError(f"{build.elf.name} has no symbol {name}")
         self._sym = sym
         self._real = "f" if build.precision == "float" else "d"
-        self._entries = {sym[n][0] & ~1: n for n in _REGIONS}
+        # (a law without a lookup has none: the linker dropped it)
+        self._entries = {sym[n][0] & ~1: n for n in _REGIONS if n in sym}
         self._lengths: dict = {}
         self._open: list = []
         self._count = 0
@@ -190,16 +192,17 @@ class Emulator:
         self._call("ag_target_reset")
 
     def step(self, inputs) -> StepCount:
-        """One ``aerogs_step`` on ``inputs`` (34,): q, qd_measured, q_des, qd_des, qdd_des, payload."""
+        """One ``aerogs_step`` on ``inputs`` (5n + 4,): q, qd_measured, q_des, qd_des, qdd_des, payload."""
         x = np.asarray(inputs, float).reshape(-1)
-        if x.size != N_INPUTS:
-            raise ValueError(f"a step takes {N_INPUTS} inputs, not {x.size}")
+        ni = self.build.n_inputs
+        if x.size != ni:
+            raise ValueError(f"a step takes {ni} inputs, not {x.size}")
         r = self._real
-        self.uc.mem_write(self._sym["ag_target_in"][0], struct.pack(f"<{N_INPUTS}{r}", *x))
+        self.uc.mem_write(self._sym["ag_target_in"][0], struct.pack(f"<{ni}{r}", *x))
         self._call("ag_target_step")
-        k = self.build.k
+        k, no = self.build.k, self.build.n_outputs
         size = struct.calcsize(r)
-        cmd = struct.unpack(f"<{12 + k}{r}", self.uc.mem_read(self._sym["ag_target_cmd"][0], (12 + k) * size))
+        cmd = struct.unpack(f"<{no}{r}", self.uc.mem_read(self._sym["ag_target_cmd"][0], no * size))
         cl = struct.unpack(f"<{k}i", self.uc.mem_read(self._sym["ag_target_cluster"][0], 4 * k))
         diag = struct.unpack("<3i", self.uc.mem_read(self._sym["ag_target_diag"][0], 12))
         return StepCount(np.array(cmd, float), np.array(cl, np.int64), self._region["aerogs_step"],

@@ -1,9 +1,12 @@
 """The ``example.c`` an export ships: three control steps at one state, printing rotor
-thrusts and joint torques (the tests compile and run it against the Python law)."""
+thrusts and joint torques (the tests compile and run it against the Python law).
+
+For n degrees of freedom other than the paper's 6, the state is :data:`EXAMPLE_INPUT`'s
+base part with arm joints j_i at the two joints' values in turn (:func:`example_input`)."""
 
 from __future__ import annotations
 
-__all__ = ["EXAMPLE_INPUT", "example_source"]
+__all__ = ["EXAMPLE_INPUT", "example_input", "example_source"]
 
 
 #: State, reference and payload the example steps with (also used by the tests).
@@ -16,6 +19,19 @@ EXAMPLE_INPUT = {
     "payload": [0.5, 0.4, 0.05, 0.05],
 }
 
+def example_input(n: int = 6) -> dict:
+    """:data:`EXAMPLE_INPUT` for ``n`` degrees of freedom (arrays of n; the payload as is)."""
+    if n == 6:
+        return dict(EXAMPLE_INPUT)
+    out = {}
+    for key, vals in EXAMPLE_INPUT.items():
+        if key == "payload":
+            out[key] = list(vals)
+        else:
+            out[key] = list(vals[:4]) + [vals[4 + (i % 2)] for i in range(n - 4)]
+    return out
+
+
 _EXAMPLE = """/* Example: three control steps at one state; prints rotor thrusts and joint torques.
  * Build: cc -std=c99 -O2 example.c aerogs.c -lm   (add -DAEROGS_FLOAT for float) */
 #include <stdio.h>
@@ -26,11 +42,11 @@ static aerogs_state state; /* one per vehicle; static storage starts zeroed */
 
 int main(void)
 {
-    const aerogs_real q[6] = {Q};
-    const aerogs_real qd[6] = {QD};
-    const aerogs_real q_des[6] = {Q_DES};
-    const aerogs_real qd_des[6] = {QD_DES};
-    const aerogs_real qdd_des[6] = {QDD_DES};
+    const aerogs_real q[AEROGS_N] = {Q};
+    const aerogs_real qd[AEROGS_N] = {QD};
+    const aerogs_real q_des[AEROGS_N] = {Q_DES};
+    const aerogs_real qd_des[AEROGS_N] = {QD_DES};
+    const aerogs_real qdd_des[AEROGS_N] = {QDD_DES};
     const aerogs_real payload[4] = {PAYLOAD}; /* declared m_p [kg], a, b, c [m] */
     aerogs_output out;
     int step, i;
@@ -41,7 +57,11 @@ int main(void)
         for (i = 0; i < 4; ++i) {
             printf(" %.17g", (double)out.thrust[i]);
         }
-        printf(" joint_torque %.17g %.17g clusters", (double)out.joint_torque[0], (double)out.joint_torque[1]);
+        printf(" joint_torque");
+        for (i = 0; i < AEROGS_JOINTS; ++i) {
+            printf(" %.17g", (double)out.joint_torque[i]);
+        }
+        printf(" clusters");
         for (i = 0; i < aerogs_default_design.k; ++i) {
             printf(" %d:%.4f", out.cluster[i], (double)out.weight[i]);
         }
@@ -52,10 +72,10 @@ int main(void)
 """
 
 
-def example_source(n_rotors: int = 4) -> str:
-    """The text of ``example.c`` (three control steps at :data:`EXAMPLE_INPUT`, printing
-    ``n_rotors`` thrusts)."""
+def example_source(n_rotors: int = 4, n: int = 6) -> str:
+    """The text of ``example.c`` (three control steps at :func:`example_input` of ``n``,
+    printing ``n_rotors`` thrusts)."""
     text = _EXAMPLE.replace("for (i = 0; i < 4; ++i)", f"for (i = 0; i < {n_rotors}; ++i)")
-    for key, vals in EXAMPLE_INPUT.items():
+    for key, vals in example_input(n).items():
         text = text.replace("{" + key.upper() + "}", "{" + ", ".join(repr(float(v)) for v in vals) + "}")
     return text

@@ -3,11 +3,13 @@
 The folder holds
 
 ``aerogs.h``
-    the API (types, one call per control step ``aerogs_step``) with capacities sized
-    for this design;
+    the API (types, one call per control step ``aerogs_step``) with the size
+    (``AEROGS_N`` degrees of freedom) and capacities of this design;
 ``aerogs.c``
-    the law (the same source the simulator's C engine runs), the generated gravity
-    term, and every table as ``const`` data with the design instance
+    the law (the same source the simulator's C engine runs: the scheduled blend, or
+    exact computed torque), the model terms it needs online (the paper airframe's
+    generated expressions, or the rigid-body algorithms over the airframe's model
+    tables), and every table as ``const`` data with the design instance
     ``aerogs_default_design``;
 ``example.c``
     a hover step, printing the rotor thrusts and joint torques;
@@ -28,7 +30,7 @@ import numpy as np
 
 from .._version import __version__
 from .build import C_DIR
-from .example import EXAMPLE_INPUT, example_source  # noqa: F401  (EXAMPLE_INPUT: the tests step with it)
+from .example import EXAMPLE_INPUT, example_input, example_source  # noqa: F401  (the tests step with them)
 from .model_tables import render_c
 from .tables import LawTables
 
@@ -83,8 +85,11 @@ class ExportResult:
 
 
 def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
-    """(C name, array, kind) of every table; kind is real, int or byte."""
+    """(C name, array, kind) of every table; kind is real, int or byte (computed torque
+    has none: its model is the airframe's tables or the generated expressions)."""
     lk = t.lookup
+    if lk is None:
+        return []
     sizes = lk.group_size
     dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
     offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
@@ -126,8 +131,9 @@ def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
 
 def _capacities(t: LawTables, heap: int) -> dict:
     lk = t.lookup
-    samples = lk.mode != "centroids"
+    samples = lk is not None and lk.mode != "centroids"
     caps = {
+        "AEROGS_N": t.n,
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
         "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 1,
@@ -136,9 +142,13 @@ def _capacities(t: LawTables, heap: int) -> dict:
     }
     if t.n_rotors != 4:
         caps["AEROGS_ROTORS_MAX"] = t.n_rotors
-    if t.model is not None:  # gravity by RNEA over the airframe's model tables
+    if t.model is not None:  # gravity (and computed torque's M, N) over the airframe's model tables
         caps["AEROGS_WITH_RBD"] = 1
         caps["AEROGS_NV_MAX"] = t.model.n
+    if t.kind == "computed-torque":
+        caps["AEROGS_WITH_COMPUTED_TORQUE"] = 1
+        if t.model is None:  # the paper airframe's generated M and N
+            caps["AEROGS_WITH_MASS_BIAS"] = 1
     return caps
 
 
@@ -152,14 +162,14 @@ def _state_bytes(caps: dict) -> dict:
         ffi.cdef(f"""
         typedef struct {{ {real} key; unsigned short rank[{caps['AEROGS_GROUPS_MAX']}]; }} node;
         typedef struct {{
-            {real} qd_filtered[6]; int started;
+            {real} qd_filtered[{caps['AEROGS_N']}]; int started;
             {real} value_dist[{caps['AEROGS_VALUES_MAX']}];
             unsigned short value_heap[{caps['AEROGS_VALUES_MAX']}];
             unsigned short value_order[{caps['AEROGS_VALUES_MAX']}];
             int heap_n[{caps['AEROGS_GROUPS_MAX']}]; int order_n[{caps['AEROGS_GROUPS_MAX']}];
             int merge_key[{caps['AEROGS_GROUPS_MAX']}];
             int merge_lo[{caps['AEROGS_GROUPS_MAX']}]; int merge_hi[{caps['AEROGS_GROUPS_MAX']}];
-            int group_cached[{caps['AEROGS_GROUPS_MAX']}]; {real} group_key[16];
+            int group_cached[{caps['AEROGS_GROUPS_MAX']}]; {real} group_key[{2 * caps['AEROGS_N'] + 4}];
             node frontier[{caps['AEROGS_HEAP_MAX']}];
             {real} cluster_dist[{caps['AEROGS_CLUSTERS_MAX']}];
             long visited; long visited_max; long exhaustive;
@@ -192,9 +202,9 @@ def _header(t: LawTables, caps: dict, meta: dict) -> str:
     api = """
 /* The exported design, and one control step with it. */
 extern const aerogs_design aerogs_default_design;
-void aerogs_step(aerogs_state *state, const aerogs_real q[6], const aerogs_real qd_measured[6],
-                 const aerogs_real q_des[6], const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
-                 const aerogs_real payload[4], aerogs_output *out);
+void aerogs_step(aerogs_state *state, const aerogs_real q[AEROGS_N], const aerogs_real qd_measured[AEROGS_N],
+                 const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                 const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out);
 
 #endif /* AEROGS_H */
 """
@@ -220,9 +230,10 @@ _MATH_INCLUDE = '#include "aerogs_math.h"\n'
 
 def _source(t: LawTables, bt=None) -> str:
     law = (C_DIR / "aerogs_law.c").read_text()
-    dyn = (C_DIR / "dynamics.inc").read_text()
-    # the flight law needs the gravity term only (M and N are behind AEROGS_WITH_MASS_BIAS)
-    dyn = re.sub(r"#ifdef AEROGS_WITH_MASS_BIAS.*?#endif /\* AEROGS_WITH_MASS_BIAS \*/\n", "", dyn, flags=re.S)
+    dyn = (C_DIR / "dynamics.inc").read_text() if t.n == 6 else ""  # the paper airframe's expressions
+    if t.kind != "computed-torque":
+        # the blended law needs the gravity term only (M and N are behind AEROGS_WITH_MASS_BIAS)
+        dyn = re.sub(r"#ifdef AEROGS_WITH_MASS_BIAS.*?#endif /\* AEROGS_WITH_MASS_BIAS \*/\n", "", dyn, flags=re.S)
     law = law.replace('#include "dynamics.inc"\n', dyn)
     law = law.replace('#include "lookup_bounded.inc"\n', (C_DIR / "lookup_bounded.inc").read_text())
     if t.model is not None:  # the rigid-body algorithms, inlined where the law includes them
@@ -240,22 +251,23 @@ def _source(t: LawTables, bt=None) -> str:
     def reals(x):
         return "{" + ", ".join(repr(float(v)) for v in np.ravel(x)) + "}"
 
-    samples = lk.mode != "centroids"
-    fields = {
-        "n_clusters": t.n_clusters, "k": t.k, "gravity_online": int(t.gravity_online),
-        "M_hat": "ag_M_hat", "N_hat": "ag_N_hat", "Kp": "ag_Kp", "Kd": "ag_Kd", "packed": int(t.symmetric),
-        "eps": repr(lk.eps),
-        "n_key": len(lk.key_source), "key_source": "ag_key_source", "key_low": "ag_key_low",
-        "key_span": "ag_key_span", "key_weight": "ag_key_weight",
-        "lookup": ("AEROGS_LOOKUP_BOUNDED" if bt is not None else "AEROGS_LOOKUP_SAMPLES") if samples
-        else "AEROGS_LOOKUP_CENTROIDS",
-        "centroids": "0" if samples else "ag_centroids",
-        "n_groups": len(lk.group_values) if samples else 0,
-    }  # fmt: skip
-    for name in ("group_size", "group_dims", "group_offset", "group_stride", "key_group", "key_column",
-                 "group_values", "labels"):  # fmt: skip
-        fields[name] = f"ag_{name}" if samples else "0"
-    fields["label_bits"] = lk.label_bits
+    fields = {"n_clusters": t.n_clusters, "k": t.k, "gravity_online": int(t.gravity_online)}
+    if lk is not None:
+        samples = lk.mode != "centroids"
+        fields.update({
+            "M_hat": "ag_M_hat", "N_hat": "ag_N_hat", "Kp": "ag_Kp", "Kd": "ag_Kd", "packed": int(t.symmetric),
+            "eps": repr(lk.eps),
+            "n_key": len(lk.key_source), "key_source": "ag_key_source", "key_low": "ag_key_low",
+            "key_span": "ag_key_span", "key_weight": "ag_key_weight",
+            "lookup": ("AEROGS_LOOKUP_BOUNDED" if bt is not None else "AEROGS_LOOKUP_SAMPLES") if samples
+            else "AEROGS_LOOKUP_CENTROIDS",
+            "centroids": "0" if samples else "ag_centroids",
+            "n_groups": len(lk.group_values) if samples else 0,
+        })  # fmt: skip
+        for name in ("group_size", "group_dims", "group_offset", "group_stride", "key_group", "key_column",
+                     "group_values", "labels"):  # fmt: skip
+            fields[name] = f"ag_{name}" if samples else "0"
+        fields["label_bits"] = lk.label_bits
     fields.update({
         "params": reals(np.r_[t.params, np.zeros(4)]), "alloc": reals(t.alloc), "alloc_inv": reals(t.alloc_inv),
         "thrust_min": repr(t.thrust_min), "thrust_max": repr(t.thrust_max),
@@ -266,14 +278,16 @@ def _source(t: LawTables, bt=None) -> str:
         fields[name] = f"ag_{name}" if bt is not None else "0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
+    if t.kind == "computed-torque":
+        fields.update(law="AEROGS_LAW_COMPUTED_TORQUE", ct_kp=repr(t.ct_gains[0]), ct_kd=repr(t.ct_gains[1]))
     if t.model is not None:
         fields["model"] = "&ag_airframe"
     init = ",\n    ".join(f".{k} = {v}" for k, v in fields.items())
     parts.append(f"\nconst aerogs_design aerogs_default_design = {{\n    {init}\n}};\n")
     parts.append("""
-void aerogs_step(aerogs_state *state, const aerogs_real q[6], const aerogs_real qd_measured[6],
-                 const aerogs_real q_des[6], const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
-                 const aerogs_real payload[4], aerogs_output *out)
+void aerogs_step(aerogs_state *state, const aerogs_real q[AEROGS_N], const aerogs_real qd_measured[AEROGS_N],
+                 const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                 const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
 {
     aerogs_step_design(&aerogs_default_design, state, q, qd_measured, q_des, qd_des, qdd_des, payload, out);
 }
@@ -283,33 +297,38 @@ void aerogs_step(aerogs_state *state, const aerogs_real q[6], const aerogs_real 
 
 def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None) -> str:
     lk = t.lookup
+    n = t.n
+    S = 2 * n
 
     def lst(a):
         return np.asarray(a).tolist()
 
+    joints = ["eps1", "eps2"] if n == 6 else [f"j{i + 1}" for i in range(n - 4)]
+    q_names = ["z", "phi", "theta", "psi", *joints]
     doc = {
         "schema": "aerogs-law-tables",
         "schema_version": EXPORT_SCHEMA,
         "aerogs_version": __version__,
         "meta": meta,
+        "n": n,
         "conventions": {
-            "q": ["z", "phi", "theta", "psi", "eps1", "eps2"], "units": "SI (m, rad, kg, N, N m, s)",
-            "schedule": ["eps1", "eps2", "z_dot", "phi_dot", "theta_dot", "psi_dot", "eps1_dot", "eps2_dot",
-                         "m_p", "a", "b", "c"],
-            "key_sources": "0-11 schedule, 12-14 payload central inertia m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12, "
-                           "15-18 sqrt of m_p and of those inertias",
-            "packed": "M_hat, Kp, Kd: if packed, each row holds the 21 upper-triangle entries (i <= j, row by row)",
-            "law": "Q = sum_i w_i [M_hat_i qdd_des + Kd_i (qd_des - qd_f) + Kp_i (q_des - q) + N_hat_i] + G(q, payload)",
+            "q": q_names, "units": "SI (m, rad, kg, N, N m, s)",
+            "schedule": [*joints, *(f"{x}_dot" for x in q_names), "m_p", "a", "b", "c"],
+            "key_sources": f"0-{S - 1} schedule, {S}-{S + 2} payload central inertia m(b^2+c^2)/12, m(a^2+c^2)/12, "
+                           f"m(a^2+b^2)/12, {S + 3}-{S + 6} sqrt of m_p and of those inertias",
+            "packed": f"M_hat, Kp, Kd: if packed, each row holds the {n * (n + 1) // 2} upper-triangle entries "
+                      "(i <= j, row by row)",
+            "law": "Q = sum_i w_i [M_hat_i qdd_des + Kd_i (qd_des - qd_f) + Kp_i (q_des - q) + N_hat_i] + G(q, payload)"
+                   if t.kind == "scheduled" else
+                   "Q = M(q) (qdd_des + kd (qd_des - qd_f) + kp (q_des - q)) + N(q, qd_f), declared payload",
             "weights": "w_i = 1 / (D_i + eps), normalised to sum 1",
             "filter": "qd_f += alpha (qd_measured - qd_f), started at the first measurement",
             "arrays": "row-major",
         },  # fmt: skip
-        "n_clusters": t.n_clusters, "k": t.k, "gravity_online": t.gravity_online, "eps": lk.eps,
-        "lookup": lk.mode, "n_samples": lk.n_samples,
+        "law": t.kind,
+        "n_clusters": t.n_clusters, "k": t.k, "gravity_online": t.gravity_online,
         "packed": t.symmetric,
         "M_hat": lst(t.packed("M_hat")), "N_hat": lst(t.N_hat), "Kp": lst(t.packed("Kp")), "Kd": lst(t.packed("Kd")),
-        "key": {"source": lst(lk.key_source), "low": lst(lk.key_low), "span": lst(lk.key_span),
-                "weight": lst(lk.key_weight)},
         "model": {"params_names": ["m_uav", "Ix", "Iy", "Iz", "r0x", "r0y", "r0z", "L1", "m1", "L2", "m2", "g"],
                   "params": lst(t.params)},
         "actuation": {"alloc": lst(t.alloc), "alloc_inv": lst(t.alloc_inv), "thrust_min": t.thrust_min,
@@ -318,8 +337,15 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
         "capacities": caps,
         "table_bytes": {s.name: {"double": s.bytes_double, "float": s.bytes_float} for s in sizes},
     }  # fmt: skip
+    if t.kind == "computed-torque":
+        doc["computed_torque"] = {"kp": t.ct_gains[0], "kd": t.ct_gains[1]}
     if t.model is not None:  # the C layout of aerogs_model (inertia about each joint origin)
         doc["model_tables"] = {k: lst(v) for k, v in t.model.flat().items()} | {"names": list(t.model.names)}
+    if lk is None:
+        return json.dumps(doc, separators=(",", ":")) + "\n"
+    doc.update({"eps": lk.eps, "lookup": lk.mode, "n_samples": lk.n_samples,
+                "key": {"source": lst(lk.key_source), "low": lst(lk.key_low), "span": lst(lk.key_span),
+                        "weight": lst(lk.key_weight)}})  # fmt: skip
     if lk.mode == "centroids":
         doc["centroids"] = lst(lk.centroids)
     else:
@@ -340,12 +366,12 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
 
 def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap: int = DEFAULT_HEAP,
                   lookup: str = "bounded") -> ExportResult:
-    """Write the flight-code folder of a scheduled law, atomically.
+    """Write the flight-code folder of a law, atomically.
 
     Parameters
     ----------
     t : LawTables
-        A scheduled law (``kind == "scheduled"``).
+        A scheduled law, or computed torque (no tables; M and N online from the model).
     folder : Path
         Replaced as a whole (:func:`aerogs_cli.artifacts.folder.write_folder`): a failure
         leaves the previous folder as it was, never a mix of old and new files.
@@ -366,24 +392,26 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     """
     from ..artifacts.folder import write_folder
 
-    if t.kind != "scheduled":
-        raise ValueError("only a scheduled law is exported")
+    if t.kind not in ("scheduled", "computed-torque"):
+        raise ValueError(f"no flight code for a {t.kind!r} law")
     if lookup not in ("bounded", "best-first"):
         raise ValueError(f"unknown export lookup {lookup!r}")
+    if t.n != 6 and t.model is None:
+        raise ValueError(f"n = {t.n}: the flight code needs the airframe's model tables")
     bt = None
-    if lookup == "bounded" and t.lookup.mode != "centroids" and t.lookup.bounded_supported:
+    if lookup == "bounded" and t.lookup is not None and t.lookup.mode != "centroids" and t.lookup.bounded_supported:
         from .bounded import bounded_tables
 
         bt = bounded_tables(t.lookup)
     meta = dict(meta or {})
-    if t.lookup.mode != "centroids":
+    if t.lookup is not None and t.lookup.mode != "centroids":
         meta["samples_search"] = "bounded" if bt is not None else "best-first"
     caps = _capacities(t, heap)
     sizes = table_sizes(t, bt)
     files = {
         "aerogs.h": lambda: _header(t, caps, meta),
         "aerogs.c": lambda: _source(t, bt),
-        "example.c": lambda: example_source(t.n_rotors),
+        "example.c": lambda: example_source(t.n_rotors, t.n),
         "aerogs_tables.json": lambda: _json(t, caps, meta, sizes, bt),
     }
     paths = write_folder(folder, files)

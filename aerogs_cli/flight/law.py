@@ -27,8 +27,10 @@ class CDesign:
     Parameters
     ----------
     tables : LawTables
+        A scheduled law, or computed torque (``law = AEROGS_LAW_COMPUTED_TORQUE``, its
+        gains; the C step then runs it).
     runtime : Runtime, optional
-        Default: the double-precision runtime.
+        Default: the double-precision runtime of the tables' size n.
     bounded : bool
         Search the samples with the bounded lookup (``lookup_bounded.inc``, what the
         export flies) instead of the best-first one (the simulator's engine); same
@@ -37,13 +39,23 @@ class CDesign:
     Raises
     ------
     ValueError
-        ``bounded`` for a lookup the bounded search does not cover.
+        ``bounded`` for a lookup the bounded search does not cover, or a runtime of
+        another size than the tables'.
+    InputError
+        An airframe other than the paper's (n != 6) without model tables.
     """
 
     def __init__(self, tables: LawTables, runtime: Runtime | None = None, *, bounded: bool = False):
+        from ..core.errors import InputError
+
         self.tables = tables
-        self.runtime = runtime or load_runtime("double")
+        self.runtime = runtime or load_runtime("double", n=tables.n)
         rt = self.runtime
+        if rt.n != tables.n:
+            raise ValueError(f"a runtime of n = {rt.n} cannot fly tables of n = {tables.n}")
+        if tables.n != 6 and tables.model is None:
+            raise InputError(f"n = {tables.n}: the C law needs the airframe's model tables (generated dynamics: "
+                             "the paper airframe only)")  # fmt: skip
         ffi = rt.ffi
         dt = np.float64 if rt.precision == "double" else np.float32
         self.dtype = dt
@@ -97,8 +109,6 @@ class CDesign:
         for i, v in enumerate(t.params):
             s.params[i] = float(v)
         if t.n_rotors > 8:
-            from ..core.errors import InputError
-
             raise InputError(f"the compiled law flies at most 8 rotors, this airframe has {t.n_rotors}")
         for i, (a, b) in enumerate(zip(np.ravel(t.alloc), np.ravel(t.alloc_inv))):
             s.alloc[i] = float(a)
@@ -107,6 +117,8 @@ class CDesign:
         s.thrust_min, s.thrust_max, s.joint_torque_max = t.thrust_min, t.thrust_max, t.joint_torque_max
         s.saturation = int(t.saturation)
         s.alpha = t.alpha
+        s.law = 1 if t.kind == "computed-torque" else 0
+        s.ct_kp, s.ct_kd = t.ct_gains
         self.model = None
         if t.model is not None:
             from .rbd import CModel
@@ -137,8 +149,8 @@ class _Stepper:
         d = self.design
         dt = d.dtype
         q, qd, q_des, qd_des, qdd_des, payload = _rows(dt, q, qd, q_des, qd_des, qdd_des, payload)
-        n, k = len(q), d.tables.k
-        thrust, u, Q = np.zeros((n, d.tables.n_rotors), dt), np.zeros((n, 6), dt), np.zeros((n, 6), dt)
+        n, k, nq = len(q), d.tables.k, d.tables.n
+        thrust, u, Q = np.zeros((n, d.tables.n_rotors), dt), np.zeros((n, nq), dt), np.zeros((n, nq), dt)
         cl, w, sat = np.zeros((n, k), np.int64), np.zeros((n, k), dt), np.zeros(n, np.uint8)
         p = d.ptr
         d.runtime.lib.ag_step_rows(d.struct, states, n, p(q), p(qd), p(q_des), p(qd_des), p(qdd_des), p(payload),
@@ -164,7 +176,7 @@ class CompiledLaw(_Stepper):
         return self.design.tables.k
 
     def batch(self, q, qd, q_des, qd_des, qdd_des, payload) -> Command:
-        """Q (B, 6) for B states (arrays (B, 6), payload (B, 4)), in float64."""
+        """Q (B, n) for B states (arrays (B, n), payload (B, 4)), in float64."""
         _, _, Q, cl, w, _ = self._call(self._work, q, qd, q_des, qd_des, qdd_des, payload, True)
         return Command(Q=Q.astype(float), clusters=cl, weights=w.astype(float))
 
@@ -191,7 +203,7 @@ class CFlightController(_Stepper):
         self._n = 0
 
     def step_batch(self, q, qd, q_des, qd_des, qdd_des, payload, rows=None) -> Step:
-        """One step for B vehicles (arrays (B, 6), payload (B, 4)); ``rows`` as FlightController."""
+        """One step for B vehicles (arrays (B, n), payload (B, 4)); ``rows`` as FlightController."""
         q = np.atleast_2d(q)
         if self._states is None:
             self._n = len(q)
@@ -205,10 +217,10 @@ class CFlightController(_Stepper):
             outs.append(self._call(st, q[b], qd[b], q_des[b], qd_des[b], qdd_des[b], payload[b], False))
         thrust, u, Q, cl, w, sat = (np.concatenate([o[i] for o in outs]) for i in range(6))
         f = float
-        return Step(thrust.astype(f), u[:, 4:6].astype(f), u.astype(f), Q.astype(f), cl, w.astype(f), sat)
+        return Step(thrust.astype(f), u[:, 4:].astype(f), u.astype(f), Q.astype(f), cl, w.astype(f), sat)
 
     def step(self, q, qd, q_des, qd_des, qdd_des, payload) -> Step:
-        """One step of one vehicle: arrays (6,), payload (4,)."""
+        """One step of one vehicle: arrays (n,), payload (4,)."""
         s = self.step_batch(*(np.asarray(a, float)[None] for a in (q, qd, q_des, qd_des, qdd_des, payload)))
         return Step(s.rotor_thrusts[0], s.joint_torques[0], s.u[0], s.Q[0], s.clusters[0], s.weights[0],
                     bool(s.saturated[0]))  # fmt: skip

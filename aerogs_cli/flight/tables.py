@@ -27,12 +27,12 @@ class LawTables:
     Attributes
     ----------
     kind : {"scheduled", "computed-torque"}
-    M_hat, Kp, Kd : ndarray, shape (K, 6, 6)
-        Nominal inertia and q-space gain matrices.
+    M_hat, Kp, Kd : ndarray, shape (K, n, n)
+        Nominal inertia and q-space gain matrices (n degrees of freedom, :attr:`n`).
     symmetric : bool
         All three are symmetric (to 1e-14 relative): the C tables then hold their upper
-        triangles (21 of 36 entries).
-    N_hat : ndarray, shape (K, 6)
+        triangles (n(n+1)/2 of n^2 entries).
+    N_hat : ndarray, shape (K, n)
     gravity_online : bool
     lookup : LookupTables or None
     params : ndarray, shape (12,)
@@ -77,13 +77,19 @@ class LawTables:
                    for m in mats)  # fmt: skip
 
     def packed(self, name: str) -> np.ndarray:
-        """``M_hat``, ``Kp`` or ``Kd`` as the C tables hold it: (K, 21) upper triangles if
-        :attr:`symmetric`, else (K, 36)."""
+        """``M_hat``, ``Kp`` or ``Kd`` as the C tables hold it: (K, n(n+1)/2) upper
+        triangles if :attr:`symmetric`, else (K, n^2)."""
         m = np.asarray(getattr(self, name))
+        n = self.n
         if self.symmetric:
-            iu = np.triu_indices(6)
+            iu = np.triu_indices(n)
             return m[:, iu[0], iu[1]]
-        return m.reshape(len(m), 36)
+        return m.reshape(len(m), n * n)
+
+    @property
+    def n(self) -> int:
+        """Degrees of freedom (``M_hat`` is K x n x n; the C law's ``AEROGS_N``)."""
+        return int(np.shape(self.M_hat)[1])
 
     @property
     def n_rotors(self) -> int:
@@ -146,7 +152,8 @@ def law_tables(controller, model: ModelConfig, *, saturation: bool, T: float, dt
                       thrust_max=float(model.thrust_max), joint_torque_max=float(model.joint_torque_max),
                       saturation=bool(saturation), alpha=filter_alpha(T, dt), model=model_tables)  # fmt: skip
     if isinstance(controller, ComputedTorque):
-        z3, z2 = np.zeros((0, 6, 6)), np.zeros((0, 6))
+        n = tables.n if kind is not None and kind != "paper" else 6
+        z3, z2 = np.zeros((0, n, n)), np.zeros((0, n))
         return LawTables(kind="computed-torque", M_hat=z3, N_hat=z2, Kp=z3, Kd=z3, gravity_online=False, lookup=None,
                          ct_gains=(float(controller.kp), float(controller.kd)), **common)  # fmt: skip
     if not isinstance(controller, ScheduledController):

@@ -57,14 +57,16 @@ SECTIONS {{
 }}
 """
 
-#: Inputs in one array (q, qd_measured, q_des, qd_des, qdd_des: 6 each, payload: 4);
-#: outputs copied after the step (thrusts 4, joint torques 2, Q 6, weights k) and the
+#: Inputs in one array (q, qd_measured, q_des, qd_des, qdd_des: n each, payload: 4);
+#: outputs copied after the step (thrusts r, joint torques n - 4, Q n, weights k) and the
 #: clusters.  The emulator counts the instructions inside aerogs_step only.
 _HARNESS = """/* aerogs target harness: static buffers and two entry points (generated). */
 #include "aerogs.h"
 
-aerogs_real ag_target_in[34];
-aerogs_real ag_target_cmd[12 + AEROGS_K_MAX];
+#define AG_TARGET_ROTORS (aerogs_default_design.n_rotors > 0 ? aerogs_default_design.n_rotors : 4)
+
+aerogs_real ag_target_in[5 * AEROGS_N + 4];
+aerogs_real ag_target_cmd[AEROGS_ROTORS_MAX + AEROGS_JOINTS + AEROGS_N + AEROGS_K_MAX];
 int ag_target_cluster[AEROGS_K_MAX];
 long ag_target_diag[3];
 static aerogs_state ag_target_state;
@@ -83,19 +85,21 @@ void ag_target_reset(void)
 void ag_target_step(void)
 {
     const aerogs_real *in = ag_target_in;
+    const int r = AG_TARGET_ROTORS;
     int i;
-    aerogs_step(&ag_target_state, in, in + 6, in + 12, in + 18, in + 24, in + 30, &ag_target_out);
-    for (i = 0; i < 4; ++i) {
+    aerogs_step(&ag_target_state, in, in + AEROGS_N, in + 2 * AEROGS_N, in + 3 * AEROGS_N, in + 4 * AEROGS_N,
+                in + 5 * AEROGS_N, &ag_target_out);
+    for (i = 0; i < r; ++i) {
         ag_target_cmd[i] = ag_target_out.thrust[i];
     }
-    for (i = 0; i < 2; ++i) {
-        ag_target_cmd[4 + i] = ag_target_out.joint_torque[i];
+    for (i = 0; i < AEROGS_JOINTS; ++i) {
+        ag_target_cmd[r + i] = ag_target_out.joint_torque[i];
     }
-    for (i = 0; i < 6; ++i) {
-        ag_target_cmd[6 + i] = ag_target_out.Q[i];
+    for (i = 0; i < AEROGS_N; ++i) {
+        ag_target_cmd[r + AEROGS_JOINTS + i] = ag_target_out.Q[i];
     }
     for (i = 0; i < aerogs_default_design.k; ++i) {
-        ag_target_cmd[12 + i] = ag_target_out.weight[i];
+        ag_target_cmd[r + AEROGS_JOINTS + AEROGS_N + i] = ag_target_out.weight[i];
         ag_target_cluster[i] = ag_target_out.cluster[i];
     }
     ag_target_diag[0] = ag_target_state.visited;
@@ -126,7 +130,9 @@ class TargetBuild:
     tables_bytes : int
         Bytes of the design's const tables (``ag_*`` objects in .rodata).
     k : int
-        Clusters blended (outputs of a step).
+        Clusters blended (outputs of a step; 0 for computed torque).
+    n, n_rotors : int
+        Degrees of freedom and rotors of the design (the step's inputs and commands).
     """
 
     precision: str
@@ -141,6 +147,23 @@ class TargetBuild:
     k: int
     symbols: dict = field(default_factory=dict)
     defines: tuple = ()
+    n: int = 6
+    n_rotors: int = 4
+
+    @property
+    def n_inputs(self) -> int:
+        """Inputs of one step: q, qd_measured, q_des, qd_des, qdd_des (n each), the payload (4)."""
+        return 5 * self.n + 4
+
+    @property
+    def n_commands(self) -> int:
+        """Rotor thrusts and joint torques: the leading entries of a step's outputs."""
+        return self.n_rotors + self.n - 4
+
+    @property
+    def n_outputs(self) -> int:
+        """Outputs of one step: thrusts, joint torques, Q (n), the blend weights (k)."""
+        return self.n_commands + self.n + self.k
 
     @property
     def flash(self) -> int:
@@ -230,9 +253,9 @@ def build_target(export_folder: Path, out: Path, precision: str = "float", *, de
     frames.update({k: v for k, v in su.items() if k in frames})
     static, path = _worst_stack("aerogs_step", frames, calls)
     sections, symbols, tables = _elf_layout(elf)
-    k = _design_k(export_folder)
+    k, n, rotors = _design_sizes(export_folder)
     return TargetBuild(precision, elf, map_file, frames, calls, static, path, sections, tables, k, symbols,
-                       tuple(defines))
+                       tuple(defines), n, rotors)
 
 
 def _stack_usage(out: Path, stem: str) -> dict:
@@ -343,6 +366,19 @@ def _elf_layout(elf: Path) -> tuple[dict, dict, int]:
     return sections, symbols, tables
 
 
-def _design_k(export_folder: Path) -> int:
-    m = re.search(r"\.k = (\d+),", (Path(export_folder) / "aerogs.c").read_text()[-20000:])
-    return int(m.group(1)) if m else 1
+def _design_sizes(export_folder: Path) -> tuple[int, int, int]:
+    """(k, n, rotors) of an export, from its ``aerogs_tables.json``.
+
+    Raises
+    ------
+    CompilerError
+        The folder's JSON is missing or unreadable (not an export).
+    """
+    import json
+
+    path = Path(export_folder) / "aerogs_tables.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        return int(doc["k"]), int(doc.get("n", 6)), len(doc["actuation"]["alloc"][0])
+    except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
+        raise CompilerError(f"{path} is not an export's table file ({exc}); run aerogs export first") from None

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..core.errors import CheckFailed
 from .build import cache_dir, compile_shared
-from .emulator import N_INPUTS, Emulator
+from .emulator import Emulator
 from .target import TargetBuild, harness_source
 
 __all__ = ["TOLERANCE", "HostBuild", "TargetRun", "run_states", "flight_states", "random_states", "check_target"]
@@ -44,7 +44,7 @@ class HostBuild:
         Clusters blended.
     """
 
-    def __init__(self, export_folder: Path, precision: str, k: int, defines: tuple = ()):
+    def __init__(self, export_folder: Path, precision: str, k: int, defines: tuple = (), *, n_outputs: int | None = None):
         import hashlib
 
         import cffi
@@ -68,18 +68,19 @@ class HostBuild:
                      int *ag_target_clusters(void); long *ag_target_diagnostics(void);""")
         self.lib = ffi.dlopen(str(out))
         self.ffi, self.k, self.dtype = ffi, k, (np.float32 if precision == "float" else np.float64)
+        self.n_outputs = 12 + k if n_outputs is None else int(n_outputs)
 
     def reset(self) -> None:
         self.lib.ag_target_reset()
 
     def step(self, inputs) -> tuple[np.ndarray, np.ndarray]:
-        """(commands (12 + k,), clusters (k,)) of one step on ``inputs`` (34,)."""
+        """(commands (r + 2n - 4 + k,), clusters (k,)) of one step on ``inputs`` (5n + 4,)."""
         buf = self.lib.ag_target_inputs()
         for i, v in enumerate(np.asarray(inputs, self.dtype).reshape(-1)):
             buf[i] = float(v)
         self.lib.ag_target_step()
         cmd, cl = self.lib.ag_target_commands(), self.lib.ag_target_clusters()
-        return np.array([cmd[i] for i in range(12 + self.k)], float), np.array([cl[i] for i in range(self.k)])
+        return np.array([cmd[i] for i in range(self.n_outputs)], float), np.array([cl[i] for i in range(self.k)])
 
 
 @dataclass(frozen=True)
@@ -121,18 +122,19 @@ class TargetRun:
         return self.cluster_mismatches == 0 and not self.max_error > TOLERANCE[self.precision]
 
 
-def _command_error(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.max(np.abs(a[:6] - b[:6])) / max(1.0, float(np.max(np.abs(b[:6])))))
+def _command_error(a: np.ndarray, b: np.ndarray, m: int = 6) -> float:
+    """Largest difference of the first ``m`` outputs (thrusts and joint torques), relative."""
+    return float(np.max(np.abs(a[:m] - b[:m])) / max(1.0, float(np.max(np.abs(b[:m])))))
 
 
 def run_states(build: TargetBuild, states: np.ndarray, *, mode: str = "sequence", host: HostBuild | None = None,
                progress=None) -> TargetRun:  # fmt: skip
-    """Step ``build`` in the emulator on every row of ``states`` (n, 34).
+    """Step ``build`` in the emulator on every row of ``states`` (m, 5n + 4).
 
     Parameters
     ----------
     build : TargetBuild
-    states : ndarray, shape (n, 34)
+    states : ndarray, shape (m, 5n + 4)
         q, qd_measured, q_des, qd_des, qdd_des, payload per row (:func:`flight_states`).
     mode : {"sequence", "reset"}
     host : HostBuild, optional
@@ -142,7 +144,7 @@ def run_states(build: TargetBuild, states: np.ndarray, *, mode: str = "sequence"
     """
     if mode not in ("sequence", "reset"):
         raise ValueError(f"unknown mode {mode!r}")
-    states = np.asarray(states, float).reshape(-1, N_INPUTS)
+    states = np.asarray(states, float).reshape(-1, build.n_inputs)
     emu = Emulator(build)
     emu.reset()
     if host is not None:
@@ -162,14 +164,14 @@ def run_states(build: TargetBuild, states: np.ndarray, *, mode: str = "sequence"
             if not np.array_equal(cl, s.clusters):
                 mism += 1
             else:
-                err = max(err, _command_error(s.commands, cmd))
+                err = max(err, _command_error(s.commands, cmd, build.n_commands))
         if progress is not None and (i + 1) % 500 == 0:
             progress(i + 1)
     return TargetRun(build.precision, mode, ins, lk, stk, vis, err, mism, build)
 
 
 def flight_states(cfg, simulation, every: int = 1) -> np.ndarray:
-    """Every ``every``-th state of a simulation artifact as step inputs (n, 34).
+    """Every ``every``-th state of a simulation artifact as step inputs (m, 5n + 4).
 
     The measured state as logged (q, qd), the reference (qdd_des from the scenario) and
     the declared payload.
@@ -204,7 +206,7 @@ def check_target(build: TargetBuild, export_folder: Path, states: np.ndarray, *,
     CheckFailed
         The target's commands differ from x86's beyond :data:`TOLERANCE`, or other clusters.
     """
-    host = HostBuild(export_folder, build.precision, build.k, build.defines)
+    host = HostBuild(export_folder, build.precision, build.k, build.defines, n_outputs=build.n_outputs)
     run = run_states(build, states, mode=mode, host=host, progress=progress)
     if not run.within_tolerance:
         raise CheckFailed(

@@ -1,4 +1,5 @@
-/* aerogs: the online gain-scheduled law of a quadrotor with a 2-DOF arm (C99).
+/* aerogs: the online law of a multirotor with an arm (C99): the gain-scheduled blend, or
+ * exact computed torque.
  *
  * One call per control step, aerogs_step(): measured state, reference and declared
  * payload in; rotor thrusts and joint torques out, with the clusters and weights used.
@@ -7,8 +8,11 @@
  * Precision: double by default; define AEROGS_FLOAT (e.g. -DAEROGS_FLOAT) for a float
  * build (tables, arithmetic and math functions in single precision).
  *
- * Units: q = [z, phi, theta, psi, eps1, eps2] (m, rad), rates m/s, rad/s, payload
- * [m_p, a, b, c] (kg, m), thrusts N, torques N m.
+ * Size: AEROGS_N degrees of freedom, q = [z, phi, theta, psi, j_1 .. j_(n-4)] (an export
+ * sets it from its tables; 6, the paper's two arm joints, by default).
+ *
+ * Units: q (m, rad), rates m/s, rad/s, payload [m_p, a, b, c] (kg, m), thrusts N,
+ * torques N m.
  */
 #ifndef AEROGS_H
 #define AEROGS_H
@@ -18,6 +22,16 @@ typedef float aerogs_real;
 #else
 typedef double aerogs_real;
 #endif
+
+/* Degrees of freedom n: the held base [z, phi, theta, psi] and n - 4 >= 1 arm joints. */
+#ifndef AEROGS_N
+#define AEROGS_N 6
+#endif
+#if AEROGS_N < 5
+#error "aerogs: AEROGS_N counts the base's 4 coordinates and at least one arm joint"
+#endif
+#define AEROGS_JOINTS (AEROGS_N - 4)   /* arm joints */
+#define AEROGS_SCHEDULE (2 * AEROGS_N) /* schedule vector [joints, q_dot (n), m_p, a, b, c] */
 
 /* Capacities of the per-vehicle working memory (aerogs_state).  An exported design
  * sets them to what its tables need; they may be raised, never lowered. */
@@ -39,29 +53,33 @@ typedef double aerogs_real;
 #ifndef AEROGS_ROTORS_MAX
 #define AEROGS_ROTORS_MAX 4 /* rotors of the airframe */
 #endif
-#define AEROGS_KEY_MAX 16 /* lookup key dimensions */
+#define AEROGS_KEY_MAX (AEROGS_SCHEDULE + 4) /* lookup key dimensions */
 
 #define AEROGS_LOOKUP_CENTROIDS 0
 #define AEROGS_LOOKUP_SAMPLES 1
 #define AEROGS_LOOKUP_BOUNDED 2 /* the samples, scanned with a bounded worst case */
 
+#define AEROGS_LAW_SCHEDULED 0        /* the blend of the k nearest clusters' laws */
+#define AEROGS_LAW_COMPUTED_TORQUE 1  /* exact M(q) (qdd_des + kd e_dot + kp e) + N(q, qd);
+                                         needs AEROGS_WITH_COMPUTED_TORQUE */
+
 /* The constants of one design: per-cluster law, lookup tables, model, actuation.
- * Arrays are row-major; K = n_clusters. */
+ * Arrays are row-major; K = n_clusters, n = AEROGS_N. */
 typedef struct {
     int n_clusters;                 /* K */
     int k;                          /* clusters blended per step (<= AEROGS_K_MAX) */
     int gravity_online;             /* add the exact G(q, declared payload) */
-    const aerogs_real *M_hat;       /* [K][6][6] nominal inertia */
-    const aerogs_real *N_hat;       /* [K][6] nominal bias */
-    const aerogs_real *Kp;          /* [K][6][6] q-space proportional gain */
-    const aerogs_real *Kd;          /* [K][6][6] q-space derivative gain */
+    const aerogs_real *M_hat;       /* [K][n][n] nominal inertia */
+    const aerogs_real *N_hat;       /* [K][n] nominal bias */
+    const aerogs_real *Kp;          /* [K][n][n] q-space proportional gain */
+    const aerogs_real *Kd;          /* [K][n][n] q-space derivative gain */
     int packed;                     /* 1: M_hat, Kp, Kd hold each symmetric matrix as its
-                                       21 upper-triangle entries, row by row ([K][21]) */
+                                       n(n+1)/2 upper-triangle entries, row by row */
     aerogs_real eps;                /* w_i = 1 / (D_i + eps), normalised */
     /* lookup key: key[j] = (f[source[j]] - low[j]) / span[j] * weight[j] where f is the
-     * schedule [eps1, eps2, q_dot (6), m_p, a, b, c] followed by the payload's central
-     * inertia [m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12] (12-14) and the square roots
-     * of m_p and of those inertias (15-18) */
+     * schedule [j_1 .. j_(n-4), q_dot (n), m_p, a, b, c] (2n values) followed by the
+     * payload's central inertia [m(b^2+c^2)/12, m(a^2+c^2)/12, m(a^2+b^2)/12] (2n .. 2n+2)
+     * and the square roots of m_p and of those inertias (2n+3 .. 2n+6) */
     int n_key;
     const int *key_source;          /* [n_key] */
     const aerogs_real *key_low;     /* [n_key] */
@@ -86,8 +104,9 @@ typedef struct {
     const unsigned char *labels;    /* [ceil(prod group_size * label_bits / 8) + 2] */
     int label_bits;                 /* 1..16 */
     /* model and actuation */
-    aerogs_real params[16];         /* [m_uav, Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g,
-                                       m_p, a, b, c]; the payload entries are per step */
+    aerogs_real params[16];         /* the paper airframe (n = 6, no model tables): [m_uav,
+                                       Ix, Iy, Iz, r0x, r0y, r0z, L1, m1, L2, m2, g, m_p, a, b,
+                                       c]; the payload entries are per step */
     aerogs_real alloc[4 * AEROGS_ROTORS_MAX];     /* [T_sum, tau_B] = alloc [T1..Tr], row-major 4 x r */
     aerogs_real alloc_inv[4 * AEROGS_ROTORS_MAX]; /* its (minimum-norm) inverse, row-major r x 4 */
     aerogs_real thrust_min, thrust_max, joint_torque_max; /* N, N, N m */
@@ -100,6 +119,8 @@ typedef struct {
     const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
     const aerogs_real *key_box_high;
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
+    int law;                        /* AEROGS_LAW_SCHEDULED (0) or AEROGS_LAW_COMPUTED_TORQUE */
+    aerogs_real ct_kp, ct_kd;       /* computed torque's gains, 1/s^2 and 1/s */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
      * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the
@@ -117,7 +138,7 @@ typedef struct {
 /* Per-vehicle state and working memory; zero it (or call aerogs_reset) before the
  * first step. */
 typedef struct {
-    aerogs_real qd_filtered[6];
+    aerogs_real qd_filtered[AEROGS_N];
     int started;
     /* lookup working memory */
     aerogs_real value_dist[AEROGS_VALUES_MAX];
@@ -141,9 +162,9 @@ typedef struct {
 /* One step's output. */
 typedef struct {
     aerogs_real thrust[AEROGS_ROTORS_MAX]; /* rotor thrusts T1..Tr, N (saturated) */
-    aerogs_real joint_torque[2];    /* tau_j1, tau_j2, N m (saturated) */
-    aerogs_real u[6];               /* [T_sum, tau_x, tau_y, tau_z, tau_j1, tau_j2] applied */
-    aerogs_real Q[6];               /* generalised force the law asked for */
+    aerogs_real joint_torque[AEROGS_JOINTS]; /* arm joint torques, N m (saturated) */
+    aerogs_real u[AEROGS_N];        /* [T_sum, tau_x, tau_y, tau_z, joint torques] applied */
+    aerogs_real Q[AEROGS_N];        /* generalised force the law asked for */
     int cluster[AEROGS_K_MAX];      /* clusters blended, nearest first */
     aerogs_real weight[AEROGS_K_MAX];
     aerogs_real distance[AEROGS_K_MAX];
@@ -152,23 +173,23 @@ typedef struct {
 
 void aerogs_reset(aerogs_state *state);
 
-/* The clusters and weights at a schedule vector [eps1, eps2, q_dot (6), m_p, a, b, c]. */
-void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[12],
+/* The clusters and weights at a schedule vector [joints, q_dot (n), m_p, a, b, c]. */
+void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[AEROGS_SCHEDULE],
                    int cluster[], aerogs_real distance[], aerogs_real weight[]);
 
 /* The blended law: Q from the filtered velocity, no filter and no actuation. */
-void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
-                const aerogs_real qd[6], const aerogs_real q_des[6], const aerogs_real qd_des[6],
-                const aerogs_real qdd_des[6], const aerogs_real payload[4], aerogs_output *out);
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out);
 
 /* u = B(q)^-1 Q, rotor allocation and saturation; fills out->thrust, joint_torque, u,
  * saturated from out->Q. */
-void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_output *out);
+void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out);
 
-/* One control step: velocity filter, blended law, actuation. */
-void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
-                        const aerogs_real qd_measured[6], const aerogs_real q_des[6],
-                        const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
+/* One control step: velocity filter, the design's law (blend or computed torque), actuation. */
+void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                        const aerogs_real qd_measured[AEROGS_N], const aerogs_real q_des[AEROGS_N],
+                        const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
                         const aerogs_real payload[4], aerogs_output *out);
 
 #endif /* AEROGS_H */

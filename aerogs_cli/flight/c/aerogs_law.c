@@ -3,15 +3,30 @@
 #include "aerogs.h"
 #include "aerogs_math.h"
 
+#if AEROGS_N == 6
 #include "dynamics.inc"
+#endif
 #ifdef AEROGS_WITH_RBD
 #include "aerogs_rbd.c"
+#elif AEROGS_N != 6
+#error "aerogs: an airframe other than the paper's (AEROGS_N != 6) needs its model tables (AEROGS_WITH_RBD)"
+#endif
+#if defined(AEROGS_WITH_COMPUTED_TORQUE) && !defined(AEROGS_WITH_RBD) && !defined(AEROGS_WITH_MASS_BIAS)
+#error "aerogs: computed torque needs M and N (AEROGS_WITH_RBD, or the paper's AEROGS_WITH_MASS_BIAS)"
+#endif
+
+/* a function kept out of line, so that its stack frame is not stacked under its caller's
+ * callees (the static worst-case stack of a step, docs/flight-code-target.md) */
+#if defined(__GNUC__)
+#define AG_NOINLINE __attribute__((noinline))
+#else
+#define AG_NOINLINE
 #endif
 
 void aerogs_reset(aerogs_state *state)
 {
     int i;
-    for (i = 0; i < 6; ++i) {
+    for (i = 0; i < AEROGS_N; ++i) {
         state->qd_filtered[i] = AG_LIT(0.0);
     }
     state->started = 0;
@@ -26,20 +41,23 @@ void aerogs_reset(aerogs_state *state)
 /* ---------------------------------------------------------------------------------- */
 /* lookup key                                                                          */
 
-static void ag_key(const aerogs_design *d, const aerogs_real s[12], aerogs_real key[])
+/* f: the schedule (S = 2n values), the payload's central inertias (S .. S+2), the square
+ * roots of its mass and of those (S+3 .. S+6) */
+#define AG_S AEROGS_SCHEDULE
+static void ag_key(const aerogs_design *d, const aerogs_real s[AEROGS_SCHEDULE], aerogs_real key[])
 {
-    aerogs_real f[19];
+    aerogs_real f[AG_S + 7];
     int j;
-    const aerogs_real m = s[8], a = s[9], b = s[10], c = s[11];
-    for (j = 0; j < 12; ++j) {
+    const aerogs_real m = s[AG_S - 4], a = s[AG_S - 3], b = s[AG_S - 2], c = s[AG_S - 1];
+    for (j = 0; j < AG_S; ++j) {
         f[j] = s[j];
     }
-    f[12] = m * (b * b + c * c) / AG_LIT(12.0);
-    f[13] = m * (a * a + c * c) / AG_LIT(12.0);
-    f[14] = m * (a * a + b * b) / AG_LIT(12.0);
-    f[15] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
+    f[AG_S] = m * (b * b + c * c) / AG_LIT(12.0);
+    f[AG_S + 1] = m * (a * a + c * c) / AG_LIT(12.0);
+    f[AG_S + 2] = m * (a * a + b * b) / AG_LIT(12.0);
+    f[AG_S + 3] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
     for (j = 0; j < 3; ++j) {
-        f[16 + j] = AG_SQRT(f[12 + j] > AG_LIT(0.0) ? f[12 + j] : AG_LIT(0.0));
+        f[AG_S + 4 + j] = AG_SQRT(f[AG_S + j] > AG_LIT(0.0) ? f[AG_S + j] : AG_LIT(0.0));
     }
     for (j = 0; j < d->n_key; ++j) {
         key[j] = (f[d->key_source[j]] - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
@@ -401,7 +419,7 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
 
 #include "lookup_bounded.inc"
 
-void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[12],
+void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[AEROGS_SCHEDULE],
                    int cluster[], aerogs_real distance[], aerogs_real weight[])
 {
     aerogs_real key[AEROGS_KEY_MAX];
@@ -442,27 +460,22 @@ void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_rea
 /* ---------------------------------------------------------------------------------- */
 /* law and actuation                                                                   */
 
-/* entry of row-major (i, j) in the packed upper triangle */
-static const unsigned char ag_sym[36] = {
-    0, 1, 2, 3, 4, 5,
-    1, 6, 7, 8, 9, 10,
-    2, 7, 11, 12, 13, 14,
-    3, 8, 12, 15, 16, 17,
-    4, 9, 13, 16, 18, 19,
-    5, 10, 14, 17, 19, 20};
+/* entry (i, j), i <= j, of an n x n symmetric matrix held as its upper triangle row by row */
+#define AG_TRI(i, j) ((i) * AEROGS_N - ((i) * ((i) - 1)) / 2 + (j) - (i))
+#define AG_NN (AEROGS_N * AEROGS_N)
 
-/* the blended law for the clusters and weights already in out */
-static void ag_blend(const aerogs_design *d, const aerogs_real q[6], const aerogs_real qd[6],
-                     const aerogs_real q_des[6], const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
-                     const aerogs_real payload[4], aerogs_output *out)
+/* the blended law for the clusters and weights already in out (gravity apart) */
+static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                                 const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                                 const aerogs_real qdd_des[AEROGS_N], aerogs_output *out)
 {
-    aerogs_real Mb[36], Kpb[36], Kdb[36], Nb[6], ed[6], e[6];
+    aerogs_real Mb[AG_NN], Kpb[AG_NN], Kdb[AG_NN], Nb[AEROGS_N], ed[AEROGS_N], e[AEROGS_N];
     int i, j, c;
-    const int nm = d->packed ? 21 : 36;
-    for (i = 0; i < 36; ++i) {
+    const int nm = d->packed ? AEROGS_N * (AEROGS_N + 1) / 2 : AG_NN;
+    for (i = 0; i < AG_NN; ++i) {
         Mb[i] = Kpb[i] = Kdb[i] = AG_LIT(0.0);
     }
-    for (i = 0; i < 6; ++i) {
+    for (i = 0; i < AEROGS_N; ++i) {
         Nb[i] = AG_LIT(0.0);
         ed[i] = qd_des[i] - qd[i];
         e[i] = q_des[i] - q[i];
@@ -471,81 +484,161 @@ static void ag_blend(const aerogs_design *d, const aerogs_real q[6], const aerog
         const long kc = out->cluster[c];
         const aerogs_real w = out->weight[c];
         const aerogs_real *M = d->M_hat + kc * nm, *Kp = d->Kp + kc * nm, *Kd = d->Kd + kc * nm;
-        const aerogs_real *N = d->N_hat + kc * 6;
+        const aerogs_real *N = d->N_hat + kc * AEROGS_N;
         for (i = 0; i < nm; ++i) {
             Mb[i] += w * M[i];
             Kpb[i] += w * Kp[i];
             Kdb[i] += w * Kd[i];
         }
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             Nb[i] += w * N[i];
         }
     }
-    for (i = 0; i < 6; ++i) {
+    for (i = 0; i < AEROGS_N; ++i) {
         aerogs_real a = AG_LIT(0.0), b = AG_LIT(0.0), s = AG_LIT(0.0);
-        for (j = 0; j < 6; ++j) {
-            const int m = d->packed ? ag_sym[6 * i + j] : 6 * i + j;
+        for (j = 0; j < AEROGS_N; ++j) {
+            const int m = !d->packed ? AEROGS_N * i + j : i <= j ? AG_TRI(i, j) : AG_TRI(j, i);
             a += Mb[m] * qdd_des[j];
             b += Kdb[m] * ed[j];
             s += Kpb[m] * e[j];
         }
         out->Q[i] = a + b + s + Nb[i];
     }
-    if (d->gravity_online) {
-        aerogs_real p[16], G[6];
+}
+
+/* G(q, payload): over the airframe's model tables (aerogs_rbd.c), else the paper
+ * airframe's generated expressions (dynamics.inc) */
+static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real payload[4],
+                             aerogs_real G[AEROGS_N])
+{
+#ifdef AEROGS_WITH_RBD
+    if (d->model) {
+        aerogs_gravity(d->model, payload, q, G);
+        return;
+    }
+#endif
+#if AEROGS_N == 6
+    {
+        aerogs_real p[16];
+        int i;
         for (i = 0; i < 12; ++i) {
             p[i] = d->params[i];
         }
         for (i = 0; i < 4; ++i) {
             p[12 + i] = payload[i];
         }
-#ifdef AEROGS_WITH_RBD
-        if (d->model) { /* exact gravity over the airframe's tables (aerogs_rbd.c) */
-            aerogs_gravity(d->model, payload, q, G);
-        } else
-#endif
-        {
-            ag_gravity(q, p, G);
+        ag_gravity(q, p, G);
+    }
+#else
+    { /* no model: not a design this build flies (the export and the Python side refuse it) */
+        int i;
+        for (i = 0; i < AEROGS_N; ++i) {
+            G[i] = AG_LIT(0.0) / AG_LIT(0.0);
         }
-        for (i = 0; i < 6; ++i) {
+    }
+#endif
+}
+
+/* the blended law, then the exact gravity online (after the blend has returned: the
+ * blend's frame and the trigonometry's are never on the stack together) */
+static void ag_blend_law(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                         const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                         const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+{
+    ag_blend(d, q, qd, q_des, qd_des, qdd_des, out);
+    if (d->gravity_online) {
+        aerogs_real G[AEROGS_N];
+        int i;
+        ag_model_gravity(d, q, payload, G);
+        for (i = 0; i < AEROGS_N; ++i) {
             out->Q[i] += G[i];
         }
     }
 }
 
-void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
-                const aerogs_real qd[6], const aerogs_real q_des[6], const aerogs_real qd_des[6],
-                const aerogs_real qdd_des[6], const aerogs_real payload[4], aerogs_output *out)
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
 {
-    aerogs_real schedule[12];
+    aerogs_real schedule[AEROGS_SCHEDULE];
     int i;
-    for (i = 0; i < 2; ++i) {
+    for (i = 0; i < AEROGS_JOINTS; ++i) {
         schedule[i] = q[4 + i];
     }
-    for (i = 0; i < 6; ++i) {
-        schedule[2 + i] = qd[i];
+    for (i = 0; i < AEROGS_N; ++i) {
+        schedule[AEROGS_JOINTS + i] = qd[i];
     }
     for (i = 0; i < 4; ++i) {
-        schedule[8 + i] = payload[i];
+        schedule[AEROGS_JOINTS + AEROGS_N + i] = payload[i];
     }
     aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
-    ag_blend(d, q, qd, q_des, qd_des, qdd_des, payload, out);
+    ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, out);
 }
 
-void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_output *out)
+#ifdef AEROGS_WITH_COMPUTED_TORQUE
+/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
+ * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
+ * airframe's generated expressions */
+static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
+                                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
+                                   const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
+                                   const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+{
+    aerogs_real M[AG_NN], N[AEROGS_N], y[AEROGS_N];
+    const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
+    int i, j;
+#ifdef AEROGS_WITH_RBD
+    if (d->model) {
+        aerogs_crba(d->model, payload, q, M);
+        aerogs_bias(d->model, payload, q, qd, N);
+    } else
+#endif
+    {
+#if AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS)
+        aerogs_real p[16];
+        for (i = 0; i < 12; ++i) {
+            p[i] = d->params[i];
+        }
+        for (i = 0; i < 4; ++i) {
+            p[12 + i] = payload[i];
+        }
+        ag_mass_matrix(q, p, M);
+        ag_bias_forces(q, qd, p, N);
+#else
+        for (i = 0; i < AEROGS_N; ++i) { /* no model: not a design this build flies */
+            Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
+        }
+        return;
+#endif
+    }
+    for (i = 0; i < AEROGS_N; ++i) {
+        y[i] = qdd_des[i] + kd * (qd_des[i] - qd[i]) + kp * (q_des[i] - q[i]);
+    }
+    for (i = 0; i < AEROGS_N; ++i) {
+        aerogs_real s = AG_LIT(0.0);
+        for (j = 0; j < AEROGS_N; ++j) {
+            s += M[AEROGS_N * i + j] * y[j];
+        }
+        Q[i] = s + N[i];
+    }
+}
+#endif
+
+void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out)
 {
     const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
     const aerogs_real *Q = out->Q;
     const aerogs_real a = (Q[3] + st * Q[1]) / ct;
     const int r = d->n_rotors > 0 ? d->n_rotors : 4;
-    aerogs_real u[6], raw[AEROGS_ROTORS_MAX];
+    aerogs_real u[AEROGS_N], raw[AEROGS_ROTORS_MAX];
     int i, j, sat = 0;
     u[0] = Q[0] / (cp * ct);
     u[1] = Q[1];
     u[2] = cp * Q[2] + sp * a;
     u[3] = -sp * Q[2] + cp * a;
-    u[4] = Q[4];
-    u[5] = Q[5];
+    for (i = 4; i < AEROGS_N; ++i) {
+        u[i] = Q[i];
+    }
     for (i = 0; i < r; ++i) {
         raw[i] = AG_LIT(0.0);
         for (j = 0; j < 4; ++j) {
@@ -556,11 +649,12 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
         for (i = 0; i < r; ++i) {
             out->thrust[i] = raw[i];
         }
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             out->u[i] = u[i];
         }
-        out->joint_torque[0] = u[4];
-        out->joint_torque[1] = u[5];
+        for (i = 4; i < AEROGS_N; ++i) {
+            out->joint_torque[i - 4] = u[i];
+        }
         out->saturated = 0;
         return;
     }
@@ -579,7 +673,7 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
         }
         out->u[i] = s;
     }
-    for (i = 4; i < 6; ++i) {
+    for (i = 4; i < AEROGS_N; ++i) {
         aerogs_real t = u[i];
         if (t > d->joint_torque_max || -t > d->joint_torque_max) {
             sat = 1;
@@ -591,22 +685,29 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[6], aerogs_outpu
     out->saturated = sat;
 }
 
-void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[6],
-                        const aerogs_real qd_measured[6], const aerogs_real q_des[6],
-                        const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
+void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                        const aerogs_real qd_measured[AEROGS_N], const aerogs_real q_des[AEROGS_N],
+                        const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
                         const aerogs_real payload[4], aerogs_output *out)
 {
     int i;
     if (!state->started) {
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             state->qd_filtered[i] = qd_measured[i];
         }
         state->started = 1;
     } else {
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             state->qd_filtered[i] += d->alpha * (qd_measured[i] - state->qd_filtered[i]);
         }
     }
+#ifdef AEROGS_WITH_COMPUTED_TORQUE
+    if (d->law == AEROGS_LAW_COMPUTED_TORQUE) {
+        ag_computed_torque_law(d, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, out->Q);
+        aerogs_actuate(d, q, out);
+        return;
+    }
+#endif
     aerogs_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, out);
     aerogs_actuate(d, q, out);
 }

@@ -2,10 +2,15 @@
  * package needs around it -- batched steps, computed torque, and the closed loop
  * (plant RK4 on the generated M and N, or ABA over the design's model tables; law at the
  * control rate).  Not flight code:
- * it uses clock_gettime for the per-step compute time. */
+ * it uses clock_gettime for the per-step compute time.
+ *
+ * Built once per precision and size AEROGS_N (-DAEROGS_N=n; 6 by default): arrays of
+ * states are rows of n values.  The paper airframe's generated dynamics (dynamics.inc)
+ * exist for n = 6 only; every other airframe flies its model tables. */
 #define _POSIX_C_SOURCE 199309L
 #define AEROGS_WITH_MASS_BIAS
 #define AEROGS_WITH_RBD
+#define AEROGS_WITH_COMPUTED_TORQUE
 #define AEROGS_ROTORS_MAX 8
 #include <time.h>
 
@@ -15,6 +20,7 @@
 
 size_t ag_state_size(void) { return sizeof(aerogs_state); }
 size_t ag_real_size(void) { return sizeof(aerogs_real); }
+int ag_dof(void) { return AEROGS_N; }
 
 /* samples visited by the last lookup, the largest so far, exhaustive scans */
 void ag_state_diagnostics(const aerogs_state *st, long out[3])
@@ -35,7 +41,7 @@ void ag_step_rows(const aerogs_design *d, aerogs_state *states, int n, const aer
     int b, i;
     for (b = 0; b < n; ++b) {
         aerogs_output out;
-        const long r6 = 6L * b;
+        const long r6 = (long)AEROGS_N * b;
         if (law_only) { /* no filter: one working state serves every row */
             aerogs_law(d, &states[0], q + r6, qd + r6, q_des + r6, qd_des + r6, qdd_des + r6,
                        payload + 4L * b, &out);
@@ -45,12 +51,12 @@ void ag_step_rows(const aerogs_design *d, aerogs_state *states, int n, const aer
             for (i = 0; i < AG_ROTORS(d); ++i) {
                 thrust[(long)AG_ROTORS(d) * b + i] = out.thrust[i];
             }
-            for (i = 0; i < 6; ++i) {
+            for (i = 0; i < AEROGS_N; ++i) {
                 u[r6 + i] = out.u[i];
             }
             saturated[b] = (unsigned char)out.saturated;
         }
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             Q[r6 + i] = out.Q[i];
         }
         for (i = 0; i < d->k; ++i) {
@@ -60,7 +66,9 @@ void ag_step_rows(const aerogs_design *d, aerogs_state *states, int n, const aer
     }
 }
 
-/* exact computed torque: Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload */
+#if AEROGS_N == 6
+/* exact computed torque: Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload
+ * (the paper airframe's generated dynamics) */
 void ag_computed_torque(const aerogs_real params[12], aerogs_real kp, aerogs_real kd,
                         const aerogs_real q[6], const aerogs_real qd[6], const aerogs_real q_des[6],
                         const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
@@ -88,45 +96,23 @@ void ag_computed_torque(const aerogs_real params[12], aerogs_real kp, aerogs_rea
     }
 }
 
-/* exact computed torque on the design's dynamics: the model tables (CRBA + RNEA) if it has
- * them, else the generated paper dynamics */
-static void ag_computed_torque_design(const aerogs_design *d, aerogs_real kp, aerogs_real kd, const aerogs_real q[6],
-                                      const aerogs_real qd[6], const aerogs_real q_des[6],
-                                      const aerogs_real qd_des[6], const aerogs_real qdd_des[6],
-                                      const aerogs_real payload[4], aerogs_real Q[6])
-{
-    aerogs_real M[36], N[6], y[6];
-    int i, j;
-    if (!d->model) {
-        ag_computed_torque(d->params, kp, kd, q, qd, q_des, qd_des, qdd_des, payload, Q);
-        return;
-    }
-    aerogs_crba(d->model, payload, q, M);
-    aerogs_bias(d->model, payload, q, qd, N);
-    for (i = 0; i < 6; ++i) {
-        y[i] = qdd_des[i] + kd * (qd_des[i] - qd[i]) + kp * (q_des[i] - q[i]);
-    }
-    for (i = 0; i < 6; ++i) {
-        aerogs_real s = AG_LIT(0.0);
-        for (j = 0; j < 6; ++j) {
-            s += M[6 * i + j] * y[j];
-        }
-        Q[i] = s + N[i];
-    }
-}
+#endif /* AEROGS_N == 6 */
 
 /* Q = B(q) u */
-static void ag_generalized_force(const aerogs_real q[6], const aerogs_real u[6], aerogs_real Q[6])
+static void ag_generalized_force(const aerogs_real q[AEROGS_N], const aerogs_real u[AEROGS_N], aerogs_real Q[AEROGS_N])
 {
     const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
+    int i;
     Q[0] = cp * ct * u[0];
     Q[1] = u[1];
     Q[2] = cp * u[2] - sp * u[3];
     Q[3] = -st * u[1] + sp * ct * u[2] + cp * ct * u[3];
-    Q[4] = u[4];
-    Q[5] = u[5];
+    for (i = 4; i < AEROGS_N; ++i) {
+        Q[i] = u[i];
+    }
 }
 
+#if AEROGS_N == 6
 /* forward dynamics: M(q) qdd = Q - N(q, qd) by Cholesky; returns 0 if M is not SPD */
 static int ag_forward_dynamics(const aerogs_real p[16], const aerogs_real q[6],
                                const aerogs_real qd[6], const aerogs_real Q[6], aerogs_real qdd[6])
@@ -167,67 +153,78 @@ static int ag_forward_dynamics(const aerogs_real p[16], const aerogs_real q[6],
     }
     return 1;
 }
+#endif /* AEROGS_N == 6 */
 
 /* the plant's accelerations: ABA over the model tables if `model` is given (p[12..15]
  * the payload), else the generated M, N and a Cholesky solve */
-static void ag_acc(const aerogs_model *model, const aerogs_real p[16], const aerogs_real x[6],
-                   const aerogs_real v[6], const aerogs_real u[6], const aerogs_real dist[6], aerogs_real a[6])
+static void ag_acc(const aerogs_model *model, const aerogs_real p[16], const aerogs_real x[AEROGS_N],
+                   const aerogs_real v[AEROGS_N], const aerogs_real u[AEROGS_N], const aerogs_real dist[AEROGS_N],
+                   aerogs_real a[AEROGS_N])
 {
-    aerogs_real Q[6];
+    aerogs_real Q[AEROGS_N];
     int i;
     ag_generalized_force(x, u, Q);
-    for (i = 0; i < 6; ++i) {
+    for (i = 0; i < AEROGS_N; ++i) {
         Q[i] += dist[i];
     }
     if (model) {
         aerogs_aba(model, p + 12, x, v, Q, a);
-    } else if (!ag_forward_dynamics(p, x, v, Q, a)) {
-        for (i = 0; i < 6; ++i) {
-            a[i] = AG_LIT(0.0) / AG_LIT(0.0);
-        }
+        return;
+    }
+#if AEROGS_N == 6
+    if (ag_forward_dynamics(p, x, v, Q, a)) {
+        return;
+    }
+#endif
+    for (i = 0; i < AEROGS_N; ++i) { /* M not SPD, or no model (not a design this build flies) */
+        a[i] = AG_LIT(0.0) / AG_LIT(0.0);
     }
 }
 
 /* fixed-step RK4 over `steps` steps of h with u held (the Pinocchio plant's scheme) */
-static void ag_rk4(const aerogs_model *model, const aerogs_real p[16], aerogs_real x[6], aerogs_real v[6],
-                   const aerogs_real u[6], const aerogs_real dist[6], aerogs_real h, int steps)
+static void ag_rk4(const aerogs_model *model, const aerogs_real p[16], aerogs_real x[AEROGS_N], aerogs_real v[AEROGS_N],
+                   const aerogs_real u[AEROGS_N], const aerogs_real dist[AEROGS_N], aerogs_real h, int steps)
 {
-    aerogs_real k1v[6], k2q[6], k2v[6], k3q[6], k3v[6], k4q[6], k4v[6], xt[6];
+    aerogs_real k1v[AEROGS_N], k2q[AEROGS_N], k2v[AEROGS_N], k3q[AEROGS_N], k3v[AEROGS_N], k4q[AEROGS_N],
+        k4v[AEROGS_N], xt[AEROGS_N];
     int s, i;
     for (s = 0; s < steps; ++s) {
         ag_acc(model, p, x, v, u, dist, k1v);
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             k2q[i] = v[i] + AG_LIT(0.5) * h * k1v[i];
             xt[i] = x[i] + AG_LIT(0.5) * h * v[i];
         }
         ag_acc(model, p, xt, k2q, u, dist, k2v);
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             k3q[i] = v[i] + AG_LIT(0.5) * h * k2v[i];
             xt[i] = x[i] + AG_LIT(0.5) * h * k2q[i];
         }
         ag_acc(model, p, xt, k3q, u, dist, k3v);
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             k4q[i] = v[i] + h * k3v[i];
             xt[i] = x[i] + h * k3q[i];
         }
         ag_acc(model, p, xt, k4q, u, dist, k4v);
-        for (i = 0; i < 6; ++i) {
+        for (i = 0; i < AEROGS_N; ++i) {
             x[i] = x[i] + (h / AG_LIT(6.0)) * (v[i] + AG_LIT(2.0) * k2q[i] + AG_LIT(2.0) * k3q[i] + k4q[i]);
             v[i] = v[i] + (h / AG_LIT(6.0)) * (k1v[i] + AG_LIT(2.0) * k2v[i] + AG_LIT(2.0) * k3v[i] + k4v[i]);
         }
     }
 }
 
+#if AEROGS_N == 6
 /* the generated paper plant (kept for callers of the original interface) */
 void ag_integrate(const aerogs_real p[16], aerogs_real x[6], aerogs_real v[6], const aerogs_real u[6],
                   const aerogs_real dist[6], aerogs_real h, int steps)
 {
     ag_rk4(0, p, x, v, u, dist, h, steps);
 }
+#endif
 
 /* the plant of one design: its model tables, or the generated dynamics */
-void ag_integrate_design(const aerogs_design *d, const aerogs_real payload[4], aerogs_real x[6], aerogs_real v[6],
-                         const aerogs_real u[6], const aerogs_real dist[6], aerogs_real h, int steps)
+void ag_integrate_design(const aerogs_design *d, const aerogs_real payload[4], aerogs_real x[AEROGS_N],
+                         aerogs_real v[AEROGS_N], const aerogs_real u[AEROGS_N], const aerogs_real dist[AEROGS_N],
+                         aerogs_real h, int steps)
 {
     aerogs_real p[16];
     int i;
@@ -260,7 +257,7 @@ double ag_bench(const aerogs_design *d, aerogs_state *st, int what, int n, int r
     double t0, sum = 0.0;
     int r, b, i;
     aerogs_output out;
-    aerogs_real sched[12];
+    aerogs_real sched[AEROGS_SCHEDULE];
     aerogs_reset(st);
     for (i = 0; i < AEROGS_ROTORS_MAX; ++i) {
         out.thrust[i] = AG_LIT(0.0);
@@ -271,41 +268,44 @@ double ag_bench(const aerogs_design *d, aerogs_state *st, int what, int n, int r
     t0 = ag_now();
     for (r = 0; r < reps; ++r) {
         for (b = 0; b < n; ++b) {
-            const long r6 = 6L * b;
+            const long r6 = (long)AEROGS_N * b;
             const aerogs_real *pay = payload + 4L * b;
             if (what == 0) {
                 aerogs_step_design(d, st, q + r6, qd + r6, q_des + r6, qd_des + r6, qdd_des + r6, pay, &out);
                 sum += out.thrust[0];
             } else if (what == 1) {
-                for (i = 0; i < 2; ++i) {
+                for (i = 0; i < AEROGS_JOINTS; ++i) {
                     sched[i] = q[r6 + 4 + i];
                 }
-                for (i = 0; i < 6; ++i) {
-                    sched[2 + i] = qd[r6 + i];
+                for (i = 0; i < AEROGS_N; ++i) {
+                    sched[AEROGS_JOINTS + i] = qd[r6 + i];
                 }
                 for (i = 0; i < 4; ++i) {
-                    sched[8 + i] = pay[i];
+                    sched[AEROGS_JOINTS + AEROGS_N + i] = pay[i];
                 }
                 aerogs_lookup(d, st, sched, out.cluster, out.distance, out.weight);
                 sum += out.weight[0];
             } else if (what == 2) {
-                for (i = 0; i < 6; ++i) {
+                for (i = 0; i < AEROGS_N; ++i) {
                     st->qd_filtered[i] += d->alpha * (qd[r6 + i] - st->qd_filtered[i]);
                 }
-                ag_blend(d, q + r6, st->qd_filtered, q_des + r6, qd_des + r6, qdd_des + r6, pay, &out);
+                ag_blend_law(d, q + r6, st->qd_filtered, q_des + r6, qd_des + r6, qdd_des + r6, pay, &out);
                 aerogs_actuate(d, q + r6, &out);
                 sum += out.thrust[0];
             } else if (what == 3) {
-                for (i = 0; i < 6; ++i) {
+                aerogs_design dc = *d;
+                dc.ct_kp = ct_kp;
+                dc.ct_kd = ct_kd;
+                for (i = 0; i < AEROGS_N; ++i) {
                     st->qd_filtered[i] += d->alpha * (qd[r6 + i] - st->qd_filtered[i]);
                 }
-                ag_computed_torque_design(d, ct_kp, ct_kd, q + r6, st->qd_filtered, q_des + r6, qd_des + r6,
-                                          qdd_des + r6, pay, out.Q);
+                ag_computed_torque_law(&dc, q + r6, st->qd_filtered, q_des + r6, qd_des + r6, qdd_des + r6, pay,
+                                       out.Q);
                 aerogs_actuate(d, q + r6, &out);
                 sum += out.thrust[0];
             } else {
-                aerogs_real x[6], v[6];
-                for (i = 0; i < 6; ++i) {
+                aerogs_real x[AEROGS_N], v[AEROGS_N];
+                for (i = 0; i < AEROGS_N; ++i) {
                     x[i] = q[r6 + i];
                     v[i] = qd[r6 + i];
                 }
@@ -373,6 +373,7 @@ double ag_bench_rbd(const aerogs_model *m, const aerogs_real p12[12], int what, 
                 break;
             }
             default:
+#if AEROGS_N == 6
                 for (i = 0; i < 4; ++i) {
                     p[12 + i] = pay[i];
                 }
@@ -385,6 +386,9 @@ double ag_bench_rbd(const aerogs_model *m, const aerogs_real p12[12], int what, 
                 } else {
                     ag_forward_dynamics(p, x, v, f, out);
                 }
+#else
+                out[0] = AG_LIT(0.0); /* no generated dynamics at this n */
+#endif
             }
             sum += out[0];
         }
@@ -417,51 +421,41 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
                 long long *log_nb, double *log_w, unsigned char *log_sat, double *log_ct,
                 double *x_end, int *failed)
 {
-    double x[6], v[6];
+    enum { n = AEROGS_N };
+    double x[AEROGS_N], v[AEROGS_N];
     int i, j;
-    const double alpha = d->alpha;
+    aerogs_design dl = *d; /* the law this run flies */
+    if (c->law) {
+        dl.law = AEROGS_LAW_COMPUTED_TORQUE;
+        dl.ct_kp = c->ct_kp;
+        dl.ct_kd = c->ct_kd;
+    }
     aerogs_reset(st);
     *failed = 0;
-    for (j = 0; j < 6; ++j) {
+    for (j = 0; j < n; ++j) {
         x[j] = q0[j];
         v[j] = qd0[j];
     }
     for (i = 0; i < c->n_steps; ++i) {
         aerogs_output out;
-        double mq[6], mqd[6], t0, worst = 0.0;
+        double mq[AEROGS_N], mqd[AEROGS_N], t0, worst = 0.0;
         int m = i - c->delay_steps, finite = 1;
-        const long r6 = 6L * i;
+        const long r6 = (long)n * i;
         if (m < 0) {
             m = 0;
         }
-        for (j = 0; j < 6; ++j) {
+        for (j = 0; j < n; ++j) {
             log_q[r6 + j] = x[j];
             log_qd[r6 + j] = v[j];
         }
-        for (j = 0; j < 6; ++j) {
-            mq[j] = log_q[6L * m + j] + noise_q[6L * m + j];
-            mqd[j] = log_qd[6L * m + j] + noise_qd[6L * m + j];
+        for (j = 0; j < n; ++j) {
+            mq[j] = log_q[(long)n * m + j] + noise_q[(long)n * m + j];
+            mqd[j] = log_qd[(long)n * m + j] + noise_qd[(long)n * m + j];
         }
         t0 = ag_now();
-        if (c->law == 0) {
-            aerogs_step_design(d, st, mq, mqd, q_des + r6, qd_des + r6, qdd_des + r6, pay_decl + 4L * i, &out);
-        } else {
-            if (!st->started) {
-                for (j = 0; j < 6; ++j) {
-                    st->qd_filtered[j] = mqd[j];
-                }
-                st->started = 1;
-            } else {
-                for (j = 0; j < 6; ++j) {
-                    st->qd_filtered[j] += alpha * (mqd[j] - st->qd_filtered[j]);
-                }
-            }
-            ag_computed_torque_design(d, c->ct_kp, c->ct_kd, mq, st->qd_filtered, q_des + r6, qd_des + r6,
-                                      qdd_des + r6, pay_decl + 4L * i, out.Q);
-            aerogs_actuate(d, mq, &out);
-        }
+        aerogs_step_design(&dl, st, mq, mqd, q_des + r6, qd_des + r6, qdd_des + r6, pay_decl + 4L * i, &out);
         log_ct[i] = ag_now() - t0;
-        for (j = 0; j < 6; ++j) {
+        for (j = 0; j < n; ++j) {
             log_u[r6 + j] = out.u[j];
         }
         for (j = 0; j < AG_ROTORS(d); ++j) {
@@ -476,8 +470,8 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
             }
         }
         ag_integrate_design(d, pay_true + 4L * i, x, v, out.u, dist + r6, c->h, c->substeps);
-        for (j = 0; j < 6; ++j) {
-            const double e = fabs(x[j] - q_des[r6 + 6 + j]);
+        for (j = 0; j < n; ++j) {
+            const double e = fabs(x[j] - q_des[r6 + n + j]);
             if (!(x[j] - x[j] == 0.0) || !(v[j] - v[j] == 0.0)) {
                 finite = 0;
             }
@@ -485,9 +479,9 @@ int ag_simulate(const aerogs_design *d, aerogs_state *st, const ag_sim_config *c
                 worst = e;
             }
         }
-        for (j = 0; j < 6; ++j) {
+        for (j = 0; j < n; ++j) {
             x_end[j] = x[j];
-            x_end[6 + j] = v[j];
+            x_end[n + j] = v[j];
         }
         if (!finite || worst > c->divergence_error) {
             *failed = 1;
