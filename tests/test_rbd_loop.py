@@ -306,9 +306,16 @@ def test_airframe_hook_gives_tables_rotors_and_refuses_what_the_c_law_cannot_fly
     assert list(swapped.model.q_index) == [0, 3, 2, 1, 5, 4]
     with pytest.raises(InputError, match="one thrust_max for all"):
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(thrust_max=10.0), saturation=True, T=0.01, dt=0.002)
-    with pytest.raises(InputError, match="one joint torque limit for all"):
-        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 1.0)), saturation=True, T=0.01, dt=0.002)
+    per_joint = law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 1.0)), saturation=True,
+                           T=0.01, dt=0.002)  # fmt: skip
+    assert per_joint.joint_torque_max == 2.5 and list(per_joint.joint_torque_limits) == [2.5, 1.0]
+    assert lt.joint_torque_limits is None  # one limit for all: the scalar
+    with pytest.raises(InputError, match="joint torque limits must be positive"):
+        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 0.0)), saturation=True, T=0.01, dt=0.002)
     with pytest.raises(InputError, match="neither arm joints nor locked"):
+        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[:1], torque=(JOINT_MAX,)),
+                   saturation=True, T=0.01, dt=0.002)  # fmt: skip
+    with pytest.raises(InputError, match="one joint torque limit per arm joint"):
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[:1]), saturation=True, T=0.01,
                    dt=0.002)  # fmt: skip
     armless = _UrdfAirframeStandIn()

@@ -220,3 +220,82 @@ def test_export_target_command(folder, tmp_path):
     assert "instructions per step" in res.output and "vs x86" in res.output
     assert (tmp_path / "exp" / "cortex-m7" / "aerogs-float.elf").exists()
     assert (tmp_path / "exp" / "cortex-m7" / "aerogs-double.map").exists()
+
+
+def test_flight_sources_call_trigonometry_only_through_the_bounded_macros():
+    """Every sine and cosine of the flight code goes through AG_SIN / AG_COS (aerogs_math.h),
+    the premise on which the static stack leaves out the libm's large-argument path."""
+    import re
+
+    from aerogs_cli.flight.build import C_DIR
+
+    for path in sorted(C_DIR.glob("*")):
+        if path.name in ("aerogs_math.h", "mu_kernel.c") or path.suffix not in (".c", ".h", ".inc"):
+            continue
+        text = re.sub(r"/\*.*?\*/", "", path.read_text(), flags=re.S)
+        assert not re.search(r"\b(sin|cos|sinf|cosf|sincos|tan)\s*\(", text), path.name
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_bounded_trigonometry_is_the_libm_within_the_wrap_and_finite_beyond(precision, tmp_path):
+    import subprocess
+
+    from aerogs_cli.flight.build import C_DIR, compiler
+
+    src = tmp_path / "trig.c"
+    src.write_text('#include <stdio.h>\n#include "aerogs_math.h"\n'
+                   "int main(void) { const double xs[] = {0.0, -0.3, 1.5707963267948966, 3.0, -99.5, 1e4, 9.9e4, 2e5,"
+                   " 1e6, -3e7, 1e300}; unsigned i;\n"
+                   "for (i = 0; i < sizeof xs / sizeof xs[0]; ++i) {\n"
+                   "#ifdef AEROGS_FLOAT\n const float x = (float)xs[i];\n"
+                   ' printf("%d %d %.9g %.9g\\n", AG_SIN(x) == sinf(x), AG_COS(x) == cosf(x), (double)AG_SIN(x),'
+                   " (double)AG_COS(x));\n"
+                   "#else\n const double x = xs[i];\n"
+                   ' printf("%d %d %.17g %.17g\\n", AG_SIN(x) == sin(x), AG_COS(x) == cos(x), AG_SIN(x), AG_COS(x));\n'
+                   "#endif\n}\nreturn 0; }\n")  # fmt: skip
+    exe = tmp_path / "trig"
+    try:
+        cc = compiler()
+    except CompilerError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"] + (["-DAEROGS_FLOAT"] if precision == "float" else [])
+    subprocess.run([*cc, *flags, "-I", str(C_DIR), "-o", str(exe), str(src), "-lm"], check=True, capture_output=True)
+    rows = [ln.split() for ln in subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.splitlines()]
+    wrap = 100.0 if precision == "float" else 1e5
+    xs = [0.0, -0.3, 1.5707963267948966, 3.0, -99.5, 1e4, 9.9e4, 2e5, 1e6, -3e7, 1e300]
+    for x, (same_s, same_c, s, c) in zip(xs, rows):
+        if abs(x) <= wrap:  # the libm's own value, to the bit
+            assert same_s == same_c == "1", x
+        s, c = float(s), float(c)
+        if precision == "float" and abs(x) > 3.4e38:  # inf in float: no angle
+            assert np.isnan(s) and np.isnan(c)
+            continue
+        assert abs(s * s + c * c - 1.0) < 1e-5, x  # a sine and cosine of one angle, whatever the magnitude
+
+
+def test_the_large_trigonometry_edge_is_dropped_only_below_the_libm_threshold():
+    from aerogs_cli.flight.target import _prune_large_trig
+
+    def calls():
+        return {"cos": ["__ieee754_rem_pio2"], "__ieee754_rem_pio2": ["__kernel_rem_pio2", "floor"],
+                "cosf": ["__ieee754_rem_pio2f"], "__ieee754_rem_pio2f": ["__kernel_rem_pio2f"]}  # fmt: skip
+
+    src = "#define AG_TRIG_WRAP 100.0f\n#define AG_TRIG_WRAP 100000.0\n"
+    c = calls()
+    assert _prune_large_trig(c, src, "double") == (("__ieee754_rem_pio2", "__kernel_rem_pio2"),)
+    assert c["__ieee754_rem_pio2"] == ["floor"] and c["__ieee754_rem_pio2f"] == ["__kernel_rem_pio2f"]
+    c = calls()
+    assert _prune_large_trig(c, src, "float") == (("__ieee754_rem_pio2f", "__kernel_rem_pio2f"),)
+    for bad in ("#define AG_TRIG_WRAP 300.0f\n#define AG_TRIG_WRAP 1e6\n", "/* no bound */"):
+        c = calls()
+        assert _prune_large_trig(c, bad, "double") == () == _prune_large_trig(c, bad, "float")
+        assert c == calls()
+
+
+@needs_target
+def test_static_stack_of_a_double_step_is_under_2_kb(builds):
+    """The certified design's double build: the static worst case over the call graph is
+    under 2 KB with the large-argument trigonometry left out (its premise tested above)."""
+    _, _, b = builds
+    assert b["double"].pruned and b["double"].static_stack <= 2048, (b["double"].static_stack, b["double"].stack_path)
+    assert "__kernel_rem_pio2" not in b["double"].stack_path

@@ -71,12 +71,13 @@ def _one(values, what: str) -> float:
 
 
 def airframe_actuation(af) -> dict:
-    """``alloc``, ``alloc_inv``, ``thrust_min``, ``thrust_max``, ``joint_torque_max`` of a URDF airframe.
+    """``alloc``, ``alloc_inv``, ``thrust_min``, ``thrust_max``, ``joint_torque_max`` of a URDF
+    airframe, and ``joint_torque_limits`` (one per arm joint) when the joints' limits differ.
 
     Raises
     ------
     InputError
-        No arm joint, more than 8 rotors, or limits that differ between rotors or joints.
+        No arm joint, more than 8 rotors, or thrust limits that differ between rotors.
     """
     if af.n < 5:
         raise InputError(f"the compiled engine flies airframes with at least one arm joint, this one has {af.n - 4} "
@@ -84,6 +85,13 @@ def airframe_actuation(af) -> dict:
     rot = af.rotors
     if rot.count > 8:
         raise InputError(f"the compiled engine flies at most 8 rotors, this airframe has {rot.count}")
+    lim = np.asarray(af.joint_torque_max, float).ravel()
+    lim = np.full(af.n - 4, lim[0]) if lim.size == 1 else lim
+    if lim.size != af.n - 4:
+        raise InputError(f"one joint torque limit per arm joint ({af.n - 4}), this airframe has {lim.size}")
+    if np.any(lim <= 0) or not np.all(np.isfinite(lim)):
+        raise InputError(f"joint torque limits must be positive and finite, this airframe has {lim.tolist()}")
+    same = bool(np.all(lim == lim[0]))
     return dict(alloc=np.array(rot.allocation_matrix(), float), alloc_inv=np.array(rot.allocation_pinv(), float),
                 thrust_min=_one(rot.thrust_min, "thrust_min"), thrust_max=_one(rot.thrust_max, "thrust_max"),
-                joint_torque_max=_one(af.joint_torque_max, "joint torque limit"))  # fmt: skip
+                joint_torque_max=float(lim.max()), joint_torque_limits=None if same else lim)  # fmt: skip

@@ -70,6 +70,7 @@ typedef struct {
     int n_rotors;
     int law;
     REAL ct_kp, ct_kd;
+    const REAL *joint_torque_limits;
     const aerogs_model *model;
 } aerogs_design;
 

@@ -88,8 +88,9 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     """(C name, array, kind) of every table; kind is real, int or byte (computed torque
     has none: its model is the airframe's tables or the generated expressions)."""
     lk = t.lookup
+    lim = [] if t.joint_torque_limits is None else [("joint_torque_limits", np.asarray(t.joint_torque_limits), "real")]
     if lk is None:
-        return []
+        return lim
     sizes = lk.group_size
     dims = np.array([v.shape[1] for v in lk.group_values], np.int32)
     offsets = np.r_[0, np.cumsum(sizes * dims)[:-1]].astype(np.int32)
@@ -99,6 +100,7 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         ("key_source", lk.key_source, "int"), ("key_low", lk.key_low, "real"), ("key_span", lk.key_span, "real"),
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
+    out += lim
     if bt is not None:
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
@@ -136,7 +138,9 @@ def _capacities(t: LawTables, heap: int) -> dict:
         "AEROGS_N": t.n,
         "AEROGS_K_MAX": max(1, t.k),
         "AEROGS_CLUSTERS_MAX": max(1, t.n_clusters),
-        "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 1,
+        # (2 without samples: at 1, gcc -O2 -Wmaybe-uninitialized flags the bounded search's
+        # per-factor arrays, code a centroids design never runs; -Werror builds then fail)
+        "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 2,
         "AEROGS_VALUES_MAX": max(1, int(lk.group_size.sum())) if samples else 1,
         "AEROGS_HEAP_MAX": heap if samples else 1,
     }
@@ -278,6 +282,8 @@ def _source(t: LawTables, bt=None) -> str:
         fields[name] = f"ag_{name}" if bt is not None else "0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
+    if t.joint_torque_limits is not None:
+        fields["joint_torque_limits"] = "ag_joint_torque_limits"
     if t.kind == "computed-torque":
         fields.update(law="AEROGS_LAW_COMPUTED_TORQUE", ct_kp=repr(t.ct_gains[0]), ct_kd=repr(t.ct_gains[1]))
     if t.model is not None:
@@ -333,6 +339,7 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
                   "params": lst(t.params)},
         "actuation": {"alloc": lst(t.alloc), "alloc_inv": lst(t.alloc_inv), "thrust_min": t.thrust_min,
                       "thrust_max": t.thrust_max, "joint_torque_max": t.joint_torque_max,
+                      "joint_torque_limits": None if t.joint_torque_limits is None else lst(t.joint_torque_limits),
                       "saturation": t.saturation, "alpha": t.alpha},
         "capacities": caps,
         "table_bytes": {s.name: {"double": s.bytes_double, "float": s.bytes_float} for s in sizes},

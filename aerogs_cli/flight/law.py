@@ -119,6 +119,10 @@ class CDesign:
         s.alpha = t.alpha
         s.law = 1 if t.kind == "computed-torque" else 0
         s.ct_kp, s.ct_kd = t.ct_gains
+        if t.joint_torque_limits is not None:
+            if np.shape(t.joint_torque_limits) != (t.n - 4,):
+                raise InputError(f"joint_torque_limits: one per arm joint ({t.n - 4}), got {np.shape(t.joint_torque_limits)}")
+            s.joint_torque_limits = arr(t.joint_torque_limits, "real")
         self.model = None
         if t.model is not None:
             from .rbd import CModel
@@ -142,8 +146,6 @@ def _rows(dtype, *arrays):
 class _Stepper:
     def __init__(self, design: CDesign):
         self.design = design
-        if design.tables.kind != "scheduled":
-            raise TypeError("the C step runs a scheduled design (computed torque runs in the compiled closed loop)")
 
     def _call(self, states, q, qd, q_des, qd_des, qdd_des, payload, law_only: bool):
         d = self.design

@@ -41,6 +41,9 @@ class LawTables:
         Rotor thrusts to ``[T_sum, tau_B]`` and its minimum-norm inverse.
     thrust_min, thrust_max, joint_torque_max : float
         N, N, N m.
+    joint_torque_limits : ndarray, shape (n - 4,), optional
+        One torque limit per arm joint, N m (then ``joint_torque_max`` is their largest);
+        None: ``joint_torque_max`` for every joint.
     saturation : bool
     alpha : float
         Velocity filter gain per control step, ``1 - exp(-dt / T)``.
@@ -69,6 +72,7 @@ class LawTables:
     alpha: float
     ct_gains: tuple[float, float] = (0.0, 0.0)
     model: ModelTables | None = None
+    joint_torque_limits: np.ndarray | None = None
 
     @property
     def symmetric(self) -> bool:

@@ -133,6 +133,9 @@ class TargetBuild:
         Clusters blended (outputs of a step; 0 for computed torque).
     n, n_rotors : int
         Degrees of freedom and rotors of the design (the step's inputs and commands).
+    pruned : tuple of (caller, callee)
+        Call-graph edges left out of the static stack because the code cannot take them
+        (:func:`_prune_large_trig`).
     """
 
     precision: str
@@ -149,6 +152,7 @@ class TargetBuild:
     defines: tuple = ()
     n: int = 6
     n_rotors: int = 4
+    pruned: tuple = ()
 
     @property
     def n_inputs(self) -> int:
@@ -251,11 +255,12 @@ def build_target(export_folder: Path, out: Path, precision: str = "float", *, de
     disasm = _run([str(Path(gcc).with_name("arm-none-eabi-objdump")), "-d", str(elf)], f"reading {elf.name}")
     frames, calls = _frames_and_calls(disasm)
     frames.update({k: v for k, v in su.items() if k in frames})
+    pruned = _prune_large_trig(calls, (export_folder / "aerogs.c").read_text(), precision)
     static, path = _worst_stack("aerogs_step", frames, calls)
     sections, symbols, tables = _elf_layout(elf)
     k, n, rotors = _design_sizes(export_folder)
     return TargetBuild(precision, elf, map_file, frames, calls, static, path, sections, tables, k, symbols,
-                       tuple(defines), n, rotors)
+                       tuple(defines), n, rotors, pruned)
 
 
 def _stack_usage(out: Path, stem: str) -> dict:
@@ -317,6 +322,33 @@ def _frames_and_calls(disasm: str) -> tuple[dict, dict]:
         if c and c.group(2) != cur:
             calls[cur].add(c.group(2))
     return frames, {k: sorted(v) for k, v in calls.items()}
+
+
+#: newlib's large-argument trigonometric reduction, and the smallest |x| that reaches it:
+#: 2^19 pi/2 in double (fdlibm's __ieee754_rem_pio2), 2^7 pi/2 in float.
+LARGE_TRIG = {"double": ("__kernel_rem_pio2", 2.0**19 * 1.5707963267948966),
+              "float": ("__kernel_rem_pio2f", 2.0**7 * 1.5707963267948966)}  # fmt: skip
+_WRAP = re.compile(r"#define AG_TRIG_WRAP ([0-9.eE+]+)f?\b")
+
+
+def _prune_large_trig(calls: dict, source: str, precision: str) -> tuple:
+    """Drop the call-graph edges into the libm's large-argument reduction when the law's
+    sines and cosines cannot reach it: every one goes through AG_SIN / AG_COS
+    (``c/aerogs_math.h``), which wrap an argument above ``AG_TRIG_WRAP`` into (-2 pi, 2 pi)
+    first; the export's value for this precision must lie below the threshold.  Returns
+    the dropped (caller, callee) edges (none if the source has no such bound)."""
+    values = [float(v) for v in _WRAP.findall(source)]  # the float branch first, then double
+    if len(values) != 2:
+        return ()
+    callee, threshold = LARGE_TRIG[precision]
+    if not values[0 if precision == "float" else 1] < threshold:
+        return ()
+    dropped = []
+    for caller, callees in calls.items():
+        if callee in callees:
+            calls[caller] = [c for c in callees if c != callee]
+            dropped.append((caller, callee))
+    return tuple(dropped)
 
 
 def _worst_stack(root: str, frames: dict, calls: dict) -> tuple[int, list]:

@@ -121,6 +121,7 @@ typedef struct {
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */
     int law;                        /* AEROGS_LAW_SCHEDULED (0) or AEROGS_LAW_COMPUTED_TORQUE */
     aerogs_real ct_kp, ct_kd;       /* computed torque's gains, 1/s^2 and 1/s */
+    const aerogs_real *joint_torque_limits; /* [n-4] per arm joint, N m; NULL: joint_torque_max */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
      * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the

@@ -460,8 +460,6 @@ void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_rea
 /* ---------------------------------------------------------------------------------- */
 /* law and actuation                                                                   */
 
-/* entry (i, j), i <= j, of an n x n symmetric matrix held as its upper triangle row by row */
-#define AG_TRI(i, j) ((i) * AEROGS_N - ((i) * ((i) - 1)) / 2 + (j) - (i))
 #define AG_NN (AEROGS_N * AEROGS_N)
 
 /* the blended law for the clusters and weights already in out (gravity apart) */
@@ -496,11 +494,13 @@ static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AER
     }
     for (i = 0; i < AEROGS_N; ++i) {
         aerogs_real a = AG_LIT(0.0), b = AG_LIT(0.0), s = AG_LIT(0.0);
+        int m = d->packed ? i : AEROGS_N * i; /* entry (0, i) of the packed triangle, or (i, 0) */
         for (j = 0; j < AEROGS_N; ++j) {
-            const int m = !d->packed ? AEROGS_N * i + j : i <= j ? AG_TRI(i, j) : AG_TRI(j, i);
             a += Mb[m] * qdd_des[j];
             b += Kdb[m] * ed[j];
             s += Kpb[m] * e[j];
+            /* next: (j + 1, i) while below the diagonal, then along row i */
+            m += !d->packed || j >= i ? 1 : AEROGS_N - 1 - j;
         }
         out->Q[i] = a + b + s + Nb[i];
     }
@@ -674,12 +674,13 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerog
         out->u[i] = s;
     }
     for (i = 4; i < AEROGS_N; ++i) {
+        const aerogs_real lim = d->joint_torque_limits ? d->joint_torque_limits[i - 4] : d->joint_torque_max;
         aerogs_real t = u[i];
-        if (t > d->joint_torque_max || -t > d->joint_torque_max) {
+        if (t > lim || -t > lim) {
             sat = 1;
         }
-        t = t < -d->joint_torque_max ? -d->joint_torque_max : t;
-        out->u[i] = t > d->joint_torque_max ? d->joint_torque_max : t;
+        t = t < -lim ? -lim : t;
+        out->u[i] = t > lim ? lim : t;
         out->joint_torque[i - 4] = out->u[i];
     }
     out->saturated = sat;

@@ -42,7 +42,10 @@ void ag_step_rows(const aerogs_design *d, aerogs_state *states, int n, const aer
     for (b = 0; b < n; ++b) {
         aerogs_output out;
         const long r6 = (long)AEROGS_N * b;
-        if (law_only) { /* no filter: one working state serves every row */
+        if (law_only && d->law == AEROGS_LAW_COMPUTED_TORQUE) {
+            ag_computed_torque_law(d, q + r6, qd + r6, q_des + r6, qd_des + r6, qdd_des + r6, payload + 4L * b,
+                                   out.Q);
+        } else if (law_only) { /* no filter: one working state serves every row */
             aerogs_law(d, &states[0], q + r6, qd + r6, q_des + r6, qd_des + r6, qdd_des + r6,
                        payload + 4L * b, &out);
         } else {
