@@ -70,7 +70,7 @@ def _synthetic(af, *, symmetric=True, seed=0, K=7, k=3):
     # joints, a velocity (q_dot of joint 1), m_p, sqrt(m_p), sqrt of the payload's I_zz
     source = np.array([0, 1, 2, 3, 4, N - 4 + 4, S - 4, S + 3, S + 6], np.int32)
     d = len(source)
-    lk = LookupTables(mode="centroids", k=k, eps=1e-3, n_clusters=K, key_source=source,
+    lk = LookupTables(mode="centroids", searches="centroids", k=k, eps=1e-3, n_clusters=K, key_source=source,
                       key_low=rng.uniform(-0.5, 0.0, d), key_span=rng.uniform(0.5, 1.5, d),
                       key_weight=rng.uniform(0.5, 2.0, d), centroids=rng.uniform(-0.5, 1.5, (K, d)),
                       group_values=[np.zeros((0, 1))], key_group=np.zeros(d, np.int32),
@@ -216,7 +216,7 @@ def test_compiled_loop_at_n9_equals_pinocchio_loop(arm5):
 
 
 def _strict_example(folder, precision, tmp_path):
-    from aerogs_cli.flight.build import compiler
+    from aerogs_cli.core.toolchain import compiler
 
     flags = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"] + (["-DAEROGS_FLOAT"] if precision == "float" else [])
     exe = tmp_path / f"example-{precision}"

@@ -101,10 +101,12 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
     out += lim
-    if bt is not None:
+    if bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
-                ("key_box_high", bt.key_box_high, "real")]  # fmt: skip
-    if lk.mode == "centroids":
+                ("key_box_high", bt.key_box_high, "real"), ("slice_member_start", bt.slice_members[0], "int"),
+                ("slice_members", bt.slice_members[1], "int"), ("slice_values", bt.slice_values(lk), "real"),
+                ("slice_stride", bt.joint_stride, "int"), ("slice_labels", bt.slice_labels, "short")]  # fmt: skip
+    if lk.over_centroids:
         out.append(("centroids", lk.centroids, "real"))
     else:
         out += [
@@ -112,13 +114,14 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
             ("group_stride", lk.group_stride, "int"), ("key_group", lk.key_group, "int"),
             ("key_column", lk.key_column, "int"),
             ("group_values", np.concatenate([v.ravel() for v in lk.group_values]), "real"),
-            ("labels", lk.packed_labels(), "byte"),
         ]  # fmt: skip
+        if bt is None:
+            out.append(("labels", lk.packed_labels(), "byte"))
     return out
 
 
-_BYTES = {"real": (8, 4), "int": (4, 4), "byte": (1, 1)}
-_CTYPE = {"real": "aerogs_real", "int": "int", "byte": "unsigned char"}
+_BYTES = {"real": (8, 4), "int": (4, 4), "short": (2, 2), "byte": (1, 1)}
+_CTYPE = {"real": "aerogs_real", "int": "int", "short": "short", "byte": "unsigned char"}
 
 
 def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
@@ -131,9 +134,10 @@ def table_sizes(t: LawTables, bt=None) -> list[TableSize]:
     return out
 
 
-def _capacities(t: LawTables, heap: int) -> dict:
+def _capacities(t: LawTables, heap: int, bt=None) -> dict:
     lk = t.lookup
-    samples = lk is not None and lk.mode != "centroids"
+    samples = lk is not None and not lk.over_centroids
+    values = (int(lk.group_size.sum()) + (bt.n_slices if bt is not None else 0)) if samples else 1  # the groups' terms after the values
     caps = {
         "AEROGS_N": t.n,
         "AEROGS_K_MAX": max(1, t.k),
@@ -141,7 +145,7 @@ def _capacities(t: LawTables, heap: int) -> dict:
         # (2 without samples: at 1, gcc -O2 -Wmaybe-uninitialized flags the bounded search's
         # per-factor arrays, code a centroids design never runs; -Werror builds then fail)
         "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 2,
-        "AEROGS_VALUES_MAX": max(1, int(lk.group_size.sum())) if samples else 1,
+        "AEROGS_VALUES_MAX": max(1, values) if samples else 1,
         "AEROGS_HEAP_MAX": heap if samples else 1,
     }
     if t.n_rotors != 4:
@@ -257,7 +261,7 @@ def _source(t: LawTables, bt=None) -> str:
 
     fields = {"n_clusters": t.n_clusters, "k": t.k, "gravity_online": int(t.gravity_online)}
     if lk is not None:
-        samples = lk.mode != "centroids"
+        samples = not lk.over_centroids
         fields.update({
             "M_hat": "ag_M_hat", "N_hat": "ag_N_hat", "Kp": "ag_Kp", "Kd": "ag_Kd", "packed": int(t.symmetric),
             "eps": repr(lk.eps),
@@ -270,7 +274,7 @@ def _source(t: LawTables, bt=None) -> str:
         })  # fmt: skip
         for name in ("group_size", "group_dims", "group_offset", "group_stride", "key_group", "key_column",
                      "group_values", "labels"):  # fmt: skip
-            fields[name] = f"ag_{name}" if samples else "0"
+            fields[name] = f"ag_{name}" if samples and (name != "labels" or bt is None) else "0"
         fields["label_bits"] = lk.label_bits
     fields.update({
         "params": reals(np.r_[t.params, np.zeros(4)]), "alloc": reals(t.alloc), "alloc_inv": reals(t.alloc_inv),
@@ -278,7 +282,9 @@ def _source(t: LawTables, bt=None) -> str:
         "joint_torque_max": repr(t.joint_torque_max), "saturation": int(t.saturation), "alpha": repr(t.alpha),
     })  # fmt: skip
     fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
-    for name in ("slice_radius2", "key_box_low", "key_box_high"):
+    fields["n_slices"] = bt.n_slices if bt is not None else 0
+    for name in ("slice_radius2", "key_box_low", "key_box_high", "slice_member_start", "slice_members", "slice_values",
+                 "slice_stride", "slice_labels"):  # fmt: skip
         fields[name] = f"ag_{name}" if bt is not None else "0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
@@ -353,7 +359,7 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
     doc.update({"eps": lk.eps, "lookup": lk.mode, "n_samples": lk.n_samples,
                 "key": {"source": lst(lk.key_source), "low": lst(lk.key_low), "span": lst(lk.key_span),
                         "weight": lst(lk.key_weight)}})  # fmt: skip
-    if lk.mode == "centroids":
+    if lk.over_centroids:
         doc["centroids"] = lst(lk.centroids)
     else:
         doc["samples_grid"] = {
@@ -365,7 +371,9 @@ def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None)
         doc["bounded_lookup"] = {
             "n_joint_factors": bt.n_joint_factors, "slice_factor": bt.slice_factor,
             "slice_radius2": lst(bt.radius2), "key_box_low": lst(bt.key_box_low), "key_box_high": lst(bt.key_box_high),
-            "note": "docs/flight-code-target.md: the k-th distinct cluster of slice s is nearer than sqrt(slice_radius2[s]) "
+            "slice_of_value": lst(bt.slice_of_value), "slice_stride": lst(bt.joint_stride),
+            "slice_labels": lst(bt.slice_labels),
+            "note": "docs/flight-code-target.md: slice_of_value maps each value of the slice factor to its slice group (same labels); the k-th distinct cluster of group s is nearer than sqrt(slice_radius2[s]) "
                     "to every key inside the box",
         }  # fmt: skip
     return json.dumps(doc, separators=(",", ":")) + "\n"
@@ -406,14 +414,14 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
     if t.n != 6 and t.model is None:
         raise ValueError(f"n = {t.n}: the flight code needs the airframe's model tables")
     bt = None
-    if lookup == "bounded" and t.lookup is not None and t.lookup.mode != "centroids" and t.lookup.bounded_supported:
+    if lookup == "bounded" and t.lookup is not None and not t.lookup.over_centroids and t.lookup.bounded_supported:
         from .bounded import bounded_tables
 
         bt = bounded_tables(t.lookup)
     meta = dict(meta or {})
-    if t.lookup is not None and t.lookup.mode != "centroids":
+    if t.lookup is not None and not t.lookup.over_centroids:
         meta["samples_search"] = "bounded" if bt is not None else "best-first"
-    caps = _capacities(t, heap)
+    caps = _capacities(t, heap, bt)
     sizes = table_sizes(t, bt)
     files = {
         "aerogs.h": lambda: _header(t, caps, meta),

@@ -17,14 +17,22 @@
  *   - in a slice, each joint factor is walked outward from the key's place among its
  *     sorted values (t^2 grows outward), and a direction stops at the first value whose
  *     partial sum plus the slice terms reaches the k-th distance.
+ * Slices with the same labels at every joint point are one slice group (bounded.py):
+ * a group's term is the smallest of its values' terms, its labels are stored once
+ * (slice_labels, flat index sum_j i_j slice_stride[j] + group), and "slice" below
+ * means a group.
  * The nearest slice (smallest term) is scanned first, then the slices whose term is
  * below cap (listed when the slice key changes); outside the box every slice, without
  * cap (still exact).  A slice where only the nearest joint grid point can be below the
  * limit visits that point alone.  Nothing is allocated, no frontier, no fallback (the
  * bound: docs/flight-code-target.md).  The working memory reuses the best-first
  * lookup's: value_dist, group_cached, group_key; for the slice factor merge_lo holds
- * its nearest value, merge_hi its offset in value_dist, value_order[0..order_n) the
+ * its nearest group, merge_hi the offset of the groups' terms in value_dist (after
+ * every factor's values), value_order[0..order_n) the
  * listed slices. */
+
+/* the label of flat index `flat` of the slice-group table (-1: no sample there) */
+#define ag_slice_label(d, flat) ((d)->slice_labels[flat])
 
 /* (cluster c at squared distance dd): keep the k nearest distinct clusters, each at
  * its nearest sample, sorted; ties keep the one met first */
@@ -75,10 +83,10 @@ static void ag_scan_slice(const aerogs_design *d, aerogs_state *st, const aerogs
                 low += ts[s];
             }
             if (low < cap && (*n < k || low < dist2[k - 1])) {
-                const long o = off[lvl] + (long)i * d->group_stride[lvl];
+                const long o = off[lvl] + (long)i * d->slice_stride[lvl];
                 open = 1;
                 if (lvl == J - 1) {
-                    const short lab = ag_label(d, o);
+                    const short lab = ag_slice_label(d, o);
                     ++st->visited;
                     if (lab >= 0) {
                         ag_vote(k, n, cluster, dist2, lab, low);
@@ -116,54 +124,60 @@ static aerogs_real ag_add_terms(aerogs_real x, const aerogs_real ts[], int S)
     return x;
 }
 
-/* ag_scan_slice for two joint factors (the same visits in the same order, tighter code) */
+/* ag_scan_slice for two joint factors (the same visits in the same order, tighter code:
+ * the limit is recomputed after a vote only, the slice terms added without a loop when
+ * there is one; 0 + t * t is t * t to the bit, a square is never -0) */
 static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
                            const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
                            aerogs_real dist2[])
 {
     const aerogs_real *v0 = d->group_values + d->group_offset[0], *v1 = d->group_values + d->group_offset[1];
     const int n0 = d->group_size[0], n1 = d->group_size[1], k = d->k;
-    const long s0 = d->group_stride[0], s1 = d->group_stride[1];
-    const aerogs_real x0 = xj[0], x1 = xj[1];
+    const long s0 = d->slice_stride[0], s1 = d->slice_stride[1];
+    const aerogs_real x0 = xj[0], x1 = xj[1], ts0 = ts[0];
+    aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+    long visited = 0;
     int dir0, dir1, i, j;
+#define AG_TERMS(x) (S == 1 ? (x) + ts0 : ag_add_terms((x), ts, S))
     for (dir0 = -1; dir0 <= 1; dir0 += 2) {
         for (i = dir0 < 0 ? pos[0] - 1 : pos[0]; i >= 0 && i < n0; i += dir0) {
             const aerogs_real t = x0 - v0[i];
-            const aerogs_real part = AG_LIT(0.0) + (AG_LIT(0.0) + t * t);
+            const aerogs_real part = t * t;
             const long row = base + (long)i * s0;
-            aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
-            if (!(ag_add_terms(part, ts, S) < lim)) {
+            if (!(AG_TERMS(part) < lim)) {
                 break;
             }
             for (dir1 = -1; dir1 <= 1; dir1 += 2) {
                 for (j = dir1 < 0 ? pos[1] - 1 : pos[1]; j >= 0 && j < n1; j += dir1) {
                     const aerogs_real u = x1 - v1[j];
-                    const aerogs_real low = ag_add_terms(part + (AG_LIT(0.0) + u * u), ts, S);
+                    const aerogs_real low = AG_TERMS(part + u * u);
                     short lab;
-                    lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
                     if (!(low < lim)) {
                         break;
                     }
-                    lab = ag_label(d, row + (long)j * s1);
-                    ++st->visited;
+                    lab = ag_slice_label(d, row + (long)j * s1);
+                    ++visited;
                     if (lab >= 0) {
                         ag_vote(k, n, cluster, dist2, lab, low);
+                        lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
                     }
                 }
             }
         }
     }
+#undef AG_TERMS
+    st->visited += visited;
 }
 
 /* the terms of every value of slice factor g (vd, in the order the best-first lookup
- * sums them: key dimensions in key order); returns the index of the smallest */
-static int ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real vd[])
+ * sums them: key dimensions in key order) */
+static void ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real vd[])
 {
     const int ng = d->group_size[g], dg = d->group_dims[g];
     const aerogs_real *vals = d->group_values + d->group_offset[g];
     aerogs_real kv[AEROGS_KEY_MAX];
     int col[AEROGS_KEY_MAX];
-    int i, j, c, nd = 0, best = 0;
+    int i, j, c, nd = 0;
     for (j = 0; j < d->n_key; ++j) {
         if (d->key_group[j] == g) {
             kv[nd] = key[j];
@@ -188,13 +202,63 @@ static int ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int g
             vd[i] = acc;
         }
     }
-    for (i = 1; i < ng; ++i) {
-        if (vd[i] < vd[best]) {
-            best = i;
+}
+
+/* the term of every slice group (gd): the smallest of its values' terms, each summed
+ * as ag_slice_terms sums it (the group's samples share their labels, so its nearest
+ * value stands for it), the values taken group by group (slice_members, and their
+ * values in that order in slice_values); returns the index of the smallest */
+static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real gd[])
+{
+    const int dg = d->group_dims[g];
+    const aerogs_real *vals = d->group_values + d->group_offset[g];
+    aerogs_real kv[AEROGS_KEY_MAX];
+    int col[AEROGS_KEY_MAX];
+    int i, j, c, s, nd = 0, best = 0;
+    for (j = 0; j < d->n_key; ++j) {
+        if (d->key_group[j] == g) {
+            kv[nd] = key[j];
+            col[nd++] = d->key_column[j];
+        }
+    }
+    if (nd == 4 && dg == 4 && col[0] == 0 && col[1] == 1 && col[2] == 2 && col[3] == 3) {
+        /* the payload of the dynamics key, unrolled over the values stored group by group
+         * (slice_values); 0 + t0 * t0 is t0 * t0 to the bit (a square is never -0) */
+        const aerogs_real k0 = kv[0], k1 = kv[1], k2 = kv[2], k3 = kv[3];
+        const aerogs_real *r = d->slice_values;
+        i = 0;
+        for (s = 0; s < d->n_slices; ++s) {
+            const int end = d->slice_member_start[s + 1];
+            aerogs_real low = AG_LIT(1e30);
+            for (; i < end; ++i, r += 4) {
+                const aerogs_real t0 = k0 - r[0], t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
+                const aerogs_real v = ((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3;
+                low = v < low ? v : low;
+            }
+            gd[s] = low;
+            best = low < gd[best] ? s : best;
+        }
+        return best;
+    }
+    for (s = 0; s < d->n_slices; ++s) {
+        aerogs_real low = AG_LIT(1e30);
+        for (i = d->slice_member_start[s]; i < d->slice_member_start[s + 1]; ++i) {
+            const aerogs_real *r = vals + (long)d->slice_members[i] * dg;
+            aerogs_real acc = AG_LIT(0.0);
+            for (c = 0; c < nd; ++c) {
+                const aerogs_real t = kv[c] - r[col[c]];
+                acc += t * t;
+            }
+            low = acc < low ? acc : low;
+        }
+        gd[s] = low;
+        if (low < gd[best]) {
+            best = s;
         }
     }
     return best;
 }
+
 
 /* joints this far outside the grid's box (weighted key units) still use the short list */
 #define AG_OUT_MARGIN AG_LIT(0.05)
@@ -210,8 +274,11 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
     aerogs_real t1[AEROGS_GROUPS_MAX], t2[AEROGS_GROUPS_MAX];
     aerogs_real near = AG_LIT(0.0), near2 = huge, cap;
     int pos[AEROGS_GROUPS_MAX];
-    int g, h, i, j, n = 0, many = -1, off = 0, inside = 1, changed = 0;
+    int g, h, i, j, n = 0, many = -1, off = 0, inside = 1, changed = 0, n_values = 0;
     long near_off = 0;
+    for (g = 0; g < G; ++g) {
+        n_values += d->group_size[g];
+    }
     for (g = 0; g < G; ++g) {
         const int ng = d->group_size[g];
         const aerogs_real *vals = d->group_values + d->group_offset[g];
@@ -248,7 +315,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
                     t2[g] = huge;
                 }
             }
-            near_off += (long)a * d->group_stride[g];
+            near_off += (long)a * d->slice_stride[g];
             near = near + t1[g];
             continue;
         }
@@ -265,10 +332,14 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
             st->group_cached[g] = 1;
             if (!same) {
-                st->merge_lo[g] = ag_slice_terms(d, key, g, st->value_dist + voff);
+                if (ng > 1) { /* the slice factor: its groups' terms after every factor's values */
+                    st->merge_lo[g] = ag_slice_groups(d, key, g, st->value_dist + n_values);
+                } else {
+                    ag_slice_terms(d, key, g, st->value_dist + voff);
+                }
                 changed = 1;
             }
-            st->merge_hi[g] = voff;
+            st->merge_hi[g] = ng > 1 ? n_values : voff;
         }
         ts[g - J] = st->value_dist[voff];
     }
@@ -295,8 +366,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
     }
     {
         const aerogs_real *sd = st->value_dist + st->merge_hi[many];
-        const int best = st->merge_lo[many], ns = d->group_size[many];
-        const long stride = d->group_stride[many];
+        const int best = st->merge_lo[many], ns = d->n_slices;
         int pay_inside = 1, full, m;
         for (j = 0; j < d->n_key; ++j) {
             if (d->key_group[j] == many) {
@@ -339,7 +409,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
         }
         ts[many - J] = sd[best];
-        AG_SCAN(d, st, xj, pos, ts, G - J, (long)best * stride, cap, &n, cluster, dist2);
+        AG_SCAN(d, st, xj, pos, ts, G - J, (long)best, cap, &n, cluster, dist2);
         m = full ? ns : st->order_n[many];
         for (i = 0; i < m; ++i) {
             const int s = full ? i : st->value_order[i];
@@ -349,7 +419,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
             ts[many - J] = sd[s];
             if (near2 + sd[s] < lim) {
-                AG_SCAN(d, st, xj, pos, ts, G - J, (long)s * stride, cap, &n, cluster, dist2);
+                AG_SCAN(d, st, xj, pos, ts, G - J, (long)s, cap, &n, cluster, dist2);
             } else { /* only the nearest joint grid point can be nearer than the limit */
                 aerogs_real low = near;
                 int q;
@@ -357,7 +427,7 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
                     low += ts[q];
                 }
                 if (low < lim) {
-                    const short lab = ag_label(d, (long)s * stride + near_off);
+                    const short lab = ag_slice_label(d, (long)s + near_off);
                     ++st->visited;
                     if (lab >= 0) {
                         ag_vote(k, &n, cluster, dist2, lab, low);
