@@ -230,7 +230,8 @@ def _strict_example(folder, precision, tmp_path):
 @pytest.mark.parametrize("kind", ["scheduled", "computed-torque"])
 def test_export_at_n9_compiles_strict_in_both_precisions_and_example_equals_runtime(arm5, kind, tmp_path):
     from aerogs_cli.flight import CDesign, CFlightController
-    from aerogs_cli.flight.export import example_input, export_tables
+    from aerogs_cli.flight.example import example_input
+    from aerogs_cli.flight.export import export_tables
     from aerogs_cli.flight.tables import law_tables
     from aerogs_cli.laws.base import ComputedTorque
 

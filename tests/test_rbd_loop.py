@@ -181,7 +181,7 @@ def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime
     joint torques equal the runtime library's step (double: 1e-12, float: 1e-4 relative)."""
     import subprocess
 
-    from aerogs_cli.flight import CDesign, CFlightController
+    from aerogs_cli.flight import CDesign, CFlightController, load_runtime
     from aerogs_cli.core.toolchain import compiler
     from aerogs_cli.flight.example import EXAMPLE_INPUT
     from aerogs_cli.flight.export import export_tables
@@ -197,7 +197,10 @@ def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime
     out = export_tables(lt, tmp_path / "export")
     assert out.capacities["AEROGS_ROTORS_MAX"] == 6 and out.capacities["AEROGS_NV_MAX"] == 6
     try:
-        fc = CFlightController(CDesign(lt))
+        # the runtime of the same precision: at this state the two nearest clusters are
+        # nearly tied, and float and double rank them differently (with the certified cap
+        # the nearest carries most of the weight, so the commands then differ by newtons)
+        fc = CFlightController(CDesign(lt, load_runtime(precision)))
         cc = compiler()
     except CompilerError as exc:
         pytest.skip(f"no C compiler: {exc}")

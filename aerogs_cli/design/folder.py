@@ -137,7 +137,7 @@ class Design:
         self.N_hat_b = bias.nominal_bias(c["N_hat"], c["N_hat_velocity"])
         self.law = ControllerDesign.from_gains(
             nominal_inertia(self.M_hat_mean, self.nominal_scale), self.N_hat_b, self.Kp, self.Kd,
-            formulation=self.formulation, gravity_online=self.gravity_online,
+            formulation=self.formulation, gravity_online=self.gravity_online, blend_cap=g["blend_cap"],
         )  # fmt: skip
         self._counts = c["counts"]
 

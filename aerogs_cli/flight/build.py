@@ -76,6 +76,7 @@ typedef struct {
     int law;
     REAL ct_kp, ct_kd;
     const REAL *joint_torque_limits;
+    const REAL *blend_cap;
     const aerogs_model *model;
 } aerogs_design;
 

@@ -21,7 +21,6 @@ Build: ``cc -std=c99 -O2 example.c aerogs.c -lm`` (add ``-DAEROGS_FLOAT`` for fl
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,12 +29,14 @@ import numpy as np
 
 from .._version import __version__
 from .build import C_DIR
-from .example import EXAMPLE_INPUT, example_input, example_source  # noqa: F401  (the tests step with them)
+from .destination import check_export_destination
+from .example import example_source
+from .export_json import law_json
 from .model_tables import render_c
 from .tables import LawTables
 
-__all__ = ["EXPORT_SCHEMA", "EXPORT_FILES", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design",
-           "check_export_destination", "table_sizes", "DEFAULT_HEAP"]
+__all__ = ["EXPORT_SCHEMA", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design", "table_sizes",
+           "DEFAULT_HEAP"]
 
 #: Version of the exported interface and JSON layout.
 EXPORT_SCHEMA = 1
@@ -101,6 +102,8 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         ("key_weight", lk.key_weight, "real"),
     ]  # fmt: skip
     out += lim
+    if t.blend_cap is not None:
+        out.append(("blend_cap", t.blend_cap, "real"))
     if bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real"), ("slice_member_start", bt.slice_members[0], "int"),
@@ -290,6 +293,8 @@ def _source(t: LawTables, bt=None) -> str:
         fields["n_rotors"] = t.n_rotors
     if t.joint_torque_limits is not None:
         fields["joint_torque_limits"] = "ag_joint_torque_limits"
+    if t.blend_cap is not None:
+        fields["blend_cap"] = "ag_blend_cap"
     if t.kind == "computed-torque":
         fields.update(law="AEROGS_LAW_COMPUTED_TORQUE", ct_kp=repr(t.ct_gains[0]), ct_kd=repr(t.ct_gains[1]))
     if t.model is not None:
@@ -305,78 +310,6 @@ void aerogs_step(aerogs_state *state, const aerogs_real q[AEROGS_N], const aerog
 }
 """)
     return "".join(parts)
-
-
-def _json(t: LawTables, caps: dict, meta: dict, sizes: list[TableSize], bt=None) -> str:
-    lk = t.lookup
-    n = t.n
-    S = 2 * n
-
-    def lst(a):
-        return np.asarray(a).tolist()
-
-    joints = ["eps1", "eps2"] if n == 6 else [f"j{i + 1}" for i in range(n - 4)]
-    q_names = ["z", "phi", "theta", "psi", *joints]
-    doc = {
-        "schema": "aerogs-law-tables",
-        "schema_version": EXPORT_SCHEMA,
-        "aerogs_version": __version__,
-        "meta": meta,
-        "n": n,
-        "conventions": {
-            "q": q_names, "units": "SI (m, rad, kg, N, N m, s)",
-            "schedule": [*joints, *(f"{x}_dot" for x in q_names), "m_p", "a", "b", "c"],
-            "key_sources": f"0-{S - 1} schedule, {S}-{S + 2} payload central inertia m(b^2+c^2)/12, m(a^2+c^2)/12, "
-                           f"m(a^2+b^2)/12, {S + 3}-{S + 6} sqrt of m_p and of those inertias",
-            "packed": f"M_hat, Kp, Kd: if packed, each row holds the {n * (n + 1) // 2} upper-triangle entries "
-                      "(i <= j, row by row)",
-            "law": "Q = sum_i w_i [M_hat_i qdd_des + Kd_i (qd_des - qd_f) + Kp_i (q_des - q) + N_hat_i] + G(q, payload)"
-                   if t.kind == "scheduled" else
-                   "Q = M(q) (qdd_des + kd (qd_des - qd_f) + kp (q_des - q)) + N(q, qd_f), declared payload",
-            "weights": "w_i = 1 / (D_i + eps), normalised to sum 1",
-            "filter": "qd_f += alpha (qd_measured - qd_f), started at the first measurement",
-            "arrays": "row-major",
-        },  # fmt: skip
-        "law": t.kind,
-        "n_clusters": t.n_clusters, "k": t.k, "gravity_online": t.gravity_online,
-        "packed": t.symmetric,
-        "M_hat": lst(t.packed("M_hat")), "N_hat": lst(t.N_hat), "Kp": lst(t.packed("Kp")), "Kd": lst(t.packed("Kd")),
-        "model": {"params_names": ["m_uav", "Ix", "Iy", "Iz", "r0x", "r0y", "r0z", "L1", "m1", "L2", "m2", "g"],
-                  "params": lst(t.params)},
-        "actuation": {"alloc": lst(t.alloc), "alloc_inv": lst(t.alloc_inv), "thrust_min": t.thrust_min,
-                      "thrust_max": t.thrust_max, "joint_torque_max": t.joint_torque_max,
-                      "joint_torque_limits": None if t.joint_torque_limits is None else lst(t.joint_torque_limits),
-                      "saturation": t.saturation, "alpha": t.alpha},
-        "capacities": caps,
-        "table_bytes": {s.name: {"double": s.bytes_double, "float": s.bytes_float} for s in sizes},
-    }  # fmt: skip
-    if t.kind == "computed-torque":
-        doc["computed_torque"] = {"kp": t.ct_gains[0], "kd": t.ct_gains[1]}
-    if t.model is not None:  # the C layout of aerogs_model (inertia about each joint origin)
-        doc["model_tables"] = {k: lst(v) for k, v in t.model.flat().items()} | {"names": list(t.model.names)}
-    if lk is None:
-        return json.dumps(doc, separators=(",", ":")) + "\n"
-    doc.update({"eps": lk.eps, "lookup": lk.mode, "n_samples": lk.n_samples,
-                "key": {"source": lst(lk.key_source), "low": lst(lk.key_low), "span": lst(lk.key_span),
-                        "weight": lst(lk.key_weight)}})  # fmt: skip
-    if lk.over_centroids:
-        doc["centroids"] = lst(lk.centroids)
-    else:
-        doc["samples_grid"] = {
-            "factors": [lst(v) for v in lk.group_values], "key_group": lst(lk.key_group),
-            "key_column": lst(lk.key_column), "strides": lst(lk.group_stride), "labels": lst(lk.labels),
-            "label_bits": lk.label_bits, "labels_packed_note": "the C tables pack each label in label_bits bits (little-endian; all ones: none)",
-        }  # fmt: skip
-    if bt is not None:
-        doc["bounded_lookup"] = {
-            "n_joint_factors": bt.n_joint_factors, "slice_factor": bt.slice_factor,
-            "slice_radius2": lst(bt.radius2), "key_box_low": lst(bt.key_box_low), "key_box_high": lst(bt.key_box_high),
-            "slice_of_value": lst(bt.slice_of_value), "slice_stride": lst(bt.joint_stride),
-            "slice_labels": lst(bt.slice_labels),
-            "note": "docs/flight-code-target.md: slice_of_value maps each value of the slice factor to its slice group (same labels); the k-th distinct cluster of group s is nearer than sqrt(slice_radius2[s]) "
-                    "to every key inside the box",
-        }  # fmt: skip
-    return json.dumps(doc, separators=(",", ":")) + "\n"
 
 
 def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap: int = DEFAULT_HEAP,
@@ -427,46 +360,10 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         "aerogs.h": lambda: _header(t, caps, meta),
         "aerogs.c": lambda: _source(t, bt),
         "example.c": lambda: example_source(t.n_rotors, t.n),
-        "aerogs_tables.json": lambda: _json(t, caps, meta, sizes, bt),
+        "aerogs_tables.json": lambda: law_json(t, caps, meta, sizes, bt, schema=EXPORT_SCHEMA),
     }
     paths = write_folder(folder, files)
     return ExportResult(Path(folder), paths, sizes, _state_bytes(caps), caps)
-
-
-#: The files of an export folder (an existing folder is replaced only if it is one).
-EXPORT_FILES = ("aerogs.h", "aerogs.c", "example.c", "aerogs_tables.json")
-
-
-def check_export_destination(out: Path, design_folder: Path) -> Path:
-    """The folder an export may replace: not the design, nothing holding or above a design,
-    and, if it exists, an earlier export (or empty).  Returns it resolved (symlinks followed).
-
-    Raises
-    ------
-    InputError
-        ``out`` would overwrite a design artifact or a folder that is not an export.
-    """
-    from ..core.errors import InputError
-    from ..design.check import refuse_design_destination
-
-    real = refuse_design_destination(out, design_folder, replaces_folder=True)
-    if real.exists():
-        if not real.is_dir():
-            raise InputError(f"--out {out} is a file, not a folder: give the export its own folder")
-        names = {p.name for p in real.iterdir()}
-        is_export = "aerogs_tables.json" in names and _is_export_json(real / "aerogs_tables.json")
-        if names and not is_export:
-            raise InputError(f"--out {out} is not an aerogs export (it holds {', '.join(sorted(names)[:3])}"
-                             f"{', ...' if len(names) > 3 else ''}) and would be replaced as a whole: "
-                             "give the export its own folder")  # fmt: skip
-    return real
-
-
-def _is_export_json(path: Path) -> bool:
-    try:
-        return json.loads(path.read_text(encoding="utf-8")).get("schema") == "aerogs-law-tables"
-    except (OSError, ValueError, AttributeError):
-        return False
 
 
 def export_design(design, out: Path | None = None, *, controller: str = "scheduled", heap: int = DEFAULT_HEAP,
@@ -484,7 +381,7 @@ def export_design(design, out: Path | None = None, *, controller: str = "schedul
     design : Design
         From :func:`aerogs_cli.design.load_design`.
     out : Path, optional
-        Default ``<design>/export``; replaced as a whole (see :func:`check_export_destination`).
+        Default ``<design>/export``; replaced as a whole (see :func:`aerogs_cli.flight.destination.check_export_destination`).
     controller : str
         A registered controller with C tables (:func:`aerogs_cli.laws.registry.exportable`).
     heap : int

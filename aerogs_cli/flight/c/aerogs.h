@@ -128,6 +128,8 @@ typedef struct {
     int law;                        /* AEROGS_LAW_SCHEDULED (0) or AEROGS_LAW_COMPUTED_TORQUE */
     aerogs_real ct_kp, ct_kd;       /* computed torque's gains, 1/s^2 and 1/s */
     const aerogs_real *joint_torque_limits; /* [n-4] per arm joint, N m; NULL: joint_torque_max */
+    const aerogs_real *blend_cap;   /* [K] or NULL: the largest weight the other clusters may
+                                       carry when cluster c is the nearest (certified) */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
      * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the

@@ -462,6 +462,29 @@ void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_rea
 
 #define AG_NN (AEROGS_N * AEROGS_N)
 
+/* the certified cap: the clusters after the nearest carry at most blend_cap[nearest] of
+ * the weight (scaled down together; the nearest takes the rest) */
+static void ag_cap(const aerogs_design *d, aerogs_output *out)
+{
+    aerogs_real rest = AG_LIT(0.0), lam, scale, others = AG_LIT(0.0);
+    int i;
+    if (AEROGS_K_MAX < 2 || !d->blend_cap || d->k < 2) { /* (K_MAX: no weight[1] to bound) */
+        return;
+    }
+    for (i = 1; i < d->k; ++i) {
+        rest += out->weight[i];
+    }
+    lam = d->blend_cap[out->cluster[0]];
+    if (rest > lam) {
+        scale = lam / rest;
+        for (i = 1; i < d->k; ++i) {
+            out->weight[i] *= scale;
+            others += out->weight[i];
+        }
+        out->weight[0] = AG_LIT(1.0) - others;
+    }
+}
+
 /* the blended law for the clusters and weights already in out (gravity apart) */
 static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
                                  const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
@@ -572,6 +595,7 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
         schedule[AEROGS_JOINTS + AEROGS_N + i] = payload[i];
     }
     aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
+    ag_cap(d, out);
     ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, out);
 }
 
