@@ -181,7 +181,7 @@ def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime
     joint torques equal the runtime library's step (double: 1e-12, float: 1e-4 relative)."""
     import subprocess
 
-    from aerogs_cli.flight import CDesign, CFlightController
+    from aerogs_cli.flight import CDesign, CFlightController, load_runtime
     from aerogs_cli.core.toolchain import compiler
     from aerogs_cli.flight.example import EXAMPLE_INPUT
     from aerogs_cli.flight.export import export_tables
@@ -197,7 +197,10 @@ def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime
     out = export_tables(lt, tmp_path / "export")
     assert out.capacities["AEROGS_ROTORS_MAX"] == 6 and out.capacities["AEROGS_NV_MAX"] == 6
     try:
-        fc = CFlightController(CDesign(lt))
+        # the runtime of the same precision: at this state the two nearest clusters are
+        # nearly tied, and float and double rank them differently (with the certified cap
+        # the nearest carries most of the weight, so the commands then differ by newtons)
+        fc = CFlightController(CDesign(lt, load_runtime(precision)))
         cc = compiler()
     except CompilerError as exc:
         pytest.skip(f"no C compiler: {exc}")
@@ -307,11 +310,22 @@ def test_airframe_hook_gives_tables_rotors_and_refuses_what_the_c_law_cannot_fly
     assert list(swapped.model.q_index) == [0, 3, 2, 1, 5, 4]
     with pytest.raises(InputError, match="one thrust_max for all"):
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(thrust_max=10.0), saturation=True, T=0.01, dt=0.002)
-    with pytest.raises(InputError, match="one joint torque limit for all"):
-        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 1.0)), saturation=True, T=0.01, dt=0.002)
-    with pytest.raises(InputError, match="2 arm joints, this one has 1"):
+    per_joint = law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 1.0)), saturation=True,
+                           T=0.01, dt=0.002)  # fmt: skip
+    assert per_joint.joint_torque_max == 2.5 and list(per_joint.joint_torque_limits) == [2.5, 1.0]
+    assert lt.joint_torque_limits is None  # one limit for all: the scalar
+    with pytest.raises(InputError, match="joint torque limits must be positive"):
+        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(torque=(2.5, 0.0)), saturation=True, T=0.01, dt=0.002)
+    with pytest.raises(InputError, match="neither arm joints nor locked"):
+        law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[:1], torque=(JOINT_MAX,)),
+                   saturation=True, T=0.01, dt=0.002)  # fmt: skip
+    with pytest.raises(InputError, match="one joint torque limit per arm joint"):
         law_tables(ComputedTorque(cfg.model, WN), _UrdfAirframeStandIn(arm_joints=names[:1]), saturation=True, T=0.01,
                    dt=0.002)  # fmt: skip
+    armless = _UrdfAirframeStandIn()
+    armless.n = 4
+    with pytest.raises(InputError, match="at least one arm joint, this one has 0"):
+        law_tables(ComputedTorque(cfg.model, WN), armless, saturation=True, T=0.01, dt=0.002)
 
 
 def test_compiled_engine_flies_the_borinot_airframe_like_the_python_engine():

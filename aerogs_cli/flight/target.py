@@ -57,14 +57,16 @@ SECTIONS {{
 }}
 """
 
-#: Inputs in one array (q, qd_measured, q_des, qd_des, qdd_des: 6 each, payload: 4);
-#: outputs copied after the step (thrusts 4, joint torques 2, Q 6, weights k) and the
+#: Inputs in one array (q, qd_measured, q_des, qd_des, qdd_des: n each, payload: 4);
+#: outputs copied after the step (thrusts r, joint torques n - 4, Q n, weights k) and the
 #: clusters.  The emulator counts the instructions inside aerogs_step only.
 _HARNESS = """/* aerogs target harness: static buffers and two entry points (generated). */
 #include "aerogs.h"
 
-aerogs_real ag_target_in[34];
-aerogs_real ag_target_cmd[12 + AEROGS_K_MAX];
+#define AG_TARGET_ROTORS (aerogs_default_design.n_rotors > 0 ? aerogs_default_design.n_rotors : 4)
+
+aerogs_real ag_target_in[5 * AEROGS_N + 4];
+aerogs_real ag_target_cmd[AEROGS_ROTORS_MAX + AEROGS_JOINTS + AEROGS_N + AEROGS_K_MAX];
 int ag_target_cluster[AEROGS_K_MAX];
 long ag_target_diag[3];
 static aerogs_state ag_target_state;
@@ -83,19 +85,21 @@ void ag_target_reset(void)
 void ag_target_step(void)
 {
     const aerogs_real *in = ag_target_in;
+    const int r = AG_TARGET_ROTORS;
     int i;
-    aerogs_step(&ag_target_state, in, in + 6, in + 12, in + 18, in + 24, in + 30, &ag_target_out);
-    for (i = 0; i < 4; ++i) {
+    aerogs_step(&ag_target_state, in, in + AEROGS_N, in + 2 * AEROGS_N, in + 3 * AEROGS_N, in + 4 * AEROGS_N,
+                in + 5 * AEROGS_N, &ag_target_out);
+    for (i = 0; i < r; ++i) {
         ag_target_cmd[i] = ag_target_out.thrust[i];
     }
-    for (i = 0; i < 2; ++i) {
-        ag_target_cmd[4 + i] = ag_target_out.joint_torque[i];
+    for (i = 0; i < AEROGS_JOINTS; ++i) {
+        ag_target_cmd[r + i] = ag_target_out.joint_torque[i];
     }
-    for (i = 0; i < 6; ++i) {
-        ag_target_cmd[6 + i] = ag_target_out.Q[i];
+    for (i = 0; i < AEROGS_N; ++i) {
+        ag_target_cmd[r + AEROGS_JOINTS + i] = ag_target_out.Q[i];
     }
     for (i = 0; i < aerogs_default_design.k; ++i) {
-        ag_target_cmd[12 + i] = ag_target_out.weight[i];
+        ag_target_cmd[r + AEROGS_JOINTS + AEROGS_N + i] = ag_target_out.weight[i];
         ag_target_cluster[i] = ag_target_out.cluster[i];
     }
     ag_target_diag[0] = ag_target_state.visited;
@@ -126,7 +130,12 @@ class TargetBuild:
     tables_bytes : int
         Bytes of the design's const tables (``ag_*`` objects in .rodata).
     k : int
-        Clusters blended (outputs of a step).
+        Clusters blended (outputs of a step; 0 for computed torque).
+    n, n_rotors : int
+        Degrees of freedom and rotors of the design (the step's inputs and commands).
+    pruned : tuple of (caller, callee)
+        Call-graph edges left out of the static stack because the code cannot take them
+        (:func:`_prune_large_trig`).
     """
 
     precision: str
@@ -141,6 +150,24 @@ class TargetBuild:
     k: int
     symbols: dict = field(default_factory=dict)
     defines: tuple = ()
+    n: int = 6
+    n_rotors: int = 4
+    pruned: tuple = ()
+
+    @property
+    def n_inputs(self) -> int:
+        """Inputs of one step: q, qd_measured, q_des, qd_des, qdd_des (n each), the payload (4)."""
+        return 5 * self.n + 4
+
+    @property
+    def n_commands(self) -> int:
+        """Rotor thrusts and joint torques: the leading entries of a step's outputs."""
+        return self.n_rotors + self.n - 4
+
+    @property
+    def n_outputs(self) -> int:
+        """Outputs of one step: thrusts, joint torques, Q (n), the blend weights (k)."""
+        return self.n_commands + self.n + self.k
 
     @property
     def flash(self) -> int:
@@ -228,11 +255,12 @@ def build_target(export_folder: Path, out: Path, precision: str = "float", *, de
     disasm = _run([str(Path(gcc).with_name("arm-none-eabi-objdump")), "-d", str(elf)], f"reading {elf.name}")
     frames, calls = _frames_and_calls(disasm)
     frames.update({k: v for k, v in su.items() if k in frames})
+    pruned = _prune_large_trig(calls, (export_folder / "aerogs.c").read_text(), precision)
     static, path = _worst_stack("aerogs_step", frames, calls)
     sections, symbols, tables = _elf_layout(elf)
-    k = _design_k(export_folder)
+    k, n, rotors = _design_sizes(export_folder)
     return TargetBuild(precision, elf, map_file, frames, calls, static, path, sections, tables, k, symbols,
-                       tuple(defines))
+                       tuple(defines), n, rotors, pruned)
 
 
 def _stack_usage(out: Path, stem: str) -> dict:
@@ -296,6 +324,33 @@ def _frames_and_calls(disasm: str) -> tuple[dict, dict]:
     return frames, {k: sorted(v) for k, v in calls.items()}
 
 
+#: newlib's large-argument trigonometric reduction, and the smallest |x| that reaches it:
+#: 2^19 pi/2 in double (fdlibm's __ieee754_rem_pio2), 2^7 pi/2 in float.
+LARGE_TRIG = {"double": ("__kernel_rem_pio2", 2.0**19 * 1.5707963267948966),
+              "float": ("__kernel_rem_pio2f", 2.0**7 * 1.5707963267948966)}  # fmt: skip
+_WRAP = re.compile(r"#define AG_TRIG_WRAP ([0-9.eE+]+)f?\b")
+
+
+def _prune_large_trig(calls: dict, source: str, precision: str) -> tuple:
+    """Drop the call-graph edges into the libm's large-argument reduction when the law's
+    sines and cosines cannot reach it: every one goes through AG_SIN / AG_COS
+    (``c/aerogs_math.h``), which wrap an argument above ``AG_TRIG_WRAP`` into (-2 pi, 2 pi)
+    first; the export's value for this precision must lie below the threshold.  Returns
+    the dropped (caller, callee) edges (none if the source has no such bound)."""
+    values = [float(v) for v in _WRAP.findall(source)]  # the float branch first, then double
+    if len(values) != 2:
+        return ()
+    callee, threshold = LARGE_TRIG[precision]
+    if not values[0 if precision == "float" else 1] < threshold:
+        return ()
+    dropped = []
+    for caller, callees in calls.items():
+        if callee in callees:
+            calls[caller] = [c for c in callees if c != callee]
+            dropped.append((caller, callee))
+    return tuple(dropped)
+
+
 def _worst_stack(root: str, frames: dict, calls: dict) -> tuple[int, list]:
     """Deepest frame sum over the call graph from ``root`` (tail calls counted as calls:
     an upper bound).
@@ -343,6 +398,19 @@ def _elf_layout(elf: Path) -> tuple[dict, dict, int]:
     return sections, symbols, tables
 
 
-def _design_k(export_folder: Path) -> int:
-    m = re.search(r"\.k = (\d+),", (Path(export_folder) / "aerogs.c").read_text()[-20000:])
-    return int(m.group(1)) if m else 1
+def _design_sizes(export_folder: Path) -> tuple[int, int, int]:
+    """(k, n, rotors) of an export, from its ``aerogs_tables.json``.
+
+    Raises
+    ------
+    CompilerError
+        The folder's JSON is missing or unreadable (not an export).
+    """
+    import json
+
+    path = Path(export_folder) / "aerogs_tables.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        return int(doc["k"]), int(doc.get("n", 6)), len(doc["actuation"]["alloc"][0])
+    except (OSError, ValueError, KeyError, IndexError, TypeError) as exc:
+        raise CompilerError(f"{path} is not an export's table file ({exc}); run aerogs export first") from None
