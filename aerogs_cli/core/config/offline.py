@@ -256,12 +256,17 @@ class SchedulerConfig(Section):
     eps: Annotated[Pos, Field(le=1e3)] = 1e-6
     n_candidates: Annotated[Whole, Field(ge=1, le=10**5)] = 24
 
+    @field_validator("weights")
+    @classmethod
+    def _width(cls, v):
+        if len(v) < 8 or len(v) % 2:
+            raise ValueError(f"{len(v)} values; a schedule vector has 2 n (12 for the paper's n = 6)")
+        return v
+
     @model_validator(mode="after")
     def _check(self):
         if not any(w > 0 for w in self.weights):
             raise ValueError("at least one schedule weight must be positive")
-        if len(self.weights) < 8 or len(self.weights) % 2:
-            raise ValueError(f"weights: {len(self.weights)} values; a schedule vector has 2 n (12 for the paper's n = 6)")
         return self
 
 
