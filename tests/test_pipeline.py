@@ -124,7 +124,8 @@ STALENESS = [
     ("sample.seed", 1, ALL, {"sample": [S("sample")]}),
     ("envelope.body_rate", 0.4, ALL, {"sample": [S("envelope")], "bound": [S("envelope")], "validate": [S("envelope")]}),
     ("model.m_uav", 4.6, ALL,
-     {"sample": [S("model")], "bound": [S("model")], "validate": [S("model")], "simulate": [S("model")]}),
+     {"sample": [S("model")], "bound": [S("model")], "tune": [S("model")], "validate": [S("model")],
+      "simulate": [S("model")]}),  # tune: the airframe's coordinate names place [tune.gains]
     ("elbow.k_step", 6, {"elbow"}, {"elbow": [S("elbow")]}),
     ("elbow.seed", 1, {"elbow"}, {"elbow": [S("elbow")]}),
     ("cluster.k", 10, FROM_CLUSTER, {"cluster": [S("cluster")]}),
