@@ -178,7 +178,8 @@ def quick_law(tmp_path_factory):
 def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime(quick_law, tmp_path, precision):
     """A scheduled law with gravity online from the Borinot tables (RNEA) and six rotors:
     the exported folder compiles with -std=c99 -pedantic -Werror and example.c's thrusts and
-    joint torques equal the runtime library's step (double: 1e-12, float: 1e-4 relative)."""
+    joint torques equal the runtime library's step of the same precision (double: 1e-12,
+    float: 1e-4 relative)."""
     import subprocess
 
     from aerogs_cli.flight import CDesign, CFlightController
@@ -197,7 +198,11 @@ def test_export_with_model_tables_and_six_rotors_compiles_and_equals_the_runtime
     out = export_tables(lt, tmp_path / "export")
     assert out.capacities["AEROGS_ROTORS_MAX"] == 6 and out.capacities["AEROGS_NV_MAX"] == 6
     try:
-        fc = CFlightController(CDesign(lt))
+        # the runtime of the same precision: the capped blend depends on which cluster is the
+        # nearest, and at a near-tie of two distances float and double may order them apart
+        from aerogs_cli.flight.build import load_runtime
+
+        fc = CFlightController(CDesign(lt, load_runtime(precision)))
         cc = compiler()
     except CompilerError as exc:
         pytest.skip(f"no C compiler: {exc}")
