@@ -141,7 +141,6 @@ CASES = {
     "unknown joint": (config(extra='joints = ["j9"]\n'), urdf(), "no joint named 'j9'"),
     "misspelt rotor key": (config(rotor_text=rotors().replace("thrust_max", "thrustmax", 1)), urdf(),
                            "airframe.rotors[0].thrustmax: unknown key (did you mean thrust_max?)"),
-    "compiled engine": (config().replace('engine = "python"', 'engine = "compiled"'), urdf(), "flies the paper airframe only"),
     "paper with urdf keys": ('[airframe]\ngrasp_frame = "tool"\n', None, "only for kind"),
 }
 

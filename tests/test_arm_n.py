@@ -306,3 +306,23 @@ def test_paper_figures_keep_their_six_coordinates(tmp_path):
     assert fig.axes[8].get_ylabel() == r"$\varepsilon_1$ [rad]"
     fig = rmse_figure(tmp_path / "r.png", ["scheduled"], np.full((1, 6), 1e-3))
     assert [t.get_text() for t in fig.axes[1].get_xticklabels()] == ["phi", "theta", "psi", "eps1", "eps2"]
+
+
+@pytest.mark.parametrize("config, joints", [("tests/arm3.toml", 3), ("configs/firefly.toml", 0)])
+def test_compiled_engine_refuses_an_arm_other_than_one_or_two_joints_before_any_work(tmp_path, config, joints):
+    """The C lookup needs the product grid of one or two arm joints: with three or more
+    (a space-filling design) or none, `aerogs run` with the compiled engine stops before
+    sample, in one line, exit 2, and writes nothing."""
+    src = ROOT / config
+    text = src.read_text().replace('engine = "python"', 'engine = "compiled"')
+    text = text.replace('urdf = "', f'urdf = "{src.parent}/')
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    res = invoke("run", "-c", cfg, "--artifacts", out)
+    assert res.exit_code == 2, res.output
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0] == (f'error: simulate.engine = "compiled": the C law\'s lookup needs the product grid of one or two'
+                         f' arm joints; this airframe has {joints} (sample draws a space-filling design from three on):'
+                         ' set [simulate] engine = "python"'), res.output
+    assert not list(out.glob("*.h5")) if out.exists() else True

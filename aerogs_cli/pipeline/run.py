@@ -12,7 +12,8 @@ from typing import Any, Callable, Iterator
 
 from ..artifacts import write_artifact
 from ..core.config import Config, config_to_json, section_hash
-from ..core.errors import ArtifactError, CheckFailed, StaleInputError, StorageError, UndeclaredOutput, os_error_message
+from ..core.errors import (ArtifactError, CheckFailed, InputError, StaleInputError, StorageError, UndeclaredOutput,
+                           os_error_message)
 from ..execution import Executor, LazyExecutor, check_settings, open_executor, resolve_settings
 from ..execution.workers import workers_exit_with_parent
 from .contract import config_view
@@ -79,10 +80,20 @@ def check_engine(cfg: Config, stages) -> None:
     Raises
     ------
     CompilerError
+    InputError
+        The airframe has no arm joint or more than two: the C lookup needs a product grid
+        of training samples (:mod:`aerogs_cli.flight.lookup`).
     """
     if cfg.simulate.engine != "compiled" or not engine_stages(stages):
         return
+    from ..airframe import airframe
     from ..flight.build import load_runtime
+
+    m = airframe(cfg).n_joints
+    if not 1 <= m <= 2:
+        raise InputError(f"simulate.engine = \"compiled\": the C law's lookup needs the product grid of one or two arm"
+                         f" joints; this airframe has {m} (sample draws a space-filling design from three on): set"
+                         " [simulate] engine = \"python\"")  # fmt: skip
 
     load_runtime("double")
 

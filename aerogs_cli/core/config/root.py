@@ -55,9 +55,6 @@ class Config(Section):
             raise ValueError(f"scheduler.k_neighbors: {self.scheduler.k_neighbors} is more than the {k} clusters"
                              f" (the online law blends the nearest k_neighbors): set [scheduler] k_neighbors = {k}"
                              " or fewer")  # fmt: skip
-        if self.airframe.kind != "paper" and self.simulate.engine == "compiled":
-            raise ValueError(f"simulate.engine: \"compiled\" flies the paper airframe only, not airframe.kind = "
-                             f"\"{self.airframe.kind}\": set simulate.engine = \"python\"")  # fmt: skip
         period = 1.0 / self.simulate.control_rate
         for name, d in (("scenario.duration", self.scenario.duration), ("validate.mc_duration", self.validation.mc_duration)):
             if d < 2 * period:
