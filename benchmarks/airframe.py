@@ -3,11 +3,11 @@
 Runs ``aerogs run -c CONFIG`` for each config into a fresh temporary folder, in
 alternation (``--repeats`` rounds), and records the total wall time, each stage's
 ``elapsed_s`` (from its artifact) and the machine's load average around each run.
-Default pair: ``configs/borinot.toml`` (Borinot URDF, Python engine) and
+Default pair: ``configs/borinot.toml`` (Borinot URDF) and
 ``tests/certified.toml`` (the paper airframe at the same sizes: 7 x 7 joint grid, K = 12,
-the same GA, calibration and validation sizes).  The two differ in the airframe, the
-payload grid (5 payloads each) and the engine (borinot: Python, certified: compiled),
-so simulate and the Monte Carlo compare a Python loop with a C loop.
+the same GA, calibration and validation sizes).  The two differ in the airframe and the
+payload grid (5 payloads each); both fly the compiled engine (Borinot's C law over its
+model tables, the paper's over its generated dynamics).
 
 Usage (repository root, virtualenv active)::
 
