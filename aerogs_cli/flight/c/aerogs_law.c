@@ -23,6 +23,18 @@
 #define AG_NOINLINE
 #endif
 
+/* the generated dynamics' parameters: the airframe's 12 constants, then the payload */
+static inline void ag_pack_params(const aerogs_real params[12], const aerogs_real payload[4], aerogs_real p[16])
+{
+    int i;
+    for (i = 0; i < 12; ++i) {
+        p[i] = params[i];
+    }
+    for (i = 0; i < 4; ++i) {
+        p[12 + i] = payload[i];
+    }
+}
+
 void aerogs_reset(aerogs_state *state)
 {
     int i;
@@ -543,13 +555,7 @@ static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_
 #if AEROGS_N == 6
     {
         aerogs_real p[16];
-        int i;
-        for (i = 0; i < 12; ++i) {
-            p[i] = d->params[i];
-        }
-        for (i = 0; i < 4; ++i) {
-            p[12 + i] = payload[i];
-        }
+        ag_pack_params(d->params, payload, p);
         ag_gravity(q, p, G);
     }
 #else
@@ -620,12 +626,7 @@ static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[A
     {
 #if AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS)
         aerogs_real p[16];
-        for (i = 0; i < 12; ++i) {
-            p[i] = d->params[i];
-        }
-        for (i = 0; i < 4; ++i) {
-            p[12 + i] = payload[i];
-        }
+        ag_pack_params(d->params, payload, p);
         ag_mass_matrix(q, p, M);
         ag_bias_forces(q, qd, p, N);
 #else

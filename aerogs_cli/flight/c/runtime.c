@@ -79,12 +79,7 @@ void ag_computed_torque(const aerogs_real params[12], aerogs_real kp, aerogs_rea
 {
     aerogs_real p[16], M[36], N[6], y[6];
     int i, j;
-    for (i = 0; i < 12; ++i) {
-        p[i] = params[i];
-    }
-    for (i = 0; i < 4; ++i) {
-        p[12 + i] = payload[i];
-    }
+    ag_pack_params(params, payload, p);
     ag_mass_matrix(q, p, M);
     ag_bias_forces(q, qd, p, N);
     for (i = 0; i < 6; ++i) {
@@ -230,13 +225,7 @@ void ag_integrate_design(const aerogs_design *d, const aerogs_real payload[4], a
                          aerogs_real h, int steps)
 {
     aerogs_real p[16];
-    int i;
-    for (i = 0; i < 12; ++i) {
-        p[i] = d->params[i];
-    }
-    for (i = 0; i < 4; ++i) {
-        p[12 + i] = payload[i];
-    }
+    ag_pack_params(d->params, payload, p);
     ag_rk4(d->model, p, x, v, u, dist, h, steps);
 }
 
