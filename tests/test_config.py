@@ -28,8 +28,8 @@ def test_quick_config_differs_only_where_it_says():
     rules = ("min_beta", "beta_rel_tol", "min_envelope_coverage", "min_mu_coverage", "max_diverged",
              "max_joint_error", "max_body_error", "max_saturated_fraction")  # fmt: skip
     assert {r: getattr(quick.validation, r) for r in rules} == {r: getattr(d.validation, r) for r in rules}
-    assert quick.bound.model_dump(exclude={"calibration_batch", "calibration_max", "n_jobs"}) == \
-        d.bound.model_dump(exclude={"calibration_batch", "calibration_max", "n_jobs"})  # same thresholds
+    assert quick.bound.model_dump(exclude={"calibration_batch", "calibration_max", "centering_states", "n_jobs"}) == \
+        d.bound.model_dump(exclude={"calibration_batch", "calibration_max", "centering_states", "n_jobs"})  # same thresholds
     e, de = quick.envelope, d.envelope
     assert de.joint_low < e.joint_low < e.joint_high < de.joint_high and e.mass_max < de.mass_max
     assert e.rates == de.rates and e.attitude == de.attitude and e.empty_fraction == de.empty_fraction

@@ -12,7 +12,10 @@ by their velocity parts ``N - G`` and ``N_hat_velocity``.
 Nominal (``nominal = "centered"``): ``M_hat`` is scaled by ``s = 2 / (l_lo + l_hi)``,
 where ``l_lo`` is the ``(100 - p)``-th percentile of the members' smallest and ``l_hi`` the
 ``p``-th percentile of their largest eigenvalue of ``R M^-1 R`` (p = ``percentile``; 1 and
-99 by default), so the spread is centred on 1.
+99 by default), so the spread is centred on 1.  ``nominal = "envelope"`` takes the same
+percentiles (at the calibrated level) over the members *and* fresh envelope states that the scheduler's lookup puts
+on the cluster (``centering``): the states between grid points, where the members' spread
+says nothing, then count too (docs/certificate.md).
 
 ``gamma_m`` / ``gamma_a`` of a cluster are the ``p``-th percentiles over its members of
 ``||Delta_m||_2`` and ``||Delta_a||_2`` (linear interpolation, as ``numpy.percentile``).
@@ -40,6 +43,7 @@ __all__ = [
     "MemberUncertainty",
     "member_uncertainty",
     "centered_scale",
+    "inertia_eigs",
     "gamma_m_only",
     "LocalBounds",
     "local_bounds",
@@ -177,13 +181,19 @@ def member_uncertainty(
     return _Pieces(M, N_b, labels, M_hat, N_hat_b, box=box, names=names).norms(scale)
 
 
+def inertia_eigs(Minv: np.ndarray, labels: np.ndarray, M_hat: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+    """``eig(R M^-1 R)`` (ascending, (n, 6)) of each state against its cluster, ``R = M_hat^(1/2)``
+    (or the states' ``R`` given, (n, 6, 6)): the nominal scale ``s`` moves them to ``s eig``."""
+    R = sqrtm_spd(M_hat)[labels] if R is None else R
+    X = R @ Minv @ R
+    return np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
+
+
 def _member_pieces(Minv: np.ndarray, labels: np.ndarray, M_hat: np.ndarray) -> MemberPieces:
     """``R = M_hat^(1/2)`` of each member's cluster and ``eig(R M^-1 R)``, the parts of the
     multiplicative error that do not depend on the nominal scale."""
     R = sqrtm_spd(M_hat)[labels]
-    X = R @ Minv @ R
-    eig = np.linalg.eigvalsh(0.5 * (X + np.swapaxes(X, 1, 2)))
-    return MemberPieces(Minv, M_hat[labels], R, eig)
+    return MemberPieces(Minv, M_hat[labels], R, inertia_eigs(Minv, labels, M_hat, R))
 
 
 class _Pieces:
@@ -233,7 +243,8 @@ def gamma_m_only(
     """
     K = len(M_hat)
     members = _member_pieces(Minv, labels, M_hat)  # no additive error: gamma_m only
-    scale = centered_scale(members.eig, labels, K, percentile) if nominal == "centered" else np.ones(K)
+    # the sweep has no lookup yet: "envelope" centres on the members, as "centered" does
+    scale = centered_scale(members.eig, labels, K, percentile) if nominal in ("centered", "envelope") else np.ones(K)
     dm = _formulation(formulation).delta_m_norm(members, scale[labels])
     return group_percentile(dm, labels, K, percentile)
 
@@ -278,16 +289,29 @@ def local_bounds(
     percentile: float,
     nominal: str,
     box: VelocityBox | None = None,
+    centering: tuple[np.ndarray, np.ndarray] | None = None,
+    centering_percentile: float | None = None,
 ) -> LocalBounds:
     """gamma_m and gamma_a per cluster in every registered formulation (see module docstring).
 
     With ``box``, each member's additive norm is its bound over the velocity box and
-    ``N_b`` holds the members' biases at the box centre.
+    ``N_b`` holds the members' biases at the box centre.  ``nominal = "envelope"`` needs
+    ``centering = (clusters (c,), eig (c, 2))``: the lookup's cluster and the smallest and
+    largest ``eig(R M^-1 R)`` of fresh envelope states, centred on with the members at
+    ``centering_percentile`` (default ``percentile``; the bound stage uses the calibrated
+    level ``100 (1 - alpha / 2)``, the tail that calibration then measures).
     """
     K = len(M_hat)
     pieces = _Pieces(M, N_b, labels, M_hat, N_hat_b, box=box)
     if nominal == "centered":
         scale = centered_scale(pieces.eig, labels, K, percentile)
+    elif nominal == "envelope":
+        if centering is None:
+            raise ValueError("nominal 'envelope' needs the centering states' eigenvalues")
+        cl, eig = centering
+        both = np.concatenate([pieces.eig[:, [0, -1]], np.asarray(eig, float).reshape(-1, 2)])
+        pc = percentile if centering_percentile is None else centering_percentile
+        scale = centered_scale(both, np.r_[labels, np.asarray(cl, dtype=np.int64)], K, pc)
     elif nominal == "mean":
         scale = np.ones(K)
     else:

@@ -18,7 +18,7 @@ def build(ctx: Context) -> StageOutput:
     from ..design.bounds import VelocityBox, local_bounds
     from ..design.calibration import calibrate
     from ..design.scheduler import ScheduleLookup
-    from ..validation.coverage import calibration_scores
+    from ..validation.coverage import calibration_scores, centering_states
     from ..plots.figures import uncertainty_figure
 
     cfg, b = ctx.cfg, ctx.cfg.bound
@@ -37,22 +37,31 @@ def build(ctx: Context) -> StageOutput:
     env = bind_envelope(cfg.envelope, af)
     box = VelocityBox(af, s["q"], s["payload"], tuple(env.rates)) if box_mode else None
     ctx.report("bound", 0, 3)
-    lb = local_bounds(s["M"], N_b, labels, c["M_hat"], N_hat_b, percentile=b.percentile, nominal=b.nominal, box=box)
-    ctx.report("bound", 1, 3)
-    # one global model (K = 1) for comparison
-    zeros = np.zeros(len(labels), dtype=np.int64)
-    M_glob, N_glob = s["M"].mean(axis=0)[None], N_b.mean(axis=0)[None]
-    g1 = local_bounds(s["M"], N_b, zeros, M_glob, N_glob, percentile=b.percentile, nominal=b.nominal, box=box)
-    ctx.report("bound", 2, 3)
-    gm_t, ga_t = lb.gamma(b.formulation)
-    gm1_t, ga1_t = g1.gamma(b.formulation)
-
-    # calibration on held-out envelope states, assigned by the scheduler's own lookup (its
-    # top-1 cluster: the blend's eps and the sample vote's n_candidates play no part)
+    # the states are put on clusters by the scheduler's own lookup (its top-1 cluster: the
+    # blend's eps and the sample vote's n_candidates play no part)
     sc = cfg.scheduler
     low, high = np.asarray(s.attrs["schedule_low"], float), np.asarray(s.attrs["schedule_high"], float)
     lookup = ScheduleLookup(low, high, c["schedule_centroids"], sc.weights, lookup=sc.lookup, k=1, eps=sc.eps,
                             samples_schedule=s["schedule"], labels=labels, n_candidates=sc.n_candidates)  # fmt: skip
+    zeros = np.zeros(len(labels), dtype=np.int64)
+    M_glob, N_glob = s["M"].mean(axis=0)[None], N_b.mean(axis=0)[None]
+    cen = cen1 = None
+    pc = 100.0 * (1.0 - b.alpha / 2.0)  # the tail the calibration measures (each block at alpha / 2)
+    if b.nominal == "envelope":  # fresh states centre the nominal scale with the members
+        draw = dict(model=af, envelope=env, batch=b.calibration_batch, seed=b.calibration_seed,
+                    executor=ctx.executor, n_jobs=b.n_jobs)  # fmt: skip
+        cen, cen1 = centering_states(b.centering_states, nominals=((lookup, c["M_hat"]), (None, M_glob)), **draw)
+    lb = local_bounds(s["M"], N_b, labels, c["M_hat"], N_hat_b, percentile=b.percentile, nominal=b.nominal, box=box,
+                      centering=cen, centering_percentile=pc)  # fmt: skip
+    ctx.report("bound", 1, 3)
+    # one global model (K = 1) for comparison
+    g1 = local_bounds(s["M"], N_b, zeros, M_glob, N_glob, percentile=b.percentile, nominal=b.nominal, box=box,
+                      centering=cen1, centering_percentile=pc)  # fmt: skip
+    ctx.report("bound", 2, 3)
+    gm_t, ga_t = lb.gamma(b.formulation)
+    gm1_t, ga1_t = g1.gamma(b.formulation)
+
+    # calibration on held-out envelope states (a seed stream apart from the centering states)
     levels = dict(alpha=b.alpha, delta=b.delta, batch=b.calibration_batch, max_states=b.calibration_max)
     common = dict(model=af, envelope=env, batch=b.calibration_batch, seed=b.calibration_seed,
                   formulation=b.formulation, gravity_online=gravity_online)  # fmt: skip
@@ -97,6 +106,7 @@ def build(ctx: Context) -> StageOutput:
         "formulation": b.formulation,
         "bias": b.bias,
         "nominal": b.nominal,
+        "centering_states": 0 if cen is None else len(cen[0]),
         "velocity": "box" if box_mode else "vectors",
         "n_certifiable": n_cert,
         "alpha": b.alpha,
@@ -135,6 +145,7 @@ SPEC = register(
             "bound.formulation",
             "bound.bias",
             "bound.nominal",
+            "bound.centering_states",
             "bound.percentile",
             "bound.alpha",
             "bound.delta",

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..design.bounds import member_uncertainty
+from ..design.bounds import inertia_eigs, member_uncertainty
 from ..core.config import ModelConfig
 from ..design.constants import ControllerDesign
 from ..design.scheduler import ScheduleLookup
@@ -42,7 +42,7 @@ from ..design.sampling import EnvelopeStates, envelope_states
 if TYPE_CHECKING:
     from ..design.folder import Design
 
-__all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper",
+__all__ = ["state_dynamics", "state_uncertainty", "calibration_scores", "CENTERING_STREAM", "centering_eigs", "centering_states", "bound_ratio", "EnvelopeCoverage", "envelope_coverage", "blended_mu_upper",
            "FlownBounds", "flown_bounds", "flown_inside", "longest_run"]
 
 
@@ -105,6 +105,49 @@ def calibration_scores(i: int, *, model: ModelConfig, envelope, batch: int, seed
     dm, da = state_uncertainty(model, st, k, M_hat, N_hat_b, nominal_scale, formulation=formulation,
                                gravity_online=gravity_online)  # fmt: skip
     return k, bound_ratio(dm, gamma_m[k]), bound_ratio(da, gamma_a[k])
+
+
+#: Third seed word of the centering states, ``(calibration_seed, batch, CENTERING_STREAM)``:
+#: a stream of its own, disjoint from the calibration batches ``(calibration_seed, batch)``.
+CENTERING_STREAM = 1
+
+
+def centering_eigs(i: int, *, model: ModelConfig, envelope, batch: int, seed: int,
+                   nominals: tuple[tuple[ScheduleLookup | None, np.ndarray], ...]) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    """Centering batch ``i`` (a work item of :func:`centering_states`): ``batch`` envelope
+    states seeded by ``(seed, i, CENTERING_STREAM)``, scored against each ``(lookup, M_hat)``
+    of ``nominals`` (the states put on clusters by ``lookup``, top-1; ``None``: one global
+    model, cluster 0).
+
+    Returns
+    -------
+    list, one ``(clusters, eig)`` per nominal
+        ``clusters`` (batch,) int; ``eig`` (batch, 2), the smallest and largest eigenvalue
+        of ``R M^-1 R`` with ``R = M_hat^(1/2)`` of the state's cluster.
+    """
+    st = envelope_states(envelope, batch, (seed, i, CENTERING_STREAM))
+    M, _, _ = as_airframe(model).dynamics(st.q, st.qd, st.payload)
+    Minv = np.linalg.inv(M)
+    out = []
+    for lookup, M_hat in nominals:
+        k = np.zeros(len(st), dtype=np.int64) if lookup is None else lookup.nearest(st.schedule)
+        out.append((k, inertia_eigs(Minv, k, np.asarray(M_hat, float))[:, [0, -1]]))
+    return out
+
+
+def centering_states(n_states: int, *, batch: int, executor=None, n_jobs: int | None = None,
+                     **shared) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    """``n_states`` centering states (rounded up to whole batches) for ``nominal = "envelope"``
+    (:func:`aerogs_cli.design.bounds.local_bounds`): one ``(clusters, eig)`` per nominal of
+    :func:`centering_eigs`, its batches in batch order (the same for any executor)."""
+    ids = list(range(max(1, -(-int(n_states) // int(batch)))))
+    kw = dict(shared, batch=batch)
+    if executor is None:
+        parts = [centering_eigs(i, **kw) for i in ids]
+    else:
+        parts = executor.map(centering_eigs, ids, shared=kw, n_jobs=n_jobs, task="bound: centering states")
+    return [(np.concatenate([p[m][0] for p in parts]), np.concatenate([p[m][1] for p in parts]))
+            for m in range(len(parts[0]))]  # fmt: skip
 
 
 def bound_ratio(value: np.ndarray, bound: np.ndarray) -> np.ndarray:

@@ -172,9 +172,16 @@ class BoundConfig(Section):
         A key of :data:`aerogs_cli.core.registry.BIAS_MODELS`.
         ``gravity``: G is computed exactly online and ``N_hat`` covers the velocity terms;
         ``constant``: the whole of N is in the cluster's constant ``N_hat`` (paper).
-    nominal : {"centered", "mean"}
+    nominal : {"envelope", "centered", "mean"}
         ``mean``: ``M_hat`` is the member mean (paper); ``centered``: scaled so that the
-        spread of ``eig(M_i^-1 M_hat)`` is centred on 1.
+        members' spread of ``eig(M_i^-1 M_hat)`` is centred on 1; ``envelope`` (default):
+        the same over the members and ``centering_states`` fresh envelope states that the
+        scheduler's lookup puts on the cluster (the states between grid points lie mostly
+        above the members' spread: on the paper design the calibrated ``gamma_m`` drops
+        from 0.874 to 0.65 at most, docs/certificate.md).
+    centering_states : int
+        Fresh envelope states of ``nominal = "envelope"`` (their own seed stream, disjoint
+        from the calibration states; drawn in batches of ``calibration_batch``).
     percentile : float
         Percentile over training members of the raw (training) bounds, %.
     gamma_m_target : float
@@ -183,8 +190,8 @@ class BoundConfig(Section):
         Calibration: with confidence ``1 - delta`` (over the calibration draw), at least
         ``1 - alpha`` of the envelope states the scheduler assigns to a cluster lie inside
         both of its calibrated bounds (split-conformal, per cluster, one rank per block at
-        ``alpha / 2`` and ``delta / 2``).  At 0.002 the paper design's calibrated
-        ``gamma_m`` reaches 0.874 and 10 of its 350 clusters can no longer be certified
+        ``alpha / 2`` and ``delta / 2``).  0.002: at 0.01 the paper design's Monte Carlo
+        flights were inside only 99.81 % of the time, with excursions up to 0.43 s
         (docs/certificate.md, issue 18).
     calibration_seed : int
         Seed of the calibration states (disjoint from training and from validate's test set).
@@ -197,14 +204,15 @@ class BoundConfig(Section):
 
     formulation: str = "normalized"
     bias: str = "gravity"
-    nominal: Literal["centered", "mean"] = "centered"
+    nominal: Literal["envelope", "centered", "mean"] = "envelope"
+    centering_states: Annotated[Whole, Field(ge=1, le=50_000_000)] = 1_000_000
     percentile: Annotated[Real, Field(gt=0, le=100)] = 99.0
     gamma_m_target: Annotated[Pos, Field(le=1e3)] = 0.8
-    alpha: Annotated[Real, Field(gt=0, lt=0.5)] = 0.01
+    alpha: Annotated[Real, Field(gt=0, lt=0.5)] = 0.002
     delta: Annotated[Real, Field(gt=0, lt=0.5)] = 0.05
     calibration_seed: Seed = 3
     calibration_batch: Annotated[Whole, Field(ge=100, le=5_000_000)] = 200_000
-    calibration_max: Annotated[Whole, Field(ge=100, le=50_000_000)] = 2_000_000
+    calibration_max: Annotated[Whole, Field(ge=100, le=50_000_000)] = 4_000_000
     n_jobs: Jobs = 2
 
     @field_validator("formulation", "bias")
