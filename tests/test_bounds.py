@@ -22,12 +22,12 @@ import aerogs_cli.stages  # noqa: F401  (registers the stages)
 from aerogs_cli.artifacts import read_artifact
 from scipy.special import betainc
 
-from aerogs_cli.design.bounds import group_percentile, local_bounds, member_uncertainty
+from aerogs_cli.design.bounds import centered_scale, envelope_scale, group_percentile, local_bounds, member_uncertainty
 from aerogs_cli.design.formulations import sqrtm_spd
 from aerogs_cli.core.config import Config, load_config
 from aerogs_cli.design.lookups.dynamics import dynamics_key
 from aerogs_cli.design.scheduler import ScheduleLookup
-from aerogs_cli.validation.coverage import state_uncertainty
+from aerogs_cli.validation.coverage import CENTERING_STREAM, state_uncertainty
 from aerogs_cli.core.errors import InputError
 from aerogs_cli.airframe import bias_forces, gravity, mass_matrix
 from aerogs_cli.pipeline import run_stage
@@ -39,7 +39,9 @@ RTOL = 1e-9
 COMBOS = [(nom, bias) for nom in ("mean", "centered") for bias in ("gravity", "constant")]
 # and the paper's velocity vectors (no box: the bounds are percentiles over the samples)
 VECTORS = ("centered", "gravity", "vectors")
-RUNS = [(nom, bias, "box") for nom, bias in COMBOS] + [VECTORS]
+# the default nominal: centred on the members and fresh envelope states
+ENVELOPE = ("envelope", "gravity")
+RUNS = [(nom, bias, "box") for nom, bias in COMBOS] + [VECTORS, (*ENVELOPE, "box")]
 
 
 def _variant(base: Config, velocity: str = "box", **bound) -> Config:
@@ -310,6 +312,81 @@ def test_centered_nominal_centres_the_spread_on_one(runs, bias):
         assert 1.0 - lo == pytest.approx(hi - 1.0, rel=1e-9)
 
 
+def test_envelope_nominal_recomputed_from_its_centering_states(runs):
+    """``nominal = "envelope"``: the centering states (their own seed stream, not the
+    calibration batches), their lookup cluster and ``eig(R M^-1 R)`` recomputed with a
+    generalised eigensolver; the scale centres the spread of the members (all of them) and
+    of the states (at the calibrated level) on 1."""
+    r = runs[ENVELOPE]
+    s, c, b, cfg = r["s"], r["c"], r["b"], r["cfg"]
+    bc, sc = cfg.bound, cfg.scheduler
+    n_b = -(-bc.centering_states // bc.calibration_batch)
+    assert b.attrs["centering_states"] == n_b * bc.calibration_batch
+    states = [envelope_states(cfg.envelope, bc.calibration_batch, (bc.calibration_seed, i, CENTERING_STREAM))
+              for i in range(n_b)]  # fmt: skip
+    cal0 = envelope_states(cfg.envelope, bc.calibration_batch, (bc.calibration_seed, 0))
+    assert not np.allclose(states[0].q, cal0.q)  # a stream apart from the calibration states
+    q = np.concatenate([st.q for st in states])
+    pay = np.concatenate([st.payload for st in states])
+    sched = np.concatenate([st.schedule for st in states])
+    lookup = ScheduleLookup(s.attrs["schedule_low"], s.attrs["schedule_high"], c["schedule_centroids"], sc.weights,
+                            lookup=sc.lookup, k=1, eps=sc.eps, samples_schedule=s["schedule"],
+                            labels=c["labels"], n_candidates=sc.n_candidates)  # fmt: skip
+    cl = lookup.nearest(sched)
+    K = len(c["counts"])
+    M_hat, labels = c["M_hat"], c["labels"]
+    pc = 100.0 * (1.0 - bc.alpha / 2.0)
+    # plain loop on a subset of clusters: eig(R M^-1 R) = generalised eigenvalues of (M_hat, M)
+    rng = np.random.default_rng(5)
+    for k in rng.choice(K, size=min(K, 6), replace=False):
+        mem = np.flatnonzero(labels == k)
+        own = np.flatnonzero(cl == k)
+        lm = np.array([scipy.linalg.eigh(M_hat[k], s["M"][i], eigvals_only=True)[[0, -1]] for i in mem])
+        Ms = mass_matrix(cfg.model, q[own], pay[own])
+        ls = np.array([scipy.linalg.eigh(M_hat[k], Ms[j], eigvals_only=True)[[0, -1]] for j in range(len(own))])
+        both = np.vstack([lm, ls])
+        lo = min(lm[:, 0].min(), np.percentile(both[:, 0], 100.0 - pc))
+        hi = max(lm[:, 1].max(), np.percentile(both[:, 1], pc))
+        assert b["nominal_scale"][k] == pytest.approx(2.0 / (lo + hi), rel=1e-8), k
+        # every member inside the centred spread, which the states' tail widens or shifts
+        g = (hi - lo) / (hi + lo)
+        sl = b["nominal_scale"][k] * lm
+        assert np.all(sl >= 1.0 - g - 1e-12) and np.all(sl <= 1.0 + g + 1e-12)
+
+
+def test_envelope_scale_follows_states_the_members_miss():
+    """Synthetic: fresh states whose eigenvalues lie above every member's move the centre up
+    (the members-only centring would leave them outside); every member stays inside."""
+    rng = np.random.default_rng(3)
+    K, n = 3, 200
+    labels = np.repeat(np.arange(K), n // K + 1)[:n]
+    lo_m = rng.uniform(0.7, 0.9, n)
+    eig = np.column_stack([lo_m, lo_m + rng.uniform(0.1, 0.3, n)])  # members in [0.7, 1.2]
+    cl = np.repeat(np.arange(K), 2000)
+    st = np.column_stack([rng.uniform(0.8, 1.0, len(cl)), rng.uniform(1.2, 1.6, len(cl))])
+    st[cl == 2] = np.column_stack([rng.uniform(0.8, 0.9, 2000), rng.uniform(1.0, 1.1, 2000)])  # inside the members
+    s_env = envelope_scale(eig, labels, cl, st, K, 99.0)
+    s_mem = centered_scale(eig, labels, K, 99.0)
+    assert np.all(s_env[:2] < s_mem[:2])  # centred higher: a smaller scale
+    for k in range(K):
+        m = labels == k
+        lo, hi = min(eig[m, 0].min(), np.percentile(np.r_[eig[m, 0], st[cl == k, 0]], 1.0)), \
+            max(eig[m, 1].max(), np.percentile(np.r_[eig[m, 1], st[cl == k, 1]], 99.0))
+        g = (hi - lo) / (hi + lo)
+        assert np.all(np.abs(s_env[k] * eig[m] - 1.0) <= g + 1e-12)
+        # the states' tail fits too: at most 1 % of them outside on each side
+        assert np.mean(s_env[k] * st[cl == k, 1] > 1.0 + g + 1e-12) <= 0.011
+    assert s_env[2] == pytest.approx(2.0 / (eig[labels == 2, 0].min() + eig[labels == 2, 1].max()))
+
+
+def test_envelope_nominal_needs_its_centering_states():
+    rng = np.random.default_rng(0)
+    M = _spd(rng, 4)
+    with pytest.raises(ValueError):
+        local_bounds(M, np.zeros((4, 6)), np.zeros(4, int), M.mean(axis=0)[None], np.zeros((1, 6)), percentile=99.0,
+                     nominal="envelope")  # fmt: skip
+
+
 def test_local_bounds_rejects_unknown_nominal():
     rng = np.random.default_rng(0)
     M = _spd(rng, 4)
@@ -358,7 +435,7 @@ def _pac_rank(n, alpha, delta):
     return 0
 
 
-@pytest.mark.parametrize("key", [("centered", "gravity"), ("mean", "constant"), VECTORS], ids=lambda k: "-".join(k))
+@pytest.mark.parametrize("key", [("centered", "gravity"), ("mean", "constant"), VECTORS, ENVELOPE], ids=lambda k: "-".join(k))
 def test_calibration_recomputed_from_its_states(runs, key):
     """The calibration states (seeded batches over the envelope), their assignment by the
     scheduler's lookup, their actual errors and scores, and the order statistic chosen per

@@ -44,6 +44,7 @@ __all__ = [
     "member_uncertainty",
     "centered_scale",
     "inertia_eigs",
+    "envelope_scale",
     "gamma_m_only",
     "LocalBounds",
     "local_bounds",
@@ -256,6 +257,25 @@ def centered_scale(eig: np.ndarray, labels: np.ndarray, k: int, percentile: floa
     return 2.0 / (l_lo + l_hi)
 
 
+def envelope_scale(eig: np.ndarray, labels: np.ndarray, clusters: np.ndarray, state_eig: np.ndarray, k: int,
+                   percentile: float) -> np.ndarray:  # fmt: skip
+    """Nominal scale ``2 / (l_lo + l_hi)`` of ``nominal = "envelope"`` per cluster, shape (k,).
+
+    ``l_lo`` is the smaller of the members' smallest eigenvalue of ``R M^-1 R`` (``eig``,
+    (n, 6) or its two ends (n, 2)) and the ``(100 - percentile)``-th percentile over the
+    members and the fresh states (``state_eig``, (c, 2), on ``clusters``); ``l_hi`` the
+    larger of the members' largest and the ``percentile``-th one.  Every member stays
+    inside the centred spread (the grid's corners, which fresh states rarely reach), and
+    the states' tail sets the centre.
+    """
+    ends = np.asarray(eig, float)[:, [0, -1]]
+    both = np.concatenate([ends, np.asarray(state_eig, float).reshape(-1, 2)])
+    lab = np.r_[labels, np.asarray(clusters, dtype=np.int64)]
+    l_lo = np.minimum(group_percentile(ends[:, 0], labels, k, 0.0), group_percentile(both[:, 0], lab, k, 100.0 - percentile))
+    l_hi = np.maximum(group_percentile(ends[:, 1], labels, k, 100.0), group_percentile(both[:, 1], lab, k, percentile))
+    return 2.0 / (l_lo + l_hi)
+
+
 @dataclass(frozen=True)
 class LocalBounds:
     """Per-cluster bounds, every registered formulation.
@@ -308,10 +328,8 @@ def local_bounds(
     elif nominal == "envelope":
         if centering is None:
             raise ValueError("nominal 'envelope' needs the centering states' eigenvalues")
-        cl, eig = centering
-        both = np.concatenate([pieces.eig[:, [0, -1]], np.asarray(eig, float).reshape(-1, 2)])
         pc = percentile if centering_percentile is None else centering_percentile
-        scale = centered_scale(both, np.r_[labels, np.asarray(cl, dtype=np.int64)], K, pc)
+        scale = envelope_scale(pieces.eig, labels, *centering, K, pc)
     elif nominal == "mean":
         scale = np.ones(K)
     else:
