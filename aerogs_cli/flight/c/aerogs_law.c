@@ -497,47 +497,92 @@ static void ag_cap(const aerogs_design *d, aerogs_output *out)
     }
 }
 
-/* the blended law for the clusters and weights already in out (gravity apart) */
+/* out[i] = w[0] p[0][i] + w[1] p[1][i] + ... + w[k-1] p[k-1][i] for i < n, the terms added in
+ * that order.  The reference sum starts at 0: 0 + w[0] p[0][i] is w[0] p[0][i] but for the
+ * sign of a zero, which no use of a blended entry sees (ag_blend's sums start at +0, and
+ * +0 + (+-0) is +0), so the law's commands are the same to the bit. */
+static void ag_mix(int k, int n, const aerogs_real *const p[], const aerogs_real w[], aerogs_real out[])
+{
+    int i, c;
+    if (k == 4) { /* the common case, unrolled: the weights and the rows stay in registers */
+        const aerogs_real *p0 = p[0], *p1 = p[1], *p2 = p[2], *p3 = p[3];
+        const aerogs_real w0 = w[0], w1 = w[1], w2 = w[2], w3 = w[3];
+        for (i = 0; i < n; ++i) {
+            out[i] = w0 * p0[i] + w1 * p1[i] + w2 * p2[i] + w3 * p3[i];
+        }
+        return;
+    }
+    for (i = 0; i < n; ++i) {
+        aerogs_real s = w[0] * p[0][i];
+        for (c = 1; c < k; ++c) {
+            s += w[c] * p[c][i];
+        }
+        out[i] = s;
+    }
+}
+
+/* the blended law for the clusters and weights already in out (gravity apart): only the
+ * stored entries are blended (the packed triangle of a symmetric design), each once */
 static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
                                  const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
                                  const aerogs_real qdd_des[AEROGS_N], aerogs_output *out)
 {
-    aerogs_real Mb[AG_NN], Kpb[AG_NN], Kdb[AG_NN], Nb[AEROGS_N], ed[AEROGS_N], e[AEROGS_N];
+    /* the blended M, Kd, Kp (nm entries each), then for a packed design the rows' sums */
+    aerogs_real buf[3 * AG_NN], ed[AEROGS_N], e[AEROGS_N];
+    const aerogs_real *rows[AEROGS_K_MAX];
+    const aerogs_real *const tab[3] = {d->M_hat, d->Kd, d->Kp};
     int i, j, c;
-    const int nm = d->packed ? AEROGS_N * (AEROGS_N + 1) / 2 : AG_NN;
-    for (i = 0; i < AG_NN; ++i) {
-        Mb[i] = Kpb[i] = Kdb[i] = AG_LIT(0.0);
-    }
+    const int nm = d->packed ? AEROGS_N * (AEROGS_N + 1) / 2 : AG_NN, k = d->k;
+    const aerogs_real *const Mb = buf, *const Kdb = buf + nm, *const Kpb = buf + 2 * nm;
     for (i = 0; i < AEROGS_N; ++i) {
-        Nb[i] = AG_LIT(0.0);
         ed[i] = qd_des[i] - qd[i];
         e[i] = q_des[i] - q[i];
     }
-    for (c = 0; c < d->k; ++c) {
-        const long kc = out->cluster[c];
-        const aerogs_real w = out->weight[c];
-        const aerogs_real *M = d->M_hat + kc * nm, *Kp = d->Kp + kc * nm, *Kd = d->Kd + kc * nm;
-        const aerogs_real *N = d->N_hat + kc * AEROGS_N;
-        for (i = 0; i < nm; ++i) {
-            Mb[i] += w * M[i];
-            Kpb[i] += w * Kp[i];
-            Kdb[i] += w * Kd[i];
+    for (j = 0; j < 3; ++j) {
+        for (c = 0; c < k; ++c) {
+            rows[c] = tab[j] + (long)out->cluster[c] * nm;
+        }
+        ag_mix(k, nm, rows, out->weight, buf + j * nm);
+    }
+    for (c = 0; c < k; ++c) {
+        rows[c] = d->N_hat + (long)out->cluster[c] * AEROGS_N;
+    }
+    ag_mix(k, AEROGS_N, rows, out->weight, out->Q); /* N blended; the rest is added to it below */
+    if (d->packed) {
+        /* row i's sums over j = 0 .. n-1, as for a full matrix, walked along the packed upper
+         * triangle: entry (r, c), c >= r, is row r's term j = c and row c's term j = r; the
+         * rows r < c reach row c in increasing r, before row c's own entries, so every row
+         * adds its terms in the order j = 0, 1, ... (the same sums to the bit).  The partial
+         * sums of the rows below go after the packed entries (3 nm + 3 n <= 3 n^2). */
+        aerogs_real *const a = buf + 3 * nm, *const b = a + AEROGS_N, *const s = b + AEROGS_N;
+        int m = 0;
+        for (i = 0; i < AEROGS_N; ++i) {
+            a[i] = b[i] = s[i] = AG_LIT(0.0);
         }
         for (i = 0; i < AEROGS_N; ++i) {
-            Nb[i] += w * N[i];
+            const aerogs_real xa = qdd_des[i], xb = ed[i], xs = e[i];
+            aerogs_real ai = a[i] + Mb[m] * xa, bi = b[i] + Kdb[m] * xb, si = s[i] + Kpb[m] * xs;
+            for (j = i + 1, ++m; j < AEROGS_N; ++j, ++m) {
+                ai += Mb[m] * qdd_des[j];
+                bi += Kdb[m] * ed[j];
+                si += Kpb[m] * e[j];
+                a[j] += Mb[m] * xa;
+                b[j] += Kdb[m] * xb;
+                s[j] += Kpb[m] * xs;
+            }
+            out->Q[i] = ai + bi + si + out->Q[i];
         }
+        return;
     }
     for (i = 0; i < AEROGS_N; ++i) {
         aerogs_real a = AG_LIT(0.0), b = AG_LIT(0.0), s = AG_LIT(0.0);
-        int m = d->packed ? i : AEROGS_N * i; /* entry (0, i) of the packed triangle, or (i, 0) */
+        const int m = AEROGS_N * i;
         for (j = 0; j < AEROGS_N; ++j) {
-            a += Mb[m] * qdd_des[j];
-            b += Kdb[m] * ed[j];
-            s += Kpb[m] * e[j];
-            /* next: (j + 1, i) while below the diagonal, then along row i */
-            m += !d->packed || j >= i ? 1 : AEROGS_N - 1 - j;
+            a += Mb[m + j] * qdd_des[j];
+            b += Kdb[m + j] * ed[j];
+            s += Kpb[m + j] * e[j];
         }
-        out->Q[i] = a + b + s + Nb[i];
+        out->Q[i] = a + b + s + out->Q[i];
     }
 }
 
