@@ -97,27 +97,6 @@ static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], 
     }
 }
 
-/* C = A R for a joint transform R of the given shape (about e_k: two columns change) */
-static void rb_mul_shape(const aerogs_real A[9], int shape, const aerogs_real R[9], aerogs_real C[9])
-{
-    int r;
-    if (shape & RB_R_IDENTITY) {
-        for (r = 0; r < 9; ++r) {
-            C[r] = A[r];
-        }
-    } else if (shape & RB_AXIS) {
-        const int k = shape >> 3, i = (k + 1) % 3, j = (k + 2) % 3;
-        const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
-        for (r = 0; r < 3; ++r) {
-            C[3 * r + k] = A[3 * r + k];
-            C[3 * r + i] = A[3 * r + i] * ii + A[3 * r + j] * ji;
-            C[3 * r + j] = A[3 * r + i] * ij + A[3 * r + j] * jj;
-        }
-    } else {
-        rb_mul3(A, R, C);
-    }
-}
-
 /* B = R A R^T for a joint transform of the given shape */
 static void rb_conj(int shape, const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
 {
@@ -387,15 +366,49 @@ int aerogs_bias(const aerogs_model *m, const aerogs_real payload[4], const aerog
     return aerogs_rnea(m, payload, q, qd, 0, N);
 }
 
-/* G by the gradient of the potential energy, O(n): a forward pass places every joint frame
- * in the world (rotation Rw, origin pw), a backward pass sums each subtree's mass m_s and
- * first moment h_s (world frame); then G_i = -a_i . ((h_s - m_s pw_i) x g) for a revolute
- * joint of world axis a_i and G_i = -m_s (a_i . g) for a prismatic one.  The same G as
- * aerogs_rnea(q, 0, 0) (to rounding) at a fraction of its cost. */
+/* y = R x and y = R^T x for a joint transform of the given shape (about e_k: four products) */
+static void rb_rot_shape(int shape, const aerogs_real R[9], const aerogs_real x[3], aerogs_real y[3])
+{
+    if (shape & RB_R_IDENTITY) {
+        y[0] = x[0];
+        y[1] = x[1];
+        y[2] = x[2];
+    } else if (shape & RB_AXIS) {
+        const int k = shape >> 3, i = (k + 1) % 3, j = (k + 2) % 3;
+        y[k] = x[k];
+        y[i] = R[3 * i + i] * x[i] + R[3 * i + j] * x[j];
+        y[j] = R[3 * j + i] * x[i] + R[3 * j + j] * x[j];
+    } else {
+        rb_rot(R, x, y);
+    }
+}
+
+static void rb_rot_t_shape(int shape, const aerogs_real R[9], const aerogs_real x[3], aerogs_real y[3])
+{
+    if (shape & RB_R_IDENTITY) {
+        y[0] = x[0];
+        y[1] = x[1];
+        y[2] = x[2];
+    } else if (shape & RB_AXIS) {
+        const int k = shape >> 3, i = (k + 1) % 3, j = (k + 2) % 3;
+        y[k] = x[k];
+        y[i] = R[3 * i + i] * x[i] + R[3 * j + i] * x[j];
+        y[j] = R[3 * i + j] * x[i] + R[3 * j + j] * x[j];
+    } else {
+        rb_rot_t(R, x, y);
+    }
+}
+
+/* G by the gradient of the potential energy, O(n), every vector in the joint's own frame:
+ * a forward pass carries gravity down the tree (g_i = R_i^T g_parent), a backward pass sums
+ * each subtree's mass m_s and first moment h_s about the joint origin (h_parent += R_i h_s +
+ * m_s t_i); then G_i = -a_i . (h_s x g_i) for a revolute joint of axis a_i and
+ * G_i = -m_s (a_i . g_i) for a prismatic one.  No spatial vectors, no world placements: the
+ * same G as aerogs_rnea(q, 0, 0) (to rounding) at a fraction of its cost. */
 int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
 {
-    aerogs_real Rw[RB_NV][9], pw[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
-    const aerogs_real *g = m->gravity;
+    aerogs_real R[RB_NV][9], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
+    int shape[RB_NV];
     const int n = m->n;
     int i, k;
     if (n > RB_NV) {
@@ -403,66 +416,42 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
     }
     for (i = 0; i < n; ++i) {
         const int p = m->parent[i];
-        aerogs_real R[9], t[3];
-        const int shape = rb_joint_transform(m, i, q[m->q_index[i]], R, t);
-        if (p < 0) {
-            for (k = 0; k < 9; ++k) {
-                Rw[i][k] = R[k];
-            }
-            for (k = 0; k < 3; ++k) {
-                pw[i][k] = t[k];
-            }
-        } else {
-            aerogs_real Rt[3];
-            rb_mul_shape(Rw[p], shape, R, Rw[i]);
-            if (shape & RB_T_ZERO) {
-                for (k = 0; k < 3; ++k) {
-                    pw[i][k] = pw[p][k];
-                }
-            } else {
-                rb_rot(Rw[p], t, Rt);
-                for (k = 0; k < 3; ++k) {
-                    pw[i][k] = pw[p][k] + Rt[k];
-                }
-            }
+        const aerogs_real mi = m->mass[i], *c = m->com + 3 * i;
+        shape[i] = rb_joint_transform(m, i, q[m->q_index[i]], R[i], t[i]);
+        rb_rot_t_shape(shape[i], R[i], p < 0 ? m->gravity : gl[p], gl[i]);
+        ms[i] = mi;
+        for (k = 0; k < 3; ++k) {
+            hs[i][k] = mi * c[k];
         }
-        { /* the body's mass and first moment, world frame (payload included) */
-            const aerogs_real mi = m->mass[i], *c = m->com + 3 * i;
-            aerogs_real h[3], hw[3];
-            ms[i] = mi;
+        if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
+            ms[i] += payload[0];
             for (k = 0; k < 3; ++k) {
-                h[k] = mi * c[k];
-            }
-            if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
-                ms[i] += payload[0];
-                for (k = 0; k < 3; ++k) {
-                    h[k] += payload[0] * m->payload_translation[k];
-                }
-            }
-            rb_rot(Rw[i], h, hw);
-            for (k = 0; k < 3; ++k) {
-                hs[i][k] = hw[k] + ms[i] * pw[i][k];
+                hs[i][k] += payload[0] * m->payload_translation[k];
             }
         }
     }
     for (i = n - 1; i >= 0; --i) {
         const int p = m->parent[i];
-        aerogs_real aw[3];
-        rb_rot(Rw[i], m->axis + 3 * i, aw);
+        const aerogs_real *a = m->axis + 3 * i;
         if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
-            aerogs_real r[3], rg[3];
-            for (k = 0; k < 3; ++k) {
-                r[k] = hs[i][k] - ms[i] * pw[i][k];
-            }
-            rb_cross(r, g, rg);
-            G[m->q_index[i]] = -rb_dot(aw, rg);
+            aerogs_real hg[3];
+            rb_cross(hs[i], gl[i], hg);
+            G[m->q_index[i]] = -rb_dot(a, hg);
         } else {
-            G[m->q_index[i]] = -ms[i] * rb_dot(aw, g);
+            G[m->q_index[i]] = -ms[i] * rb_dot(a, gl[i]);
         }
         if (p >= 0) {
+            aerogs_real hr[3];
+            rb_rot_shape(shape[i], R[i], hs[i], hr);
             ms[p] += ms[i];
-            for (k = 0; k < 3; ++k) {
-                hs[p][k] += hs[i][k];
+            if (shape[i] & RB_T_ZERO) {
+                for (k = 0; k < 3; ++k) {
+                    hs[p][k] += hr[k];
+                }
+            } else {
+                for (k = 0; k < 3; ++k) {
+                    hs[p][k] += hr[k] + ms[i] * t[i][k];
+                }
             }
         }
     }
