@@ -146,6 +146,32 @@ def test_urdf_airframe_against_pinocchio(cmodel, name):
     assert max(worst.values()) <= 1e-12, worst
 
 
+@pytest.mark.parametrize("name", sorted(URDFS))
+def test_gravity_against_pinocchio_on_random_configurations(cmodel, name):
+    """aerogs_gravity (joint frames, subtree masses and first moments, rotations about a frame
+    axis as two-by-two products, an off-axis joint by Rodrigues) against Pinocchio's
+    computeGeneralizedGravity, and against the C RNEA at rest: 200 configurations over whole
+    turns, payloads off and on, 1e-12 relative (double)."""
+    tables, ref_model, pj, placement = _urdf_models(name)
+    n = tables.n
+    c = cmodel(tables)
+    ref = _PinRef(ref_model, EULER + list(range(4, n)), pj, placement)
+    rng = np.random.default_rng(2112)
+    z = np.zeros(n)
+    worst_pin = worst_rnea = 0.0
+    for i in range(200):
+        q = rng.uniform(-np.pi, np.pi, n)
+        q[0] = rng.uniform(-3.0, 3.0)
+        pay = np.zeros(4) if i % 4 == 0 else np.r_[rng.uniform(0.01, 1.5), rng.uniform(0.01, 0.4, 3)]
+        ref.set_payload(pay)
+        G = c.gravity(q, pay)
+        want = ref.back(pin.computeGeneralizedGravity(ref.model, ref.data, ref.p(q)))
+        worst_pin = max(worst_pin, _rel(G, want))
+        worst_rnea = max(worst_rnea, _rel(G, c.rnea(q, z, z, pay)))
+    assert worst_pin <= 1e-12, worst_pin
+    assert worst_rnea <= 1e-12, worst_rnea
+
+
 def test_aba_inverts_rnea_and_crba(cmodel):
     """Second computation inside the C path: M qdd + N = tau with qdd from ABA."""
     tables, *_ = _urdf_models("hextilt")

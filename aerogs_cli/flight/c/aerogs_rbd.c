@@ -9,6 +9,13 @@
 
 #define RB_NV AEROGS_NV_MAX
 
+/* a small helper inlined into its callers (a call costs more than its few products) */
+#if defined(__GNUC__)
+#define AG_RB_INLINE inline __attribute__((always_inline))
+#else
+#define AG_RB_INLINE inline
+#endif
+
 static void rb_cross(const aerogs_real a[3], const aerogs_real b[3], aerogs_real c[3])
 {
     c[0] = a[1] * b[2] - a[2] * b[1];
@@ -77,11 +84,13 @@ static void rb_skew(const aerogs_real t[3], aerogs_real S[9])
 #define RB_R_IDENTITY 1 /* shape bits of a joint transform: R is exactly 1 */
 #define RB_T_ZERO 2     /* t is exactly 0 */
 #define RB_AXIS 4       /* with (shape >> 3) = k: R is a rotation about e_k */
+#define RB_NEXT(k) ((k) == 2 ? 0 : (k) + 1) /* (k + 1) mod 3, without a division */
+#define RB_PREV(k) ((k) == 0 ? 2 : (k) - 1) /* (k + 2) mod 3 */
 
 /* B = R A R^T for R a rotation about e_k (R[k][k] = 1, zeros elsewhere in row and column k) */
 static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
 {
-    const int i = (k + 1) % 3, j = (k + 2) % 3;
+    const int i = RB_NEXT(k), j = RB_PREV(k);
     const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
     aerogs_real T[9];
     int c;
@@ -366,93 +375,150 @@ int aerogs_bias(const aerogs_model *m, const aerogs_real payload[4], const aerog
     return aerogs_rnea(m, payload, q, qd, 0, N);
 }
 
-/* y = R x and y = R^T x for a joint transform of the given shape (about e_k: four products) */
-static void rb_rot_shape(int shape, const aerogs_real R[9], const aerogs_real x[3], aerogs_real y[3])
+/* k if the unit axis a is +-e_k exactly, else -1 (the tables' RB_AXIS flag says so only
+ * under an identity placement) */
+static int rb_unit_axis(const aerogs_real a[3])
 {
-    if (shape & RB_R_IDENTITY) {
-        y[0] = x[0];
-        y[1] = x[1];
-        y[2] = x[2];
-    } else if (shape & RB_AXIS) {
-        const int k = shape >> 3, i = (k + 1) % 3, j = (k + 2) % 3;
-        y[k] = x[k];
-        y[i] = R[3 * i + i] * x[i] + R[3 * i + j] * x[j];
-        y[j] = R[3 * j + i] * x[i] + R[3 * j + j] * x[j];
-    } else {
-        rb_rot(R, x, y);
+    const aerogs_real z = AG_LIT(0.0), one = AG_LIT(1.0);
+    if (a[0] == z && a[1] == z) {
+        return a[2] == one || a[2] == -one ? 2 : -1;
     }
+    if (a[2] == z) {
+        if (a[0] == z) {
+            return a[1] == one || a[1] == -one ? 1 : -1;
+        }
+        if (a[1] == z) {
+            return a[0] == one || a[0] == -one ? 0 : -1;
+        }
+    }
+    return -1;
 }
 
-static void rb_rot_t_shape(int shape, const aerogs_real R[9], const aerogs_real x[3], aerogs_real y[3])
+/* y = Rj x for a revolute joint's motion about its axis a (angle with cosine c, sine s, or
+ * -s for Rj^T): about +-e_k (k >= 0) four products (Rj_ii = Rj_jj = c, Rj_ji = -Rj_ij =
+ * s a_k for i = k + 1, j = k + 2 mod 3), else Rodrigues, c x + s (a x x) + (1 - c)(a . x) a */
+static AG_RB_INLINE void rb_axis_rotate(int k, const aerogs_real a[3], aerogs_real c, aerogs_real s, const aerogs_real x[3],
+                           aerogs_real y[3])
 {
-    if (shape & RB_R_IDENTITY) {
-        y[0] = x[0];
-        y[1] = x[1];
-        y[2] = x[2];
-    } else if (shape & RB_AXIS) {
-        const int k = shape >> 3, i = (k + 1) % 3, j = (k + 2) % 3;
+    if (k >= 0) {
+        const int i = RB_NEXT(k), j = RB_PREV(k);
+        const aerogs_real sa = a[k] * s;
         y[k] = x[k];
-        y[i] = R[3 * i + i] * x[i] + R[3 * j + i] * x[j];
-        y[j] = R[3 * i + j] * x[i] + R[3 * j + j] * x[j];
+        y[i] = c * x[i] - sa * x[j];
+        y[j] = sa * x[i] + c * x[j];
     } else {
-        rb_rot_t(R, x, y);
+        aerogs_real ax[3];
+        const aerogs_real va = (AG_LIT(1.0) - c) * rb_dot(a, x);
+        rb_cross(a, x, ax);
+        y[0] = c * x[0] + s * ax[0] + va * a[0];
+        y[1] = c * x[1] + s * ax[1] + va * a[1];
+        y[2] = c * x[2] + s * ax[2] + va * a[2];
     }
 }
 
 /* G by the gradient of the potential energy, O(n), every vector in the joint's own frame:
- * a forward pass carries gravity down the tree (g_i = R_i^T g_parent), a backward pass sums
+ * a forward pass carries gravity down the tree (g_i = X_i^T g_parent), a backward pass sums
  * each subtree's mass m_s and first moment h_s about the joint origin (h_parent += R_i h_s +
  * m_s t_i); then G_i = -a_i . (h_s x g_i) for a revolute joint of axis a_i and
- * G_i = -m_s (a_i . g_i) for a prismatic one.  No spatial vectors, no world placements: the
- * same G as aerogs_rnea(q, 0, 0) (to rounding) at a fraction of its cost. */
+ * G_i = -m_s (a_i . g_i) for a prismatic one.  No spatial vectors, no world placements, no
+ * rotation matrix formed: R_i = placement rotation times the joint's motion, applied to a
+ * vector one factor after the other.  The same G as aerogs_rnea(q, 0, 0) (to rounding) at a
+ * fraction of its cost. */
 int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
 {
-    aerogs_real R[RB_NV][9], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
-    int shape[RB_NV];
+    aerogs_real cs[RB_NV][2], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
+    int ax[RB_NV];
     const int n = m->n;
-    int i, k;
+    int i;
     if (n > RB_NV) {
         return -1;
     }
+    /* (the three-vector loops written out: a loop of three costs more than its body here) */
     for (i = 0; i < n; ++i) {
-        const int p = m->parent[i];
-        const aerogs_real mi = m->mass[i], *c = m->com + 3 * i;
-        shape[i] = rb_joint_transform(m, i, q[m->q_index[i]], R[i], t[i]);
-        rb_rot_t_shape(shape[i], R[i], p < 0 ? m->gravity : gl[p], gl[i]);
-        ms[i] = mi;
-        for (k = 0; k < 3; ++k) {
-            hs[i][k] = mi * c[k];
+        const int p = m->parent[i], identity = m->flags[i] & AEROGS_PLACEMENT_IDENTITY;
+        const aerogs_real x = q[m->q_index[i]], mi = m->mass[i], *c = m->com + 3 * i;
+        const aerogs_real *a = m->axis + 3 * i, *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i;
+        const aerogs_real *gp = p < 0 ? m->gravity : gl[p];
+        aerogs_real u[3], *g = gl[i], *ti = t[i], *h = hs[i];
+        if (identity) {
+            u[0] = gp[0];
+            u[1] = gp[1];
+            u[2] = gp[2];
+        } else {
+            rb_rot_t(Rm, gp, u);
         }
-        if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
-            ms[i] += payload[0];
-            for (k = 0; k < 3; ++k) {
-                hs[i][k] += payload[0] * m->payload_translation[k];
+        if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+            cs[i][0] = AG_COS(x);
+            cs[i][1] = AG_SIN(x);
+            ax[i] = rb_unit_axis(a);
+            rb_axis_rotate(ax[i], a, cs[i][0], -cs[i][1], u, g);
+            ti[0] = tm[0];
+            ti[1] = tm[1];
+            ti[2] = tm[2];
+        } else {
+            aerogs_real d[3];
+            g[0] = u[0];
+            g[1] = u[1];
+            g[2] = u[2];
+            d[0] = a[0] * x;
+            d[1] = a[1] * x;
+            d[2] = a[2] * x;
+            if (identity) {
+                ti[0] = tm[0] + d[0];
+                ti[1] = tm[1] + d[1];
+                ti[2] = tm[2] + d[2];
+            } else {
+                aerogs_real Rd[3];
+                rb_rot(Rm, d, Rd);
+                ti[0] = tm[0] + Rd[0];
+                ti[1] = tm[1] + Rd[1];
+                ti[2] = tm[2] + Rd[2];
             }
+        }
+        ms[i] = mi;
+        h[0] = mi * c[0];
+        h[1] = mi * c[1];
+        h[2] = mi * c[2];
+        if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
+            const aerogs_real mp = payload[0], *pp = m->payload_translation;
+            ms[i] += mp;
+            h[0] += mp * pp[0];
+            h[1] += mp * pp[1];
+            h[2] += mp * pp[2];
         }
     }
     for (i = n - 1; i >= 0; --i) {
-        const int p = m->parent[i];
-        const aerogs_real *a = m->axis + 3 * i;
-        if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+        const int p = m->parent[i], revolute = m->kind[i] == AEROGS_JOINT_REVOLUTE;
+        const aerogs_real *a = m->axis + 3 * i, *h = hs[i];
+        if (revolute) {
             aerogs_real hg[3];
-            rb_cross(hs[i], gl[i], hg);
+            rb_cross(h, gl[i], hg);
             G[m->q_index[i]] = -rb_dot(a, hg);
         } else {
             G[m->q_index[i]] = -ms[i] * rb_dot(a, gl[i]);
         }
         if (p >= 0) {
-            aerogs_real hr[3];
-            rb_rot_shape(shape[i], R[i], hs[i], hr);
-            ms[p] += ms[i];
-            if (shape[i] & RB_T_ZERO) {
-                for (k = 0; k < 3; ++k) {
-                    hs[p][k] += hr[k];
-                }
+            aerogs_real w[3], hr[3];
+            const aerogs_real mi = ms[i], *ti = t[i];
+            aerogs_real *hp = hs[p];
+            if (revolute) {
+                rb_axis_rotate(ax[i], a, cs[i][0], cs[i][1], h, w);
             } else {
-                for (k = 0; k < 3; ++k) {
-                    hs[p][k] += hr[k] + ms[i] * t[i][k];
-                }
+                w[0] = h[0];
+                w[1] = h[1];
+                w[2] = h[2];
             }
+            if (m->flags[i] & AEROGS_PLACEMENT_IDENTITY) {
+                hr[0] = w[0];
+                hr[1] = w[1];
+                hr[2] = w[2];
+            } else {
+                rb_rot(m->rotation + 9 * i, w, hr);
+            }
+            ms[p] += mi;
+            hp[0] += hr[0] + mi * ti[0];
+            hp[1] += hr[1] + mi * ti[1];
+            hp[2] += hr[2] + mi * ti[2];
         }
     }
     return 0;
