@@ -651,21 +651,16 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
 }
 
 #ifdef AEROGS_WITH_COMPUTED_TORQUE
-/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
- * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
- * airframe's generated expressions */
-static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
-                                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
-                                   const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
-                                   const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+/* Q = M(q) y + Q: the mass matrix in its own frame, which is then not on the stack under the
+ * bias term's algorithm (RNEA) */
+static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real y[AEROGS_N],
+                                     const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
 {
-    aerogs_real M[AG_NN], N[AEROGS_N], y[AEROGS_N];
-    const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
+    aerogs_real M[AG_NN];
     int i, j;
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
         aerogs_crba(d->model, payload, q, M);
-        aerogs_bias(d->model, payload, q, qd, N);
     } else
 #endif
     {
@@ -673,7 +668,44 @@ static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[A
         aerogs_real p[16];
         ag_pack_params(d->params, payload, p);
         ag_mass_matrix(q, p, M);
-        ag_bias_forces(q, qd, p, N);
+#else
+        (void)d;
+        (void)payload;
+        for (i = 0; i < AG_NN; ++i) { /* unreachable: ag_computed_torque_law checks the model */
+            M[i] = AG_LIT(0.0) / AG_LIT(0.0);
+        }
+#endif
+    }
+    for (i = 0; i < AEROGS_N; ++i) {
+        aerogs_real s = AG_LIT(0.0);
+        for (j = 0; j < AEROGS_N; ++j) {
+            s += M[AEROGS_N * i + j] * y[j];
+        }
+        Q[i] = s + Q[i];
+    }
+}
+
+/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
+ * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
+ * airframe's generated expressions; N first, into Q, then M in its own frame */
+static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
+                                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
+                                   const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
+                                   const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+{
+    aerogs_real y[AEROGS_N];
+    const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
+    int i;
+#ifdef AEROGS_WITH_RBD
+    if (d->model) {
+        aerogs_bias(d->model, payload, q, qd, Q);
+    } else
+#endif
+    {
+#if AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS)
+        aerogs_real p[16];
+        ag_pack_params(d->params, payload, p);
+        ag_bias_forces(q, qd, p, Q);
 #else
         for (i = 0; i < AEROGS_N; ++i) { /* no model: not a design this build flies */
             Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
@@ -684,13 +716,7 @@ static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[A
     for (i = 0; i < AEROGS_N; ++i) {
         y[i] = qdd_des[i] + kd * (qd_des[i] - qd[i]) + kp * (q_des[i] - q[i]);
     }
-    for (i = 0; i < AEROGS_N; ++i) {
-        aerogs_real s = AG_LIT(0.0);
-        for (j = 0; j < AEROGS_N; ++j) {
-            s += M[AEROGS_N * i + j] * y[j];
-        }
-        Q[i] = s + N[i];
-    }
+    ag_mass_term(d, q, y, payload, Q);
 }
 #endif
 

@@ -121,18 +121,19 @@ static void rb_conj(int shape, const aerogs_real R[9], const aerogs_real A[9], a
     }
 }
 
-/* the transform of joint i at coordinate x: placement times joint motion; returns its
- * shape bits (RB_R_IDENTITY, RB_T_ZERO) so that the algorithms skip what is trivial */
-static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerogs_real R[9], aerogs_real t[3])
+/* the transform of joint i at coordinate x, whose sine and cosine (a revolute joint's; unused
+ * for a prismatic one) are sx and cx: placement times joint motion; returns its shape bits
+ * (RB_R_IDENTITY, RB_T_ZERO) so that the algorithms skip what is trivial */
+static int rb_joint_build(const aerogs_model *m, int i, aerogs_real x, aerogs_real sx, aerogs_real cx, aerogs_real R[9],
+                          aerogs_real t[3])
 {
     const aerogs_real *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i, *a = m->axis + 3 * i;
     const int identity = m->flags[i] & AEROGS_PLACEMENT_IDENTITY;
     int k;
     if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
         /* Rodrigues: Rj = I + s [a]x + (1 - c) [a]x^2 */
-        const aerogs_real s = AG_SIN(x), c = AG_COS(x), v = AG_LIT(1.0) - c;
-        aerogs_real Rj[9];
-        aerogs_real *out = identity ? R : Rj;
+        const aerogs_real s = sx, c = cx, v = AG_LIT(1.0) - c;
+        aerogs_real *out = R;
         out[0] = c + v * a[0] * a[0];
         out[1] = v * a[0] * a[1] - s * a[2];
         out[2] = v * a[0] * a[2] + s * a[1];
@@ -142,8 +143,13 @@ static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerog
         out[6] = v * a[0] * a[2] - s * a[1];
         out[7] = v * a[1] * a[2] + s * a[0];
         out[8] = c + v * a[2] * a[2];
-        if (!identity) {
-            rb_mul3(Rm, Rj, R);
+        if (!identity) { /* R = Rm Rj in place, a column at a time (rb_mul3's sums) */
+            for (k = 0; k < 3; ++k) {
+                const aerogs_real b0 = R[k], b1 = R[3 + k], b2 = R[6 + k];
+                R[k] = Rm[0] * b0 + Rm[1] * b1 + Rm[2] * b2;
+                R[3 + k] = Rm[3] * b0 + Rm[4] * b1 + Rm[5] * b2;
+                R[6 + k] = Rm[6] * b0 + Rm[7] * b1 + Rm[8] * b2;
+            }
         }
         for (k = 0; k < 3; ++k) {
             t[k] = tm[k];
@@ -173,6 +179,15 @@ static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerog
         }
         return identity ? RB_R_IDENTITY : 0;
     }
+}
+
+/* the transform of joint i at coordinate x (rb_joint_build with its sine and cosine) */
+static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerogs_real R[9], aerogs_real t[3])
+{
+    if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+        return rb_joint_build(m, i, x, AG_SIN(x), AG_COS(x), R, t);
+    }
+    return rb_joint_build(m, i, x, AG_LIT(0.0), AG_LIT(0.0), R, t);
 }
 
 /* I_O += m_p (|p|^2 1 - p p^T) for a point mass m_p at p */
@@ -206,14 +221,18 @@ static void rb_body(const aerogs_model *m, const aerogs_real payload[4], int i, 
     }
     if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
         const aerogs_real mp = payload[0], a = payload[1], b = payload[2], cc = payload[3];
-        const aerogs_real *p = m->payload_translation;
-        aerogs_real D[9] = {0}, Ip[9];
+        const aerogs_real *p = m->payload_translation, *Rp = m->payload_rotation;
+        aerogs_real D[3];
+        int r, c2;
         D[0] = mp * (b * b + cc * cc) / AG_LIT(12.0);
-        D[4] = mp * (a * a + cc * cc) / AG_LIT(12.0);
-        D[8] = mp * (a * a + b * b) / AG_LIT(12.0);
-        rb_conj3(m->payload_rotation, D, Ip);
-        for (k = 0; k < 9; ++k) {
-            I[k] += Ip[k];
+        D[1] = mp * (a * a + cc * cc) / AG_LIT(12.0);
+        D[2] = mp * (a * a + b * b) / AG_LIT(12.0);
+        /* I += Rp diag(D) Rp^T, the products of rb_conj3 without its zero terms */
+        for (r = 0; r < 3; ++r) {
+            const aerogs_real t0 = Rp[3 * r] * D[0], t1 = Rp[3 * r + 1] * D[1], t2 = Rp[3 * r + 2] * D[2];
+            for (c2 = 0; c2 < 3; ++c2) {
+                I[3 * r + c2] += t0 * Rp[3 * c2] + t1 * Rp[3 * c2 + 1] + t2 * Rp[3 * c2 + 2];
+            }
         }
         rb_parallel_axis(mp, p, I);
         *mass += mp;
@@ -313,10 +332,39 @@ static void rb_add_joint(const aerogs_model *m, int i, aerogs_real x, aerogs_rea
     }
 }
 
+/* joint i's translation t at coordinate x, as rb_joint_build makes it (the placement's, plus
+ * the motion along the axis for a prismatic joint) */
+static void rb_joint_t(const aerogs_model *m, int i, aerogs_real x, aerogs_real t[3])
+{
+    const aerogs_real *tm = m->translation + 3 * i, *a = m->axis + 3 * i;
+    int k;
+    if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k];
+        }
+    } else if (m->flags[i] & AEROGS_PLACEMENT_IDENTITY) {
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k] + a[k] * x;
+        }
+    } else {
+        aerogs_real d[3], Rd[3];
+        for (k = 0; k < 3; ++k) {
+            d[k] = a[k] * x;
+        }
+        rb_rot(m->rotation + 9 * i, d, Rd);
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k] + Rd[k];
+        }
+    }
+}
+
+/* Working memory: per joint its rotation (the translation is remade from the tables where it
+ * is used, rb_joint_t) and three spatial vectors, v, a and f (a tree's children read their
+ * parent's v and a). */
 int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[],
                 const aerogs_real qd[], const aerogs_real qdd[], aerogs_real tau[])
 {
-    aerogs_real R[RB_NV][9], t[RB_NV][3], v[RB_NV][6], a[RB_NV][6], f[RB_NV][6];
+    aerogs_real R[RB_NV][9], v[RB_NV][6], a[RB_NV][6], f[RB_NV][6];
     const int n = m->n;
     int i, k;
     if (n > RB_NV) {
@@ -325,8 +373,8 @@ int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerog
     for (i = 0; i < n; ++i) {
         const int p = m->parent[i], c = m->q_index[i];
         const aerogs_real rate = qd ? qd[c] : AG_LIT(0.0);
-        aerogs_real vp[6] = {0}, ap[6], mass, h[3], I[9], Iv[6];
-        rb_joint_transform(m, i, q[c], R[i], t[i]);
+        aerogs_real t[3], vp[6] = {0}, ap[6], mass, h[3], I[9], Iv[6];
+        rb_joint_transform(m, i, q[c], R[i], t);
         if (p < 0) {
             for (k = 0; k < 3; ++k) {
                 ap[k] = -m->gravity[k];
@@ -339,10 +387,10 @@ int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerog
             }
         }
         if (qd) {
-            rb_motion_in(R[i], t[i], vp, v[i]);
+            rb_motion_in(R[i], t, vp, v[i]);
             rb_add_joint(m, i, rate, v[i]);
         }
-        rb_motion_in(R[i], t[i], ap, a[i]);
+        rb_motion_in(R[i], t, ap, a[i]);
         if (qdd) {
             rb_add_joint(m, i, qdd[c], a[i]);
         }
@@ -361,9 +409,12 @@ int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerog
         }
     }
     for (i = n - 1; i >= 0; --i) {
-        tau[m->q_index[i]] = rb_project(m, i, f[i]);
+        const int c = m->q_index[i];
+        tau[c] = rb_project(m, i, f[i]);
         if (m->parent[i] >= 0) {
-            rb_force_out(R[i], t[i], f[i], f[m->parent[i]]);
+            aerogs_real t[3];
+            rb_joint_t(m, i, q[c], t);
+            rb_force_out(R[i], t, f[i], f[m->parent[i]]);
         }
     }
     return 0;
@@ -547,9 +598,11 @@ static void rb_inertia_out(const aerogs_real R[9], const aerogs_real t[3], int s
     *pm += mass;
 }
 
+/* Working memory: per joint its rotation and shape (the translation is remade from the
+ * tables where it is used, rb_joint_t) and the composite inertia. */
 int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real M[])
 {
-    aerogs_real R[RB_NV][9], t[RB_NV][3], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
+    aerogs_real R[RB_NV][9], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
     int shape[RB_NV];
     const int n = m->n;
     int i, k;
@@ -557,19 +610,21 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
         return -1;
     }
     for (i = 0; i < n; ++i) {
-        shape[i] = rb_joint_transform(m, i, q[m->q_index[i]], R[i], t[i]);
+        aerogs_real t[3];
+        shape[i] = rb_joint_transform(m, i, q[m->q_index[i]], R[i], t);
         rb_body(m, payload, i, &cm[i], ch[i], cI[i]);
     }
     for (i = n - 1; i >= 0; --i) {
         const int ci = m->q_index[i];
-        aerogs_real F[6], S[6] = {0};
+        aerogs_real F[6], S[6] = {0}, t[3];
         int j = i;
         rb_add_joint(m, i, AG_LIT(1.0), S);
         rb_inertia_mul(cm[i], ch[i], cI[i], S, F);
         M[n * ci + ci] = rb_project(m, i, F);
         while (m->parent[j] >= 0) {
             aerogs_real Fp[6] = {0};
-            rb_force_out(R[j], t[j], F, Fp);
+            rb_joint_t(m, j, q[m->q_index[j]], t);
+            rb_force_out(R[j], t, F, Fp);
             j = m->parent[j];
             for (k = 0; k < 6; ++k) {
                 F[k] = Fp[k];
@@ -578,7 +633,8 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
         }
         if (m->parent[i] >= 0) {
             const int p = m->parent[i];
-            rb_inertia_out(R[i], t[i], shape[i], cm[i], ch[i], cI[i], &cm[p], ch[p], cI[p]);
+            rb_joint_t(m, i, q[ci], t);
+            rb_inertia_out(R[i], t, shape[i], cm[i], ch[i], cI[i], &cm[p], ch[p], cI[p]);
         }
     }
     return 0;
