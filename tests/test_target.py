@@ -74,7 +74,14 @@ def _awkward_states(cfg, tables, n_random=400, seed=5):
     y = np.repeat(x[: len(special)], 1, axis=0).copy()
     y[:, 4] = special
     y[:, 5] = np.random.default_rng(seed).permutation(special)
-    return np.concatenate([y, x])
+    # declared payloads outside the training payloads' box (heavier, larger, none at all
+    # but a size), joints inside and outside
+    z = x[: 3 * len(special)].copy()
+    z[:, 4] = np.tile(special, 3)
+    z[: len(special), 30] *= 1.8
+    z[len(special) : 2 * len(special), 31:34] *= 2.5
+    z[2 * len(special) :, 30] = 0.0
+    return np.concatenate([y, z, x])
 
 
 def _batch(law_c, x):
@@ -154,6 +161,25 @@ def test_slice_radius_bounds_the_kth_cluster_of_every_slice(law):
         assert np.all(kth < bt.radius2[p]), p
     vb = visit_bound(lk, bt)
     assert vb.samples <= vb.n_slices * vb.n_joint and vb.slices == vb.n_slices
+
+
+def test_the_list_margin_is_one_value_in_python_and_c(law):
+    """bounded.OUT_MARGIN (the reach of the payload walk) is the C lookup's AG_OUT_MARGIN,
+    and the reach covers every group's listing radius."""
+    import re
+
+    from aerogs_cli.flight.bounded import OUT_MARGIN, bounded_tables
+    from aerogs_cli.flight.build import C_DIR
+
+    text = (C_DIR / "lookup_bounded.inc").read_text()
+    assert float(re.search(r"#define AG_OUT_MARGIN AG_LIT\(([0-9.eE+-]+)\)", text).group(1)) == OUT_MARGIN
+    bt = bounded_tables(law[1].lookup)
+    assert np.all((np.sqrt(bt.radius2) + OUT_MARGIN) ** 2 < bt.reach2)
+    # the walk's order: the slice factor's values sorted by their first key column
+    lk = law[1].lookup
+    col0 = lk.key_column[np.flatnonzero(lk.key_group == bt.slice_factor)[0]]
+    assert np.all(np.diff(bt.slice_values(lk)[:, col0]) >= 0)
+    np.testing.assert_array_equal(np.sort(bt.value_order), np.arange(len(bt.slice_of_value)))
 
 
 def test_no_cross_compiler_is_one_line_naming_the_packages(monkeypatch, tmp_path):

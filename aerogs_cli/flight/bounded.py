@@ -36,10 +36,13 @@ import numpy as np
 
 from .lookup import LookupTables
 
-__all__ = ["BoundedTables", "bounded_tables", "VisitBound", "visit_bound", "SLACK"]
+__all__ = ["BoundedTables", "bounded_tables", "VisitBound", "visit_bound", "SLACK", "OUT_MARGIN"]
 
 #: Relative slack on the radii (far above the float rounding of the C sums).
 SLACK = 1e-4
+#: Joints this far outside the grid's box (weighted key units) still use the slice list
+#: (``AG_OUT_MARGIN`` of ``c/lookup_bounded.inc``; a test checks the two agree).
+OUT_MARGIN = 0.05
 _HUGE = 1e30
 
 
@@ -65,6 +68,9 @@ class BoundedTables:
         (-1: no sample); the C tables hold it as 16-bit labels (one load per visit; the
         grid's labels are bit-packed, 9 bits on the paper design).
     label_bits : int
+    value_order : ndarray of int32, shape (values of the slice factor,)
+        The slice factor's values sorted by their first key column (stable), the order
+        the C code walks them in when the payload changes.
     """
 
     n_joint_factors: int
@@ -76,24 +82,30 @@ class BoundedTables:
     joint_stride: np.ndarray
     slice_labels: np.ndarray
     label_bits: int
+    value_order: np.ndarray
 
     @property
     def n_slices(self) -> int:
         return len(self.radius2)
 
     @property
-    def slice_members(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(start, members)``: the values of group s are ``members[start[s]:start[s + 1]]``
-        (ascending), int32."""
-        counts = np.bincount(self.slice_of_value, minlength=self.n_slices)
-        start = np.r_[0, np.cumsum(counts)].astype(np.int32)
-        return start, np.argsort(self.slice_of_value, kind="stable").astype(np.int32)
+    def reach2(self) -> float:
+        """The largest ``(R_s + OUT_MARGIN)^2`` over the groups with :data:`SLACK`: a value of
+        the slice factor farther than that (in its first key column alone) from the key
+        cannot hold a listed group's term (``ag_slice_groups``)."""
+        r = np.sqrt(np.minimum(self.radius2, _HUGE)).max()
+        return float(min((r + OUT_MARGIN) ** 2 * (1.0 + SLACK) + SLACK * 1e-6, _HUGE))
+
+    @property
+    def slice_members(self) -> np.ndarray:
+        """The slice group of each value in :attr:`value_order`, int32."""
+        return self.slice_of_value[self.value_order].astype(np.int32)
 
     def slice_values(self, lk: LookupTables) -> np.ndarray:
-        """The slice factor's values in :attr:`slice_members` order, (values, dims)."""
+        """The slice factor's values in :attr:`value_order`, (values, dims)."""
         if self.slice_factor < 0:
             return np.zeros((1, 1))
-        return lk.group_values[self.slice_factor][self.slice_members[1]]
+        return lk.group_values[self.slice_factor][self.value_order]
 
 
 def _joint_grid(lk: LookupTables, J: int, base: int) -> np.ndarray:
@@ -168,7 +180,12 @@ def bounded_tables(lk: LookupTables) -> BoundedTables:
     jstride = np.ones(J, np.int64) * n_slices
     for g in range(J - 2, -1, -1):
         jstride[g] = jstride[g + 1] * shape[g + 1]
-    return BoundedTables(J, sf, r2, box_lo, box_hi, of_value, jstride.astype(np.int32), labels, lk.label_bits)
+    if sf >= 0:  # sorted by the slice factor's first key column (the C walk's order)
+        col0 = int(lk.key_column[np.flatnonzero(lk.key_group == sf)[0]])
+        order = np.argsort(lk.group_values[sf][:, col0], kind="stable").astype(np.int32)
+    else:
+        order = np.zeros(1, np.int32)
+    return BoundedTables(J, sf, r2, box_lo, box_hi, of_value, jstride.astype(np.int32), labels, lk.label_bits, order)
 
 
 @dataclass(frozen=True)

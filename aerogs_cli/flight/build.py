@@ -67,7 +67,7 @@ typedef struct {
     const REAL *key_box_low;
     const REAL *key_box_high;
     int n_slices;
-    const int *slice_member_start;
+    REAL slice_reach2;
     const int *slice_members;
     const REAL *slice_values;
     const int *slice_stride;

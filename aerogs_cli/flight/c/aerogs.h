@@ -119,9 +119,9 @@ typedef struct {
     const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
     const aerogs_real *key_box_high;
     int n_slices;                   /* slice groups: slices with the same labels everywhere */
-    const int *slice_member_start;  /* [n_slices + 1] group s holds slice_members[start[s] .. start[s + 1]) */
-    const int *slice_members;       /* [values of the slice factor] values, group by group */
-    const aerogs_real *slice_values; /* [values][dims] the slice factor's values in slice_members order */
+    aerogs_real slice_reach2;       /* the largest (sqrt(slice_radius2[s]) + list margin)^2 */
+    const int *slice_members;       /* [values of the slice factor] the group of each value in slice_values */
+    const aerogs_real *slice_values; /* [values][dims] the slice factor's values by their first key column */
     const int *slice_stride;        /* [n_joint_factors] joint strides in slice_labels */
     const short *slice_labels;      /* label of joint point i of group s at sum_j i_j slice_stride[j] + s (-1: none) */
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */

@@ -204,57 +204,92 @@ static void ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int 
     }
 }
 
-/* the term of every slice group (gd): the smallest of its values' terms, each summed
- * as ag_slice_terms sums it (the group's samples share their labels, so its nearest
- * value stands for it), the values taken group by group (slice_members, and their
- * values in that order in slice_values); returns the index of the smallest */
-static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real gd[])
+/* the term of every slice group (gd) and the nearest group (returned): the smallest of
+ * its values' terms, each summed as ag_slice_terms sums it (a group's samples share their
+ * labels, so its nearest value stands for it).  The values are stored sorted by their
+ * first key column (slice_values, the group of each in slice_members) and walked outward
+ * from the key's place in that column; a direction stops at the first value whose
+ * first-column term alone (a lower bound of its term: a rounded sum of non-negative terms
+ * is at least each of them) reaches best + reach, best the smallest term met so far.
+ * Every value not met has a term >= best + reach, so a group whose term is below that
+ * has it exact; any other group gets best + reach, a lower bound, and *exact is 0.
+ * reach >= 1e30: every value, every term exact. */
+static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real reach,
+                           aerogs_real gd[], int *exact)
 {
-    const int dg = d->group_dims[g];
-    const aerogs_real *vals = d->group_values + d->group_offset[g];
+    const int ng = d->group_size[g], dg = d->group_dims[g], ns = d->n_slices;
+    const aerogs_real *vals = d->slice_values;
+    const int *grp = d->slice_members;
     aerogs_real kv[AEROGS_KEY_MAX];
     int col[AEROGS_KEY_MAX];
-    int i, j, c, s, nd = 0, best = 0;
+    int i, j, c, s, dir, nd = 0, best = 0, lo = 0, hi = ng;
+    aerogs_real low = AG_LIT(1e30), k0, top;
     for (j = 0; j < d->n_key; ++j) {
         if (d->key_group[j] == g) {
             kv[nd] = key[j];
             col[nd++] = d->key_column[j];
         }
     }
+    for (s = 0; s < ns; ++s) {
+        gd[s] = AG_LIT(1e30);
+    }
+    k0 = kv[0];
+    while (lo < hi) { /* the first value whose first column is not below the key's */
+        const int mid = (lo + hi) / 2;
+        if (vals[(long)mid * dg + col[0]] < k0) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
     if (nd == 4 && dg == 4 && col[0] == 0 && col[1] == 1 && col[2] == 2 && col[3] == 3) {
-        /* the payload of the dynamics key, unrolled over the values stored group by group
-         * (slice_values); 0 + t0 * t0 is t0 * t0 to the bit (a square is never -0) */
-        const aerogs_real k0 = kv[0], k1 = kv[1], k2 = kv[2], k3 = kv[3];
-        const aerogs_real *r = d->slice_values;
-        i = 0;
-        for (s = 0; s < d->n_slices; ++s) {
-            const int end = d->slice_member_start[s + 1];
-            aerogs_real low = AG_LIT(1e30);
-            for (; i < end; ++i, r += 4) {
-                const aerogs_real t0 = k0 - r[0], t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
-                const aerogs_real v = ((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3;
+        /* the payload of the dynamics key, unrolled; 0 + t0 * t0 is t0 * t0 to the bit */
+        const aerogs_real k1 = kv[1], k2 = kv[2], k3 = kv[3];
+        for (dir = -1; dir <= 1; dir += 2) {
+            for (i = dir < 0 ? lo - 1 : lo; i >= 0 && i < ng; i += dir) {
+                const aerogs_real *r = vals + 4 * (long)i;
+                const aerogs_real t0 = k0 - r[0];
+                const aerogs_real q0 = t0 * t0;
+                aerogs_real v;
+                if (!(q0 < low + reach)) {
+                    break;
+                }
+                {
+                    const aerogs_real t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
+                    v = ((q0 + t1 * t1) + t2 * t2) + t3 * t3;
+                }
+                s = grp[i];
+                gd[s] = v < gd[s] ? v : gd[s];
                 low = v < low ? v : low;
             }
-            gd[s] = low;
-            best = low < gd[best] ? s : best;
         }
-        return best;
-    }
-    for (s = 0; s < d->n_slices; ++s) {
-        aerogs_real low = AG_LIT(1e30);
-        for (i = d->slice_member_start[s]; i < d->slice_member_start[s + 1]; ++i) {
-            const aerogs_real *r = vals + (long)d->slice_members[i] * dg;
-            aerogs_real acc = AG_LIT(0.0);
-            for (c = 0; c < nd; ++c) {
-                const aerogs_real t = kv[c] - r[col[c]];
-                acc += t * t;
+    } else {
+        for (dir = -1; dir <= 1; dir += 2) {
+            for (i = dir < 0 ? lo - 1 : lo; i >= 0 && i < ng; i += dir) {
+                const aerogs_real *r = vals + (long)i * dg;
+                const aerogs_real t0 = k0 - r[col[0]];
+                aerogs_real v = AG_LIT(0.0);
+                if (!(t0 * t0 < low + reach)) {
+                    break;
+                }
+                for (c = 0; c < nd; ++c) {
+                    const aerogs_real t = kv[c] - r[col[c]];
+                    v += t * t;
+                }
+                s = grp[i];
+                gd[s] = v < gd[s] ? v : gd[s];
+                low = v < low ? v : low;
             }
-            low = acc < low ? acc : low;
         }
-        gd[s] = low;
-        if (low < gd[best]) {
-            best = s;
+    }
+    top = low + reach;
+    *exact = 1;
+    for (s = 0; s < ns; ++s) {
+        if (!(gd[s] < top)) { /* not every value of the group met: a lower bound */
+            gd[s] = top;
+            *exact = 0;
         }
+        best = gd[s] < gd[best] ? s : best;
     }
     return best;
 }
@@ -332,8 +367,10 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
             st->group_cached[g] = 1;
             if (!same) {
-                if (ng > 1) { /* the slice factor: its groups' terms after every factor's values */
-                    st->merge_lo[g] = ag_slice_groups(d, key, g, st->value_dist + n_values);
+                if (ng > 1) { /* the slice factor: its groups' terms after every factor's values,
+                               * exact where the list may need them */
+                    st->merge_lo[g] = ag_slice_groups(d, key, g, d->slice_reach2, st->value_dist + n_values,
+                                                      &st->heap_n[g]);
                 } else {
                     ag_slice_terms(d, key, g, st->value_dist + voff);
                 }
@@ -367,46 +404,41 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
     {
         const aerogs_real *sd = st->value_dist + st->merge_hi[many];
         const int best = st->merge_lo[many], ns = d->n_slices;
-        int pay_inside = 1, full, m;
-        for (j = 0; j < d->n_key; ++j) {
-            if (d->key_group[j] == many) {
-                pay_inside = pay_inside && key[j] >= d->key_box_low[j] && key[j] <= d->key_box_high[j];
-            }
-        }
-        /* inside the box the k-th distance is below cap = the nearest slice's term plus
-         * its radius, and only the slices whose term is below cap can hold a nearer
-         * sample: listed once per slice key (they do not depend on the joints) */
+        int full = 0, m;
+        /* with the joints inside the box the k-th distance is below cap = the nearest
+         * slice's term plus its radius (whatever the payload: the radius is over the joint
+         * box), and only the slices whose term is below cap can hold a nearer sample:
+         * listed once per slice key (they do not depend on the joints) */
         cap = sd[best] + d->slice_radius2[best];
         if (changed) { /* listed for joints up to AG_OUT_MARGIN outside the box */
             const aerogs_real r = AG_SQRT(d->slice_radius2[best]) + AG_OUT_MARGIN;
             const aerogs_real cap_list = sd[best] + r * r;
             m = 0;
-            for (i = 0; i < ns && pay_inside; ++i) {
+            for (i = 0; i < ns; ++i) {
                 if (i != best && sd[i] < cap_list) {
                     st->value_order[m++] = (unsigned short)i;
                 }
             }
             st->order_n[many] = m;
         }
-        full = !pay_inside;
-        if (!inside || !pay_inside) { /* joints outside the box: a larger cap */
-            cap = huge;
-            if (pay_inside) {
-                /* joints outside by delta: the nearest slice's k clusters within its radius
-                 * of the box point nearest the key are within delta + radius of the key */
-                aerogs_real e2 = AG_LIT(0.0);
-                for (g = 0; g < J; ++g) {
-                    const aerogs_real *vals = d->group_values + d->group_offset[g];
-                    const aerogs_real e = xj[g] < vals[0] ? vals[0] - xj[g]
-                                          : (xj[g] > vals[d->group_size[g] - 1] ? xj[g] - vals[d->group_size[g] - 1]
-                                                                                : AG_LIT(0.0));
-                    e2 += e * e;
-                }
-                cap = sd[best] + (d->slice_radius2[best] + AG_LIT(1.001) * (e2 + AG_LIT(2.0) *
-                                  AG_SQRT(e2 * d->slice_radius2[best])));
-                /* beyond the margin the list does not hold: every slice */
-                full = !(e2 < AG_OUT_MARGIN * AG_OUT_MARGIN * AG_LIT(0.99));
+        if (!inside) {
+            /* joints outside by delta: the nearest slice's k clusters within its radius of
+             * the box point nearest the key are within delta + radius of the key */
+            aerogs_real e2 = AG_LIT(0.0);
+            for (g = 0; g < J; ++g) {
+                const aerogs_real *vals = d->group_values + d->group_offset[g];
+                const aerogs_real e = xj[g] < vals[0] ? vals[0] - xj[g]
+                                      : (xj[g] > vals[d->group_size[g] - 1] ? xj[g] - vals[d->group_size[g] - 1]
+                                                                            : AG_LIT(0.0));
+                e2 += e * e;
             }
+            cap = sd[best] + (d->slice_radius2[best] + AG_LIT(1.001) * (e2 + AG_LIT(2.0) *
+                              AG_SQRT(e2 * d->slice_radius2[best])));
+            /* beyond the margin the list does not hold: every slice */
+            full = !(e2 < AG_OUT_MARGIN * AG_OUT_MARGIN * AG_LIT(0.99));
+        }
+        if (full && !st->heap_n[many]) { /* every slice is tested: every group's term exact */
+            ag_slice_groups(d, key, many, huge, st->value_dist + n_values, &st->heap_n[many]);
         }
         ts[many - J] = sd[best];
         AG_SCAN(d, st, xj, pos, ts, G - J, (long)best, cap, &n, cluster, dist2);
