@@ -34,9 +34,15 @@
 /* the label of flat index `flat` of the slice-group table (-1: no sample there) */
 #define ag_slice_label(d, flat) ((d)->slice_labels[flat])
 
+#if defined(__GNUC__)
+#define AG_INLINE static inline __attribute__((always_inline))
+#else
+#define AG_INLINE static inline
+#endif
+
 /* (cluster c at squared distance dd): keep the k nearest distinct clusters, each at
  * its nearest sample, sorted; ties keep the one met first */
-static void ag_vote(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real dd)
+AG_INLINE void ag_vote_in(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real dd)
 {
     int i;
     for (i = 0; i < *n && cluster[i] != c; ++i) {
@@ -55,6 +61,11 @@ static void ag_vote(int k, int *n, int cluster[], aerogs_real dist2[], int c, ae
         return;
     }
     ag_top_insert(k, n, cluster, dist2, c, dd);
+}
+
+static void ag_vote(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real dd)
+{
+    ag_vote_in(k, n, cluster, dist2, c, dd);
 }
 
 /* the samples of one slice (flat label offset base, slice terms ts[0..S-1]) */
@@ -124,49 +135,113 @@ static aerogs_real ag_add_terms(aerogs_real x, const aerogs_real ts[], int S)
     return x;
 }
 
-/* ag_scan_slice for two joint factors (the same visits in the same order, tighter code:
- * the limit is recomputed after a vote only, the slice terms added without a loop when
- * there is one; 0 + t * t is t * t to the bit, a square is never -0) */
-static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
-                           const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
-                           aerogs_real dist2[])
+/* ag_scan_slice for two joint factors, nearest first: the rows (values of the first joint
+ * factor) in increasing distance from the key, alternately below and above its place, and
+ * in each row the points the same way.  The first row (point) whose lower bound reaches
+ * the limit ends the slice (the row): every other one left is farther, and the limit
+ * never grows.  The sums are ag_scan_slice's (0 + t * t is t * t to the bit, a square is
+ * never -0), the limit is recomputed after a vote only, the slice terms are added
+ * without a loop when there is one. */
+AG_INLINE void ag_scan2_body(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                             const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
+                             aerogs_real dist2[])
 {
     const aerogs_real *v0 = d->group_values + d->group_offset[0], *v1 = d->group_values + d->group_offset[1];
     const int n0 = d->group_size[0], n1 = d->group_size[1], k = d->k;
     const long s0 = d->slice_stride[0], s1 = d->slice_stride[1];
     const aerogs_real x0 = xj[0], x1 = xj[1], ts0 = ts[0];
+    const short *labels = d->slice_labels + base;
     aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+    aerogs_real plo = AG_LIT(0.0), phi = AG_LIT(0.0);
     long visited = 0;
-    int dir0, dir1, i, j;
+    int ilo = pos[0] - 1, ihi = pos[0];
 #define AG_TERMS(x) (S == 1 ? (x) + ts0 : ag_add_terms((x), ts, S))
-    for (dir0 = -1; dir0 <= 1; dir0 += 2) {
-        for (i = dir0 < 0 ? pos[0] - 1 : pos[0]; i >= 0 && i < n0; i += dir0) {
-            const aerogs_real t = x0 - v0[i];
-            const aerogs_real part = t * t;
-            const long row = base + (long)i * s0;
-            if (!(AG_TERMS(part) < lim)) {
+#define AG_SQ(x) ((x) * (x))
+    if (ilo >= 0) {
+        plo = AG_SQ(x0 - v0[ilo]);
+    }
+    if (ihi < n0) {
+        phi = AG_SQ(x0 - v0[ihi]);
+    }
+    for (;;) { /* rows, nearest first */
+        const short *row;
+        aerogs_real part, qlo = AG_LIT(0.0), qhi = AG_LIT(0.0);
+        int jlo = pos[1] - 1, jhi = pos[1];
+        if (ilo >= 0 && (ihi >= n0 || plo <= phi)) {
+            part = plo;
+            row = labels + ilo * s0;
+            if (--ilo >= 0) {
+                plo = AG_SQ(x0 - v0[ilo]);
+            }
+        } else if (ihi < n0) {
+            part = phi;
+            row = labels + ihi * s0;
+            if (++ihi < n0) {
+                phi = AG_SQ(x0 - v0[ihi]);
+            }
+        } else {
+            break;
+        }
+        if (!(AG_TERMS(part) < lim)) {
+            break;
+        }
+        if (jlo >= 0) {
+            qlo = AG_SQ(x1 - v1[jlo]);
+        }
+        if (jhi < n1) {
+            qhi = AG_SQ(x1 - v1[jhi]);
+        }
+        for (;;) { /* the row's points, nearest first */
+            aerogs_real low;
+            short lab;
+            int j;
+            if (jlo >= 0 && (jhi >= n1 || qlo <= qhi)) {
+                low = AG_TERMS(part + qlo);
+                j = jlo;
+                if (!(low < lim)) {
+                    break;
+                }
+                if (--jlo >= 0) {
+                    qlo = AG_SQ(x1 - v1[jlo]);
+                }
+            } else if (jhi < n1) {
+                low = AG_TERMS(part + qhi);
+                j = jhi;
+                if (!(low < lim)) {
+                    break;
+                }
+                if (++jhi < n1) {
+                    qhi = AG_SQ(x1 - v1[jhi]);
+                }
+            } else {
                 break;
             }
-            for (dir1 = -1; dir1 <= 1; dir1 += 2) {
-                for (j = dir1 < 0 ? pos[1] - 1 : pos[1]; j >= 0 && j < n1; j += dir1) {
-                    const aerogs_real u = x1 - v1[j];
-                    const aerogs_real low = AG_TERMS(part + u * u);
-                    short lab;
-                    if (!(low < lim)) {
-                        break;
-                    }
-                    lab = ag_slice_label(d, row + (long)j * s1);
-                    ++visited;
-                    if (lab >= 0) {
-                        ag_vote(k, n, cluster, dist2, lab, low);
-                        lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
-                    }
-                }
+            lab = row[j * s1];
+            ++visited;
+            if (lab >= 0) {
+                ag_vote_in(k, n, cluster, dist2, lab, low);
+                lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
             }
         }
     }
+#undef AG_SQ
 #undef AG_TERMS
     st->visited += visited;
+}
+
+/* two joint factors, any number of slice terms; and one slice term (the paper's key) */
+static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                           const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
+                           aerogs_real dist2[])
+{
+    ag_scan2_body(d, st, xj, pos, ts, S, base, cap, n, cluster, dist2);
+}
+
+static void ag_scan_slice21(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                            const aerogs_real ts[], long base, aerogs_real cap, int *n, int cluster[],
+                            aerogs_real dist2[])
+{
+    ag_scan2_body(d, st, xj, pos, ts, 1, base, cap, n, cluster, dist2);
 }
 
 /* the terms of every value of slice factor g (vd, in the order the best-first lookup
@@ -298,7 +373,10 @@ static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int 
 /* joints this far outside the grid's box (weighted key units) still use the short list */
 #define AG_OUT_MARGIN AG_LIT(0.05)
 
-#define AG_SCAN(d, ...) ((d)->n_joint_factors == 2 ? ag_scan_slice2(d, __VA_ARGS__) : ag_scan_slice(d, __VA_ARGS__))
+#define AG_SCAN(d, st, xj, pos, ts, S, ...)                                                                     \
+    ((d)->n_joint_factors == 2 ? ((S) == 1 ? ag_scan_slice21(d, st, xj, pos, ts, __VA_ARGS__)                   \
+                                           : ag_scan_slice2(d, st, xj, pos, ts, S, __VA_ARGS__))                \
+                               : ag_scan_slice(d, st, xj, pos, ts, S, __VA_ARGS__))
 
 static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aerogs_real key[], int cluster[],
                              aerogs_real dist2[])
