@@ -586,17 +586,19 @@ static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AER
     }
 }
 
-/* G(q, payload): over the airframe's model tables (aerogs_rbd.c), else the paper
- * airframe's generated expressions (dynamics.inc) */
+/* G(q, payload): over the airframe's model tables (aerogs_rbd.c; trig: the sine and cosine
+ * of q[1] and q[2] if known, else NULL), else the paper airframe's generated expressions
+ * (dynamics.inc) */
 static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real payload[4],
-                             aerogs_real G[AEROGS_N])
+                             const aerogs_real *trig, aerogs_real G[AEROGS_N])
 {
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
-        aerogs_gravity(d->model, payload, q, G);
+        rb_gravity(d->model, payload, q, trig, G);
         return;
     }
 #endif
+    (void)trig;
 #if AEROGS_N == 6
     {
         aerogs_real p[16];
@@ -614,25 +616,29 @@ static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_
 }
 
 /* the blended law, then the exact gravity online (after the blend has returned: the
- * blend's frame and the trigonometry's are never on the stack together) */
+ * blend's frame and the trigonometry's are never on the stack together); trig as for
+ * ag_model_gravity */
 static void ag_blend_law(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
                          const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
-                         const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+                         const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], const aerogs_real *trig,
+                         aerogs_output *out)
 {
     ag_blend(d, q, qd, q_des, qd_des, qdd_des, out);
     if (d->gravity_online) {
         aerogs_real G[AEROGS_N];
         int i;
-        ag_model_gravity(d, q, payload, G);
+        ag_model_gravity(d, q, payload, trig, G);
         for (i = 0; i < AEROGS_N; ++i) {
             out->Q[i] += G[i];
         }
     }
 }
 
-void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
-                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
-                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+/* aerogs_law, trig as for ag_model_gravity */
+static void ag_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                   const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], const aerogs_real *trig,
+                   aerogs_output *out)
 {
     aerogs_real schedule[AEROGS_SCHEDULE];
     int i;
@@ -647,7 +653,14 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
     }
     aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
     ag_cap(d, out);
-    ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, out);
+    ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, trig, out);
+}
+
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+{
+    ag_law(d, state, q, qd, q_des, qd_des, qdd_des, payload, 0, out);
 }
 
 #ifdef AEROGS_WITH_COMPUTED_TORQUE
@@ -720,9 +733,10 @@ static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[A
 }
 #endif
 
-void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out)
+/* aerogs_actuate with trig = {sin q1, cos q1, sin q2, cos q2} */
+static void ag_actuate(const aerogs_design *d, const aerogs_real trig[4], aerogs_output *out)
 {
-    const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
+    const aerogs_real sp = trig[0], cp = trig[1], st = trig[2], ct = trig[3];
     const aerogs_real *Q = out->Q;
     const aerogs_real a = (Q[3] + st * Q[1]) / ct;
     const int r = d->n_rotors > 0 ? d->n_rotors : 4;
@@ -782,11 +796,28 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerog
     out->saturated = sat;
 }
 
+/* the roll and pitch angles' sines and cosines, {sin q1, cos q1, sin q2, cos q2} */
+static void ag_trig(const aerogs_real q[AEROGS_N], aerogs_real trig[4])
+{
+    trig[0] = AG_SIN(q[1]);
+    trig[1] = AG_COS(q[1]);
+    trig[2] = AG_SIN(q[2]);
+    trig[3] = AG_COS(q[2]);
+}
+
+void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out)
+{
+    aerogs_real trig[4];
+    ag_trig(q, trig);
+    ag_actuate(d, trig, out);
+}
+
 void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
                         const aerogs_real qd_measured[AEROGS_N], const aerogs_real q_des[AEROGS_N],
                         const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
                         const aerogs_real payload[4], aerogs_output *out)
 {
+    aerogs_real trig[4]; /* computed once: the actuation's and the tables' gravity's */
     int i;
     if (!state->started) {
         for (i = 0; i < AEROGS_N; ++i) {
@@ -805,6 +836,7 @@ void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerog
         return;
     }
 #endif
-    aerogs_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, out);
-    aerogs_actuate(d, q, out);
+    ag_trig(q, trig);
+    ag_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, trig, out);
+    ag_actuate(d, trig, out);
 }

@@ -475,22 +475,27 @@ static AG_RB_INLINE void rb_axis_rotate(int k, const aerogs_real a[3], aerogs_re
  * rotation matrix formed: R_i = placement rotation times the joint's motion, applied to a
  * vector one factor after the other.  The same G as aerogs_rnea(q, 0, 0) (to rounding) at a
  * fraction of its cost. */
-int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
+/* aerogs_gravity, the sine and cosine of coordinates 1 and 2 (roll and pitch, which the
+ * actuation needs too) given as trig = {sin q1, cos q1, sin q2, cos q2}, or NULL */
+static int rb_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[],
+                      const aerogs_real *trig, aerogs_real G[])
 {
-    aerogs_real cs[RB_NV][2], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
+    aerogs_real cs[RB_NV][2], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3], Gl[RB_NV];
     int ax[RB_NV];
-    const int n = m->n;
+    /* the tables' pointers in locals: the stores below cannot change them */
+    const int n = m->n, *parent = m->parent, *kind = m->kind, *qi = m->q_index, *flags = m->flags;
+    const aerogs_real *axis = m->axis, *rotation = m->rotation, *translation = m->translation;
     int i;
     if (n > RB_NV) {
         return -1;
     }
     /* (the three-vector loops written out: a loop of three costs more than its body here) */
     for (i = 0; i < n; ++i) {
-        const int p = m->parent[i], identity = m->flags[i] & AEROGS_PLACEMENT_IDENTITY;
-        const aerogs_real x = q[m->q_index[i]], mi = m->mass[i], *c = m->com + 3 * i;
-        const aerogs_real *a = m->axis + 3 * i, *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i;
+        const int p = parent[i], identity = flags[i] & AEROGS_PLACEMENT_IDENTITY, ci = qi[i];
+        const aerogs_real x = q[ci], mi = m->mass[i], *c = m->com + 3 * i;
+        const aerogs_real *a = axis + 3 * i, *Rm = rotation + 9 * i;
         const aerogs_real *gp = p < 0 ? m->gravity : gl[p];
-        aerogs_real u[3], *g = gl[i], *ti = t[i], *h = hs[i];
+        aerogs_real u[3], *g = gl[i], *h = hs[i];
         if (identity) {
             u[0] = gp[0];
             u[1] = gp[1];
@@ -498,16 +503,19 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
         } else {
             rb_rot_t(Rm, gp, u);
         }
-        if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
-            cs[i][0] = AG_COS(x);
-            cs[i][1] = AG_SIN(x);
+        if (kind[i] == AEROGS_JOINT_REVOLUTE) { /* (t: the placement's, read from the tables) */
+            if (trig && (ci == 1 || ci == 2)) { /* AG_SIN, AG_COS of the same angle: the same bits */
+                cs[i][0] = trig[2 * ci - 1];
+                cs[i][1] = trig[2 * ci - 2];
+            } else {
+                cs[i][0] = AG_COS(x);
+                cs[i][1] = AG_SIN(x);
+            }
             ax[i] = rb_unit_axis(a);
             rb_axis_rotate(ax[i], a, cs[i][0], -cs[i][1], u, g);
-            ti[0] = tm[0];
-            ti[1] = tm[1];
-            ti[2] = tm[2];
         } else {
-            aerogs_real d[3];
+            const aerogs_real *tm = translation + 3 * i;
+            aerogs_real d[3], *ti = t[i];
             g[0] = u[0];
             g[1] = u[1];
             g[2] = u[2];
@@ -539,18 +547,18 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
         }
     }
     for (i = n - 1; i >= 0; --i) {
-        const int p = m->parent[i], revolute = m->kind[i] == AEROGS_JOINT_REVOLUTE;
-        const aerogs_real *a = m->axis + 3 * i, *h = hs[i];
+        const int p = parent[i], revolute = kind[i] == AEROGS_JOINT_REVOLUTE;
+        const aerogs_real *a = axis + 3 * i, *h = hs[i];
         if (revolute) {
             aerogs_real hg[3];
             rb_cross(h, gl[i], hg);
-            G[m->q_index[i]] = -rb_dot(a, hg);
+            Gl[i] = -rb_dot(a, hg);
         } else {
-            G[m->q_index[i]] = -ms[i] * rb_dot(a, gl[i]);
+            Gl[i] = -ms[i] * rb_dot(a, gl[i]);
         }
         if (p >= 0) {
             aerogs_real w[3], hr[3];
-            const aerogs_real mi = ms[i], *ti = t[i];
+            const aerogs_real mi = ms[i], *ti = revolute ? translation + 3 * i : t[i];
             aerogs_real *hp = hs[p];
             if (revolute) {
                 rb_axis_rotate(ax[i], a, cs[i][0], cs[i][1], h, w);
@@ -559,12 +567,12 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
                 w[1] = h[1];
                 w[2] = h[2];
             }
-            if (m->flags[i] & AEROGS_PLACEMENT_IDENTITY) {
+            if (flags[i] & AEROGS_PLACEMENT_IDENTITY) {
                 hr[0] = w[0];
                 hr[1] = w[1];
                 hr[2] = w[2];
             } else {
-                rb_rot(m->rotation + 9 * i, w, hr);
+                rb_rot(rotation + 9 * i, w, hr);
             }
             ms[p] += mi;
             hp[0] += hr[0] + mi * ti[0];
@@ -572,7 +580,15 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
             hp[2] += hr[2] + mi * ti[2];
         }
     }
+    for (i = 0; i < n; ++i) {
+        G[qi[i]] = Gl[i];
+    }
     return 0;
+}
+
+int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
+{
+    return rb_gravity(m, payload, q, 0, G);
 }
 
 /* the inertia (mass, h, I) of a child frame, seen in the parent frame (R, t), added to

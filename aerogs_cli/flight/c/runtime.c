@@ -281,7 +281,7 @@ double ag_bench(const aerogs_design *d, aerogs_state *st, int what, int n, int r
                 for (i = 0; i < AEROGS_N; ++i) {
                     st->qd_filtered[i] += d->alpha * (qd[r6 + i] - st->qd_filtered[i]);
                 }
-                ag_blend_law(d, q + r6, st->qd_filtered, q_des + r6, qd_des + r6, qdd_des + r6, pay, &out);
+                ag_blend_law(d, q + r6, st->qd_filtered, q_des + r6, qd_des + r6, qdd_des + r6, pay, 0, &out);
                 aerogs_actuate(d, q + r6, &out);
                 sum += out.thrust[0];
             } else if (what == 3) {
