@@ -58,21 +58,20 @@ void aerogs_reset(aerogs_state *state)
 #define AG_S AEROGS_SCHEDULE
 static void ag_key(const aerogs_design *d, const aerogs_real s[AEROGS_SCHEDULE], aerogs_real key[])
 {
-    aerogs_real f[AG_S + 7];
+    aerogs_real f[7]; /* f[S + j], j < 7: the payload's features */
     int j;
     const aerogs_real m = s[AG_S - 4], a = s[AG_S - 3], b = s[AG_S - 2], c = s[AG_S - 1];
-    for (j = 0; j < AG_S; ++j) {
-        f[j] = s[j];
-    }
-    f[AG_S] = m * (b * b + c * c) / AG_LIT(12.0);
-    f[AG_S + 1] = m * (a * a + c * c) / AG_LIT(12.0);
-    f[AG_S + 2] = m * (a * a + b * b) / AG_LIT(12.0);
-    f[AG_S + 3] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
+    f[0] = m * (b * b + c * c) / AG_LIT(12.0);
+    f[1] = m * (a * a + c * c) / AG_LIT(12.0);
+    f[2] = m * (a * a + b * b) / AG_LIT(12.0);
+    f[3] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
     for (j = 0; j < 3; ++j) {
-        f[AG_S + 4 + j] = AG_SQRT(f[AG_S + j] > AG_LIT(0.0) ? f[AG_S + j] : AG_LIT(0.0));
+        f[4 + j] = AG_SQRT(f[j] > AG_LIT(0.0) ? f[j] : AG_LIT(0.0));
     }
     for (j = 0; j < d->n_key; ++j) {
-        key[j] = (f[d->key_source[j]] - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
+        const int src = d->key_source[j];
+        const aerogs_real v = src < AG_S ? s[src] : f[src - AG_S];
+        key[j] = (v - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
     }
 }
 
@@ -749,11 +748,9 @@ static void ag_actuate(const aerogs_design *d, const aerogs_real trig[4], aerogs
     for (i = 4; i < AEROGS_N; ++i) {
         u[i] = Q[i];
     }
-    for (i = 0; i < r; ++i) {
-        raw[i] = AG_LIT(0.0);
-        for (j = 0; j < 4; ++j) {
-            raw[i] += d->alloc_inv[4 * i + j] * u[j];
-        }
+    for (i = 0; i < r; ++i) { /* (the sum of a loop from 0, written out) */
+        const aerogs_real *A = d->alloc_inv + 4 * i;
+        raw[i] = AG_LIT(0.0) + A[0] * u[0] + A[1] * u[1] + A[2] * u[2] + A[3] * u[3];
     }
     if (!d->saturation) {
         for (i = 0; i < r; ++i) {
