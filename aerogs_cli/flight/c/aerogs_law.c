@@ -663,12 +663,16 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
 }
 
 #ifdef AEROGS_WITH_COMPUTED_TORQUE
-/* Q = M(q) y + Q: the mass matrix in its own frame, which is then not on the stack under the
- * bias term's algorithm (RNEA) */
-static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real y[AEROGS_N],
-                                     const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+/* Q = M(q) y + Q, y = qdd_des + kd (qd_des - qd) + kp (q_des - q): the mass matrix in its own
+ * frame, which is then not on the stack under the bias term's algorithm (RNEA); y_j is
+ * remade for every row (the same value each time), so that no frame under CRBA holds it */
+static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                                     const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                                     const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4],
+                                     aerogs_real Q[AEROGS_N])
 {
     aerogs_real M[AG_NN];
+    const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
     int i, j;
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
@@ -681,7 +685,6 @@ static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q
         ag_pack_params(d->params, payload, p);
         ag_mass_matrix(q, p, M);
 #else
-        (void)d;
         (void)payload;
         for (i = 0; i < AG_NN; ++i) { /* unreachable: ag_computed_torque_law checks the model */
             M[i] = AG_LIT(0.0) / AG_LIT(0.0);
@@ -691,44 +694,65 @@ static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q
     for (i = 0; i < AEROGS_N; ++i) {
         aerogs_real s = AG_LIT(0.0);
         for (j = 0; j < AEROGS_N; ++j) {
-            s += M[AEROGS_N * i + j] * y[j];
+            s += M[AEROGS_N * i + j] * (qdd_des[j] + kd * (qd_des[j] - qd[j]) + kp * (q_des[j] - q[j]));
         }
         Q[i] = s + Q[i];
     }
 }
 
-/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
- * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
- * airframe's generated expressions; N first, into Q, then M in its own frame */
-static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
-                                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
-                                   const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
-                                   const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+/* Q = N(q, qd): RNEA over the model tables, else the paper airframe's generated expressions;
+ * in a frame of its own (the generated expressions' temporaries are not under the blend's) */
+static AG_NOINLINE void ag_bias_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                                     const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
 {
-    aerogs_real y[AEROGS_N];
-    const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
-    int i;
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
         aerogs_bias(d->model, payload, q, qd, Q);
-    } else
+        return;
+    }
 #endif
-    {
 #if AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS)
+    {
         aerogs_real p[16];
         ag_pack_params(d->params, payload, p);
         ag_bias_forces(q, qd, p, Q);
+    }
 #else
+    { /* unreachable: ag_computed_torque_law checks the model */
+        int i;
+        (void)d;
+        (void)q;
+        (void)qd;
+        (void)payload;
+        for (i = 0; i < AEROGS_N; ++i) {
+            Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
+        }
+    }
+#endif
+}
+
+/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
+ * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
+ * airframe's generated expressions; N first, into Q, then M, each in its own frame */
+static AG_NOINLINE void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
+                                               const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
+                                               const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
+                                               const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+{
+#if !(AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS))
+#ifdef AEROGS_WITH_RBD
+    if (!d->model)
+#endif
+    {
+        int i;
         for (i = 0; i < AEROGS_N; ++i) { /* no model: not a design this build flies */
             Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
         }
         return;
+    }
 #endif
-    }
-    for (i = 0; i < AEROGS_N; ++i) {
-        y[i] = qdd_des[i] + kd * (qd_des[i] - qd[i]) + kp * (q_des[i] - q[i]);
-    }
-    ag_mass_term(d, q, y, payload, Q);
+    ag_bias_term(d, q, qd, payload, Q);
+    ag_mass_term(d, q, qd, q_des, qd_des, qdd_des, payload, Q);
 }
 #endif
 

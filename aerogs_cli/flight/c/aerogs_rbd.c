@@ -58,12 +58,12 @@ static void rb_mul3(const aerogs_real A[9], const aerogs_real B[9], aerogs_real 
 /* B = R A R^T */
 static void rb_conj3(const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
 {
-    aerogs_real T[9];
     int r, c;
-    rb_mul3(R, A, T);
+    rb_mul3(R, A, B); /* B = R A (B is not A), then B = B R^T a row at a time, in place */
     for (r = 0; r < 3; ++r) {
+        const aerogs_real t0 = B[3 * r], t1 = B[3 * r + 1], t2 = B[3 * r + 2];
         for (c = 0; c < 3; ++c) {
-            B[3 * r + c] = T[3 * r] * R[3 * c] + T[3 * r + 1] * R[3 * c + 1] + T[3 * r + 2] * R[3 * c + 2];
+            B[3 * r + c] = t0 * R[3 * c] + t1 * R[3 * c + 1] + t2 * R[3 * c + 2];
         }
     }
 }
@@ -92,17 +92,16 @@ static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], 
 {
     const int i = RB_NEXT(k), j = RB_PREV(k);
     const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
-    aerogs_real T[9];
     int c;
-    for (c = 0; c < 3; ++c) {
-        T[3 * k + c] = A[3 * k + c];
-        T[3 * i + c] = ii * A[3 * i + c] + ij * A[3 * j + c];
-        T[3 * j + c] = ji * A[3 * i + c] + jj * A[3 * j + c];
+    for (c = 0; c < 3; ++c) { /* B = R A (B is not A), then B = B R^T a row at a time, in place */
+        B[3 * k + c] = A[3 * k + c];
+        B[3 * i + c] = ii * A[3 * i + c] + ij * A[3 * j + c];
+        B[3 * j + c] = ji * A[3 * i + c] + jj * A[3 * j + c];
     }
     for (c = 0; c < 3; ++c) {
-        B[3 * c + k] = T[3 * c + k];
-        B[3 * c + i] = T[3 * c + i] * ii + T[3 * c + j] * ij;
-        B[3 * c + j] = T[3 * c + i] * ji + T[3 * c + j] * jj;
+        const aerogs_real ti = B[3 * c + i], tj = B[3 * c + j];
+        B[3 * c + i] = ti * ii + tj * ij;
+        B[3 * c + j] = ti * ji + tj * jj;
     }
 }
 
@@ -266,6 +265,21 @@ static void rb_force_out(const aerogs_real R[9], const aerogs_real t[3], const a
     for (k = 0; k < 3; ++k) {
         fp[k] += lin[k];
         fp[3 + k] += ang[k] + tf[k];
+    }
+}
+
+/* f = the force of the child seen in the parent frame, in place: rb_force_out into a zero
+ * force (the same sums, 0 + ... included) */
+static void rb_force_up(const aerogs_real R[9], const aerogs_real t[3], aerogs_real f[6])
+{
+    aerogs_real lin[3], ang[3], tf[3];
+    int k;
+    rb_rot(R, f, lin);
+    rb_rot(R, f + 3, ang);
+    rb_cross(t, lin, tf);
+    for (k = 0; k < 3; ++k) {
+        f[k] = AG_LIT(0.0) + lin[k];
+        f[3 + k] = AG_LIT(0.0) + (ang[k] + tf[k]);
     }
 }
 
@@ -621,7 +635,7 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
     aerogs_real R[RB_NV][9], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
     int shape[RB_NV];
     const int n = m->n;
-    int i, k;
+    int i;
     if (n > RB_NV) {
         return -1;
     }
@@ -632,19 +646,18 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
     }
     for (i = n - 1; i >= 0; --i) {
         const int ci = m->q_index[i];
-        aerogs_real F[6], S[6] = {0}, t[3];
+        aerogs_real F[6], t[3];
         int j = i;
-        rb_add_joint(m, i, AG_LIT(1.0), S);
-        rb_inertia_mul(cm[i], ch[i], cI[i], S, F);
+        {
+            aerogs_real S[6] = {0};
+            rb_add_joint(m, i, AG_LIT(1.0), S);
+            rb_inertia_mul(cm[i], ch[i], cI[i], S, F);
+        }
         M[n * ci + ci] = rb_project(m, i, F);
         while (m->parent[j] >= 0) {
-            aerogs_real Fp[6] = {0};
             rb_joint_t(m, j, q[m->q_index[j]], t);
-            rb_force_out(R[j], t, F, Fp);
+            rb_force_up(R[j], t, F);
             j = m->parent[j];
-            for (k = 0; k < 6; ++k) {
-                F[k] = Fp[k];
-            }
             M[n * ci + m->q_index[j]] = M[n * m->q_index[j] + ci] = rb_project(m, j, F);
         }
         if (m->parent[i] >= 0) {
