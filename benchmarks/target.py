@@ -154,10 +154,18 @@ def markdown(r: dict) -> str:
                          f"{s['visited_max']} | {f['base']:,.0f} + {f['per_visit']:.0f} x (r^2 {f['r2']:.2f}) |")  # fmt: skip
     vb = r.get("visit_bound")
     if vb:
-        lines += ["", "## Bounded lookup: counts bounded by construction (key inside the sampled box)", "",
-                  f"slices scanned <= {vb['slices']} (of {vb['n_slices']}), samples visited <= {vb['samples']:,} "
-                  f"(of {vb['n_slices'] * vb['n_joint']:,}), failed pruning tests <= {vb['tests']:,}; largest slice "
-                  f"radius {vb['radius']:.3f}."]  # fmt: skip
+        lines += ["", "## Bounded lookup: counts bounded by construction (`aerogs_cli.flight.bounded.visit_bound`)", "",
+                  "| joint key | slices scanned | samples visited | failed pruning tests | payload terms on a change |",
+                  "|---|---|---|---|---|",
+                  f"| inside the box | <= {vb['slices']} | <= {vb['samples']:,} | <= {vb['tests']:,} | <= {vb['values']} |",
+                  f"| outside by less than the margin | <= {vb['slices']} | <= {vb['samples_margin']:,} | "
+                  f"<= {vb['tests_margin']:,} | <= {vb['values']} |",
+                  f"| beyond the margin | <= {vb['slices']} | <= {vb['samples_beyond']:,} (every sample) | - | "
+                  f"<= {vb['values_beyond']} |", "",
+                  f"Any payload; largest slice radius {vb['radius']:.3f}; {vb['n_slices']} slice groups of "
+                  f"{vb['n_joint']} joint points. Most visited in the runs above: "
+                  f"{r['laws']['scheduled']['float']['visited_max']} (paper run, float), "
+                  f"{r['random']['scheduled']['float']['visited_max']} (random states, float)."]  # fmt: skip
     lines += ["", f"Wall time of the benchmark: {r['wall_s']:.0f} s.", ""]
     return "\n".join(lines)
 

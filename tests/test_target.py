@@ -126,6 +126,11 @@ def test_bounded_lookup_equals_the_python_lookup(cfg, law):
                                by(ref.weights, np.argsort(ref.clusters, 1), 1), rtol=0, atol=1e-12)  # fmt: skip
 
 
+def _box(values, r):
+    v = np.sort(values)
+    return int((np.searchsorted(v, v + 2.0 * r * (1 + 1e-3), side="right") - np.arange(len(v))).max())
+
+
 def test_slice_radius_bounds_the_kth_cluster_of_every_slice(law):
     """Brute force on random joint keys in the grid's box: in every slice the k-th nearest
     distinct cluster is nearer than the slice's radius (the bound the lookup prunes by)."""
@@ -161,6 +166,9 @@ def test_slice_radius_bounds_the_kth_cluster_of_every_slice(law):
         assert np.all(kth < bt.radius2[p]), p
     vb = visit_bound(lk, bt)
     assert vb.samples <= vb.n_slices * vb.n_joint and vb.slices == vb.n_slices
+    # the disk is tighter than the box of the same radius (a corner cell left out)
+    w = [min(len(lk.group_values[g]), _box(lk.group_values[g][:, 0], vb.radius)) for g in range(J)]
+    assert vb.samples <= vb.n_slices * int(np.prod(w))
 
 
 def test_the_list_margin_is_one_value_in_python_and_c(law):
@@ -180,6 +188,74 @@ def test_the_list_margin_is_one_value_in_python_and_c(law):
     col0 = lk.key_column[np.flatnonzero(lk.key_group == bt.slice_factor)[0]]
     assert np.all(np.diff(bt.slice_values(lk)[:, col0]) >= 0)
     np.testing.assert_array_equal(np.sort(bt.value_order), np.arange(len(bt.slice_of_value)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_disk_count_is_at_least_every_disk_brute_force(seed):
+    """_disk bounds the grid points within r of any centre: at least the most found over
+    a dense set of centres (grid points, cell centres, random), on uneven grids."""
+    from aerogs_cli.flight.bounded import _disk
+
+    rng = np.random.default_rng(seed)
+    v0 = np.sort(rng.uniform(0, 1, 9 + seed)) if seed else np.linspace(0, 1, 21)
+    v1 = np.sort(rng.uniform(0, 1, 12)) if seed else np.linspace(0, 1, 21)
+    centres = np.column_stack([rng.uniform(-0.2, 1.2, 4000), rng.uniform(-0.2, 1.2, 4000)])
+    g = np.array(np.meshgrid(v0, v1, indexing="ij")).reshape(2, -1).T
+    centres = np.vstack([centres, g, g + [0.025, 0.025]])
+    for r in (0.05, 0.1, 0.2124, 0.33):
+        d2 = ((centres[:, None, :] - g[None]) ** 2).sum(axis=2)
+        most = int((d2 <= r * r).sum(axis=1).max())
+        rows = int((np.abs(centres[:, :1] - v0[None]) <= r).sum(axis=1).max())
+        points, r_rows = _disk(v0, v1, r)
+        assert points >= most and r_rows >= rows, (r, points, most)
+        assert points <= min(len(g), _box(v0, r) * _box(v1, r))  # never above the box
+
+
+def test_visit_bound_holds_on_run_and_adversarial_states(cfg, law):
+    """The count bound of each path (joints inside the box, within the margin, beyond)
+    is at least the samples the C lookup visits, on awkward states and on adversarial
+    ones: joint keys at grid points and cell centres, payloads halfway between payload
+    values (near-ties among slice groups), outside the payload box, each from a reset
+    state and in sequence."""
+    from aerogs_cli.flight import CDesign
+    from aerogs_cli.flight.bounded import OUT_MARGIN, bounded_tables, visit_bound
+    from aerogs_cli.flight.law import CFlightController
+
+    _, tables = law
+    lk = tables.lookup
+    bt = bounded_tables(lk)
+    vb = visit_bound(lk, bt)
+    assert vb.samples <= vb.samples_margin <= vb.samples_beyond == vb.n_slices * vb.n_joint
+    assert vb.tests > 0 and vb.values == len(bt.slice_of_value)
+    x = _awkward_states(cfg, tables)
+    rng = np.random.default_rng(3)
+    pay = x[:, 30:34]
+    mid = 0.5 * (pay + pay[rng.permutation(len(pay))])  # between two states' payloads
+    adv = x.copy()
+    adv[:, 30:34] = mid
+    grid = lk.group_values[0][:, 0] / lk.key_weight[0] * lk.key_span[0] + lk.key_low[0]
+    cells = np.r_[grid, 0.5 * (grid[1:] + grid[:-1])]
+    adv[:, 4] = rng.choice(cells, len(adv))
+    adv[:, 5] = rng.choice(cells, len(adv))
+    states = np.concatenate([x, adv])
+    # the joint key's distance outside the box (weighted key units)
+    kj = (states[:, 4:6] - lk.key_low[:2]) / lk.key_span[:2] * lk.key_weight[:2]
+    lo = np.array([lk.group_values[g][0, 0] for g in range(2)])
+    hi = np.array([lk.group_values[g][-1, 0] for g in range(2)])
+    delta = np.sqrt((np.maximum(0, lo - kj) ** 2 + np.maximum(0, kj - hi) ** 2).sum(axis=1))
+    for reset in (True, False):
+        fc = CFlightController(CDesign(tables, bounded=True))
+        seen = {"inside": 0, "margin": 0, "beyond": 0}
+        for xi, di in zip(states, delta):
+            if reset:
+                fc.reset()
+            fc.step(*(xi[6 * i : 6 * i + 6] for i in range(5)), xi[30:34])
+            v = fc.diagnostics()["visited"]
+            path = "inside" if di == 0 else ("margin" if di < OUT_MARGIN * 0.99 else "beyond")
+            bound = {"inside": vb.samples, "margin": vb.samples_margin, "beyond": vb.samples_beyond}[path]
+            assert 0 < v <= bound, (path, v, bound)
+            seen[path] = max(seen[path], v)
+        assert seen["inside"] > 0 and seen["beyond"] > 0, seen
 
 
 def test_no_cross_compiler_is_one_line_naming_the_packages(monkeypatch, tmp_path):

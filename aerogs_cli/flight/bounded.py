@@ -190,20 +190,28 @@ def bounded_tables(lk: LookupTables) -> BoundedTables:
 
 @dataclass(frozen=True)
 class VisitBound:
-    """Worst case of one bounded lookup with the key inside the box, by construction.
+    """Counts that bound one bounded lookup, per path, by construction (no sampling).
+
+    Three paths, by where the joint key is: ``inside`` the joint grid's box, within the
+    list's ``margin`` (:data:`OUT_MARGIN`) outside it, ``beyond`` that.  The payload key
+    may be anywhere: the radii hold over the joint box whatever the payload.
 
     Attributes
     ----------
     slices : int
-        Slices scanned, at most (every slice whose term is below ``cap``: at most all).
-    samples : int
-        Samples visited, at most: ``slices`` x the joint grid points in a box of
-        half-width ``R_p0`` about the key (the largest over ``p0``).
-    tests : int
-        Failed pruning tests, at most (two per joint-grid line entered, per level).
+        Slices scanned, at most (all slice groups: the cap test is not counted on).
+    samples, samples_margin, samples_beyond : int
+        Samples visited, at most, on each path: ``slices`` x the most joint grid points
+        strictly within ``r`` of any joint key (a disk, not a box), ``r`` the largest
+        radius inside, the radius plus the margin (the cap of a key outside the box by
+        ``delta`` is below ``(R + delta)^2``) within it; beyond it every sample.
+    tests, tests_margin : int
+        Failed pruning tests, at most (two-joint scan: one per slice for the rows, one
+        per row entered; the general scan: two per grid line entered, per level).
+    values, values_beyond : int
+        Payload values whose term is computed when the payload changes (beyond the
+        margin the walk may run twice: first windowed, then every value).
     n_slices, n_joint : int
-        Slices and joint grid points of the design (outside the box: every slice is
-        tested and at most every sample visited).
     radius : float
         Largest ``R_p`` (weighted normalised key units).
     """
@@ -214,6 +222,11 @@ class VisitBound:
     n_slices: int
     n_joint: int
     radius: float
+    samples_margin: int = 0
+    tests_margin: int = 0
+    samples_beyond: int = 0
+    values: int = 0
+    values_beyond: int = 0
 
 
 def _window(values: np.ndarray, r: float) -> int:
@@ -225,16 +238,52 @@ def _window(values: np.ndarray, r: float) -> int:
     return int((hi - np.arange(len(v))).max())
 
 
-def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
-    """Counts that bound one lookup with the key inside the box (see :class:`VisitBound`)."""
-    J = bt.n_joint_factors
-    sizes = [len(v) for v in lk.group_values[:J]]
-    n_slices = bt.n_slices
-    r = float(np.sqrt(bt.radius2.max()))
-    w = [min(s, _window(lk.group_values[g][:, 0], r)) for g, s in enumerate(sizes)]
-    lines, tests = 1, 0
-    for g in range(J):
-        tests += 2 * lines
-        lines *= w[g]
-    return VisitBound(n_slices, n_slices * int(np.prod(w)), n_slices * tests, n_slices, int(np.prod(sizes)), r)
+def _disk(v0: np.ndarray, v1: np.ndarray, r: float, sub: int = 16) -> tuple[int, int]:
+    """(points, rows): the most grid points ``(v0_i, v1_j)`` within ``r`` (closed) of any
+    point of the plane, and the most rows ``v0_i`` within ``r`` of any abscissa.
 
+    An upper bound by construction: the abscissa line is cut at every ``v0_i`` and
+    ``v0_i +- r`` and each piece into ``sub`` intervals; on an interval each row counts
+    as near as the interval's nearest point to it, and a row at distance ``t`` holds at
+    most the window of ``v1`` of half-width ``sqrt(r^2 - t^2)``, wherever the ordinate.
+    """
+    v0, v1 = np.sort(v0), np.sort(v1)
+    if not np.isfinite(r):
+        return len(v0) * len(v1), len(v0)
+    cuts = np.unique(np.concatenate([v0, v0 - r, v0 + r]))
+    edges = np.unique(np.concatenate([np.linspace(a, b, sub + 1) for a, b in zip(cuts[:-1], cuts[1:])]))
+    lo, hi = edges[:-1, None], edges[1:, None]
+    t = np.maximum(0.0, np.maximum(lo - v0[None, :], v0[None, :] - hi))  # (intervals, rows)
+    near = t <= r
+    half = np.sqrt(np.maximum(0.0, r * r - t * t))
+    ends = np.searchsorted(v1, v1[None, None, :] + 2.0 * half[..., None], side="right")
+    per_row = (ends - np.arange(len(v1))).max(axis=2)  # (intervals, rows)
+    points = int(np.where(near, per_row, 0).sum(axis=1).max())
+    return points, int(near.sum(axis=1).max())
+
+
+def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
+    """Counts that bound one lookup on each path (see :class:`VisitBound`)."""
+    J = bt.n_joint_factors
+    vals = [lk.group_values[g][:, 0] for g in range(J)]
+    sizes = [len(v) for v in vals]
+    n_slices, n_joint = bt.n_slices, int(np.prod(sizes))
+    r = float(np.sqrt(bt.radius2.max()))
+    n_values = len(bt.slice_of_value)
+
+    def counts(radius: float) -> tuple[int, int]:
+        radius *= 1.0 + 10 * SLACK  # the float rounding of the sums and of the cap
+        if J == 2:  # ag_scan_slice2: one failed row test per slice, one failed point test per row
+            points, rows = _disk(vals[0], vals[1], radius)
+            return min(points, n_joint), 1 + rows
+        w = [min(sz, _window(v, radius)) for v, sz in zip(vals, sizes)]
+        lines, tests = 1, 0
+        for g in range(J):
+            tests += 2 * lines
+            lines *= w[g]
+        return int(np.prod(w)), tests
+
+    inside, t_in = counts(r)
+    margin, t_margin = counts(r + OUT_MARGIN * (1.0 + 1e-3))
+    return VisitBound(n_slices, n_slices * inside, n_slices * t_in, n_slices, n_joint, r,
+                      n_slices * margin, n_slices * t_margin, n_slices * n_joint, n_values, 2 * n_values)
