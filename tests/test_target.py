@@ -171,9 +171,9 @@ def test_slice_radius_bounds_the_kth_cluster_of_every_slice(law):
     assert vb.samples <= vb.n_slices * int(np.prod(w))
 
 
-def test_the_list_margin_is_one_value_in_python_and_c(law):
-    """bounded.OUT_MARGIN (the reach of the payload walk) is the C lookup's AG_OUT_MARGIN,
-    and the reach covers every group's listing radius."""
+def test_the_list_margin_is_one_value_and_the_group_boxes_hold_their_values(law):
+    """bounded.OUT_MARGIN is the C lookup's AG_OUT_MARGIN; the values are stored group by
+    group, each inside its group's box (the box's distance bounds the group's term)."""
     import re
 
     from aerogs_cli.flight.bounded import OUT_MARGIN, bounded_tables
@@ -181,13 +181,16 @@ def test_the_list_margin_is_one_value_in_python_and_c(law):
 
     text = (C_DIR / "lookup_bounded.inc").read_text()
     assert float(re.search(r"#define AG_OUT_MARGIN AG_LIT\(([0-9.eE+-]+)\)", text).group(1)) == OUT_MARGIN
-    bt = bounded_tables(law[1].lookup)
-    assert np.all((np.sqrt(bt.radius2) + OUT_MARGIN) ** 2 < bt.reach2)
-    # the walk's order: the slice factor's values sorted by their first key column
     lk = law[1].lookup
-    col0 = lk.key_column[np.flatnonzero(lk.key_group == bt.slice_factor)[0]]
-    assert np.all(np.diff(bt.slice_values(lk)[:, col0]) >= 0)
+    bt = bounded_tables(lk)
+    start, vals, box = bt.member_start, bt.slice_values(lk), bt.slice_box(lk)
     np.testing.assert_array_equal(np.sort(bt.value_order), np.arange(len(bt.slice_of_value)))
+    dims = vals.shape[1]
+    for s in range(bt.n_slices):
+        np.testing.assert_array_equal(bt.slice_of_value[bt.value_order[start[s] : start[s + 1]]], s)
+        v = vals[start[s] : start[s + 1]]
+        assert len(v) and np.all(v >= box[s, :dims]) and np.all(v <= box[s, dims:])
+        np.testing.assert_array_equal(v.min(axis=0), box[s, :dims])
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -69,8 +69,8 @@ class BoundedTables:
         grid's labels are bit-packed, 9 bits on the paper design).
     label_bits : int
     value_order : ndarray of int32, shape (values of the slice factor,)
-        The slice factor's values sorted by their first key column (stable), the order
-        the C code walks them in when the payload changes.
+        The slice factor's values group by group (ascending within a group): group s
+        holds ``value_order[member_start[s]:member_start[s + 1]]``.
     """
 
     n_joint_factors: int
@@ -89,23 +89,26 @@ class BoundedTables:
         return len(self.radius2)
 
     @property
-    def reach2(self) -> float:
-        """The largest ``(R_s + OUT_MARGIN)^2`` over the groups with :data:`SLACK`: a value of
-        the slice factor farther than that (in its first key column alone) from the key
-        cannot hold a listed group's term (``ag_slice_groups``)."""
-        r = np.sqrt(np.minimum(self.radius2, _HUGE)).max()
-        return float(min((r + OUT_MARGIN) ** 2 * (1.0 + SLACK) + SLACK * 1e-6, _HUGE))
-
-    @property
-    def slice_members(self) -> np.ndarray:
-        """The slice group of each value in :attr:`value_order`, int32."""
-        return self.slice_of_value[self.value_order].astype(np.int32)
+    def member_start(self) -> np.ndarray:
+        """Where each group's values start in :attr:`value_order` (n_slices + 1,), int32."""
+        counts = np.bincount(self.slice_of_value, minlength=self.n_slices)
+        return np.r_[0, np.cumsum(counts)].astype(np.int32)
 
     def slice_values(self, lk: LookupTables) -> np.ndarray:
         """The slice factor's values in :attr:`value_order`, (values, dims)."""
         if self.slice_factor < 0:
             return np.zeros((1, 1))
         return lk.group_values[self.slice_factor][self.value_order]
+
+    def slice_box(self, lk: LookupTables) -> np.ndarray:
+        """Per group, the smallest then the largest of each column over its values,
+        (n_slices, 2 dims): the box whose distance to the key bounds the group's term."""
+        if self.slice_factor < 0:
+            return np.zeros((1, 2))
+        v, start = self.slice_values(lk), self.member_start
+        lo = np.minimum.reduceat(v, start[:-1], axis=0)
+        hi = np.maximum.reduceat(v, start[:-1], axis=0)
+        return np.hstack([lo, hi])
 
 
 def _joint_grid(lk: LookupTables, J: int, base: int) -> np.ndarray:
@@ -180,11 +183,7 @@ def bounded_tables(lk: LookupTables) -> BoundedTables:
     jstride = np.ones(J, np.int64) * n_slices
     for g in range(J - 2, -1, -1):
         jstride[g] = jstride[g + 1] * shape[g + 1]
-    if sf >= 0:  # sorted by the slice factor's first key column (the C walk's order)
-        col0 = int(lk.key_column[np.flatnonzero(lk.key_group == sf)[0]])
-        order = np.argsort(lk.group_values[sf][:, col0], kind="stable").astype(np.int32)
-    else:
-        order = np.zeros(1, np.int32)
+    order = np.argsort(of_value, kind="stable").astype(np.int32)  # group by group
     return BoundedTables(J, sf, r2, box_lo, box_hi, of_value, jstride.astype(np.int32), labels, lk.label_bits, order)
 
 
@@ -209,8 +208,9 @@ class VisitBound:
         Failed pruning tests, at most (two-joint scan: one per slice for the rows, one
         per row entered; the general scan: two per grid line entered, per level).
     values, values_beyond : int
-        Payload values whose term is computed when the payload changes (beyond the
-        margin the walk may run twice: first windowed, then every value).
+        Payload values whose term is computed in one lookup, at most: every group's term
+        is made exact at most once per slice key (on top, a box bound per group when
+        the slice key changes).
     n_slices, n_joint : int
     radius : float
         Largest ``R_p`` (weighted normalised key units).
@@ -286,4 +286,4 @@ def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
     inside, t_in = counts(r)
     margin, t_margin = counts(r + OUT_MARGIN * (1.0 + 1e-3))
     return VisitBound(n_slices, n_slices * inside, n_slices * t_in, n_slices, n_joint, r,
-                      n_slices * margin, n_slices * t_margin, n_slices * n_joint, n_values, 2 * n_values)
+                      n_slices * margin, n_slices * t_margin, n_slices * n_joint, n_values, n_values)

@@ -67,9 +67,9 @@ typedef struct {
     const REAL *key_box_low;
     const REAL *key_box_high;
     int n_slices;
-    REAL slice_reach2;
-    const int *slice_members;
+    const int *slice_member_start;
     const REAL *slice_values;
+    const REAL *slice_box;
     const int *slice_stride;
     const short *slice_labels;
     int n_rotors;

@@ -107,7 +107,8 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     if bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real"),
-                ("slice_members", bt.slice_members, "int"), ("slice_values", bt.slice_values(lk), "real"),
+                ("slice_member_start", bt.member_start, "int"), ("slice_values", bt.slice_values(lk), "real"),
+                ("slice_box", bt.slice_box(lk), "real"),
                 ("slice_stride", bt.joint_stride, "int"), ("slice_labels", bt.slice_labels, "short")]  # fmt: skip
     if lk.over_centroids:
         out.append(("centroids", lk.centroids, "real"))
@@ -286,10 +287,9 @@ def _source(t: LawTables, bt=None) -> str:
     })  # fmt: skip
     fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
     fields["n_slices"] = bt.n_slices if bt is not None else 0
-    for name in ("slice_radius2", "key_box_low", "key_box_high", "slice_members", "slice_values", "slice_stride",
-                 "slice_labels"):  # fmt: skip
+    for name in ("slice_radius2", "key_box_low", "key_box_high", "slice_member_start", "slice_values", "slice_box",
+                 "slice_stride", "slice_labels"):  # fmt: skip
         fields[name] = f"ag_{name}" if bt is not None else "0"
-    fields["slice_reach2"] = repr(bt.reach2) if bt is not None else "0.0"
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
     if t.joint_torque_limits is not None:

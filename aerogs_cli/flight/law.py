@@ -95,8 +95,8 @@ class CDesign:
                 s.slice_radius2 = arr(bt.radius2, "real")
                 s.key_box_low, s.key_box_high = arr(bt.key_box_low, "real"), arr(bt.key_box_high, "real")
                 s.n_slices = bt.n_slices
-                s.slice_reach2 = bt.reach2
-                s.slice_members = arr(bt.slice_members, "int")
+                s.slice_member_start = arr(bt.member_start, "int")
+                s.slice_box = arr(bt.slice_box(lk), "real")
                 s.slice_stride = arr(bt.joint_stride, "int")
                 s.slice_values = arr(bt.slice_values(lk), "real")
                 s.slice_labels = arr(bt.slice_labels, "short")

@@ -119,9 +119,10 @@ typedef struct {
     const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
     const aerogs_real *key_box_high;
     int n_slices;                   /* slice groups: slices with the same labels everywhere */
-    aerogs_real slice_reach2;       /* the largest (sqrt(slice_radius2[s]) + list margin)^2 */
-    const int *slice_members;       /* [values of the slice factor] the group of each value in slice_values */
-    const aerogs_real *slice_values; /* [values][dims] the slice factor's values by their first key column */
+    const int *slice_member_start;  /* [n_slices + 1] group s: rows start[s] .. start[s + 1] of slice_values */
+    const aerogs_real *slice_values; /* [values][dims] the slice factor's values, group by group */
+    const aerogs_real *slice_box;   /* [n_slices][2 dims] per group the smallest, then the largest
+                                       of each column over its values */
     const int *slice_stride;        /* [n_joint_factors] joint strides in slice_labels */
     const short *slice_labels;      /* label of joint point i of group s at sum_j i_j slice_stride[j] + s (-1: none) */
     int n_rotors;                   /* r <= AEROGS_ROTORS_MAX; 0 means 4 */

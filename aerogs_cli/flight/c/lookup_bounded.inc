@@ -34,6 +34,11 @@
 /* the label of flat index `flat` of the slice-group table (-1: no sample there) */
 #define ag_slice_label(d, flat) ((d)->slice_labels[flat])
 
+#ifdef AEROGS_FLOAT
+#define AG_FMAX fmaxf
+#else
+#define AG_FMAX fmax
+#endif
 #if defined(__GNUC__)
 #define AG_INLINE static inline __attribute__((always_inline))
 #else
@@ -279,94 +284,90 @@ static void ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int 
     }
 }
 
-/* the term of every slice group (gd) and the nearest group (returned): the smallest of
- * its values' terms, each summed as ag_slice_terms sums it (a group's samples share their
- * labels, so its nearest value stands for it).  The values are stored sorted by their
- * first key column (slice_values, the group of each in slice_members) and walked outward
- * from the key's place in that column; a direction stops at the first value whose
- * first-column term alone (a lower bound of its term: a rounded sum of non-negative terms
- * is at least each of them) reaches best + reach, best the smallest term met so far.
- * Every value not met has a term >= best + reach, so a group whose term is below that
- * has it exact; any other group gets best + reach, a lower bound, and *exact is 0.
- * reach >= 1e30: every value, every term exact. */
-static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real reach,
-                           aerogs_real gd[], int *exact)
+/* the exact term of slice group s: the smallest of its values' terms, each summed as
+ * ag_slice_terms sums it (the group's samples share their labels, so its nearest value
+ * stands for it); kv, col, nd: the slice factor's key part, dg its columns */
+static aerogs_real ag_group_term(const aerogs_design *d, int dg, const aerogs_real kv[], const int col[], int nd,
+                                 int s)
 {
-    const int ng = d->group_size[g], dg = d->group_dims[g], ns = d->n_slices;
-    const aerogs_real *vals = d->slice_values;
-    const int *grp = d->slice_members;
-    aerogs_real kv[AEROGS_KEY_MAX];
-    int col[AEROGS_KEY_MAX];
-    int i, j, c, s, dir, nd = 0, best = 0, lo = 0, hi = ng;
-    aerogs_real low = AG_LIT(1e30), k0, top;
-    for (j = 0; j < d->n_key; ++j) {
-        if (d->key_group[j] == g) {
-            kv[nd] = key[j];
-            col[nd++] = d->key_column[j];
-        }
-    }
-    for (s = 0; s < ns; ++s) {
-        gd[s] = AG_LIT(1e30);
-    }
-    k0 = kv[0];
-    while (lo < hi) { /* the first value whose first column is not below the key's */
-        const int mid = (lo + hi) / 2;
-        if (vals[(long)mid * dg + col[0]] < k0) {
-            lo = mid + 1;
-        } else {
-            hi = mid;
-        }
-    }
+    const aerogs_real *r = d->slice_values + (long)d->slice_member_start[s] * dg;
+    const aerogs_real *end = d->slice_values + (long)d->slice_member_start[s + 1] * dg;
+    aerogs_real low = AG_LIT(1e30);
+    int c;
     if (nd == 4 && dg == 4 && col[0] == 0 && col[1] == 1 && col[2] == 2 && col[3] == 3) {
         /* the payload of the dynamics key, unrolled; 0 + t0 * t0 is t0 * t0 to the bit */
-        const aerogs_real k1 = kv[1], k2 = kv[2], k3 = kv[3];
-        for (dir = -1; dir <= 1; dir += 2) {
-            for (i = dir < 0 ? lo - 1 : lo; i >= 0 && i < ng; i += dir) {
-                const aerogs_real *r = vals + 4 * (long)i;
-                const aerogs_real t0 = k0 - r[0];
-                const aerogs_real q0 = t0 * t0;
-                aerogs_real v;
-                if (!(q0 < low + reach)) {
-                    break;
-                }
-                {
-                    const aerogs_real t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
-                    v = ((q0 + t1 * t1) + t2 * t2) + t3 * t3;
-                }
-                s = grp[i];
-                gd[s] = v < gd[s] ? v : gd[s];
-                low = v < low ? v : low;
-            }
+        const aerogs_real k0 = kv[0], k1 = kv[1], k2 = kv[2], k3 = kv[3];
+        for (; r < end; r += 4) {
+            const aerogs_real t0 = k0 - r[0], t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
+            const aerogs_real v = ((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3;
+            low = v < low ? v : low;
+        }
+        return low;
+    }
+    for (; r < end; r += dg) {
+        aerogs_real acc = AG_LIT(0.0);
+        for (c = 0; c < nd; ++c) {
+            const aerogs_real t = kv[c] - r[col[c]];
+            acc += t * t;
+        }
+        low = acc < low ? acc : low;
+    }
+    return low;
+}
+
+/* when the slice key changes: per group a lower bound of its term (gd, exact[s] = 0),
+ * the squared distance from the key to the box of the group's values (slice_box) summed
+ * in the terms' order (|key - value| >= the distance to the box in every column, and
+ * rounding is monotone, so never above the exact term); then the nearest group exactly:
+ * every group whose bound is not above the smallest exact term so far gets its exact
+ * term (exact[s] = 1; any other group's term is larger).  Returns the nearest group (the
+ * first of equal terms); the other terms are made exact when a step needs them. */
+static int ag_slice_bounds(const aerogs_design *d, int dg, const aerogs_real kv[], const int col[], int nd,
+                           aerogs_real gd[], unsigned short exact[])
+{
+    const int ns = d->n_slices;
+    int s, c, first = 0;
+    aerogs_real m;
+    if (nd == 4 && dg == 4 && col[0] == 0 && col[1] == 1 && col[2] == 2 && col[3] == 3) {
+        /* unrolled; the distance to [a, b] is max(a - x, x - b, 0), 0 + e0 * e0 is e0 * e0 */
+        const aerogs_real k0 = kv[0], k1 = kv[1], k2 = kv[2], k3 = kv[3], zero = AG_LIT(0.0);
+        const aerogs_real *lo = d->slice_box;
+        for (s = 0; s < ns; ++s, lo += 8) {
+            const aerogs_real e0 = AG_FMAX(AG_FMAX(lo[0] - k0, k0 - lo[4]), zero);
+            const aerogs_real e1 = AG_FMAX(AG_FMAX(lo[1] - k1, k1 - lo[5]), zero);
+            const aerogs_real e2 = AG_FMAX(AG_FMAX(lo[2] - k2, k2 - lo[6]), zero);
+            const aerogs_real e3 = AG_FMAX(AG_FMAX(lo[3] - k3, k3 - lo[7]), zero);
+            const aerogs_real acc = ((e0 * e0 + e1 * e1) + e2 * e2) + e3 * e3;
+            gd[s] = acc;
+            exact[s] = 0;
+            first = acc < gd[first] ? s : first;
         }
     } else {
-        for (dir = -1; dir <= 1; dir += 2) {
-            for (i = dir < 0 ? lo - 1 : lo; i >= 0 && i < ng; i += dir) {
-                const aerogs_real *r = vals + (long)i * dg;
-                const aerogs_real t0 = k0 - r[col[0]];
-                aerogs_real v = AG_LIT(0.0);
-                if (!(t0 * t0 < low + reach)) {
-                    break;
-                }
-                for (c = 0; c < nd; ++c) {
-                    const aerogs_real t = kv[c] - r[col[c]];
-                    v += t * t;
-                }
-                s = grp[i];
-                gd[s] = v < gd[s] ? v : gd[s];
-                low = v < low ? v : low;
+        for (s = 0; s < ns; ++s) {
+            const aerogs_real *lo = d->slice_box + 2L * dg * s, *hi = lo + dg;
+            aerogs_real acc = AG_LIT(0.0);
+            for (c = 0; c < nd; ++c) {
+                const aerogs_real x = kv[c], a = lo[col[c]], b = hi[col[c]];
+                const aerogs_real e = x < a ? a - x : (x > b ? x - b : AG_LIT(0.0));
+                acc += e * e;
             }
+            gd[s] = acc;
+            exact[s] = 0;
+            first = acc < gd[first] ? s : first;
         }
     }
-    top = low + reach;
-    *exact = 1;
+    m = gd[first] = ag_group_term(d, dg, kv, col, nd, first);
+    exact[first] = 1;
     for (s = 0; s < ns; ++s) {
-        if (!(gd[s] < top)) { /* not every value of the group met: a lower bound */
-            gd[s] = top;
-            *exact = 0;
+        if (!exact[s] && !(gd[s] > m)) {
+            gd[s] = ag_group_term(d, dg, kv, col, nd, s);
+            exact[s] = 1;
+            m = gd[s] < m ? gd[s] : m;
         }
-        best = gd[s] < gd[best] ? s : best;
     }
-    return best;
+    for (s = 0; gd[s] != m; ++s) {
+    }
+    return s;
 }
 
 
@@ -386,8 +387,9 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
     aerogs_real xj[AEROGS_GROUPS_MAX], ts[AEROGS_GROUPS_MAX];
     aerogs_real t1[AEROGS_GROUPS_MAX], t2[AEROGS_GROUPS_MAX];
     aerogs_real near = AG_LIT(0.0), near2 = huge, cap;
-    int pos[AEROGS_GROUPS_MAX];
-    int g, h, i, j, n = 0, many = -1, off = 0, inside = 1, changed = 0, n_values = 0;
+    aerogs_real skv[AEROGS_KEY_MAX];
+    int pos[AEROGS_GROUPS_MAX], scol[AEROGS_KEY_MAX];
+    int g, h, i, j, n = 0, many = -1, off = 0, inside = 1, changed = 0, n_values = 0, snd = 0;
     long near_off = 0;
     for (g = 0; g < G; ++g) {
         n_values += d->group_size[g];
@@ -444,11 +446,19 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
                 }
             }
             st->group_cached[g] = 1;
+            if (ng > 1) { /* the slice factor's key part */
+                for (j = 0; j < d->n_key; ++j) {
+                    if (d->key_group[j] == g) {
+                        skv[snd] = key[j];
+                        scol[snd++] = d->key_column[j];
+                    }
+                }
+            }
             if (!same) {
-                if (ng > 1) { /* the slice factor: its groups' terms after every factor's values,
-                               * exact where the list may need them */
-                    st->merge_lo[g] = ag_slice_groups(d, key, g, d->slice_reach2, st->value_dist + n_values,
-                                                      &st->heap_n[g]);
+                if (ng > 1) { /* the slice factor: its groups' terms (bounds until needed) after
+                               * every factor's values */
+                    st->merge_lo[g] = ag_slice_bounds(d, d->group_dims[g], skv, scol, snd, st->value_dist + n_values,
+                                                      st->value_heap);
                 } else {
                     ag_slice_terms(d, key, g, st->value_dist + voff);
                 }
@@ -480,7 +490,8 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
         return n;
     }
     {
-        const aerogs_real *sd = st->value_dist + st->merge_hi[many];
+        aerogs_real *sd = st->value_dist + st->merge_hi[many];
+        unsigned short *exact = st->value_heap;
         const int best = st->merge_lo[many], ns = d->n_slices;
         int full = 0, m;
         /* with the joints inside the box the k-th distance is below cap = the nearest
@@ -515,17 +526,21 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             /* beyond the margin the list does not hold: every slice */
             full = !(e2 < AG_OUT_MARGIN * AG_OUT_MARGIN * AG_LIT(0.99));
         }
-        if (full && !st->heap_n[many]) { /* every slice is tested: every group's term exact */
-            ag_slice_groups(d, key, many, huge, st->value_dist + n_values, &st->heap_n[many]);
-        }
         ts[many - J] = sd[best];
         AG_SCAN(d, st, xj, pos, ts, G - J, (long)best, cap, &n, cluster, dist2);
         m = full ? ns : st->order_n[many];
         for (i = 0; i < m; ++i) {
             const int s = full ? i : st->value_order[i];
             const aerogs_real lim = (n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
-            if (s == best || !(near + sd[s] < lim)) {
+            if (s == best || !(near + sd[s] < lim)) { /* (a bound of the term, or the term) */
                 continue;
+            }
+            if (!exact[s]) { /* the term, once per slice key */
+                sd[s] = ag_group_term(d, d->group_dims[many], skv, scol, snd, s);
+                exact[s] = 1;
+                if (!(near + sd[s] < lim)) {
+                    continue;
+                }
             }
             ts[many - J] = sd[s];
             if (near2 + sd[s] < lim) {
