@@ -56,7 +56,7 @@ AG_INLINE void ag_vote_in(int k, int *n, int cluster[], aerogs_real dist2[], int
         if (!(dd < dist2[i])) {
             return;
         }
-        while (i > 0 && dd < dist2[i - 1]) {
+        while (AEROGS_K_MAX > 1 && i > 0 && dd < dist2[i - 1]) { /* (a one-cluster build has no shift) */
             cluster[i] = cluster[i - 1];
             dist2[i] = dist2[i - 1];
             --i;
