@@ -12,24 +12,29 @@
  * distance cannot change it:
  *   - a slice whose term alone is >= the k-th distance is skipped (a sum of
  *     non-negative terms, rounded upward-monotonically, is >= each term);
- *   - inside the box, nothing at or beyond cap = ds(nearest slice) + slice_radius2 of
- *     it can be among the k (the k-th distance is below it, by construction);
- *   - in a slice, each joint factor is walked outward from the key's place among its
- *     sorted values (t^2 grows outward), and a direction stops at the first value whose
- *     partial sum plus the slice terms reaches the k-th distance.
+ *   - with the joints inside the box, nothing at or beyond cap = ds(nearest slice) +
+ *     slice_radius2 of it can be among the k, whatever the payload (the k-th distance
+ *     is below it, by construction over the joint box);
+ *   - in a slice, the joint grid points are taken nearest first (two joint factors:
+ *     rows, then the points of a row, alternately below and above the key's place;
+ *     otherwise each factor walked outward, below then above), and the first whose
+ *     partial sum plus the slice terms reaches the limit ends its row or direction.
  * Slices with the same labels at every joint point are one slice group (bounded.py):
  * a group's term is the smallest of its values' terms, its labels are stored once
  * (slice_labels, flat index sum_j i_j slice_stride[j] + group), and "slice" below
- * means a group.
- * The nearest slice (smallest term) is scanned first, then the slices whose term is
- * below cap (listed when the slice key changes); outside the box every slice, without
- * cap (still exact).  A slice where only the nearest joint grid point can be below the
- * limit visits that point alone.  Nothing is allocated, no frontier, no fallback (the
- * bound: docs/flight-code-target.md).  The working memory reuses the best-first
- * lookup's: value_dist, group_cached, group_key; for the slice factor merge_lo holds
- * its nearest group, merge_hi the offset of the groups' terms in value_dist (after
- * every factor's values), value_order[0..order_n) the
- * listed slices. */
+ * means a group.  When the slice key changes every group gets a lower bound of its term
+ * (the distance to the box of its values, slice_box) and the nearest group its exact
+ * term; another group's term is computed when a test first needs it.
+ * The nearest slice (smallest term) is scanned first, then the slices whose bound is
+ * below cap (listed when the slice key changes, valid for joints up to AG_OUT_MARGIN
+ * outside the box); further out every slice, with a larger cap (still exact).  A slice
+ * where only the nearest joint grid point can be below the limit visits that point
+ * alone.  Nothing is allocated, no frontier, no fallback (the bounds:
+ * docs/flight-code-target.md, bounded.visit_bound).  The working memory reuses the
+ * best-first lookup's: value_dist, group_cached, group_key; for the slice factor
+ * merge_lo holds its nearest group, merge_hi the offset of the groups' terms (or
+ * bounds) in value_dist (after every factor's values), value_heap[s] whether group s's
+ * is its term, value_order[0..order_n) the listed slices. */
 
 /* the label of flat index `flat` of the slice-group table (-1: no sample there) */
 #define ag_slice_label(d, flat) ((d)->slice_labels[flat])
