@@ -69,8 +69,8 @@ class BoundedTables:
         grid's labels are bit-packed, 9 bits on the paper design).
     label_bits : int
     value_order : ndarray of int32, shape (values of the slice factor,)
-        The slice factor's values sorted by their first key column (stable), the order
-        the C code walks them in when the payload changes.
+        The slice factor's values group by group (ascending within a group): group s
+        holds ``value_order[member_start[s]:member_start[s + 1]]``.
     """
 
     n_joint_factors: int
@@ -89,23 +89,26 @@ class BoundedTables:
         return len(self.radius2)
 
     @property
-    def reach2(self) -> float:
-        """The largest ``(R_s + OUT_MARGIN)^2`` over the groups with :data:`SLACK`: a value of
-        the slice factor farther than that (in its first key column alone) from the key
-        cannot hold a listed group's term (``ag_slice_groups``)."""
-        r = np.sqrt(np.minimum(self.radius2, _HUGE)).max()
-        return float(min((r + OUT_MARGIN) ** 2 * (1.0 + SLACK) + SLACK * 1e-6, _HUGE))
-
-    @property
-    def slice_members(self) -> np.ndarray:
-        """The slice group of each value in :attr:`value_order`, int32."""
-        return self.slice_of_value[self.value_order].astype(np.int32)
+    def member_start(self) -> np.ndarray:
+        """Where each group's values start in :attr:`value_order` (n_slices + 1,), int32."""
+        counts = np.bincount(self.slice_of_value, minlength=self.n_slices)
+        return np.r_[0, np.cumsum(counts)].astype(np.int32)
 
     def slice_values(self, lk: LookupTables) -> np.ndarray:
         """The slice factor's values in :attr:`value_order`, (values, dims)."""
         if self.slice_factor < 0:
             return np.zeros((1, 1))
         return lk.group_values[self.slice_factor][self.value_order]
+
+    def slice_box(self, lk: LookupTables) -> np.ndarray:
+        """Per group, the smallest then the largest of each column over its values,
+        (n_slices, 2 dims): the box whose distance to the key bounds the group's term."""
+        if self.slice_factor < 0:
+            return np.zeros((1, 2))
+        v, start = self.slice_values(lk), self.member_start
+        lo = np.minimum.reduceat(v, start[:-1], axis=0)
+        hi = np.maximum.reduceat(v, start[:-1], axis=0)
+        return np.hstack([lo, hi])
 
 
 def _joint_grid(lk: LookupTables, J: int, base: int) -> np.ndarray:
@@ -180,30 +183,35 @@ def bounded_tables(lk: LookupTables) -> BoundedTables:
     jstride = np.ones(J, np.int64) * n_slices
     for g in range(J - 2, -1, -1):
         jstride[g] = jstride[g + 1] * shape[g + 1]
-    if sf >= 0:  # sorted by the slice factor's first key column (the C walk's order)
-        col0 = int(lk.key_column[np.flatnonzero(lk.key_group == sf)[0]])
-        order = np.argsort(lk.group_values[sf][:, col0], kind="stable").astype(np.int32)
-    else:
-        order = np.zeros(1, np.int32)
+    order = np.argsort(of_value, kind="stable").astype(np.int32)  # group by group
     return BoundedTables(J, sf, r2, box_lo, box_hi, of_value, jstride.astype(np.int32), labels, lk.label_bits, order)
 
 
 @dataclass(frozen=True)
 class VisitBound:
-    """Worst case of one bounded lookup with the key inside the box, by construction.
+    """Counts that bound one bounded lookup, per path, by construction (no sampling).
+
+    Three paths, by where the joint key is: ``inside`` the joint grid's box, within the
+    list's ``margin`` (:data:`OUT_MARGIN`) outside it, ``beyond`` that.  The payload key
+    may be anywhere: the radii hold over the joint box whatever the payload.
 
     Attributes
     ----------
     slices : int
-        Slices scanned, at most (every slice whose term is below ``cap``: at most all).
-    samples : int
-        Samples visited, at most: ``slices`` x the joint grid points in a box of
-        half-width ``R_p0`` about the key (the largest over ``p0``).
-    tests : int
-        Failed pruning tests, at most (two per joint-grid line entered, per level).
+        Slices scanned, at most (all slice groups: the cap test is not counted on).
+    samples, samples_margin, samples_beyond : int
+        Samples visited, at most, on each path: ``slices`` x the most joint grid points
+        strictly within ``r`` of any joint key (a disk, not a box), ``r`` the largest
+        radius inside, the radius plus the margin (the cap of a key outside the box by
+        ``delta`` is below ``(R + delta)^2``) within it; beyond it every sample.
+    tests, tests_margin : int
+        Failed pruning tests, at most (two-joint scan: one per slice for the rows, one
+        per row entered; the general scan: two per grid line entered, per level).
+    values, values_beyond : int
+        Payload values whose term is computed in one lookup, at most: every group's term
+        is made exact at most once per slice key (on top, a box bound per group when
+        the slice key changes).
     n_slices, n_joint : int
-        Slices and joint grid points of the design (outside the box: every slice is
-        tested and at most every sample visited).
     radius : float
         Largest ``R_p`` (weighted normalised key units).
     """
@@ -214,6 +222,11 @@ class VisitBound:
     n_slices: int
     n_joint: int
     radius: float
+    samples_margin: int = 0
+    tests_margin: int = 0
+    samples_beyond: int = 0
+    values: int = 0
+    values_beyond: int = 0
 
 
 def _window(values: np.ndarray, r: float) -> int:
@@ -225,16 +238,52 @@ def _window(values: np.ndarray, r: float) -> int:
     return int((hi - np.arange(len(v))).max())
 
 
-def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
-    """Counts that bound one lookup with the key inside the box (see :class:`VisitBound`)."""
-    J = bt.n_joint_factors
-    sizes = [len(v) for v in lk.group_values[:J]]
-    n_slices = bt.n_slices
-    r = float(np.sqrt(bt.radius2.max()))
-    w = [min(s, _window(lk.group_values[g][:, 0], r)) for g, s in enumerate(sizes)]
-    lines, tests = 1, 0
-    for g in range(J):
-        tests += 2 * lines
-        lines *= w[g]
-    return VisitBound(n_slices, n_slices * int(np.prod(w)), n_slices * tests, n_slices, int(np.prod(sizes)), r)
+def _disk(v0: np.ndarray, v1: np.ndarray, r: float, sub: int = 16) -> tuple[int, int]:
+    """(points, rows): the most grid points ``(v0_i, v1_j)`` within ``r`` (closed) of any
+    point of the plane, and the most rows ``v0_i`` within ``r`` of any abscissa.
 
+    An upper bound by construction: the abscissa line is cut at every ``v0_i`` and
+    ``v0_i +- r`` and each piece into ``sub`` intervals; on an interval each row counts
+    as near as the interval's nearest point to it, and a row at distance ``t`` holds at
+    most the window of ``v1`` of half-width ``sqrt(r^2 - t^2)``, wherever the ordinate.
+    """
+    v0, v1 = np.sort(v0), np.sort(v1)
+    if not np.isfinite(r):
+        return len(v0) * len(v1), len(v0)
+    cuts = np.unique(np.concatenate([v0, v0 - r, v0 + r]))
+    edges = np.unique(np.concatenate([np.linspace(a, b, sub + 1) for a, b in zip(cuts[:-1], cuts[1:])]))
+    lo, hi = edges[:-1, None], edges[1:, None]
+    t = np.maximum(0.0, np.maximum(lo - v0[None, :], v0[None, :] - hi))  # (intervals, rows)
+    near = t <= r
+    half = np.sqrt(np.maximum(0.0, r * r - t * t))
+    ends = np.searchsorted(v1, v1[None, None, :] + 2.0 * half[..., None], side="right")
+    per_row = (ends - np.arange(len(v1))).max(axis=2)  # (intervals, rows)
+    points = int(np.where(near, per_row, 0).sum(axis=1).max())
+    return points, int(near.sum(axis=1).max())
+
+
+def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
+    """Counts that bound one lookup on each path (see :class:`VisitBound`)."""
+    J = bt.n_joint_factors
+    vals = [lk.group_values[g][:, 0] for g in range(J)]
+    sizes = [len(v) for v in vals]
+    n_slices, n_joint = bt.n_slices, int(np.prod(sizes))
+    r = float(np.sqrt(bt.radius2.max()))
+    n_values = len(bt.slice_of_value)
+
+    def counts(radius: float) -> tuple[int, int]:
+        radius *= 1.0 + 10 * SLACK  # the float rounding of the sums and of the cap
+        if J == 2:  # ag_scan_slice2: one failed row test per slice, one failed point test per row
+            points, rows = _disk(vals[0], vals[1], radius)
+            return min(points, n_joint), 1 + rows
+        w = [min(sz, _window(v, radius)) for v, sz in zip(vals, sizes)]
+        lines, tests = 1, 0
+        for g in range(J):
+            tests += 2 * lines
+            lines *= w[g]
+        return int(np.prod(w)), tests
+
+    inside, t_in = counts(r)
+    margin, t_margin = counts(r + OUT_MARGIN * (1.0 + 1e-3))
+    return VisitBound(n_slices, n_slices * inside, n_slices * t_in, n_slices, n_joint, r,
+                      n_slices * margin, n_slices * t_margin, n_slices * n_joint, n_values, n_values)
