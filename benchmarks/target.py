@@ -103,7 +103,7 @@ def main() -> None:
                                                                                 "wall_s": time.perf_counter() - t0}
                 print(label, precision, "random", res["random"][label][precision]["instructions"], flush=True)
     from aerogs_cli.flight import read_design_artifacts
-    from aerogs_cli.flight.bounded import bounded_tables, visit_bound
+    from aerogs_cli.flight.bounded import bounded_tables, payload_visit_bound, visit_bound
     from aerogs_cli.design.folder import design_of
     from aerogs_cli.flight.tables import law_tables
 
@@ -112,8 +112,11 @@ def main() -> None:
     schedule, labels = np.asarray(arts["samples"]["schedule"], float), np.asarray(arts["clusters"]["labels"])
     t = law_tables(bc.controller, cfg.model, saturation=True, T=bc.T, dt=1 / cfg.simulate.control_rate,
                    samples_schedule=schedule, labels=labels)  # fmt: skip
-    vb = visit_bound(t.lookup, bounded_tables(t.lookup))
-    res["visit_bound"] = vb.__dict__
+    bt = bounded_tables(t.lookup)
+    t0 = time.perf_counter()
+    pb, pseen = payload_visit_bound(t.lookup, bt, evaluations=400_000)
+    res["visit_bound"] = visit_bound(t.lookup, bt).__dict__ | {"samples_payload_box": pb, "samples_payload_box_attained": pseen,
+                                                               "payload_bound_s": time.perf_counter() - t0}  # fmt: skip
     res["wall_s"] = time.perf_counter() - t_start
     res["machine"]["load_average_at_end"] = os.getloadavg()
     OUT.mkdir(parents=True, exist_ok=True)
@@ -158,11 +161,14 @@ def markdown(r: dict) -> str:
                   "| joint key | slices scanned | samples visited | failed pruning tests | payload terms on a change |",
                   "|---|---|---|---|---|",
                   f"| inside the box | <= {vb['slices']} | <= {vb['samples']:,} | <= {vb['tests']:,} | <= {vb['values']} |",
+                  f"| inside the box, payload key inside the training payloads' box (branch and bound) | - | "
+                  f"<= {vb['samples_payload_box']:,} (the same sum at one key reaches {vb['samples_payload_box_attained']:,}) | "
+                  f"<= {vb['tests']:,} | <= {vb['values']} |",
                   f"| outside by less than the margin | <= {vb['slices']} | <= {vb['samples_margin']:,} | "
                   f"<= {vb['tests_margin']:,} | <= {vb['values']} |",
                   f"| beyond the margin | <= {vb['slices']} | <= {vb['samples_beyond']:,} (every sample) | - | "
                   f"<= {vb['values_beyond']} |", "",
-                  f"Any payload; largest slice radius {vb['radius']:.3f}; {vb['n_slices']} slice groups of "
+                  f"Every row but the second: any payload; largest slice radius {vb['radius']:.3f}; {vb['n_slices']} slice groups of "
                   f"{vb['n_joint']} joint points. Most visited in the runs above: "
                   f"{r['laws']['scheduled']['float']['visited_max']} (paper run, float), "
                   f"{r['random']['scheduled']['float']['visited_max']} (random states, float)."]  # fmt: skip

@@ -261,6 +261,56 @@ def test_visit_bound_holds_on_run_and_adversarial_states(cfg, law):
         assert seen["inside"] > 0 and seen["beyond"] > 0, seen
 
 
+def test_payload_visit_bound_holds_against_a_direct_count_and_the_c_lookup(cfg, law):
+    """The branch-and-bound count (joints inside the box, payload key inside the training
+    payloads' box) is at least, for random payload keys in that box, the sum computed
+    directly from the exact slice terms (the disk count of radius sqrt(min(cap - ds, R^2)))
+    and the samples the C lookup visits on such states; and at most visit_bound's."""
+    from aerogs_cli.flight import CDesign
+    from aerogs_cli.flight.bounded import _disk_table, bounded_tables, payload_visit_bound, visit_bound
+    from aerogs_cli.flight.law import CFlightController
+
+    _, tables = law
+    lk = tables.lookup
+    bt = bounded_tables(lk)
+    bound, seen = payload_visit_bound(lk, bt, evaluations=4000)
+    assert seen <= bound <= visit_bound(lk, bt).samples
+    dims = np.flatnonzero(lk.key_group == bt.slice_factor)
+    lo, hi = bt.key_box_low[dims], bt.key_box_high[dims]
+    rng = np.random.default_rng(4)
+    keys = rng.uniform(lo, hi, (3000, len(dims)))
+    vals, start = bt.slice_values(lk), bt.member_start
+    t = ((keys[:, None, :] - vals[None]) ** 2).sum(axis=2)
+    sd = np.stack([t[:, start[s] : start[s + 1]].min(axis=1) for s in range(bt.n_slices)], axis=1)
+    b = sd.argmin(axis=1)
+    r2 = bt.radius2
+    cap = sd[np.arange(len(keys)), b] + r2[b]
+    radii, pts = _disk_table(lk, 2, float(np.sqrt(r2.max())) * 1.001)
+    rad = np.sqrt(np.clip(np.minimum(cap[:, None] - sd, r2[b][:, None]), 0, None))
+    per = np.where(cap[:, None] > sd, pts[np.minimum(np.searchsorted(radii, rad), len(radii) - 1)], 0)
+    assert per.sum(axis=1).max() <= bound
+    # the C lookup on states with the joints and the payload key inside their boxes
+    x = _awkward_states(cfg, tables)
+    kj = (x[:, 4:6] - lk.key_low[:2]) / lk.key_span[:2] * lk.key_weight[:2]
+    jl = np.array([lk.group_values[g][0, 0] for g in range(2)])
+    jh = np.array([lk.group_values[g][-1, 0] for g in range(2)])
+    from aerogs_cli.flight.lookup import _key_transform
+
+    controller = law[0]
+    sched = np.column_stack([x[:, 4:6], x[:, 6:12], x[:, 30:34]])  # joints, q_dot, payload
+    kp = controller.lookup.normalise(sched)[:, _key_transform(controller.lookup)[0]][:, dims]
+    fc = CFlightController(CDesign(tables, bounded=True))
+    n = 0
+    for xi, kji, kpi in zip(x, kj, kp):
+        if np.any(kji < jl) or np.any(kji > jh) or np.any(kpi < lo) or np.any(kpi > hi):
+            continue
+        fc.reset()
+        fc.step(*(xi[6 * i : 6 * i + 6] for i in range(5)), xi[30:34])
+        assert fc.diagnostics()["visited"] <= bound
+        n += 1
+    assert n > 50
+
+
 def test_no_cross_compiler_is_one_line_naming_the_packages(monkeypatch, tmp_path):
     from aerogs_cli.flight.target import build_target
 

@@ -287,3 +287,92 @@ def visit_bound(lk: LookupTables, bt: BoundedTables) -> VisitBound:
     margin, t_margin = counts(r + OUT_MARGIN * (1.0 + 1e-3))
     return VisitBound(n_slices, n_slices * inside, n_slices * t_in, n_slices, n_joint, r,
                       n_slices * margin, n_slices * t_margin, n_slices * n_joint, n_values, n_values)
+
+
+def _disk_table(lk: LookupTables, J: int, radius: float, n: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """(radii, points): the disk count at ``n + 1`` radii from 0 to ``radius`` (each entry
+    bounds every radius up to it: look a radius up with ``searchsorted(radii, r)``)."""
+    vals = [lk.group_values[g][:, 0] for g in range(J)]
+    radii = np.linspace(0.0, radius, n + 1)
+    if J == 2:
+        pts = [_disk(vals[0], vals[1], r)[0] for r in radii]
+    else:
+        pts = [int(np.prod([min(len(v), _window(v, r)) for v in vals])) for r in radii]
+    return radii, np.array(pts, np.int64)
+
+
+def payload_visit_bound(lk: LookupTables, bt: BoundedTables, *, evaluations: int = 200_000, batch: int = 2048,
+                        min_width: float = 1e-3) -> tuple[int, int]:
+    """Samples visited by one lookup, at most, for joints inside the box and a payload key
+    inside the training payloads' box, by branch and bound over boxes of the payload key.
+
+    On a box P of payload keys every slice's term lies in ``[L_s, U_s]`` (the smallest
+    over its values of the least and of the largest squared distance from P), so the
+    nearest slice's term is at most ``M = min U_s`` and the cap at most ``M + R^2`` (R the
+    largest radius of a slice that can be the nearest, ``L_s <= M``); a slice is scanned
+    only if ``L_s`` is below that, and visits at most the disk count of radius
+    ``sqrt(min(M + R^2 - L_s, R^2))``.  The box with the largest sum is split in two along
+    its longest side until every box's sum is at most the best found at a box's centre
+    (then the bound is tight), its width is below ``min_width``, or ``evaluations`` boxes
+    are done.  Returns (bound, the largest sum at a box centre: a value attained by a key
+    of the box, not a bound).
+
+    A bound on counts (inside both boxes); the radii and terms carry a relative slack of
+    ``10 SLACK`` for the float rounding of the C sums.
+    """
+    J, sf = bt.n_joint_factors, bt.slice_factor
+    if sf < 0:
+        return visit_bound(lk, bt).samples, visit_bound(lk, bt).samples
+    vals = bt.slice_values(lk)  # group by group
+    start = bt.member_start[:-1]
+    r2 = np.minimum(bt.radius2, _HUGE)
+    radii, pts = _disk_table(lk, J, float(np.sqrt(r2.max())) * (1.0 + 10 * SLACK))
+    slack = 1.0 + 10 * SLACK
+
+    def sums(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(boxes,) bound of the visits per box of payload keys (lo, hi: (boxes, dims))."""
+        gap = np.maximum(0.0, np.maximum(lo[:, None, :] - vals[None], vals[None] - hi[:, None, :]))
+        far = np.maximum(np.abs(vals[None] - lo[:, None, :]), np.abs(vals[None] - hi[:, None, :]))
+        dmin, dmax = (gap**2).sum(axis=2), (far**2).sum(axis=2)  # (boxes, values)
+        L = np.minimum.reduceat(dmin, start, axis=1) / slack  # (boxes, slices)
+        U = np.minimum.reduceat(dmax, start, axis=1) * slack
+        M = U.min(axis=1, keepdims=True)
+        Rb = np.where(L <= M, r2[None], 0.0).max(axis=1, keepdims=True) * slack
+        rad2 = np.minimum(M + Rb - L, Rb)
+        idx = np.searchsorted(radii, np.sqrt(np.maximum(rad2, 0.0)))
+        per = np.where(rad2 > 0, pts[np.minimum(idx, len(radii) - 1)], 0)
+        per = np.where(idx >= len(radii), n_joint, per)
+        return per.sum(axis=1)
+
+    n_joint = int(np.prod([len(lk.group_values[g]) for g in range(J)]))
+    dims = np.flatnonzero(lk.key_group == sf)
+    box_lo, box_hi = bt.key_box_low[dims], bt.key_box_high[dims]
+    # start: a grid of 4 per dimension
+    edges = [np.linspace(a, b, 5) for a, b in zip(box_lo, box_hi)]
+    grid = np.array(np.meshgrid(*[np.arange(4)] * len(dims), indexing="ij")).reshape(len(dims), -1).T
+    lo = np.stack([edges[c][grid[:, c]] for c in range(len(dims))], axis=1)
+    hi = np.stack([edges[c][grid[:, c] + 1] for c in range(len(dims))], axis=1)
+    bound = sums(lo, hi)
+    seen = int(sums(0.5 * (lo + hi), 0.5 * (lo + hi)).max())
+    done = len(lo)
+    while done < evaluations:
+        order = np.argsort(-bound)
+        top = order[:batch]
+        top = top[(bound[top] > seen) & ((hi[top] - lo[top]).max(axis=1) > min_width)]
+        if len(top) == 0:
+            break
+        keep = np.setdiff1d(np.arange(len(lo)), top)
+        a_lo, a_hi = lo[top].copy(), hi[top].copy()
+        axis = np.argmax(a_hi - a_lo, axis=1)
+        rows = np.arange(len(top))
+        mid = 0.5 * (a_lo[rows, axis] + a_hi[rows, axis])
+        b_lo, b_hi = a_lo.copy(), a_hi.copy()
+        a_hi[rows, axis], b_lo[rows, axis] = mid, mid
+        n_lo, n_hi = np.vstack([a_lo, b_lo]), np.vstack([a_hi, b_hi])
+        n_bound = sums(n_lo, n_hi)
+        c = 0.5 * (n_lo + n_hi)
+        seen = max(seen, int(sums(c, c).max()))
+        lo, hi = np.vstack([lo[keep], n_lo]), np.vstack([hi[keep], n_hi])
+        bound = np.concatenate([bound[keep], n_bound])
+        done += len(n_lo)
+    return int(bound.max()), seen
