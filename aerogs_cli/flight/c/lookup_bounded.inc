@@ -163,8 +163,9 @@ AG_INLINE void ag_scan2_body(const aerogs_design *d, aerogs_state *st, const aer
     const short *labels = d->slice_labels + base;
     aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
     aerogs_real plo = AG_LIT(0.0), phi = AG_LIT(0.0);
+    aerogs_real last_low = AG_LIT(0.0);
     long visited = 0;
-    int ilo = pos[0] - 1, ihi = pos[0];
+    int ilo = pos[0] - 1, ihi = pos[0], last = -1;
 #define AG_TERMS(x) (S == 1 ? (x) + ts0 : ag_add_terms((x), ts, S))
 #define AG_SQ(x) ((x) * (x))
     if (ilo >= 0) {
@@ -228,9 +229,14 @@ AG_INLINE void ag_scan2_body(const aerogs_design *d, aerogs_state *st, const aer
             }
             lab = row[j * s1];
             ++visited;
-            if (lab >= 0) {
+            /* the cluster of the last vote, not nearer: the vote would change nothing (that
+             * vote left the cluster in the list at most that far, or the list's k-th
+             * distance at most that far, and this point passed the limit) */
+            if (lab >= 0 && !(lab == last && !(low < last_low))) {
                 ag_vote_in(k, n, cluster, dist2, lab, low);
                 lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+                last = lab;
+                last_low = low;
             }
         }
     }
