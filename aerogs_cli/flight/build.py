@@ -68,8 +68,8 @@ typedef struct {
     const REAL *key_box_high;
     int n_slices;
     const int *slice_member_start;
-    const int *slice_members;
     const REAL *slice_values;
+    const REAL *slice_box;
     const int *slice_stride;
     const short *slice_labels;
     int n_rotors;

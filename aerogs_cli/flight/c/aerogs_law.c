@@ -58,21 +58,20 @@ void aerogs_reset(aerogs_state *state)
 #define AG_S AEROGS_SCHEDULE
 static void ag_key(const aerogs_design *d, const aerogs_real s[AEROGS_SCHEDULE], aerogs_real key[])
 {
-    aerogs_real f[AG_S + 7];
+    aerogs_real f[7]; /* f[S + j], j < 7: the payload's features */
     int j;
     const aerogs_real m = s[AG_S - 4], a = s[AG_S - 3], b = s[AG_S - 2], c = s[AG_S - 1];
-    for (j = 0; j < AG_S; ++j) {
-        f[j] = s[j];
-    }
-    f[AG_S] = m * (b * b + c * c) / AG_LIT(12.0);
-    f[AG_S + 1] = m * (a * a + c * c) / AG_LIT(12.0);
-    f[AG_S + 2] = m * (a * a + b * b) / AG_LIT(12.0);
-    f[AG_S + 3] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
+    f[0] = m * (b * b + c * c) / AG_LIT(12.0);
+    f[1] = m * (a * a + c * c) / AG_LIT(12.0);
+    f[2] = m * (a * a + b * b) / AG_LIT(12.0);
+    f[3] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
     for (j = 0; j < 3; ++j) {
-        f[AG_S + 4 + j] = AG_SQRT(f[AG_S + j] > AG_LIT(0.0) ? f[AG_S + j] : AG_LIT(0.0));
+        f[4 + j] = AG_SQRT(f[j] > AG_LIT(0.0) ? f[j] : AG_LIT(0.0));
     }
     for (j = 0; j < d->n_key; ++j) {
-        key[j] = (f[d->key_source[j]] - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
+        const int src = d->key_source[j];
+        const aerogs_real v = src < AG_S ? s[src] : f[src - AG_S];
+        key[j] = (v - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
     }
 }
 
@@ -497,61 +496,108 @@ static void ag_cap(const aerogs_design *d, aerogs_output *out)
     }
 }
 
-/* the blended law for the clusters and weights already in out (gravity apart) */
+/* out[i] = w[0] p[0][i] + w[1] p[1][i] + ... + w[k-1] p[k-1][i] for i < n, the terms added in
+ * that order.  The reference sum starts at 0: 0 + w[0] p[0][i] is w[0] p[0][i] but for the
+ * sign of a zero, which no use of a blended entry sees (ag_blend's sums start at +0, and
+ * +0 + (+-0) is +0), so the law's commands are the same to the bit. */
+static void ag_mix(int k, int n, const aerogs_real *const p[], const aerogs_real w[], aerogs_real out[])
+{
+    int i, c;
+    if (k == 4) { /* the common case, unrolled: the weights and the rows stay in registers */
+        const aerogs_real *p0 = p[0], *p1 = p[1], *p2 = p[2], *p3 = p[3];
+        const aerogs_real w0 = w[0], w1 = w[1], w2 = w[2], w3 = w[3];
+        for (i = 0; i < n; ++i) {
+            out[i] = w0 * p0[i] + w1 * p1[i] + w2 * p2[i] + w3 * p3[i];
+        }
+        return;
+    }
+    for (i = 0; i < n; ++i) {
+        aerogs_real s = w[0] * p[0][i];
+        for (c = 1; c < k; ++c) {
+            s += w[c] * p[c][i];
+        }
+        out[i] = s;
+    }
+}
+
+/* the blended law for the clusters and weights already in out (gravity apart): only the
+ * stored entries are blended (the packed triangle of a symmetric design), each once */
 static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
                                  const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
                                  const aerogs_real qdd_des[AEROGS_N], aerogs_output *out)
 {
-    aerogs_real Mb[AG_NN], Kpb[AG_NN], Kdb[AG_NN], Nb[AEROGS_N], ed[AEROGS_N], e[AEROGS_N];
+    /* the blended M, Kd, Kp (nm entries each), then for a packed design the rows' sums */
+    aerogs_real buf[3 * AG_NN], ed[AEROGS_N], e[AEROGS_N];
+    const aerogs_real *rows[AEROGS_K_MAX];
+    const aerogs_real *const tab[3] = {d->M_hat, d->Kd, d->Kp};
     int i, j, c;
-    const int nm = d->packed ? AEROGS_N * (AEROGS_N + 1) / 2 : AG_NN;
-    for (i = 0; i < AG_NN; ++i) {
-        Mb[i] = Kpb[i] = Kdb[i] = AG_LIT(0.0);
-    }
+    const int nm = d->packed ? AEROGS_N * (AEROGS_N + 1) / 2 : AG_NN, k = d->k;
+    const aerogs_real *const Mb = buf, *const Kdb = buf + nm, *const Kpb = buf + 2 * nm;
     for (i = 0; i < AEROGS_N; ++i) {
-        Nb[i] = AG_LIT(0.0);
         ed[i] = qd_des[i] - qd[i];
         e[i] = q_des[i] - q[i];
     }
-    for (c = 0; c < d->k; ++c) {
-        const long kc = out->cluster[c];
-        const aerogs_real w = out->weight[c];
-        const aerogs_real *M = d->M_hat + kc * nm, *Kp = d->Kp + kc * nm, *Kd = d->Kd + kc * nm;
-        const aerogs_real *N = d->N_hat + kc * AEROGS_N;
-        for (i = 0; i < nm; ++i) {
-            Mb[i] += w * M[i];
-            Kpb[i] += w * Kp[i];
-            Kdb[i] += w * Kd[i];
+    for (j = 0; j < 3; ++j) {
+        for (c = 0; c < k; ++c) {
+            rows[c] = tab[j] + (long)out->cluster[c] * nm;
+        }
+        ag_mix(k, nm, rows, out->weight, buf + j * nm);
+    }
+    for (c = 0; c < k; ++c) {
+        rows[c] = d->N_hat + (long)out->cluster[c] * AEROGS_N;
+    }
+    ag_mix(k, AEROGS_N, rows, out->weight, out->Q); /* N blended; the rest is added to it below */
+    if (d->packed) {
+        /* row i's sums over j = 0 .. n-1, as for a full matrix, walked along the packed upper
+         * triangle: entry (r, c), c >= r, is row r's term j = c and row c's term j = r; the
+         * rows r < c reach row c in increasing r, before row c's own entries, so every row
+         * adds its terms in the order j = 0, 1, ... (the same sums to the bit).  The partial
+         * sums of the rows below go after the packed entries (3 nm + 3 n <= 3 n^2). */
+        aerogs_real *const a = buf + 3 * nm, *const b = a + AEROGS_N, *const s = b + AEROGS_N;
+        int m = 0;
+        for (i = 0; i < AEROGS_N; ++i) {
+            a[i] = b[i] = s[i] = AG_LIT(0.0);
         }
         for (i = 0; i < AEROGS_N; ++i) {
-            Nb[i] += w * N[i];
+            const aerogs_real xa = qdd_des[i], xb = ed[i], xs = e[i];
+            aerogs_real ai = a[i] + Mb[m] * xa, bi = b[i] + Kdb[m] * xb, si = s[i] + Kpb[m] * xs;
+            for (j = i + 1, ++m; j < AEROGS_N; ++j, ++m) {
+                ai += Mb[m] * qdd_des[j];
+                bi += Kdb[m] * ed[j];
+                si += Kpb[m] * e[j];
+                a[j] += Mb[m] * xa;
+                b[j] += Kdb[m] * xb;
+                s[j] += Kpb[m] * xs;
+            }
+            out->Q[i] = ai + bi + si + out->Q[i];
         }
+        return;
     }
     for (i = 0; i < AEROGS_N; ++i) {
         aerogs_real a = AG_LIT(0.0), b = AG_LIT(0.0), s = AG_LIT(0.0);
-        int m = d->packed ? i : AEROGS_N * i; /* entry (0, i) of the packed triangle, or (i, 0) */
+        const int m = AEROGS_N * i;
         for (j = 0; j < AEROGS_N; ++j) {
-            a += Mb[m] * qdd_des[j];
-            b += Kdb[m] * ed[j];
-            s += Kpb[m] * e[j];
-            /* next: (j + 1, i) while below the diagonal, then along row i */
-            m += !d->packed || j >= i ? 1 : AEROGS_N - 1 - j;
+            a += Mb[m + j] * qdd_des[j];
+            b += Kdb[m + j] * ed[j];
+            s += Kpb[m + j] * e[j];
         }
-        out->Q[i] = a + b + s + Nb[i];
+        out->Q[i] = a + b + s + out->Q[i];
     }
 }
 
-/* G(q, payload): over the airframe's model tables (aerogs_rbd.c), else the paper
- * airframe's generated expressions (dynamics.inc) */
+/* G(q, payload): over the airframe's model tables (aerogs_rbd.c; trig: the sine and cosine
+ * of q[1] and q[2] if known, else NULL), else the paper airframe's generated expressions
+ * (dynamics.inc) */
 static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real payload[4],
-                             aerogs_real G[AEROGS_N])
+                             const aerogs_real *trig, aerogs_real G[AEROGS_N])
 {
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
-        aerogs_gravity(d->model, payload, q, G);
+        rb_gravity(d->model, payload, q, trig, G);
         return;
     }
 #endif
+    (void)trig;
 #if AEROGS_N == 6
     {
         aerogs_real p[16];
@@ -569,25 +615,29 @@ static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_
 }
 
 /* the blended law, then the exact gravity online (after the blend has returned: the
- * blend's frame and the trigonometry's are never on the stack together) */
+ * blend's frame and the trigonometry's are never on the stack together); trig as for
+ * ag_model_gravity */
 static void ag_blend_law(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
                          const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
-                         const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+                         const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], const aerogs_real *trig,
+                         aerogs_output *out)
 {
     ag_blend(d, q, qd, q_des, qd_des, qdd_des, out);
     if (d->gravity_online) {
         aerogs_real G[AEROGS_N];
         int i;
-        ag_model_gravity(d, q, payload, G);
+        ag_model_gravity(d, q, payload, trig, G);
         for (i = 0; i < AEROGS_N; ++i) {
             out->Q[i] += G[i];
         }
     }
 }
 
-void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
-                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
-                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+/* aerogs_law, trig as for ag_model_gravity */
+static void ag_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                   const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], const aerogs_real *trig,
+                   aerogs_output *out)
 {
     aerogs_real schedule[AEROGS_SCHEDULE];
     int i;
@@ -602,25 +652,31 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
     }
     aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
     ag_cap(d, out);
-    ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, out);
+    ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, trig, out);
+}
+
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+{
+    ag_law(d, state, q, qd, q_des, qd_des, qdd_des, payload, 0, out);
 }
 
 #ifdef AEROGS_WITH_COMPUTED_TORQUE
-/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
- * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
- * airframe's generated expressions */
-static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
-                                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
-                                   const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
-                                   const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+/* Q = M(q) y + Q, y = qdd_des + kd (qd_des - qd) + kp (q_des - q): the mass matrix in its own
+ * frame, which is then not on the stack under the bias term's algorithm (RNEA); y_j is
+ * remade for every row (the same value each time), so that no frame under CRBA holds it */
+static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                                     const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                                     const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4],
+                                     aerogs_real Q[AEROGS_N])
 {
-    aerogs_real M[AG_NN], N[AEROGS_N], y[AEROGS_N];
+    aerogs_real M[AG_NN];
     const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
     int i, j;
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
         aerogs_crba(d->model, payload, q, M);
-        aerogs_bias(d->model, payload, q, qd, N);
     } else
 #endif
     {
@@ -628,30 +684,82 @@ static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[A
         aerogs_real p[16];
         ag_pack_params(d->params, payload, p);
         ag_mass_matrix(q, p, M);
-        ag_bias_forces(q, qd, p, N);
 #else
-        for (i = 0; i < AEROGS_N; ++i) { /* no model: not a design this build flies */
-            Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
+        (void)payload;
+        for (i = 0; i < AG_NN; ++i) { /* unreachable: ag_computed_torque_law checks the model */
+            M[i] = AG_LIT(0.0) / AG_LIT(0.0);
         }
-        return;
 #endif
-    }
-    for (i = 0; i < AEROGS_N; ++i) {
-        y[i] = qdd_des[i] + kd * (qd_des[i] - qd[i]) + kp * (q_des[i] - q[i]);
     }
     for (i = 0; i < AEROGS_N; ++i) {
         aerogs_real s = AG_LIT(0.0);
         for (j = 0; j < AEROGS_N; ++j) {
-            s += M[AEROGS_N * i + j] * y[j];
+            s += M[AEROGS_N * i + j] * (qdd_des[j] + kd * (qd_des[j] - qd[j]) + kp * (q_des[j] - q[j]));
         }
-        Q[i] = s + N[i];
+        Q[i] = s + Q[i];
     }
+}
+
+/* Q = N(q, qd): RNEA over the model tables, else the paper airframe's generated expressions;
+ * in a frame of its own (the generated expressions' temporaries are not under the blend's) */
+static AG_NOINLINE void ag_bias_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                                     const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+{
+#ifdef AEROGS_WITH_RBD
+    if (d->model) {
+        aerogs_bias(d->model, payload, q, qd, Q);
+        return;
+    }
+#endif
+#if AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS)
+    {
+        aerogs_real p[16];
+        ag_pack_params(d->params, payload, p);
+        ag_bias_forces(q, qd, p, Q);
+    }
+#else
+    { /* unreachable: ag_computed_torque_law checks the model */
+        int i;
+        (void)d;
+        (void)q;
+        (void)qd;
+        (void)payload;
+        for (i = 0; i < AEROGS_N; ++i) {
+            Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
+        }
+    }
+#endif
+}
+
+/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
+ * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
+ * airframe's generated expressions; N first, into Q, then M, each in its own frame */
+static AG_NOINLINE void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
+                                               const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
+                                               const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
+                                               const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+{
+#if !(AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS))
+#ifdef AEROGS_WITH_RBD
+    if (!d->model)
+#endif
+    {
+        int i;
+        for (i = 0; i < AEROGS_N; ++i) { /* no model: not a design this build flies */
+            Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
+        }
+        return;
+    }
+#endif
+    ag_bias_term(d, q, qd, payload, Q);
+    ag_mass_term(d, q, qd, q_des, qd_des, qdd_des, payload, Q);
 }
 #endif
 
-void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out)
+/* aerogs_actuate with trig = {sin q1, cos q1, sin q2, cos q2} */
+static void ag_actuate(const aerogs_design *d, const aerogs_real trig[4], aerogs_output *out)
 {
-    const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
+    const aerogs_real sp = trig[0], cp = trig[1], st = trig[2], ct = trig[3];
     const aerogs_real *Q = out->Q;
     const aerogs_real a = (Q[3] + st * Q[1]) / ct;
     const int r = d->n_rotors > 0 ? d->n_rotors : 4;
@@ -664,11 +772,9 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerog
     for (i = 4; i < AEROGS_N; ++i) {
         u[i] = Q[i];
     }
-    for (i = 0; i < r; ++i) {
-        raw[i] = AG_LIT(0.0);
-        for (j = 0; j < 4; ++j) {
-            raw[i] += d->alloc_inv[4 * i + j] * u[j];
-        }
+    for (i = 0; i < r; ++i) { /* (the sum of a loop from 0, written out) */
+        const aerogs_real *A = d->alloc_inv + 4 * i;
+        raw[i] = AG_LIT(0.0) + A[0] * u[0] + A[1] * u[1] + A[2] * u[2] + A[3] * u[3];
     }
     if (!d->saturation) {
         for (i = 0; i < r; ++i) {
@@ -711,11 +817,28 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerog
     out->saturated = sat;
 }
 
+/* the roll and pitch angles' sines and cosines, {sin q1, cos q1, sin q2, cos q2} */
+static void ag_trig(const aerogs_real q[AEROGS_N], aerogs_real trig[4])
+{
+    trig[0] = AG_SIN(q[1]);
+    trig[1] = AG_COS(q[1]);
+    trig[2] = AG_SIN(q[2]);
+    trig[3] = AG_COS(q[2]);
+}
+
+void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out)
+{
+    aerogs_real trig[4];
+    ag_trig(q, trig);
+    ag_actuate(d, trig, out);
+}
+
 void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
                         const aerogs_real qd_measured[AEROGS_N], const aerogs_real q_des[AEROGS_N],
                         const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
                         const aerogs_real payload[4], aerogs_output *out)
 {
+    aerogs_real trig[4]; /* computed once: the actuation's and the tables' gravity's */
     int i;
     if (!state->started) {
         for (i = 0; i < AEROGS_N; ++i) {
@@ -734,6 +857,7 @@ void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerog
         return;
     }
 #endif
-    aerogs_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, out);
-    aerogs_actuate(d, q, out);
+    ag_trig(q, trig);
+    ag_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, trig, out);
+    ag_actuate(d, trig, out);
 }
