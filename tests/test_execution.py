@@ -157,6 +157,30 @@ def test_calibration_batches_in_parallel_give_the_sequential_result(tmp_path):
     assert seq.n_states // 500 <= drawn <= seq.n_states // 500 + 1
 
 
+def test_centering_states_in_parallel_give_the_sequential_result():
+    """The envelope nominal's centering states: batches keyed to their index, the same
+    (clusters, eigenvalues) in batch order on one process or two workers."""
+    from aerogs_cli.airframe import mass_matrix
+    from aerogs_cli.core.config import EnvelopeConfig, ModelConfig
+    from aerogs_cli.design.sampling import envelope_states
+    from aerogs_cli.validation.coverage import centering_states
+
+    model, env = ModelConfig(), EnvelopeConfig()
+    st = envelope_states(env, 2, seed=1)
+    M_hat = mass_matrix(model, st.q, st.payload)[:1]
+    kw = dict(model=model, envelope=env, batch=150, seed=3, nominals=((None, M_hat), (None, 2.0 * M_hat)))
+    seq = centering_states(400, **kw)
+    par = centering_states(400, **kw, executor=LocalExecutor(n_jobs=2), n_jobs=2)
+    assert len(seq) == len(par) == 2
+    for (c1, e1), (c2, e2) in zip(seq, par):
+        assert len(c1) == 450  # whole batches
+        np.testing.assert_array_equal(c1, c2)
+        np.testing.assert_array_equal(e1, e2)
+        assert np.all(e1[:, 0] <= e1[:, 1]) and np.all(e1 > 0)
+    # a nominal twice as large doubles eig(R M^-1 R)
+    np.testing.assert_allclose(seq[1][1], 2.0 * seq[0][1], rtol=1e-10)
+
+
 def test_blended_mu_bound_does_not_depend_on_chunks_or_workers():
     from aerogs_cli.robust.frequency import FrequencyGrid
     from aerogs_cli.validation.coverage import blended_mu_upper
