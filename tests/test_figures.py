@@ -196,7 +196,8 @@ def test_uncertainty_title_says_calibrated_bounds_not_the_percentile(pipeline, t
     am, aa = fig.axes
     title = am.get_title()
     assert "Calibrated" in title and "percentile" not in title
-    assert ">= 99 %" in title and "confidence 0.95" in title
+    guarantee = f">= {100 * (1 - float(b.attrs['alpha'])):g} %"  # 99.8 % at the default alpha 0.002
+    assert guarantee in title and "confidence 0.95" in title
     for ax, used, train in ((am, b["gamma_m"], b["gamma_m_train"]), (aa, b["gamma_a"], b["gamma_a_train"])):
         by = {ln.get_label(): ln for ln in ax.get_lines()}
         (cal,) = [ln for lbl, ln in by.items() if lbl.startswith("calibrated")]
