@@ -470,8 +470,15 @@ def test_comparison_effort_separates_controllers_and_switches_say_dash(copy):
     assert all(len(r) == len(head) for r in body)
     col = head.index("thrust deviation from hover, RMS [N]")
     dev = {r[0]: float(r[col]) for r in body}
-    assert len(dev) == 4 and len(set(dev.values())) == 4  # separates the controllers
-    assert max(dev.values()) < 10  # not the ~60 N hover thrust
+    assert len(dev) == 4 and max(dev.values()) < 10  # not the ~60 N hover thrust
+    # separates the controllers: the csv's 6 digits (the table's 3 may tie, as scheduled and
+    # hard-switch do at 0.104 N on the certified design)
+    import csv
+
+    with open(copy / "comparison.csv") as f:
+        full = {r["controller"]: float(r["thrust_dev_rms"]) for r in csv.DictReader(f)}
+    assert full.keys() == dev.keys() and len(set(full.values())) == 4
+    assert all(f"{full[c]:.3g}" == f"{dev[c]:.3g}" for c in dev)
     sw = head.index("top-1 switches")
     by = {r[0]: r for r in body}
     assert by["computed-torque"][sw] == "-" and by["global"][sw] == "-"

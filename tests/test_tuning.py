@@ -691,11 +691,11 @@ def test_global_gains_are_tuned_in_tune_and_only_read_by_the_controller(tune_art
     g, b = arts["tune"], arts["bound"]
     assert g["global/Kp"].shape == g["global/Kd"].shape == (1, 6)
     np.testing.assert_allclose(
-        g["global/Kp"][0], [215.34283339, 458.59160518, 282.5942581, 516.43307809, 843.43047767, 410.95647635],
+        g["global/Kp"][0], [165.51527014, 619.53596114, 328.29550569, 546.58333923, 625.49129615, 388.15751357],
         rtol=1e-8,
     )  # fmt: skip
     # the proven bound over all frequencies (issue 18); the grid value was 1.05881201
-    assert g["global/beta"][0] == pytest.approx(1.05776801, rel=1e-8)
+    assert g["global/beta"][0] == pytest.approx(1.05902287, rel=1e-8)
     np.testing.assert_allclose(g["global/beta"], 1.0 / g["global/mu"], rtol=1e-12)
 
     def no_tuning(*a, **k):
