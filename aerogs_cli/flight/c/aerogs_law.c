@@ -23,6 +23,13 @@
 #define AG_NOINLINE
 #endif
 
+/* a loop of constant trip count unrolled (gcc >= 8 and clang; other compilers: as written) */
+#if defined(__GNUC__) && (defined(__clang__) || __GNUC__ >= 8)
+#define AG_UNROLL _Pragma("GCC unroll 16")
+#else
+#define AG_UNROLL
+#endif
+
 /* the generated dynamics' parameters: the airframe's 12 constants, then the payload */
 static inline void ag_pack_params(const aerogs_real params[12], const aerogs_real payload[4], aerogs_real p[16])
 {
@@ -526,8 +533,7 @@ static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AER
                                  const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
                                  const aerogs_real qdd_des[AEROGS_N], aerogs_output *out)
 {
-    /* the blended M, Kd, Kp (nm entries each), then for a packed design the rows' sums */
-    aerogs_real buf[3 * AG_NN], ed[AEROGS_N], e[AEROGS_N];
+    aerogs_real buf[3 * AG_NN], ed[AEROGS_N], e[AEROGS_N]; /* buf: the blended M, Kd, Kp (nm each) */
     const aerogs_real *rows[AEROGS_K_MAX];
     const aerogs_real *const tab[3] = {d->M_hat, d->Kd, d->Kp};
     int i, j, c;
@@ -551,16 +557,19 @@ static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AER
         /* row i's sums over j = 0 .. n-1, as for a full matrix, walked along the packed upper
          * triangle: entry (r, c), c >= r, is row r's term j = c and row c's term j = r; the
          * rows r < c reach row c in increasing r, before row c's own entries, so every row
-         * adds its terms in the order j = 0, 1, ... (the same sums to the bit).  The partial
-         * sums of the rows below go after the packed entries (3 nm + 3 n <= 3 n^2). */
-        aerogs_real *const a = buf + 3 * nm, *const b = a + AEROGS_N, *const s = b + AEROGS_N;
+         * adds its terms in the order j = 0, 1, ... (the same sums to the bit).  The loops have
+         * constant bounds (n = AEROGS_N): unrolled, the rows' partial sums stay in registers. */
+        aerogs_real a[AEROGS_N], b[AEROGS_N], s[AEROGS_N];
         int m = 0;
+        AG_UNROLL
         for (i = 0; i < AEROGS_N; ++i) {
             a[i] = b[i] = s[i] = AG_LIT(0.0);
         }
+        AG_UNROLL
         for (i = 0; i < AEROGS_N; ++i) {
             const aerogs_real xa = qdd_des[i], xb = ed[i], xs = e[i];
             aerogs_real ai = a[i] + Mb[m] * xa, bi = b[i] + Kdb[m] * xb, si = s[i] + Kpb[m] * xs;
+            AG_UNROLL
             for (j = i + 1, ++m; j < AEROGS_N; ++j, ++m) {
                 ai += Mb[m] * qdd_des[j];
                 bi += Kdb[m] * ed[j];
