@@ -255,6 +255,32 @@ def test_arm3_status_is_fresh_after_the_run(arm3):
     assert "stale" not in res.output.lower()
 
 
+def test_arm3_exports_the_tree_lookup_and_its_c_law_equals_the_python_law(arm3, tmp_path):
+    """A space-filling joint design is no product grid: the export flies the k-d tree
+    lookup (tests/test_lookup_tree.py), and the C law equals the Python law on the run's
+    states (double 1e-12, the same clusters)."""
+    from aerogs_cli.airframe import airframe
+    from aerogs_cli.design.folder import load_design
+    from aerogs_cli.flight import CDesign, CompiledLaw
+    from aerogs_cli.flight.tables import law_tables
+
+    res = invoke("export", "-c", ARM3, "--artifacts", arm3, "--out", tmp_path / "export")
+    assert res.exit_code == 0, res.output
+    assert "AEROGS_LOOKUP_TREE" in (tmp_path / "export" / "aerogs.c").read_text()
+    design = load_design(arm3)
+    bc = design.controller("scheduled")
+    t = law_tables(bc.controller, airframe(design.config), saturation=True, T=bc.T, dt=1 / 500,
+                   samples_schedule=np.asarray(design.artifacts["sample"]["schedule"]),
+                   labels=np.asarray(design.artifacts["cluster"]["labels"]))  # fmt: skip
+    sim = _art(arm3, "simulate", "simulation.h5")
+    q, qd = np.asarray(sim["q"]), np.asarray(sim["qd"])
+    x = (q, qd, np.asarray(sim["q_des"]), np.asarray(sim["qd_des"]), np.zeros_like(q), np.asarray(sim["payload_declared"]))
+    ref = bc.controller.batch(*x)
+    got = CompiledLaw(CDesign(t, bounded=True)).batch(*x)
+    np.testing.assert_array_equal(got.clusters, ref.clusters)
+    assert np.max(np.abs(got.Q - ref.Q)) / np.max(np.abs(ref.Q)) <= 1e-12
+
+
 # --------------------------------------------------------------------------------------
 # figures at n = 9: a panel per coordinate, labels without the joints' shared prefix
 # --------------------------------------------------------------------------------------

@@ -26,7 +26,7 @@ __all__ = ["C_DIR", "SOURCES", "Runtime", "load_runtime"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 #: Every file the runtime library is built from (the content hash covers them all).
-SOURCES = ("aerogs.h", "aerogs_math.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "aerogs_rbd.h", "aerogs_rbd.c",
+SOURCES = ("aerogs.h", "aerogs_math.h", "aerogs_law.c", "dynamics.inc", "lookup_bounded.inc", "lookup_tree.inc", "aerogs_rbd.h", "aerogs_rbd.c",
            "runtime.c")
 _DESIGN_CDEF = """
 typedef struct {
@@ -77,6 +77,9 @@ typedef struct {
     REAL ct_kp, ct_kd;
     const REAL *joint_torque_limits;
     const REAL *blend_cap;
+    int n_tree_nodes;
+    const int *tree_node;
+    const REAL *tree_box;
     const aerogs_model *model;
 } aerogs_design;
 

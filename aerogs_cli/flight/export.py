@@ -21,6 +21,7 @@ Build: ``cc -std=c99 -O2 example.c aerogs.c -lm`` (add ``-DAEROGS_FLOAT`` for fl
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .._version import __version__
+from .tree import TreeTables, tree_supported, tree_tables
 from .build import C_DIR
 from .destination import check_export_destination
 from .example import example_source
@@ -36,7 +38,7 @@ from .model_tables import render_c
 from .tables import LawTables
 
 __all__ = ["EXPORT_SCHEMA", "ACK_MACRO", "TableSize", "ExportResult", "export_tables", "export_design", "table_sizes",
-           "DEFAULT_HEAP"]
+           "DEFAULT_HEAP", "search_tables"]
 
 #: Version of the exported interface and JSON layout.
 EXPORT_SCHEMA = 1
@@ -104,7 +106,9 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     out += lim
     if t.blend_cap is not None:
         out.append(("blend_cap", t.blend_cap, "real"))
-    if bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
+    if isinstance(bt, TreeTables):  # the tree lookup reads point-major labels, not the grid's
+        out += [("tree_node", bt.node, "int"), ("tree_box", bt.box, "real"), ("slice_labels", bt.slice_labels, "short")]
+    elif bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
         out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
                 ("key_box_high", bt.key_box_high, "real"), ("slice_member_start", bt.slice_members[0], "int"),
                 ("slice_members", bt.slice_members[1], "int"), ("slice_values", bt.slice_values(lk), "real"),
@@ -121,6 +125,26 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
         if bt is None:
             out.append(("labels", lk.packed_labels(), "byte"))
     return out
+
+
+#: The C lookup of each search's tables (None: the best-first enumeration).
+_LOOKUP_MACRO = {"BoundedTables": "AEROGS_LOOKUP_BOUNDED", "TreeTables": "AEROGS_LOOKUP_TREE",
+                 "NoneType": "AEROGS_LOOKUP_SAMPLES"}
+
+
+def search_tables(lk):
+    """The one place that decides how flight code searches a samples lookup: the bounded
+    scan of a product grid (:mod:`.bounded`), the k-d tree scan of a space-filling
+    joint design (:mod:`.tree`), or None (the best-first enumeration; a centroids lookup)."""
+    if lk is None or lk.over_centroids:
+        return None
+    if lk.bounded_supported:
+        from .bounded import bounded_tables
+
+        return bounded_tables(lk)
+    if tree_supported(lk):
+        return tree_tables(lk)
+    return None
 
 
 _BYTES = {"real": (8, 4), "int": (4, 4), "short": (2, 2), "byte": (1, 1)}
@@ -149,7 +173,7 @@ def _capacities(t: LawTables, heap: int, bt=None) -> dict:
         # per-factor arrays, code a centroids design never runs; -Werror builds then fail)
         "AEROGS_GROUPS_MAX": max(1, len(lk.group_values)) if samples else 2,
         "AEROGS_VALUES_MAX": max(1, values) if samples else 1,
-        "AEROGS_HEAP_MAX": heap if samples else 1,
+        "AEROGS_HEAP_MAX": heap if samples and not isinstance(bt, TreeTables) else 1,  # (the frontier: best-first)
     }
     if t.n_rotors != 4:
         caps["AEROGS_ROTORS_MAX"] = t.n_rotors
@@ -247,6 +271,7 @@ def _source(t: LawTables, bt=None) -> str:
         dyn = re.sub(r"#ifdef AEROGS_WITH_MASS_BIAS.*?#endif /\* AEROGS_WITH_MASS_BIAS \*/\n", "", dyn, flags=re.S)
     law = law.replace('#include "dynamics.inc"\n', dyn)
     law = law.replace('#include "lookup_bounded.inc"\n', (C_DIR / "lookup_bounded.inc").read_text())
+    law = law.replace('#include "lookup_tree.inc"\n', (C_DIR / "lookup_tree.inc").read_text())
     if t.model is not None:  # the rigid-body algorithms, inlined where the law includes them
         rbd_h = (C_DIR / "aerogs_rbd.h").read_text().replace('#include "aerogs.h"\n', "")
         rbd_c = (C_DIR / "aerogs_rbd.c").read_text().replace('#include "aerogs_rbd.h"\n', rbd_h)
@@ -270,8 +295,7 @@ def _source(t: LawTables, bt=None) -> str:
             "eps": repr(lk.eps),
             "n_key": len(lk.key_source), "key_source": "ag_key_source", "key_low": "ag_key_low",
             "key_span": "ag_key_span", "key_weight": "ag_key_weight",
-            "lookup": ("AEROGS_LOOKUP_BOUNDED" if bt is not None else "AEROGS_LOOKUP_SAMPLES") if samples
-            else "AEROGS_LOOKUP_CENTROIDS",
+            "lookup": _LOOKUP_MACRO[type(bt).__name__] if samples else "AEROGS_LOOKUP_CENTROIDS",
             "centroids": "0" if samples else "ag_centroids",
             "n_groups": len(lk.group_values) if samples else 0,
         })  # fmt: skip
@@ -284,11 +308,14 @@ def _source(t: LawTables, bt=None) -> str:
         "thrust_min": repr(t.thrust_min), "thrust_max": repr(t.thrust_max),
         "joint_torque_max": repr(t.joint_torque_max), "saturation": int(t.saturation), "alpha": repr(t.alpha),
     })  # fmt: skip
-    fields["n_joint_factors"] = bt.n_joint_factors if bt is not None else 0
+    bounded = bt is not None and not isinstance(bt, TreeTables)
+    fields["n_joint_factors"] = bt.n_joint_factors if bounded else 0
     fields["n_slices"] = bt.n_slices if bt is not None else 0
     for name in ("slice_radius2", "key_box_low", "key_box_high", "slice_member_start", "slice_members", "slice_values",
                  "slice_stride", "slice_labels"):  # fmt: skip
-        fields[name] = f"ag_{name}" if bt is not None else "0"
+        fields[name] = f"ag_{name}" if bounded or (bt is not None and name == "slice_labels") else "0"
+    if isinstance(bt, TreeTables):
+        fields.update(n_tree_nodes=bt.n_nodes, tree_node="ag_tree_node", tree_box="ag_tree_box")
     if t.n_rotors != 4:
         fields["n_rotors"] = t.n_rotors
     if t.joint_torque_limits is not None:
@@ -331,7 +358,8 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         Frontier capacity of a samples lookup.
     lookup : {"bounded", "best-first"}
         How the exported code searches the samples: the bounded scan
-        (``lookup_bounded.inc``, where the design's grid allows it) or the best-first
+        (``lookup_bounded.inc`` over a product grid, ``lookup_tree.inc`` over a
+        space-filling joint design: :func:`search_tables`) or the best-first
         enumeration; same neighbours.
 
     Returns
@@ -346,14 +374,12 @@ def export_tables(t: LawTables, folder: Path, *, meta: dict | None = None, heap:
         raise ValueError(f"unknown export lookup {lookup!r}")
     if t.n != 6 and t.model is None:
         raise ValueError(f"n = {t.n}: the flight code needs the airframe's model tables")
-    bt = None
-    if lookup == "bounded" and t.lookup is not None and not t.lookup.over_centroids and t.lookup.bounded_supported:
-        from .bounded import bounded_tables
-
-        bt = bounded_tables(t.lookup)
+    bt = search_tables(t.lookup) if lookup == "bounded" else None
+    if isinstance(bt, TreeTables):  # the joint points in leaf order (the best-first lookup answers the same)
+        t = dataclasses.replace(t, lookup=bt.lookup)
     meta = dict(meta or {})
     if t.lookup is not None and not t.lookup.over_centroids:
-        meta["samples_search"] = "bounded" if bt is not None else "best-first"
+        meta["samples_search"] = {"BoundedTables": "bounded", "TreeTables": "tree"}.get(type(bt).__name__, "best-first")
     caps = _capacities(t, heap, bt)
     sizes = table_sizes(t, bt)
     files = {

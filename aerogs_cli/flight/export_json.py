@@ -77,7 +77,14 @@ def law_json(t: LawTables, caps: dict, meta: dict, sizes: list, bt=None, *, sche
             "key_column": lst(lk.key_column), "strides": lst(lk.group_stride), "labels": lst(lk.labels),
             "label_bits": lk.label_bits, "labels_packed_note": "the C tables pack each label in label_bits bits (little-endian; all ones: none)",
         }  # fmt: skip
-    if bt is not None:
+    if bt is not None and hasattr(bt, "box"):
+        doc["tree_lookup"] = {
+            "node": lst(bt.node), "box": lst(bt.box), "slice_factor": bt.slice_factor, "slice_labels": lst(bt.slice_labels),
+            "note": "docs/flight-code-target.md: factor 0 (the joint points) in leaf order; node i = (first, count): a leaf's "
+                    "points, or count 0 and the children first, first + 1; box[i] = the smallest, then the largest value of "
+                    "each joint column over its points; slice_labels[p * slices + s] is the label of point p in slice s",
+        }  # fmt: skip
+    elif bt is not None:
         doc["bounded_lookup"] = {
             "n_joint_factors": bt.n_joint_factors, "slice_factor": bt.slice_factor,
             "slice_radius2": lst(bt.radius2), "key_box_low": lst(bt.key_box_low), "key_box_high": lst(bt.key_box_high),

@@ -19,6 +19,7 @@ __all__ = ["CDesign", "CompiledLaw", "CFlightController"]
 
 _LOOKUP_CODE = {"centroids": 0, "samples": 1}  # what the C code searches (LookupTables.searches)
 _BOUNDED = 2
+_TREE = 3
 
 
 class CDesign:
@@ -32,9 +33,10 @@ class CDesign:
     runtime : Runtime, optional
         Default: the double-precision runtime of the tables' size n.
     bounded : bool
-        Search the samples with the bounded lookup (``lookup_bounded.inc``, what the
-        export flies) instead of the best-first one (the simulator's engine); same
-        neighbours and distances.
+        Search the samples as the export does (:func:`~aerogs_cli.flight.export.search_tables`:
+        the bounded lookup ``lookup_bounded.inc`` over a product grid, the k-d tree lookup
+        ``lookup_tree.inc`` over a space-filling joint design) instead of the
+        best-first one (the simulator's engine); same neighbours and distances.
 
     Raises
     ------
@@ -84,12 +86,20 @@ class CDesign:
             s.key_source = arr(lk.key_source, "int")
             s.key_low, s.key_span, s.key_weight = (arr(x, "real") for x in (lk.key_low, lk.key_span, lk.key_weight))
             s.lookup = _LOOKUP_CODE[lk.searches]
+            bt = None
             if bounded:
-                if not lk.bounded_supported:
-                    raise ValueError(f"the bounded lookup does not cover this {lk.mode!r} lookup")
-                from .bounded import bounded_tables
+                from .export import search_tables
 
-                bt = bounded_tables(lk)
+                bt = search_tables(lk)
+                if bt is None:
+                    raise ValueError(f"neither the bounded nor the tree lookup covers this {lk.mode!r} lookup")
+            if bt is not None and hasattr(bt, "box"):  # a space-filling joint design: lookup_tree.inc
+                lk = bt.lookup  # the joint points in leaf order
+                s.lookup = _TREE
+                s.n_slices, s.slice_labels = bt.n_slices, arr(bt.slice_labels, "short")
+                s.n_tree_nodes, s.tree_node, s.tree_box = bt.n_nodes, arr(bt.node, "int"), arr(bt.box, "real")
+                self.bounded_tables = bt
+            elif bt is not None:
                 s.lookup = _BOUNDED
                 s.n_joint_factors = bt.n_joint_factors
                 s.slice_radius2 = arr(bt.radius2, "real")

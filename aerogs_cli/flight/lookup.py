@@ -34,8 +34,19 @@ __all__ = ["LookupTables", "lookup_tables", "pack_labels", "FACTOR_OF_SOURCE", "
 #: Sources of the key: 12 schedule variables, the payload's central inertia (12-14), the
 #: square roots of the payload mass and of those inertias (15-18).
 N_SOURCES = 19
-#: Product-grid factor of each key source: eps1, eps2, velocities, payload.
+#: Product-grid factor of each key source of the paper (n = 6): eps1, eps2, velocities, payload.
 FACTOR_OF_SOURCE = (0, 1, 2, 2, 2, 2, 2, 2) + (3,) * 11
+
+
+def factor_of_source(source: int, width: int, *, joint_block: bool = False) -> int:
+    """Product-grid factor of a key source of a ``width = 2 n`` schedule: each joint its
+    own factor (``joint_block``: the joints one factor), then the velocities, then the
+    payload (its variables, central inertias and square roots)."""
+    m = width // 2 - 4
+    if source < m:
+        return 0 if joint_block else source
+    first = 1 if joint_block else m
+    return first if source < width - 4 else first + 1
 #: Most clusters a C table indexes (labels are 16-bit at most, the all-ones value meaning none).
 MAX_CLUSTERS = 32767
 
@@ -154,8 +165,8 @@ def _key_transform(lookup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     """
     low, high, w = (np.asarray(x, float) for x in (lookup.low, lookup.high, lookup.w))
     span = np.where(high - low > 0, high - low, 1.0)
-    sources = lookup.kind.c_sources
-    keep = np.array([j for j in range(12) if w[j] > 0 and sources[j] is not None], dtype=np.int64)
+    sources = lookup.kind.sources(len(w))
+    keep = np.array([j for j in range(len(w)) if w[j] > 0 and sources[j] is not None], dtype=np.int64)
     source = np.array([sources[j] for j in keep], dtype=np.int32)
     return keep, source, low[keep], span[keep], w[keep]
 
@@ -197,8 +208,27 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
         raise InputError("the samples lookup needs the training schedule and labels")
     z = lookup.normalise(np.asarray(samples_schedule, float))[:, slots]
     lab = np.asarray(labels, dtype=np.int64)
-    factor = np.array([FACTOR_OF_SOURCE[s] for s in source])
-    groups = [g for g in range(max(FACTOR_OF_SOURCE) + 1) if np.any(factor == g)]
+    width = len(np.asarray(lookup.w))
+    try:
+        return _sample_tables(lookup, z, lab, [factor_of_source(s, width) for s in source], common)
+    except _NotAProduct as exc:
+        if np.sum(source < width // 2 - 4) < 2:  # one joint in the key at most: no other product to try
+            raise InputError(str(exc)) from None
+        try:  # a space-filling joint design: the joints as one factor (the tree lookup)
+            return _sample_tables(lookup, z, lab, [factor_of_source(s, width, joint_block=True) for s in source], common)
+        except _NotAProduct as exc2:
+            raise InputError(str(exc2)) from None
+
+
+class _NotAProduct(Exception):
+    pass
+
+
+def _sample_tables(lookup, z, lab, factor_of_dim, common) -> LookupTables:
+    """The product-grid tables of the keys ``z`` with the factor of each key dimension."""
+    d, K = z.shape[1], common["n_clusters"]
+    factor = np.asarray(factor_of_dim)
+    groups = sorted(set(factor.tolist()))
     key_group = np.empty(d, np.int32)
     key_column = np.empty(d, np.int32)
     values, inverse = [], []
@@ -215,8 +245,8 @@ def lookup_tables(lookup, *, samples_schedule=None, labels=None) -> LookupTables
     total = int(np.prod(sizes))
     n = len(z)
     if total > MAX_FILL * n:
-        raise InputError(f"the training samples are not a product grid ({n} samples, product of factors "
-                         f"{' x '.join(map(str, sizes))} = {total}); the C samples lookup needs one")  # fmt: skip
+        raise _NotAProduct(f"the training samples are not a product grid ({n} samples, product of factors "
+                           f"{' x '.join(map(str, sizes))} = {total}); the C samples lookup needs one")  # fmt: skip
     flat = np.zeros(n, dtype=np.int64)
     for inv, size in zip(inverse, sizes):
         flat = flat * size + inv

@@ -176,10 +176,11 @@ def flight_states(cfg, simulation, every: int = 1) -> np.ndarray:
     The measured state as logged (q, qd), the reference (qdd_des from the scenario) and
     the declared payload.
     """
+    from ..airframe import airframe
     from ..simulation import reference
 
     t = np.asarray(simulation["t"], float)
-    qdd = reference(cfg.scenario, t)[2]
+    qdd = reference(cfg.scenario, t, tuple(airframe(cfg).names[4:]))[2]  # the airframe's arm joints
     cols = [simulation["q"], simulation["qd"], simulation["q_des"], simulation["qd_des"], qdd,
             simulation["payload_declared"]]  # fmt: skip
     x = np.column_stack([np.asarray(c, float) for c in cols])

@@ -69,6 +69,35 @@ class LookupKind:
         """Whether the lookup needs the training schedule and labels."""
         return self.searches == "samples"
 
+    def sources(self, width: int) -> tuple:
+        """:attr:`c_sources` for a schedule of ``width = 2 n`` variables.
+
+        :attr:`c_sources` is written for the paper's layout (n = 6: two joints, six
+        velocities, the payload; sources 12-14 the central inertias, 15-18 their square
+        roots and the mass's).  At any n, every joint slot takes the rule of the paper's
+        joint slots and every velocity slot that of its velocity slots (their own schedule
+        variable, or None), the payload slots theirs; sources past the schedule move with
+        it (``2 n + (s - 12)``).
+        """
+        c, n = self.c_sources, width // 2
+        m = n - 4
+        if width == 12:
+            return tuple(c)
+
+        def moved(slot, paper_slot):
+            s = c[paper_slot]
+            if s is None:
+                return None
+            if paper_slot < 8:  # a joint or velocity slot reads its own variable, or nothing
+                if s != paper_slot:
+                    raise ValueError(f"lookup {self.name!r}: slot {paper_slot} reads source {s}; only its own "
+                                     "variable or none has a meaning at another n")  # fmt: skip
+                return slot
+            return width - 4 + (s - 8) if s < 12 else width + (s - 12)
+
+        out = [moved(j, 0 if j < m else 2) for j in range(width - 4)]
+        return tuple(out + [moved(width - 4 + i, 8 + i) for i in range(4)])
+
     def key(self, schedule: np.ndarray) -> np.ndarray:
         """Raw schedule vectors (n, 12) -> raw key (n, 12); the identity by default."""
         return np.atleast_2d(np.asarray(schedule, float))

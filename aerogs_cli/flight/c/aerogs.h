@@ -58,6 +58,7 @@ typedef double aerogs_real;
 #define AEROGS_LOOKUP_CENTROIDS 0
 #define AEROGS_LOOKUP_SAMPLES 1
 #define AEROGS_LOOKUP_BOUNDED 2 /* the samples, scanned with a bounded worst case */
+#define AEROGS_LOOKUP_TREE 3    /* the samples of a space-filling joint design, by a k-d tree (lookup_tree.inc) */
 
 #define AEROGS_LAW_SCHEDULED 0        /* the blend of the k nearest clusters' laws */
 #define AEROGS_LAW_COMPUTED_TORQUE 1  /* exact M(q) (qdd_des + kd e_dot + kp e) + N(q, qd);
@@ -130,6 +131,11 @@ typedef struct {
     const aerogs_real *joint_torque_limits; /* [n-4] per arm joint, N m; NULL: joint_torque_max */
     const aerogs_real *blend_cap;   /* [K] or NULL: the largest weight the other clusters may
                                        carry when cluster c is the nearest (certified) */
+    /* k-d tree lookup (lookup_tree.inc; with n_slices and slice_labels, point-major) */
+    int n_tree_nodes;               /* nodes of the tree over the joint points (factor 0, leaf order) */
+    const int *tree_node;           /* [n_tree_nodes][2] (first, count): a leaf's points, or count 0
+                                       and the children first, first + 1 */
+    const aerogs_real *tree_box;    /* [n_tree_nodes][2][group_dims[0]] the node's smallest, largest values */
 #ifdef AEROGS_WITH_RBD
     /* the airframe's model tables (aerogs_rbd.h): with them, gravity online comes from
      * aerogs_gravity over the tables (and the runtime's plant from aerogs_aba); NULL: the

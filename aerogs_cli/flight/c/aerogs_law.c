@@ -430,6 +430,7 @@ static int ag_lookup_samples(const aerogs_design *d, aerogs_state *st, const aer
 }
 
 #include "lookup_bounded.inc"
+#include "lookup_tree.inc"
 
 void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_real schedule[AEROGS_SCHEDULE],
                    int cluster[], aerogs_real distance[], aerogs_real weight[])
@@ -444,6 +445,8 @@ void aerogs_lookup(const aerogs_design *d, aerogs_state *state, const aerogs_rea
         state->visited = d->n_clusters;
     } else if (d->lookup == AEROGS_LOOKUP_BOUNDED) {
         n = ag_lookup_bounded(d, state, key, cluster, dist2);
+    } else if (d->lookup == AEROGS_LOOKUP_TREE) {
+        n = ag_lookup_tree(d, state, key, cluster, dist2);
     } else {
         n = ag_lookup_samples(d, state, key, cluster, dist2);
     }
