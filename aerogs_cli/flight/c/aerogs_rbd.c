@@ -9,6 +9,13 @@
 
 #define RB_NV AEROGS_NV_MAX
 
+/* a small helper inlined into its callers (a call costs more than its few products) */
+#if defined(__GNUC__)
+#define AG_RB_INLINE inline __attribute__((always_inline))
+#else
+#define AG_RB_INLINE inline
+#endif
+
 static void rb_cross(const aerogs_real a[3], const aerogs_real b[3], aerogs_real c[3])
 {
     c[0] = a[1] * b[2] - a[2] * b[1];
@@ -77,11 +84,13 @@ static void rb_skew(const aerogs_real t[3], aerogs_real S[9])
 #define RB_R_IDENTITY 1 /* shape bits of a joint transform: R is exactly 1 */
 #define RB_T_ZERO 2     /* t is exactly 0 */
 #define RB_AXIS 4       /* with (shape >> 3) = k: R is a rotation about e_k */
+#define RB_NEXT(k) ((k) == 2 ? 0 : (k) + 1) /* (k + 1) mod 3, without a division */
+#define RB_PREV(k) ((k) == 0 ? 2 : (k) - 1) /* (k + 2) mod 3 */
 
 /* B = R A R^T for R a rotation about e_k (R[k][k] = 1, zeros elsewhere in row and column k) */
 static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
 {
-    const int i = (k + 1) % 3, j = (k + 2) % 3;
+    const int i = RB_NEXT(k), j = RB_PREV(k);
     const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
     aerogs_real T[9];
     int c;
@@ -94,27 +103,6 @@ static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], 
         B[3 * c + k] = T[3 * c + k];
         B[3 * c + i] = T[3 * c + i] * ii + T[3 * c + j] * ij;
         B[3 * c + j] = T[3 * c + i] * ji + T[3 * c + j] * jj;
-    }
-}
-
-/* C = A R for a joint transform R of the given shape (about e_k: two columns change) */
-static void rb_mul_shape(const aerogs_real A[9], int shape, const aerogs_real R[9], aerogs_real C[9])
-{
-    int r;
-    if (shape & RB_R_IDENTITY) {
-        for (r = 0; r < 9; ++r) {
-            C[r] = A[r];
-        }
-    } else if (shape & RB_AXIS) {
-        const int k = shape >> 3, i = (k + 1) % 3, j = (k + 2) % 3;
-        const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
-        for (r = 0; r < 3; ++r) {
-            C[3 * r + k] = A[3 * r + k];
-            C[3 * r + i] = A[3 * r + i] * ii + A[3 * r + j] * ji;
-            C[3 * r + j] = A[3 * r + i] * ij + A[3 * r + j] * jj;
-        }
-    } else {
-        rb_mul3(A, R, C);
     }
 }
 
@@ -133,18 +121,19 @@ static void rb_conj(int shape, const aerogs_real R[9], const aerogs_real A[9], a
     }
 }
 
-/* the transform of joint i at coordinate x: placement times joint motion; returns its
- * shape bits (RB_R_IDENTITY, RB_T_ZERO) so that the algorithms skip what is trivial */
-static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerogs_real R[9], aerogs_real t[3])
+/* the transform of joint i at coordinate x, whose sine and cosine (a revolute joint's; unused
+ * for a prismatic one) are sx and cx: placement times joint motion; returns its shape bits
+ * (RB_R_IDENTITY, RB_T_ZERO) so that the algorithms skip what is trivial */
+static int rb_joint_build(const aerogs_model *m, int i, aerogs_real x, aerogs_real sx, aerogs_real cx, aerogs_real R[9],
+                          aerogs_real t[3])
 {
     const aerogs_real *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i, *a = m->axis + 3 * i;
     const int identity = m->flags[i] & AEROGS_PLACEMENT_IDENTITY;
     int k;
     if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
         /* Rodrigues: Rj = I + s [a]x + (1 - c) [a]x^2 */
-        const aerogs_real s = AG_SIN(x), c = AG_COS(x), v = AG_LIT(1.0) - c;
-        aerogs_real Rj[9];
-        aerogs_real *out = identity ? R : Rj;
+        const aerogs_real s = sx, c = cx, v = AG_LIT(1.0) - c;
+        aerogs_real *out = R;
         out[0] = c + v * a[0] * a[0];
         out[1] = v * a[0] * a[1] - s * a[2];
         out[2] = v * a[0] * a[2] + s * a[1];
@@ -154,8 +143,13 @@ static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerog
         out[6] = v * a[0] * a[2] - s * a[1];
         out[7] = v * a[1] * a[2] + s * a[0];
         out[8] = c + v * a[2] * a[2];
-        if (!identity) {
-            rb_mul3(Rm, Rj, R);
+        if (!identity) { /* R = Rm Rj in place, a column at a time (rb_mul3's sums) */
+            for (k = 0; k < 3; ++k) {
+                const aerogs_real b0 = R[k], b1 = R[3 + k], b2 = R[6 + k];
+                R[k] = Rm[0] * b0 + Rm[1] * b1 + Rm[2] * b2;
+                R[3 + k] = Rm[3] * b0 + Rm[4] * b1 + Rm[5] * b2;
+                R[6 + k] = Rm[6] * b0 + Rm[7] * b1 + Rm[8] * b2;
+            }
         }
         for (k = 0; k < 3; ++k) {
             t[k] = tm[k];
@@ -185,6 +179,15 @@ static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerog
         }
         return identity ? RB_R_IDENTITY : 0;
     }
+}
+
+/* the transform of joint i at coordinate x (rb_joint_build with its sine and cosine) */
+static int rb_joint_transform(const aerogs_model *m, int i, aerogs_real x, aerogs_real R[9], aerogs_real t[3])
+{
+    if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+        return rb_joint_build(m, i, x, AG_SIN(x), AG_COS(x), R, t);
+    }
+    return rb_joint_build(m, i, x, AG_LIT(0.0), AG_LIT(0.0), R, t);
 }
 
 /* I_O += m_p (|p|^2 1 - p p^T) for a point mass m_p at p */
@@ -218,14 +221,18 @@ static void rb_body(const aerogs_model *m, const aerogs_real payload[4], int i, 
     }
     if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
         const aerogs_real mp = payload[0], a = payload[1], b = payload[2], cc = payload[3];
-        const aerogs_real *p = m->payload_translation;
-        aerogs_real D[9] = {0}, Ip[9];
+        const aerogs_real *p = m->payload_translation, *Rp = m->payload_rotation;
+        aerogs_real D[3];
+        int r, c2;
         D[0] = mp * (b * b + cc * cc) / AG_LIT(12.0);
-        D[4] = mp * (a * a + cc * cc) / AG_LIT(12.0);
-        D[8] = mp * (a * a + b * b) / AG_LIT(12.0);
-        rb_conj3(m->payload_rotation, D, Ip);
-        for (k = 0; k < 9; ++k) {
-            I[k] += Ip[k];
+        D[1] = mp * (a * a + cc * cc) / AG_LIT(12.0);
+        D[2] = mp * (a * a + b * b) / AG_LIT(12.0);
+        /* I += Rp diag(D) Rp^T, the products of rb_conj3 without its zero terms */
+        for (r = 0; r < 3; ++r) {
+            const aerogs_real t0 = Rp[3 * r] * D[0], t1 = Rp[3 * r + 1] * D[1], t2 = Rp[3 * r + 2] * D[2];
+            for (c2 = 0; c2 < 3; ++c2) {
+                I[3 * r + c2] += t0 * Rp[3 * c2] + t1 * Rp[3 * c2 + 1] + t2 * Rp[3 * c2 + 2];
+            }
         }
         rb_parallel_axis(mp, p, I);
         *mass += mp;
@@ -325,10 +332,39 @@ static void rb_add_joint(const aerogs_model *m, int i, aerogs_real x, aerogs_rea
     }
 }
 
+/* joint i's translation t at coordinate x, as rb_joint_build makes it (the placement's, plus
+ * the motion along the axis for a prismatic joint) */
+static void rb_joint_t(const aerogs_model *m, int i, aerogs_real x, aerogs_real t[3])
+{
+    const aerogs_real *tm = m->translation + 3 * i, *a = m->axis + 3 * i;
+    int k;
+    if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k];
+        }
+    } else if (m->flags[i] & AEROGS_PLACEMENT_IDENTITY) {
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k] + a[k] * x;
+        }
+    } else {
+        aerogs_real d[3], Rd[3];
+        for (k = 0; k < 3; ++k) {
+            d[k] = a[k] * x;
+        }
+        rb_rot(m->rotation + 9 * i, d, Rd);
+        for (k = 0; k < 3; ++k) {
+            t[k] = tm[k] + Rd[k];
+        }
+    }
+}
+
+/* Working memory: per joint its rotation (the translation is remade from the tables where it
+ * is used, rb_joint_t) and three spatial vectors, v, a and f (a tree's children read their
+ * parent's v and a). */
 int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[],
                 const aerogs_real qd[], const aerogs_real qdd[], aerogs_real tau[])
 {
-    aerogs_real R[RB_NV][9], t[RB_NV][3], v[RB_NV][6], a[RB_NV][6], f[RB_NV][6];
+    aerogs_real R[RB_NV][9], v[RB_NV][6], a[RB_NV][6], f[RB_NV][6];
     const int n = m->n;
     int i, k;
     if (n > RB_NV) {
@@ -337,8 +373,8 @@ int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerog
     for (i = 0; i < n; ++i) {
         const int p = m->parent[i], c = m->q_index[i];
         const aerogs_real rate = qd ? qd[c] : AG_LIT(0.0);
-        aerogs_real vp[6] = {0}, ap[6], mass, h[3], I[9], Iv[6];
-        rb_joint_transform(m, i, q[c], R[i], t[i]);
+        aerogs_real t[3], vp[6] = {0}, ap[6], mass, h[3], I[9], Iv[6];
+        rb_joint_transform(m, i, q[c], R[i], t);
         if (p < 0) {
             for (k = 0; k < 3; ++k) {
                 ap[k] = -m->gravity[k];
@@ -351,10 +387,10 @@ int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerog
             }
         }
         if (qd) {
-            rb_motion_in(R[i], t[i], vp, v[i]);
+            rb_motion_in(R[i], t, vp, v[i]);
             rb_add_joint(m, i, rate, v[i]);
         }
-        rb_motion_in(R[i], t[i], ap, a[i]);
+        rb_motion_in(R[i], t, ap, a[i]);
         if (qdd) {
             rb_add_joint(m, i, qdd[c], a[i]);
         }
@@ -373,9 +409,12 @@ int aerogs_rnea(const aerogs_model *m, const aerogs_real payload[4], const aerog
         }
     }
     for (i = n - 1; i >= 0; --i) {
-        tau[m->q_index[i]] = rb_project(m, i, f[i]);
+        const int c = m->q_index[i];
+        tau[c] = rb_project(m, i, f[i]);
         if (m->parent[i] >= 0) {
-            rb_force_out(R[i], t[i], f[i], f[m->parent[i]]);
+            aerogs_real t[3];
+            rb_joint_t(m, i, q[c], t);
+            rb_force_out(R[i], t, f[i], f[m->parent[i]]);
         }
     }
     return 0;
@@ -387,83 +426,150 @@ int aerogs_bias(const aerogs_model *m, const aerogs_real payload[4], const aerog
     return aerogs_rnea(m, payload, q, qd, 0, N);
 }
 
-/* G by the gradient of the potential energy, O(n): a forward pass places every joint frame
- * in the world (rotation Rw, origin pw), a backward pass sums each subtree's mass m_s and
- * first moment h_s (world frame); then G_i = -a_i . ((h_s - m_s pw_i) x g) for a revolute
- * joint of world axis a_i and G_i = -m_s (a_i . g) for a prismatic one.  The same G as
- * aerogs_rnea(q, 0, 0) (to rounding) at a fraction of its cost. */
+/* k if the unit axis a is +-e_k exactly, else -1 (the tables' RB_AXIS flag says so only
+ * under an identity placement) */
+static int rb_unit_axis(const aerogs_real a[3])
+{
+    const aerogs_real z = AG_LIT(0.0), one = AG_LIT(1.0);
+    if (a[0] == z && a[1] == z) {
+        return a[2] == one || a[2] == -one ? 2 : -1;
+    }
+    if (a[2] == z) {
+        if (a[0] == z) {
+            return a[1] == one || a[1] == -one ? 1 : -1;
+        }
+        if (a[1] == z) {
+            return a[0] == one || a[0] == -one ? 0 : -1;
+        }
+    }
+    return -1;
+}
+
+/* y = Rj x for a revolute joint's motion about its axis a (angle with cosine c, sine s, or
+ * -s for Rj^T): about +-e_k (k >= 0) four products (Rj_ii = Rj_jj = c, Rj_ji = -Rj_ij =
+ * s a_k for i = k + 1, j = k + 2 mod 3), else Rodrigues, c x + s (a x x) + (1 - c)(a . x) a */
+static AG_RB_INLINE void rb_axis_rotate(int k, const aerogs_real a[3], aerogs_real c, aerogs_real s, const aerogs_real x[3],
+                           aerogs_real y[3])
+{
+    if (k >= 0) {
+        const int i = RB_NEXT(k), j = RB_PREV(k);
+        const aerogs_real sa = a[k] * s;
+        y[k] = x[k];
+        y[i] = c * x[i] - sa * x[j];
+        y[j] = sa * x[i] + c * x[j];
+    } else {
+        aerogs_real ax[3];
+        const aerogs_real va = (AG_LIT(1.0) - c) * rb_dot(a, x);
+        rb_cross(a, x, ax);
+        y[0] = c * x[0] + s * ax[0] + va * a[0];
+        y[1] = c * x[1] + s * ax[1] + va * a[1];
+        y[2] = c * x[2] + s * ax[2] + va * a[2];
+    }
+}
+
+/* G by the gradient of the potential energy, O(n), every vector in the joint's own frame:
+ * a forward pass carries gravity down the tree (g_i = X_i^T g_parent), a backward pass sums
+ * each subtree's mass m_s and first moment h_s about the joint origin (h_parent += R_i h_s +
+ * m_s t_i); then G_i = -a_i . (h_s x g_i) for a revolute joint of axis a_i and
+ * G_i = -m_s (a_i . g_i) for a prismatic one.  No spatial vectors, no world placements, no
+ * rotation matrix formed: R_i = placement rotation times the joint's motion, applied to a
+ * vector one factor after the other.  The same G as aerogs_rnea(q, 0, 0) (to rounding) at a
+ * fraction of its cost. */
 int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
 {
-    aerogs_real Rw[RB_NV][9], pw[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
-    const aerogs_real *g = m->gravity;
+    aerogs_real cs[RB_NV][2], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
+    int ax[RB_NV];
     const int n = m->n;
-    int i, k;
+    int i;
     if (n > RB_NV) {
         return -1;
     }
+    /* (the three-vector loops written out: a loop of three costs more than its body here) */
     for (i = 0; i < n; ++i) {
-        const int p = m->parent[i];
-        aerogs_real R[9], t[3];
-        const int shape = rb_joint_transform(m, i, q[m->q_index[i]], R, t);
-        if (p < 0) {
-            for (k = 0; k < 9; ++k) {
-                Rw[i][k] = R[k];
-            }
-            for (k = 0; k < 3; ++k) {
-                pw[i][k] = t[k];
-            }
+        const int p = m->parent[i], identity = m->flags[i] & AEROGS_PLACEMENT_IDENTITY;
+        const aerogs_real x = q[m->q_index[i]], mi = m->mass[i], *c = m->com + 3 * i;
+        const aerogs_real *a = m->axis + 3 * i, *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i;
+        const aerogs_real *gp = p < 0 ? m->gravity : gl[p];
+        aerogs_real u[3], *g = gl[i], *ti = t[i], *h = hs[i];
+        if (identity) {
+            u[0] = gp[0];
+            u[1] = gp[1];
+            u[2] = gp[2];
         } else {
-            aerogs_real Rt[3];
-            rb_mul_shape(Rw[p], shape, R, Rw[i]);
-            if (shape & RB_T_ZERO) {
-                for (k = 0; k < 3; ++k) {
-                    pw[i][k] = pw[p][k];
-                }
+            rb_rot_t(Rm, gp, u);
+        }
+        if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
+            cs[i][0] = AG_COS(x);
+            cs[i][1] = AG_SIN(x);
+            ax[i] = rb_unit_axis(a);
+            rb_axis_rotate(ax[i], a, cs[i][0], -cs[i][1], u, g);
+            ti[0] = tm[0];
+            ti[1] = tm[1];
+            ti[2] = tm[2];
+        } else {
+            aerogs_real d[3];
+            g[0] = u[0];
+            g[1] = u[1];
+            g[2] = u[2];
+            d[0] = a[0] * x;
+            d[1] = a[1] * x;
+            d[2] = a[2] * x;
+            if (identity) {
+                ti[0] = tm[0] + d[0];
+                ti[1] = tm[1] + d[1];
+                ti[2] = tm[2] + d[2];
             } else {
-                rb_rot(Rw[p], t, Rt);
-                for (k = 0; k < 3; ++k) {
-                    pw[i][k] = pw[p][k] + Rt[k];
-                }
+                aerogs_real Rd[3];
+                rb_rot(Rm, d, Rd);
+                ti[0] = tm[0] + Rd[0];
+                ti[1] = tm[1] + Rd[1];
+                ti[2] = tm[2] + Rd[2];
             }
         }
-        { /* the body's mass and first moment, world frame (payload included) */
-            const aerogs_real mi = m->mass[i], *c = m->com + 3 * i;
-            aerogs_real h[3], hw[3];
-            ms[i] = mi;
-            for (k = 0; k < 3; ++k) {
-                h[k] = mi * c[k];
-            }
-            if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
-                ms[i] += payload[0];
-                for (k = 0; k < 3; ++k) {
-                    h[k] += payload[0] * m->payload_translation[k];
-                }
-            }
-            rb_rot(Rw[i], h, hw);
-            for (k = 0; k < 3; ++k) {
-                hs[i][k] = hw[k] + ms[i] * pw[i][k];
-            }
+        ms[i] = mi;
+        h[0] = mi * c[0];
+        h[1] = mi * c[1];
+        h[2] = mi * c[2];
+        if (payload != 0 && i == m->payload_joint && payload[0] != AG_LIT(0.0)) {
+            const aerogs_real mp = payload[0], *pp = m->payload_translation;
+            ms[i] += mp;
+            h[0] += mp * pp[0];
+            h[1] += mp * pp[1];
+            h[2] += mp * pp[2];
         }
     }
     for (i = n - 1; i >= 0; --i) {
-        const int p = m->parent[i];
-        aerogs_real aw[3];
-        rb_rot(Rw[i], m->axis + 3 * i, aw);
-        if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
-            aerogs_real r[3], rg[3];
-            for (k = 0; k < 3; ++k) {
-                r[k] = hs[i][k] - ms[i] * pw[i][k];
-            }
-            rb_cross(r, g, rg);
-            G[m->q_index[i]] = -rb_dot(aw, rg);
+        const int p = m->parent[i], revolute = m->kind[i] == AEROGS_JOINT_REVOLUTE;
+        const aerogs_real *a = m->axis + 3 * i, *h = hs[i];
+        if (revolute) {
+            aerogs_real hg[3];
+            rb_cross(h, gl[i], hg);
+            G[m->q_index[i]] = -rb_dot(a, hg);
         } else {
-            G[m->q_index[i]] = -ms[i] * rb_dot(aw, g);
+            G[m->q_index[i]] = -ms[i] * rb_dot(a, gl[i]);
         }
         if (p >= 0) {
-            ms[p] += ms[i];
-            for (k = 0; k < 3; ++k) {
-                hs[p][k] += hs[i][k];
+            aerogs_real w[3], hr[3];
+            const aerogs_real mi = ms[i], *ti = t[i];
+            aerogs_real *hp = hs[p];
+            if (revolute) {
+                rb_axis_rotate(ax[i], a, cs[i][0], cs[i][1], h, w);
+            } else {
+                w[0] = h[0];
+                w[1] = h[1];
+                w[2] = h[2];
             }
+            if (m->flags[i] & AEROGS_PLACEMENT_IDENTITY) {
+                hr[0] = w[0];
+                hr[1] = w[1];
+                hr[2] = w[2];
+            } else {
+                rb_rot(m->rotation + 9 * i, w, hr);
+            }
+            ms[p] += mi;
+            hp[0] += hr[0] + mi * ti[0];
+            hp[1] += hr[1] + mi * ti[1];
+            hp[2] += hr[2] + mi * ti[2];
         }
     }
     return 0;
@@ -492,9 +598,11 @@ static void rb_inertia_out(const aerogs_real R[9], const aerogs_real t[3], int s
     *pm += mass;
 }
 
+/* Working memory: per joint its rotation and shape (the translation is remade from the
+ * tables where it is used, rb_joint_t) and the composite inertia. */
 int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real M[])
 {
-    aerogs_real R[RB_NV][9], t[RB_NV][3], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
+    aerogs_real R[RB_NV][9], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
     int shape[RB_NV];
     const int n = m->n;
     int i, k;
@@ -502,19 +610,21 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
         return -1;
     }
     for (i = 0; i < n; ++i) {
-        shape[i] = rb_joint_transform(m, i, q[m->q_index[i]], R[i], t[i]);
+        aerogs_real t[3];
+        shape[i] = rb_joint_transform(m, i, q[m->q_index[i]], R[i], t);
         rb_body(m, payload, i, &cm[i], ch[i], cI[i]);
     }
     for (i = n - 1; i >= 0; --i) {
         const int ci = m->q_index[i];
-        aerogs_real F[6], S[6] = {0};
+        aerogs_real F[6], S[6] = {0}, t[3];
         int j = i;
         rb_add_joint(m, i, AG_LIT(1.0), S);
         rb_inertia_mul(cm[i], ch[i], cI[i], S, F);
         M[n * ci + ci] = rb_project(m, i, F);
         while (m->parent[j] >= 0) {
             aerogs_real Fp[6] = {0};
-            rb_force_out(R[j], t[j], F, Fp);
+            rb_joint_t(m, j, q[m->q_index[j]], t);
+            rb_force_out(R[j], t, F, Fp);
             j = m->parent[j];
             for (k = 0; k < 6; ++k) {
                 F[k] = Fp[k];
@@ -523,7 +633,8 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
         }
         if (m->parent[i] >= 0) {
             const int p = m->parent[i];
-            rb_inertia_out(R[i], t[i], shape[i], cm[i], ch[i], cI[i], &cm[p], ch[p], cI[p]);
+            rb_joint_t(m, i, q[ci], t);
+            rb_inertia_out(R[i], t, shape[i], cm[i], ch[i], cI[i], &cm[p], ch[p], cI[p]);
         }
     }
     return 0;

@@ -34,9 +34,15 @@
 /* the label of flat index `flat` of the slice-group table (-1: no sample there) */
 #define ag_slice_label(d, flat) ((d)->slice_labels[flat])
 
+#if defined(__GNUC__)
+#define AG_INLINE static inline __attribute__((always_inline))
+#else
+#define AG_INLINE static inline
+#endif
+
 /* (cluster c at squared distance dd): keep the k nearest distinct clusters, each at
  * its nearest sample, sorted; ties keep the one met first */
-static void ag_vote(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real dd)
+AG_INLINE void ag_vote_in(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real dd)
 {
     int i;
     for (i = 0; i < *n && cluster[i] != c; ++i) {
@@ -55,6 +61,11 @@ static void ag_vote(int k, int *n, int cluster[], aerogs_real dist2[], int c, ae
         return;
     }
     ag_top_insert(k, n, cluster, dist2, c, dd);
+}
+
+static void ag_vote(int k, int *n, int cluster[], aerogs_real dist2[], int c, aerogs_real dd)
+{
+    ag_vote_in(k, n, cluster, dist2, c, dd);
 }
 
 /* the samples of one slice (flat label offset base, slice terms ts[0..S-1]) */
@@ -124,49 +135,113 @@ static aerogs_real ag_add_terms(aerogs_real x, const aerogs_real ts[], int S)
     return x;
 }
 
-/* ag_scan_slice for two joint factors (the same visits in the same order, tighter code:
- * the limit is recomputed after a vote only, the slice terms added without a loop when
- * there is one; 0 + t * t is t * t to the bit, a square is never -0) */
-static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
-                           const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
-                           aerogs_real dist2[])
+/* ag_scan_slice for two joint factors, nearest first: the rows (values of the first joint
+ * factor) in increasing distance from the key, alternately below and above its place, and
+ * in each row the points the same way.  The first row (point) whose lower bound reaches
+ * the limit ends the slice (the row): every other one left is farther, and the limit
+ * never grows.  The sums are ag_scan_slice's (0 + t * t is t * t to the bit, a square is
+ * never -0), the limit is recomputed after a vote only, the slice terms are added
+ * without a loop when there is one. */
+AG_INLINE void ag_scan2_body(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                             const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
+                             aerogs_real dist2[])
 {
     const aerogs_real *v0 = d->group_values + d->group_offset[0], *v1 = d->group_values + d->group_offset[1];
     const int n0 = d->group_size[0], n1 = d->group_size[1], k = d->k;
     const long s0 = d->slice_stride[0], s1 = d->slice_stride[1];
     const aerogs_real x0 = xj[0], x1 = xj[1], ts0 = ts[0];
+    const short *labels = d->slice_labels + base;
     aerogs_real lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
+    aerogs_real plo = AG_LIT(0.0), phi = AG_LIT(0.0);
     long visited = 0;
-    int dir0, dir1, i, j;
+    int ilo = pos[0] - 1, ihi = pos[0];
 #define AG_TERMS(x) (S == 1 ? (x) + ts0 : ag_add_terms((x), ts, S))
-    for (dir0 = -1; dir0 <= 1; dir0 += 2) {
-        for (i = dir0 < 0 ? pos[0] - 1 : pos[0]; i >= 0 && i < n0; i += dir0) {
-            const aerogs_real t = x0 - v0[i];
-            const aerogs_real part = t * t;
-            const long row = base + (long)i * s0;
-            if (!(AG_TERMS(part) < lim)) {
+#define AG_SQ(x) ((x) * (x))
+    if (ilo >= 0) {
+        plo = AG_SQ(x0 - v0[ilo]);
+    }
+    if (ihi < n0) {
+        phi = AG_SQ(x0 - v0[ihi]);
+    }
+    for (;;) { /* rows, nearest first */
+        const short *row;
+        aerogs_real part, qlo = AG_LIT(0.0), qhi = AG_LIT(0.0);
+        int jlo = pos[1] - 1, jhi = pos[1];
+        if (ilo >= 0 && (ihi >= n0 || plo <= phi)) {
+            part = plo;
+            row = labels + ilo * s0;
+            if (--ilo >= 0) {
+                plo = AG_SQ(x0 - v0[ilo]);
+            }
+        } else if (ihi < n0) {
+            part = phi;
+            row = labels + ihi * s0;
+            if (++ihi < n0) {
+                phi = AG_SQ(x0 - v0[ihi]);
+            }
+        } else {
+            break;
+        }
+        if (!(AG_TERMS(part) < lim)) {
+            break;
+        }
+        if (jlo >= 0) {
+            qlo = AG_SQ(x1 - v1[jlo]);
+        }
+        if (jhi < n1) {
+            qhi = AG_SQ(x1 - v1[jhi]);
+        }
+        for (;;) { /* the row's points, nearest first */
+            aerogs_real low;
+            short lab;
+            int j;
+            if (jlo >= 0 && (jhi >= n1 || qlo <= qhi)) {
+                low = AG_TERMS(part + qlo);
+                j = jlo;
+                if (!(low < lim)) {
+                    break;
+                }
+                if (--jlo >= 0) {
+                    qlo = AG_SQ(x1 - v1[jlo]);
+                }
+            } else if (jhi < n1) {
+                low = AG_TERMS(part + qhi);
+                j = jhi;
+                if (!(low < lim)) {
+                    break;
+                }
+                if (++jhi < n1) {
+                    qhi = AG_SQ(x1 - v1[jhi]);
+                }
+            } else {
                 break;
             }
-            for (dir1 = -1; dir1 <= 1; dir1 += 2) {
-                for (j = dir1 < 0 ? pos[1] - 1 : pos[1]; j >= 0 && j < n1; j += dir1) {
-                    const aerogs_real u = x1 - v1[j];
-                    const aerogs_real low = AG_TERMS(part + u * u);
-                    short lab;
-                    if (!(low < lim)) {
-                        break;
-                    }
-                    lab = ag_slice_label(d, row + (long)j * s1);
-                    ++visited;
-                    if (lab >= 0) {
-                        ag_vote(k, n, cluster, dist2, lab, low);
-                        lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
-                    }
-                }
+            lab = row[j * s1];
+            ++visited;
+            if (lab >= 0) {
+                ag_vote_in(k, n, cluster, dist2, lab, low);
+                lim = (*n == k && dist2[k - 1] < cap) ? dist2[k - 1] : cap;
             }
         }
     }
+#undef AG_SQ
 #undef AG_TERMS
     st->visited += visited;
+}
+
+/* two joint factors, any number of slice terms; and one slice term (the paper's key) */
+static void ag_scan_slice2(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                           const aerogs_real ts[], int S, long base, aerogs_real cap, int *n, int cluster[],
+                           aerogs_real dist2[])
+{
+    ag_scan2_body(d, st, xj, pos, ts, S, base, cap, n, cluster, dist2);
+}
+
+static void ag_scan_slice21(const aerogs_design *d, aerogs_state *st, const aerogs_real xj[], const int pos[],
+                            const aerogs_real ts[], long base, aerogs_real cap, int *n, int cluster[],
+                            aerogs_real dist2[])
+{
+    ag_scan2_body(d, st, xj, pos, ts, 1, base, cap, n, cluster, dist2);
 }
 
 /* the terms of every value of slice factor g (vd, in the order the best-first lookup
@@ -204,57 +279,92 @@ static void ag_slice_terms(const aerogs_design *d, const aerogs_real key[], int 
     }
 }
 
-/* the term of every slice group (gd): the smallest of its values' terms, each summed
- * as ag_slice_terms sums it (the group's samples share their labels, so its nearest
- * value stands for it), the values taken group by group (slice_members, and their
- * values in that order in slice_values); returns the index of the smallest */
-static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real gd[])
+/* the term of every slice group (gd) and the nearest group (returned): the smallest of
+ * its values' terms, each summed as ag_slice_terms sums it (a group's samples share their
+ * labels, so its nearest value stands for it).  The values are stored sorted by their
+ * first key column (slice_values, the group of each in slice_members) and walked outward
+ * from the key's place in that column; a direction stops at the first value whose
+ * first-column term alone (a lower bound of its term: a rounded sum of non-negative terms
+ * is at least each of them) reaches best + reach, best the smallest term met so far.
+ * Every value not met has a term >= best + reach, so a group whose term is below that
+ * has it exact; any other group gets best + reach, a lower bound, and *exact is 0.
+ * reach >= 1e30: every value, every term exact. */
+static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int g, aerogs_real reach,
+                           aerogs_real gd[], int *exact)
 {
-    const int dg = d->group_dims[g];
-    const aerogs_real *vals = d->group_values + d->group_offset[g];
+    const int ng = d->group_size[g], dg = d->group_dims[g], ns = d->n_slices;
+    const aerogs_real *vals = d->slice_values;
+    const int *grp = d->slice_members;
     aerogs_real kv[AEROGS_KEY_MAX];
     int col[AEROGS_KEY_MAX];
-    int i, j, c, s, nd = 0, best = 0;
+    int i, j, c, s, dir, nd = 0, best = 0, lo = 0, hi = ng;
+    aerogs_real low = AG_LIT(1e30), k0, top;
     for (j = 0; j < d->n_key; ++j) {
         if (d->key_group[j] == g) {
             kv[nd] = key[j];
             col[nd++] = d->key_column[j];
         }
     }
+    for (s = 0; s < ns; ++s) {
+        gd[s] = AG_LIT(1e30);
+    }
+    k0 = kv[0];
+    while (lo < hi) { /* the first value whose first column is not below the key's */
+        const int mid = (lo + hi) / 2;
+        if (vals[(long)mid * dg + col[0]] < k0) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
     if (nd == 4 && dg == 4 && col[0] == 0 && col[1] == 1 && col[2] == 2 && col[3] == 3) {
-        /* the payload of the dynamics key, unrolled over the values stored group by group
-         * (slice_values); 0 + t0 * t0 is t0 * t0 to the bit (a square is never -0) */
-        const aerogs_real k0 = kv[0], k1 = kv[1], k2 = kv[2], k3 = kv[3];
-        const aerogs_real *r = d->slice_values;
-        i = 0;
-        for (s = 0; s < d->n_slices; ++s) {
-            const int end = d->slice_member_start[s + 1];
-            aerogs_real low = AG_LIT(1e30);
-            for (; i < end; ++i, r += 4) {
-                const aerogs_real t0 = k0 - r[0], t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
-                const aerogs_real v = ((t0 * t0 + t1 * t1) + t2 * t2) + t3 * t3;
+        /* the payload of the dynamics key, unrolled; 0 + t0 * t0 is t0 * t0 to the bit */
+        const aerogs_real k1 = kv[1], k2 = kv[2], k3 = kv[3];
+        for (dir = -1; dir <= 1; dir += 2) {
+            for (i = dir < 0 ? lo - 1 : lo; i >= 0 && i < ng; i += dir) {
+                const aerogs_real *r = vals + 4 * (long)i;
+                const aerogs_real t0 = k0 - r[0];
+                const aerogs_real q0 = t0 * t0;
+                aerogs_real v;
+                if (!(q0 < low + reach)) {
+                    break;
+                }
+                {
+                    const aerogs_real t1 = k1 - r[1], t2 = k2 - r[2], t3 = k3 - r[3];
+                    v = ((q0 + t1 * t1) + t2 * t2) + t3 * t3;
+                }
+                s = grp[i];
+                gd[s] = v < gd[s] ? v : gd[s];
                 low = v < low ? v : low;
             }
-            gd[s] = low;
-            best = low < gd[best] ? s : best;
         }
-        return best;
-    }
-    for (s = 0; s < d->n_slices; ++s) {
-        aerogs_real low = AG_LIT(1e30);
-        for (i = d->slice_member_start[s]; i < d->slice_member_start[s + 1]; ++i) {
-            const aerogs_real *r = vals + (long)d->slice_members[i] * dg;
-            aerogs_real acc = AG_LIT(0.0);
-            for (c = 0; c < nd; ++c) {
-                const aerogs_real t = kv[c] - r[col[c]];
-                acc += t * t;
+    } else {
+        for (dir = -1; dir <= 1; dir += 2) {
+            for (i = dir < 0 ? lo - 1 : lo; i >= 0 && i < ng; i += dir) {
+                const aerogs_real *r = vals + (long)i * dg;
+                const aerogs_real t0 = k0 - r[col[0]];
+                aerogs_real v = AG_LIT(0.0);
+                if (!(t0 * t0 < low + reach)) {
+                    break;
+                }
+                for (c = 0; c < nd; ++c) {
+                    const aerogs_real t = kv[c] - r[col[c]];
+                    v += t * t;
+                }
+                s = grp[i];
+                gd[s] = v < gd[s] ? v : gd[s];
+                low = v < low ? v : low;
             }
-            low = acc < low ? acc : low;
         }
-        gd[s] = low;
-        if (low < gd[best]) {
-            best = s;
+    }
+    top = low + reach;
+    *exact = 1;
+    for (s = 0; s < ns; ++s) {
+        if (!(gd[s] < top)) { /* not every value of the group met: a lower bound */
+            gd[s] = top;
+            *exact = 0;
         }
+        best = gd[s] < gd[best] ? s : best;
     }
     return best;
 }
@@ -263,7 +373,10 @@ static int ag_slice_groups(const aerogs_design *d, const aerogs_real key[], int 
 /* joints this far outside the grid's box (weighted key units) still use the short list */
 #define AG_OUT_MARGIN AG_LIT(0.05)
 
-#define AG_SCAN(d, ...) ((d)->n_joint_factors == 2 ? ag_scan_slice2(d, __VA_ARGS__) : ag_scan_slice(d, __VA_ARGS__))
+#define AG_SCAN(d, st, xj, pos, ts, S, ...)                                                                     \
+    ((d)->n_joint_factors == 2 ? ((S) == 1 ? ag_scan_slice21(d, st, xj, pos, ts, __VA_ARGS__)                   \
+                                           : ag_scan_slice2(d, st, xj, pos, ts, S, __VA_ARGS__))                \
+                               : ag_scan_slice(d, st, xj, pos, ts, S, __VA_ARGS__))
 
 static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aerogs_real key[], int cluster[],
                              aerogs_real dist2[])
@@ -332,8 +445,10 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
             }
             st->group_cached[g] = 1;
             if (!same) {
-                if (ng > 1) { /* the slice factor: its groups' terms after every factor's values */
-                    st->merge_lo[g] = ag_slice_groups(d, key, g, st->value_dist + n_values);
+                if (ng > 1) { /* the slice factor: its groups' terms after every factor's values,
+                               * exact where the list may need them */
+                    st->merge_lo[g] = ag_slice_groups(d, key, g, d->slice_reach2, st->value_dist + n_values,
+                                                      &st->heap_n[g]);
                 } else {
                     ag_slice_terms(d, key, g, st->value_dist + voff);
                 }
@@ -367,46 +482,41 @@ static int ag_lookup_bounded(const aerogs_design *d, aerogs_state *st, const aer
     {
         const aerogs_real *sd = st->value_dist + st->merge_hi[many];
         const int best = st->merge_lo[many], ns = d->n_slices;
-        int pay_inside = 1, full, m;
-        for (j = 0; j < d->n_key; ++j) {
-            if (d->key_group[j] == many) {
-                pay_inside = pay_inside && key[j] >= d->key_box_low[j] && key[j] <= d->key_box_high[j];
-            }
-        }
-        /* inside the box the k-th distance is below cap = the nearest slice's term plus
-         * its radius, and only the slices whose term is below cap can hold a nearer
-         * sample: listed once per slice key (they do not depend on the joints) */
+        int full = 0, m;
+        /* with the joints inside the box the k-th distance is below cap = the nearest
+         * slice's term plus its radius (whatever the payload: the radius is over the joint
+         * box), and only the slices whose term is below cap can hold a nearer sample:
+         * listed once per slice key (they do not depend on the joints) */
         cap = sd[best] + d->slice_radius2[best];
         if (changed) { /* listed for joints up to AG_OUT_MARGIN outside the box */
             const aerogs_real r = AG_SQRT(d->slice_radius2[best]) + AG_OUT_MARGIN;
             const aerogs_real cap_list = sd[best] + r * r;
             m = 0;
-            for (i = 0; i < ns && pay_inside; ++i) {
+            for (i = 0; i < ns; ++i) {
                 if (i != best && sd[i] < cap_list) {
                     st->value_order[m++] = (unsigned short)i;
                 }
             }
             st->order_n[many] = m;
         }
-        full = !pay_inside;
-        if (!inside || !pay_inside) { /* joints outside the box: a larger cap */
-            cap = huge;
-            if (pay_inside) {
-                /* joints outside by delta: the nearest slice's k clusters within its radius
-                 * of the box point nearest the key are within delta + radius of the key */
-                aerogs_real e2 = AG_LIT(0.0);
-                for (g = 0; g < J; ++g) {
-                    const aerogs_real *vals = d->group_values + d->group_offset[g];
-                    const aerogs_real e = xj[g] < vals[0] ? vals[0] - xj[g]
-                                          : (xj[g] > vals[d->group_size[g] - 1] ? xj[g] - vals[d->group_size[g] - 1]
-                                                                                : AG_LIT(0.0));
-                    e2 += e * e;
-                }
-                cap = sd[best] + (d->slice_radius2[best] + AG_LIT(1.001) * (e2 + AG_LIT(2.0) *
-                                  AG_SQRT(e2 * d->slice_radius2[best])));
-                /* beyond the margin the list does not hold: every slice */
-                full = !(e2 < AG_OUT_MARGIN * AG_OUT_MARGIN * AG_LIT(0.99));
+        if (!inside) {
+            /* joints outside by delta: the nearest slice's k clusters within its radius of
+             * the box point nearest the key are within delta + radius of the key */
+            aerogs_real e2 = AG_LIT(0.0);
+            for (g = 0; g < J; ++g) {
+                const aerogs_real *vals = d->group_values + d->group_offset[g];
+                const aerogs_real e = xj[g] < vals[0] ? vals[0] - xj[g]
+                                      : (xj[g] > vals[d->group_size[g] - 1] ? xj[g] - vals[d->group_size[g] - 1]
+                                                                            : AG_LIT(0.0));
+                e2 += e * e;
             }
+            cap = sd[best] + (d->slice_radius2[best] + AG_LIT(1.001) * (e2 + AG_LIT(2.0) *
+                              AG_SQRT(e2 * d->slice_radius2[best])));
+            /* beyond the margin the list does not hold: every slice */
+            full = !(e2 < AG_OUT_MARGIN * AG_OUT_MARGIN * AG_LIT(0.99));
+        }
+        if (full && !st->heap_n[many]) { /* every slice is tested: every group's term exact */
+            ag_slice_groups(d, key, many, huge, st->value_dist + n_values, &st->heap_n[many]);
         }
         ts[many - J] = sd[best];
         AG_SCAN(d, st, xj, pos, ts, G - J, (long)best, cap, &n, cluster, dist2);
