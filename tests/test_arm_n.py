@@ -334,21 +334,41 @@ def test_paper_figures_keep_their_six_coordinates(tmp_path):
     assert [t.get_text() for t in fig.axes[1].get_xticklabels()] == ["phi", "theta", "psi", "eps1", "eps2"]
 
 
-@pytest.mark.parametrize("config, joints", [("tests/arm3.toml", 3), ("configs/firefly.toml", 0)])
-def test_compiled_engine_refuses_an_arm_other_than_one_or_two_joints_before_any_work(tmp_path, config, joints):
-    """The C lookup needs the product grid of one or two arm joints: with three or more
-    (a space-filling design) or none, `aerogs run` with the compiled engine stops before
-    sample, in one line, exit 2, and writes nothing."""
+def _compiled_config(tmp_path, config):
     src = ROOT / config
     text = src.read_text().replace('engine = "python"', 'engine = "compiled"')
     text = text.replace('urdf = "', f'urdf = "{src.parent}/')
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
+    return cfg
+
+
+def test_compiled_engine_refuses_an_airframe_without_arm_joints_before_any_work(tmp_path):
+    """The C law's coordinates end with at least one arm joint: without one, `aerogs run`
+    with the compiled engine stops before sample, in one line, exit 2, and writes nothing."""
+    cfg = _compiled_config(tmp_path, "configs/firefly.toml")
     out = tmp_path / "out"
     res = invoke("run", "-c", cfg, "--artifacts", out)
     assert res.exit_code == 2, res.output
     lines = res.output.strip().splitlines()
-    assert len(lines) == 1 and lines[0] == (f'error: simulate.engine = "compiled": the C law\'s lookup needs the product grid of one or two'
-                         f' arm joints; this airframe has {joints} (sample draws a space-filling design from three on):'
-                         ' set [simulate] engine = "python"'), res.output
+    assert len(lines) == 1 and lines[0] == ('error: simulate.engine = "compiled": the C law needs at least one arm joint;'
+                                            ' this airframe has none: set [simulate] engine = "python"'), res.output
     assert not list(out.glob("*.h5")) if out.exists() else True
+
+
+def test_compiled_engine_flies_three_joints_like_the_python_engine(arm3, tmp_path):
+    """A space-filling design of three joints on the compiled engine (the C law's best-first
+    lookup over the joint points, ABA over the model tables): the stages that read the
+    engine rerun on a copy of the Python engine's design, the scenario's q within 1e-10 rad
+    of the Python engine's, validate passes."""
+    import shutil
+
+    cfg = _compiled_config(tmp_path, "tests/arm3.toml")
+    out = tmp_path / "compiled"
+    shutil.copytree(arm3, out)
+    res = invoke("run", "-c", cfg, "--artifacts", out)
+    assert res.exit_code == 0, res.output
+    a, b = _art(arm3, "simulate", "simulation.h5"), _art(out, "simulate", "simulation.h5")
+    assert str(b.attrs.get("engine")) == "compiled" and str(a.attrs.get("engine")) == "python"
+    assert np.max(np.abs(np.asarray(a["q"]) - np.asarray(b["q"]))) <= 1e-10
+    assert bool(_art(out, "validate", "validation.h5").attrs["passed"])

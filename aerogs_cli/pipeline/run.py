@@ -81,8 +81,7 @@ def check_engine(cfg: Config, stages) -> None:
     ------
     CompilerError
     InputError
-        The airframe has no arm joint or more than two: the C lookup needs a product grid
-        of training samples (:mod:`aerogs_cli.flight.lookup`).
+        The airframe has no arm joint (the C law's coordinates end with at least one).
     """
     if cfg.simulate.engine != "compiled" or not engine_stages(stages):
         return
@@ -90,10 +89,9 @@ def check_engine(cfg: Config, stages) -> None:
     from ..flight.build import load_runtime
 
     m = airframe(cfg).n_joints
-    if not 1 <= m <= 2:
-        raise InputError(f"simulate.engine = \"compiled\": the C law's lookup needs the product grid of one or two arm"
-                         f" joints; this airframe has {m} (sample draws a space-filling design from three on): set"
-                         " [simulate] engine = \"python\"")  # fmt: skip
+    if m < 1:  # (a space-filling design of 3+ joints has a C lookup: the joint points as one factor)
+        raise InputError("simulate.engine = \"compiled\": the C law needs at least one arm joint; this airframe has"
+                         " none: set [simulate] engine = \"python\"")  # fmt: skip
 
     load_runtime("double")
 
