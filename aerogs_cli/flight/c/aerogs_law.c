@@ -58,21 +58,20 @@ void aerogs_reset(aerogs_state *state)
 #define AG_S AEROGS_SCHEDULE
 static void ag_key(const aerogs_design *d, const aerogs_real s[AEROGS_SCHEDULE], aerogs_real key[])
 {
-    aerogs_real f[AG_S + 7];
+    aerogs_real f[7]; /* f[S + j], j < 7: the payload's features */
     int j;
     const aerogs_real m = s[AG_S - 4], a = s[AG_S - 3], b = s[AG_S - 2], c = s[AG_S - 1];
-    for (j = 0; j < AG_S; ++j) {
-        f[j] = s[j];
-    }
-    f[AG_S] = m * (b * b + c * c) / AG_LIT(12.0);
-    f[AG_S + 1] = m * (a * a + c * c) / AG_LIT(12.0);
-    f[AG_S + 2] = m * (a * a + b * b) / AG_LIT(12.0);
-    f[AG_S + 3] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
+    f[0] = m * (b * b + c * c) / AG_LIT(12.0);
+    f[1] = m * (a * a + c * c) / AG_LIT(12.0);
+    f[2] = m * (a * a + b * b) / AG_LIT(12.0);
+    f[3] = AG_SQRT(m > AG_LIT(0.0) ? m : AG_LIT(0.0));
     for (j = 0; j < 3; ++j) {
-        f[AG_S + 4 + j] = AG_SQRT(f[AG_S + j] > AG_LIT(0.0) ? f[AG_S + j] : AG_LIT(0.0));
+        f[4 + j] = AG_SQRT(f[j] > AG_LIT(0.0) ? f[j] : AG_LIT(0.0));
     }
     for (j = 0; j < d->n_key; ++j) {
-        key[j] = (f[d->key_source[j]] - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
+        const int src = d->key_source[j];
+        const aerogs_real v = src < AG_S ? s[src] : f[src - AG_S];
+        key[j] = (v - d->key_low[j]) / d->key_span[j] * d->key_weight[j];
     }
 }
 
@@ -589,17 +588,19 @@ static AG_NOINLINE void ag_blend(const aerogs_design *d, const aerogs_real q[AER
     }
 }
 
-/* G(q, payload): over the airframe's model tables (aerogs_rbd.c), else the paper
- * airframe's generated expressions (dynamics.inc) */
+/* G(q, payload): over the airframe's model tables (aerogs_rbd.c; trig: the sine and cosine
+ * of q[1] and q[2] if known, else NULL), else the paper airframe's generated expressions
+ * (dynamics.inc) */
 static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real payload[4],
-                             aerogs_real G[AEROGS_N])
+                             const aerogs_real *trig, aerogs_real G[AEROGS_N])
 {
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
-        aerogs_gravity(d->model, payload, q, G);
+        rb_gravity(d->model, payload, q, trig, G);
         return;
     }
 #endif
+    (void)trig;
 #if AEROGS_N == 6
     {
         aerogs_real p[16];
@@ -617,25 +618,29 @@ static void ag_model_gravity(const aerogs_design *d, const aerogs_real q[AEROGS_
 }
 
 /* the blended law, then the exact gravity online (after the blend has returned: the
- * blend's frame and the trigonometry's are never on the stack together) */
+ * blend's frame and the trigonometry's are never on the stack together); trig as for
+ * ag_model_gravity */
 static void ag_blend_law(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
                          const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
-                         const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+                         const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], const aerogs_real *trig,
+                         aerogs_output *out)
 {
     ag_blend(d, q, qd, q_des, qd_des, qdd_des, out);
     if (d->gravity_online) {
         aerogs_real G[AEROGS_N];
         int i;
-        ag_model_gravity(d, q, payload, G);
+        ag_model_gravity(d, q, payload, trig, G);
         for (i = 0; i < AEROGS_N; ++i) {
             out->Q[i] += G[i];
         }
     }
 }
 
-void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
-                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
-                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+/* aerogs_law, trig as for ag_model_gravity */
+static void ag_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                   const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], const aerogs_real *trig,
+                   aerogs_output *out)
 {
     aerogs_real schedule[AEROGS_SCHEDULE];
     int i;
@@ -650,16 +655,27 @@ void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q
     }
     aerogs_lookup(d, state, schedule, out->cluster, out->distance, out->weight);
     ag_cap(d, out);
-    ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, out);
+    ag_blend_law(d, q, qd, q_des, qd_des, qdd_des, payload, trig, out);
+}
+
+void aerogs_law(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
+                const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4], aerogs_output *out)
+{
+    ag_law(d, state, q, qd, q_des, qd_des, qdd_des, payload, 0, out);
 }
 
 #ifdef AEROGS_WITH_COMPUTED_TORQUE
-/* Q = M(q) y + Q: the mass matrix in its own frame, which is then not on the stack under the
- * bias term's algorithm (RNEA) */
-static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real y[AEROGS_N],
-                                     const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+/* Q = M(q) y + Q, y = qdd_des + kd (qd_des - qd) + kp (q_des - q): the mass matrix in its own
+ * frame, which is then not on the stack under the bias term's algorithm (RNEA); y_j is
+ * remade for every row (the same value each time), so that no frame under CRBA holds it */
+static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                                     const aerogs_real q_des[AEROGS_N], const aerogs_real qd_des[AEROGS_N],
+                                     const aerogs_real qdd_des[AEROGS_N], const aerogs_real payload[4],
+                                     aerogs_real Q[AEROGS_N])
 {
     aerogs_real M[AG_NN];
+    const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
     int i, j;
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
@@ -672,7 +688,6 @@ static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q
         ag_pack_params(d->params, payload, p);
         ag_mass_matrix(q, p, M);
 #else
-        (void)d;
         (void)payload;
         for (i = 0; i < AG_NN; ++i) { /* unreachable: ag_computed_torque_law checks the model */
             M[i] = AG_LIT(0.0) / AG_LIT(0.0);
@@ -682,50 +697,72 @@ static AG_NOINLINE void ag_mass_term(const aerogs_design *d, const aerogs_real q
     for (i = 0; i < AEROGS_N; ++i) {
         aerogs_real s = AG_LIT(0.0);
         for (j = 0; j < AEROGS_N; ++j) {
-            s += M[AEROGS_N * i + j] * y[j];
+            s += M[AEROGS_N * i + j] * (qdd_des[j] + kd * (qd_des[j] - qd[j]) + kp * (q_des[j] - q[j]));
         }
         Q[i] = s + Q[i];
     }
 }
 
-/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
- * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
- * airframe's generated expressions; N first, into Q, then M in its own frame */
-static void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
-                                   const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
-                                   const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
-                                   const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+/* Q = N(q, qd): RNEA over the model tables, else the paper airframe's generated expressions;
+ * in a frame of its own (the generated expressions' temporaries are not under the blend's) */
+static AG_NOINLINE void ag_bias_term(const aerogs_design *d, const aerogs_real q[AEROGS_N], const aerogs_real qd[AEROGS_N],
+                                     const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
 {
-    aerogs_real y[AEROGS_N];
-    const aerogs_real kp = d->ct_kp, kd = d->ct_kd;
-    int i;
 #ifdef AEROGS_WITH_RBD
     if (d->model) {
         aerogs_bias(d->model, payload, q, qd, Q);
-    } else
+        return;
+    }
 #endif
-    {
 #if AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS)
+    {
         aerogs_real p[16];
         ag_pack_params(d->params, payload, p);
         ag_bias_forces(q, qd, p, Q);
+    }
 #else
+    { /* unreachable: ag_computed_torque_law checks the model */
+        int i;
+        (void)d;
+        (void)q;
+        (void)qd;
+        (void)payload;
+        for (i = 0; i < AEROGS_N; ++i) {
+            Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
+        }
+    }
+#endif
+}
+
+/* exact computed torque, Q = M(q) (qdd_des + kd e_dot + kp e) + N(q, qd), declared payload:
+ * M and N over the model tables (CRBA, RNEA) if the design has them, else the paper
+ * airframe's generated expressions; N first, into Q, then M, each in its own frame */
+static AG_NOINLINE void ag_computed_torque_law(const aerogs_design *d, const aerogs_real q[AEROGS_N],
+                                               const aerogs_real qd[AEROGS_N], const aerogs_real q_des[AEROGS_N],
+                                               const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
+                                               const aerogs_real payload[4], aerogs_real Q[AEROGS_N])
+{
+#if !(AEROGS_N == 6 && defined(AEROGS_WITH_MASS_BIAS))
+#ifdef AEROGS_WITH_RBD
+    if (!d->model)
+#endif
+    {
+        int i;
         for (i = 0; i < AEROGS_N; ++i) { /* no model: not a design this build flies */
             Q[i] = AG_LIT(0.0) / AG_LIT(0.0);
         }
         return;
+    }
 #endif
-    }
-    for (i = 0; i < AEROGS_N; ++i) {
-        y[i] = qdd_des[i] + kd * (qd_des[i] - qd[i]) + kp * (q_des[i] - q[i]);
-    }
-    ag_mass_term(d, q, y, payload, Q);
+    ag_bias_term(d, q, qd, payload, Q);
+    ag_mass_term(d, q, qd, q_des, qd_des, qdd_des, payload, Q);
 }
 #endif
 
-void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out)
+/* aerogs_actuate with trig = {sin q1, cos q1, sin q2, cos q2} */
+static void ag_actuate(const aerogs_design *d, const aerogs_real trig[4], aerogs_output *out)
 {
-    const aerogs_real sp = AG_SIN(q[1]), cp = AG_COS(q[1]), st = AG_SIN(q[2]), ct = AG_COS(q[2]);
+    const aerogs_real sp = trig[0], cp = trig[1], st = trig[2], ct = trig[3];
     const aerogs_real *Q = out->Q;
     const aerogs_real a = (Q[3] + st * Q[1]) / ct;
     const int r = d->n_rotors > 0 ? d->n_rotors : 4;
@@ -738,11 +775,9 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerog
     for (i = 4; i < AEROGS_N; ++i) {
         u[i] = Q[i];
     }
-    for (i = 0; i < r; ++i) {
-        raw[i] = AG_LIT(0.0);
-        for (j = 0; j < 4; ++j) {
-            raw[i] += d->alloc_inv[4 * i + j] * u[j];
-        }
+    for (i = 0; i < r; ++i) { /* (the sum of a loop from 0, written out) */
+        const aerogs_real *A = d->alloc_inv + 4 * i;
+        raw[i] = AG_LIT(0.0) + A[0] * u[0] + A[1] * u[1] + A[2] * u[2] + A[3] * u[3];
     }
     if (!d->saturation) {
         for (i = 0; i < r; ++i) {
@@ -785,11 +820,28 @@ void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerog
     out->saturated = sat;
 }
 
+/* the roll and pitch angles' sines and cosines, {sin q1, cos q1, sin q2, cos q2} */
+static void ag_trig(const aerogs_real q[AEROGS_N], aerogs_real trig[4])
+{
+    trig[0] = AG_SIN(q[1]);
+    trig[1] = AG_COS(q[1]);
+    trig[2] = AG_SIN(q[2]);
+    trig[3] = AG_COS(q[2]);
+}
+
+void aerogs_actuate(const aerogs_design *d, const aerogs_real q[AEROGS_N], aerogs_output *out)
+{
+    aerogs_real trig[4];
+    ag_trig(q, trig);
+    ag_actuate(d, trig, out);
+}
+
 void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerogs_real q[AEROGS_N],
                         const aerogs_real qd_measured[AEROGS_N], const aerogs_real q_des[AEROGS_N],
                         const aerogs_real qd_des[AEROGS_N], const aerogs_real qdd_des[AEROGS_N],
                         const aerogs_real payload[4], aerogs_output *out)
 {
+    aerogs_real trig[4]; /* computed once: the actuation's and the tables' gravity's */
     int i;
     if (!state->started) {
         for (i = 0; i < AEROGS_N; ++i) {
@@ -808,6 +860,7 @@ void aerogs_step_design(const aerogs_design *d, aerogs_state *state, const aerog
         return;
     }
 #endif
-    aerogs_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, out);
-    aerogs_actuate(d, q, out);
+    ag_trig(q, trig);
+    ag_law(d, state, q, state->qd_filtered, q_des, qd_des, qdd_des, payload, trig, out);
+    ag_actuate(d, trig, out);
 }

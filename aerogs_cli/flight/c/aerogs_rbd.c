@@ -58,12 +58,12 @@ static void rb_mul3(const aerogs_real A[9], const aerogs_real B[9], aerogs_real 
 /* B = R A R^T */
 static void rb_conj3(const aerogs_real R[9], const aerogs_real A[9], aerogs_real B[9])
 {
-    aerogs_real T[9];
     int r, c;
-    rb_mul3(R, A, T);
+    rb_mul3(R, A, B); /* B = R A (B is not A), then B = B R^T a row at a time, in place */
     for (r = 0; r < 3; ++r) {
+        const aerogs_real t0 = B[3 * r], t1 = B[3 * r + 1], t2 = B[3 * r + 2];
         for (c = 0; c < 3; ++c) {
-            B[3 * r + c] = T[3 * r] * R[3 * c] + T[3 * r + 1] * R[3 * c + 1] + T[3 * r + 2] * R[3 * c + 2];
+            B[3 * r + c] = t0 * R[3 * c] + t1 * R[3 * c + 1] + t2 * R[3 * c + 2];
         }
     }
 }
@@ -92,17 +92,16 @@ static void rb_conj_axis(int k, const aerogs_real R[9], const aerogs_real A[9], 
 {
     const int i = RB_NEXT(k), j = RB_PREV(k);
     const aerogs_real ii = R[3 * i + i], ij = R[3 * i + j], ji = R[3 * j + i], jj = R[3 * j + j];
-    aerogs_real T[9];
     int c;
-    for (c = 0; c < 3; ++c) {
-        T[3 * k + c] = A[3 * k + c];
-        T[3 * i + c] = ii * A[3 * i + c] + ij * A[3 * j + c];
-        T[3 * j + c] = ji * A[3 * i + c] + jj * A[3 * j + c];
+    for (c = 0; c < 3; ++c) { /* B = R A (B is not A), then B = B R^T a row at a time, in place */
+        B[3 * k + c] = A[3 * k + c];
+        B[3 * i + c] = ii * A[3 * i + c] + ij * A[3 * j + c];
+        B[3 * j + c] = ji * A[3 * i + c] + jj * A[3 * j + c];
     }
     for (c = 0; c < 3; ++c) {
-        B[3 * c + k] = T[3 * c + k];
-        B[3 * c + i] = T[3 * c + i] * ii + T[3 * c + j] * ij;
-        B[3 * c + j] = T[3 * c + i] * ji + T[3 * c + j] * jj;
+        const aerogs_real ti = B[3 * c + i], tj = B[3 * c + j];
+        B[3 * c + i] = ti * ii + tj * ij;
+        B[3 * c + j] = ti * ji + tj * jj;
     }
 }
 
@@ -266,6 +265,21 @@ static void rb_force_out(const aerogs_real R[9], const aerogs_real t[3], const a
     for (k = 0; k < 3; ++k) {
         fp[k] += lin[k];
         fp[3 + k] += ang[k] + tf[k];
+    }
+}
+
+/* f = the force of the child seen in the parent frame, in place: rb_force_out into a zero
+ * force (the same sums, 0 + ... included) */
+static void rb_force_up(const aerogs_real R[9], const aerogs_real t[3], aerogs_real f[6])
+{
+    aerogs_real lin[3], ang[3], tf[3];
+    int k;
+    rb_rot(R, f, lin);
+    rb_rot(R, f + 3, ang);
+    rb_cross(t, lin, tf);
+    for (k = 0; k < 3; ++k) {
+        f[k] = AG_LIT(0.0) + lin[k];
+        f[3 + k] = AG_LIT(0.0) + (ang[k] + tf[k]);
     }
 }
 
@@ -475,22 +489,27 @@ static AG_RB_INLINE void rb_axis_rotate(int k, const aerogs_real a[3], aerogs_re
  * rotation matrix formed: R_i = placement rotation times the joint's motion, applied to a
  * vector one factor after the other.  The same G as aerogs_rnea(q, 0, 0) (to rounding) at a
  * fraction of its cost. */
-int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
+/* aerogs_gravity, the sine and cosine of coordinates 1 and 2 (roll and pitch, which the
+ * actuation needs too) given as trig = {sin q1, cos q1, sin q2, cos q2}, or NULL */
+static int rb_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[],
+                      const aerogs_real *trig, aerogs_real G[])
 {
-    aerogs_real cs[RB_NV][2], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3];
+    aerogs_real cs[RB_NV][2], t[RB_NV][3], gl[RB_NV][3], ms[RB_NV], hs[RB_NV][3], Gl[RB_NV];
     int ax[RB_NV];
-    const int n = m->n;
+    /* the tables' pointers in locals: the stores below cannot change them */
+    const int n = m->n, *parent = m->parent, *kind = m->kind, *qi = m->q_index, *flags = m->flags;
+    const aerogs_real *axis = m->axis, *rotation = m->rotation, *translation = m->translation;
     int i;
     if (n > RB_NV) {
         return -1;
     }
     /* (the three-vector loops written out: a loop of three costs more than its body here) */
     for (i = 0; i < n; ++i) {
-        const int p = m->parent[i], identity = m->flags[i] & AEROGS_PLACEMENT_IDENTITY;
-        const aerogs_real x = q[m->q_index[i]], mi = m->mass[i], *c = m->com + 3 * i;
-        const aerogs_real *a = m->axis + 3 * i, *Rm = m->rotation + 9 * i, *tm = m->translation + 3 * i;
+        const int p = parent[i], identity = flags[i] & AEROGS_PLACEMENT_IDENTITY, ci = qi[i];
+        const aerogs_real x = q[ci], mi = m->mass[i], *c = m->com + 3 * i;
+        const aerogs_real *a = axis + 3 * i, *Rm = rotation + 9 * i;
         const aerogs_real *gp = p < 0 ? m->gravity : gl[p];
-        aerogs_real u[3], *g = gl[i], *ti = t[i], *h = hs[i];
+        aerogs_real u[3], *g = gl[i], *h = hs[i];
         if (identity) {
             u[0] = gp[0];
             u[1] = gp[1];
@@ -498,16 +517,19 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
         } else {
             rb_rot_t(Rm, gp, u);
         }
-        if (m->kind[i] == AEROGS_JOINT_REVOLUTE) {
-            cs[i][0] = AG_COS(x);
-            cs[i][1] = AG_SIN(x);
+        if (kind[i] == AEROGS_JOINT_REVOLUTE) { /* (t: the placement's, read from the tables) */
+            if (trig && (ci == 1 || ci == 2)) { /* AG_SIN, AG_COS of the same angle: the same bits */
+                cs[i][0] = trig[2 * ci - 1];
+                cs[i][1] = trig[2 * ci - 2];
+            } else {
+                cs[i][0] = AG_COS(x);
+                cs[i][1] = AG_SIN(x);
+            }
             ax[i] = rb_unit_axis(a);
             rb_axis_rotate(ax[i], a, cs[i][0], -cs[i][1], u, g);
-            ti[0] = tm[0];
-            ti[1] = tm[1];
-            ti[2] = tm[2];
         } else {
-            aerogs_real d[3];
+            const aerogs_real *tm = translation + 3 * i;
+            aerogs_real d[3], *ti = t[i];
             g[0] = u[0];
             g[1] = u[1];
             g[2] = u[2];
@@ -539,18 +561,18 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
         }
     }
     for (i = n - 1; i >= 0; --i) {
-        const int p = m->parent[i], revolute = m->kind[i] == AEROGS_JOINT_REVOLUTE;
-        const aerogs_real *a = m->axis + 3 * i, *h = hs[i];
+        const int p = parent[i], revolute = kind[i] == AEROGS_JOINT_REVOLUTE;
+        const aerogs_real *a = axis + 3 * i, *h = hs[i];
         if (revolute) {
             aerogs_real hg[3];
             rb_cross(h, gl[i], hg);
-            G[m->q_index[i]] = -rb_dot(a, hg);
+            Gl[i] = -rb_dot(a, hg);
         } else {
-            G[m->q_index[i]] = -ms[i] * rb_dot(a, gl[i]);
+            Gl[i] = -ms[i] * rb_dot(a, gl[i]);
         }
         if (p >= 0) {
             aerogs_real w[3], hr[3];
-            const aerogs_real mi = ms[i], *ti = t[i];
+            const aerogs_real mi = ms[i], *ti = revolute ? translation + 3 * i : t[i];
             aerogs_real *hp = hs[p];
             if (revolute) {
                 rb_axis_rotate(ax[i], a, cs[i][0], cs[i][1], h, w);
@@ -559,12 +581,12 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
                 w[1] = h[1];
                 w[2] = h[2];
             }
-            if (m->flags[i] & AEROGS_PLACEMENT_IDENTITY) {
+            if (flags[i] & AEROGS_PLACEMENT_IDENTITY) {
                 hr[0] = w[0];
                 hr[1] = w[1];
                 hr[2] = w[2];
             } else {
-                rb_rot(m->rotation + 9 * i, w, hr);
+                rb_rot(rotation + 9 * i, w, hr);
             }
             ms[p] += mi;
             hp[0] += hr[0] + mi * ti[0];
@@ -572,7 +594,15 @@ int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const ae
             hp[2] += hr[2] + mi * ti[2];
         }
     }
+    for (i = 0; i < n; ++i) {
+        G[qi[i]] = Gl[i];
+    }
     return 0;
+}
+
+int aerogs_gravity(const aerogs_model *m, const aerogs_real payload[4], const aerogs_real q[], aerogs_real G[])
+{
+    return rb_gravity(m, payload, q, 0, G);
 }
 
 /* the inertia (mass, h, I) of a child frame, seen in the parent frame (R, t), added to
@@ -605,7 +635,7 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
     aerogs_real R[RB_NV][9], cm[RB_NV], ch[RB_NV][3], cI[RB_NV][9];
     int shape[RB_NV];
     const int n = m->n;
-    int i, k;
+    int i;
     if (n > RB_NV) {
         return -1;
     }
@@ -616,19 +646,18 @@ int aerogs_crba(const aerogs_model *m, const aerogs_real payload[4], const aerog
     }
     for (i = n - 1; i >= 0; --i) {
         const int ci = m->q_index[i];
-        aerogs_real F[6], S[6] = {0}, t[3];
+        aerogs_real F[6], t[3];
         int j = i;
-        rb_add_joint(m, i, AG_LIT(1.0), S);
-        rb_inertia_mul(cm[i], ch[i], cI[i], S, F);
+        {
+            aerogs_real S[6] = {0};
+            rb_add_joint(m, i, AG_LIT(1.0), S);
+            rb_inertia_mul(cm[i], ch[i], cI[i], S, F);
+        }
         M[n * ci + ci] = rb_project(m, i, F);
         while (m->parent[j] >= 0) {
-            aerogs_real Fp[6] = {0};
             rb_joint_t(m, j, q[m->q_index[j]], t);
-            rb_force_out(R[j], t, F, Fp);
+            rb_force_up(R[j], t, F);
             j = m->parent[j];
-            for (k = 0; k < 6; ++k) {
-                F[k] = Fp[k];
-            }
             M[n * ci + m->q_index[j]] = M[n * m->q_index[j] + ci] = rb_project(m, j, F);
         }
         if (m->parent[i] >= 0) {
