@@ -171,6 +171,25 @@ def test_slice_radius_bounds_the_kth_cluster_of_every_slice(law):
     assert vb.samples <= vb.n_slices * int(np.prod(w))
 
 
+@pytest.mark.parametrize("column", [4, 5, 30, 31, 33])
+def test_bounded_lookup_returns_on_a_non_finite_key(cfg, law, column):
+    """A NaN or infinite joint angle or payload entry: the lookup returns (every loop is
+    bounded by the tables' sizes, whatever the comparisons give) with clusters of the
+    design, from a reset state and after finite steps."""
+    from aerogs_cli.flight import CDesign, CompiledLaw
+
+    _, tables = law
+    x = _awkward_states(cfg, tables)[:6].copy()
+    for bad in (np.nan, np.inf, -np.inf):
+        y = x.copy()
+        y[1::2, column] = bad
+        for precision in ("double", "float"):
+            from aerogs_cli.flight import load_runtime
+
+            out = _batch(CompiledLaw(CDesign(tables, load_runtime(precision), bounded=True)), y)
+            assert np.all((out.clusters >= 0) & (out.clusters < tables.lookup.n_clusters))
+
+
 def test_the_list_margin_is_one_value_and_the_group_boxes_hold_their_values(law):
     """bounded.OUT_MARGIN is the C lookup's AG_OUT_MARGIN; the values are stored group by
     group, each inside its group's box (the box's distance bounds the group's term)."""

@@ -376,7 +376,7 @@ static int ag_slice_bounds(const aerogs_design *d, int dg, const aerogs_real kv[
             m = gd[s] < m ? gd[s] : m;
         }
     }
-    for (s = 0; gd[s] != m; ++s) {
+    for (s = 0; s < ns - 1 && !(gd[s] == m); ++s) { /* (bounded: a NaN key has no equal term) */
     }
     return s;
 }
