@@ -255,6 +255,32 @@ def test_arm3_status_is_fresh_after_the_run(arm3):
     assert "stale" not in res.output.lower()
 
 
+def test_arm3_exports_the_tree_lookup_and_its_c_law_equals_the_python_law(arm3, tmp_path):
+    """A space-filling joint design is no product grid: the export flies the k-d tree
+    lookup (tests/test_lookup_tree.py), and the C law equals the Python law on the run's
+    states (double 1e-12, the same clusters)."""
+    from aerogs_cli.airframe import airframe
+    from aerogs_cli.design.folder import load_design
+    from aerogs_cli.flight import CDesign, CompiledLaw
+    from aerogs_cli.flight.tables import law_tables
+
+    res = invoke("export", "-c", ARM3, "--artifacts", arm3, "--out", tmp_path / "export")
+    assert res.exit_code == 0, res.output
+    assert "AEROGS_LOOKUP_TREE" in (tmp_path / "export" / "aerogs.c").read_text()
+    design = load_design(arm3)
+    bc = design.controller("scheduled")
+    t = law_tables(bc.controller, airframe(design.config), saturation=True, T=bc.T, dt=1 / 500,
+                   samples_schedule=np.asarray(design.artifacts["sample"]["schedule"]),
+                   labels=np.asarray(design.artifacts["cluster"]["labels"]))  # fmt: skip
+    sim = _art(arm3, "simulate", "simulation.h5")
+    q, qd = np.asarray(sim["q"]), np.asarray(sim["qd"])
+    x = (q, qd, np.asarray(sim["q_des"]), np.asarray(sim["qd_des"]), np.zeros_like(q), np.asarray(sim["payload_declared"]))
+    ref = bc.controller.batch(*x)
+    got = CompiledLaw(CDesign(t, bounded=True)).batch(*x)
+    np.testing.assert_array_equal(got.clusters, ref.clusters)
+    assert np.max(np.abs(got.Q - ref.Q)) / np.max(np.abs(ref.Q)) <= 1e-12
+
+
 # --------------------------------------------------------------------------------------
 # figures at n = 9: a panel per coordinate, labels without the joints' shared prefix
 # --------------------------------------------------------------------------------------
@@ -308,21 +334,41 @@ def test_paper_figures_keep_their_six_coordinates(tmp_path):
     assert [t.get_text() for t in fig.axes[1].get_xticklabels()] == ["phi", "theta", "psi", "eps1", "eps2"]
 
 
-@pytest.mark.parametrize("config, joints", [("tests/arm3.toml", 3), ("configs/firefly.toml", 0)])
-def test_compiled_engine_refuses_an_arm_other_than_one_or_two_joints_before_any_work(tmp_path, config, joints):
-    """The C lookup needs the product grid of one or two arm joints: with three or more
-    (a space-filling design) or none, `aerogs run` with the compiled engine stops before
-    sample, in one line, exit 2, and writes nothing."""
+def _compiled_config(tmp_path, config):
     src = ROOT / config
     text = src.read_text().replace('engine = "python"', 'engine = "compiled"')
     text = text.replace('urdf = "', f'urdf = "{src.parent}/')
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
+    return cfg
+
+
+def test_compiled_engine_refuses_an_airframe_without_arm_joints_before_any_work(tmp_path):
+    """The C law's coordinates end with at least one arm joint: without one, `aerogs run`
+    with the compiled engine stops before sample, in one line, exit 2, and writes nothing."""
+    cfg = _compiled_config(tmp_path, "configs/firefly.toml")
     out = tmp_path / "out"
     res = invoke("run", "-c", cfg, "--artifacts", out)
     assert res.exit_code == 2, res.output
     lines = res.output.strip().splitlines()
-    assert len(lines) == 1 and lines[0] == (f'error: simulate.engine = "compiled": the C law\'s lookup needs the product grid of one or two'
-                         f' arm joints; this airframe has {joints} (sample draws a space-filling design from three on):'
-                         ' set [simulate] engine = "python"'), res.output
+    assert len(lines) == 1 and lines[0] == ('error: simulate.engine = "compiled": the C law needs at least one arm joint;'
+                                            ' this airframe has none: set [simulate] engine = "python"'), res.output
     assert not list(out.glob("*.h5")) if out.exists() else True
+
+
+def test_compiled_engine_flies_three_joints_like_the_python_engine(arm3, tmp_path):
+    """A space-filling design of three joints on the compiled engine (the C law's best-first
+    lookup over the joint points, ABA over the model tables): the stages that read the
+    engine rerun on a copy of the Python engine's design, the scenario's q within 1e-10 rad
+    of the Python engine's, validate passes."""
+    import shutil
+
+    cfg = _compiled_config(tmp_path, "tests/arm3.toml")
+    out = tmp_path / "compiled"
+    shutil.copytree(arm3, out)
+    res = invoke("run", "-c", cfg, "--artifacts", out)
+    assert res.exit_code == 0, res.output
+    a, b = _art(arm3, "simulate", "simulation.h5"), _art(out, "simulate", "simulation.h5")
+    assert str(b.attrs.get("engine")) == "compiled" and str(a.attrs.get("engine")) == "python"
+    assert np.max(np.abs(np.asarray(a["q"]) - np.asarray(b["q"]))) <= 1e-10
+    assert bool(_art(out, "validate", "validation.h5").attrs["passed"])
