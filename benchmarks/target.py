@@ -20,9 +20,6 @@ Usage: ``python benchmarks/target.py [--artifacts artifacts/paper] [--config con
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -37,24 +34,12 @@ from aerogs_cli.core.config import load_config  # noqa: E402
 from aerogs_cli.design.folder import load_design  # noqa: E402
 from aerogs_cli.flight.export import export_design  # noqa: E402
 from aerogs_cli.flight.target import TARGET_FLAGS, build_target  # noqa: E402
-from aerogs_cli.flight.target_check import TOLERANCE, check_target, flight_states, random_states  # noqa: E402
+from aerogs_cli.flight.target_check import check_target, flight_states, random_states  # noqa: E402
+from target_report import machine, summary, triple, write_results  # noqa: E402
 
-OUT = ROOT / "benchmarks" / "results"
 LAWS = (("scheduled", "scheduled", "bounded"), ("scheduled (best-first lookup)", "scheduled", "best-first"),
         ("hard switch", "hard-switch", "bounded"), ("global", "global", "bounded"))  # fmt: skip
 
-
-def summary(run) -> dict:
-    b = run.build
-    return {
-        "steps": int(len(run.instructions)), "mode": run.mode,
-        "instructions": run.stats(), "lookup": run.stats("lookup"),
-        "visited_max": int(run.visited.max()),
-        "stack_measured_max": int(run.stack.max()), "stack_static": int(b.static_stack),
-        "stack_path": b.stack_path, "flash": int(b.flash), "ram": int(b.ram), "tables": int(b.tables_bytes),
-        "sections": b.sections, "max_rel_error_vs_x86": run.max_error, "tolerance": TOLERANCE[run.precision],
-        "cluster_mismatches": int(run.cluster_mismatches),
-    }  # fmt: skip
 
 
 def fit(run) -> dict:
@@ -82,8 +67,7 @@ def main() -> None:
     rnd = random_states(cfg.envelope, args.random, 0)
     res: dict = {"command": f"python benchmarks/target.py --artifacts {args.artifacts} --config {args.config} "
                             f"--every {args.every} --random {args.random}" + (f" --name {args.name}" if args.name else ""),
-                 "flags": " ".join(TARGET_FLAGS), "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                 "load_average_at_start": os.getloadavg()}, "laws": {}, "random": {}}  # fmt: skip
+                 "flags": " ".join(TARGET_FLAGS), "machine": machine(), "laws": {}, "random": {}}  # fmt: skip
     t_start = time.perf_counter()
     for label, controller, lookup in LAWS:
         out = args.work / f"{controller}-{lookup}"
@@ -117,17 +101,9 @@ def main() -> None:
     pb, pseen = payload_visit_bound(t.lookup, bt, evaluations=400_000)
     res["visit_bound"] = visit_bound(t.lookup, bt).__dict__ | {"samples_payload_box": pb, "samples_payload_box_attained": pseen,
                                                                "payload_bound_s": time.perf_counter() - t0}  # fmt: skip
-    res["wall_s"] = time.perf_counter() - t_start
-    res["machine"]["load_average_at_end"] = os.getloadavg()
-    OUT.mkdir(parents=True, exist_ok=True)
     stem = f"target-{args.name}" if args.name else "target"
-    (OUT / f"{stem}.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
-    (OUT / f"{stem}.md").write_text(markdown(res))
-    print(markdown(res))
+    write_results(res, stem, markdown, t_start)
 
-
-def _f(t) -> str:
-    return " / ".join(f"{v:,}" for v in t)
 
 
 def markdown(r: dict) -> str:
@@ -143,7 +119,7 @@ def markdown(r: dict) -> str:
     for label, d in r["laws"].items():
         for p in ("float", "double"):
             s = d[p]
-            lines.append(f"| {label} | {p} | {_f(s['instructions'])} | {_f(s['lookup'])} | {s['stack_measured_max']} / "
+            lines.append(f"| {label} | {p} | {triple(s['instructions'])} | {triple(s['lookup'])} | {s['stack_measured_max']} / "
                          f"{s['stack_static']} | {s['flash'] / 1024:.1f} / {s['ram'] / 1024:.1f} | {s['tables'] / 1024:.1f} | "
                          f"{s['max_rel_error_vs_x86']:.2g} (tol. {s['tolerance']:g}) |")  # fmt: skip
     steps = next(iter(r["laws"].values()))["float"]["steps"]
@@ -153,7 +129,7 @@ def markdown(r: dict) -> str:
     for label, d in r["random"].items():
         for p, s in d.items():
             f = s["fit"]
-            lines.append(f"| {label} | {p} | {s['steps']:,} | {_f(s['instructions'])} | {_f(s['lookup'])} | "
+            lines.append(f"| {label} | {p} | {s['steps']:,} | {triple(s['instructions'])} | {triple(s['lookup'])} | "
                          f"{s['visited_max']} | {f['base']:,.0f} + {f['per_visit']:.0f} x (r^2 {f['r2']:.2f}) |")  # fmt: skip
     vb = r.get("visit_bound")
     if vb:

@@ -17,9 +17,6 @@ Usage: ``python benchmarks/target_laws.py --design paper=ARTIFACTS:configs/paper
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -32,22 +29,12 @@ from aerogs_cli.core.config import load_config  # noqa: E402
 from aerogs_cli.design.folder import load_design  # noqa: E402
 from aerogs_cli.flight.export import ACK_MACRO, export_design  # noqa: E402
 from aerogs_cli.flight.target import TARGET_FLAGS, build_target  # noqa: E402
-from aerogs_cli.flight.target_check import TOLERANCE, check_target, flight_states  # noqa: E402
+from aerogs_cli.flight.target_check import check_target, flight_states  # noqa: E402
+from target_report import machine, summary, triple, write_results  # noqa: E402
 
-OUT = ROOT / "benchmarks" / "results"
 LAWS = (("scheduled", "scheduled"), ("hard switch", "hard-switch"), ("global", "global"),
         ("computed torque", "computed-torque"))  # fmt: skip
 
-
-def summary(run) -> dict:
-    b = run.build
-    return {
-        "steps": int(len(run.instructions)), "instructions": run.stats(), "lookup": run.stats("lookup"),
-        "stack_measured_max": int(run.stack.max()), "stack_static": int(b.static_stack), "stack_path": b.stack_path,
-        "flash": int(b.flash), "ram": int(b.ram), "tables": int(b.tables_bytes), "sections": b.sections,
-        "max_rel_error_vs_x86": run.max_error, "tolerance": TOLERANCE[run.precision],
-        "cluster_mismatches": int(run.cluster_mismatches),
-    }  # fmt: skip
 
 
 def main() -> None:
@@ -58,8 +45,7 @@ def main() -> None:
     args = ap.parse_args()
     res: dict = {"command": "python benchmarks/target_laws.py " + " ".join(f"--design {d}" for d in args.design)
                             + f" --every {args.every}",
-                 "flags": " ".join(TARGET_FLAGS), "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                 "load_average_at_start": os.getloadavg()}, "designs": {}}  # fmt: skip
+                 "flags": " ".join(TARGET_FLAGS), "machine": machine(), "designs": {}}  # fmt: skip
     t_start = time.perf_counter()
     for spec in args.design:
         name, rest = spec.split("=", 1)
@@ -80,16 +66,8 @@ def main() -> None:
                 run = check_target(build, out, states, mode="sequence")
                 law[precision] = summary(run) | {"wall_s": time.perf_counter() - t0}
                 print(name, label, precision, law[precision]["instructions"], law[precision]["stack_static"], flush=True)
-    res["wall_s"] = time.perf_counter() - t_start
-    res["machine"]["load_average_at_end"] = os.getloadavg()
-    OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "target_laws.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
-    (OUT / "target_laws.md").write_text(markdown(res))
-    print(markdown(res))
+    write_results(res, "target_laws", markdown, t_start)
 
-
-def _f(t) -> str:
-    return " / ".join(f"{v:,}" for v in t)
 
 
 def markdown(r: dict) -> str:
@@ -107,7 +85,7 @@ def markdown(r: dict) -> str:
         for label, law in d["laws"].items():
             for p in ("float", "double"):
                 s = law[p]
-                lines.append(f"| {label} | {p} | {_f(s['instructions'])} | {_f(s['lookup'])} | {s['stack_static']} / "
+                lines.append(f"| {label} | {p} | {triple(s['instructions'])} | {triple(s['lookup'])} | {s['stack_static']} / "
                              f"{s['stack_measured_max']} | {s['flash'] / 1024:.1f} / {s['ram'] / 1024:.1f} | "
                              f"{s['tables'] / 1024:.1f} | {s['max_rel_error_vs_x86']:.2g} (tol. {s['tolerance']:g}) |")  # fmt: skip
         lines.append("")

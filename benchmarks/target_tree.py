@@ -25,9 +25,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -45,10 +42,10 @@ from aerogs_cli.design.schedule import bind_envelope  # noqa: E402
 from aerogs_cli.flight.export import export_design, export_tables, search_tables  # noqa: E402
 from aerogs_cli.flight.tables import law_tables  # noqa: E402
 from aerogs_cli.flight.target import TARGET_FLAGS, build_target  # noqa: E402
-from aerogs_cli.flight.target_check import TOLERANCE, check_target, flight_states, random_states, run_states  # noqa: E402
+from aerogs_cli.flight.target_check import check_target, flight_states, random_states, run_states  # noqa: E402
 from aerogs_cli.flight.tree import visit_bound  # noqa: E402
+from target_report import machine, summary, triple, write_results  # noqa: E402
 
-OUT = ROOT / "benchmarks" / "results"
 #: Allowances for what the real law's path may add per node and per sample over the forced
 #: one (read from the float disassembly of ``ag_lookup_tree``): per node the full list's
 #: test (the smallest slice term added to the bound, loads, a compare, the flags move, a
@@ -57,18 +54,6 @@ OUT = ROOT / "benchmarks" / "results"
 EXTRA_PER_NODE = 10
 EXTRA_PER_SAMPLE = 6 + 6 + 18
 
-
-def summary(run) -> dict:
-    b = run.build
-    return {
-        "steps": int(len(run.instructions)), "mode": run.mode,
-        "instructions": run.stats(), "lookup": run.stats("lookup"),
-        "visited": [int(np.median(run.visited)), int(np.percentile(run.visited, 99)), int(run.visited.max())],
-        "stack_measured_max": int(run.stack.max()), "stack_static": int(b.static_stack),
-        "stack_path": b.stack_path, "flash": int(b.flash), "ram": int(b.ram), "tables": int(b.tables_bytes),
-        "max_rel_error_vs_x86": run.max_error, "tolerance": TOLERANCE[run.precision],
-        "cluster_mismatches": int(run.cluster_mismatches),
-    }  # fmt: skip
 
 
 def worst_bound(forced_lookup_max: int, nodes: int, samples: int) -> int:
@@ -96,8 +81,7 @@ def main() -> None:
     res: dict = {"command": f"python benchmarks/target_tree.py --artifacts {args.artifacts} --config {shown} "
                             f"--every {args.every} --random {args.random} --worst {args.worst} --name {args.name}",
                  "flags": " ".join(TARGET_FLAGS), "date": time.strftime("%Y-%m-%d", time.gmtime()),
-                 "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                             "load_average_at_start": os.getloadavg()}, "run": {}, "random": {}, "forced": {}}  # fmt: skip
+                 "machine": machine(), "run": {}, "random": {}, "forced": {}}  # fmt: skip
     t_start = time.perf_counter()
     out = args.work / "scheduled"
     exp = export_design(design, out)
@@ -131,17 +115,9 @@ def main() -> None:
             raise SystemExit(f"the forced run formed {sorted(set(fr.visited.tolist()))} distances, not {vb.samples}")
         res["forced"][precision] = summary(fr) | {"bound": worst_bound(int(fr.lookup.max()), vb.nodes, vb.samples)}
         print("forced", precision, res["forced"][precision]["lookup"], res["forced"][precision]["bound"], flush=True)
-    res["wall_s"] = time.perf_counter() - t_start
-    res["machine"]["load_average_at_end"] = os.getloadavg()
-    OUT.mkdir(parents=True, exist_ok=True)
     stem = f"target-tree-{args.name}"
-    (OUT / f"{stem}.json").write_text(json.dumps(res, indent=1, default=float) + "\n")
-    (OUT / f"{stem}.md").write_text(markdown(res))
-    print(markdown(res))
+    write_results(res, stem, markdown, t_start)
 
-
-def _f(t) -> str:
-    return " / ".join(f"{v:,}" for v in t)
 
 
 def markdown(r: dict) -> str:
@@ -160,8 +136,8 @@ def markdown(r: dict) -> str:
                         ("forced", "forced worst case (nothing pruned)")):  # fmt: skip
         for p in ("float", "double"):
             s = r[what][p]
-            lines.append(f"| {label} ({s['steps']:,}) | {p} | {_f(s['instructions'])} | {_f(s['lookup'])} | "
-                         f"{_f(s['visited'])} | {s['stack_measured_max']} / {s['stack_static']} | "
+            lines.append(f"| {label} ({s['steps']:,}) | {p} | {triple(s['instructions'])} | {triple(s['lookup'])} | "
+                         f"{triple(s['visited'])} | {s['stack_measured_max']} / {s['stack_static']} | "
                          f"{s['flash'] / 1024:.1f} / {s['ram'] / 1024:.1f} | {s['tables'] / 1024:.1f} | "
                          + (f"{s['max_rel_error_vs_x86']:.2g} (tol. {s['tolerance']:g}) |" if what != "forced" else "- |"))  # fmt: skip
     lines += ["", "Worst case of the lookup, any key: every node once and every sample once "

@@ -379,20 +379,14 @@ def test_envelope_scale_follows_states_the_members_miss():
     assert s_env[2] == pytest.approx(2.0 / (eig[labels == 2, 0].min() + eig[labels == 2, 1].max()))
 
 
-def test_envelope_nominal_needs_its_centering_states():
+@pytest.mark.parametrize("nominal, message", [("envelope", "needs the centering states"), ("x", "unknown nominal 'x'")])
+def test_local_bounds_refuses_a_nominal_it_cannot_compute(nominal, message):
+    """"envelope" without its centering states, and an unknown name, each with its reason."""
     rng = np.random.default_rng(0)
     M = _spd(rng, 4)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=message):
         local_bounds(M, np.zeros((4, 6)), np.zeros(4, int), M.mean(axis=0)[None], np.zeros((1, 6)), percentile=99.0,
-                     nominal="envelope")  # fmt: skip
-
-
-def test_local_bounds_rejects_unknown_nominal():
-    rng = np.random.default_rng(0)
-    M = _spd(rng, 4)
-    with pytest.raises(ValueError):
-        local_bounds(M, np.zeros((4, 6)), np.zeros(4, int), M.mean(axis=0)[None], np.zeros((1, 6)), percentile=99.0,
-                     nominal="x")  # fmt: skip
+                     nominal=nominal)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------
