@@ -322,7 +322,8 @@ def payload_visit_bound(lk: LookupTables, bt: BoundedTables, *, evaluations: int
     """
     J, sf = bt.n_joint_factors, bt.slice_factor
     if sf < 0:
-        return visit_bound(lk, bt).samples, visit_bound(lk, bt).samples
+        every = visit_bound(lk, bt).samples
+        return every, every
     vals = bt.slice_values(lk)  # group by group
     start = bt.member_start[:-1]
     r2 = np.minimum(bt.radius2, _HUGE)

@@ -64,8 +64,6 @@ typedef struct {
     REAL alpha;
     int n_joint_factors;
     const REAL *slice_radius2;
-    const REAL *key_box_low;
-    const REAL *key_box_high;
     int n_slices;
     const int *slice_member_start;
     const REAL *slice_values;

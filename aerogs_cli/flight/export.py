@@ -109,8 +109,7 @@ def _named_tables(t: LawTables, bt=None) -> list[tuple[str, np.ndarray, str]]:
     if isinstance(bt, TreeTables):  # the tree lookup reads point-major labels, not the grid's
         out += [("tree_node", bt.node, "int"), ("tree_box", bt.box, "real"), ("slice_labels", bt.slice_labels, "short")]
     elif bt is not None:  # the bounded lookup reads the slice groups' labels, not the grid's
-        out += [("slice_radius2", bt.radius2, "real"), ("key_box_low", bt.key_box_low, "real"),
-                ("key_box_high", bt.key_box_high, "real"),
+        out += [("slice_radius2", bt.radius2, "real"),
                 ("slice_member_start", bt.member_start, "int"), ("slice_values", bt.slice_values(lk), "real"),
                 ("slice_box", bt.slice_box(lk), "real"),
                 ("slice_stride", bt.joint_stride, "int"), ("slice_labels", bt.slice_labels, "short")]  # fmt: skip
@@ -312,7 +311,7 @@ def _source(t: LawTables, bt=None) -> str:
     bounded = bt is not None and not isinstance(bt, TreeTables)
     fields["n_joint_factors"] = bt.n_joint_factors if bounded else 0
     fields["n_slices"] = bt.n_slices if bt is not None else 0
-    for name in ("slice_radius2", "key_box_low", "key_box_high", "slice_member_start", "slice_values", "slice_box",
+    for name in ("slice_radius2", "slice_member_start", "slice_values", "slice_box",
                  "slice_stride", "slice_labels"):  # fmt: skip
         fields[name] = f"ag_{name}" if bounded or (bt is not None and name == "slice_labels") else "0"
     if isinstance(bt, TreeTables):

@@ -103,7 +103,6 @@ class CDesign:
                 s.lookup = _BOUNDED
                 s.n_joint_factors = bt.n_joint_factors
                 s.slice_radius2 = arr(bt.radius2, "real")
-                s.key_box_low, s.key_box_high = arr(bt.key_box_low, "real"), arr(bt.key_box_high, "real")
                 s.n_slices = bt.n_slices
                 s.slice_member_start = arr(bt.member_start, "int")
                 s.slice_box = arr(bt.slice_box(lk), "real")

@@ -117,8 +117,6 @@ typedef struct {
     int n_joint_factors;            /* the leading factors that are one sorted key column each */
     const aerogs_real *slice_radius2; /* [n_slices] the k-th distinct cluster of slice s is
                                        nearer than this to any key inside the box */
-    const aerogs_real *key_box_low; /* [n_key] box of the training keys, where the lists hold */
-    const aerogs_real *key_box_high;
     int n_slices;                   /* slice groups: slices with the same labels everywhere */
     const int *slice_member_start;  /* [n_slices + 1] group s: rows start[s] .. start[s + 1] of slice_values */
     const aerogs_real *slice_values; /* [values][dims] the slice factor's values, group by group */
